@@ -1,0 +1,206 @@
+"""Communication schemes: who broadcasts ``xh^i <- x^i`` at each step.
+
+One small interface (:class:`Scheme`): at every step boundary ``t = step * dt`` after
+t = 0 (where every agent broadcasts, ``t_0^i = 0``) the simulator calls
+:meth:`Scheme.decide`, which returns a boolean mask of the agents that broadcast now,
+and then :meth:`Scheme.advance` to move internal variables over the step.
+
+* :class:`Continuous` -- everyone at every step (eq. ``csur`` sampled at the step).
+* :class:`Periodic` -- everyone every ``period_s`` seconds (Theorem 2, ``Delta``).
+* :class:`DynamicEvent` -- eq. ``eta`` for ``eta_i`` and trigger eq. ``der`` (Theorem 4).
+* :class:`StaticEvent` -- the same trigger with the ``rho * eta_i`` term removed.
+
+Event triggers are evaluated on step boundaries, so two broadcasts of one agent are at
+least one step apart. A trigger needs ``||xh^i - x^i|| > 0``: re-sending an unchanged
+value carries no information (this only matters for the static rule at exact consensus).
+"""
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .errors import ParameterError
+from .graphs import Graph
+from .rule import check_positive
+
+
+class Scheme(ABC):
+    """Decides, each step, which agents broadcast."""
+
+    name = "scheme"
+    #: True when every agent broadcasts at every step (the log is then implicit).
+    every_step = False
+
+    def reset(self, graph: Graph, k: float, alpha: float, dt: float, n_agents: int) -> None:
+        """Prepare for a run of ``n_agents`` with step ``dt`` (s)."""
+        self.n_agents, self.dt = n_agents, dt
+
+    @abstractmethod
+    def decide(self, step: int, X: np.ndarray, Xhat: np.ndarray) -> np.ndarray | None:
+        """Agents that broadcast at ``t = step * dt``: bool (N,), or None for nobody."""
+
+    def advance(self, X: np.ndarray, Xhat: np.ndarray) -> None:
+        """Move internal variables over one step (after the broadcasts of this instant)."""
+
+    def params(self) -> dict:
+        return {"scheme": self.name}
+
+
+class Continuous(Scheme):
+    """Broadcast at every step: the sampled version of eq. ``csur``."""
+
+    name = "continuous"
+    every_step = True
+
+    def reset(self, graph, k, alpha, dt, n_agents):
+        super().reset(graph, k, alpha, dt, n_agents)
+        self._all = np.ones(n_agents, dtype=bool)
+
+    def decide(self, step, X, Xhat):
+        return self._all
+
+
+class Periodic(Scheme):
+    """Everyone broadcasts every ``period_s`` seconds, synchronously (Theorem 2).
+
+    Parameters
+    ----------
+    period_s : float
+        ``Delta`` (s), > 0 and an integer multiple of the step ``dt``.
+    """
+
+    name = "periodic"
+
+    def __init__(self, period_s: float):
+        self.period_s = check_positive("period_s", period_s)
+
+    def reset(self, graph, k, alpha, dt, n_agents):
+        super().reset(graph, k, alpha, dt, n_agents)
+        ratio = self.period_s / dt
+        self.period_steps = int(round(ratio))
+        if self.period_steps < 1 or abs(ratio - self.period_steps) > 1e-6 * max(1.0, ratio):
+            raise ParameterError("period_s", f"a positive integer multiple of dt_s = {dt:g} s",
+                                 self.period_s)
+        self._all = np.ones(n_agents, dtype=bool)
+
+    def decide(self, step, X, Xhat):
+        return self._all if step % self.period_steps == 0 else None
+
+    def params(self):
+        return {"scheme": self.name, "period_s": self.period_s}
+
+
+class _EventBase(Scheme):
+    """Shared machinery of the event-triggered rules (eq. ``der``)."""
+
+    def __init__(self, b: float = 0.01, rho: float = 3.0, eta0: float = 1.0):
+        self.b = check_positive("b", b)
+        self.rho = check_positive("rho", rho)
+        self.eta0 = check_positive("eta0", eta0)
+
+    def reset(self, graph, k, alpha, dt, n_agents):
+        super().reset(graph, k, alpha, dt, n_agents)
+        #: beta_1 = alpha ||R L|| / k and beta_2 = (alpha - 1) k ||L|| / 2 (below eq. ``eta``).
+        self.beta1 = alpha * graph.norm_RL / k
+        self.beta2 = (alpha - 1.0) * k * graph.norm_L / 2.0
+        #: m_i^2 = beta_1 + beta_2 + 2 d_i, the weight of ||xh^i - x^i||^2 in eq. ``der``.
+        self.m2 = self.beta1 + self.beta2 + 2.0 * graph.degrees
+        e = graph.edges
+        self._ei, self._ej, self._aij = e[:, 0], e[:, 1], graph.A[e[:, 0], e[:, 1]]
+        self.eta = np.full(n_agents, self.eta0)
+        self._decay = math.exp(-self.b * dt)
+        self._gain = (1.0 - self._decay) / self.b
+        self._disagreement = None
+        self._err2 = None
+
+    def disagreement(self, Xhat: np.ndarray) -> np.ndarray:
+        """``(1/2) sum_j a_ij ||xh^i - xh^j||^2`` per agent, shape (N,), from the edge list."""
+        N = self.n_agents
+        Y = Xhat.reshape(N, -1)
+        d = Y[self._ei] - Y[self._ej]
+        sq = np.einsum("ij,ij->i", d, d)
+        return 0.5 * np.bincount(self._ei, weights=self._aij * sq, minlength=N)
+
+    def _state(self, X, Xhat):
+        N = self.n_agents
+        e = (Xhat - X).reshape(N, -1)
+        err2 = np.einsum("ij,ij->i", e, e)
+        return err2, self.disagreement(Xhat)
+
+    @abstractmethod
+    def _threshold(self, dis: np.ndarray) -> np.ndarray:
+        ...
+
+    def decide(self, step, X, Xhat):
+        err2, dis = self._state(X, Xhat)
+        fire = (self.m2 * err2 >= self._threshold(dis)) & (err2 > 0.0)
+        return fire if fire.any() else None
+
+    def advance(self, X, Xhat):
+        """Eq. ``eta`` over one step: exact for ``-b eta``, forcing held at the step start."""
+        err2, dis = self._state(X, Xhat)
+        self.eta = self._decay * self.eta + self._gain * (dis - self.m2 * err2)
+
+    def params(self):
+        return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
+
+
+class DynamicEvent(_EventBase):
+    """Dynamic event-triggered rule of Theorem 4.
+
+    Agent i broadcasts at the first step boundary where (eq. ``der``, with the paper's
+    ``sum_i`` read as ``sum_j``)::
+
+        (beta_1 + beta_2 + 2 d_i) ||xh^i - x^i||^2 >= (1/2) sum_j a_ij ||xh^i - xh^j||^2 + rho eta_i
+
+    and ``eta_i`` follows eq. ``eta``::
+
+        eta_i' = -b eta_i + (1/2) sum_j a_ij ||xh^i - xh^j||^2 - (2 d_i + beta_1 + beta_2) ||xh^i - x^i||^2
+
+    Parameters
+    ----------
+    b : float
+        Decay rate of eta (1/s), > 0. Paper: 0.01.
+    rho : float
+        Weight of eta in the trigger, > 0. Paper: 3.
+    eta0 : float
+        ``eta_i(0) > 0`` (not stated in the paper).
+    """
+
+    name = "event"
+
+    def _threshold(self, dis):
+        return dis + self.rho * self.eta
+
+
+class StaticEvent(_EventBase):
+    """Static baseline: eq. ``der`` without the ``rho eta_i`` term (eta is not used)."""
+
+    name = "static"
+
+    def _threshold(self, dis):
+        return dis
+
+    def advance(self, X, Xhat):
+        return None
+
+    def params(self):
+        return {"scheme": self.name}
+
+
+def make_scheme(name: str, period_s: float | None = None, b: float = 0.01, rho: float = 3.0,
+                eta0: float = 1.0) -> Scheme:
+    """Build a scheme by name: ``continuous``, ``periodic``, ``event`` or ``static``."""
+    if name == "continuous":
+        return Continuous()
+    if name == "periodic":
+        if period_s is None:
+            raise ParameterError("period_s", "a period (s) for the periodic scheme", None)
+        return Periodic(period_s)
+    if name == "event":
+        return DynamicEvent(b=b, rho=rho, eta0=eta0)
+    if name == "static":
+        return StaticEvent(b=b, rho=rho, eta0=eta0)
+    raise ParameterError("scheme", "one of 'continuous', 'periodic', 'event', 'static'", name)

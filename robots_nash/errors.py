@@ -1,0 +1,55 @@
+"""Exceptions raised by robots_nash.
+
+Every error names what was wrong, what was expected and what came in, so that a
+scenario author can fix the input without reading a traceback.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class RobotsNashError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class ParameterError(RobotsNashError, ValueError):
+    """A parameter is outside its accepted range or has the wrong shape.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name as the paper / the API spells it (``"k"``, ``"alpha"``...).
+    expected : str
+        What is accepted (``"> 0"``, ``"shape (5, 1)"``).
+    got : object
+        What came in.
+    """
+
+    def __init__(self, name: str, expected: str, got: object):
+        self.name, self.expected, self.got = name, expected, got
+        super().__init__(f"{name}: expected {expected}, got {got!r}")
+
+
+class AssumptionError(RobotsNashError, ValueError):
+    """The input violates one of the paper's assumptions (e.g. Assumption 3: connected graph)."""
+
+
+class DivergenceError(RobotsNashError, ArithmeticError):
+    """The simulated state became non-finite or left the sane bound.
+
+    Attributes
+    ----------
+    time_s : float
+        Simulated time (s) at which the divergence was detected.
+    step : int
+        Index of the step that produced the bad state.
+    last_state : dict[str, numpy.ndarray]
+        The last finite state (``x`` (N, n), ``v`` (N, n), ``estimates`` (N, N, n)).
+    record : object or None
+        The partial run record up to ``time_s`` when the simulator could build one.
+    """
+
+    def __init__(self, message: str, time_s: float, step: int,
+                 last_state: dict[str, np.ndarray], record: object | None = None):
+        self.time_s, self.step, self.last_state, self.record = time_s, step, last_state, record
+        super().__init__(message)

@@ -1,0 +1,276 @@
+"""Games: N agents, n-dimensional strategies, costs split as smooth + nonsmooth.
+
+Every game here has costs of the form (Assumption 1)::
+
+    J_i(x_i, x_-i) = f_i(x_i, x_-i) + h_i(x_i)
+
+with ``f_i`` smooth and ``h_i(x_i) = beta_i * ||x_i - c_i||`` a convex, nonsmooth
+"pull" towards ``c_i`` (``|x_i - c_i|`` for n = 1, the Euclidean norm for n > 1).
+The split is what the NE solver (:mod:`robots_nash.nash`, proximal splitting) needs;
+the strategy-updating rule only needs a subgradient.
+
+Subgradient selection
+---------------------
+Away from the kink ``x_i = c_i`` the subdifferential of ``J_i`` is a single gradient.
+*At* the kink it is the ball ``grad_i f_i + beta_i * B`` (B the unit ball); we select its
+**minimum-norm element** ``grad_i f_i - proj_{beta_i B}(grad_i f_i)``, which is 0 when the
+kink can hold the agent (``||grad_i f_i|| <= beta_i``). This is the element a Filippov
+solution slides along; it is documented once here and used everywhere.
+
+Estimates
+---------
+``X`` has shape (N, N, n): ``X[i, j]`` is agent i's estimate of agent j and ``X[i, i]``
+is agent i's true strategy. ``subgradient(X)`` evaluates ``g_i`` at agent i's *own*
+estimate vector ``X[i]`` (``partial_{x_i} J_i(x_i, x^i_-i)`` in eq. ``csur``).
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .errors import ParameterError
+
+
+def _as_vector(name: str, value, n_agents: int, positive: bool = False,
+               nonnegative: bool = False) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n_agents, float(arr))
+    if arr.shape != (n_agents,):
+        raise ParameterError(name, f"a number or {n_agents} numbers", value)
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(name, "finite numbers", value)
+    if positive and np.any(arr <= 0):
+        raise ParameterError(name, "> 0 for every agent", value)
+    if nonnegative and np.any(arr < 0):
+        raise ParameterError(name, ">= 0 for every agent", value)
+    return arr
+
+
+class Game(ABC):
+    """A game with costs ``J_i = f_i + beta_i ||x_i - c_i||``.
+
+    Parameters
+    ----------
+    n_agents : int
+        N.
+    dim : int
+        n, the dimension of each strategy.
+    beta : array_like, shape (N,)
+        Weights (>= 0) of the nonsmooth pulls.
+    centers : array_like, shape (N, n)
+        Kink locations ``c_i``.
+    """
+
+    name = "game"
+
+    def __init__(self, n_agents: int, dim: int, beta, centers):
+        if int(n_agents) < 1:
+            raise ParameterError("n_agents", ">= 1", n_agents)
+        if int(dim) < 1:
+            raise ParameterError("dim", ">= 1", dim)
+        self.n_agents, self.dim = int(n_agents), int(dim)
+        self.beta = _as_vector("beta", beta, self.n_agents, nonnegative=True)
+        c = np.asarray(centers, dtype=float).reshape(self.n_agents, -1) if np.size(centers) == self.n_agents * self.dim else None
+        if c is None or c.shape != (self.n_agents, self.dim) or not np.all(np.isfinite(c)):
+            raise ParameterError("centers", f"finite array of shape ({self.n_agents}, {self.dim})", centers)
+        self.centers = c
+
+    # ---- smooth part -------------------------------------------------------------
+    @abstractmethod
+    def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
+        """``grad_{x_i} f_i(X[i])`` for every agent, shape (N, n); ``X`` is (N, N, n)."""
+
+    @abstractmethod
+    def smooth_cost(self, x: np.ndarray) -> np.ndarray:
+        """``f_i(x)`` for every agent, shape (N,); ``x`` is the profile (N, n)."""
+
+    # ---- nonsmooth part ------------------------------------------------------------
+    def nonsmooth_cost(self, x: np.ndarray) -> np.ndarray:
+        """``h_i(x_i) = beta_i ||x_i - c_i||``, shape (N,)."""
+        return self.beta * np.linalg.norm(x - self.centers, axis=-1)
+
+    def prox(self, y: np.ndarray, step: float | np.ndarray) -> np.ndarray:
+        """Proximal map of ``step * h_i`` for every agent (block soft-thresholding).
+
+        Parameters
+        ----------
+        y : numpy.ndarray, shape (N, n)
+        step : float or array (N,)
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, n): ``argmin_z step*h_i(z) + ||z - y_i||^2 / 2``, which is
+        exactly ``c_i`` when ``||y_i - c_i|| <= step * beta_i``.
+        """
+        d = y - self.centers
+        r = np.linalg.norm(d, axis=-1, keepdims=True)
+        thr = (np.asarray(step) * self.beta).reshape(-1, 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            shrink = np.where(r > thr, 1.0 - thr / np.where(r > 0, r, 1.0), 0.0)
+        return self.centers + shrink * d
+
+    def select_subgradient(self, x: np.ndarray, grad: np.ndarray) -> np.ndarray:
+        """Add the selected element of ``beta_i dh`` to ``grad`` (min-norm at the kink).
+
+        Parameters
+        ----------
+        x : (N, n) strategies; grad : (N, n) smooth gradients.
+        """
+        d = x - self.centers
+        r = np.linalg.norm(d, axis=-1, keepdims=True)
+        at_kink = r == 0.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(at_kink, 0.0, d / np.where(at_kink, 1.0, r))
+        g = grad + self.beta[:, None] * unit
+        if np.any(at_kink):
+            gn = np.linalg.norm(grad, axis=-1, keepdims=True)
+            b = self.beta[:, None]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                kink_g = np.where(gn > b, grad * (1.0 - b / np.where(gn > 0, gn, 1.0)), 0.0)
+            g = np.where(at_kink, kink_g, g)
+        return g
+
+    # ---- what the rule and the solver call -------------------------------------------
+    def subgradient(self, X: np.ndarray) -> np.ndarray:
+        """``g_i in partial_{x_i} J_i(x_i, x^i_-i)`` for all agents, shape (N, n).
+
+        ``X`` (N, N, n) holds every agent's estimate vector; agent i's own entry
+        ``X[i, i]`` is its strategy.
+        """
+        x = X[np.arange(self.n_agents), np.arange(self.n_agents)]
+        return self.select_subgradient(x, self.smooth_gradient(X))
+
+    def broadcast(self, x: np.ndarray) -> np.ndarray:
+        """The estimate array in which every agent knows the true profile ``x``: (N, N, n)."""
+        return np.broadcast_to(x, (self.n_agents,) + x.shape)
+
+    def pseudo_gradient(self, x: np.ndarray) -> np.ndarray:
+        """Selected element of ``F(x) = prod_i partial_{x_i} J_i(x)``, shape (N, n)."""
+        return self.subgradient(self.broadcast(x))
+
+    def smooth_pseudo_gradient(self, x: np.ndarray) -> np.ndarray:
+        """``grad_{x_i} f_i(x)`` at the true profile, shape (N, n)."""
+        return self.smooth_gradient(self.broadcast(x))
+
+    def cost(self, x: np.ndarray) -> np.ndarray:
+        """``J_i(x)`` for every agent, shape (N,)."""
+        x = np.asarray(x, dtype=float)
+        return self.smooth_cost(x) + self.nonsmooth_cost(x)
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """Certificate: ``dist(0, partial_{x_i} J_i(x))`` per agent, shape (N,).
+
+        Exact for this cost class: away from the kink the subdifferential is one gradient;
+        at the kink it is the ball ``grad_i f_i + beta_i B``.
+        """
+        x = np.asarray(x, dtype=float)
+        grad = self.smooth_pseudo_gradient(x)
+        d = x - self.centers
+        r = np.linalg.norm(d, axis=-1)
+        gn = np.linalg.norm(grad, axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            away = np.linalg.norm(grad + self.beta[:, None] * d / np.where(r > 0, r, 1.0)[:, None], axis=-1)
+        return np.where(r > 0, away, np.maximum(gn - self.beta, 0.0))
+
+    def default_x0(self) -> np.ndarray:
+        """Initial strategies used when a scenario gives none, shape (N, n)."""
+        return np.zeros((self.n_agents, self.dim))
+
+
+class CournotGame(Game):
+    """The paper's Cournot game (Section V), implemented exactly as printed.
+
+    ``J_i = delta_i + beta_i |x_i - c_i| + gamma_i x_i^2 - (p - a sum_j x_j^2) x_i``.
+
+    The price is printed as ``p - a sum_j x_j**2`` (squares, not the usual linear
+    inverse demand); we implement it as printed. Strategies are scalars (n = 1).
+
+    ``grad_i f_i = 2 gamma_i x_i - p + a sum_j x_j^2 + 2 a x_i^2``.
+    """
+
+    name = "cournot"
+
+    def __init__(self, delta, beta, gamma, c, p: float, a: float, x0=None):
+        c = np.asarray(c, dtype=float).ravel()
+        n_agents = c.size
+        super().__init__(n_agents, 1, beta, c.reshape(-1, 1))
+        self.delta = _as_vector("delta", delta, n_agents)
+        self.gamma = _as_vector("gamma", gamma, n_agents, nonnegative=True)
+        if not np.isfinite(p):
+            raise ParameterError("p", "a finite number", p)
+        if not (np.isfinite(a) and a >= 0):
+            raise ParameterError("a", "a finite number >= 0", a)
+        self.p, self.a = float(p), float(a)
+        self._x0 = None if x0 is None else np.asarray(x0, dtype=float).reshape(n_agents, 1)
+
+    @classmethod
+    def paper(cls) -> "CournotGame":
+        """The five-agent game of Section V with its ``x(0) = [25, 30, 20, 30, 35]``."""
+        return cls(delta=[5, 8, 6, 9, 7], beta=[12, 15, 8, 11, 13],
+                   gamma=[0.4, 0.5, 0.5, 0.3, 0.3], c=[25, 48, 15, 30, 45],
+                   p=10.0, a=0.001, x0=[25, 30, 20, 30, 35])
+
+    def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
+        idx = np.arange(self.n_agents)
+        x = X[idx, idx, 0]
+        total = np.einsum("ijk,ijk->i", X, X)
+        return (2 * self.gamma * x - self.p + self.a * total + 2 * self.a * x * x)[:, None]
+
+    def smooth_cost(self, x: np.ndarray) -> np.ndarray:
+        xs = x[:, 0]
+        return self.delta + self.gamma * xs**2 - (self.p - self.a * np.sum(xs**2)) * xs
+
+    def default_x0(self) -> np.ndarray:
+        return self._x0.copy() if self._x0 is not None else super().default_x0()
+
+
+class CoverageGame(Game):
+    """Planar sensor coverage with cohesion (n = 2 by default).
+
+    ``J_i = beta_i ||x_i - q_i|| + gamma_i/2 ||x_i - q_i||^2 + kappa/2 ||x_i - xbar||^2``,
+    ``xbar = (1/N) sum_j x_j``. ``grad_i f_i = gamma_i (x_i - q_i) + kappa (1 - 1/N)(x_i - xbar)``.
+
+    Robot i parks exactly on its target at the NE when the smooth pull there is weaker than
+    the nonsmooth one: ``kappa (1 - 1/N) ||q_i - xbar*|| <= beta_i`` (0 in the subdifferential
+    ball). Otherwise it is pulled off towards the fleet.
+
+    Parameters
+    ----------
+    targets : array_like, shape (N, n)
+        Sensing targets ``q_i`` (strategy units = metres in the robot demo).
+    beta, gamma : array_like, shape (N,) or scalar
+    kappa : float
+        Cohesion weight (>= 0).
+    x0 : array_like, shape (N, n), optional
+        Initial positions for scenarios that give none.
+    """
+
+    name = "coverage"
+
+    def __init__(self, targets, beta, gamma, kappa: float, x0=None):
+        q = np.asarray(targets, dtype=float)
+        if q.ndim != 2:
+            raise ParameterError("targets", "array of shape (N, n)", targets)
+        super().__init__(q.shape[0], q.shape[1], beta, q)
+        self.gamma = _as_vector("gamma", gamma, self.n_agents, nonnegative=True)
+        if not (np.isfinite(kappa) and kappa >= 0):
+            raise ParameterError("kappa", "a finite number >= 0", kappa)
+        self.kappa = float(kappa)
+        self.targets = self.centers
+        self._x0 = None if x0 is None else np.asarray(x0, dtype=float).reshape(self.n_agents, self.dim)
+
+    def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
+        idx = np.arange(self.n_agents)
+        x = X[idx, idx]
+        xbar = X.mean(axis=1)
+        return self.gamma[:, None] * (x - self.targets) + self.kappa * (1 - 1 / self.n_agents) * (x - xbar)
+
+    def smooth_cost(self, x: np.ndarray) -> np.ndarray:
+        xbar = x.mean(axis=0)
+        return (0.5 * self.gamma * np.sum((x - self.targets) ** 2, axis=-1)
+                + 0.5 * self.kappa * np.sum((x - xbar) ** 2, axis=-1))
+
+    def default_x0(self) -> np.ndarray:
+        return self._x0.copy() if self._x0 is not None else super().default_x0()

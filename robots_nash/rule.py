@@ -1,0 +1,88 @@
+"""The distributed strategy-updating rule, eq. ``csur`` and eq. ``dsur``.
+
+For agent i (``R_i`` picks block i of an estimate vector, ``S_i`` all the others)::
+
+    x_i'      = v_i
+    v_i'      = -k v_i - g_i(x_i, x^i_-i) - (alpha/k) R_i sum_j a_ij (xh^i - xh^j)     (dsur)
+    x^i_-i'   = -alpha S_i sum_j a_ij (xh^i - xh^j)
+
+with ``xh`` the last *broadcast* estimate vectors; under continuous communication
+``xh = x`` and this is eq. ``csur``. ``g_i`` is evaluated at agent i's own estimate vector.
+Agent i's update reads only its own state (``x_i, v_i, x^i``), its own broadcast
+``xh^i`` and its neighbours' broadcasts ``xh^j`` (``a_ij > 0``): the consensus sum is
+``(L xh)_i`` and row i of ``L`` is nonzero only on i and its neighbours.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ParameterError
+from .games import Game
+from .graphs import Graph
+
+
+def check_positive(name: str, value, what: str = "> 0") -> float:
+    """Return ``value`` as a float if it is finite and > 0, else raise ParameterError."""
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(name, f"a number {what}", value) from None
+    if not (np.isfinite(f) and f > 0):
+        raise ParameterError(name, f"a finite number {what}", value)
+    return f
+
+
+class StrategyRule:
+    """Eq. ``dsur`` for all agents at once.
+
+    Parameters
+    ----------
+    game : Game
+        Gives ``g_i`` (its documented subgradient selection).
+    graph : Graph
+        Gives the weights ``a_ij``.
+    k : float
+        Damping gain ``k > 0`` (1/s).
+    alpha : float
+        Consensus gain ``alpha > 0`` (1/s).
+    """
+
+    #: Above this N the consensus product uses scipy.sparse; below, dense BLAS is faster.
+    sparse_threshold = 48
+
+    def __init__(self, game: Game, graph: Graph, k: float, alpha: float):
+        if graph.n_agents != game.n_agents:
+            raise ParameterError("graph", f"{game.n_agents} agents (the game's N)",
+                                 f"{graph.n_agents} agents")
+        self.game, self.graph = game, graph
+        self.k = check_positive("k", k)
+        self.alpha = check_positive("alpha", alpha)
+        self.n_agents, self.dim = game.n_agents, game.dim
+        self._idx = np.arange(self.n_agents)
+        self._L = graph.laplacian_sparse if self.n_agents > self.sparse_threshold else graph.laplacian
+        self._own = np.zeros((self.n_agents, self.n_agents, 1), dtype=bool)
+        self._own[self._idx, self._idx] = True
+
+    def consensus(self, Xhat: np.ndarray) -> np.ndarray:
+        """``C[i] = sum_j a_ij (xh^i - xh^j) = (L xh)_i``, shape (N, N, n).
+
+        One sparse (or small dense) product ``L @ xh``: O(E N n) work, never N^3.
+        """
+        N = self.n_agents
+        return (self._L @ Xhat.reshape(N, -1)).reshape(Xhat.shape)
+
+    def control(self, v: np.ndarray, X: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C[i]``, shape (N, n).
+
+        Parameters
+        ----------
+        v : (N, n) velocities. X : (N, N, n) estimates with ``X[i, i] = x_i``.
+        C : (N, N, n) consensus terms from :meth:`consensus`.
+        """
+        return -self.k * v - self.game.subgradient(X) - (self.alpha / self.k) * C[self._idx, self._idx]
+
+    def estimate_rate(self, C: np.ndarray) -> np.ndarray:
+        """``d/dt x^i_-i = -alpha S_i C[i]``; own blocks are 0. Shape (N, N, n)."""
+        rate = -self.alpha * C
+        rate[self._idx, self._idx] = 0.0
+        return rate

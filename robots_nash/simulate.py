@@ -1,0 +1,203 @@
+"""The simulation loop: plant + rule (eq. ``dsur``) + communication scheme.
+
+Time is discretised with step ``dt``. At each step boundary ``t_s = s * dt``:
+
+1. read ``x, v`` from the plant and tie every agent's own estimate to it (``x^i_i = x_i``);
+2. the scheme decides who broadcasts (everyone at ``t = 0``); broadcasters set
+   ``xh^i = x^i`` and the consensus terms ``L xh`` are recomputed (only then);
+3. record (every ``record_every`` steps) and check for divergence;
+4. compute ``u`` from eq. ``dsur``, advance the estimates ``x^i_-i`` (exact over the step,
+   since ``xh`` is held), advance the scheme's internal variables (eq. ``eta``),
+   hand ``u`` to the plant (held over the step) and step the plant.
+
+The last boundary ``t = duration_s`` is evaluated too (steps 1-3), so a periodic scheme
+broadcasts exactly ``floor(duration_s / period_s)`` times after t = 0.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .communication import Scheme
+from .errors import DivergenceError, ParameterError
+from .games import Game
+from .graphs import Graph
+from .plant import IdealPlant, Plant, check_state_shape
+from .record import EventLog, RunRecord
+from .rule import StrategyRule, check_positive
+
+
+def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
+    """Initial estimate array (N, N, n).
+
+    ``"zeros"``: agents know nothing of the others (``x^i_j(0) = 0``, j != i);
+    ``"true"``: every agent knows ``x(0)``; or an explicit (N, N, n) array.
+    Own entries are always ``x_i(0)``.
+    """
+    N, n = x0.shape
+    if isinstance(mode, str):
+        if mode == "zeros":
+            X = np.zeros((N, N, n))
+        elif mode == "true":
+            X = np.broadcast_to(x0, (N, N, n)).copy()
+        else:
+            raise ParameterError("estimates0", "'zeros', 'true' or an (N, N, n) array", mode)
+    else:
+        X = np.array(mode, dtype=float)
+        if X.shape != (N, N, n):
+            raise ParameterError("estimates0", f"shape ({N}, {N}, {n})", f"shape {X.shape}")
+    idx = np.arange(N)
+    X[idx, idx] = x0
+    return X
+
+
+def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme,
+             duration_s: float, dt_s: float, plant: Plant | None = None,
+             x0: np.ndarray | None = None, v0: np.ndarray | None = None,
+             estimates0="zeros", nash_equilibrium: np.ndarray | None = None,
+             record_every: int = 1, estimate_frames: int = 200,
+             divergence_bound: float | None = None,
+             progress: Callable[[int, int], None] | None = None,
+             raise_on_divergence: bool = True) -> RunRecord:
+    """Run eq. ``dsur`` under ``scheme`` on ``plant`` for ``duration_s`` seconds.
+
+    Parameters
+    ----------
+    game, graph : the game and communication graph (validated objects).
+    k, alpha : float
+        Rule gains, both > 0.
+    scheme : Scheme
+        Communication scheme (see :mod:`robots_nash.communication`).
+    duration_s, dt_s : float
+        Horizon and step (s); ``duration_s / dt_s`` is rounded to whole steps.
+    plant : Plant, optional
+        Defaults to :class:`~robots_nash.plant.IdealPlant`.
+    x0, v0 : (N, n) arrays, optional
+        Initial strategies (default ``game.default_x0()``) and velocities (default 0, as the
+        proof of Theorem 2 assumes).
+    estimates0 : "zeros" | "true" | (N, N, n) array
+        Initial estimates, see :func:`initial_estimates`.
+    nash_equilibrium : (N, n) array, optional
+        Errors are measured against it.
+    record_every : int
+        Record positions / velocities every this many steps (and at the end).
+    estimate_frames : int
+        Approximate number of estimate snapshots kept (memory: frames * N^2 n floats).
+    divergence_bound : float, optional
+        A state with ``|value|`` above it counts as diverged. Default
+        ``1e6 * max(1, |x0|, |x*|, |c|)``.
+    progress : callable(step, n_steps), optional
+        Called about 100 times during the run.
+    raise_on_divergence : bool
+        True: raise :class:`DivergenceError` (with the partial record attached);
+        False: return the partial record with ``diverged = True``.
+    """
+    N, n = game.n_agents, game.dim
+    duration_s = check_positive("duration_s", duration_s)
+    dt_s = check_positive("dt_s", dt_s)
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise ParameterError("record_every", "an integer >= 1", record_every)
+    n_steps = int(round(duration_s / dt_s))
+    if n_steps < 1:
+        raise ParameterError("duration_s", f">= dt_s = {dt_s:g}", duration_s)
+    rule = StrategyRule(game, graph, k, alpha)
+    plant = plant if plant is not None else IdealPlant(N, n)
+    x0 = check_state_shape("x0", game.default_x0() if x0 is None else x0, N, n)
+    v0 = check_state_shape("v0", np.zeros((N, n)) if v0 is None else v0, N, n)
+    ne = None if nash_equilibrium is None else check_state_shape("nash_equilibrium", nash_equilibrium, N, n)
+    if divergence_bound is None:
+        scale = max(1.0, float(np.abs(x0).max()), float(np.abs(game.centers).max()),
+                    0.0 if ne is None else float(np.abs(ne).max()))
+        divergence_bound = 1e6 * scale
+    plant.reset(x0, v0)
+    scheme.reset(graph, rule.k, rule.alpha, dt_s, N)
+
+    X = initial_estimates(estimates0, x0)
+    Xhat = X.copy()
+    idx = np.arange(N)
+
+    n_rec = n_steps // record_every + 2
+    times = np.empty(n_rec)
+    pos = np.empty((n_rec, N, n))
+    vel = np.empty((n_rec, N, n))
+    est_every = max(1, n_steps // max(1, estimate_frames))
+    n_est = n_steps // est_every + 2
+    est_t = np.empty(n_est)
+    est = np.empty((n_est, N, N, n))
+    ev_steps: list[np.ndarray] = []
+    ev_agents: list[np.ndarray] = []
+    r = e_r = 0
+    progress_every = max(1, n_steps // 100)
+    diverged, message = False, ""
+    last = {"x": x0.copy(), "v": v0.copy(), "estimates": X.copy()}
+    C = rule.consensus(Xhat)
+
+    for s in range(n_steps + 1):
+        x = plant.positions()
+        v = plant.velocities()
+        X[idx, idx] = x
+        # 2. communication at t_s
+        if s == 0:
+            Xhat[:] = X
+            C = rule.consensus(Xhat)
+        else:
+            mask = scheme.decide(s, X, Xhat)
+            if mask is not None:
+                Xhat[mask] = X[mask]
+                C = rule.consensus(Xhat)
+                if not scheme.every_step:
+                    who = np.nonzero(mask)[0]
+                    ev_agents.append(who)
+                    ev_steps.append(np.full(who.size, s))
+        # 3. record and check
+        final = s == n_steps
+        bad = not (np.abs(x).max() <= divergence_bound and np.abs(v).max() <= divergence_bound)
+        if s % record_every == 0 or final or bad:
+            times[r] = s * dt_s
+            pos[r], vel[r] = x, v
+            r += 1
+        if s % est_every == 0 or final or bad:
+            if not bad and not np.abs(X).max() <= divergence_bound:
+                bad = True
+            est_t[e_r], est[e_r] = s * dt_s, X
+            e_r += 1
+        if bad:
+            diverged = True
+            message = (f"the run diverged at t = {s * dt_s:.4g} s (step {s}): a state became "
+                       f"non-finite or exceeded {divergence_bound:.3g} in magnitude")
+            break
+        last["x"][:], last["v"][:] = x, v
+        if final:
+            break
+        # 4. rule, estimates, scheme, plant
+        u = rule.control(v, X, C)
+        X += dt_s * rule.estimate_rate(C)
+        scheme.advance(X, Xhat)
+        plant.apply(u)
+        plant.step(dt_s)
+        if progress is not None and s % progress_every == 0:
+            progress(s, n_steps)
+
+    if progress is not None:
+        progress(n_steps, n_steps)
+    last["estimates"] = X.copy()
+    ev_s = np.concatenate(ev_steps) if ev_steps else np.zeros(0, dtype=int)
+    events = EventLog(n_agents=N, agents=(np.concatenate(ev_agents) if ev_agents else np.zeros(0, dtype=int)),
+                      times_s=ev_s * dt_s, dt_s=dt_s, every_step=scheme.every_step,
+                      n_steps=(s if not diverged else s - 1) if scheme.every_step else s)
+    P = pos[:r]
+    if ne is not None:
+        errors = np.max(np.linalg.norm(P - ne, axis=-1), axis=-1)
+    else:
+        errors = np.full(r, np.nan)
+    record = RunRecord(times_s=times[:r].copy(), positions=P.copy(), velocities=vel[:r].copy(),
+                       errors=errors, estimates=est[:e_r].copy(), estimate_times_s=est_t[:e_r].copy(),
+                       final_estimates=X.copy(), events=events, nash_equilibrium=ne, dt_s=dt_s,
+                       diverged=diverged, message=message,
+                       meta={"k": rule.k, "alpha": rule.alpha, **scheme.params(),
+                             "duration_s": duration_s, "dt_s": dt_s, "n_steps": n_steps,
+                             "plant": type(plant).__name__, "graph": graph.name, "game": game.name})
+    if diverged and raise_on_divergence:
+        raise DivergenceError(message, time_s=s * dt_s, step=s, last_state=last, record=record)
+    return record
