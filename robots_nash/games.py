@@ -132,6 +132,35 @@ class Game(ABC):
             g = np.where(at_kink, kink_g, g)
         return g
 
+    def implicit_pull(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
+        """Chattering-free selection ``s_i in beta_i dh_i`` for a sampled controller.
+
+        The rule's control is ``u = w - s`` with ``w`` everything but the nonsmooth pull.
+        We pick ``s`` as the implicit-Euler (Moreau-Jean) discretisation of the set-valued
+        term: ``s in beta dh(x_+)`` at the predicted ``x_+ = x + dt (v + dt u)``, which has
+        the closed form::
+
+            s_i = proj_{beta_i B}((x_i - c_i + dt v_i) / dt**2 + w_i)
+
+        Far from the kink this is ``beta_i`` times the unit vector towards the predicted
+        offset (the ordinary subgradient); near it, ``s`` is whatever element of the ball
+        lands the agent on ``c_i``, so an agent held by its kink settles there exactly
+        instead of chattering (Acary and Brogliato, Systems & Control Letters 59, 2010).
+        Fixed points are unchanged: at ``x_i = c_i, v_i = 0`` it gives ``u_i = 0`` exactly
+        when ``||w_i|| <= beta_i``, i.e. when 0 is in the subdifferential.
+
+        Parameters
+        ----------
+        x, v, w : (N, n) strategies, velocities, and the rest of the control.
+        dt : float
+            Control step (s).
+        """
+        z = (x - self.centers + dt * v) / (dt * dt) + w
+        r = np.linalg.norm(z, axis=-1, keepdims=True)
+        b = self.beta[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(r > b, z * (b / np.where(r > 0, r, 1.0)), z)
+
     # ---- what the rule and the solver call -------------------------------------------
     def subgradient(self, X: np.ndarray) -> np.ndarray:
         """``g_i in partial_{x_i} J_i(x_i, x^i_-i)`` for all agents, shape (N, n).

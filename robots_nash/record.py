@@ -74,7 +74,9 @@ class EventLog:
         return out
 
     def until(self, time_s: float) -> np.ndarray:
-        """Broadcasts per agent in (0, time_s], int array (N,)."""
+        """Broadcasts per agent in (0, time_s], int array (N,); nan / inf mean the whole run."""
+        if not np.isfinite(time_s):
+            return self.counts()
         if self.every_step:
             steps = min(self.n_steps, int(np.floor(time_s / self.dt_s + 1e-9)))
             return np.full(self.n_agents, steps, dtype=int)

@@ -45,12 +45,21 @@ class StrategyRule:
         Damping gain ``k > 0`` (1/s).
     alpha : float
         Consensus gain ``alpha > 0`` (1/s).
+    kink : {"implicit", "explicit"}
+        How the subgradient of the nonsmooth pull is selected in the sampled loop.
+        ``"implicit"`` (default, needs ``dt_s``): :meth:`Game.implicit_pull`, the
+        chattering-free implicit-Euler selection. ``"explicit"``: the subgradient at the
+        current point (min-norm element at the kink, :meth:`Game.subgradient`); agents
+        held by a kink then chatter around it with an amplitude that grows with ``dt``.
+    dt_s : float, optional
+        Control step (s), required for ``kink="implicit"``.
     """
 
     #: Above this N the consensus product uses scipy.sparse; below, dense BLAS is faster.
     sparse_threshold = 48
 
-    def __init__(self, game: Game, graph: Graph, k: float, alpha: float):
+    def __init__(self, game: Game, graph: Graph, k: float, alpha: float,
+                 kink: str = "explicit", dt_s: float | None = None):
         if graph.n_agents != game.n_agents:
             raise ParameterError("graph", f"{game.n_agents} agents (the game's N)",
                                  f"{graph.n_agents} agents")
@@ -58,6 +67,11 @@ class StrategyRule:
         self.k = check_positive("k", k)
         self.alpha = check_positive("alpha", alpha)
         self.n_agents, self.dim = game.n_agents, game.dim
+        if kink not in ("implicit", "explicit"):
+            raise ParameterError("kink", "'implicit' or 'explicit'", kink)
+        if kink == "implicit":
+            self.dt_s = check_positive("dt_s", dt_s)
+        self.kink = kink
         self._idx = np.arange(self.n_agents)
         self._L = graph.laplacian_sparse if self.n_agents > self.sparse_threshold else graph.laplacian
         self._own = np.zeros((self.n_agents, self.n_agents, 1), dtype=bool)
@@ -79,7 +93,11 @@ class StrategyRule:
         v : (N, n) velocities. X : (N, N, n) estimates with ``X[i, i] = x_i``.
         C : (N, N, n) consensus terms from :meth:`consensus`.
         """
-        return -self.k * v - self.game.subgradient(X) - (self.alpha / self.k) * C[self._idx, self._idx]
+        if self.kink == "explicit":
+            return -self.k * v - self.game.subgradient(X) - (self.alpha / self.k) * C[self._idx, self._idx]
+        x = X[self._idx, self._idx]
+        w = -self.k * v - self.game.smooth_gradient(X) - (self.alpha / self.k) * C[self._idx, self._idx]
+        return w - self.game.implicit_pull(x, v, w, self.dt_s)
 
     def estimate_rate(self, C: np.ndarray) -> np.ndarray:
         """``d/dt x^i_-i = -alpha S_i C[i]``; own blocks are 0. Shape (N, N, n)."""

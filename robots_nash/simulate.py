@@ -59,7 +59,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
              record_every: int = 1, estimate_frames: int = 200,
              divergence_bound: float | None = None,
              progress: Callable[[int, int], None] | None = None,
-             raise_on_divergence: bool = True) -> RunRecord:
+             raise_on_divergence: bool = True, kink: str = "implicit") -> RunRecord:
     """Run eq. ``dsur`` under ``scheme`` on ``plant`` for ``duration_s`` seconds.
 
     Parameters
@@ -89,6 +89,9 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         ``1e6 * max(1, |x0|, |x*|, |c|)``.
     progress : callable(step, n_steps), optional
         Called about 100 times during the run.
+    kink : {"implicit", "explicit"}
+        Subgradient selection at kinks in the sampled loop, see
+        :class:`~robots_nash.rule.StrategyRule` (default: chattering-free implicit).
     raise_on_divergence : bool
         True: raise :class:`DivergenceError` (with the partial record attached);
         False: return the partial record with ``diverged = True``.
@@ -101,7 +104,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     n_steps = int(round(duration_s / dt_s))
     if n_steps < 1:
         raise ParameterError("duration_s", f">= dt_s = {dt_s:g}", duration_s)
-    rule = StrategyRule(game, graph, k, alpha)
+    rule = StrategyRule(game, graph, k, alpha, kink=kink, dt_s=dt_s)
     plant = plant if plant is not None else IdealPlant(N, n)
     x0 = check_state_shape("x0", game.default_x0() if x0 is None else x0, N, n)
     v0 = check_state_shape("v0", np.zeros((N, n)) if v0 is None else v0, N, n)
@@ -197,7 +200,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
                        diverged=diverged, message=message,
                        meta={"k": rule.k, "alpha": rule.alpha, **scheme.params(),
                              "duration_s": duration_s, "dt_s": dt_s, "n_steps": n_steps,
-                             "plant": type(plant).__name__, "graph": graph.name, "game": game.name})
+                             "plant": type(plant).__name__, "kink": kink, "graph": graph.name, "game": game.name})
     if diverged and raise_on_divergence:
         raise DivergenceError(message, time_s=s * dt_s, step=s, last_state=last, record=record)
     return record

@@ -164,3 +164,33 @@ def test_recording_decimation(paper_game, ring5):
     assert rec.times_s[0] == 0 and rec.times_s[-1] == pytest.approx(10.0)
     assert len(rec.times_s) == 1000 // 7 + 2
     assert len(rec.estimates) <= 12
+
+
+def demo_coverage():
+    ang = np.deg2rad([90, 135, 180, 225, 270, 315, 0, 45])
+    rad = np.array([1.6, 0.5, 1.7, 0.6, 1.5, 1.8, 0.4, 1.2])
+    q = np.c_[rad * np.cos(ang), rad * np.sin(ang)]
+    beta = np.array([0.3, 1.0, 1.2, 1.0, 0.2, 0.4, 1.0, 1.3])
+    x0 = np.c_[np.linspace(-1.75, 1.75, 8), np.full(8, -2.2)]
+    return CoverageGame(targets=q, beta=beta, gamma=1.0, kappa=1.5, x0=x0)
+
+
+def test_implicit_kink_parks_exactly_explicit_chatters():
+    from robots_nash.nash import solve_nash
+    g = demo_coverage()
+    ne = solve_nash(g)
+    parked = ne.on_kink
+    # The parking inequality kappa (1 - 1/N) ||q_i - xbar*|| <= beta_i decides who parks.
+    xbar = ne.x.mean(axis=0)
+    pull = 1.5 * (1 - 1 / 8) * np.linalg.norm(g.targets - xbar, axis=1)
+    assert list(parked) == list(pull <= g.beta) and parked.sum() == 3
+    G = graphs.ring(8)
+    imp = simulate(g, G, k=3, alpha=3, scheme=DynamicEvent(0.01, 3, 1.0), duration_s=80, dt_s=DT,
+                   nash_equilibrium=ne.x, kink="implicit")
+    exp = simulate(g, G, k=3, alpha=3, scheme=DynamicEvent(0.01, 3, 1.0), duration_s=80, dt_s=DT,
+                   nash_equilibrium=ne.x, kink="explicit")
+    err_imp = np.linalg.norm(imp.final_positions - ne.x, axis=1)
+    err_exp = np.linalg.norm(exp.final_positions - ne.x, axis=1)
+    assert np.all(err_imp[parked] < 1e-9)      # settled exactly on the target
+    assert imp.final_error < 1e-5
+    assert np.all(err_exp[parked] > 1e-4)      # the explicit selection chatters around it

@@ -1,0 +1,40 @@
+<!-- Arena of the robots_nash demo: floor, lights, cameras and fast visual settings.
+
+  robots_nash.scene.build_scene loads this file with mujoco.MjSpec.from_file, resizes the
+  floor and re-aims both cameras to fit the scene, then attaches one robot.xml per agent.
+  Units: metres, seconds, kilograms. z is up; the robots move in the plane z = const.
+  Nothing here collides: the floor has contype = conaffinity = 0, so it never touches a robot.
+-->
+<mujoco model="robots_nash_arena">
+  <compiler angle="radian" autolimits="true"/>
+  <!-- Gravity off: the robots have no z degree of freedom, so it could not act anyway. -->
+  <option timestep="0.01" integrator="RK4" gravity="0 0 0"/>
+
+  <visual>
+    <!-- offwidth/offheight cap the offscreen frame size: 1280x720 frames are possible. -->
+    <global offwidth="1280" offheight="720" fovy="45"/>
+    <!-- Multisampling and shadows dominate software-GL cost; keep tessellation low. -->
+    <quality offsamples="0" shadowsize="0" numslices="16" numstacks="8" numquads="1"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.55 0.55 0.55" specular="0 0 0"/>
+    <map znear="0.01" zfar="50"/>
+  </visual>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" width="64" height="64"
+             rgb1="0.86 0.87 0.89" rgb2="0.78 0.80 0.83" mark="edge" markrgb="0.6 0.62 0.66"/>
+    <!-- texuniform: texrepeat counts texture repeats per metre (set by build_scene). -->
+    <material name="floor" texture="grid" texuniform="true" texrepeat="1 1" reflectance="0"/>
+    <material name="rail" rgba="0.35 0.37 0.40 1" reflectance="0"/>
+  </asset>
+
+  <worldbody>
+    <light name="sun" type="directional" pos="0 0 10" dir="0 0 -1" castshadow="false"
+           diffuse="0.5 0.5 0.5" specular="0 0 0"/>
+    <geom name="floor" type="plane" size="1 1 0.1" material="floor" contype="0" conaffinity="0"
+          group="0"/>
+    <!-- Top-down orthographic camera: fovy is the visible height in metres. -->
+    <camera name="top" projection="orthographic" fovy="2" pos="0 0 5" xyaxes="1 0 0 0 1 0"/>
+    <!-- Perspective view from the -y side, looking at the arena centre. -->
+    <camera name="persp" fovy="45" pos="0 -2 2" xyaxes="1 0 0 0 0.7071 0.7071"/>
+  </worldbody>
+</mujoco>
