@@ -2,8 +2,11 @@
 
 One small interface (:class:`Scheme`): at every step boundary ``t = step * dt`` after
 t = 0 (where every agent broadcasts, ``t_0^i = 0``) the simulator calls
-:meth:`Scheme.decide`, which returns a boolean mask of the agents that broadcast now,
-and then :meth:`Scheme.advance` to move internal variables over the step.
+:meth:`Scheme.decide`, which returns a boolean mask of the agents that broadcast now;
+after updating ``xh`` it calls :meth:`Scheme.broadcasted` (also at t = 0, for everyone),
+then :meth:`Scheme.advance` to move internal variables over the step. Schemes keep what
+they computed in ``decide`` for ``advance``, so each step costs one pass over the
+estimates.
 
 * :class:`Continuous` -- everyone at every step (eq. ``csur`` sampled at the step).
 * :class:`Periodic` -- everyone every ``period_s`` seconds (Theorem 2, ``Delta``).
@@ -41,7 +44,10 @@ class Scheme(ABC):
     def decide(self, step: int, X: np.ndarray, Xhat: np.ndarray) -> np.ndarray | None:
         """Agents that broadcast at ``t = step * dt``: bool (N,), or None for nobody."""
 
-    def advance(self, X: np.ndarray, Xhat: np.ndarray) -> None:
+    def broadcasted(self, mask: np.ndarray, Xhat: np.ndarray) -> None:
+        """Agents ``mask`` (bool (N,)) have just broadcast; ``Xhat`` is already updated."""
+
+    def advance(self) -> None:
         """Move internal variables over one step (after the broadcasts of this instant)."""
 
     def params(self) -> dict:
@@ -109,11 +115,18 @@ class _EventBase(Scheme):
         self.m2 = self.beta1 + self.beta2 + 2.0 * graph.degrees
         e = graph.edges
         self._ei, self._ej, self._aij = e[:, 0], e[:, 1], graph.A[e[:, 0], e[:, 1]]
+        # edges incident to each agent (as either end), for incremental updates
+        inc = np.concatenate([self._ei, self._ej])
+        order = np.argsort(inc, kind="stable")
+        self._inc_edges = np.concatenate([np.arange(e.shape[0])] * 2)[order]
+        self._inc_ptr = np.searchsorted(inc[order], np.arange(n_agents + 1))
+        self._edge_sq = np.zeros(e.shape[0])
         self.eta = np.full(n_agents, self.eta0)
         self._decay = math.exp(-self.b * dt)
         self._gain = (1.0 - self._decay) / self.b
-        self._disagreement = None
-        self._err2 = None
+        self.dis = np.zeros(n_agents)
+        self.err2 = np.zeros(n_agents)
+        self._buf = None
 
     def disagreement(self, Xhat: np.ndarray) -> np.ndarray:
         """``(1/2) sum_j a_ij ||xh^i - xh^j||^2`` per agent, shape (N,), from the edge list."""
@@ -123,25 +136,41 @@ class _EventBase(Scheme):
         sq = np.einsum("ij,ij->i", d, d)
         return 0.5 * np.bincount(self._ei, weights=self._aij * sq, minlength=N)
 
-    def _state(self, X, Xhat):
+    def broadcasted(self, mask, Xhat):
+        """Zero the broadcasters' errors and refresh the edge terms they touch."""
         N = self.n_agents
-        e = (Xhat - X).reshape(N, -1)
-        err2 = np.einsum("ij,ij->i", e, e)
-        return err2, self.disagreement(Xhat)
+        who = np.nonzero(mask)[0]
+        self.err2[who] = 0.0
+        if who.size > N // 4:
+            edges = slice(None)
+        else:
+            edges = np.unique(np.concatenate([self._inc_edges[self._inc_ptr[i]:self._inc_ptr[i + 1]]
+                                              for i in who]))
+        Y = Xhat.reshape(N, -1)
+        d = Y[self._ei[edges]] - Y[self._ej[edges]]
+        self._edge_sq[edges] = np.einsum("ij,ij->i", d, d)
+        self.dis = 0.5 * np.bincount(self._ei, weights=self._aij * self._edge_sq, minlength=N)
+
+    def _errors(self, X, Xhat):
+        if self._buf is None:
+            self._buf = np.empty_like(X)
+        np.subtract(Xhat, X, out=self._buf)
+        e = self._buf.reshape(self.n_agents, -1)
+        self.err2 = np.einsum("ij,ij->i", e, e)
+        return self.err2
 
     @abstractmethod
     def _threshold(self, dis: np.ndarray) -> np.ndarray:
         ...
 
     def decide(self, step, X, Xhat):
-        err2, dis = self._state(X, Xhat)
-        fire = (self.m2 * err2 >= self._threshold(dis)) & (err2 > 0.0)
+        err2 = self._errors(X, Xhat)
+        fire = (self.m2 * err2 >= self._threshold(self.dis)) & (err2 > 0.0)
         return fire if fire.any() else None
 
-    def advance(self, X, Xhat):
+    def advance(self):
         """Eq. ``eta`` over one step: exact for ``-b eta``, forcing held at the step start."""
-        err2, dis = self._state(X, Xhat)
-        self.eta = self._decay * self.eta + self._gain * (dis - self.m2 * err2)
+        self.eta = self._decay * self.eta + self._gain * (self.dis - self.m2 * self.err2)
 
     def params(self):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
@@ -183,7 +212,7 @@ class StaticEvent(_EventBase):
     def _threshold(self, dis):
         return dis
 
-    def advance(self, X, Xhat):
+    def advance(self):
         return None
 
     def params(self):

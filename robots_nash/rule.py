@@ -73,7 +73,9 @@ class StrategyRule:
             self.dt_s = check_positive("dt_s", dt_s)
         self.kink = kink
         self._idx = np.arange(self.n_agents)
-        self._L = graph.laplacian_sparse if self.n_agents > self.sparse_threshold else graph.laplacian
+        sparse = self.n_agents > self.sparse_threshold
+        self._L = graph.laplacian_sparse if sparse else graph.laplacian
+        self._Lcols = graph.laplacian_sparse.tocsc() if sparse else graph.laplacian
         self._own = np.zeros((self.n_agents, self.n_agents, 1), dtype=bool)
         self._own[self._idx, self._idx] = True
 
@@ -84,6 +86,15 @@ class StrategyRule:
         """
         N = self.n_agents
         return (self._L @ Xhat.reshape(N, -1)).reshape(Xhat.shape)
+
+    def update_consensus(self, C: np.ndarray, who: np.ndarray, delta: np.ndarray) -> None:
+        """In place: ``C += L[:, who] @ delta`` after agents ``who`` changed ``xh`` by ``delta``.
+
+        ``delta`` has shape (len(who), N, n). Costs O(len(who) * degree * N n) instead of a
+        full product; the simulator uses it when few agents broadcast at once.
+        """
+        N = self.n_agents
+        C.reshape(N, -1)[...] += self._Lcols[:, who] @ delta.reshape(len(who), -1)
 
     def control(self, v: np.ndarray, X: np.ndarray, C: np.ndarray) -> np.ndarray:
         """``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C[i]``, shape (N, n).

@@ -57,6 +57,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
              x0: np.ndarray | None = None, v0: np.ndarray | None = None,
              estimates0="zeros", nash_equilibrium: np.ndarray | None = None,
              record_every: int = 1, estimate_frames: int = 200,
+             estimate_budget_bytes: int = 64 * 2**20,
              divergence_bound: float | None = None,
              progress: Callable[[int, int], None] | None = None,
              raise_on_divergence: bool = True, kink: str = "implicit") -> RunRecord:
@@ -84,6 +85,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         Record positions / velocities every this many steps (and at the end).
     estimate_frames : int
         Approximate number of estimate snapshots kept (memory: frames * N^2 n floats).
+    estimate_budget_bytes : int
+        Upper bound on the memory of those snapshots (fewer frames for large N).
     divergence_bound : float, optional
         A state with ``|value|`` above it counts as diverged. Default
         ``1e6 * max(1, |x0|, |x*|, |c|)``.
@@ -113,10 +116,10 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         scale = max(1.0, float(np.abs(x0).max()), float(np.abs(game.centers).max()),
                     0.0 if ne is None else float(np.abs(ne).max()))
         divergence_bound = 1e6 * scale
+    X = initial_estimates(estimates0, x0)
     plant.reset(x0, v0)
     scheme.reset(graph, rule.k, rule.alpha, dt_s, N)
 
-    X = initial_estimates(estimates0, x0)
     Xhat = X.copy()
     idx = np.arange(N)
 
@@ -124,7 +127,9 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     times = np.empty(n_rec)
     pos = np.empty((n_rec, N, n))
     vel = np.empty((n_rec, N, n))
-    est_every = max(1, n_steps // max(1, estimate_frames))
+    frame_bytes = X.nbytes
+    estimate_frames = int(max(2, min(estimate_frames, estimate_budget_bytes // frame_bytes)))
+    est_every = max(1, n_steps // estimate_frames)
     n_est = n_steps // est_every + 2
     est_t = np.empty(n_est)
     est = np.empty((n_est, N, N, n))
@@ -135,24 +140,28 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     diverged, message = False, ""
     last = {"x": x0.copy(), "v": v0.copy(), "estimates": X.copy()}
     C = rule.consensus(Xhat)
+    work = np.empty_like(X)
+    all_agents = np.ones(N, dtype=bool)
 
     for s in range(n_steps + 1):
         x = plant.positions()
         v = plant.velocities()
         X[idx, idx] = x
         # 2. communication at t_s
-        if s == 0:
-            Xhat[:] = X
-            C = rule.consensus(Xhat)
-        else:
-            mask = scheme.decide(s, X, Xhat)
-            if mask is not None:
-                Xhat[mask] = X[mask]
+        mask = all_agents if s == 0 else scheme.decide(s, X, Xhat)
+        if mask is not None:
+            who = np.nonzero(mask)[0]
+            if s == 0 or who.size > N // 4:
+                Xhat[who] = X[who]
                 C = rule.consensus(Xhat)
-                if not scheme.every_step:
-                    who = np.nonzero(mask)[0]
-                    ev_agents.append(who)
-                    ev_steps.append(np.full(who.size, s))
+            else:
+                delta = X[who] - Xhat[who]
+                Xhat[who] = X[who]
+                rule.update_consensus(C, who, delta)
+            scheme.broadcasted(mask, Xhat)
+            if s > 0 and not scheme.every_step:
+                ev_agents.append(who)
+                ev_steps.append(np.full(who.size, s))
         # 3. record and check
         final = s == n_steps
         bad = not (np.abs(x).max() <= divergence_bound and np.abs(v).max() <= divergence_bound)
@@ -175,8 +184,10 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
             break
         # 4. rule, estimates, scheme, plant
         u = rule.control(v, X, C)
-        X += dt_s * rule.estimate_rate(C)
-        scheme.advance(X, Xhat)
+        # x^i_-i += dt * (-alpha S_i C_i); own entries are overwritten from the plant next step
+        np.multiply(C, -rule.alpha * dt_s, out=work)
+        X += work
+        scheme.advance()
         plant.apply(u)
         plant.step(dt_s)
         if progress is not None and s % progress_every == 0:
