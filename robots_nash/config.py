@@ -124,6 +124,8 @@ class RuleConfig(_Section):
 
     k: float = Field(gt=0, description="damping gain k (1/s)")
     alpha: float = Field(gt=0, description="consensus gain alpha (1/s)")
+    kink: Literal["implicit", "explicit"] = Field(
+        "implicit", description="subgradient selection at kinks (see robots_nash.rule)")
 
 
 class CommunicationConfig(_Section):
@@ -677,7 +679,7 @@ class Setup:
                         dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
                         nash_equilibrium=self.nash.x, record_every=sim.record_every,
                         estimate_frames=sim.estimate_frames, progress=progress,
-                        raise_on_divergence=raise_on_divergence)
+                        raise_on_divergence=raise_on_divergence, kink=rule.kink)
 
     def theory(self, constants: Constants | None = None) -> TheoryReport:
         """:func:`~robots_nash.theory.theory_report` with the scenario's k, alpha, period_s."""

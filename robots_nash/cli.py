@@ -1,0 +1,303 @@
+"""The ``robots-nash`` command line (also ``python -m robots_nash``).
+
+Sub-commands::
+
+    robots-nash run SCENARIO [--out DIR] [--set KEY=VALUE ...] [--no-video] [--require-video]
+    robots-nash check SCENARIO [--set KEY=VALUE ...]
+    robots-nash compare SCENARIO --schemes continuous,periodic,event[,static] [--out DIR] [--set ...]
+    robots-nash show SCENARIO [--set KEY=VALUE ...]
+
+Exit codes: 0 success; 2 invalid input (one message on stderr, nothing written);
+3 the run diverged (outputs up to the divergence written, ``diverged: true``);
+4 ``--require-video`` and the video could not be written after the run (other outputs kept);
+1 any other error of this package.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .config import PAPER_CONSTANTS, ScenarioError, Setup, load_setup
+from .errors import DivergenceError, RobotsNashError
+
+EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
+SCHEMES = ("continuous", "periodic", "event", "static")
+#: Runs with at least this many steps (or on MuJoCo) show a progress bar on a terminal.
+LONG_RUN_STEPS = 2000
+
+
+class InputError(RobotsNashError):
+    """Invalid command-line input that is not part of a scenario file (exit code 2)."""
+
+
+# ---- helpers -------------------------------------------------------------------------------
+def _out_dir(args, setup: Setup, suffix: str = "") -> Path:
+    out = Path(args.out) if args.out else Path("runs") / (Path(setup.source).stem + suffix)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: expected a directory, got an existing file")
+    return out
+
+
+def _progress(setup: Setup, label: str):
+    """A ``(callback, context manager)`` pair: a rich bar on a terminal for long runs."""
+    import contextlib
+
+    sim = setup.scenario.simulation
+    steps = round(sim.duration_s / sim.dt_s)
+    if not sys.stderr.isatty() or (steps < LONG_RUN_STEPS and sim.plant != "mujoco"):
+        return None, contextlib.nullcontext()
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn(label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                   TimeRemainingColumn(), console=Console(stderr=True), transient=True)
+    task = bar.add_task(label, total=steps)
+    return (lambda s, n: bar.update(task, completed=s)), bar
+
+
+def _simulate(setup: Setup, label: str, **kwargs):
+    callback, bar = _progress(setup, label)
+    with bar:
+        return setup.run(progress=callback, **kwargs)
+
+
+def _divergence_hint(setup: Setup, theory: dict) -> str:
+    com = setup.scenario.communication
+    if com.scheme == "periodic":
+        th2 = next(t for t in theory["theorems"] if t["theorem"] == "Theorem 2")
+        tau = th2["tau"]["tau_s"]
+        bound = "undefined for these k, alpha (xi^2 <= 0)" if tau is None else f"{tau:.4g} s"
+        return (f"the period Delta = communication.period_s = {com.period_s:g} s is likely above "
+                f"the stability limit (Theorem 2's sufficient bound tau, eq. tau, is {bound}); "
+                f"try a smaller communication.period_s")
+    return ("the gains k, alpha or the step dt_s may be outside the stable range; see "
+            "`robots-nash check` for the theorems' conditions")
+
+
+def _fmt_vec(a: np.ndarray) -> str:
+    """``[v, ...]`` for a vector, ``[(x, y), ...]`` for (N, n > 1); float noise shown as 0."""
+    a = np.asarray(a, dtype=float)
+    a = np.where(np.abs(a) < 1e-12 * max(1.0, float(np.abs(a).max(initial=0.0))), 0.0, a)
+    if a.ndim == 2 and a.shape[1] > 1:
+        return "[" + ", ".join("(" + ", ".join(f"{v:.6g}" for v in row) + ")" for row in a) + "]"
+    return "[" + ", ".join(f"{v:.6g}" for v in a.ravel()) + "]"
+
+
+def _print_ne(setup: Setup) -> None:
+    ne = setup.nash
+    print("Nash equilibrium (solve_nash, forward-backward splitting):")
+    for i in range(setup.game.n_agents):
+        kink = "  (on its kink c_i)" if ne.on_kink[i] else ""
+        print(f"  agent {i + 1}: x* = {_fmt_vec(ne.x[i])}, residual dist(0, dJ_i) = "
+              f"{ne.residual[i]:.2e}{kink}")
+    print(f"  certificate: max residual = {ne.max_residual:.2e} after {ne.iterations} iterations")
+
+
+# ---- video -------------------------------------------------------------------------------
+def _video_module():
+    """``(write_video, VideoUnavailable, None)`` or ``(None, None, reason)``."""
+    try:
+        from . import video
+    except ImportError as exc:
+        return None, None, f"robots_nash.video could not be imported ({exc})"
+    unavailable = getattr(video, "VideoUnavailable", RuntimeError)
+    return video.write_video, unavailable, None
+
+
+def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[Path | None, str]:
+    opts = setup.scenario.output
+    path = out / ("video.gif" if opts.gif else "video.mp4")
+    try:
+        result = write_video(record, path, scenario=setup.scenario, game=setup.game)
+    except unavailable as exc:
+        return None, str(exc)
+    return Path(result) if result else path, ""
+
+
+# ---- commands ------------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    if args.no_video and args.require_video:
+        raise InputError("--no-video and --require-video: expected at most one of them, got both")
+    setup = load_setup(args.scenario, args.set)
+    out = _out_dir(args, setup)
+    want_video = not args.no_video and (setup.scenario.output.video or args.require_video)
+    write_video = unavailable = None
+    skip_reason = "" if want_video else ("--no-video" if args.no_video else "output.video = false")
+    if want_video:
+        write_video, unavailable, skip_reason = _video_module()
+        if write_video is None and args.require_video:
+            raise InputError(f"--require-video: expected a working video writer, got: {skip_reason}")
+    plant = setup.make_plant()  # MuJoCo model errors surface here, before anything is written
+    theory = setup.theory().to_dict()
+    paper = setup.theory(PAPER_CONSTANTS).to_dict() if setup.is_paper_game else None
+
+    t0 = time.perf_counter()
+    try:
+        record = _simulate(setup, "simulating", plant=plant)
+    except DivergenceError as exc:
+        record = exc.record
+    wall = time.perf_counter() - t0
+
+    from .outputs import run_summary, write_run_outputs
+    summary = run_summary(setup, record, theory=theory, wall_time_s=wall,
+                          theory_paper_constants=paper)
+    write_run_outputs(out, setup, record, summary)
+    video_path = None
+    if write_video is not None:
+        video_path, skip_reason = _write_video(write_video, unavailable, setup, record, out)
+
+    _print_run(setup, summary, out, video_path, skip_reason)
+    if record.diverged:
+        print(f"error: {setup.source}: {record.message}; {_divergence_hint(setup, theory)}",
+              file=sys.stderr)
+        return EXIT_DIVERGED
+    if args.require_video and video_path is None:
+        print(f"error: --require-video: the video could not be written: {skip_reason}",
+              file=sys.stderr)
+        return EXIT_VIDEO
+    return EXIT_OK
+
+
+def _print_run(setup: Setup, summary: dict, out: Path, video: Path | None, skipped: str) -> None:
+    s = setup.scenario
+    print(f"{s.name or Path(setup.source).stem}: {setup.game.name} game, N = {setup.game.n_agents}, "
+          f"graph {setup.graph.name}, scheme {s.communication.scheme}, plant {s.simulation.plant}")
+    print(f"  NE x* = {_fmt_vec(setup.nash.x)} (certificate {setup.nash.max_residual:.1e})")
+    err = summary["final_error"]
+    print(f"  final error max_i ||x_i - x_i*|| = {'-' if err is None else format(err, '.3e')} "
+          f"at t = {summary['final_time_s']:g} s")
+    for tol in ("1e-2", "1e-3"):
+        t = summary[f"time_to_{tol}"]
+        print(f"  time to {tol}: " + ("not reached" if t is None else f"{t:g} s"))
+    print(f"  broadcasts per agent (after t = 0): {summary['broadcasts']}")
+    print(f"  outputs: {out}/")
+    if video is not None:
+        print(f"  video: {video}")
+    elif skipped:
+        print(f"  video skipped: {skipped}")
+
+
+def cmd_check(args) -> int:
+    setup = load_setup(args.scenario, args.set)
+    s = setup.scenario
+    relevant = {"continuous": "Theorem 1", "periodic": "Theorem 2", "event": "Theorem 4",
+                "static": "none (static baseline, no theorem)"}[s.communication.scheme]
+    if setup.graph.directed:
+        relevant = "Corollary 1 (continuous communication only)"
+    print(f"{s.name or Path(setup.source).stem}: {setup.game.name} game, N = {setup.game.n_agents}, "
+          f"n = {setup.game.dim}; scheme {s.communication.scheme} (theorem: {relevant}); "
+          f"period_s = {s.communication.period_s}")
+    print("== theory with estimated constants ==")
+    print(setup.theory().to_text())
+    if setup.is_paper_game:
+        print("== theory with the paper's stated constants (w = 0.601, theta = 1.001) ==")
+        print(setup.theory(PAPER_CONSTANTS).to_text())
+    _print_ne(setup)
+    return EXIT_OK
+
+
+def cmd_compare(args) -> int:
+    schemes = list(dict.fromkeys(p.strip() for p in args.schemes.split(",") if p.strip()))
+    bad = [p for p in schemes if p not in SCHEMES]
+    if bad or not schemes:
+        raise InputError(f"--schemes: expected a comma-separated list of {', '.join(SCHEMES)}, "
+                         f"got {args.schemes!r}")
+    setup = load_setup(args.scenario, args.set)
+    if "periodic" in schemes and setup.scenario.communication.period_s is None:
+        raise ScenarioError(setup.source, ["communication.period_s: expected a period (s) for "
+                                           "'periodic' in --schemes, got nothing"])
+    out = _out_dir(args, setup, "-compare")
+    plants = {name: setup.make_plant() for name in schemes}
+
+    from . import plots, tables
+    from .outputs import json_safe, save_figure, write_summary, write_text
+    records = {}
+    for name in schemes:
+        records[name] = _simulate(setup, name, scheme=name, plant=plants[name],
+                                  raise_on_divergence=False)
+    title = setup.scenario.name or Path(setup.source).stem
+    table = tables.compare_table(records)
+    head = (f"# {title}: communication schemes compared\n\nPlant {setup.scenario.simulation.plant}, "
+            f"graph {setup.graph.name}, k = {setup.scenario.rule.k:g}, alpha = "
+            f"{setup.scenario.rule.alpha:g}, dt = {setup.scenario.simulation.dt_s:g} s. Error = "
+            f"max_i ||x_i - x_i*||; broadcasts summed over agents, t = 0 not counted.\n\n")
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "compare.md", head + table)
+    save_figure(plots.compare(records, title), out / "compare.png")
+    write_summary(out / "compare.json", json_safe(
+        {"scenario": setup.scenario.to_dict(), "nash_equilibrium": setup.nash.x,
+         "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts()}
+                     for n, r in records.items()}}))
+    print(table, end="")
+    print(f"outputs: {out}/compare.md, compare.png, compare.json")
+    for name, rec in records.items():
+        if rec.diverged:
+            print(f"note: scheme {name} diverged: {rec.message}", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_show(args) -> int:
+    setup = load_setup(args.scenario, args.set)
+    print(setup.scenario.to_toml(), end="")
+    return EXIT_OK
+
+
+# ---- entry point ---------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="robots-nash", description=(
+        "Distributed NE seeking with discrete-time communication (Cai, Xiao, Wei, Fang)."))
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(q, out: bool = True):
+        q.add_argument("scenario", help="scenario TOML file")
+        q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario value, e.g. --set simulation.duration_s=5 (repeatable)")
+        if out:
+            q.add_argument("--out", metavar="DIR", help="output directory")
+
+    q = sub.add_parser("run", help="simulate a scenario and write its outputs")
+    common(q)
+    q.add_argument("--no-video", action="store_true", help="do not render a video")
+    q.add_argument("--require-video", action="store_true", help="fail if the video cannot be made")
+    q.set_defaults(func=cmd_run)
+    q = sub.add_parser("check", help="theorem conditions and the NE; runs no simulation")
+    common(q, out=False)
+    q.set_defaults(func=cmd_check)
+    q = sub.add_parser("compare", help="the scenario under several communication schemes")
+    common(q)
+    q.add_argument("--schemes", default="continuous,periodic,event",
+                   help="comma-separated subset of continuous,periodic,event,static")
+    q.set_defaults(func=cmd_compare)
+    q = sub.add_parser("show", help="print the fully resolved scenario as TOML")
+    common(q, out=False)
+    q.set_defaults(func=cmd_show)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, InputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except RobotsNashError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except BrokenPipeError:  # e.g. `robots-nash check ... | head`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

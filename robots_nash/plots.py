@@ -1,0 +1,138 @@
+"""Figures read from run records (matplotlib, Agg canvas; never pyplot's global state).
+
+Every function takes a :class:`~robots_nash.record.RunRecord` (or several) and returns a
+:class:`matplotlib.figure.Figure`; :mod:`robots_nash.outputs` saves them. Agents are
+labelled 1..N, as in the paper's figures.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .record import RunRecord
+
+#: Tolerance lines drawn on error plots (strategy units).
+TOLERANCES = (1e-2, 1e-3)
+
+
+def _figure(nrows: int = 1, height: float = 3.6) -> tuple[Figure, list]:
+    fig = Figure(figsize=(7.0, height * nrows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(nrows, 1, r + 1) for r in range(nrows)]
+    return fig, axes
+
+
+def _colours(n: int) -> list:
+    from matplotlib import colormaps
+    cmap = colormaps["tab10" if n <= 10 else "viridis"]
+    return [cmap(i if n <= 10 else i / max(1, n - 1)) for i in range(n)]
+
+
+def _legend(ax, n: int) -> None:
+    if n <= 10:
+        ax.legend(fontsize="small", ncols=min(n, 5), loc="best")
+
+
+def strategies(record: RunRecord, title: str = "") -> Figure:
+    """Each strategy coordinate ``x_i(t)`` vs time, the NE ``x_i*`` dashed (Fig. 1 / Fig. 3)."""
+    N, n = record.n_agents, record.dim
+    fig, axes = _figure(n, height=3.6 if n == 1 else 2.8)
+    col = _colours(N)
+    for c, ax in enumerate(axes):
+        for i in range(N):
+            ax.plot(record.times_s, record.positions[:, i, c], color=col[i], lw=1.4,
+                    label=f"agent {i + 1}")
+            if record.nash_equilibrium is not None:
+                ax.axhline(record.nash_equilibrium[i, c], color=col[i], ls="--", lw=0.9)
+        ax.set_ylabel("$x_i(t)$" if n == 1 else f"$x_{{i,{c + 1}}}(t)$")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    _legend(axes[0], N)
+    axes[0].set_title(title or "Strategies (dashed: Nash equilibrium)")
+    return fig
+
+
+def events(record: RunRecord, title: str = "") -> Figure:
+    """Triggering times of every agent after t = 0, one raster row per agent (Fig. 5)."""
+    N = record.n_agents
+    fig, (ax,) = _figure(1, height=max(2.4, 0.45 * N + 1.2) if N <= 20 else 6.0)
+    col = _colours(N)
+    ax.eventplot([record.events.agent_times(i) for i in range(N)],
+                 lineoffsets=np.arange(1, N + 1), linelengths=0.7, linewidths=0.8, colors=col)
+    if N <= 20:
+        ax.set_yticks(np.arange(1, N + 1))
+    ax.set_ylim(0.4, N + 0.6)
+    ax.set_xlim(0.0, float(record.times_s[-1]))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("agent")
+    ax.set_title(title or "Broadcast (triggering) times")
+    return fig
+
+
+def error(record: RunRecord, title: str = "") -> Figure:
+    """``max_i ||x_i(t) - x_i*||`` vs time, log scale, with the tolerance lines."""
+    fig, (ax,) = _figure(1)
+    ax.semilogy(record.times_s, _positive(record.errors), color="k", lw=1.4)
+    _tolerance_lines(ax)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(r"$\max_i \|x_i - x_i^*\|$")
+    ax.set_title(title or "Distance to the Nash equilibrium")
+    return fig
+
+
+def broadcasts(record: RunRecord, title: str = "") -> Figure:
+    """Cumulative broadcasts of each agent vs time (t = 0 not counted)."""
+    N = record.n_agents
+    fig, (ax,) = _figure(1)
+    col = _colours(N)
+    T = float(record.times_s[-1])
+    for i in range(N):
+        t = record.events.agent_times(i)
+        ax.step(np.r_[0.0, t, T], np.r_[0, np.arange(1, t.size + 1), t.size], where="post",
+                color=col[i], lw=1.2, label=f"agent {i + 1}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("broadcasts")
+    ax.grid(alpha=0.3)
+    _legend(ax, N)
+    ax.set_title(title or "Cumulative broadcasts per agent")
+    return fig
+
+
+def compare(records: Mapping[str, RunRecord], title: str = "") -> Figure:
+    """Error (log) and cumulative broadcasts (all agents) vs time, one line per scheme."""
+    fig, (ax_e, ax_b) = _figure(2, height=3.2)
+    col = _colours(len(records))
+    for (name, rec), c in zip(records.items(), col):
+        label = name + (" (diverged)" if rec.diverged else "")
+        ax_e.semilogy(rec.times_s, _positive(rec.errors), color=c, lw=1.3, label=label)
+        t = np.sort(np.concatenate([rec.events.agent_times(i) for i in range(rec.n_agents)]))
+        T = float(rec.times_s[-1])
+        ax_b.step(np.r_[0.0, t, T], np.r_[0, np.arange(1, t.size + 1), t.size], where="post",
+                  color=c, lw=1.3, label=label)
+    _tolerance_lines(ax_e)
+    ax_e.set_ylabel(r"$\max_i \|x_i - x_i^*\|$")
+    ax_e.legend(fontsize="small")
+    ax_e.set_title(title or "Communication schemes compared")
+    ax_b.set_ylabel("broadcasts (all agents)")
+    ax_b.set_xlabel("time (s)")
+    ax_b.grid(alpha=0.3)
+    return fig
+
+
+def _positive(err: np.ndarray) -> np.ndarray:
+    """Errors with exact zeros lifted to the smallest positive double (log axes)."""
+    err = np.asarray(err, dtype=float)
+    return np.where(err == 0, np.finfo(float).tiny, err)
+
+
+def _tolerance_lines(ax) -> None:
+    for tol in TOLERANCES:
+        ax.axhline(tol, color="0.5", ls=":", lw=0.9)
+    ax.grid(alpha=0.3, which="both")
+
+
+#: The figures ``run`` writes: file stem -> function.
+RUN_FIGURES = {"strategies": strategies, "events": events, "error": error, "broadcasts": broadcasts}
