@@ -3,10 +3,10 @@
 One small interface (:class:`Scheme`): at every step boundary ``t = step * dt`` after
 t = 0 (where every agent broadcasts, ``t_0^i = 0``) the simulator calls
 :meth:`Scheme.decide`, which returns a boolean mask of the agents that broadcast now;
-after updating ``xh`` it calls :meth:`Scheme.broadcasted` (also at t = 0, for everyone),
-then :meth:`Scheme.advance` to move internal variables over the step. Schemes keep what
-they computed in ``decide`` for ``advance``, so each step costs one pass over the
-estimates.
+after the network (:mod:`robots_nash.network`) has sent them it calls
+:meth:`Scheme.broadcasted`, then :meth:`Scheme.advance` to move internal variables over
+the step. Schemes keep what they computed in ``decide`` for ``advance``, so each step
+costs one pass over the estimates.
 
 * :class:`Continuous` -- everyone at every step (eq. ``csur`` sampled at the step).
 * :class:`Periodic` -- everyone every ``period_s`` seconds (Theorem 2, ``Delta``).
@@ -41,13 +41,17 @@ class Scheme(ABC):
         self.n_agents, self.dt = n_agents, dt
 
     @abstractmethod
-    def decide(self, step: int, X: np.ndarray, Xhat: np.ndarray) -> np.ndarray | None:
-        """Agents that broadcast at ``t = step * dt``: bool (N,), or None for nobody."""
+    def decide(self, step: int, X: np.ndarray, net) -> np.ndarray | None:
+        """Agents that broadcast at ``t = step * dt``: bool (N,), or None for nobody.
 
-    def broadcasted(self, mask: np.ndarray, Xhat: np.ndarray) -> None:
-        """Agents ``mask`` (bool (N,)) have just broadcast; ``Xhat`` is already updated."""
+        ``X`` (N, N, n) are the current estimates; ``net`` (:mod:`robots_nash.network`)
+        holds the broadcast values ``net.Xhat`` and the disagreement ``net.dis``.
+        """
 
-    def advance(self) -> None:
+    def broadcasted(self, who: np.ndarray, X: np.ndarray, net) -> None:
+        """Agents ``who`` (int array) have just broadcast; ``net`` is already updated."""
+
+    def advance(self, net) -> None:
         """Move internal variables over one step (after the broadcasts of this instant)."""
 
     def params(self) -> dict:
@@ -64,7 +68,7 @@ class Continuous(Scheme):
         super().reset(graph, k, alpha, dt, n_agents)
         self._all = np.ones(n_agents, dtype=bool)
 
-    def decide(self, step, X, Xhat):
+    def decide(self, step, X, net):
         return self._all
 
 
@@ -91,7 +95,7 @@ class Periodic(Scheme):
                                  self.period_s)
         self._all = np.ones(n_agents, dtype=bool)
 
-    def decide(self, step, X, Xhat):
+    def decide(self, step, X, net):
         return self._all if step % self.period_steps == 0 else None
 
     def params(self):
@@ -113,43 +117,11 @@ class _EventBase(Scheme):
         self.beta2 = (alpha - 1.0) * k * graph.norm_L / 2.0
         #: m_i^2 = beta_1 + beta_2 + 2 d_i, the weight of ||xh^i - x^i||^2 in eq. ``der``.
         self.m2 = self.beta1 + self.beta2 + 2.0 * graph.degrees
-        e = graph.edges
-        self._ei, self._ej, self._aij = e[:, 0], e[:, 1], graph.A[e[:, 0], e[:, 1]]
-        # edges incident to each agent (as either end), for incremental updates
-        inc = np.concatenate([self._ei, self._ej])
-        order = np.argsort(inc, kind="stable")
-        self._inc_edges = np.concatenate([np.arange(e.shape[0])] * 2)[order]
-        self._inc_ptr = np.searchsorted(inc[order], np.arange(n_agents + 1))
-        self._edge_sq = np.zeros(e.shape[0])
         self.eta = np.full(n_agents, self.eta0)
         self._decay = math.exp(-self.b * dt)
         self._gain = (1.0 - self._decay) / self.b
-        self.dis = np.zeros(n_agents)
         self.err2 = np.zeros(n_agents)
         self._buf = None
-
-    def disagreement(self, Xhat: np.ndarray) -> np.ndarray:
-        """``(1/2) sum_j a_ij ||xh^i - xh^j||^2`` per agent, shape (N,), from the edge list."""
-        N = self.n_agents
-        Y = Xhat.reshape(N, -1)
-        d = Y[self._ei] - Y[self._ej]
-        sq = np.einsum("ij,ij->i", d, d)
-        return 0.5 * np.bincount(self._ei, weights=self._aij * sq, minlength=N)
-
-    def broadcasted(self, mask, Xhat):
-        """Zero the broadcasters' errors and refresh the edge terms they touch."""
-        N = self.n_agents
-        who = np.nonzero(mask)[0]
-        self.err2[who] = 0.0
-        if who.size > N // 4:
-            edges = slice(None)
-        else:
-            edges = np.unique(np.concatenate([self._inc_edges[self._inc_ptr[i]:self._inc_ptr[i + 1]]
-                                              for i in who]))
-        Y = Xhat.reshape(N, -1)
-        d = Y[self._ei[edges]] - Y[self._ej[edges]]
-        self._edge_sq[edges] = np.einsum("ij,ij->i", d, d)
-        self.dis = 0.5 * np.bincount(self._ei, weights=self._aij * self._edge_sq, minlength=N)
 
     def _errors(self, X, Xhat):
         if self._buf is None:
@@ -163,14 +135,18 @@ class _EventBase(Scheme):
     def _threshold(self, dis: np.ndarray) -> np.ndarray:
         ...
 
-    def decide(self, step, X, Xhat):
-        err2 = self._errors(X, Xhat)
-        fire = (self.m2 * err2 >= self._threshold(self.dis)) & (err2 > 0.0)
+    def decide(self, step, X, net):
+        err2 = self._errors(X, net.Xhat)
+        fire = (self.m2 * err2 >= self._threshold(net.dis)) & (err2 > 0.0)
         return fire if fire.any() else None
 
-    def advance(self):
+    def broadcasted(self, who, X, net):
+        d = (net.Xhat[who] - X[who]).reshape(who.size, -1)
+        self.err2[who] = np.einsum("ij,ij->i", d, d)  # 0 unless values are quantised
+
+    def advance(self, net):
         """Eq. ``eta`` over one step: exact for ``-b eta``, forcing held at the step start."""
-        self.eta = self._decay * self.eta + self._gain * (self.dis - self.m2 * self.err2)
+        self.eta = self._decay * self.eta + self._gain * (net.dis - self.m2 * self.err2)
 
     def params(self):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
@@ -212,7 +188,7 @@ class StaticEvent(_EventBase):
     def _threshold(self, dis):
         return dis
 
-    def advance(self):
+    def advance(self, net):
         return None
 
     def params(self):

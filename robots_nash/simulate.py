@@ -22,6 +22,7 @@ import numpy as np
 from .communication import Scheme
 from .errors import DivergenceError, ParameterError
 from .games import Game
+from .network import Faults, FaultyNetwork, PerfectNetwork
 from .graphs import Graph
 from .plant import IdealPlant, Plant, check_state_shape
 from .record import EventLog, RunRecord
@@ -60,7 +61,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
              estimate_budget_bytes: int = 64 * 2**20,
              divergence_bound: float | None = None,
              progress: Callable[[int, int], None] | None = None,
-             raise_on_divergence: bool = True, kink: str = "implicit") -> RunRecord:
+             raise_on_divergence: bool = True, kink: str = "implicit",
+             faults: Faults | None = None, keep_network_log: bool = False) -> RunRecord:
     """Run eq. ``dsur`` under ``scheme`` on ``plant`` for ``duration_s`` seconds.
 
     Parameters
@@ -95,6 +97,11 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     kink : {"implicit", "explicit"}
         Subgradient selection at kinks in the sampled loop, see
         :class:`~robots_nash.rule.StrategyRule` (default: chattering-free implicit).
+    faults : Faults, optional
+        Communication faults (loss, delay, quantisation); see :mod:`robots_nash.network`.
+    keep_network_log : bool
+        Keep every message (for tests of the fault model); the network is returned in
+        ``record.meta["network_object"]`` then.
     raise_on_divergence : bool
         True: raise :class:`DivergenceError` (with the partial record attached);
         False: return the partial record with ``diverged = True``.
@@ -120,7 +127,6 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     plant.reset(x0, v0)
     scheme.reset(graph, rule.k, rule.alpha, dt_s, N)
 
-    Xhat = X.copy()
     idx = np.arange(N)
 
     n_rec = n_steps // record_every + 2
@@ -139,29 +145,26 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     progress_every = max(1, n_steps // 100)
     diverged, message = False, ""
     last = {"x": x0.copy(), "v": v0.copy(), "estimates": X.copy()}
-    C = rule.consensus(Xhat)
+    net = PerfectNetwork(rule, graph) if faults is None or not faults.active else FaultyNetwork(
+        rule, graph, faults, keep_log=keep_network_log)
+    net.reset(X)
     work = np.empty_like(X)
-    all_agents = np.ones(N, dtype=bool)
 
     for s in range(n_steps + 1):
         x = plant.positions()
         v = plant.velocities()
         X[idx, idx] = x
         # 2. communication at t_s
-        mask = all_agents if s == 0 else scheme.decide(s, X, Xhat)
-        if mask is not None:
-            who = np.nonzero(mask)[0]
-            if s == 0 or who.size > N // 4:
-                Xhat[who] = X[who]
-                C = rule.consensus(Xhat)
-            else:
-                delta = X[who] - Xhat[who]
-                Xhat[who] = X[who]
-                rule.update_consensus(C, who, delta)
-            scheme.broadcasted(mask, Xhat)
-            if s > 0 and not scheme.every_step:
-                ev_agents.append(who)
-                ev_steps.append(np.full(who.size, s))
+        if s > 0:
+            net.deliver(s)
+            mask = scheme.decide(s, X, net)
+            if mask is not None:
+                who = np.nonzero(mask)[0]
+                net.broadcast(s, who, X)
+                scheme.broadcasted(who, X, net)
+                if not scheme.every_step:
+                    ev_agents.append(who)
+                    ev_steps.append(np.full(who.size, s))
         # 3. record and check
         final = s == n_steps
         bad = not (np.abs(x).max() <= divergence_bound and np.abs(v).max() <= divergence_bound)
@@ -183,11 +186,11 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         if final:
             break
         # 4. rule, estimates, scheme, plant
-        u = rule.control(v, X, C)
+        u = rule.control(v, X, net.C)
         # x^i_-i += dt * (-alpha S_i C_i); own entries are overwritten from the plant next step
-        np.multiply(C, -rule.alpha * dt_s, out=work)
+        np.multiply(net.C, -rule.alpha * dt_s, out=work)
         X += work
-        scheme.advance()
+        scheme.advance(net)
         plant.apply(u)
         plant.step(dt_s)
         if progress is not None and s % progress_every == 0:
@@ -211,7 +214,10 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
                        diverged=diverged, message=message,
                        meta={"k": rule.k, "alpha": rule.alpha, **scheme.params(),
                              "duration_s": duration_s, "dt_s": dt_s, "n_steps": n_steps,
-                             "plant": type(plant).__name__, "kink": kink, "graph": graph.name, "game": game.name})
+                             "plant": type(plant).__name__, "kink": kink,
+                             "network": net.stats(), "graph": graph.name, "game": game.name})
+    if keep_network_log:
+        record.meta["network_object"] = net
     if diverged and raise_on_divergence:
         raise DivergenceError(message, time_s=s * dt_s, step=s, last_state=last, record=record)
     return record
