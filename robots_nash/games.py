@@ -301,3 +301,56 @@ class CoverageGame(Game):
 
     def default_x0(self) -> np.ndarray:
         return self._x0.copy() if self._x0 is not None else super().default_x0()
+
+
+class QuadraticGame(Game):
+    """A user-defined quadratic game with optional nonsmooth pulls.
+
+    ``J_i = 1/2 x_i^T M_ii x_i + sum_{j != i} x_i^T M_ij x_j + q_i^T x_i + beta_i ||x_i - c_i||``,
+    so the smooth pseudo-gradient is affine, ``F(x) = M x + q``, with ``M`` the (N n, N n)
+    block matrix of the ``M_ij`` (``M_ii`` symmetric). It is strongly monotone (Assumption 4)
+    iff ``(M + M^T)/2`` is positive definite, with ``w = lambda_min((M + M^T)/2)``.
+
+    Parameters
+    ----------
+    M : array_like, shape (N n, N n)
+    q : array_like, shape (N, n)
+    beta : array_like, shape (N,) or scalar, optional
+    centers : array_like, shape (N, n), optional
+    x0 : array_like, shape (N, n), optional
+    """
+
+    name = "quadratic"
+
+    def __init__(self, M, q, beta=0.0, centers=None, x0=None):
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or not np.all(np.isfinite(q)):
+            raise ParameterError("q", "a finite array of shape (N, n)", q)
+        N, n = q.shape
+        M = np.asarray(M, dtype=float)
+        if M.shape != (N * n, N * n) or not np.all(np.isfinite(M)):
+            raise ParameterError("M", f"a finite array of shape ({N * n}, {N * n})", f"shape {M.shape}")
+        for i in range(N):
+            blk = M[i * n:(i + 1) * n, i * n:(i + 1) * n]
+            if not np.allclose(blk, blk.T):
+                raise ParameterError("M", f"symmetric diagonal blocks M_ii (block {i} is not)", blk.tolist())
+        super().__init__(N, n, beta, np.zeros((N, n)) if centers is None else centers)
+        self.M, self.q = M, q
+        self._x0 = None if x0 is None else np.asarray(x0, dtype=float).reshape(N, n)
+        # agent i's row block of M, reshaped to act on its estimate vector X[i] (N, n)
+        self._rows = M.reshape(N, n, N, n)
+
+    def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
+        return np.einsum("iajb,ijb->ia", self._rows, X) + self.q
+
+    def smooth_cost(self, x: np.ndarray) -> np.ndarray:
+        N, n = self.n_agents, self.dim
+        out = np.empty(N)
+        for i in range(N):
+            own = self._rows[i, :, i]
+            cross = sum(self._rows[i, :, j] @ x[j] for j in range(N) if j != i)
+            out[i] = 0.5 * x[i] @ own @ x[i] + x[i] @ (cross if N > 1 else 0) + self.q[i] @ x[i]
+        return out
+
+    def default_x0(self) -> np.ndarray:
+        return self._x0.copy() if self._x0 is not None else super().default_x0()

@@ -67,3 +67,23 @@ def test_solver_reports_non_convergence():
     g = CournotGame(delta=[0], beta=[0], gamma=[0], c=[0], p=1.0, a=0.0, x0=[0])  # J = -p x: no NE
     with pytest.raises(RobotsNashError, match="strongly monotone"):
         solve_nash(g, max_iter=500)
+
+
+def test_quadratic_game_linear_solve(rng):
+    from robots_nash.games import QuadraticGame
+    N, n = 4, 2
+    B = rng.normal(size=(N * n, N * n))
+    M = B @ B.T + 2 * np.eye(N * n)
+    M = M + 0.3 * (B - B.T)  # non-symmetric off-diagonal coupling, still strongly monotone
+    for i in range(N):  # diagonal blocks symmetric
+        s = np.s_[i * n:(i + 1) * n]
+        M[s, s] = 0.5 * (M[s, s] + M[s, s].T)
+    q = rng.normal(size=(N, n))
+    g = QuadraticGame(M, q)
+    r = solve_nash(g)
+    np.testing.assert_allclose(r.x.ravel(), np.linalg.solve(M, -q.ravel()), atol=1e-9)
+    # the smooth gradient at each agent's own estimate vector is agent i's row of M x + q
+    X = rng.normal(size=(N, N, n))
+    G = g.smooth_gradient(X)
+    for i in range(N):
+        np.testing.assert_allclose(G[i], (M @ X[i].ravel() + q.ravel())[i * n:(i + 1) * n])
