@@ -65,10 +65,17 @@ class PerfectNetwork:
     def deliver(self, step: int) -> None:
         """Deliver messages due at ``step`` (nothing is ever in flight here)."""
 
+    #: Below this N a full recomputation is cheaper than the incremental bookkeeping.
+    incremental_min_agents = 32
+
     def broadcast(self, step: int, who: np.ndarray, X: np.ndarray) -> None:
-        """Agents ``who`` (int array) broadcast their estimate vectors ``X[who]``."""
+        """Agents ``who`` (int array) broadcast their estimate vectors ``X[who]``.
+
+        Few broadcasters in a large network: ``C`` and the edge terms they touch are updated
+        in place (O(|who| deg N n)); otherwise both are recomputed (O(E N n)).
+        """
         N = self.n_agents
-        if who.size > N // 4:
+        if N < self.incremental_min_agents or who.size > N // 4:
             self.Xhat[who] = X[who]
             self.C = self.rule.consensus(self.Xhat)
             self._refresh_edges(slice(None))
