@@ -20,9 +20,11 @@
   </visual>
 
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.78" rgb2="0.12 0.14 0.18"
+             width="32" height="256"/>
     <texture name="grid" type="2d" builtin="checker" width="64" height="64"
              rgb1="0.86 0.87 0.89" rgb2="0.78 0.80 0.83" mark="edge" markrgb="0.6 0.62 0.66"/>
-    <!-- texuniform: texrepeat counts texture repeats per metre (set by build_scene). -->
+    <!-- texuniform: one checker square is 1 / texrepeat metres (set by build_scene). -->
     <material name="floor" texture="grid" texuniform="true" texrepeat="1 1" reflectance="0"/>
     <material name="rail" rgba="0.35 0.37 0.40 1" reflectance="0"/>
   </asset>
@@ -33,8 +35,9 @@
     <geom name="floor" type="plane" size="1 1 0.1" material="floor" contype="0" conaffinity="0"
           group="0"/>
     <!-- Top-down orthographic camera: fovy is the visible height in metres. -->
-    <camera name="top" projection="orthographic" fovy="2" pos="0 0 5" xyaxes="1 0 0 0 1 0"/>
-    <!-- Perspective view from the -y side, looking at the arena centre. -->
-    <camera name="persp" fovy="45" pos="0 -2 2" xyaxes="1 0 0 0 0.7071 0.7071"/>
+    <camera name="top" projection="orthographic" fovy="2" pos="0 0 5"/>
+    <!-- Perspective view from the -y side, looking down at the arena centre (orientation as a
+         quat: build_scene overwrites it; an xyaxes here would take precedence over that). -->
+    <camera name="persp" fovy="45" pos="0 -2 2" quat="0.9239 0.3827 0 0"/>
   </worldbody>
 </mujoco>

@@ -1,0 +1,158 @@
+"""The MuJoCo plant: N point-mass robots driven through :class:`robots_nash.plant.Plant`.
+
+Everything crossing this boundary is in strategy units; MuJoCo works in metres with
+``qpos = scale * x + offset``, ``qvel = scale * v`` and ``qacc = scale * u`` (motor gear
+``mass * scale``, so ``ctrl = u``). With RK4, no realism knob on and the control held over a
+step, this reproduces :class:`robots_nash.plant.IdealPlant` to rounding error.
+
+This module never creates a GL context or renderer.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .errors import ParameterError
+from .plant import check_state_shape
+from .scene import SceneInfo, build_scene
+
+DT_RTOL = 1e-9  # relative slack when checking that dt is a multiple of the timestep
+MAX_TIMESTEP_S = 0.01  # make_mujoco_plant splits each simulation step into substeps <= this
+SCENE_OPTIONS = ("scale", "offset", "integrator", "ctrl_limit", "damping", "friction",
+                 "collisions", "robot_radius_m", "mass_kg", "rail_spacing_m", "arena_half_size_m")
+
+
+class MuJoCoPlant:
+    """Plant backed by a compiled robot scene (see :func:`robots_nash.scene.build_scene`).
+
+    Parameters
+    ----------
+    scene : SceneInfo
+        The scene; the plant makes its own :class:`mujoco.MjData`.
+
+    Attributes
+    ----------
+    n_agents, dim : int
+        N and n.
+    model : mujoco.MjModel
+    data : mujoco.MjData
+    scale : float
+        Metres per strategy unit.
+    offset : numpy.ndarray
+        Shape (n,), metres.
+    scene : SceneInfo
+    """
+
+    def __init__(self, scene: SceneInfo):
+        self.scene, self.model = scene, scene.model
+        self.data = mujoco.MjData(self.model)
+        self.n_agents, self.dim = scene.n_agents, scene.dim
+        self.scale, self.offset = scene.scale, scene.offset
+        # (N, n) views into MjData (its buffers never move): no fancy indexing per step.
+        self._qpos = _block_view(self.data.qpos, scene.qpos_adr, "qpos_adr")
+        self._qvel = _block_view(self.data.qvel, scene.dof_adr, "dof_adr")
+        self._qacc = _block_view(self.data.qacc, scene.dof_adr, "dof_adr")
+        self._ctrl = _block_view(self.data.ctrl, scene.actuator_ids, "actuator_ids")
+        shape = (self.n_agents, self.dim)
+        self._x, self._v, self._a = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self.reset(self._x, self._v)
+
+    @classmethod
+    def build(cls, n_agents: int, dim: int, **scene_kwargs) -> "MuJoCoPlant":
+        """Build the scene with :func:`robots_nash.scene.build_scene` and wrap it."""
+        return cls(build_scene(n_agents, dim, **scene_kwargs))
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time (s) since the last :meth:`reset`."""
+        return float(self.data.time)
+
+    def reset(self, x0: np.ndarray, v0: np.ndarray) -> None:
+        """Set positions ``x0`` (N, n) and velocities ``v0`` (N, n), strategy units; time 0.
+
+        The control is zeroed and :func:`mujoco.mj_forward` run, so the derived quantities
+        (site positions for rendering, ``qacc``) match the new state.
+        """
+        x0 = check_state_shape("x0", x0, self.n_agents, self.dim)
+        v0 = check_state_shape("v0", v0, self.n_agents, self.dim)
+        mujoco.mj_resetData(self.model, self.data)
+        self._qpos[...] = self.scale * x0 + self.offset
+        self._qvel[...] = self.scale * v0
+        mujoco.mj_forward(self.model, self.data)
+
+    def positions(self) -> np.ndarray:
+        """Positions ``(qpos - offset) / scale``, shape (N, n). An internal buffer: copy it."""
+        np.subtract(self._qpos, self.offset, out=self._x)
+        self._x /= self.scale
+        return self._x
+
+    def velocities(self) -> np.ndarray:
+        """Velocities ``qvel / scale``, shape (N, n). An internal buffer: copy it."""
+        return np.divide(self._qvel, self.scale, out=self._v)
+
+    def qacc(self) -> np.ndarray:
+        """Accelerations ``qacc / scale`` of the last step, shape (N, n). Internal buffer.
+
+        Equals the applied ``u`` when no realism knob acts; shows saturation, damping,
+        friction and contact forces otherwise.
+        """
+        return np.divide(self._qacc, self.scale, out=self._a)
+
+    def apply(self, u: np.ndarray) -> None:
+        """Hold the control ``u`` (N, n), strategy units / s^2, until the next call.
+
+        Written to ``ctrl`` unchanged (the gear does the unit change); a ``ctrl_limit`` of the
+        scene saturates it inside MuJoCo.
+        """
+        u = np.asarray(u, dtype=float)
+        if u.shape != self._x.shape:
+            raise ParameterError("u", f"shape {self._x.shape}", f"array of shape {u.shape}")
+        self._ctrl[...] = u
+
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` seconds: ``dt / timestep`` calls of :func:`mujoco.mj_step`.
+
+        Raises
+        ------
+        ParameterError
+            If ``dt`` is not a positive integer multiple of ``model.opt.timestep``.
+        """
+        h = self.model.opt.timestep
+        n = round(dt / h)
+        if n < 1 or abs(n * h - dt) > DT_RTOL * dt:
+            raise ParameterError("dt", f"a positive integer multiple of the timestep {h} s", dt)
+        mujoco.mj_step(self.model, self.data, n)
+
+
+def make_mujoco_plant(n_agents: int, dim: int, options: object, *, dt_s: float,
+                      **scene_kwargs) -> MuJoCoPlant:
+    """Build a :class:`MuJoCoPlant` from a ``[plant]`` options object.
+
+    Parameters
+    ----------
+    n_agents, dim : int
+        N and n.
+    options : object
+        Has (some of) the attributes named in ``SCENE_OPTIONS`` (e.g. the scenario's
+        ``PlantConfig``); those present are passed to :func:`robots_nash.scene.build_scene`.
+    dt_s : float
+        The simulator's step (s). The MuJoCo timestep is ``dt_s / ceil(dt_s / 0.01)``, so
+        ``step(dt_s)`` is an exact number of substeps of at most 10 ms.
+    **scene_kwargs
+        Further :func:`~robots_nash.scene.build_scene` arguments (``ne_positions``,
+        ``targets``, ``colors``...).
+    """
+    if not (np.isfinite(dt_s) and dt_s > 0):
+        raise ParameterError("dt_s", "finite > 0", dt_s)
+    timestep = dt_s / np.ceil(dt_s / MAX_TIMESTEP_S - DT_RTOL)
+    kwargs = {k: getattr(options, k) for k in SCENE_OPTIONS if hasattr(options, k)} | scene_kwargs
+    return MuJoCoPlant.build(n_agents, dim, timestep_s=float(timestep), **kwargs)
+
+
+def _block_view(arr: np.ndarray, adr: np.ndarray, name: str) -> np.ndarray:
+    """View of ``arr`` shaped like ``adr`` (N, n), which must address one contiguous block."""
+    start = int(adr.flat[0])
+    if not np.array_equal(adr.ravel(), np.arange(start, start + adr.size)):
+        raise ParameterError(f"scene.{name}", "one contiguous block (as build_scene makes it)",
+                             adr)
+    return arr[start:start + adr.size].reshape(adr.shape)

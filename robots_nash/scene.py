@@ -1,0 +1,367 @@
+"""MuJoCo scene of N point-mass robots, built with :class:`mujoco.MjSpec`.
+
+Strategy units map to metres by ``qpos = scale * x + offset`` (per coordinate, ``offset``
+shape (n,)), so velocities map by ``qvel = scale * v`` and accelerations by
+``qacc = scale * u``. ``dim = 2``: robot i is a sphere on two slide joints and ``x_i`` is its
+planar position. ``dim = 1`` (the Cournot game): robot i slides along x on its own rail, the
+rails are drawn ``rail_spacing_m`` apart along y.
+
+The robots move in the plane ``z = robot_radius_m`` (touching the floor visually). Gravity is
+off and there is no z degree of freedom, and the floor never collides, so nothing but the
+motors (and the realism knobs, all off by default) acts in the plane. The pieces come from
+``mjcf/arena.xml`` (floor, lights, cameras ``top`` and ``persp``, fast visual settings) and
+``mjcf/robot.xml`` (the robot template); see their header comments.
+
+Element names: body ``robot_i``, joints ``robot_i_x`` / ``robot_i_y``, geom ``robot_i_geom``,
+site ``robot_i_site``, motors ``robot_i_ax`` / ``robot_i_ay``, NE ghost geom ``ne_i``, target
+geom ``target_j``, rail geom ``rail_i`` (dim 1), floor geom ``floor``, light ``sun``, cameras
+``top`` and ``persp``. Geom groups: 0 floor, rails, robots; 1 NE ghosts; 2 targets.
+"""
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .errors import ParameterError
+
+MJCF_DIR = Path(__file__).parent / "mjcf"
+INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+TAB10 = ("1f77b4", "ff7f0e", "2ca02c", "d62728", "9467bd",
+         "8c564b", "e377c2", "7f7f7f", "bcbd22", "17becf")
+GHOST_ALPHA, TARGET_ALPHA = 0.3, 0.55
+TOP_ASPECT = 16 / 9  # the floor and rails cover a 16:9 top view
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """A compiled robot scene and the ids the plant and the renderer need.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+        The compiled model.
+    spec : mujoco.MjSpec
+        The spec it was compiled from (``spec.to_xml()`` gives the MJCF).
+    n_agents, dim : int
+        N robots with n-dimensional strategies (n = 1 or 2).
+    scale : float
+        Metres per strategy unit.
+    offset : numpy.ndarray
+        Shape (n,), metres: ``qpos = scale * x + offset``.
+    robot_radius_m, z_m : float
+        Robot radius and the height of the robot centres (m).
+    rail_y_m : numpy.ndarray or None
+        Shape (N,), y of each rail (m) when ``dim == 1``, else None.
+    colors : numpy.ndarray
+        Shape (N, 4), RGBA of each robot in [0, 1].
+    arena_center_m : numpy.ndarray
+        Shape (2,), centre of the arena (m), where the cameras look.
+    arena_half_size_m : float
+        Half of the visible height of camera ``top`` (m).
+    grid_cell_m : float
+        Side of one floor checker square (m); grid lines are drawn every two squares.
+    body_ids, geom_ids, site_ids : numpy.ndarray
+        Shape (N,), ids of each robot's body, geom and site.
+    qpos_adr, dof_adr, actuator_ids : numpy.ndarray
+        Shape (N, n): robot i's coordinate j lives at ``qpos[qpos_adr[i, j]]``,
+        ``qvel[dof_adr[i, j]]`` and is driven by ``ctrl[actuator_ids[i, j]]``.
+    ne_geom_ids, target_geom_ids : numpy.ndarray
+        Shape (N,) or (0,) and (m,) or (0,): ids of the NE ghosts and target markers.
+    camera_ids : dict[str, int]
+        ``{"top": id, "persp": id}``.
+    """
+
+    model: mujoco.MjModel
+    spec: mujoco.MjSpec
+    n_agents: int
+    dim: int
+    scale: float
+    offset: np.ndarray
+    robot_radius_m: float
+    z_m: float
+    rail_y_m: np.ndarray | None
+    colors: np.ndarray
+    arena_center_m: np.ndarray
+    arena_half_size_m: float
+    grid_cell_m: float
+    body_ids: np.ndarray
+    geom_ids: np.ndarray
+    site_ids: np.ndarray
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    actuator_ids: np.ndarray
+    ne_geom_ids: np.ndarray
+    target_geom_ids: np.ndarray
+    camera_ids: dict[str, int]
+
+    def world_positions(self, x: np.ndarray) -> np.ndarray:
+        """World coordinates (m) of points given in strategy units.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Shape (N, n) strategies, one row per robot (in ``dim == 1`` row i is on rail i).
+            With ``dim == 2`` any number of rows is accepted.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (rows, 3): ``(scale * x + offset, rail y or -, z_m)``.
+        """
+        return _world_xyz(np.asarray(x, dtype=float), self.scale, self.offset, self.rail_y_m,
+                          self.z_m)
+
+
+def palette(n: int) -> np.ndarray:
+    """Return ``n`` distinct opaque colours, shape (n, 4) RGBA in [0, 1].
+
+    tab10 for ``n <= 10``; otherwise hues spaced by the golden ratio (all distinct).
+    """
+    if n <= len(TAB10):
+        rgb = [[int(h[k:k + 2], 16) / 255 for k in (0, 2, 4)] for h in TAB10[:n]]
+    else:
+        rgb = [colorsys.hsv_to_rgb((i * 0.6180339887498949) % 1.0, 0.7, 0.9) for i in range(n)]
+    return np.column_stack([np.asarray(rgb, dtype=float), np.ones(n)])
+
+
+def build_scene(n_agents: int, dim: int, *, colors: np.ndarray | None = None, scale: float = 1.0,
+                offset: np.ndarray | float | None = None, rail_spacing_m: float = 0.3,
+                ne_positions: np.ndarray | None = None, targets: np.ndarray | None = None,
+                robot_radius_m: float = 0.05, mass_kg: float = 1.0, timestep_s: float = 0.01,
+                integrator: str = "RK4", ctrl_limit: float | None = None, damping: float = 0.0,
+                friction: float = 0.0, collisions: bool = False,
+                arena_half_size_m: float | None = None) -> SceneInfo:
+    """Build and compile the scene of ``n_agents`` robots.
+
+    Parameters
+    ----------
+    n_agents : int
+        N >= 1.
+    dim : int
+        Strategy dimension n: 2 (planar) or 1 (one rail per robot, sliding along x).
+    colors : array_like, optional
+        Shape (N, 3) or (N, 4) RGB(A) in [0, 1]; default :func:`palette`.
+    scale : float
+        Metres per strategy unit (> 0).
+    offset : array_like or float, optional
+        Shape (n,) or scalar, metres; ``qpos = scale * x + offset``. Default 0.
+    rail_spacing_m : float
+        Distance between neighbouring rails along y (m), ``dim == 1`` only.
+    ne_positions : array_like, optional
+        Shape (N, n), the NE in strategy units; draws a ghost ``ne_i`` at each.
+    targets : array_like, optional
+        Shape (m, n) strategy-unit points drawn as flat discs ``target_j`` (coverage targets),
+        coloured like robot j when m == N, else dark grey; with ``dim == 1`` m must be N
+        (target i on rail i).
+    robot_radius_m : float
+        Sphere radius (m).
+    mass_kg : float
+        Robot mass (kg); the motor gear is ``mass_kg * scale`` so ``ctrl = u``.
+    timestep_s : float
+        MuJoCo timestep (s).
+    integrator : {"RK4", "Euler", "implicit", "implicitfast"}
+        MuJoCo integrator (case-insensitive). RK4 is exact for a held control.
+    ctrl_limit : float, optional
+        Saturation of u (strategy units / s^2): the motors' ctrlrange is +-ctrl_limit.
+    damping : float
+        Viscous joint damping (N s/m) on every slide joint.
+    friction : float
+        Coulomb friction (N) on every slide joint (joint frictionloss), standing in for floor
+        friction.
+    collisions : bool
+        Enable robot-robot contacts (frictionless, condim 1). The floor never collides.
+    arena_half_size_m : float, optional
+        Half of the visible height of camera ``top`` (m). Default: fits the rails, ``offset``,
+        the NE and the targets with a margin, at least ``20 * robot_radius_m``.
+
+    Returns
+    -------
+    SceneInfo
+    """
+    n_agents, dim = _check_int("n_agents", n_agents, 1), _check_int("dim", dim, 1)
+    if dim > 2:
+        raise ParameterError("dim", "1 or 2", dim)
+    for name, val in (("scale", scale), ("rail_spacing_m", rail_spacing_m),
+                      ("robot_radius_m", robot_radius_m), ("mass_kg", mass_kg),
+                      ("timestep_s", timestep_s)):
+        _check_positive(name, val)
+    for name, val in (("damping", damping), ("friction", friction)):
+        if not (np.isfinite(val) and val >= 0):
+            raise ParameterError(name, "finite >= 0", val)
+    if ctrl_limit is not None:
+        _check_positive("ctrl_limit", ctrl_limit)
+    if arena_half_size_m is not None:
+        _check_positive("arena_half_size_m", arena_half_size_m)
+    if str(integrator).lower() not in INTEGRATORS:
+        raise ParameterError("integrator", "one of RK4, Euler, implicit, implicitfast", integrator)
+    offset = np.zeros(dim) if offset is None else np.asarray(offset, dtype=float)
+    if offset.shape not in ((), (dim,)) or not np.all(np.isfinite(offset)):
+        raise ParameterError("offset", f"finite scalar or shape ({dim},)", offset)
+    offset = np.broadcast_to(offset, (dim,)).copy()
+    colors = palette(n_agents) if colors is None else _check_colors(colors, n_agents)
+    ne = None if ne_positions is None else _check_points("ne_positions", ne_positions, dim,
+                                                         n_agents)
+    tg = None if targets is None else _check_points("targets", targets, dim,
+                                                    n_agents if dim == 1 else None)
+    r = float(robot_radius_m)
+    rail_y = (np.arange(n_agents) - (n_agents - 1) / 2) * rail_spacing_m if dim == 1 else None
+
+    # Arena: bounding box of everything known at build time.
+    pts = [_world_xyz(np.zeros((n_agents if dim == 1 else 1, dim)), scale, offset, rail_y, r)]
+    pts += [_world_xyz(p, scale, offset, rail_y, r) for p in (ne, tg) if p is not None]
+    pts = np.concatenate(pts)[:, :2]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    center = (lo + hi) / 2
+    half = (float(arena_half_size_m) if arena_half_size_m is not None
+            else max(1.25 * float(np.max(hi - lo)) / 2 + 4 * r, 20 * r))
+
+    spec = mujoco.MjSpec.from_file(str(MJCF_DIR / "arena.xml"))
+    spec.copy_during_attach = True
+    spec.option.timestep = float(timestep_s)
+    spec.option.integrator = INTEGRATORS[integrator.lower()]
+    if not collisions:
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    spec.stat.extent, spec.stat.center = 2 * half, [*center, 0.0]
+    cell = _nice_step(half / 5)
+    _layout_arena(spec, center, half, cell)
+
+    robot = _robot_template(dim, r, mass_kg, scale, ctrl_limit, damping, friction, collisions)
+    frame = spec.worldbody.add_frame(name="robots")
+    for i in range(n_agents):
+        body = frame.attach_body(robot, f"robot_{i}_", "")
+        if (cls := spec.find_default(f"robot_{i}_main")) is not None:
+            spec.delete(cls)  # the empty default class attach_body leaves behind
+        body.name = f"robot_{i}"
+        body.pos = [0.0, rail_y[i] if dim == 1 else 0.0, r]
+        body.first_geom().rgba = colors[i]
+    if dim == 1:
+        for i in range(n_agents):
+            spec.worldbody.add_geom(name=f"rail_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                    pos=[center[0], rail_y[i], 0.1 * r],
+                                    size=[half * TOP_ASPECT, 0.15 * r, 0.1 * r],
+                                    material="rail", contype=0, conaffinity=0, group=0)
+    if ne is not None:
+        for i, p in enumerate(_world_xyz(ne, scale, offset, rail_y, r)):
+            spec.worldbody.add_geom(name=f"ne_{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=p,
+                                    size=[1.35 * r, 0, 0], rgba=[*colors[i, :3], GHOST_ALPHA],
+                                    contype=0, conaffinity=0, group=1)
+    if tg is not None:
+        same = len(tg) == n_agents
+        for j, p in enumerate(_world_xyz(tg, scale, offset, rail_y, r)):
+            rgb = colors[j, :3] if same else (0.2, 0.2, 0.2)
+            spec.worldbody.add_geom(name=f"target_{j}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                    pos=[p[0], p[1], 0.004], size=[1.8 * r, 0.003, 0],
+                                    rgba=[*rgb, TARGET_ALPHA], contype=0, conaffinity=0, group=2)
+    model = spec.compile()
+    return _scene_info(model, spec, n_agents, dim, float(scale), offset, r, rail_y, colors,
+                       center, half, cell, ne is not None, 0 if tg is None else len(tg))
+
+
+def _robot_template(dim: int, r: float, mass: float, scale: float, ctrl_limit: float | None,
+                    damping: float, friction: float, collisions: bool) -> mujoco.MjsBody:
+    """robot.xml with every per-scene setting applied; returns its body."""
+    robot = mujoco.MjSpec.from_file(str(MJCF_DIR / "robot.xml"))
+    if dim == 1:
+        robot.delete(robot.actuator("ay"))
+        robot.delete(robot.joint("y"))
+    geom = robot.geom("geom")
+    geom.size, geom.mass = [r, 0.0, 0.0], float(mass)
+    geom.contype = geom.conaffinity = int(collisions)
+    for axis in "xy"[:dim]:
+        joint, motor = robot.joint(axis), robot.actuator("a" + axis)
+        joint.damping = [float(damping), 0.0, 0.0]
+        joint.frictionloss = float(friction)
+        motor.gear = [mass * scale, 0, 0, 0, 0, 0]
+        if ctrl_limit is not None:
+            motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            motor.ctrlrange = [-float(ctrl_limit), float(ctrl_limit)]
+    robot.site("site").size = [0.2 * r, 0.0, 0.0]
+    return robot.body("body")
+
+
+def _layout_arena(spec: mujoco.MjSpec, center: np.ndarray, half: float, cell: float) -> None:
+    """Size the floor and grid, aim the cameras at ``center`` (m) for half-height ``half``."""
+    spec.geom("floor").pos = [*center, 0.0]
+    spec.geom("floor").size = [3 * half * TOP_ASPECT, 3 * half, 0.1]
+    spec.material("floor").texrepeat = [1 / cell, 1 / cell]  # one checker square per cell
+    top = spec.camera("top")
+    top.pos, top.fovy = [*center, 4 * half], 2 * half
+    elev = np.deg2rad(55.0)
+    persp, dist = spec.camera("persp"), 2.4 * half
+    persp.pos = [center[0], center[1] - dist * np.cos(elev), dist * np.sin(elev)]
+    tilt = np.pi / 2 - elev  # rotation about x: the camera looks along -z_cam at the centre
+    persp.quat = [np.cos(tilt / 2), np.sin(tilt / 2), 0.0, 0.0]
+
+
+def _scene_info(model, spec, n_agents, dim, scale, offset, r, rail_y, colors, center, half,
+                cell, has_ne, n_targets) -> SceneInfo:
+    def ids(kind: mujoco.mjtObj, names: list[str]) -> np.ndarray:
+        return np.array([mujoco.mj_name2id(model, kind, s) for s in names], dtype=np.intp)
+
+    obj, robots = mujoco.mjtObj, [f"robot_{i}" for i in range(n_agents)]
+    axes = "xy"[:dim]
+    jnt = ids(obj.mjOBJ_JOINT, [f"{b}_{a}" for b in robots for a in axes]).reshape(n_agents, dim)
+    return SceneInfo(
+        model=model, spec=spec, n_agents=n_agents, dim=dim, scale=scale, offset=offset,
+        robot_radius_m=r, z_m=r, rail_y_m=rail_y, colors=colors, arena_center_m=center,
+        arena_half_size_m=half, grid_cell_m=cell,
+        body_ids=ids(obj.mjOBJ_BODY, robots),
+        geom_ids=ids(obj.mjOBJ_GEOM, [f"{b}_geom" for b in robots]),
+        site_ids=ids(obj.mjOBJ_SITE, [f"{b}_site" for b in robots]),
+        qpos_adr=model.jnt_qposadr[jnt].astype(np.intp),
+        dof_adr=model.jnt_dofadr[jnt].astype(np.intp),
+        actuator_ids=ids(obj.mjOBJ_ACTUATOR,
+                         [f"{b}_a{a}" for b in robots for a in axes]).reshape(n_agents, dim),
+        ne_geom_ids=ids(obj.mjOBJ_GEOM, [f"ne_{i}" for i in range(n_agents)] if has_ne else []),
+        target_geom_ids=ids(obj.mjOBJ_GEOM, [f"target_{j}" for j in range(n_targets)]),
+        camera_ids={c: mujoco.mj_name2id(model, obj.mjOBJ_CAMERA, c) for c in ("top", "persp")})
+
+
+def _world_xyz(x: np.ndarray, scale: float, offset: np.ndarray, rail_y: np.ndarray | None,
+               z: float) -> np.ndarray:
+    """(rows, n) strategy points -> (rows, 3) world points (m); dim 1 puts row i on rail i."""
+    q = scale * x + offset
+    xy = np.column_stack([q[:, 0], rail_y[:len(q)]]) if rail_y is not None else q
+    return np.column_stack([xy, np.full(len(q), z)])
+
+
+def _nice_step(x: float) -> float:
+    """Largest 1, 2 or 5 times a power of ten that is <= ``x`` (> 0)."""
+    p = 10.0 ** np.floor(np.log10(x))
+    return float(max(m * p for m in (1, 2, 5) if m * p <= x))
+
+
+def _check_int(name: str, val: object, lo: int) -> int:
+    if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
+        raise ParameterError(name, f"integer >= {lo}", val)
+    return int(val)
+
+
+def _check_positive(name: str, val: float) -> None:
+    if not (isinstance(val, (int, float, np.number)) and np.isfinite(val) and val > 0):
+        raise ParameterError(name, "finite > 0", val)
+
+
+def _check_points(name: str, a: object, dim: int, rows: int | None) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    ok = arr.ndim == 2 and arr.shape[1] == dim and len(arr) >= 1 and (rows is None
+                                                                       or len(arr) == rows)
+    if not ok or not np.all(np.isfinite(arr)):
+        want = f"shape ({rows if rows is not None else 'm'}, {dim}), finite"
+        raise ParameterError(name, want, f"array of shape {arr.shape}")
+    return arr
+
+
+def _check_colors(colors: object, n_agents: int) -> np.ndarray:
+    arr = np.asarray(colors, dtype=float)
+    if arr.ndim != 2 or arr.shape[0] != n_agents or arr.shape[1] not in (3, 4) \
+            or not np.all((arr >= 0) & (arr <= 1)):
+        raise ParameterError("colors", f"shape ({n_agents}, 3) or ({n_agents}, 4) in [0, 1]",
+                             f"array of shape {arr.shape}")
+    return arr if arr.shape[1] == 4 else np.column_stack([arr, np.ones(n_agents)])
