@@ -110,14 +110,28 @@ def _video_module():
     return video.write_video, unavailable, None
 
 
-def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[Path | None, str]:
-    opts = setup.scenario.output
-    path = out / ("video.gif" if opts.gif else "video.mp4")
-    try:
-        result = write_video(record, path, scenario=setup.scenario, game=setup.game)
-    except unavailable as exc:
-        return None, str(exc)
-    return Path(result) if result else path, ""
+def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[list[Path], str]:
+    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``); ``(paths, reason skipped)``.
+
+    The call contract with :mod:`robots_nash.video`::
+
+        write_video(record, path, *, plant_options, fps, speed, width, height, camera,
+                    ne_positions, [targets]) -> path
+
+    the format following ``path``'s suffix; it raises ``VideoUnavailable`` when it cannot.
+    """
+    o = setup.scenario.output
+    names = ["video.mp4"] + (["video.gif"] if o.gif else [])
+    written = []
+    for name in names:
+        try:
+            result = write_video(record, out / name, plant_options=setup.scenario.plant,
+                                 fps=o.fps, speed=o.speed, width=o.width, height=o.height,
+                                 camera=o.camera, **setup.scene_extras())
+        except unavailable as exc:
+            return written, str(exc)
+        written.append(Path(result) if result else out / name)
+    return written, ""
 
 
 # ---- commands ------------------------------------------------------------------------------
@@ -148,23 +162,25 @@ def cmd_run(args) -> int:
     summary = run_summary(setup, record, theory=theory, wall_time_s=wall,
                           theory_paper_constants=paper)
     write_run_outputs(out, setup, record, summary)
-    video_path = None
-    if write_video is not None:
-        video_path, skip_reason = _write_video(write_video, unavailable, setup, record, out)
+    videos: list[Path] = []
+    if write_video is not None and record.diverged:
+        skip_reason = "the run diverged"
+    elif write_video is not None:
+        videos, skip_reason = _write_video(write_video, unavailable, setup, record, out)
 
-    _print_run(setup, summary, out, video_path, skip_reason)
+    _print_run(setup, summary, out, videos, skip_reason)
     if record.diverged:
         print(f"error: {setup.source}: {record.message}; {_divergence_hint(setup, theory)}",
               file=sys.stderr)
         return EXIT_DIVERGED
-    if args.require_video and video_path is None:
+    if args.require_video and skip_reason:
         print(f"error: --require-video: the video could not be written: {skip_reason}",
               file=sys.stderr)
         return EXIT_VIDEO
     return EXIT_OK
 
 
-def _print_run(setup: Setup, summary: dict, out: Path, video: Path | None, skipped: str) -> None:
+def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipped: str) -> None:
     s = setup.scenario
     print(f"{s.name or Path(setup.source).stem}: {setup.game.name} game, N = {setup.game.n_agents}, "
           f"graph {setup.graph.name}, scheme {s.communication.scheme}, plant {s.simulation.plant}")
@@ -177,9 +193,9 @@ def _print_run(setup: Setup, summary: dict, out: Path, video: Path | None, skipp
         print(f"  time to {tol}: " + ("not reached" if t is None else f"{t:g} s"))
     print(f"  broadcasts per agent (after t = 0): {summary['broadcasts']}")
     print(f"  outputs: {out}/")
-    if video is not None:
+    for video in videos:
         print(f"  video: {video}")
-    elif skipped:
+    if skipped:
         print(f"  video skipped: {skipped}")
 
 

@@ -249,22 +249,27 @@ GAME_KINDS = {"cournot": CournotConfig, "coverage": CoverageConfig}
 
 # ---- [plant], [output] ----------------------------------------------------------------------
 class PlantConfig(_Section):
-    """``[plant]``: MuJoCo options (ignored by the ideal plant)."""
+    """``[plant]``: MuJoCo options (ignored by the ideal plant); see :func:`robots_nash.scene.build_scene`."""
 
     scale: float = Field(1.0, gt=0, description="metres per strategy unit")
-    integrator: Literal["RK4", "Euler"] = "RK4"
+    offset: Numbers | None = Field(None, description="metres, qpos = scale * x + offset")
+    integrator: Literal["RK4", "Euler", "implicit", "implicitfast"] = "RK4"
     ctrl_limit: float | None = Field(None, gt=0, description="|u| cap, strategy units / s^2")
-    damping: float = Field(0.0, ge=0, description="joint damping (N s / m)")
+    damping: float = Field(0.0, ge=0, description="viscous joint damping (N s / m)")
     friction: float = Field(0.0, ge=0, description="joint friction loss (N)")
     collisions: bool = False
     robot_radius_m: float = Field(0.05, gt=0, le=10)
+    mass_kg: float = Field(1.0, gt=0)
+    rail_spacing_m: float = Field(0.3, gt=0, description="distance between rails (n = 1)")
+    arena_half_size_m: float | None = Field(None, gt=0, description="default: fit the scene")
 
 
 class OutputConfig(_Section):
-    """``[output]``: video options for ``run``."""
+    """``[output]``: video options for ``run`` (``video.mp4``, plus ``video.gif`` if ``gif``)."""
 
     video: bool = True
-    gif: bool = False
+    gif: bool = Field(False, description="also write video.gif")
+    camera: Literal["top", "persp"] = "top"
     fps: int = Field(30, ge=1, le=240)
     speed: float = Field(1.0, gt=0, description="playback speed-up (1 = real time)")
     width: int = Field(640, ge=16, le=1280)
@@ -492,6 +497,14 @@ def cross_check(s: Scenario) -> list[str]:
     if n_game is not None and n_graph is not None and n_game != n_graph:
         field = "graph.rows * graph.cols" if isinstance(s.graph, GridGraph) else "graph.n"
         out.append(f"{field}: expected {n_game} agents (the number of agents of [game]), got {n_graph}")
+    dim = 1 if isinstance(s.game, CournotConfig) else len(s.game.targets[0]) if s.game.targets[0] else 0
+    if sim.plant == "mujoco" and dim > 2:
+        out.append(f"simulation.plant: expected 'ideal' for {dim}-dimensional strategies (the "
+                   f"MuJoCo scene is 1-D or planar), got 'mujoco'")
+    off = s.plant.offset
+    if isinstance(off, list) and len(off) != dim:
+        out.append(f"plant.offset: expected a number or {dim} numbers (one per strategy "
+                   f"coordinate), got {len(off)}")
     if n_game is not None and n_game > MAX_AGENTS:
         out.append(f"game: expected at most {MAX_AGENTS} agents, got {n_game}")
     return out
@@ -659,13 +672,29 @@ class Setup:
         return make_scheme(name or c.scheme, period_s=c.period_s, b=c.b, rho=c.rho, eta0=c.eta0)
 
     def make_plant(self, kind: str | None = None) -> Plant:
-        """A fresh plant: ``"ideal"`` or ``"mujoco"`` (default: the scenario's)."""
+        """A fresh plant: ``"ideal"`` or ``"mujoco"`` (default: the scenario's).
+
+        The MuJoCo plant gets every ``[plant]`` option (see
+        :func:`robots_nash.mujoco_plant.make_mujoco_plant`) and draws the NE ghosts and,
+        for coverage, the targets. Raises :class:`ScenarioError` if the scene refuses them.
+        """
         kind = kind or self.scenario.simulation.plant
         N, n = self.game.n_agents, self.game.dim
         if kind == "ideal":
             return IdealPlant(N, n)
         from .mujoco_plant import make_mujoco_plant  # lazy: MuJoCo only when asked for
-        return make_mujoco_plant(N, n, self.scenario.plant, dt_s=self.scenario.simulation.dt_s)
+        try:
+            return make_mujoco_plant(N, n, self.scenario.plant, dt_s=self.scenario.simulation.dt_s,
+                                     **self.scene_extras())
+        except ParameterError as exc:
+            raise ScenarioError(self.source, [_core_problem("plant", exc)]) from None
+
+    def scene_extras(self) -> dict:
+        """What the MuJoCo scene draws besides the robots: NE ghosts and coverage targets."""
+        extras = {"ne_positions": self.nash.x}
+        if isinstance(self.game, CoverageGame):
+            extras["targets"] = self.game.targets
+        return extras
 
     def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
             duration_s: float | None = None, progress=None,

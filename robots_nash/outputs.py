@@ -81,7 +81,9 @@ def json_safe(obj):
         return int(obj)
     if isinstance(obj, (np.floating, float)):
         return float(obj) if math.isfinite(obj) else None
-    return obj
+    if obj is None or isinstance(obj, str):
+        return obj
+    return repr(obj)  # an object a core module left in meta: keep the summary writable
 
 
 def versions() -> dict:

@@ -183,3 +183,47 @@ def test_console_script_matches_module():
     b = cli("show", PAPER)
     assert a.returncode == b.returncode == 0 and a.stdout == b.stdout
     assert 'preset = "paper"' in a.stdout
+
+
+class FakeVideo:
+    """Stands in for robots_nash.video: records the calls, or refuses like a GL-less machine."""
+
+    class VideoUnavailable(RuntimeError):
+        pass
+
+    def __init__(self, fail: bool = False):
+        self.fail, self.calls = fail, []
+
+    def write_video(self, record, path, **kwargs):
+        if self.fail:
+            raise self.VideoUnavailable("no OpenGL context (set MUJOCO_GL=egl or osmesa)")
+        self.calls.append((record, Path(path), kwargs))
+        Path(path).write_bytes(b"fake")
+        return path
+
+
+def test_video_contract(tmp_path, monkeypatch, capsys):
+    from robots_nash import cli as cli_module
+    fake = FakeVideo()
+    monkeypatch.setitem(sys.modules, "robots_nash.video", fake)
+    import robots_nash
+    monkeypatch.setattr(robots_nash, "video", fake, raising=False)
+    out = tmp_path / "v"
+    code = cli_module.main(["run", str(PAPER), "--out", str(out), "--set", "output.gif=true",
+                            "--set", "output.fps=12", "--set", "simulation.duration_s=0.2"])
+    assert code == 0
+    assert [c[1].name for c in fake.calls] == ["video.mp4", "video.gif"]
+    record, _, kw = fake.calls[0]
+    assert record.times_s[-1] == pytest.approx(0.2) and kw["fps"] == 12 and kw["speed"] == 1.0
+    assert kw["plant_options"].scale == pytest.approx(0.1) and kw["camera"] == "top"
+    np.testing.assert_allclose(kw["ne_positions"][:, 0], [22.6303, 21.2273, 14.6965, 27.6633, 30.4556], atol=1e-4)
+    assert "video: " in capsys.readouterr().out
+
+    refusing = FakeVideo(fail=True)
+    monkeypatch.setitem(sys.modules, "robots_nash.video", refusing)
+    monkeypatch.setattr(robots_nash, "video", refusing, raising=False)
+    args = ["run", str(PAPER), "--out", str(tmp_path / "w"), "--set", "simulation.duration_s=0.1"]
+    assert cli_module.main(args) == 0
+    assert "video skipped: no OpenGL context" in capsys.readouterr().out
+    assert cli_module.main(args + ["--require-video"]) == 4
+    assert (tmp_path / "w" / "summary.json").is_file()

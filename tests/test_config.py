@@ -50,6 +50,35 @@ def test_scenario_validates_and_runs(path):
     assert validate_scenario(setup.scenario.to_dict()) == setup.scenario
 
 
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_scenario_runs_on_its_declared_plant(path):
+    setup = load_setup(path, ["simulation.duration_s=0.05"])
+    rec = setup.run()
+    assert rec.meta["plant"] == ("MuJoCoPlant" if setup.scenario.simulation.plant == "mujoco"
+                                 else "IdealPlant")
+    assert np.all(np.isfinite(rec.positions))
+
+
+def test_plant_options_reach_mujoco():
+    setup = load_setup(PAPER, ["plant.ctrl_limit=50", "plant.damping=0.5", "plant.integrator='Euler'",
+                               "plant.robot_radius_m=0.08"])
+    plant = setup.make_plant()
+    import mujoco
+    m, sc = plant.model, plant.scene
+    assert sc.scale == pytest.approx(0.1) and sc.robot_radius_m == pytest.approx(0.08)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    np.testing.assert_allclose(m.actuator_ctrlrange[sc.actuator_ids.ravel()], [[-50, 50]] * 5)
+    np.testing.assert_allclose(m.dof_damping[sc.dof_adr.ravel()], 0.5)
+    assert len(sc.ne_geom_ids) == 5  # the NE ghosts are drawn
+
+
+def test_mujoco_plant_reproduces_the_ideal_plant():
+    """RK4 with a held control integrates the double integrator exactly (scene.py's claim)."""
+    setup = load_setup(PAPER, ["simulation.duration_s=1.0"])
+    mj, ideal = setup.run(), setup.run(plant="ideal")
+    np.testing.assert_allclose(mj.positions, ideal.positions, rtol=0, atol=1e-8)
+
+
 def test_paper_scenario_matches_section_v():
     s = load_scenario(PAPER)
     assert (s.rule.k, s.rule.alpha) == (4.0, 5.0)
@@ -160,7 +189,7 @@ def test_override_is_validated_like_the_file():
     ("game.beta=-1", "game.beta", ">= 0"),
     ("game.a=-0.1", "game.a", ">= 0"),
     ("game.x0=[1, 2, 3]", "game.x0", "5 numbers"),
-    ("plant.integrator='implicit'", "plant.integrator", "'RK4' or 'Euler'"),
+    ("plant.integrator='verlet'", "plant.integrator", "'RK4', 'Euler'"),
     ("plant.scale=0", "plant.scale", "> 0"),
     ("output.fps=0", "output.fps", ">= 1"),
     ("output.speed=-2", "output.speed", "> 0"),
