@@ -288,6 +288,20 @@ class CoverageGame(Game):
         self.targets = self.centers
         self._x0 = None if x0 is None else np.asarray(x0, dtype=float).reshape(self.n_agents, self.dim)
 
+    @classmethod
+    def demo(cls) -> "CoverageGame":
+        """The default 8-robot demo (``scenarios/coverage.toml`` lists the same numbers).
+
+        Targets on rays at 45 degree steps; robots 1, 3 and 6 (0-based) park exactly on their
+        targets at the NE (``kappa (1 - 1/N) ||q_i - xbar*|| <= beta_i``), the others are
+        pulled off towards the fleet. Robots start on a line below the arena centre.
+        """
+        ang = np.deg2rad([90, 135, 180, 225, 270, 315, 0, 45])
+        rad = np.array([1.6, 0.5, 1.7, 0.6, 1.5, 1.8, 0.4, 1.2])
+        q = np.round(np.c_[rad * np.cos(ang), rad * np.sin(ang)], 2)
+        return cls(targets=q, beta=[0.3, 1.0, 1.2, 1.0, 0.2, 0.4, 1.0, 1.3], gamma=1.0, kappa=1.5,
+                   x0=np.c_[np.linspace(-1.75, 1.75, 8), np.full(8, -2.2)])
+
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
         idx = np.arange(self.n_agents)
         x = X[idx, idx]

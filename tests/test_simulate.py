@@ -167,12 +167,7 @@ def test_recording_decimation(paper_game, ring5):
 
 
 def demo_coverage():
-    ang = np.deg2rad([90, 135, 180, 225, 270, 315, 0, 45])
-    rad = np.array([1.6, 0.5, 1.7, 0.6, 1.5, 1.8, 0.4, 1.2])
-    q = np.c_[rad * np.cos(ang), rad * np.sin(ang)]
-    beta = np.array([0.3, 1.0, 1.2, 1.0, 0.2, 0.4, 1.0, 1.3])
-    x0 = np.c_[np.linspace(-1.75, 1.75, 8), np.full(8, -2.2)]
-    return CoverageGame(targets=q, beta=beta, gamma=1.0, kappa=1.5, x0=x0)
+    return CoverageGame.demo()
 
 
 def test_implicit_kink_parks_exactly_explicit_chatters():
