@@ -40,6 +40,7 @@ from .errors import AssumptionError, ParameterError, RobotsNashError
 from .games import CournotGame, CoverageGame, Game
 from .graphs import Graph
 from .nash import NashResult, solve_nash
+from .network import Faults
 from .plant import IdealPlant, Plant
 from .record import RunRecord
 from .simulate import simulate
@@ -247,6 +248,26 @@ GameConfig = Annotated[CournotConfig | CoverageConfig, Field(discriminator="kind
 GAME_KINDS = {"cournot": CournotConfig, "coverage": CoverageConfig}
 
 
+# ---- [faults] -------------------------------------------------------------------------------
+def _delay(v: Any):
+    if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
+        return v
+    if (isinstance(v, list) and len(v) == 2 and all(isinstance(d, int) and not isinstance(d, bool)
+                                                    and d >= 0 for d in v) and v[0] <= v[1]):
+        return list(v)
+    raise PydanticCustomError("delay", "an integer >= 0 or a range [low, high] of them")
+
+
+class FaultsConfig(_Section):
+    """``[faults]``: communication faults (:class:`robots_nash.network.Faults`); absent = none."""
+
+    loss: float = Field(0.0, ge=0, lt=1, description="per-link loss probability")
+    delay_steps: Annotated[Any, BeforeValidator(_delay)] = Field(
+        0, description="delivery delay in steps: fixed or [low, high]")
+    quantum: float = Field(0.0, ge=0, description="broadcasts rounded to multiples of this")
+    seed: int | None = Field(None, ge=0, description="default: simulation.seed")
+
+
 # ---- [plant], [output] ----------------------------------------------------------------------
 class PlantConfig(_Section):
     """``[plant]``: MuJoCo options (ignored by the ideal plant); see :func:`robots_nash.scene.build_scene`."""
@@ -288,11 +309,14 @@ class Scenario(_Section):
     game: GameConfig
     plant: PlantConfig = PlantConfig()
     output: OutputConfig = OutputConfig()
+    faults: FaultsConfig | None = None
 
     @model_validator(mode="after")
     def _defaults(self) -> "Scenario":
         if isinstance(self.graph, _BuiltGraph) and self.graph.seed is None:
             self.graph.seed = self.simulation.seed
+        if self.faults is not None and self.faults.seed is None:
+            self.faults.seed = self.simulation.seed
         return self
 
     def to_dict(self) -> dict:
@@ -305,7 +329,8 @@ class Scenario(_Section):
 
 
 SECTIONS = {"simulation": SimulationConfig, "rule": RuleConfig,
-            "communication": CommunicationConfig, "plant": PlantConfig, "output": OutputConfig}
+            "communication": CommunicationConfig, "plant": PlantConfig, "output": OutputConfig,
+            "faults": FaultsConfig}
 
 
 # ---- overrides ---------------------------------------------------------------------------
@@ -708,7 +733,16 @@ class Setup:
                         dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
                         nash_equilibrium=self.nash.x, record_every=sim.record_every,
                         estimate_frames=sim.estimate_frames, progress=progress,
-                        raise_on_divergence=raise_on_divergence, kink=rule.kink)
+                        raise_on_divergence=raise_on_divergence, kink=rule.kink,
+                        faults=self.faults())
+
+    def faults(self) -> Faults | None:
+        """The ``[faults]`` table as :class:`~robots_nash.network.Faults` (None when absent)."""
+        f = self.scenario.faults
+        if f is None:
+            return None
+        delay = tuple(f.delay_steps) if isinstance(f.delay_steps, list) else f.delay_steps
+        return Faults(loss=f.loss, delay_steps=delay, quantum=f.quantum, seed=f.seed)
 
     def theory(self, constants: Constants | None = None) -> TheoryReport:
         """:func:`~robots_nash.theory.theory_report` with the scenario's k, alpha, period_s."""

@@ -32,8 +32,10 @@ def _colours(n: int) -> list:
 
 
 def _legend(ax, n: int) -> None:
+    """One legend outside the axes, right of the figure (up to 10 agents)."""
     if n <= 10:
-        ax.legend(fontsize="small", ncols=min(n, 5), loc="best")
+        ax.figure.legend(*ax.get_legend_handles_labels(), fontsize="small",
+                         loc="outside right upper")
 
 
 def strategies(record: RunRecord, title: str = "") -> Figure:

@@ -79,6 +79,18 @@ def test_mujoco_plant_reproduces_the_ideal_plant():
     np.testing.assert_allclose(mj.positions, ideal.positions, rtol=0, atol=1e-8)
 
 
+def test_faults_table():
+    setup = load_setup(PAPER, ["faults={loss = 0.2, delay_steps = [1, 3], quantum = 0.01}",
+                               "simulation.plant=ideal", "simulation.duration_s=0.5"])
+    f = setup.faults()
+    assert (f.loss, f.delay_steps, f.quantum, f.seed) == (0.2, (1, 3), 0.01, 0)
+    assert np.all(np.isfinite(setup.run().positions))
+    assert load_setup(PAPER).faults() is None
+    assert "faults.delay_steps: expected an integer >= 0 or a range" in problems(
+        coverage_ring6(), "faults.delay_steps=[3, 1]")
+    assert "faults.loss: expected < 1" in problems(coverage_ring6(), "faults.loss=1.0")
+
+
 def test_paper_scenario_matches_section_v():
     s = load_scenario(PAPER)
     assert (s.rule.k, s.rule.alpha) == (4.0, 5.0)
