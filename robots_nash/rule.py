@@ -75,7 +75,9 @@ class StrategyRule:
         self._idx = np.arange(self.n_agents)
         sparse = self.n_agents > self.sparse_threshold
         self._L = graph.laplacian_sparse if sparse else graph.laplacian
-        self._Lcols = graph.laplacian_sparse.tocsc() if sparse else graph.laplacian
+        Lc = graph.laplacian_sparse.tocsc()
+        # column j of L: rows and weights that agent j's broadcast touches
+        self._col_ptr, self._col_rows, self._col_vals = Lc.indptr, Lc.indices, Lc.data
         self._own = np.zeros((self.n_agents, self.n_agents, 1), dtype=bool)
         self._own[self._idx, self._idx] = True
 
@@ -94,7 +96,12 @@ class StrategyRule:
         full product; the simulator uses it when few agents broadcast at once.
         """
         N = self.n_agents
-        C.reshape(N, -1)[...] += self._Lcols[:, who] @ delta.reshape(len(who), -1)
+        Cf = C.reshape(N, -1)
+        D = delta.reshape(len(who), -1)
+        ptr, rows, vals = self._col_ptr, self._col_rows, self._col_vals
+        for w, j in enumerate(who):
+            a, b = ptr[j], ptr[j + 1]
+            Cf[rows[a:b]] += vals[a:b, None] * D[w]
 
     def control(self, v: np.ndarray, X: np.ndarray, C: np.ndarray) -> np.ndarray:
         """``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C[i]``, shape (N, n).

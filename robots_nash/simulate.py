@@ -144,7 +144,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     r = e_r = 0
     progress_every = max(1, n_steps // 100)
     diverged, message = False, ""
-    last = {"x": x0.copy(), "v": v0.copy(), "estimates": X.copy()}
+    last = {"x": x0.copy(), "v": v0.copy(), "estimates": None}
     net = PerfectNetwork(rule, graph) if faults is None or not faults.active else FaultyNetwork(
         rule, graph, faults, keep_log=keep_network_log)
     net.reset(X)
@@ -165,23 +165,23 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
                 if not scheme.every_step:
                     ev_agents.append(who)
                     ev_steps.append(np.full(who.size, s))
-        # 3. record and check
+        # 3. check, then record (a diverged state is reported, never recorded)
         final = s == n_steps
-        bad = not (np.abs(x).max() <= divergence_bound and np.abs(v).max() <= divergence_bound)
-        if s % record_every == 0 or final or bad:
-            times[r] = s * dt_s
-            pos[r], vel[r] = x, v
-            r += 1
-        if s % est_every == 0 or final or bad:
-            if not bad and not np.abs(X).max() <= divergence_bound:
-                bad = True
-            est_t[e_r], est[e_r] = s * dt_s, X
-            e_r += 1
+        snap = s % est_every == 0 or final
+        bad = not (np.abs(x).max() <= divergence_bound and np.abs(v).max() <= divergence_bound
+                   and (not snap or np.abs(X).max() <= divergence_bound))
         if bad:
             diverged = True
             message = (f"the run diverged at t = {s * dt_s:.4g} s (step {s}): a state became "
                        f"non-finite or exceeded {divergence_bound:.3g} in magnitude")
             break
+        if s % record_every == 0 or final:
+            times[r] = s * dt_s
+            pos[r], vel[r] = x, v
+            r += 1
+        if snap:
+            est_t[e_r], est[e_r] = s * dt_s, X
+            e_r += 1
         last["x"][:], last["v"][:] = x, v
         if final:
             break
@@ -198,7 +198,10 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
 
     if progress is not None:
         progress(n_steps, n_steps)
-    last["estimates"] = X.copy()
+    last["estimates"] = est[e_r - 1].copy() if diverged else X.copy()
+    if diverged and times[r - 1] < (s - 1) * dt_s:  # keep the last finite state in the record
+        times[r], pos[r], vel[r] = (s - 1) * dt_s, last["x"], last["v"]
+        r += 1
     ev_s = np.concatenate(ev_steps) if ev_steps else np.zeros(0, dtype=int)
     events = EventLog(n_agents=N, agents=(np.concatenate(ev_agents) if ev_agents else np.zeros(0, dtype=int)),
                       times_s=ev_s * dt_s, dt_s=dt_s, every_step=scheme.every_step,
@@ -208,9 +211,10 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         errors = np.max(np.linalg.norm(P - ne, axis=-1), axis=-1)
     else:
         errors = np.full(r, np.nan)
-    record = RunRecord(times_s=times[:r].copy(), positions=P.copy(), velocities=vel[:r].copy(),
-                       errors=errors, estimates=est[:e_r].copy(), estimate_times_s=est_t[:e_r].copy(),
-                       final_estimates=X.copy(), events=events, nash_equilibrium=ne, dt_s=dt_s,
+    # views of the preallocated buffers (untouched tail pages are never made resident)
+    record = RunRecord(times_s=times[:r], positions=P, velocities=vel[:r],
+                       errors=errors, estimates=est[:e_r], estimate_times_s=est_t[:e_r],
+                       final_estimates=last["estimates"], events=events, nash_equilibrium=ne, dt_s=dt_s,
                        diverged=diverged, message=message,
                        meta={"k": rule.k, "alpha": rule.alpha, **scheme.params(),
                              "duration_s": duration_s, "dt_s": dt_s, "n_steps": n_steps,

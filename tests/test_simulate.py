@@ -63,11 +63,12 @@ def test_periodic_beyond_limit_diverges(paper_game, ring5, paper_ne):
     for arr in e.last_state.values():
         assert np.all(np.isfinite(arr))
     assert e.record is not None and e.record.diverged
-    assert np.all(np.isfinite(e.record.positions[:-1]))
+    assert np.all(np.isfinite(e.record.positions)) and np.all(np.isfinite(e.record.errors))
+    assert e.record.times_s[-1] == pytest.approx(e.time_s - DT)  # the last finite state
     # non-raising mode returns the partial record
     rec = simulate(paper_game, ring5, k=4, alpha=5, scheme=Periodic(0.2), duration_s=60, dt_s=DT,
                    raise_on_divergence=False)
-    assert rec.diverged and rec.times_s[-1] == pytest.approx(e.time_s)
+    assert rec.diverged and rec.times_s[-1] == pytest.approx(e.time_s - DT)
 
 
 @pytest.mark.parametrize("make,match", [

@@ -1,0 +1,180 @@
+"""Benchmarks: the simulation loop against the physics limit, and video export.
+
+Every number in one table comes from one run on one machine, so ratios are meaningful even
+when absolute rates are noisy. Loop rates are measured as the difference between two run
+lengths (``steps`` and ``2 * steps``), which cancels setup costs (scene compilation, graph
+norms, record allocation).
+"""
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import graphs
+from .communication import DynamicEvent
+from .games import CoverageGame
+from .plant import IdealPlant
+from .simulate import simulate
+
+DT = 0.01
+
+
+@dataclass
+class LoopRow:
+    """Rates (steps/s) for one (N, graph) cell."""
+
+    n_agents: int
+    graph: str
+    raw_mj_step: float
+    baseline: float
+    full_loop: float
+    ideal_loop: float
+
+    @property
+    def full_vs_raw(self) -> float:
+        return self.full_loop / self.raw_mj_step
+
+    @property
+    def full_cost_vs_baseline(self) -> float:
+        """Per-step cost of the full loop over the (mj_step + one consensus pass) baseline."""
+        return self.baseline / self.full_loop
+
+
+def coverage_game(n: int, seed: int = 0) -> CoverageGame:
+    """A random coverage game of ``n`` robots in a box of side ~ sqrt(n) metres."""
+    rng = np.random.default_rng(seed)
+    side = max(2.0, np.sqrt(n))
+    return CoverageGame(targets=rng.uniform(-side, side, (n, 2)), beta=rng.uniform(0.2, 1.0, n),
+                        gamma=1.0, kappa=1.0, x0=rng.uniform(-side, side, (n, 2)))
+
+
+def make_graph(kind: str, n: int, seed: int = 0) -> graphs.Graph:
+    if kind == "ring":
+        return graphs.ring(n)
+    return graphs.random_connected(n, min(1.0, 4.0 / n), seed=seed)
+
+
+def _best(fn, k: int, repeat: int) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn(k)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _rate(fn, steps: int, repeat: int = 3) -> float:
+    """Steps/s of ``fn``: (best time of 3 s-step runs) - (best of s-step runs), over s.
+
+    The difference cancels per-call setup; best-of-``repeat`` removes first-touch page
+    faults and scheduler noise.
+    """
+    fn(max(1, steps // 10))  # warm caches
+    t1 = _best(fn, steps, repeat)
+    t3 = _best(fn, 3 * steps, repeat)
+    dt = t3 - t1
+    if dt <= 0:
+        raise RuntimeError(f"timing too noisy: {3 * steps} steps took {t3:.3g} s, {steps} took {t1:.3g} s")
+    return 2 * steps / dt
+
+
+def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
+    import mujoco
+
+    from .mujoco_plant import MuJoCoPlant
+
+    game, G = coverage_game(n), make_graph(graph_kind, n)
+    G.summary()  # warm the cached norms
+    plant = MuJoCoPlant.build(n, 2, timestep_s=DT, targets=game.targets)
+    m, d = plant.model, plant.data
+
+    def raw(k):
+        mujoco.mj_step(m, d, k)
+
+    L = G.laplacian_sparse
+    Xhat = np.random.default_rng(1).normal(size=(n, n * 2))
+
+    def baseline(k):
+        for _ in range(k):
+            mujoco.mj_step(m, d)
+            L @ Xhat
+
+    def full(k):
+        simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=plant,
+                 raise_on_divergence=False)
+
+    def ideal(k):
+        simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT,
+                 plant=IdealPlant(n, 2), raise_on_divergence=False)
+
+    return LoopRow(n, graph_kind, _rate(raw, steps * 10), _rate(baseline, steps), _rate(full, steps),
+                   _rate(ideal, steps))
+
+
+def fit_exponent(rows: list[LoopRow], graph_kind: str) -> float:
+    """Slope of log(seconds per full-loop step) against log(N^2 n)."""
+    r = [x for x in rows if x.graph == graph_kind]
+    if len(r) < 2:
+        return float("nan")
+    size = np.log([x.n_agents**2 * 2 for x in r])
+    cost = np.log([1.0 / x.full_loop for x in r])
+    return float(np.polyfit(size, cost, 1)[0])
+
+
+def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bool = False,
+              render: bool = True) -> dict:
+    """Measure everything; ``quick`` uses tiny step counts (for the test suite)."""
+    budget = {5: 3000, 20: 2000, 100: 400, 500: 100}
+    rows = []
+    for n in sizes:
+        steps = 20 if quick else budget.get(n, max(20, int(4e5 / n**2)))
+        for kind in graph_kinds:
+            rows.append(loop_row(n, kind, steps))
+    out = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                       "python": platform.python_version()},
+           "loop": [asdict(r) | {"full_vs_raw": r.full_vs_raw, "full_cost_vs_baseline": r.full_cost_vs_baseline}
+                    for r in rows],
+           "exponent": {k: fit_exponent(rows, k) for k in graph_kinds}}
+    if render:
+        try:
+            from .video import benchmark_render
+            out["render"] = [benchmark_render(n_agents=5, width=w, height=h, frames=20 if quick else 150)
+                             for w, h in ((640, 480), (1280, 720))]
+        except Exception as exc:  # no GL backend: say so, keep the loop numbers
+            out["render"] = {"skipped": f"{type(exc).__name__}: {exc}"}
+    return out
+
+
+def to_markdown(res: dict) -> str:
+    """The benchmark table as markdown."""
+    m = res["machine"]
+    lines = [f"Machine: {m['platform']}, {m['processor']}, Python {m['python']} (one run, one thread).", "",
+             "| N | graph | raw mj_step /s | mj_step + consensus /s | full loop /s | ideal loop /s | full / raw | full cost / baseline |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in res["loop"]:
+        lines.append(f"| {r['n_agents']} | {r['graph']} | {r['raw_mj_step']:,.0f} | {r['baseline']:,.0f} | "
+                     f"{r['full_loop']:,.0f} | {r['ideal_loop']:,.0f} | {r['full_vs_raw']:.0%} | "
+                     f"{r['full_cost_vs_baseline']:.2f}x |")
+    lines += ["", "Per-step cost of the full loop ~ (N^2 n)^p: " +
+              ", ".join(f"p = {v:.2f} ({k})" for k, v in res["exponent"].items())]
+    rend = res.get("render")
+    if isinstance(rend, list):
+        lines += ["", "| frame | bare renderer fps | export fps (all overlays + h264) | export / bare |", "|---|---|---|---|"]
+        for r in rend:
+            lines.append(f"| {r['width']}x{r['height']} | {r['bare_fps']:.1f} | {r['export_fps']:.1f} | {r['ratio']:.0%} |")
+    elif isinstance(rend, dict):
+        lines += ["", f"Rendering skipped: {rend['skipped']}"]
+    return "\n".join(lines)
+
+
+def write_results(res: dict, out_dir) -> None:
+    """Write ``bench.md`` and ``bench.json`` into ``out_dir``."""
+    from pathlib import Path
+    p = Path(out_dir)
+    p.mkdir(parents=True, exist_ok=True)
+    (p / "bench.md").write_text(to_markdown(res) + "\n")
+    (p / "bench.json").write_text(json.dumps(res, indent=2) + "\n")
