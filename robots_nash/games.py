@@ -48,6 +48,21 @@ def _as_vector(name: str, value, n_agents: int, positive: bool = False,
     return arr
 
 
+def _as_points(name: str, value, n_agents: int, dim: int) -> np.ndarray | None:
+    """``value`` as a finite (N, n) array (None stays None), else ParameterError."""
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(name, f"numbers of shape ({n_agents}, {dim})", value) from None
+    if arr.size != n_agents * dim:
+        raise ParameterError(name, f"{n_agents * dim} numbers (shape ({n_agents}, {dim}))", value)
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(name, "finite numbers", value)
+    return arr.reshape(n_agents, dim)
+
+
 class Game(ABC):
     """A game with costs ``J_i = f_i + beta_i ||x_i - c_i||``.
 
@@ -72,10 +87,7 @@ class Game(ABC):
             raise ParameterError("dim", ">= 1", dim)
         self.n_agents, self.dim = int(n_agents), int(dim)
         self.beta = _as_vector("beta", beta, self.n_agents, nonnegative=True)
-        c = np.asarray(centers, dtype=float).reshape(self.n_agents, -1) if np.size(centers) == self.n_agents * self.dim else None
-        if c is None or c.shape != (self.n_agents, self.dim) or not np.all(np.isfinite(c)):
-            raise ParameterError("centers", f"finite array of shape ({self.n_agents}, {self.dim})", centers)
-        self.centers = c
+        self.centers = _as_points("centers", centers, self.n_agents, self.dim)
 
     # ---- smooth part -------------------------------------------------------------
     @abstractmethod
@@ -220,7 +232,10 @@ class CournotGame(Game):
     name = "cournot"
 
     def __init__(self, delta, beta, gamma, c, p: float, a: float, x0=None):
-        c = np.asarray(c, dtype=float).ravel()
+        try:
+            c = np.asarray(c, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise ParameterError("c", "a list of numbers (one per agent)", c) from None
         n_agents = c.size
         super().__init__(n_agents, 1, beta, c.reshape(-1, 1))
         self.delta = _as_vector("delta", delta, n_agents)
@@ -230,7 +245,7 @@ class CournotGame(Game):
         if not (np.isfinite(a) and a >= 0):
             raise ParameterError("a", "a finite number >= 0", a)
         self.p, self.a = float(p), float(a)
-        self._x0 = None if x0 is None else np.asarray(x0, dtype=float).reshape(n_agents, 1)
+        self._x0 = _as_points("x0", x0, n_agents, 1)
 
     @classmethod
     def paper(cls) -> "CournotGame":
@@ -277,8 +292,11 @@ class CoverageGame(Game):
     name = "coverage"
 
     def __init__(self, targets, beta, gamma, kappa: float, x0=None):
-        q = np.asarray(targets, dtype=float)
-        if q.ndim != 2:
+        try:
+            q = np.asarray(targets, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("targets", "an array of shape (N, n)", targets) from None
+        if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] < 1:
             raise ParameterError("targets", "array of shape (N, n)", targets)
         super().__init__(q.shape[0], q.shape[1], beta, q)
         self.gamma = _as_vector("gamma", gamma, self.n_agents, nonnegative=True)
@@ -286,7 +304,7 @@ class CoverageGame(Game):
             raise ParameterError("kappa", "a finite number >= 0", kappa)
         self.kappa = float(kappa)
         self.targets = self.centers
-        self._x0 = None if x0 is None else np.asarray(x0, dtype=float).reshape(self.n_agents, self.dim)
+        self._x0 = _as_points("x0", x0, self.n_agents, self.dim)
 
     @classmethod
     def demo(cls) -> "CoverageGame":
@@ -350,7 +368,7 @@ class QuadraticGame(Game):
                 raise ParameterError("M", f"symmetric diagonal blocks M_ii (block {i} is not)", blk.tolist())
         super().__init__(N, n, beta, np.zeros((N, n)) if centers is None else centers)
         self.M, self.q = M, q
-        self._x0 = None if x0 is None else np.asarray(x0, dtype=float).reshape(N, n)
+        self._x0 = _as_points("x0", x0, N, n)
         # agent i's row block of M, reshaped to act on its estimate vector X[i] (N, n)
         self._rows = M.reshape(N, n, N, n)
 

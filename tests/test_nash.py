@@ -87,3 +87,16 @@ def test_quadratic_game_linear_solve(rng):
     G = g.smooth_gradient(X)
     for i in range(N):
         np.testing.assert_allclose(G[i], (M @ X[i].ravel() + q.ravel())[i * n:(i + 1) * n])
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda: CournotGame(delta=0, beta=1, gamma=1, c=[1, 2, 3], p=1, a=0, x0=[1, 2]), "x0: expected 3 numbers"),
+    (lambda: CournotGame(delta=0, beta=1, gamma=1, c=[1, 2], p=1, a=0, x0=[1, float("nan")]), "x0: expected finite"),
+    (lambda: CournotGame(delta=0, beta=-1, gamma=1, c=[1, 2], p=1, a=0), "beta: expected >= 0"),
+    (lambda: CoverageGame(targets=[[0, 0]], beta=1, gamma=1, kappa=-1), "kappa"),
+    (lambda: CoverageGame(targets="ab", beta=1, gamma=1, kappa=1), "targets"),
+])
+def test_bad_game_parameters(make, match):
+    from robots_nash.errors import ParameterError
+    with pytest.raises(ParameterError, match=match):
+        make()
