@@ -138,3 +138,15 @@ def test_collisions_keep_robots_apart():
         gaps[on] = float(np.min(np.linalg.norm(rec.positions[:, 0] - rec.positions[:, 1], axis=1)[-100:]))
     assert gaps[False] < 0.1          # without contacts they sit 0.05 m apart, overlapping
     assert gaps[True] > 2 * r * 0.95  # with contacts they stay about two radii apart
+
+
+def test_coverage_scenario_is_the_demo_game():
+    from pathlib import Path
+
+    from robots_nash.config import load_setup
+    setup = load_setup(Path(__file__).parent.parent / "scenarios" / "coverage.toml")
+    demo = CoverageGame.demo()
+    np.testing.assert_allclose(setup.game.targets, demo.targets)
+    np.testing.assert_allclose(setup.game.beta, demo.beta)
+    np.testing.assert_allclose(setup.x0, demo.default_x0())
+    assert setup.game.kappa == demo.kappa and np.all(setup.game.gamma == demo.gamma)
