@@ -6,6 +6,9 @@ Sub-commands::
     robots-nash check SCENARIO [--set KEY=VALUE ...]
     robots-nash compare SCENARIO --schemes continuous,periodic,event[,static] [--out DIR] [--set ...]
     robots-nash show SCENARIO [--set KEY=VALUE ...]
+    robots-nash sweep SCENARIO --grid FIELD=V1,V2,... [--grid ...] [--set ...] [--seeds 0,1]
+                      [--engine local|dask|ray] [--address ADDR] [--workers N] [--periodic 0.1] [--out DIR]
+    robots-nash bench [--quick] [--sizes 5,20,100,500] [--no-render] [--out DIR]
 
 Exit codes: 0 success; 2 invalid input (one message on stderr, nothing written);
 3 the run diverged (outputs up to the divergence written, ``diverged: true``);
@@ -258,6 +261,54 @@ def cmd_compare(args) -> int:
     return EXIT_OK
 
 
+def _int_list(flag: str, text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(f"{flag}: expected comma-separated integers, got {text!r}") from None
+    if not vals or min(vals) < 0:
+        raise InputError(f"{flag}: expected comma-separated integers >= 0, got {text!r}")
+    return vals
+
+
+def cmd_sweep(args) -> int:
+    from . import sweep
+    from .outputs import json_safe, save_figure, write_summary, write_text
+    seeds = _int_list("--seeds", args.seeds)
+    try:
+        periods = [float(v) for v in args.periodic.split(",") if v.strip()] if args.periodic else []
+    except ValueError:
+        raise InputError(f"--periodic: expected comma-separated periods in seconds, got {args.periodic!r}") from None
+    try:
+        res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
+                              address=args.address, workers=args.workers, periodic_reference=periods)
+    except sweep.SweepError as exc:
+        raise InputError(str(exc)) from None
+    out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "-sweep")
+    out.mkdir(parents=True, exist_ok=True)
+    table = sweep.to_markdown(res)
+    write_text(out / "sweep.md", f"# Sweep of {args.scenario}\n\nGrids: {', '.join(args.grid)}; "
+                                 f"fixed: {', '.join(args.set) or 'none'}; engine {args.engine}.\n\n" + table)
+    write_summary(out / "sweep.json", json_safe(res))
+    save_figure(sweep.plot(res), out / "pareto.png")
+    print(table, end="")
+    print(f"outputs: {out}/sweep.md, sweep.json, pareto.png")
+    return EXIT_OK
+
+
+def cmd_bench(args) -> int:
+    from . import bench
+    sizes = _int_list("--sizes", args.sizes) or ([5, 20] if args.quick else [5, 20, 100, 500])
+    res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render)
+    out = Path(args.out) if args.out else Path("runs") / "bench"
+    bench.write_results(res, out)
+    print(bench.to_markdown(res))
+    print(f"outputs: {out}/bench.md, bench.json")
+    return EXIT_OK
+
+
 def cmd_show(args) -> int:
     setup = load_setup(args.scenario, args.set)
     print(setup.scenario.to_toml(), end="")
@@ -290,6 +341,24 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--schemes", default="continuous,periodic,event",
                    help="comma-separated subset of continuous,periodic,event,static")
     q.set_defaults(func=cmd_compare)
+    q = sub.add_parser("sweep", help="run a grid of scenario variants on a parallel engine")
+    common(q)
+    q.add_argument("--grid", action="append", default=[], required=True, metavar="FIELD=V1,V2,...",
+                   help="a dotted field and its values (repeatable; the product is swept)")
+    q.add_argument("--seeds", metavar="S1,S2", help="run every point once per simulation.seed")
+    q.add_argument("--engine", default="local", choices=["local", "dask", "ray"],
+                   help="local processes (default), a Dask cluster, or Ray")
+    q.add_argument("--address", help="cluster address for dask/ray ('local' starts a local Dask cluster)")
+    q.add_argument("--workers", type=int, help="worker processes (local engine, local Dask cluster)")
+    q.add_argument("--periodic", default="0.1", metavar="D1,D2",
+                   help="periods (s) of the periodic reference runs (default 0.1; '' for none)")
+    q.set_defaults(func=cmd_sweep)
+    q = sub.add_parser("bench", help="benchmark the loop against raw mj_step, and video export")
+    q.add_argument("--quick", action="store_true", help="tiny step counts (smoke test)")
+    q.add_argument("--sizes", metavar="N1,N2", help="robot counts (default 5,20,100,500)")
+    q.add_argument("--no-render", action="store_true", help="skip the rendering benchmark")
+    q.add_argument("--out", metavar="DIR", help="output directory (default runs/bench)")
+    q.set_defaults(func=cmd_bench)
     q = sub.add_parser("show", help="print the fully resolved scenario as TOML")
     common(q, out=False)
     q.set_defaults(func=cmd_show)

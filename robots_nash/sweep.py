@@ -1,0 +1,201 @@
+"""Parameter sweeps over any dotted scenario fields, run on an existing parallel engine.
+
+A sweep is the Cartesian product of ``--grid FIELD=v1,v2,...`` values (times the seeds),
+each point a scenario with those overrides, validated like a file. Points run through
+
+* ``"local"``: :class:`concurrent.futures.ProcessPoolExecutor` (default);
+* ``"dask"``: a ``dask.distributed`` cluster at ``address`` (``"local"`` starts a
+  :class:`~dask.distributed.LocalCluster` of ``workers`` processes);
+* ``"ray"``: Ray at ``address`` (when Ray is installed).
+
+Results are plain rows (dicts) in grid order, identical whatever the engine: each point is
+a pure function of (scenario file, overrides).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import RobotsNashError
+
+ENGINES = ("local", "dask", "ray")
+
+
+class SweepError(RobotsNashError, ValueError):
+    """Bad sweep arguments (exit code 2 in the CLI)."""
+
+
+def parse_grid(spec: str) -> tuple[str, list[str]]:
+    """``"communication.rho=1,3,10"`` -> ``("communication.rho", ["1", "3", "10"])``."""
+    key, sep, values = spec.partition("=")
+    vals = [v.strip() for v in values.split(",") if v.strip()]
+    if not sep or not key.strip() or not vals:
+        raise SweepError(f"--grid {spec!r}: expected FIELD=VALUE[,VALUE...], e.g. communication.rho=1,3,10")
+    return key.strip(), vals
+
+
+def expand(grids: Sequence[str], seeds: Sequence[int] | None = None) -> list[list[str]]:
+    """Every grid point as a list of ``KEY=VALUE`` overrides (grid order, seeds innermost)."""
+    parsed = [parse_grid(g) for g in grids]
+    keys = [k for k, _ in parsed]
+    if len(set(keys)) != len(keys):
+        raise SweepError(f"--grid: each field at most once, got {keys}")
+    points = []
+    for combo in itertools.product(*[v for _, v in parsed]):
+        base = [f"{k}={v}" for k, v in zip(keys, combo)]
+        for seed in (seeds or [None]):
+            points.append(base + ([] if seed is None else [f"simulation.seed={seed}"]))
+    return points
+
+
+def run_point(scenario: str, overrides: list[str], tol: float = 1e-3) -> dict:
+    """Run one point; returns its row. Top-level so that every engine can pickle it."""
+    from .config import load_setup
+    from .tables import convergence_facts
+
+    setup = load_setup(scenario, overrides)
+    rec = setup.run(raise_on_divergence=False)
+    facts = convergence_facts(rec, (1e-2, tol))
+    return {"overrides": list(overrides), "scheme": setup.scenario.communication.scheme,
+            "time_to_tol": facts[f"time_to_{tol:g}"], "broadcasts_to_tol": facts[f"broadcasts_to_{tol:g}"],
+            "broadcasts_total": facts["broadcasts_total"], "final_error": facts["final_error"],
+            "diverged": facts["diverged"], "tol": tol}
+
+
+def _map_local(fn, args, workers):
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        return list(ex.map(fn, *zip(*args)))
+
+
+def _map_dask(fn, args, address, workers):
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise SweepError(f"--engine dask: dask.distributed is not installed ({exc}); "
+                         f"pip install 'robots_nash[dask]'") from None
+    if address in (None, "local"):
+        with LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster, Client(cluster) as client:
+            return client.gather(client.map(fn, *zip(*args), pure=False))
+    with Client(address) as client:
+        return client.gather(client.map(fn, *zip(*args), pure=False))
+
+
+def _map_ray(fn, args, address):
+    try:
+        import ray
+    except ImportError as exc:
+        raise SweepError(f"--engine ray: ray is not installed ({exc}); pip install ray") from None
+    ray.init(address=address, ignore_reinit_error=True)
+    remote = ray.remote(fn)
+    return ray.get([remote.remote(*a) for a in args])
+
+
+def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
+              seeds: Sequence[int] | None = None, engine: str = "local", address: str | None = None,
+              workers: int | None = None, periodic_reference: Sequence[float] = (0.1,),
+              tol: float = 1e-3) -> dict:
+    """Run the sweep and the periodic reference runs.
+
+    Parameters
+    ----------
+    scenario : str
+        Scenario file.
+    grids : list of str
+        ``FIELD=v1,v2,...`` specs; their product is swept.
+    sets : list of str
+        ``KEY=VALUE`` overrides applied to every point (before the grid values).
+    seeds : list of int, optional
+        Each point is run once per seed (``simulation.seed``).
+    engine, address, workers :
+        See the module docstring.
+    periodic_reference : list of float
+        Periods (s) run with ``communication.scheme=periodic`` for the same axes.
+    tol : float
+        The convergence tolerance of the table and the Pareto plot.
+    """
+    if engine not in ENGINES:
+        raise SweepError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
+    from .config import load_setup
+    load_setup(scenario, list(sets))  # validate the base once, up front
+    points = [list(sets) + p for p in expand(grids, seeds)]
+    for p in points:  # validate every point before running anything
+        load_setup(scenario, p)
+    refs = [list(sets) + ["communication.scheme=\"periodic\"", f"communication.period_s={d}"]
+            + ([] if not seeds else [f"simulation.seed={seeds[0]}"]) for d in periodic_reference]
+    args = [(scenario, p, tol) for p in points + refs]
+    if engine == "local":
+        rows = _map_local(run_point, args, workers)
+    elif engine == "dask":
+        rows = _map_dask(run_point, args, address, workers)
+    else:
+        rows = _map_ray(run_point, args, address)
+    return {"scenario": str(scenario), "grids": list(grids), "sets": list(sets), "seeds": list(seeds or []),
+            "tol": tol, "engine": engine, "rows": rows[:len(points)], "periodic": rows[len(points):]}
+
+
+def pareto(rows: list[dict]) -> list[int]:
+    """Indices of the converged rows not dominated in (time to tol, broadcasts to tol)."""
+    ok = [(i, r["time_to_tol"], r["broadcasts_to_tol"]) for i, r in enumerate(rows)
+          if r["time_to_tol"] is not None and not r["diverged"]]
+    front = []
+    for i, t, b in ok:
+        if not any((t2 <= t and b2 <= b) and (t2 < t or b2 < b) for _, t2, b2 in ok):
+            front.append(i)
+    return front
+
+
+def _fmt(v, spec=".4g"):
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def to_markdown(res: dict) -> str:
+    """The sweep table (markdown), the periodic references first."""
+    tol = res["tol"]
+    front = set(pareto(res["rows"]))
+    lines = [f"| run | time to {tol:g} (s) | broadcasts to {tol:g} | vs periodic broadcasts | vs periodic time "
+             f"| final error | diverged | Pareto |", "|---|---|---|---|---|---|---|---|"]
+    ref = next((r for r in res["periodic"] if r["time_to_tol"] is not None), None)
+    for r in res["periodic"]:
+        lines.append(f"| {' '.join(r['overrides'][-2:] if not res['seeds'] else r['overrides'][-3:-1])} | "
+                     f"{_fmt(r['time_to_tol'])} | {_fmt(r['broadcasts_to_tol'], 'd')} | | | "
+                     f"{_fmt(r['final_error'], '.2e')} | {r['diverged']} | |")
+    for i, r in enumerate(res["rows"]):
+        rb = rt = None
+        if ref and r["time_to_tol"] is not None:
+            rb = r["broadcasts_to_tol"] / ref["broadcasts_to_tol"]
+            rt = r["time_to_tol"] / ref["time_to_tol"]
+        grid_part = r["overrides"][len(res["sets"]):]
+        lines.append(f"| {' '.join(grid_part)} | {_fmt(r['time_to_tol'])} | {_fmt(r['broadcasts_to_tol'], 'd')} | "
+                     f"{_fmt(rb, '.0%')} | {_fmt(rt, '.3f')}x | {_fmt(r['final_error'], '.2e')} | {r['diverged']} | "
+                     f"{'*' if i in front else ''} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(res: dict):
+    """Broadcasts to tol vs time to tol: sweep points, the Pareto front, periodic references."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.4), layout="constrained")
+    ax = fig.add_subplot()
+    rows = res["rows"]
+    pts = [(r["time_to_tol"], r["broadcasts_to_tol"]) for r in rows if r["time_to_tol"] is not None]
+    if pts:
+        ax.scatter(*zip(*pts), s=18, color="tab:blue", alpha=0.6, label="event-triggered sweep")
+    front = sorted((rows[i]["time_to_tol"], rows[i]["broadcasts_to_tol"]) for i in pareto(rows))
+    if front:
+        ax.plot(*zip(*front), "-o", color="tab:red", ms=4, label="Pareto front")
+    per = [(r["time_to_tol"], r["broadcasts_to_tol"]) for r in res["periodic"] if r["time_to_tol"] is not None]
+    if per:
+        ax.scatter(*zip(*per), marker="s", s=40, color="black", label="periodic")
+    ax.set_xlabel(f"time to {res['tol']:g} (s)")
+    ax.set_ylabel(f"broadcasts to {res['tol']:g} (all agents)")
+    ax.set_title(Path(res["scenario"]).stem + ": communication vs convergence")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    return fig
