@@ -48,6 +48,16 @@ def _as_vector(name: str, value, n_agents: int, positive: bool = False,
     return arr
 
 
+def own_entries(X: np.ndarray) -> np.ndarray:
+    """View ``X[i, i]`` for all i, shape (N, n), of an (N, N, n) C-contiguous estimate array.
+
+    A strided view (no copy, no fancy indexing): row ``i (N + 1)`` of ``X`` seen as (N*N, n).
+    Writing to it writes the diagonal of ``X``.
+    """
+    N = X.shape[0]
+    return X.reshape(N * N, X.shape[2])[:: N + 1]
+
+
 def _as_points(name: str, value, n_agents: int, dim: int) -> np.ndarray | None:
     """``value`` as a finite (N, n) array (None stays None), else ParameterError."""
     if value is None:
@@ -178,7 +188,7 @@ class Game(ABC):
         ``X`` (N, N, n) holds every agent's estimate vector; agent i's own entry
         ``X[i, i]`` is its strategy.
         """
-        x = X[np.arange(self.n_agents), np.arange(self.n_agents)]
+        x = own_entries(X)
         return self.select_subgradient(x, self.smooth_gradient(X))
 
     def broadcast(self, x: np.ndarray) -> np.ndarray:
@@ -255,8 +265,7 @@ class CournotGame(Game):
                    p=10.0, a=0.001, x0=[25, 30, 20, 30, 35])
 
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
-        idx = np.arange(self.n_agents)
-        x = X[idx, idx, 0]
+        x = own_entries(X)[:, 0]
         total = np.einsum("ijk,ijk->i", X, X)
         return (2 * self.gamma * x - self.p + self.a * total + 2 * self.a * x * x)[:, None]
 
@@ -321,8 +330,7 @@ class CoverageGame(Game):
                    x0=np.c_[np.linspace(-1.75, 1.75, 8), np.full(8, -2.2)])
 
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
-        idx = np.arange(self.n_agents)
-        x = X[idx, idx]
+        x = own_entries(X)
         xbar = np.einsum("ijk->ik", X) * (1.0 / self.n_agents)  # 5x faster than mean(axis=1)
         return self.gamma[:, None] * (x - self.targets) + self.kappa * (1 - 1 / self.n_agents) * (x - xbar)
 

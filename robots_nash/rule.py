@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import ParameterError
-from .games import Game
+from .games import Game, own_entries
 from .graphs import Graph
 
 
@@ -112,9 +112,9 @@ class StrategyRule:
         C : (N, N, n) consensus terms from :meth:`consensus`.
         """
         if self.kink == "explicit":
-            return -self.k * v - self.game.subgradient(X) - (self.alpha / self.k) * C[self._idx, self._idx]
-        x = X[self._idx, self._idx]
-        w = -self.k * v - self.game.smooth_gradient(X) - (self.alpha / self.k) * C[self._idx, self._idx]
+            return -self.k * v - self.game.subgradient(X) - (self.alpha / self.k) * own_entries(C)
+        x = own_entries(X)
+        w = -self.k * v - self.game.smooth_gradient(X) - (self.alpha / self.k) * own_entries(C)
         return w - self.game.implicit_pull(x, v, w, self.dt_s)
 
     def estimate_rate(self, C: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ import numpy as np
 
 from .communication import Scheme
 from .errors import DivergenceError, ParameterError
-from .games import Game
+from .games import Game, own_entries
 from .network import Faults, FaultyNetwork, PerfectNetwork
 from .graphs import Graph
 from .plant import IdealPlant, Plant, check_state_shape
@@ -149,11 +149,12 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         rule, graph, faults, keep_log=keep_network_log)
     net.reset(X)
     work = np.empty_like(X)
+    own = own_entries(X)  # view of X[i, i]
 
     for s in range(n_steps + 1):
         x = plant.positions()
         v = plant.velocities()
-        X[idx, idx] = x
+        own[...] = x
         # 2. communication at t_s
         if s > 0:
             net.deliver(s)
