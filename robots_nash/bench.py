@@ -103,13 +103,14 @@ def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
             mujoco.mj_step(m, d)
             L @ Xhat
 
+    # recording as in a long run: positions every step, estimate snapshots every 100 steps
     def full(k):
         simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=plant,
-                 raise_on_divergence=False)
+                 raise_on_divergence=False, estimate_frames=max(2, k // 100))
 
     def ideal(k):
         simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT,
-                 plant=IdealPlant(n, 2), raise_on_divergence=False)
+                 plant=IdealPlant(n, 2), raise_on_divergence=False, estimate_frames=max(2, k // 100))
 
     return LoopRow(n, graph_kind, _rate(raw, steps * 10), _rate(baseline, steps), _rate(full, steps),
                    _rate(ideal, steps))

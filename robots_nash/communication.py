@@ -40,16 +40,20 @@ class Scheme(ABC):
         """Prepare for a run of ``n_agents`` with step ``dt`` (s)."""
         self.n_agents, self.dt = n_agents, dt
 
+    #: True when :meth:`decide` needs the errors ``||xh^i - x^i||^2``.
+    needs_errors = False
+
     @abstractmethod
-    def decide(self, step: int, X: np.ndarray, net) -> np.ndarray | None:
+    def decide(self, step: int, err2: np.ndarray | None, net) -> np.ndarray | None:
         """Agents that broadcast at ``t = step * dt``: bool (N,), or None for nobody.
 
-        ``X`` (N, N, n) are the current estimates; ``net`` (:mod:`robots_nash.network`)
-        holds the broadcast values ``net.Xhat`` and the disagreement ``net.dis``.
+        ``err2`` (N,) are ``||xh^i - x^i||^2`` (None unless :attr:`needs_errors`); ``net``
+        (:mod:`robots_nash.network`) holds the broadcast values ``net.Xhat`` and the
+        disagreement ``net.dis``.
         """
 
-    def broadcasted(self, who: np.ndarray, X: np.ndarray, net) -> None:
-        """Agents ``who`` (int array) have just broadcast; ``net`` is already updated."""
+    def broadcasted(self, who: np.ndarray, err2: np.ndarray | None, net) -> None:
+        """Agents ``who`` (int array) have just broadcast; ``err2`` are the errors after it."""
 
     def advance(self, net) -> None:
         """Move internal variables over one step (after the broadcasts of this instant)."""
@@ -68,7 +72,7 @@ class Continuous(Scheme):
         super().reset(graph, k, alpha, dt, n_agents)
         self._all = np.ones(n_agents, dtype=bool)
 
-    def decide(self, step, X, net):
+    def decide(self, step, err2, net):
         return self._all
 
 
@@ -95,7 +99,7 @@ class Periodic(Scheme):
                                  self.period_s)
         self._all = np.ones(n_agents, dtype=bool)
 
-    def decide(self, step, X, net):
+    def decide(self, step, err2, net):
         return self._all if step % self.period_steps == 0 else None
 
     def params(self):
@@ -121,28 +125,20 @@ class _EventBase(Scheme):
         self._decay = math.exp(-self.b * dt)
         self._gain = (1.0 - self._decay) / self.b
         self.err2 = np.zeros(n_agents)
-        self._buf = None
-
-    def _errors(self, X, Xhat):
-        if self._buf is None:
-            self._buf = np.empty_like(X)
-        np.subtract(Xhat, X, out=self._buf)
-        e = self._buf.reshape(self.n_agents, -1)
-        self.err2 = np.einsum("ij,ij->i", e, e)
-        return self.err2
 
     @abstractmethod
     def _threshold(self, dis: np.ndarray) -> np.ndarray:
         ...
 
-    def decide(self, step, X, net):
-        err2 = self._errors(X, net.Xhat)
+    needs_errors = True
+
+    def decide(self, step, err2, net):
+        self.err2 = err2
         fire = (self.m2 * err2 >= self._threshold(net.dis)) & (err2 > 0.0)
         return fire if fire.any() else None
 
-    def broadcasted(self, who, X, net):
-        d = (net.Xhat[who] - X[who]).reshape(who.size, -1)
-        self.err2[who] = np.einsum("ij,ij->i", d, d)  # 0 unless values are quantised
+    def broadcasted(self, who, err2, net):
+        self.err2 = err2  # 0 for the broadcasters unless values are quantised
 
     def advance(self, net):
         """Eq. ``eta`` over one step: exact for ``-b eta``, forcing held at the step start."""

@@ -89,6 +89,11 @@ class Game(ABC):
     """
 
     name = "game"
+    #: What the smooth gradient needs of each agent's estimate vector besides its own
+    #: strategy: None (the whole vector), "sum" (``sum_j x^i_j``, shape (N, n)) or
+    #: "sumsq" (``sum_j ||x^i_j||^2``, shape (N,)). Aggregative games let the loop skip
+    #: materialising the (N, N, n) estimates every step.
+    aggregate: str | None = None
 
     def __init__(self, n_agents: int, dim: int, beta, centers):
         if int(n_agents) < 1:
@@ -103,6 +108,10 @@ class Game(ABC):
     @abstractmethod
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
         """``grad_{x_i} f_i(X[i])`` for every agent, shape (N, n); ``X`` is (N, N, n)."""
+
+    def gradient_from_aggregate(self, x: np.ndarray, agg: np.ndarray) -> np.ndarray:
+        """``grad_{x_i} f_i`` from the own strategies ``x`` (N, n) and the :attr:`aggregate`."""
+        raise NotImplementedError(f"{type(self).__name__} is not aggregative (aggregate = None)")
 
     @abstractmethod
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
@@ -264,10 +273,15 @@ class CournotGame(Game):
                    gamma=[0.4, 0.5, 0.5, 0.3, 0.3], c=[25, 48, 15, 30, 45],
                    p=10.0, a=0.001, x0=[25, 30, 20, 30, 35])
 
+    aggregate = "sumsq"
+
+    def gradient_from_aggregate(self, x: np.ndarray, agg: np.ndarray) -> np.ndarray:
+        """``2 gamma_i x_i - p + a sum_j (x^i_j)^2 + 2 a x_i^2`` with ``agg = sum_j (x^i_j)^2``."""
+        xs = x[:, 0]
+        return (2 * self.gamma * xs - self.p + self.a * agg + 2 * self.a * xs * xs)[:, None]
+
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
-        x = own_entries(X)[:, 0]
-        total = np.einsum("ijk,ijk->i", X, X)
-        return (2 * self.gamma * x - self.p + self.a * total + 2 * self.a * x * x)[:, None]
+        return self.gradient_from_aggregate(own_entries(X), np.einsum("ijk,ijk->i", X, X))
 
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
         xs = x[:, 0]
@@ -329,10 +343,15 @@ class CoverageGame(Game):
         return cls(targets=q, beta=[0.3, 1.0, 1.2, 1.0, 0.2, 0.4, 1.0, 1.3], gamma=1.0, kappa=1.5,
                    x0=np.c_[np.linspace(-1.75, 1.75, 8), np.full(8, -2.2)])
 
+    aggregate = "sum"
+
+    def gradient_from_aggregate(self, x: np.ndarray, agg: np.ndarray) -> np.ndarray:
+        """``gamma_i (x_i - q_i) + kappa (1 - 1/N)(x_i - xbar^i)`` with ``agg = sum_j x^i_j``."""
+        N = self.n_agents
+        return self.gamma[:, None] * (x - self.targets) + self.kappa * (1 - 1 / N) * (x - agg * (1.0 / N))
+
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
-        x = own_entries(X)
-        xbar = np.einsum("ijk->ik", X) * (1.0 / self.n_agents)  # 5x faster than mean(axis=1)
-        return self.gamma[:, None] * (x - self.targets) + self.kappa * (1 - 1 / self.n_agents) * (x - xbar)
+        return self.gradient_from_aggregate(own_entries(X), np.einsum("ijk->ik", X))
 
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
         xbar = x.mean(axis=0)

@@ -25,6 +25,17 @@ from .graphs import Graph
 from .rule import StrategyRule
 
 
+def gather_ranges(ptr: np.ndarray, values: np.ndarray, who: np.ndarray) -> np.ndarray:
+    """``concatenate([values[ptr[j]:ptr[j + 1]] for j in who])`` without a Python loop."""
+    starts, ends = ptr[who], ptr[who + 1]
+    lens = ends - starts
+    total = int(lens.sum())
+    if total == 0:
+        return values[:0]
+    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens)
+    return values[offsets + np.arange(total)]
+
+
 class PerfectNetwork:
     """Lossless, instantaneous broadcasts (the paper's model).
 
@@ -48,6 +59,7 @@ class PerfectNetwork:
         self._inc_edges = np.concatenate([np.arange(e.shape[0])] * 2)[order]
         self._inc_ptr = np.searchsorted(inc[order], np.arange(self.n_agents + 1))
         self._edge_sq = np.zeros(e.shape[0])
+        self._all = np.arange(self.n_agents)
 
     def reset(self, X: np.ndarray) -> None:
         """Everyone broadcasts ``X`` at t = 0."""
@@ -62,29 +74,36 @@ class PerfectNetwork:
         self._edge_sq[edges] = np.einsum("ij,ij->i", d, d)
         self.dis = 0.5 * np.bincount(self._ei, weights=self._aij * self._edge_sq, minlength=N)
 
-    def deliver(self, step: int) -> None:
-        """Deliver messages due at ``step`` (nothing is ever in flight here)."""
+    def deliver(self, step: int) -> np.ndarray | None:
+        """Deliver messages due at ``step``; agents whose ``C_i`` changed (None: none)."""
+        return None
 
     #: Below this N a full recomputation is cheaper than the incremental bookkeeping.
     incremental_min_agents = 32
 
-    def broadcast(self, step: int, who: np.ndarray, X: np.ndarray) -> None:
-        """Agents ``who`` (int array) broadcast their estimate vectors ``X[who]``.
+    def broadcast(self, step: int, who: np.ndarray, Xw: np.ndarray) -> np.ndarray:
+        """Agents ``who`` (int array) broadcast their estimate vectors ``Xw`` (len(who), N, n).
 
         Few broadcasters in a large network: ``C`` and the edge terms they touch are updated
         in place (O(|who| deg N n)); otherwise both are recomputed (O(E N n)).
+
+        Returns
+        -------
+        numpy.ndarray
+            The agents whose consensus term ``C_i`` changed (the broadcasters and their
+            neighbours; every agent after a full recomputation).
         """
         N = self.n_agents
         if N < self.incremental_min_agents or who.size > N // 4:
-            self.Xhat[who] = X[who]
+            self.Xhat[who] = Xw
             self.C = self.rule.consensus(self.Xhat)
             self._refresh_edges(slice(None))
-            return
-        delta = X[who] - self.Xhat[who]
-        self.Xhat[who] = X[who]
+            return self._all
+        delta = Xw - self.Xhat[who]
+        self.Xhat[who] = Xw
         self.rule.update_consensus(self.C, who, delta)
-        edges = np.unique(np.concatenate([self._inc_edges[self._inc_ptr[i]:self._inc_ptr[i + 1]] for i in who]))
-        self._refresh_edges(edges)
+        self._refresh_edges(np.unique(gather_ranges(self._inc_ptr, self._inc_edges, who)))
+        return np.unique(gather_ranges(self.rule._col_ptr, self.rule._col_rows, who))
 
     def stats(self) -> dict:
         return {"model": "perfect"}
@@ -193,10 +212,12 @@ class FaultyNetwork(PerfectNetwork):
             changed = True
         if changed:
             self._update_terms()
+            return self._all
+        return None
 
-    def broadcast(self, step, who, X):
+    def broadcast(self, step, who, Xw):
         f = self.faults
-        vals = self._quantise(X[who].copy())
+        vals = self._quantise(Xw.copy())
         self.Xhat[who] = vals
         lo, hi = (f.delay_steps, f.delay_steps) if np.isscalar(f.delay_steps) else f.delay_steps
         for w, j in enumerate(who):
@@ -220,6 +241,7 @@ class FaultyNetwork(PerfectNetwork):
                     heapq.heappush(self._queue, (step + int(d), self._seq, int(e), vals[w].copy(), step, log_i))
                     self._seq += 1
         self._update_terms()
+        return self._all
 
     def stats(self) -> dict:
         return {"model": "faulty", "loss": self.faults.loss, "delay_steps": self.faults.delay_steps,

@@ -95,13 +95,22 @@ class StrategyRule:
         ``delta`` has shape (len(who), N, n). Costs O(len(who) * degree * N n) instead of a
         full product; the simulator uses it when few agents broadcast at once.
         """
+        from .network import gather_ranges
+
         N = self.n_agents
-        Cf = C.reshape(N, -1)
         D = delta.reshape(len(who), -1)
-        ptr, rows, vals = self._col_ptr, self._col_rows, self._col_vals
-        for w, j in enumerate(who):
-            a, b = ptr[j], ptr[j + 1]
-            Cf[rows[a:b]] += vals[a:b, None] * D[w]
+        ptr = self._col_ptr
+        rows = gather_ranges(ptr, self._col_rows, who)
+        vals = gather_ranges(ptr, self._col_vals, who)
+        w = np.repeat(np.arange(len(who)), ptr[who + 1] - ptr[who])
+        order = np.argsort(rows, kind="stable")
+        rows, contrib = rows[order], vals[order, None] * D[w[order]]
+        first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # segments of equal rows
+        C.reshape(N, -1)[rows[first]] += np.add.reduceat(contrib, first, axis=0)
+
+    def column_rows(self, j: int) -> np.ndarray:
+        """Agents whose consensus term depends on agent j's broadcast (j and its neighbours)."""
+        return self._col_rows[self._col_ptr[j]:self._col_ptr[j + 1]]
 
     def control(self, v: np.ndarray, X: np.ndarray, C: np.ndarray) -> np.ndarray:
         """``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C[i]``, shape (N, n).
@@ -111,10 +120,14 @@ class StrategyRule:
         v : (N, n) velocities. X : (N, N, n) estimates with ``X[i, i] = x_i``.
         C : (N, N, n) consensus terms from :meth:`consensus`.
         """
+        return self.control_from(v, own_entries(X), self.game.smooth_gradient(X), own_entries(C))
+
+    def control_from(self, v: np.ndarray, x: np.ndarray, grad: np.ndarray, c_own: np.ndarray) -> np.ndarray:
+        """:meth:`control` from precomputed pieces: ``x`` (N, n) strategies, ``grad`` (N, n)
+        smooth gradients at each agent's estimate vector, ``c_own`` (N, n) = ``R_i C_i``."""
+        w = -self.k * v - grad - (self.alpha / self.k) * c_own
         if self.kink == "explicit":
-            return -self.k * v - self.game.subgradient(X) - (self.alpha / self.k) * own_entries(C)
-        x = own_entries(X)
-        w = -self.k * v - self.game.smooth_gradient(X) - (self.alpha / self.k) * own_entries(C)
+            return w - (self.game.select_subgradient(x, grad) - grad)
         return w - self.game.implicit_pull(x, v, w, self.dt_s)
 
     def estimate_rate(self, C: np.ndarray) -> np.ndarray:

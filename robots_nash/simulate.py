@@ -21,12 +21,17 @@ import numpy as np
 
 from .communication import Scheme
 from .errors import DivergenceError, ParameterError
+from .estimates import EagerEstimates, LazyEstimates
 from .games import Game, own_entries
 from .network import Faults, FaultyNetwork, PerfectNetwork
 from .graphs import Graph
 from .plant import IdealPlant, Plant, check_state_shape
 from .record import EventLog, RunRecord
 from .rule import StrategyRule, check_positive
+
+
+#: From this many agents on, aggregative games use the O(N n)-per-step lazy estimate store.
+LAZY_MIN_AGENTS = 32
 
 
 def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
@@ -62,7 +67,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
              divergence_bound: float | None = None,
              progress: Callable[[int, int], None] | None = None,
              raise_on_divergence: bool = True, kink: str = "implicit",
-             faults: Faults | None = None, keep_network_log: bool = False) -> RunRecord:
+             faults: Faults | None = None, keep_network_log: bool = False,
+             estimates: str | None = None) -> RunRecord:
     """Run eq. ``dsur`` under ``scheme`` on ``plant`` for ``duration_s`` seconds.
 
     Parameters
@@ -102,6 +108,10 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     keep_network_log : bool
         Keep every message (for tests of the fault model); the network is returned in
         ``record.meta["network_object"]`` then.
+    estimates : {"lazy", "eager"}, optional
+        Estimate store (:mod:`robots_nash.estimates`); default lazy for aggregative games
+        with at least ``LAZY_MIN_AGENTS`` agents, eager otherwise. Both give the same
+        trajectory up to rounding.
     raise_on_divergence : bool
         True: raise :class:`DivergenceError` (with the partial record attached);
         False: return the partial record with ``diverged = True``.
@@ -123,22 +133,24 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         scale = max(1.0, float(np.abs(x0).max()), float(np.abs(game.centers).max()),
                     0.0 if ne is None else float(np.abs(ne).max()))
         divergence_bound = 1e6 * scale
-    X = initial_estimates(estimates0, x0)
+    X0 = initial_estimates(estimates0, x0)
     plant.reset(x0, v0)
     scheme.reset(graph, rule.k, rule.alpha, dt_s, N)
-
-    idx = np.arange(N)
+    if estimates is None:
+        estimates = "lazy" if N >= LAZY_MIN_AGENTS and game.aggregate is not None else "eager"
+    if estimates not in ("lazy", "eager"):
+        raise ParameterError("estimates", "'lazy', 'eager' or None (automatic)", estimates)
+    est = (LazyEstimates if estimates == "lazy" else EagerEstimates)(X0, -rule.alpha * dt_s)
 
     n_rec = n_steps // record_every + 2
     times = np.empty(n_rec)
     pos = np.empty((n_rec, N, n))
     vel = np.empty((n_rec, N, n))
-    frame_bytes = X.nbytes
-    estimate_frames = int(max(2, min(estimate_frames, estimate_budget_bytes // frame_bytes)))
+    estimate_frames = int(max(2, min(estimate_frames, estimate_budget_bytes // X0.nbytes)))
     est_every = max(1, n_steps // estimate_frames)
     n_est = n_steps // est_every + 2
     est_t = np.empty(n_est)
-    est = np.empty((n_est, N, N, n))
+    est_buf = np.empty((n_est, N, N, n))
     ev_steps: list[np.ndarray] = []
     ev_agents: list[np.ndarray] = []
     r = e_r = 0
@@ -147,28 +159,37 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     last = {"x": x0.copy(), "v": v0.copy(), "estimates": None}
     net = PerfectNetwork(rule, graph) if faults is None or not faults.active else FaultyNetwork(
         rule, graph, faults, keep_log=keep_network_log)
-    net.reset(X)
-    work = np.empty_like(X)
-    own = own_entries(X)  # view of X[i, i]
+    net.reset(X0)
+    est.rebase(None, net.C, net.Xhat, 0)
+    needs_errors = scheme.needs_errors
 
     for s in range(n_steps + 1):
         x = plant.positions()
         v = plant.velocities()
-        own[...] = x
+        est.set_own(x, s)
         # 2. communication at t_s
+        err2 = None
         if s > 0:
-            net.deliver(s)
-            mask = scheme.decide(s, X, net)
+            changed = net.deliver(s)
+            if changed is not None:
+                est.rebase(changed, net.C, net.Xhat, s)
+            if needs_errors:
+                err2 = est.err2(net.Xhat, s)
+            mask = scheme.decide(s, err2, net)
             if mask is not None:
                 who = np.nonzero(mask)[0]
-                net.broadcast(s, who, X)
-                scheme.broadcasted(who, X, net)
+                changed = net.broadcast(s, who, est.rows(who, s))
+                est.rebase(changed, net.C, net.Xhat, s)
+                if needs_errors:
+                    err2 = est.err2(net.Xhat, s)
+                scheme.broadcasted(who, err2, net)
                 if not scheme.every_step:
                     ev_agents.append(who)
                     ev_steps.append(np.full(who.size, s))
         # 3. check, then record (a diverged state is reported, never recorded)
         final = s == n_steps
         snap = s % est_every == 0 or final
+        X = est.full(s) if snap else None
         bad = not (np.abs(x).max() <= divergence_bound and np.abs(v).max() <= divergence_bound
                    and (not snap or np.abs(X).max() <= divergence_bound))
         if bad:
@@ -181,16 +202,14 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
             pos[r], vel[r] = x, v
             r += 1
         if snap:
-            est_t[e_r], est[e_r] = s * dt_s, X
+            est_t[e_r], est_buf[e_r] = s * dt_s, X
             e_r += 1
         last["x"][:], last["v"][:] = x, v
         if final:
             break
         # 4. rule, estimates, scheme, plant
-        u = rule.control(v, X, net.C)
-        # x^i_-i += dt * (-alpha S_i C_i); own entries are overwritten from the plant next step
-        np.multiply(net.C, -rule.alpha * dt_s, out=work)
-        X += work
+        u = rule.control_from(v, x, est.gradient(game, s), own_entries(net.C))
+        est.advance(net.C)  # x^i_-i += -alpha dt S_i C_i (a no-op for the lazy store)
         scheme.advance(net)
         plant.apply(u)
         plant.step(dt_s)
@@ -199,7 +218,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
 
     if progress is not None:
         progress(n_steps, n_steps)
-    last["estimates"] = est[e_r - 1].copy() if diverged else X.copy()
+    last["estimates"] = est_buf[e_r - 1].copy() if diverged else np.array(X)
     if diverged and times[r - 1] < (s - 1) * dt_s:  # keep the last finite state in the record
         times[r], pos[r], vel[r] = (s - 1) * dt_s, last["x"], last["v"]
         r += 1
@@ -214,7 +233,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         errors = np.full(r, np.nan)
     # views of the preallocated buffers (untouched tail pages are never made resident)
     record = RunRecord(times_s=times[:r], positions=P, velocities=vel[:r],
-                       errors=errors, estimates=est[:e_r], estimate_times_s=est_t[:e_r],
+                       errors=errors, estimates=est_buf[:e_r], estimate_times_s=est_t[:e_r],
                        final_estimates=last["estimates"], events=events, nash_equilibrium=ne, dt_s=dt_s,
                        diverged=diverged, message=message,
                        meta={"k": rule.k, "alpha": rule.alpha, **scheme.params(),

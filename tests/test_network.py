@@ -24,8 +24,8 @@ def test_faulty_network_without_faults_equals_perfect(rng):
         X = X + rng.normal(scale=0.1, size=X.shape)
         who = np.nonzero(rng.random(N) < 0.3)[0]
         if who.size:
-            a.broadcast(step, who, X)
-            b.broadcast(step, who, X)
+            a.broadcast(step, who, X[who])
+            b.broadcast(step, who, X[who])
         np.testing.assert_allclose(a.C, b.C, atol=1e-12)
         np.testing.assert_allclose(a.dis, b.dis, atol=1e-12)
         # and both equal the definitions computed from scratch
