@@ -172,7 +172,7 @@ def to_markdown(res: dict) -> str:
             rt = r["time_to_tol"] / ref["time_to_tol"]
         grid_part = r["overrides"][len(res["sets"]):]
         lines.append(f"| {' '.join(grid_part)} | {_fmt(r['time_to_tol'])} | {_fmt(r['broadcasts_to_tol'], 'd')} | "
-                     f"{_fmt(rb, '.0%')} | {_fmt(rt, '.3f')}x | {_fmt(r['final_error'], '.2e')} | {r['diverged']} | "
+                     f"{_fmt(rb, '.0%')} | {_fmt(rt, '.3f') + ('x' if rt is not None else '')} | {_fmt(r['final_error'], '.2e')} | {r['diverged']} | "
                      f"{'*' if i in front else ''} |")
     return "\n".join(lines) + "\n"
 
