@@ -33,10 +33,17 @@ class LoopRow:
     baseline: float
     full_loop: float
     ideal_loop: float
+    substeps: int = 5
+    full_loop_substeps: float = float("nan")
 
     @property
     def full_vs_raw(self) -> float:
         return self.full_loop / self.raw_mj_step
+
+    @property
+    def substeps_vs_raw(self) -> float:
+        """Physics steps/s of the loop with the controller every ``substeps`` physics steps."""
+        return self.full_loop_substeps / self.raw_mj_step
 
     @property
     def full_cost_vs_baseline(self) -> float:
@@ -112,8 +119,15 @@ def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
         simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT,
                  plant=IdealPlant(n, 2), raise_on_divergence=False, estimate_frames=max(2, k // 100))
 
+    sub = 5
+    plant_sub = MuJoCoPlant.build(n, 2, timestep_s=DT / sub, targets=game.targets)
+
+    def full_sub(k):
+        simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=plant_sub,
+                 raise_on_divergence=False, estimate_frames=max(2, k // 100))
+
     return LoopRow(n, graph_kind, _rate(raw, steps * 10), _rate(baseline, steps), _rate(full, steps),
-                   _rate(ideal, steps))
+                   _rate(ideal, steps), sub, sub * _rate(full_sub, steps))
 
 
 def fit_exponent(rows: list[LoopRow], graph_kind: str) -> float:
@@ -137,8 +151,8 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
             rows.append(loop_row(n, kind, steps))
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                        "python": platform.python_version()},
-           "loop": [asdict(r) | {"full_vs_raw": r.full_vs_raw, "full_cost_vs_baseline": r.full_cost_vs_baseline}
-                    for r in rows],
+           "loop": [asdict(r) | {"full_vs_raw": r.full_vs_raw, "full_cost_vs_baseline": r.full_cost_vs_baseline,
+                                 "substeps_vs_raw": r.substeps_vs_raw} for r in rows],
            "exponent": {k: fit_exponent(rows, k) for k in graph_kinds}}
     if render:
         try:
@@ -154,13 +168,19 @@ def to_markdown(res: dict) -> str:
     """The benchmark table as markdown."""
     m = res["machine"]
     lines = [f"Machine: {m['platform']}, {m['processor']}, Python {m['python']} (one run, one thread).", "",
-             "| N | graph | raw mj_step /s | mj_step + consensus /s | full loop /s | ideal loop /s | full / raw | full cost / baseline |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| N | graph | raw mj_step /s | mj_step + consensus /s | full loop /s | ideal loop /s | full / raw "
+             "| full cost / baseline | full, 5 substeps (physics steps/s) | that / raw |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["loop"]:
         lines.append(f"| {r['n_agents']} | {r['graph']} | {r['raw_mj_step']:,.0f} | {r['baseline']:,.0f} | "
                      f"{r['full_loop']:,.0f} | {r['ideal_loop']:,.0f} | {r['full_vs_raw']:.0%} | "
-                     f"{r['full_cost_vs_baseline']:.2f}x |")
-    lines += ["", "Per-step cost of the full loop ~ (N^2 n)^p: " +
+                     f"{r['full_cost_vs_baseline']:.2f}x | {r['full_loop_substeps']:,.0f} | {r['substeps_vs_raw']:.0%} |")
+    lines += ["", "Rates are steps per second, RK4, dt = 0.01 s, coverage game, dynamic event trigger. "
+              "*full loop*: MuJoCo + rule + communication + recording (positions every step, estimate "
+              "snapshots every 100 steps), controller at every physics step; *baseline*: raw mj_step "
+              "plus one sparse consensus product L @ xh per step; *5 substeps*: physics at 5x the "
+              "controller rate (timestep 2 ms, control every 10 ms), in physics steps/s.",
+              "", "Per-step cost of the full loop ~ (N^2 n)^p: " +
               ", ".join(f"p = {v:.2f} ({k})" for k, v in res["exponent"].items())]
     rend = res.get("render")
     if isinstance(rend, list):
