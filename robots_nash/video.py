@@ -1,0 +1,1085 @@
+"""Off-screen video of a run: MuJoCo renders the robots from a :class:`RunRecord`.
+
+:func:`write_video` replays ``record.positions`` in the robot scene of
+:func:`robots_nash.scene.build_scene` (so records of the ideal plant render too) and draws,
+per frame:
+
+* the robots (scene geoms), the NE ghosts and the coverage targets (already in the scene);
+* a fading trail behind each robot (LINE geoms whose alpha decays over ``trail_s``);
+* the communication edges of the graph (thin grey LINE geoms between robots);
+* a flash on each robot when it broadcasts: a bright flat disc around it (the robot's sphere
+  pokes out of it) that grows and fades over ``flash_s``. For schemes where every agent
+  broadcasts at every step (``record.events.every_step``, the continuous scheme) there are
+  no individual events to flash: each robot wears a steady, subtle glow instead;
+* a text box (top left, MuJoCo's own ``mjr_overlay`` font on a translucent box) with the
+  simulated time, the error ``max_i ||x_i - x_i*||`` (interpolated, scientific format) and
+  the cumulative number of broadcasts after t = 0 (as ``EventLog.until``).
+
+Timing: frame k shows simulated time ``k * speed / fps`` (real time for ``speed = 1``), so
+there are ``floor(duration * fps / speed) + 1`` frames. ``trail_s`` and ``flash_s`` are
+seconds of *video* (``trail_s * speed`` simulated seconds), so flashes stay visible at any
+speed; a flash lasts at least 1.5 frames.
+
+Pipeline (software GL shares the CPU with the encoder, so every per-frame cost counts):
+
+* everything per frame (poses, trail segments, flash intensities, counts, errors) is
+  precomputed with numpy before the first frame;
+* the overlay geoms are appended to ``MjvScene.geoms`` with vectorised numpy stores into
+  the C array (its layout is discovered at start-up and checked field by field against
+  ``mjv_initGeom`` / ``mjv_connector``; a per-geom fallback is used if the check fails);
+* the calling thread renders (the GL context belongs to it) with the public API
+  (``mujoco.GLContext``, ``mjr_render``, ``mjr_overlay``, ``mjr_readPixels``) into a
+  small pool of frame buffers, rows bottom-up (no flip copy: ffmpeg's ``vflip`` is free);
+  the skybox is switched off when the camera cannot see it (the top view);
+* a writer thread pipes the frames to ffmpeg (imageio-ffmpeg, libx264 ``ultrafast``,
+  yuv420p), which encodes in its own process while the next frame renders.
+
+Files are written atomically: a temporary file in the same directory is renamed over
+``path`` only when complete, so an interrupted export never leaves a truncated video.
+
+The module imports MuJoCo lazily: importing it never needs OpenGL. Any failure to get a GL
+context raises :class:`VideoUnavailable` with the reason from
+:func:`robots_nash.glbackend.gl_status`.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import queue
+import secrets
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ParameterError, RobotsNashError
+from .record import EventLog, RunRecord
+
+X264_PRESET = "ultrafast"  # encoding shares the CPU with software GL; 3x faster than veryfast
+X264_CRF = 23
+POOL_SIZE = 4  # frame buffers in flight between the renderer and the writer thread
+GIF_TARGET_FPS = 10.0
+GIF_MAX_FRAMES = 400
+GIF_MAX_WIDTH = 480
+EDGE_RGBA = (0.45, 0.47, 0.50, 1.0)  # opaque: cheaper to render than blended lines
+FLASH_RGB = (1.0, 0.85, 0.15)
+GLOW_ALPHA = 0.18  # every_step schemes: steady glow instead of flashes
+TRAIL_ALPHA = 0.85
+TRAIL_SEGMENTS = 16  # segments per robot per trail (fewer for large N, see _trail_segments)
+MAX_TRAIL_GEOMS = 600  # many robots: shorter-resolution trails (each LINE is a GL draw call)
+TEXT_LABELS = "time\nerror max|x_i - x_i*|\nbroadcasts"
+AUTO_SPAN_M = 2.0  # without any scene options, the run's extent is drawn this big
+EMISSION = {"line": 1.0, "sphere": 0.6, "ellipsoid": 0.8}  # overlay geoms glow a little
+
+
+class VideoUnavailable(RobotsNashError):
+    """No video can be made here (no OpenGL context, or MuJoCo cannot be imported)."""
+
+
+class VideoResult(dict):
+    """The facts :func:`write_video` returns; also path-like (``os.fspath`` gives the file).
+
+    Keys: ``frames, width, height, fps, speed, path, gif_path, gif_frames,
+    seconds_of_simulation, render_fps, wall_s, setup_s, encoder, gl_backend, overlay``.
+    """
+
+    def __fspath__(self) -> str:
+        return str(self["path"] or self["gif_path"])
+
+
+# ---- public API ----------------------------------------------------------------------------
+def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs=None,
+                plant_options=None, ne_positions=None, targets=None, fps: float = 30,
+                speed: float = 1.0, width: int = 640, height: int = 480, gif_path=None,
+                camera: str = "top", trail_s: float = 3.0, flash_s: float = 0.2,
+                progress: Callable[[int, int], None] | None = None) -> VideoResult:
+    """Render ``record`` off-screen to an H.264 MP4 (and optionally a GIF).
+
+    Parameters
+    ----------
+    record : RunRecord
+        The run; ``positions`` (T, N, n) with n = 1 or 2 are replayed, linearly interpolated
+        to the frame times.
+    path : str or Path
+        Output file. A ``.gif`` suffix writes only a GIF there (no MP4); any other suffix
+        writes H.264 in the container ffmpeg picks for it (``.mp4``).
+    graph : Graph, optional
+        Communication graph; its edges are drawn between the robots (none if omitted).
+    scene : SceneInfo, optional
+        A built scene; default ``build_scene(N, n, **kwargs)`` with kwargs from
+        ``plant_options``, then ``scene_kwargs``, then ``ne_positions`` / ``targets``
+        (NE ghosts default to ``record.nash_equilibrium``).
+    scene_kwargs : dict, optional
+        :func:`robots_nash.scene.build_scene` arguments (scale, offset, targets...).
+    plant_options : object, optional
+        An object with some of :data:`robots_nash.mujoco_plant.SCENE_OPTIONS` as attributes
+        (the scenario's ``[plant]`` section).
+    ne_positions, targets : array_like, optional
+        (N, n) NE ghosts and (m, n) targets in strategy units.
+    fps : float
+        Frames per second of the video (> 0).
+    speed : float
+        Simulated seconds per second of video (> 0).
+    width, height : int
+        Frame size in pixels: even, >= 16, at most the model's off-screen framebuffer
+        (``<visual><global offwidth offheight>``, 1280 x 720 in the robot scene).
+    gif_path : str or Path, optional
+        Also write a GIF there (about 10 frames/s, at most 480 px wide and 400 frames).
+    camera : str
+        Camera name: ``"top"`` (orthographic, default) or ``"persp"``.
+    trail_s, flash_s : float
+        Trail length and flash duration in seconds of video (>= 0; 0 disables).
+    progress : callable(frame, n_frames), optional
+        Called about 100 times, last with ``frame == n_frames``.
+
+    Returns
+    -------
+    VideoResult
+        A dict (frames, width, height, fps, path, gif_path, seconds_of_simulation,
+        render_fps, encoder, ...) that ``os.fspath`` turns into the written file.
+
+    Raises
+    ------
+    ParameterError
+        Bad sizes, rates or record shapes.
+    VideoUnavailable
+        No OpenGL context (or MuJoCo cannot be imported, or ffmpeg fails); the message says
+        how to fix it.
+
+    Notes
+    -----
+    Call :func:`robots_nash.glbackend.choose_backend` before mujoco's first import in the
+    process (this function does it too, which only helps if mujoco is not imported yet).
+    When no scale is given (no ``scene``, no ``scale`` in ``scene_kwargs`` or
+    ``plant_options``) the run, the NE, the targets and the origin are drawn about
+    ``AUTO_SPAN_M`` = 2 m across. Flashes come from ``record.events``; schemes that
+    broadcast at every step get a steady glow instead. The text shows the broadcasts after
+    t = 0, as ``record.events.until(t)``.
+    """
+    t_setup = time.perf_counter()
+    path = Path(path)
+    gif_only = path.suffix.lower() == ".gif"
+    mp4_path = None if gif_only else path
+    if gif_only and gif_path is not None and Path(gif_path) != path:
+        raise ParameterError("gif_path", f"None when path is itself a GIF ({path})", gif_path)
+    gif_path = path if gif_only else (Path(gif_path) if gif_path is not None else None)
+    fps = _positive("fps", fps)
+    speed = _positive("speed", speed)
+    trail_s = _nonnegative("trail_s", trail_s)
+    flash_s = _nonnegative("flash_s", flash_s)
+    width, height = _frame_size(width, height)
+    times, positions = _check_record(record)
+    if progress is not None and not callable(progress):
+        raise ParameterError("progress", "a callable(frame, n_frames) or None", progress)
+    for p in (mp4_path, gif_path):
+        if p is not None and not p.parent.is_dir():
+            raise ParameterError("path", "a file in an existing directory", str(p))
+
+    mujoco = _import_mujoco()
+    if scene is None:
+        scene = _build_scene(record, scene_kwargs, plant_options, ne_positions, targets)
+    if (scene.n_agents, scene.dim) != positions.shape[1:]:
+        raise ParameterError("scene", f"a scene of {positions.shape[1]} robots with "
+                             f"{positions.shape[2]}-D strategies (as the record)",
+                             f"{scene.n_agents} robots, dim {scene.dim}")
+    model = scene.model
+    _check_framebuffer(model, width, height)
+    cam_id = _camera_id(mujoco, model, camera)
+    _require_gl()
+
+    plan = _Plan(scene, record, times, positions, graph, fps=fps, speed=speed,
+                 trail_s=trail_s, flash_s=flash_s)
+    off = _make_offscreen(mujoco, model, width, height,
+                          max_geom=model.ngeom + plan.max_overlay + 64)
+    try:
+        result = _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path,
+                         width, height, fps, progress, t_setup)
+    finally:
+        off.close()
+    result.update(speed=speed, seconds_of_simulation=plan.duration)
+    return result
+
+
+def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
+                     frames: int = 120, repeats: int = 1) -> dict:
+    """Bare renderer vs full export frames/s, measured in one run.
+
+    *Bare*: ``mujoco.Renderer.update_scene`` + ``render`` (which reads the pixels back) of
+    the robot scene, for ``frames`` frames of a synthetic moving record (poses set per frame
+    as the export does; shadows, reflections and skybox off). *Export*: :func:`write_video`
+    of the same record with every overlay (trails, edges of a ring graph, flashes, text) to
+    a temporary MP4; its frames/s runs from the first rendered frame until ffmpeg has
+    finished (GL context creation and ffmpeg start-up are ``export_setup_s``).
+    ``repeats > 1`` alternates both measurements and keeps the best of each (the machine's
+    load changes between runs; software GL shares the CPU with everything else).
+
+    Returns
+    -------
+    dict
+        ``bare_fps, export_fps, ratio (export / bare), export_total_fps`` (including setup),
+        ``export_setup_s, n_agents, width, height, frames, encoder, gl_backend, overlay``.
+    """
+    from . import graphs
+
+    n_agents = _int_at_least("n_agents", n_agents, 1)
+    frames = _int_at_least("frames", frames, 2)
+    repeats = _int_at_least("repeats", repeats, 1)
+    width, height = _frame_size(width, height)
+    mujoco = _import_mujoco()
+    from .scene import build_scene
+
+    fps = 30.0
+    record = _synthetic_record(n_agents, duration=(frames - 1) / fps)
+    graph = graphs.ring(n_agents) if n_agents >= 3 else None
+    scene = build_scene(n_agents, 2, ne_positions=record.nash_equilibrium,
+                        targets=record.nash_equilibrium + 0.1)
+    _check_framebuffer(scene.model, width, height)
+    qpos_frames = _Plan(scene, record, record.times_s, record.positions, None, fps=fps,
+                        speed=1.0, trail_s=0.0, flash_s=0.0).qpos
+    bare, export, total, res = 0.0, 0.0, 0.0, {}
+    for _ in range(repeats):
+        bare = max(bare, _bare_fps(mujoco, scene, qpos_frames, width, height))
+        with tempfile.TemporaryDirectory(prefix="robots_nash_bench_") as tmp:
+            t0 = time.perf_counter()
+            res = write_video(record, Path(tmp) / "bench.mp4", graph=graph, scene=scene,
+                              fps=fps, width=width, height=height)
+            total = max(total, res["frames"] / (time.perf_counter() - t0))
+        export = max(export, res["render_fps"])
+    return {"bare_fps": bare, "export_fps": export, "ratio": export / bare,
+            "export_total_fps": total, "export_setup_s": res["setup_s"],
+            "n_agents": n_agents, "width": width, "height": height, "frames": res["frames"],
+            "encoder": res["encoder"], "gl_backend": res["gl_backend"],
+            "overlay": res["overlay"]}
+
+
+def _bare_fps(mujoco, scene, qpos_frames: np.ndarray, width: int, height: int) -> float:
+    """Frames/s of ``Renderer.update_scene`` + ``render(out=...)`` over ``qpos_frames``."""
+    from .glbackend import note_failure
+
+    _require_gl()
+    model = scene.model
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as exc:
+        note_failure(f"no OpenGL context: mujoco.Renderer failed ({exc})")
+        raise VideoUnavailable(f"no OpenGL context: mujoco.Renderer failed ({exc})") from exc
+    try:
+        flags = renderer.scene.flags
+        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG",
+                     "mjRND_HAZE"):
+            if hasattr(mujoco.mjtRndFlag, flag):
+                flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        cam = _fixed_camera(mujoco, scene.camera_ids["top"])
+        buf = np.empty((height, width, 3), np.uint8)
+        adr = scene.qpos_adr.ravel()
+        for k in range(-min(5, len(qpos_frames)), len(qpos_frames)):  # 5 warm-up frames
+            if k == 0:
+                t0 = time.perf_counter()
+            data.qpos[adr] = qpos_frames[max(k, 0)]
+            _pose(mujoco, model, data)
+            renderer.update_scene(data, cam)
+            renderer.render(out=buf)
+        return len(qpos_frames) / (time.perf_counter() - t0)
+    finally:
+        renderer.close()
+
+
+# ---- validation ------------------------------------------------------------------------------
+def _positive(name: str, val) -> float:
+    if isinstance(val, bool) or not isinstance(val, (int, float, np.number)) \
+            or not np.isfinite(val) or val <= 0:
+        raise ParameterError(name, "a finite number > 0", val)
+    return float(val)
+
+
+def _nonnegative(name: str, val) -> float:
+    if isinstance(val, bool) or not isinstance(val, (int, float, np.number)) \
+            or not np.isfinite(val) or val < 0:
+        raise ParameterError(name, "a finite number >= 0", val)
+    return float(val)
+
+
+def _int_at_least(name: str, val, lo: int) -> int:
+    if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
+        raise ParameterError(name, f"an integer >= {lo}", val)
+    return int(val)
+
+
+def _frame_size(width, height) -> tuple[int, int]:
+    for name, val in (("width", width), ("height", height)):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 16:
+            raise ParameterError(name, "an integer >= 16 (pixels)", val)
+        if val % 2:
+            raise ParameterError(name, "an even number of pixels (H.264 / yuv420p needs even "
+                                       "frame sizes)", val)
+    return int(width), int(height)
+
+
+def _check_framebuffer(model, width: int, height: int) -> None:
+    offw, offh = int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
+    for name, val, lim, attr in (("width", width, offw, "offwidth"),
+                                 ("height", height, offh, "offheight")):
+        if val > lim:
+            raise ParameterError(name, f"<= {lim} pixels, the model's off-screen framebuffer "
+                                       f"{offw}x{offh} (<visual><global {attr}>)", val)
+
+
+def _check_record(record) -> tuple[np.ndarray, np.ndarray]:
+    times = np.asarray(getattr(record, "times_s", None), dtype=float)
+    pos = np.asarray(getattr(record, "positions", None), dtype=float)
+    if times.ndim != 1 or times.size < 1 or pos.ndim != 3 or pos.shape[0] != times.size:
+        raise ParameterError("record", "times_s (T,) and positions (T, N, n), T >= 1",
+                             f"times {times.shape}, positions {pos.shape}")
+    if pos.shape[2] not in (1, 2):
+        raise ParameterError("record", "1- or 2-dimensional strategies (the robot scene is a "
+                                       "rail or a plane)", f"dim {pos.shape[2]}")
+    if not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0):
+        raise ParameterError("record.times_s", "finite, non-decreasing", "other")
+    if not np.all(np.isfinite(pos)):
+        raise ParameterError("record.positions", "finite values (a diverged run has none to "
+                                                 "draw)", "nan or inf")
+    return times, pos
+
+
+def _camera_id(mujoco, model, camera) -> int:
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, str(camera))
+    if cid < 0:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise ParameterError("camera", f"one of {names}", camera)
+    return cid
+
+
+# ---- GL / MuJoCo -----------------------------------------------------------------------------
+def _import_mujoco():
+    """``mujoco``, imported after :func:`~robots_nash.glbackend.choose_backend`."""
+    from .glbackend import choose_backend, gl_status
+
+    choose_backend()  # no-op if the user set MUJOCO_GL or mujoco is already imported
+    try:
+        import mujoco
+    except Exception as exc:  # a broken MUJOCO_GL makes the import itself fail
+        ok, reason = gl_status()
+        raise VideoUnavailable(reason if not ok else
+                               f"`import mujoco` failed ({type(exc).__name__}: {exc})") from exc
+    return mujoco
+
+
+def _require_gl() -> None:
+    """Raise :class:`VideoUnavailable` unless a GL context can be made in this process.
+
+    Asked *before* any context of our own: after one failed ``mjr_makeContext`` another
+    attempt aborts the process (see :func:`robots_nash.glbackend.gl_status`).
+    """
+    from .glbackend import gl_status
+
+    ok, reason = gl_status()
+    if not ok:
+        raise VideoUnavailable(reason)
+
+
+def _pose(mujoco, model, data) -> None:
+    """Poses of bodies, geoms, cameras and lights for the qpos just written.
+
+    ``mj_kinematics`` alone leaves ``cam_xpos`` / ``cam_xmat`` untouched (zero before any
+    ``mj_forward``), which would render from the origin; ``mj_camlight`` updates them.
+    """
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+
+
+def _fixed_camera(mujoco, cam_id: int):
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+    cam.fixedcamid = cam_id
+    return cam
+
+
+def _build_scene(record, scene_kwargs, plant_options, ne_positions, targets):
+    from .mujoco_plant import SCENE_OPTIONS
+    from .scene import build_scene
+
+    kwargs = {}
+    if plant_options is not None:
+        kwargs.update({k: getattr(plant_options, k) for k in SCENE_OPTIONS
+                       if getattr(plant_options, k, None) is not None})
+    kwargs.update(scene_kwargs or {})
+    if ne_positions is not None:
+        kwargs["ne_positions"] = ne_positions
+    elif "ne_positions" not in kwargs and record.nash_equilibrium is not None:
+        kwargs["ne_positions"] = record.nash_equilibrium
+    if targets is not None:
+        kwargs["targets"] = targets
+    if "scale" not in kwargs:
+        kwargs["scale"] = _auto_scale(record, kwargs)
+    # physics-only options do not change the picture
+    for key in ("integrator", "timestep_s"):
+        kwargs.pop(key, None)
+    return build_scene(record.n_agents, record.dim, **kwargs)
+
+
+def _auto_scale(record, kwargs) -> float:
+    """Metres per strategy unit when nobody chose one: the run (with 0, NE, targets and the
+    offset's origin, which the scene's arena always includes) spans ``AUTO_SPAN_M``."""
+    pts = [np.asarray(record.positions, float).reshape(-1, record.dim),
+           np.zeros((1, record.dim))]
+    for key in ("ne_positions", "targets"):
+        if kwargs.get(key) is not None:
+            pts.append(np.asarray(kwargs[key], float).reshape(-1, record.dim))
+    pts = np.concatenate(pts)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    span = float(np.max(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
+    return AUTO_SPAN_M / span if span > 0 else 1.0
+
+
+# ---- per-frame plan (all vectorised, before rendering) --------------------------------------
+class _Plan:
+    """Everything drawn in each frame, precomputed."""
+
+    def __init__(self, scene, record, times, positions, graph, *, fps, speed, trail_s,
+                 flash_s):
+        N = scene.n_agents
+        self.N, self.scene = N, scene
+        self.duration = float(times[-1])
+        self.n_frames = int(math.floor(self.duration * fps / speed + 1e-9)) + 1
+        self.t = np.arange(self.n_frames) * (speed / fps)
+        X = _interp(times, positions, self.t)  # (F, N, n)
+        self.qpos_adr = scene.qpos_adr.ravel()
+        self.qpos = (scene.scale * X + scene.offset).reshape(self.n_frames, -1)
+        self.world = self._world(X)  # (F, N, 3)
+        self.r = scene.robot_radius_m
+
+        errors = np.asarray(getattr(record, "errors", np.full(len(times), np.nan)), float)
+        self.errors = (_interp(times, errors[:, None, None], self.t)[:, 0, 0]
+                       if errors.shape == times.shape else np.full(self.n_frames, np.nan))
+        events = getattr(record, "events", None)
+        self.counts = _broadcast_counts(events, self.t, N)
+        self.every_step = bool(getattr(events, "every_step", False))
+
+        # flashes (video seconds -> simulated seconds), at least 1.5 frames long
+        self.flash = np.zeros((self.n_frames, N))
+        if flash_s > 0 and events is not None and not self.every_step:
+            dur = max(flash_s, 1.5 / fps) * speed
+            for i in range(N):
+                ti = np.sort(np.asarray(events.agent_times(i), dtype=float))
+                if ti.size == 0:
+                    continue
+                j = np.searchsorted(ti, self.t + 1e-12, side="right") - 1
+                age = self.t - ti[np.maximum(j, 0)]
+                self.flash[:, i] = np.where(j >= 0, np.clip(1 - age / dur, 0, 1), 0.0)
+
+        # edges: unique unordered pairs of the graph
+        self.edges = np.zeros((0, 2), dtype=np.intp)
+        if graph is not None:
+            e = np.asarray(graph.edges, dtype=np.intp).reshape(-1, 2)
+            e = np.unique(np.sort(e, axis=1), axis=0)
+            e = e[(e[:, 0] != e[:, 1]) & (e.max(axis=1, initial=-1) < N)] if e.size else e
+            self.edges = e
+
+        # trails on a global time grid (coherent from frame to frame)
+        self.trail_sim = trail_s * speed
+        self.n_seg = _trail_segments(N) if self.trail_sim > 0 and self.duration > 0 else 0
+        if self.n_seg:
+            self.delta = self.trail_sim / self.n_seg
+            J = int(math.ceil(self.duration / self.delta - 1e-9))
+            self.grid_t = np.arange(J + 1) * self.delta
+            G = self._world(_interp(times, positions, self.grid_t))  # (J+1, N, 3)
+            self.grid = G
+            self.seg_pos, self.seg_mat, self.seg_len = _segments(G[:-1], G[1:])  # (J, N, ..)
+        self.max_overlay = len(self.edges) + N * (self.n_seg + 2) + N
+
+    def _world(self, X: np.ndarray) -> np.ndarray:
+        s = self.scene
+        q = s.scale * X + s.offset
+        if s.dim == 1:
+            y = np.broadcast_to(s.rail_y_m, q.shape[:-1])
+            xy = np.stack([q[..., 0], y], axis=-1)
+        else:
+            xy = q
+        z = np.full(q.shape[:-1] + (1,), s.z_m)
+        return np.concatenate([xy, z], axis=-1).astype(np.float32)  # what mjvGeom stores
+
+    def text(self, k: int) -> tuple[str, str]:
+        """(labels, values) of the text box of frame ``k``: two aligned columns."""
+        err = self.errors[k]
+        e = f"{err:.2e}" if np.isfinite(err) else "n/a"
+        return TEXT_LABELS, f"{self.t[k]:.2f} s\n{e}\n{int(self.counts[k])}"
+
+
+def _trail_segments(N: int) -> int:
+    return int(max(4, min(TRAIL_SEGMENTS, MAX_TRAIL_GEOMS // N)))
+
+
+def _interp(times: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Linear interpolation of ``values`` (T, ...) at ``t`` (F,), clamped at both ends."""
+    T = len(times)
+    if T == 1:
+        return np.repeat(values[:1], len(t), axis=0)
+    idx = np.clip(np.searchsorted(times, t, side="right") - 1, 0, T - 2)
+    t0, t1 = times[idx], times[idx + 1]
+    span = t1 - t0
+    w = np.clip(np.divide(t - t0, span, out=np.zeros_like(t), where=span > 0), 0.0, 1.0)
+    w = w.reshape((-1,) + (1,) * (values.ndim - 1))
+    return values[idx] * (1 - w) + values[idx + 1] * w
+
+
+def _broadcast_counts(events: EventLog | None, t: np.ndarray, N: int) -> np.ndarray:
+    """Cumulative broadcasts after t = 0 at each frame time (as ``EventLog.until``)."""
+    if events is None:
+        return np.zeros(len(t), dtype=np.int64)
+    if events.every_step:
+        steps = np.minimum(events.n_steps, np.floor(t / events.dt_s + 1e-9)).astype(np.int64)
+        return N * steps
+    ts = np.sort(np.asarray(events.times_s, dtype=float))
+    return np.searchsorted(ts, t + 1e-12, side="right").astype(np.int64)
+
+
+def _segments(a: np.ndarray, b: np.ndarray):
+    """LINE geoms from ``a`` to ``b`` (..., 3): pos, row-major mat (..., 9), length (...).
+
+    The matrix turns z onto the segment direction (as ``mjv_connector``, Rodrigues' formula);
+    zero-length segments get the identity and length 0 (nothing drawn).
+    """
+    d = b - a
+    L = np.linalg.norm(d, axis=-1)
+    u = np.divide(d, L[..., None], out=np.zeros_like(d), where=L[..., None] > 0)
+    u[L == 0] = (0.0, 0.0, 1.0)
+    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+    flip = uz < -1 + 1e-9
+    k = 1.0 / np.where(flip, 1.0, 1.0 + uz)
+    mat = np.stack([1 - k * ux * ux, -k * ux * uy, ux,
+                    -k * ux * uy, 1 - k * uy * uy, uy,
+                    -ux, -uy, uz], axis=-1)
+    if np.any(flip):
+        mat[flip] = (1, 0, 0, 0, -1, 0, 0, 0, -1)
+    return a, mat, L
+
+
+# ---- overlay geoms ---------------------------------------------------------------------------
+_SCALAR_FIELDS = ("type", "dataid", "objtype", "objid", "category", "matid", "texid",
+                  "texuniform", "texcoord", "segid", "emission", "specular", "shininess",
+                  "reflectance", "castshadow", "label", "camdist", "modelrbound", "transparent")
+_ARRAY_FIELDS = ("size", "pos", "mat", "rgba", "texrepeat")
+
+
+class _GeomWriter:
+    """Appends overlay geoms to ``MjvScene.geoms`` after ``update_scene``.
+
+    Fast path: a numpy view of the C array of ``mjvGeom`` (its stride and field offsets read
+    from the bindings' own array views; the struct start found by probing the int fields),
+    one template per kind written by ``mjv_initGeom`` and copied bytewise, then pos / size /
+    mat / rgba stored for all geoms of a kind at once. The fast path is checked field by
+    field against geoms made by ``mjv_initGeom`` / ``mjv_connector``; on any mismatch the
+    slow path (one ``mjv_initGeom`` call per geom) is used.
+    """
+
+    def __init__(self, mujoco, scene):
+        self.mj, self.scene = mujoco, scene
+        self.geoms = scene.geoms  # tuple of wrappers, built once
+        self.maxgeom = scene.maxgeom
+        self.kinds = {}
+        mj = mujoco
+        self.kind_types = {"line": int(mj.mjtGeom.mjGEOM_LINE),
+                           "sphere": int(mj.mjtGeom.mjGEOM_SPHERE),
+                           "ellipsoid": int(mj.mjtGeom.mjGEOM_ELLIPSOID)}
+        self.fast = False
+        try:
+            self._setup_fast()
+            self.fast = self._verify()
+        except Exception:  # any surprise in the binding layout: slow but safe
+            self.fast = False
+        self.mode = "vectorised" if self.fast else "per-geom"
+
+    # -- templates
+    def _init(self, g, kind: str, size=(0.0, 0.0, 0.0), pos=(0.0, 0.0, 0.0),
+              mat=(1, 0, 0, 0, 1, 0, 0, 0, 1), rgba=(1.0, 1.0, 1.0, 0.5)) -> None:
+        """``mjv_initGeom`` plus the fields it leaves unset (as MuJoCo's own decor geoms)."""
+        mj = self.mj
+        mj.mjv_initGeom(g, self.kind_types[kind], np.asarray(size, float),
+                        np.asarray(pos, float), np.asarray(mat, float).ravel(),
+                        np.asarray(rgba, np.float32))
+        g.objtype = int(mj.mjtObj.mjOBJ_UNKNOWN)
+        g.objid, g.segid, g.category = -1, -1, int(mj.mjtCatBit.mjCAT_DECOR)
+        g.camdist, g.modelrbound = 0.0, 0.0
+        g.emission = EMISSION[kind]
+        g.specular, g.castshadow, g.transparent = 0.0, 0, 1
+
+    def _setup_fast(self) -> None:
+        g0, g1 = self.geoms[0], self.geoms[1]
+        addr = lambda a: a.__array_interface__["data"][0]  # noqa: E731
+        stride = addr(g1.size) - addr(g0.size)
+        # probe the int fields with magic values to find where the struct starts
+        probe = self.geoms[self.maxgeom - 3]  # a full struct follows it
+        saved = {}
+        magic = {"dataid": 0x1A2B3C01, "objid": 0x1A2B3C02, "segid": 0x1A2B3C03,
+                 "matid": 0x1A2B3C04, "texid": 0x1A2B3C05}
+        for f, v in magic.items():
+            saved[f] = getattr(probe, f)
+            setattr(probe, f, v)
+        base = addr(probe.size)
+        window = np.frombuffer((ctypes.c_uint8 * (2 * stride)).from_address(base - stride),
+                               dtype=np.uint8).copy()
+        ints = window[:(len(window) // 4) * 4].view(np.int32)
+        found = []
+        for v in magic.values():
+            hits = np.nonzero(ints == v)[0]
+            if hits.size != 1:
+                raise RuntimeError("layout probe failed")
+            found.append(int(hits[0]) * 4 - stride)  # offset relative to size
+        for f, v in saved.items():
+            setattr(probe, f, v)
+        rel_start = min(found) - 4  # 'type' precedes 'dataid' (mjvisualize.h)
+        start0 = addr(g0.size) + rel_start
+        mem = (ctypes.c_uint8 * (stride * self.maxgeom)).from_address(start0)
+        self.raw = np.frombuffer(mem, dtype=np.uint8).reshape(self.maxgeom, stride)
+
+        def view(field: str, count: int) -> np.ndarray:
+            off = addr(getattr(g0, field)) - start0
+            return self.raw[:, off:off + 4 * count].view(np.float32)
+
+        self.v_size, self.v_pos = view("size", 3), view("pos", 3)
+        self.v_mat, self.v_rgba = view("mat", 9), view("rgba", 4)
+        # templates made by mjv_initGeom in scratch slots at the end of the buffer
+        for j, kind in enumerate(self.kind_types):
+            slot = self.maxgeom - 1 - j
+            self._init(self.geoms[slot], kind)
+            self.kinds[kind] = self.raw[slot].copy()
+        self.maxgeom -= len(self.kind_types)  # keep the scratch slots out of use
+
+    def _verify(self) -> bool:
+        """Fast path vs mjv_connector / mjv_initGeom, every exposed field."""
+        mj = self.mj
+        rng = np.random.default_rng(0)
+        a, b = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+        pos, mat, L = _segments(a, b)
+        size = np.column_stack([np.full(3, 2.0), np.full(3, 2.0), L])
+        rgba = rng.uniform(size=(3, 4))
+        k0 = self.maxgeom - 8
+        self._write_fast("line", k0, pos, mat, size, rgba)
+        ok = True
+        for j in range(3):
+            ref = self.geoms[k0 + 4]
+            self._init(ref, "line")
+            mj.mjv_connector(ref, self.kind_types["line"], 2.0, a[j], b[j])
+            ref.rgba[:] = rgba[j]
+            ok &= _same_geom(self.geoms[k0 + j], ref)
+        eye = np.tile(np.eye(3).ravel(), (3, 1))
+        sizes = rng.uniform(0.1, 1.0, size=(3, 3))
+        for kind in self.kind_types:
+            if kind == "line":
+                continue
+            sz = np.repeat(sizes[:, :1], 3, axis=1) if kind == "sphere" else sizes
+            self._write_fast(kind, k0, a, eye, sz, rgba)
+            for j in range(3):
+                ref = self.geoms[k0 + 4]
+                self._init(ref, kind, sz[j], a[j], eye[j], rgba[j])
+                ok &= _same_geom(self.geoms[k0 + j], ref)
+        return bool(ok)
+
+    # -- writing
+    def _write_fast(self, kind, k0, pos, mat, size, rgba) -> None:
+        k1 = k0 + len(pos)
+        self.raw[k0:k1] = self.kinds[kind]
+        self.v_pos[k0:k1] = pos
+        self.v_mat[k0:k1] = mat
+        self.v_size[k0:k1] = size
+        self.v_rgba[k0:k1] = rgba
+
+    def _write_slow(self, kind, k0, pos, mat, size, rgba) -> None:
+        for j in range(len(pos)):
+            self._init(self.geoms[k0 + j], kind, size[j], pos[j], mat[j], rgba[j])
+
+    def add(self, kind: str, pos, mat, size, rgba) -> None:
+        """Append ``len(pos)`` geoms of ``kind`` ("line", "sphere", "ellipsoid") to the scene.
+
+        ``pos`` (k, 3), ``mat`` (k, 9) row-major, ``size`` (k, 3), ``rgba`` (k, 4); geoms beyond
+        the scene's ``maxgeom`` are dropped.
+        """
+        n = len(pos)
+        if n == 0:
+            return
+        k0 = self.scene.ngeom
+        n = min(n, self.maxgeom - k0)
+        if n <= 0:
+            return
+        (self._write_fast if self.fast else self._write_slow)(kind, k0, pos[:n], mat[:n],
+                                                               size[:n], rgba[:n])
+        self.scene.ngeom = k0 + n
+
+
+def _same_geom(g, ref) -> bool:
+    for f in _SCALAR_FIELDS:
+        a, b = getattr(g, f), getattr(ref, f)
+        if isinstance(a, float) or isinstance(b, float):
+            if not math.isclose(float(a), float(b), rel_tol=1e-5, abs_tol=1e-6):
+                return False
+        elif a != b:
+            return False
+    for f in _ARRAY_FIELDS:
+        if not np.allclose(getattr(g, f), getattr(ref, f), rtol=1e-5, atol=1e-5):
+            return False
+    return True
+
+
+def _draw_overlays(writer: _GeomWriter, plan: _Plan, k: int, scratch: dict) -> None:
+    """Trails, edges and flashes of frame ``k``."""
+    P = plan.world[k]  # (N, 3)
+    N, r = plan.N, plan.r
+    if len(plan.edges):
+        e = plan.edges
+        pos, mat, L = _segments(P[e[:, 0]], P[e[:, 1]])
+        size = scratch["edge_size"]
+        size[:, 2] = L
+        writer.add("line", pos, mat, size, scratch["edge_rgba"])
+    if plan.n_seg:
+        t = plan.t[k]
+        jb = min(int(math.floor(t / plan.delta + 1e-9)), len(plan.grid_t) - 1)
+        ja = max(0, int(math.ceil((t - plan.trail_sim) / plan.delta - 1e-9)))
+        if jb > ja:
+            sl = slice(ja, jb)
+            pos = plan.seg_pos[sl].reshape(-1, 3)
+            mat = plan.seg_mat[sl].reshape(-1, 9)
+            L = plan.seg_len[sl].reshape(-1)
+            mid = plan.grid_t[sl] + plan.delta / 2
+            fade = np.clip(1 - (t - mid) / plan.trail_sim, 0, 1) * TRAIL_ALPHA  # (W,)
+            rgba = np.empty((jb - ja, N, 4))
+            rgba[..., :3] = plan.scene.colors[:, :3]
+            rgba[..., 3] = fade[:, None]
+            size = np.empty((len(L), 3))
+            size[:, :2] = scratch["trail_width"]
+            size[:, 2] = L
+            writer.add("line", pos, mat, size, rgba.reshape(-1, 4))
+        head, hmat, hL = _segments(plan.grid[jb], P)
+        size = np.empty((N, 3))
+        size[:, :2] = scratch["trail_width"]
+        size[:, 2] = hL
+        rgba = scratch["head_rgba"]
+        writer.add("line", head, hmat, size, rgba)
+    if plan.every_step:
+        writer.add("ellipsoid", P, scratch["eye"], scratch["glow_size"], scratch["glow_rgba"])
+    else:
+        a = plan.flash[k]
+        on = np.nonzero(a > 0)[0]
+        if on.size:
+            # a flat glowing disc around the robot (the sphere pokes out of it), growing and
+            # fading over the flash
+            size = np.empty((on.size, 3))
+            size[:, :2] = ((1.7 + 1.3 * (1 - a[on])) * r)[:, None]
+            size[:, 2] = 0.3 * r
+            rgba = np.empty((on.size, 4))
+            rgba[:, :3] = FLASH_RGB
+            rgba[:, 3] = 0.9 * a[on]
+            writer.add("ellipsoid", P[on], scratch["eye"][:on.size], size, rgba)
+
+
+def _scratch(plan: _Plan, width: int) -> dict:
+    N, r = plan.N, plan.r
+    lw = max(1.0, width / 640.0)
+    head = np.empty((N, 4))
+    head[:, :3] = plan.scene.colors[:, :3]
+    head[:, 3] = TRAIL_ALPHA
+    glow = np.empty((N, 4))
+    glow[:, :3] = FLASH_RGB
+    glow[:, 3] = GLOW_ALPHA
+    edge_size = np.empty((len(plan.edges), 3))
+    edge_size[:, :2] = 1.5 * lw
+    return {"edge_size": edge_size, "edge_rgba": np.tile(EDGE_RGBA, (len(plan.edges), 1)),
+            "trail_width": 2.0 * lw, "head_rgba": head, "eye": np.tile(np.eye(3).ravel(), (N, 1)),
+            "glow_size": np.tile((1.6 * r, 1.6 * r, 0.3 * r), (N, 1)), "glow_rgba": glow}
+
+
+# ---- off-screen renderer -------------------------------------------------------------------
+class _Offscreen:
+    """A GL context, an ``MjrContext`` on the off-screen buffer and an ``MjvScene``.
+
+    Public MuJoCo API only (``mujoco.GLContext``, ``mjv_updateScene``, ``mjr_render``,
+    ``mjr_overlay``, ``mjr_readPixels``). Frames are read bottom-up (OpenGL's row order, no
+    flip copy); ffmpeg flips them (``-vf vflip``, free: it only negates the line stride).
+    """
+
+    def __init__(self, mujoco, model, width: int, height: int, max_geom: int):
+        self.mj, self.model = mujoco, model
+        self.gl = self.con = None
+        try:
+            self.gl = mujoco.GLContext(width, height)
+            self.gl.make_current()
+            font = 100 if height <= 360 else (150 if height <= 600 else 200)
+            self.con = mujoco.MjrContext(model, int(font))
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
+        except BaseException:
+            self.close()
+            raise
+        self.scene = mujoco.MjvScene(model, maxgeom=int(max_geom))
+        flags = self.scene.flags
+        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_FOG", "mjRND_HAZE"):
+            if hasattr(mujoco.mjtRndFlag, flag):
+                flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        self.opt = mujoco.MjvOption()
+        self.rect = mujoco.MjrRect(0, 0, width, height)
+        self.catmask = int(mujoco.mjtCatBit.mjCAT_ALL)
+        self.font = int(mujoco.mjtFont.mjFONT_NORMAL)
+        self.gridpos = int(mujoco.mjtGridPos.mjGRID_TOPLEFT)
+
+    def drop_invisible_skybox(self, data, camera) -> bool:
+        """Turn the skybox off if this camera never sees it (the top view: floor only).
+
+        Decided by rendering the first frame with and without it; saves one full-screen
+        textured fill per frame in software GL.
+        """
+        flag = getattr(self.mj.mjtRndFlag, "mjRND_SKYBOX", None)
+        if flag is None:
+            return False
+        h, w = self.rect.height, self.rect.width
+        with_sky, without = np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8)
+        self.update(data, camera)
+        self.render(with_sky)
+        self.scene.flags[flag] = 0
+        self.update(data, camera)
+        self.render(without)
+        same = bool(np.array_equal(with_sky, without))
+        if not same:
+            self.scene.flags[flag] = 1
+        return same
+
+    def update(self, data, camera) -> None:
+        self.mj.mjv_updateScene(self.model, data, self.opt, None, camera, self.catmask,
+                                self.scene)
+
+    def render(self, out: np.ndarray, text: tuple[str, str] | None = None) -> None:
+        """Render the scene into ``out`` (H, W, 3), rows bottom-up.
+
+        ``text`` = (left column, right column) is drawn top left by ``mjr_overlay`` (MuJoCo's
+        own font, on a translucent box), inside the GL frame: no pixel work on the CPU.
+        """
+        mj = self.mj
+        mj.mjr_render(self.rect, self.scene, self.con)
+        if text:
+            mj.mjr_overlay(self.font, self.gridpos, self.rect, text[0], text[1], self.con)
+        mj.mjr_readPixels(out, None, self.rect, self.con)
+
+    def close(self) -> None:
+        if self.con is not None:
+            if self.gl is not None:
+                self.gl.make_current()
+            self.con.free()
+            self.con = None
+        if self.gl is not None:
+            self.gl.free()
+            self.gl = None
+
+
+def _make_offscreen(mujoco, model, width: int, height: int, max_geom: int) -> _Offscreen:
+    """Call after :func:`_require_gl`; a failure here is recorded so nobody retries."""
+    from .glbackend import note_failure
+
+    try:
+        off = _Offscreen(mujoco, model, width, height, max(1000, int(max_geom)))
+    except Exception as exc:  # ImportError, FatalError, AttributeError... (see glbackend)
+        reason = (f"no OpenGL context: creating a {width}x{height} context failed "
+                  f"({type(exc).__name__}: {exc})")
+        note_failure(reason)
+        raise VideoUnavailable(reason) from exc
+    return off
+
+
+# ---- export ----------------------------------------------------------------------------------
+def _temp_path(final: Path) -> Path:
+    """A fresh name next to ``final`` (same file system, so ``os.replace`` is atomic).
+
+    Not created here: ffmpeg / Pillow create it with the usual permissions (a mkstemp file
+    would be 0600 and keep that after the rename).
+    """
+    return final.with_name(f".{final.stem}.{os.getpid()}.{secrets.token_hex(4)}"
+                           f".partial{final.suffix}")
+
+
+class _Writer(threading.Thread):
+    """Feeds ffmpeg (and collects GIF frames) off the render thread.
+
+    Frames travel through a pool of ``POOL_SIZE`` buffers: the render thread takes a free
+    one, fills it and queues it; this thread writes it to ffmpeg's stdin (the pipe write
+    releases the GIL, ffmpeg encodes in its own process) and hands it back.
+    """
+
+    def __init__(self, mp4_tmp, gif_stride, gif_size, width, height, fps):
+        super().__init__(name="robots_nash-video-writer", daemon=True)
+        self.todo: queue.Queue = queue.Queue()
+        self.free: queue.Queue = queue.Queue()
+        self.shape = (height, width, 3)
+        for _ in range(POOL_SIZE):
+            self.free.put(np.empty(self.shape, np.uint8))
+        self.error: BaseException | None = None
+        self.gif_stride, self.gif_size, self.gif_frames = gif_stride, gif_size, []
+        self.gen = None
+        if mp4_tmp is not None:
+            try:
+                import imageio_ffmpeg
+            except ImportError as exc:
+                raise VideoUnavailable(f"imageio-ffmpeg is not installed ({exc}); "
+                                       f"`pip install imageio-ffmpeg`") from exc
+            self.gen = imageio_ffmpeg.write_frames(
+                str(mp4_tmp), (width, height), fps=fps, codec="libx264",
+                pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=None,
+                macro_block_size=2, ffmpeg_log_level="error",
+                input_params=[], output_params=["-vf", "vflip", "-preset", X264_PRESET,
+                                                "-crf", str(X264_CRF)])
+            self.gen.send(None)
+
+    def run(self) -> None:
+        try:
+            while True:
+                item = self.todo.get()
+                if item is None:
+                    break
+                k, frame = item
+                if self.gen is not None:
+                    self.gen.send(frame)
+                if self.gif_stride and k % self.gif_stride == 0:
+                    self._gif_frame(frame)
+                self.free.put(frame)
+        except Exception as exc:  # reported by the render thread
+            self.error = exc
+            self.free.put(np.empty(self.shape, np.uint8))  # never let the renderer starve
+            while True:
+                item = self.todo.get()
+                if item is None:
+                    break
+                self.free.put(item[1])
+
+    def _gif_frame(self, frame: np.ndarray) -> None:
+        from PIL import Image
+
+        img = Image.fromarray(np.ascontiguousarray(frame[::-1]))  # rows were bottom-up
+        if self.gif_size != img.size:
+            img = img.resize(self.gif_size, Image.Resampling.BILINEAR)
+        self.gif_frames.append(img.quantize(colors=256, method=Image.Quantize.FASTOCTREE))
+
+    def finish(self) -> None:
+        if self.gen is not None:
+            gen, self.gen = self.gen, None
+            gen.close()
+
+
+def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height, fps,
+            progress, t_setup) -> VideoResult:
+    from .glbackend import _imported_backend
+
+    model = scene.model
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = _fixed_camera(mujoco, cam_id)
+    off.gl.make_current()
+    off.drop_invisible_skybox(data, cam)
+    writer_geoms = _GeomWriter(mujoco, off.scene)
+    scratch = _scratch(plan, width)
+    gif_stride, gif_size = 0, (0, 0)
+    if gif_path is not None:
+        gif_stride = max(1, round(fps / GIF_TARGET_FPS),
+                         math.ceil(plan.n_frames / GIF_MAX_FRAMES))
+        gw = min(width, GIF_MAX_WIDTH)
+        gif_size = (gw, max(2, round(height * gw / width)))
+    tmp_mp4 = _temp_path(mp4_path) if mp4_path is not None else None
+    tmp_gif = _temp_path(gif_path) if gif_path is not None else None
+    writer = None
+    try:
+        try:
+            writer = _Writer(tmp_mp4, gif_stride, gif_size, width, height, fps)
+        except VideoUnavailable:
+            raise
+        except Exception as exc:  # no ffmpeg binary, cannot start it...
+            raise VideoUnavailable(f"ffmpeg could not be started ({type(exc).__name__}: "
+                                   f"{exc})") from exc
+        writer.start()
+        every = max(1, plan.n_frames // 100)
+        qpos, adr = data.qpos, plan.qpos_adr
+        t0 = time.perf_counter()
+        for k in range(plan.n_frames):
+            qpos[adr] = plan.qpos[k]
+            _pose(mujoco, model, data)
+            off.update(data, cam)
+            _draw_overlays(writer_geoms, plan, k, scratch)
+            frame = writer.free.get()
+            if writer.error is not None:
+                raise writer.error
+            off.render(frame, plan.text(k))
+            writer.todo.put((k, frame))
+            if progress is not None and ((k + 1) % every == 0 or k + 1 == plan.n_frames):
+                progress(k + 1, plan.n_frames)
+        writer.todo.put(None)
+        writer.join()
+        if writer.error is not None:
+            raise writer.error
+        writer.finish()
+        render_s = time.perf_counter() - t0
+        if tmp_gif is not None:
+            _save_gif(writer.gif_frames, tmp_gif, 1000.0 * gif_stride / fps)
+        if tmp_mp4 is not None:
+            os.replace(tmp_mp4, mp4_path)
+            tmp_mp4 = None
+        if tmp_gif is not None:
+            os.replace(tmp_gif, gif_path)
+            tmp_gif = None
+    except BaseException as exc:
+        if writer is not None:
+            if writer.is_alive():
+                writer.todo.put(None)
+                writer.join(timeout=60)
+            try:
+                writer.finish()
+            except Exception:
+                pass
+            if exc is writer.error and isinstance(exc, Exception):
+                raise VideoUnavailable(f"the video encoder failed: {exc}") from exc
+        raise
+    finally:
+        for tmp in (tmp_mp4, tmp_gif):
+            if tmp is not None:
+                Path(tmp).unlink(missing_ok=True)
+    encoder = "GIF only (Pillow)"
+    if mp4_path is not None:
+        import imageio_ffmpeg
+
+        encoder = (f"libx264 (preset {X264_PRESET}, crf {X264_CRF}, yuv420p) via "
+                   f"imageio-ffmpeg {imageio_ffmpeg.__version__}")
+    return VideoResult(
+        frames=plan.n_frames, width=width, height=height, fps=fps,
+        path=str(mp4_path) if mp4_path is not None else None,
+        gif_path=str(gif_path) if gif_path is not None else None,
+        gif_frames=len(writer.gif_frames), render_fps=plan.n_frames / render_s,
+        wall_s=time.perf_counter() - t_setup, setup_s=t0 - t_setup, encoder=encoder,
+        gl_backend=_imported_backend() or "default (glfw)", overlay=writer_geoms.mode)
+
+
+def _save_gif(frames: list, path: Path, frame_ms: float) -> None:
+    """GIF with frame durations rounded to the format's 10 ms units."""
+    if not frames:
+        raise VideoUnavailable("no frames for the GIF")
+    duration = max(20, int(round(frame_ms / 10.0)) * 10)
+    frames[0].save(str(path), format="GIF", save_all=True, append_images=frames[1:],
+                   duration=duration, loop=0, optimize=False, disposal=1)
+
+
+# ---- synthetic record for the benchmark ------------------------------------------------------
+def _synthetic_record(N: int, duration: float, dt: float = 0.01) -> RunRecord:
+    rng = np.random.default_rng(1)
+    T = int(round(duration / dt)) + 1
+    t = np.arange(T) * dt
+    centre = np.column_stack([np.cos(2 * np.pi * np.arange(N) / N),
+                              np.sin(2 * np.pi * np.arange(N) / N)]) * 0.5
+    phase = rng.uniform(0, 2 * np.pi, N)
+    ang = 1.5 * t[:, None] + phase[None, :]
+    pos = centre[None] + 0.25 * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    n_ev = max(1, int(3 * N * duration))
+    times = np.sort(rng.uniform(0, duration, n_ev))
+    agents = rng.integers(0, N, n_ev)
+    events = EventLog(n_agents=N, agents=agents, times_s=times, dt_s=dt, n_steps=T - 1)
+    errors = np.exp(-t)
+    return RunRecord(times_s=t, positions=pos, velocities=np.zeros_like(pos), errors=errors,
+                     estimates=np.zeros((1, N, N, 2)), estimate_times_s=np.zeros(1),
+                     final_estimates=np.zeros((N, N, 2)), events=events,
+                     nash_equilibrium=centre, dt_s=dt)

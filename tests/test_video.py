@@ -1,0 +1,361 @@
+"""Off-screen video export (robots_nash.video) and the GL backend choice (robots_nash.glbackend).
+
+Rendering tests need an OpenGL context; they are skipped only when gl_status() says there is
+none (they run with EGL on the project machines).
+"""
+from robots_nash.glbackend import backend_problem, choose_backend, gl_status, library_loadable
+
+choose_backend()  # before anything imports mujoco
+
+import json  # noqa: E402
+import os  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import textwrap  # noqa: E402
+from pathlib import Path  # noqa: E402
+from types import SimpleNamespace  # noqa: E402
+
+import imageio.v3 as iio  # noqa: E402
+import imageio_ffmpeg  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from robots_nash import graphs, video  # noqa: E402
+from robots_nash.communication import Continuous, DynamicEvent  # noqa: E402
+from robots_nash.errors import ParameterError, RobotsNashError  # noqa: E402
+from robots_nash.games import CournotGame, CoverageGame  # noqa: E402
+from robots_nash.nash import solve_nash  # noqa: E402
+from robots_nash.record import EventLog, RunRecord  # noqa: E402
+from robots_nash.simulate import simulate  # noqa: E402
+from robots_nash.video import VideoUnavailable, benchmark_render, write_video  # noqa: E402
+
+GL_OK, GL_REASON = gl_status()
+needs_gl = pytest.mark.skipif(not GL_OK, reason=f"no OpenGL context: {GL_REASON}")
+# When another test module imported mujoco before this one without MUJOCO_GL (pytest
+# collects every module first), MuJoCo is stuck with GLFW here; a fresh process with the
+# backend choose_backend() picks still renders: test_rendering_in_a_fresh_process runs this
+# file there.
+_FRESH = None if GL_OK else choose_backend(dict(os.environ))
+FRESH_BACKEND = _FRESH if _FRESH and backend_problem({"MUJOCO_GL": _FRESH}) is None else None
+ROOT = Path(__file__).resolve().parents[1]
+W, H, FPS = 320, 240, 10
+TARGETS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+
+
+@pytest.fixture(scope="module")
+def coverage():
+    """A 2 s coverage run (ideal plant, dynamic event-triggered): record, graph, NE."""
+    x0 = np.array([[0.1, 0.0], [0.0, 0.1], [-0.1, 0.0], [0.0, -0.1]])
+    game = CoverageGame(TARGETS, beta=0.5, gamma=1.0, kappa=0.2, x0=x0)
+    graph = graphs.ring(4)
+    ne = solve_nash(game).x
+    rec = simulate(game, graph, k=4, alpha=5, scheme=DynamicEvent(), duration_s=2.0,
+                   dt_s=0.01, nash_equilibrium=ne)
+    assert rec.events.times_s.size > 0
+    return rec, graph, ne
+
+
+@pytest.fixture(scope="module")
+def coverage_video(coverage, tmp_path_factory):
+    rec, graph, _ = coverage
+    out = tmp_path_factory.mktemp("cov")
+    calls = []
+    res = write_video(rec, out / "video.mp4", graph=graph, scene_kwargs={"targets": TARGETS},
+                      fps=FPS, width=W, height=H, gif_path=out / "video.gif",
+                      progress=lambda k, n: calls.append((k, n)))
+    return res, out, calls
+
+
+def stationary_record(events: EventLog | None = None, T: float = 2.0) -> RunRecord:
+    """Four robots that never move; optional broadcast log."""
+    t = np.linspace(0.0, T, int(round(T / 0.01)) + 1)
+    x = np.broadcast_to(TARGETS * 0.5, (t.size, 4, 2)).copy()
+    events = events or EventLog(4, np.zeros(0, int), np.zeros(0), 0.01, n_steps=t.size - 1)
+    return RunRecord(times_s=t, positions=x, velocities=np.zeros_like(x),
+                     errors=np.full(t.size, 0.5), estimates=np.zeros((1, 4, 4, 2)),
+                     estimate_times_s=np.zeros(1), final_estimates=np.zeros((4, 4, 2)),
+                     events=events, nash_equilibrium=TARGETS, dt_s=0.01)
+
+
+def read_meta(path: Path) -> dict:
+    gen = imageio_ffmpeg.read_frames(str(path))
+    meta = next(gen)
+    gen.close()
+    return meta
+
+
+# ---- glbackend ------------------------------------------------------------------------------
+def test_choose_backend_respects_user_and_detects_libraries():
+    env = {"MUJOCO_GL": " OSMesa "}
+    assert choose_backend(env) == "osmesa" and env["MUJOCO_GL"] == " OSMesa "  # untouched
+    env = {}
+    got = choose_backend(env)
+    if library_loadable("egl"):
+        assert got == "egl" and env["MUJOCO_GL"] == "egl"
+    elif library_loadable("osmesa"):
+        assert got == "osmesa" and env["MUJOCO_GL"] == "osmesa"
+    else:
+        assert got is None and "MUJOCO_GL" not in env
+    env = {"PYOPENGL_PLATFORM": "osmesa"}  # MuJoCo refuses a mismatch: only osmesa qualifies
+    assert choose_backend(env) == ("osmesa" if library_loadable("osmesa") else None)
+
+
+def test_backend_problem_predicts_import_failures():
+    assert "not a valid value" in backend_problem({"MUJOCO_GL": "bogus"})
+    assert "disables" in backend_problem({"MUJOCO_GL": "off"})
+    for name, lib in (("egl", "libEGL"), ("osmesa", "libOSMesa")):
+        problem = backend_problem({"MUJOCO_GL": name})
+        assert (problem is None) == library_loadable(name)
+        if problem:
+            assert lib in problem and "import mujoco" in problem
+    if library_loadable("egl"):
+        assert "PYOPENGL_PLATFORM" in backend_problem({"MUJOCO_GL": "egl",
+                                                       "PYOPENGL_PLATFORM": "osmesa"})
+
+
+def test_core_and_video_import_without_gl():
+    code = ("import sys, robots_nash.video, robots_nash.glbackend, robots_nash.simulate, "
+            "robots_nash.cli; print('mujoco' in sys.modules)")
+    env = dict(os.environ, MUJOCO_GL="bogus")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         cwd=ROOT, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "False"
+
+
+def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path):
+    """A real broken backend: osmesa without libOSMesa makes `import mujoco` itself fail; on a
+    machine that has libOSMesa, a PYOPENGL_PLATFORM mismatch breaks context creation."""
+    env = dict(os.environ, MUJOCO_GL="osmesa")
+    env.pop("PYOPENGL_PLATFORM", None)
+    if library_loadable("osmesa"):
+        env.update(MUJOCO_GL="egl", PYOPENGL_PLATFORM="osmesa")
+    code = textwrap.dedent(f"""
+        import json
+        from robots_nash.glbackend import gl_status
+        from robots_nash.video import VideoUnavailable, _synthetic_record, write_video
+        rec = _synthetic_record(3, 0.5)
+        try:
+            write_video(rec, {str(tmp_path / 'v.mp4')!r}, fps=10, width=64, height=48)
+            out = {{"raised": False}}
+        except VideoUnavailable as exc:
+            out = {{"raised": True, "msg": str(exc)}}
+        out["status"] = gl_status()
+        print(json.dumps(out))
+    """)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         cwd=ROOT, timeout=120)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["raised"], out
+    assert "MUJOCO_GL" in out["msg"] or "PYOPENGL_PLATFORM" in out["msg"]
+    assert out["status"][0] is False and out["status"][1] == out["msg"]
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even a temp file
+
+
+def test_no_context_raises_video_unavailable(monkeypatch, tmp_path):
+    from robots_nash import glbackend
+
+    monkeypatch.setattr(glbackend, "_status", glbackend._status)  # restored afterwards
+    rec = stationary_record(T=0.5)
+    # gl_status says no: nothing is tried (a second failed context can abort the process)
+    monkeypatch.setattr(glbackend, "gl_status",
+                        lambda refresh=False: (False, "no OpenGL context: install libegl1"))
+    with pytest.raises(VideoUnavailable, match="install libegl1") as info:
+        write_video(rec, tmp_path / "v.mp4", fps=10, width=64, height=48)
+    assert isinstance(info.value, RobotsNashError)
+
+    # gl_status says yes but the real context fails: reported, and remembered
+    def no_context(*args, **kwargs):
+        raise ImportError("Cannot initialize a EGL device display")
+
+    monkeypatch.setattr(glbackend, "gl_status", lambda refresh=False: (True, "fine"))
+    monkeypatch.setattr(video, "_Offscreen", no_context)
+    with pytest.raises(VideoUnavailable, match="EGL device display"):
+        write_video(rec, tmp_path / "v.mp4", fps=10, width=64, height=48)
+    assert glbackend._status[0] is False and "EGL device display" in glbackend._status[1]
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---- validation (no GL needed) ------------------------------------------------------------
+@pytest.mark.parametrize("w, h, match", [(321, 240, "width: expected an even"),
+                                         (320, 241, "height: expected an even"),
+                                         (8, 240, ">= 16"),
+                                         (1282, 720, "<= 1280 pixels"),
+                                         (1280, 722, "<= 720 pixels")])
+def test_bad_sizes(tmp_path, w, h, match):
+    with pytest.raises(ParameterError, match=match):
+        write_video(stationary_record(T=0.2), tmp_path / "v.mp4", width=w, height=h)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_rates(tmp_path):
+    rec = stationary_record(T=0.2)
+    for kwargs in ({"fps": 0}, {"speed": -1.0}, {"trail_s": float("nan")}, {"camera": "side"}):
+        with pytest.raises(ParameterError):
+            write_video(rec, tmp_path / "v.mp4", width=64, height=48, **kwargs)
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---- rendering ----------------------------------------------------------------------------------
+@needs_gl
+def test_mp4_frames_size_codec(coverage_video):
+    res, out, calls = coverage_video
+    n = int(np.floor(2.0 * FPS / 1.0)) + 1
+    assert res["frames"] == n and (res["width"], res["height"]) == (W, H)
+    assert res["path"] == str(out / "video.mp4") and os.fspath(res) == res["path"]
+    assert res["seconds_of_simulation"] == pytest.approx(2.0) and res["render_fps"] > 0
+    meta = read_meta(out / "video.mp4")
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert tuple(meta["size"]) == (W, H) and meta["fps"] == pytest.approx(FPS)
+    frames = iio.imread(out / "video.mp4")
+    assert frames.shape == (n, H, W, 3)
+    assert calls[-1] == (n, n) and len(calls) <= 101
+    assert sorted(p.name for p in out.iterdir()) == ["video.gif", "video.mp4"]  # no temp files
+
+
+@needs_gl
+def test_gif_written(coverage_video):
+    res, out, _ = coverage_video
+    with Image.open(out / "video.gif") as gif:
+        assert gif.n_frames == res["gif_frames"] == res["frames"]  # 10 fps: every frame
+        assert gif.size == (W, H)
+        assert gif.info["duration"] == 100 and gif.info["duration"] % 10 == 0
+
+
+def changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
+    """Pixels that changed by more than H.264 noise (which stays below ~20 levels here)."""
+    return int((np.abs(a.astype(float) - b.astype(float)).max(axis=-1) > 40).sum())
+
+
+@needs_gl
+def test_frames_differ_when_robots_move(coverage_video, tmp_path):
+    _, out, _ = coverage_video
+    moving = iio.imread(out / "video.mp4")
+    assert changed_pixels(moving[-1], moving[0]) > 300
+    assert all(changed_pixels(moving[k + 1], moving[k]) > 20 for k in range(5))
+    write_video(stationary_record(), tmp_path / "still.mp4", fps=FPS, width=W, height=H)
+    still = iio.imread(tmp_path / "still.mp4")
+    # only the text box (the time) changes: nothing below it
+    below = slice(H // 2, H)
+    assert changed_pixels(still[-1, below], still[1, below]) <= 2
+    assert changed_pixels(still[-1], still[1]) < 0.1 * changed_pixels(moving[-1], moving[0])
+
+
+@needs_gl
+def test_flash_visible_at_broadcast(tmp_path):
+    from robots_nash.scene import build_scene
+
+    events = EventLog(4, np.array([0]), np.array([1.0]), 0.01, n_steps=200)
+    rec = stationary_record(events)
+    scene = build_scene(4, 2, ne_positions=TARGETS, arena_half_size_m=1.6)
+    write_video(rec, tmp_path / "flash.mp4", scene=scene, fps=FPS, width=W, height=H,
+                flash_s=0.2)
+    frames = iio.imread(tmp_path / "flash.mp4").astype(float)
+    # pixel of robot 0 in the orthographic top view
+    px = H / (2 * scene.arena_half_size_m)
+    xy = scene.world_positions(rec.positions[0])[0, :2]
+    col = W / 2 + (xy[0] - scene.arena_center_m[0]) * px
+    row = H / 2 - (xy[1] - scene.arena_center_m[1]) * px
+    rr, cc = np.mgrid[0:H, 0:W]
+    dist = np.hypot(rr - row, cc - col) / (scene.robot_radius_m * px)
+    ring = (dist > 1.15) & (dist < 1.6)  # just outside the robot, inside the halo
+    k = int(round(1.0 * FPS))  # the broadcast frame
+
+    def change(a, b):
+        return np.abs(frames[a][ring] - frames[b][ring]).mean()
+
+    flash, before, after = change(k, k - 3), change(k - 3, k - 5), change(k + 5, k - 5)
+    assert flash > 20.0 and flash > 5 * max(before, after), (flash, before, after)
+    assert before < 5.0 and after < 5.0, (before, after)  # H.264 noise only
+    # the other robots do not flash
+    xy1 = scene.world_positions(rec.positions[0])[2, :2]
+    d1 = np.hypot(rr - (H / 2 - (xy1[1] - scene.arena_center_m[1]) * px),
+                  cc - (W / 2 + (xy1[0] - scene.arena_center_m[0]) * px)) / (
+        scene.robot_radius_m * px)
+    other = (d1 > 1.15) & (d1 < 1.6)
+    assert np.abs(frames[k][other] - frames[k - 3][other]).mean() < 5.0
+
+
+@needs_gl
+def test_cli_contract_gif_only_and_cournot_continuous(tmp_path):
+    """The CLI's call (plant_options, ne_positions, path suffix picks the format) on the
+    1-D Cournot scene with the continuous scheme (steady glow, no flashes)."""
+    game = CournotGame.paper()
+    ne = solve_nash(game).x
+    rec = simulate(game, graphs.ring(5), k=4, alpha=5, scheme=Continuous(), duration_s=1.0,
+                   dt_s=0.01, nash_equilibrium=ne)
+    res = write_video(rec, tmp_path / "video.gif", plant_options=SimpleNamespace(scale=0.1),
+                      fps=20, speed=2.0, width=160, height=120, camera="persp",
+                      ne_positions=ne, graph=graphs.ring(5))
+    assert Path(res) == tmp_path / "video.gif" and res["path"] is None
+    assert res["frames"] == int(np.floor(1.0 * 20 / 2.0)) + 1
+    with Image.open(tmp_path / "video.gif") as gif:
+        assert gif.n_frames == res["gif_frames"] == 6  # every 2nd of 11 frames (10 per s)
+        assert gif.info["duration"] == 100
+    assert [p.name for p in tmp_path.iterdir()] == ["video.gif"]
+
+
+@needs_gl
+def test_interrupted_export_leaves_old_file(tmp_path):
+    target = tmp_path / "video.mp4"
+    target.write_bytes(b"old")
+
+    class Stop(Exception):
+        pass
+
+    def stop(k, n):
+        if k >= 3:
+            raise Stop
+
+    with pytest.raises(Stop):
+        write_video(stationary_record(), target, fps=50, width=64, height=48, progress=stop)
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["video.mp4"]
+
+
+@needs_gl
+def test_overlay_geoms_vectorised_path_matches_mujoco():
+    """The fast geom writer passes its own field-by-field check against mjv_initGeom."""
+    import mujoco
+
+    from robots_nash.scene import build_scene
+
+    scene = build_scene(3, 2)
+    off = video._make_offscreen(mujoco, scene.model, 64, 48, max_geom=200)
+    try:
+        writer = video._GeomWriter(mujoco, off.scene)
+        assert writer.mode == "vectorised"
+        a, b = np.zeros((2, 3)), np.array([[1.0, 0, 0], [0, 2.0, 0]])
+        pos, mat, L = video._segments(a, b)
+        off.scene.ngeom = 0
+        writer.add("line", pos, mat, np.column_stack([[2, 2], [2, 2], L]),
+                   np.array([[1, 0, 0, 1], [0, 1, 0, 0.5]]))
+        assert off.scene.ngeom == 2
+        g = off.scene.geoms[1]
+        assert g.type == mujoco.mjtGeom.mjGEOM_LINE and g.size[2] == pytest.approx(2.0)
+        np.testing.assert_allclose(g.mat.reshape(3, 3)[:, 2], [0, 1, 0], atol=1e-6)
+        np.testing.assert_allclose(g.rgba, [0, 1, 0, 0.5])
+    finally:
+        off.close()
+
+
+@needs_gl
+def test_benchmark_render_positive():
+    res = benchmark_render(n_agents=3, width=160, height=120, frames=15)
+    assert res["bare_fps"] > 0 and res["export_fps"] > 0 and res["ratio"] > 0
+    assert res["frames"] == 15 and res["export_total_fps"] > 0
+
+
+@pytest.mark.skipif(GL_OK or FRESH_BACKEND is None,
+                    reason="rendering runs in this process" if GL_OK else
+                    f"no OpenGL backend at all: {GL_REASON}")
+def test_rendering_in_a_fresh_process():
+    env = dict(os.environ, MUJOCO_GL=FRESH_BACKEND)
+    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                          str(Path(__file__)), "-k", "not fresh_process"],
+                         capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
+    summary = res.stdout.strip().splitlines()[-1] if res.stdout.strip() else res.stderr
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
+    assert "passed" in summary and "skipped" not in summary, summary
