@@ -243,10 +243,14 @@ def test_make_mujoco_plant_from_options(dt_s, timestep):
 
 
 def test_imports_and_runs_without_gl():
-    """The plant never needs a GL context and does not set MUJOCO_GL."""
+    """The plant never needs a GL context: it runs with rendering disabled outright.
+
+    (Importing robots_nash picks a headless backend only when the user has set none; with
+    ``MUJOCO_GL=disable`` no GL library is ever loaded.)"""
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+    env["MUJOCO_GL"] = "disable"
     code = ("import os, numpy as np; from robots_nash.mujoco_plant import MuJoCoPlant; "
             "p = MuJoCoPlant.build(2, 2); p.apply(np.ones((2, 2))); p.step(0.1); "
-            "assert 'MUJOCO_GL' not in os.environ")
+            "assert os.environ['MUJOCO_GL'] == 'disable'; assert np.all(p.positions() > 0)")
     subprocess.run([sys.executable, "-c", code], check=True, env=env,
                    cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
