@@ -13,13 +13,28 @@ Sub-commands::
 Exit codes: 0 success; 2 invalid input (one message on stderr, nothing written);
 3 the run diverged (outputs up to the divergence written, ``diverged: true``);
 4 ``--require-video`` and the video could not be written after the run (other outputs kept);
-1 any other error of this package.
+1 any other error of this package; 130 / 143 interrupted by SIGINT (Ctrl-C) / SIGTERM.
+
+Warnings (stderr, the command still runs): ``run``, ``compare`` and ``check`` print
+``warning: FILE: ...`` when the game is not strongly monotone (Assumption 2, ``w <= 0``) or
+the theorem of the chosen scheme fails (continuous: Theorem 1 / Corollary 1 on a digraph;
+periodic: Theorem 2 including ``Delta < tau``; event: Theorem 4; static: none), listing
+every failing condition with both sides. The conditions are sufficient, not necessary.
+
+Interrupts: the first SIGINT / SIGTERM stops the command (further ones are ignored while
+it cleans up). Outputs are written all at once at the end (see
+:func:`robots_nash.outputs.output_batch`), so an interrupted run leaves its output
+directory as it was: no partial file, no temporary file, no new empty directory.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,6 +45,7 @@ from .config import PAPER_CONSTANTS, ScenarioError, Setup, load_setup
 from .errors import DivergenceError, RobotsNashError
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
+#: After SIGINT / SIGTERM the exit code is 128 + the signal number: 130 / 143.
 SCHEMES = ("continuous", "periodic", "event", "static")
 #: Runs with at least this many steps (or on MuJoCo) show a progress bar on a terminal.
 LONG_RUN_STEPS = 2000
@@ -48,12 +64,17 @@ def _out_dir(args, setup: Setup, suffix: str = "") -> Path:
 
 
 def _progress(setup: Setup, label: str):
-    """A ``(callback, context manager)`` pair: a rich bar on a terminal for long runs."""
-    import contextlib
+    """A ``(callback, context manager)`` pair: a rich bar on a terminal for long runs.
 
+    Without a terminal a long run prints one line, ``"<label>: <steps> steps ..."``.
+    """
     sim = setup.scenario.simulation
     steps = round(sim.duration_s / sim.dt_s)
-    if not sys.stderr.isatty() or (steps < LONG_RUN_STEPS and sim.plant != "mujoco"):
+    if steps < LONG_RUN_STEPS and sim.plant != "mujoco":
+        return None, contextlib.nullcontext()
+    if not sys.stderr.isatty():  # a log: one line instead of a bar
+        print(f"{label}: {steps} steps of dt = {sim.dt_s:g} s on the {sim.plant} plant ...",
+              file=sys.stderr, flush=True)
         return None, contextlib.nullcontext()
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -81,6 +102,12 @@ def _divergence_hint(setup: Setup, theory: dict) -> str:
                 f"try a smaller communication.period_s")
     return ("the gains k, alpha or the step dt_s may be outside the stable range; see "
             "`robots-nash check` for the theorems' conditions")
+
+
+def _warn(setup: Setup, theory, scheme: str | None = None, tail: str = "") -> None:
+    """Print :meth:`Setup.theory_warnings` on stderr, one ``warning: FILE: ...`` line each."""
+    for text in setup.theory_warnings(theory, scheme):
+        print(f"warning: {setup.source}: {text}{tail}", file=sys.stderr)
 
 
 def _fmt_vec(a: np.ndarray) -> str:
@@ -153,6 +180,7 @@ def cmd_run(args) -> int:
     plant = setup.make_plant()  # MuJoCo model errors surface here, before anything is written
     theory = setup.theory().to_dict()
     paper = setup.theory(PAPER_CONSTANTS).to_dict() if setup.is_paper_game else None
+    _warn(setup, theory, tail="; the run goes ahead")
 
     t0 = time.perf_counter()
     try:
@@ -205,15 +233,19 @@ def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipp
 def cmd_check(args) -> int:
     setup = load_setup(args.scenario, args.set)
     s = setup.scenario
-    relevant = {"continuous": "Theorem 1", "periodic": "Theorem 2", "event": "Theorem 4",
-                "static": "none (static baseline, no theorem)"}[s.communication.scheme]
+    if s.simulation.plant == "mujoco":
+        setup.make_plant()  # the MuJoCo scene must compile, as `run` would need it
+    relevant = setup.theorem_for() or ("none (static baseline, no theorem)"
+                                       if s.communication.scheme == "static" else "none")
     if setup.graph.directed:
-        relevant = "Corollary 1 (continuous communication only)"
+        relevant = f"{relevant}; Corollary 1 covers continuous communication only"
     print(f"{s.name or Path(setup.source).stem}: {setup.game.name} game, N = {setup.game.n_agents}, "
           f"n = {setup.game.dim}; scheme {s.communication.scheme} (theorem: {relevant}); "
           f"period_s = {s.communication.period_s}")
     print("== theory with estimated constants ==")
-    print(setup.theory().to_text())
+    report = setup.theory()
+    print(report.to_text())
+    _warn(setup, report)
     if setup.is_paper_game:
         print("== theory with the paper's stated constants (w = 0.601, theta = 1.001) ==")
         print(setup.theory(PAPER_CONSTANTS).to_text())
@@ -233,9 +265,12 @@ def cmd_compare(args) -> int:
                                            "'periodic' in --schemes, got nothing"])
     out = _out_dir(args, setup, "-compare")
     plants = {name: setup.make_plant() for name in schemes}
+    theory = setup.theory().to_dict()
+    for name in schemes:
+        _warn(setup, theory, name, tail="; the comparison goes ahead")
 
     from . import plots, tables
-    from .outputs import json_safe, save_figure, write_summary, write_text
+    from .outputs import json_safe, output_batch
     records = {}
     for name in schemes:
         records[name] = _simulate(setup, name, scheme=name, plant=plants[name],
@@ -246,13 +281,13 @@ def cmd_compare(args) -> int:
             f"graph {setup.graph.name}, k = {setup.scenario.rule.k:g}, alpha = "
             f"{setup.scenario.rule.alpha:g}, dt = {setup.scenario.simulation.dt_s:g} s. Error = "
             f"max_i ||x_i - x_i*||; broadcasts summed over agents, t = 0 not counted.\n\n")
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "compare.md", head + table)
-    save_figure(plots.compare(records, title), out / "compare.png")
-    write_summary(out / "compare.json", json_safe(
-        {"scenario": setup.scenario.to_dict(), "nash_equilibrium": setup.nash.x,
-         "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts()}
-                     for n, r in records.items()}}))
+    with output_batch(out) as batch:
+        batch.write_text("compare.md", head + table)
+        batch.save_figure("compare.png", plots.compare(records, title))
+        batch.write_summary("compare.json", json_safe(
+            {"scenario": setup.scenario.to_dict(), "nash_equilibrium": setup.nash.x,
+             "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts()}
+                         for n, r in records.items()}}))
     print(table, end="")
     print(f"outputs: {out}/compare.md, compare.png, compare.json")
     for name, rec in records.items():
@@ -275,7 +310,7 @@ def _int_list(flag: str, text: str | None) -> list[int] | None:
 
 def cmd_sweep(args) -> int:
     from . import sweep
-    from .outputs import json_safe, save_figure, write_summary, write_text
+    from .outputs import json_safe, output_batch
     seeds = _int_list("--seeds", args.seeds)
     try:
         periods = [float(v) for v in args.periodic.split(",") if v.strip()] if args.periodic else []
@@ -287,12 +322,15 @@ def cmd_sweep(args) -> int:
     except sweep.SweepError as exc:
         raise InputError(str(exc)) from None
     out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "-sweep")
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: expected a directory, got an existing file")
     table = sweep.to_markdown(res)
-    write_text(out / "sweep.md", f"# Sweep of {args.scenario}\n\nGrids: {', '.join(args.grid)}; "
-                                 f"fixed: {', '.join(args.set) or 'none'}; engine {args.engine}.\n\n" + table)
-    write_summary(out / "sweep.json", json_safe(res))
-    save_figure(sweep.plot(res), out / "pareto.png")
+    with output_batch(out) as batch:
+        batch.write_text("sweep.md", f"# Sweep of {args.scenario}\n\nGrids: {', '.join(args.grid)}; "
+                                     f"fixed: {', '.join(args.set) or 'none'}; engine {args.engine}.\n\n"
+                         + table)
+        batch.write_summary("sweep.json", json_safe(res))
+        batch.save_figure("pareto.png", sweep.plot(res))
     print(table, end="")
     print(f"outputs: {out}/sweep.md, sweep.json, pareto.png")
     return EXIT_OK
@@ -301,9 +339,14 @@ def cmd_sweep(args) -> int:
 def cmd_bench(args) -> int:
     from . import bench
     sizes = _int_list("--sizes", args.sizes) or ([5, 20] if args.quick else [5, 20, 100, 500])
-    res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render)
     out = Path(args.out) if args.out else Path("runs") / "bench"
-    bench.write_results(res, out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: expected a directory, got an existing file")
+    res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render)
+    from .outputs import output_batch
+    with output_batch(out) as batch:  # what bench.write_results writes, atomically
+        batch.write_text("bench.md", bench.to_markdown(res) + "\n")
+        batch.write_text("bench.json", json.dumps(res, indent=2) + "\n")
     print(bench.to_markdown(res))
     print(f"outputs: {out}/bench.md, bench.json")
     return EXIT_OK
@@ -316,9 +359,27 @@ def cmd_show(args) -> int:
 
 
 # ---- entry point ---------------------------------------------------------------------------
+EPILOG = """\
+exit codes:
+  0    success (warnings about failing theorem conditions do not change it)
+  1    any other error of robots_nash
+  2    invalid input: scenario file, --set override or option (nothing written)
+  3    the run diverged (outputs up to the divergence written, "diverged": true)
+  4    --require-video and the video could not be written (other outputs kept)
+  130  interrupted by SIGINT (Ctrl-C); 143 by SIGTERM; no partial output file is left
+
+scenario files: TOML with [simulation] [rule] [communication] [graph] [game] and optional
+[plant] [output] [faults]; `robots-nash show FILE` prints every field resolved. Long runs:
+[simulation] record_every = K records positions / velocities every K-th step (memory and
+trajectory.npz size 16 N n bytes per record, at most 1 GiB) and estimate_frames bounds the
+estimate snapshots.
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="robots-nash", description=(
-        "Distributed NE seeking with discrete-time communication (Cai, Xiao, Wei, Fang)."))
+        "Distributed NE seeking with discrete-time communication (Cai, Xiao, Wei, Fang)."),
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(q, out: bool = True):
@@ -328,7 +389,14 @@ def build_parser() -> argparse.ArgumentParser:
         if out:
             q.add_argument("--out", metavar="DIR", help="output directory")
 
-    q = sub.add_parser("run", help="simulate a scenario and write its outputs")
+    q = sub.add_parser("run", help="simulate a scenario and write its outputs",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Simulate SCENARIO and write summary.json, trajectory.npz, "
+                                   "events.csv, table.md, the figures and (unless --no-video or "
+                                   "output.video = false) video.mp4 into DIR (default "
+                                   "runs/<scenario stem>).",
+                       epilog="long runs: --set simulation.record_every=100 keeps positions and "
+                              "velocities\nof every 100th step only (and the last).\n\n" + EPILOG)
     common(q)
     q.add_argument("--no-video", action="store_true", help="do not render a video")
     q.add_argument("--require-video", action="store_true", help="fail if the video cannot be made")
@@ -365,23 +433,57 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; ``signum`` says which (exit code 128 + signum)."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+def _raise_interrupted(signum, frame):
+    # ignore further signals so that the clean-up that follows cannot itself be interrupted
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def _interrupt_handlers():
+    """SIGINT / SIGTERM raise :class:`Interrupted` (main thread only; handlers restored)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in old:
+        signal.signal(sig, _raise_interrupted)
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (ScenarioError, InputError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_INVALID
-    except RobotsNashError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_ERROR
-    except BrokenPipeError:  # e.g. `robots-nash check ... | head`: stop quietly
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_ERROR
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    with _interrupt_handlers():
+        try:
+            return args.func(args)
+        except (ScenarioError, InputError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_INVALID
+        except RobotsNashError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_ERROR
+        except BrokenPipeError:  # e.g. `robots-nash check ... | head`: stop quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return EXIT_ERROR
+        except KeyboardInterrupt as exc:
+            signum = getattr(exc, "signum", signal.SIGINT)
+            print(f"interrupted ({signal.Signals(signum).name}): stopped; no partial or temporary "
+                  f"output file was left", file=sys.stderr)
+            return 128 + signum
 
 
 if __name__ == "__main__":

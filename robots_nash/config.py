@@ -1,7 +1,8 @@
 """Scenario files: TOML declared, validated once up front, then turned into core objects.
 
-A scenario has seven tables (``[simulation]``, ``[rule]``, ``[communication]``,
-``[graph]``, ``[game]``, optional ``[plant]`` and ``[output]``); the schema is the set of
+A scenario has five required tables (``[simulation]``, ``[rule]``, ``[communication]``,
+``[graph]``, ``[game]``) and three optional ones (``[plant]``, ``[output]``, ``[faults]``),
+plus optional top-level ``name`` and ``description`` strings; the schema is the set of
 pydantic models below (``extra="forbid"`` everywhere, strict types: a quoted ``"15"`` is
 not a number, ``true`` is not an integer, ``inf`` / ``nan`` are refused).
 
@@ -17,14 +18,40 @@ got <...>"``:
 
 ``--set KEY=VALUE`` overrides (:func:`apply_overrides`) edit the raw TOML dict *before*
 validation, so they are checked exactly like the file.
+
+Hostile input
+-------------
+Validation is meant to refuse any document that the core could not run sanely, *before*
+anything is allocated or simulated, always with a :class:`ScenarioError` (never another
+exception). Besides types and ranges this means:
+
+* the file: at most :data:`MAX_FILE_BYTES`, UTF-8 (a leading BOM is accepted), valid TOML,
+  nested at most :data:`MAX_DEPTH` levels;
+* sizes: ``2 <= N <= MAX_AGENTS`` agents, strategies of ``1 <= n <= MAX_DIM`` coordinates,
+  at most ``1e8`` steps, and recorded positions / velocities (``2 x 8 bytes x N n`` per
+  recorded step, see ``simulation.record_every``) within :data:`RECORD_BUDGET_BYTES`;
+* magnitudes: game numbers, coordinates and offsets in ``[-MAX_ABS, MAX_ABS]``, gains and
+  rates ``k, alpha, b, rho, eta0`` at most :data:`MAX_GAIN`, edge weights in
+  ``[MIN_WEIGHT, MAX_WEIGHT]``, ``dt_s <= 1`` s;
+* the graph: connected (Assumption 3) and numerically so (``lambda2 > 1e-12 lambda_max``);
+* the game: an agent's cost must depend on its own strategy, and the NE solver must find an
+  equilibrium. A game that is **not strongly monotone** (Assumption 2 fails, ``w <= 0``)
+  but still has an equilibrium the solver certifies is *accepted*: the CLI then prints a
+  warning (see :meth:`Setup.theory_warnings`) because uniqueness and the theorems'
+  guarantees are lost, not the ability to run. Without an equilibrium it is an error
+  naming ``game`` and the estimated ``w``. The solver first gets
+  :data:`QUICK_SOLVER_ITERATIONS`; only a strongly monotone game with ``theta / w <=
+  MAX_CONDITION`` gets its full budget after that, so a hopeless game fails in well under a
+  second. The certificate asked for scales with the game (:func:`solver_tolerance`).
 """
 from __future__ import annotations
 
 import copy
 import math
+import reprlib
 import tomllib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -44,10 +71,32 @@ from .network import Faults
 from .plant import IdealPlant, Plant
 from .record import RunRecord
 from .simulate import simulate
-from .theory import Constants, TheoryReport, theory_report
+from .theory import Constants, TheoryReport, estimate_constants, theory_report
 
 #: Largest accepted number of agents. Memory of a run grows as ``estimate_frames * N^2 * n``.
 MAX_AGENTS = 200
+#: Largest strategy dimension n (the theory's Jacobian is (N n) x (N n)).
+MAX_DIM = 3
+#: Bound on the magnitude of game numbers, coordinates and offsets (strategy units).
+MAX_ABS = 1e6
+#: Bound on the gains and rates k, alpha, b, rho, eta0 (keeps k^3 etc. far from overflow).
+MAX_GAIN = 1e6
+#: Accepted range of an edge weight a_ij > 0.
+MIN_WEIGHT, MAX_WEIGHT = 1e-6, 1e6
+#: Largest accepted number of integration steps duration_s / dt_s.
+MAX_STEPS = 10**8
+#: Memory the recorded positions and velocities may take (see ``simulation.record_every``).
+RECORD_BUDGET_BYTES = 2**30
+#: Largest scenario file read.
+MAX_FILE_BYTES = 4 * 2**20
+#: Deepest nesting of tables / arrays accepted in a scenario (the schema needs 4).
+MAX_DEPTH = 10
+#: At most this many problems are listed in one ScenarioError (the rest are counted).
+MAX_PROBLEMS = 20
+#: Iterations of the first NE solver attempt (well-posed games need tens to hundreds).
+QUICK_SOLVER_ITERATIONS = 2000
+#: Largest condition number theta / w given the solver's full budget after a failed first try.
+MAX_CONDITION = 2000
 
 #: The paper's Section V Cournot game (``CournotGame.paper()``), used to fill ``preset = "paper"``.
 PAPER_COURNOT = {"delta": [5.0, 8.0, 6.0, 9.0, 7.0], "beta": [12.0, 15.0, 8.0, 11.0, 13.0],
@@ -68,7 +117,10 @@ class ScenarioError(RobotsNashError, ValueError):
 
     def __init__(self, source: str, problems: Sequence[str]):
         self.source, self.problems = str(source), list(problems)
-        super().__init__("\n".join(f"{self.source}: {p}" for p in self.problems))
+        shown = self.problems[:MAX_PROBLEMS]
+        if len(self.problems) > MAX_PROBLEMS:
+            shown.append(f"... and {len(self.problems) - MAX_PROBLEMS} more problems")
+        super().__init__("\n".join(f"{self.source}: {p}" for p in shown))
 
 
 # ---- number types -----------------------------------------------------------------------
@@ -76,16 +128,30 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _numbers(ge: float | None = None, gt: float | None = None, scalar: bool = True,
-             min_len: int = 1):
-    """A field type accepting a finite number and/or a list of finite numbers with a bound."""
-    bound = f" > {gt:g}" if gt is not None else f" >= {ge:g}" if ge is not None else ""
+def _numbers(ge: float | None = None, gt: float | None = None, le: float | None = MAX_ABS,
+             scalar: bool = True, min_len: int = 1, text: str | None = None):
+    """A field type accepting a finite number and/or a list of finite numbers with bounds.
+
+    ``le`` bounds the value from above and, when no lower bound is given, ``-le`` from
+    below (so the default is ``|x| <= MAX_ABS``). ``text`` replaces the bound's wording.
+    """
+    lo = ge if ge is not None else gt if gt is not None else (-le if le is not None else None)
+    if text is None:
+        if gt is not None:
+            text = f"> {gt:g}" + (f" and <= {le:g}" if le is not None else "")
+        elif ge is not None:
+            text = f">= {ge:g}" + (f" and <= {le:g}" if le is not None else "")
+        elif le is not None:
+            text = f"in [{-le:g}, {le:g}]"
+        else:
+            text = ""
+    bound = f" {text}" if text else ""
     want = (f"a number{bound} or a list of numbers{bound}" if scalar
             else f"a list of at least {min_len} numbers{bound}")
 
     def ok(x: Any) -> bool:
         return (_is_number(x) and math.isfinite(x) and (gt is None or x > gt)
-                and (ge is None or x >= ge))
+                and (lo is None or x >= lo) and (le is None or x <= le))
 
     def check(v: Any):
         if scalar and ok(v):
@@ -100,6 +166,9 @@ def _numbers(ge: float | None = None, gt: float | None = None, scalar: bool = Tr
 NonNegNumbers = _numbers(ge=0.0)
 Numbers = _numbers()
 NumberList = _numbers(scalar=False)
+#: One coordinate of a point (targets, x0): finite, |x| <= MAX_ABS.
+Coord = Annotated[float, Field(ge=-MAX_ABS, le=MAX_ABS)]
+Points = list[list[Coord]]
 
 
 class _Section(BaseModel):
@@ -111,20 +180,21 @@ class _Section(BaseModel):
 class SimulationConfig(_Section):
     """``[simulation]``: horizon, step, plant and initial estimates."""
 
-    duration_s: float = Field(gt=0, description="horizon (s)")
-    dt_s: float = Field(gt=0, description="integration / communication step (s)")
+    duration_s: float = Field(gt=0, description="horizon (s), at most 1e8 steps of dt_s")
+    dt_s: float = Field(gt=0, le=1.0, description="integration / communication step (s)")
     plant: Literal["mujoco", "ideal"] = "ideal"
     seed: int = Field(0, ge=0, description="seeds the theory constants and random graphs")
     estimates0: Literal["zeros", "true"] = "zeros"
-    record_every: int = Field(1, ge=1, description="record positions every this many steps")
+    record_every: int = Field(1, ge=1, description="record positions / velocities every this "
+                              "many steps (memory and trajectory.npz size: 16 N n bytes per record)")
     estimate_frames: int = Field(200, ge=1, le=100_000, description="estimate snapshots kept")
 
 
 class RuleConfig(_Section):
     """``[rule]``: gains of eq. ``csur`` / ``dsur``."""
 
-    k: float = Field(gt=0, description="damping gain k (1/s)")
-    alpha: float = Field(gt=0, description="consensus gain alpha (1/s)")
+    k: float = Field(gt=0, le=MAX_GAIN, description="damping gain k (1/s)")
+    alpha: float = Field(gt=0, le=MAX_GAIN, description="consensus gain alpha (1/s)")
     kink: Literal["implicit", "explicit"] = Field(
         "implicit", description="subgradient selection at kinks (see robots_nash.rule)")
 
@@ -133,15 +203,17 @@ class CommunicationConfig(_Section):
     """``[communication]``: the scheme and its parameters."""
 
     scheme: Literal["continuous", "periodic", "event", "static"]
-    period_s: float | None = Field(None, gt=0, description="Delta (s), a multiple of dt_s")
-    b: float = Field(0.01, gt=0, description="decay rate of eta (eq. eta), 1/s")
-    rho: float = Field(3.0, gt=0, description="weight of eta in eq. der")
-    eta0: float = Field(1.0, gt=0, description="eta_i(0)")
+    period_s: float | None = Field(None, gt=0, le=MAX_GAIN, description="Delta (s), a multiple of dt_s")
+    b: float = Field(0.01, gt=0, le=MAX_GAIN, description="decay rate of eta (eq. eta), 1/s")
+    rho: float = Field(3.0, gt=0, le=MAX_GAIN, description="weight of eta in eq. der")
+    eta0: float = Field(1.0, gt=0, le=MAX_GAIN, description="eta_i(0)")
 
 
 # ---- [graph] ------------------------------------------------------------------------------
 Agents = Annotated[int, Field(le=MAX_AGENTS)]
-RangeWeights = _numbers(gt=0.0)
+RangeWeights = _numbers(gt=0.0, ge=MIN_WEIGHT, le=MAX_WEIGHT,
+                        text=f"> 0 (in [{MIN_WEIGHT:g}, {MAX_WEIGHT:g}])")
+Weight = Annotated[float, Field(ge=0, le=MAX_WEIGHT)]
 
 
 class _BuiltGraph(_Section):
@@ -179,20 +251,20 @@ class GridGraph(_BuiltGraph):
 class RandomGraph(_BuiltGraph):
     kind: Literal["random"]
     n: Annotated[Agents, Field(ge=2)]
-    p: float = Field(gt=0, le=1)
+    p: float = Field(ge=1e-3, le=1, description="edge probability (resampled until connected)")
 
 
 class DirectedRingGraph(_Section):
     kind: Literal["directed_ring"]
     n: Annotated[Agents, Field(ge=2)]
-    weights: float | None = Field(None, gt=0)
+    weights: float | None = Field(None, ge=MIN_WEIGHT, le=MAX_WEIGHT)
 
 
 class ExplicitGraph(_Section):
     kind: Literal["explicit"]
     n: Annotated[Agents, Field(ge=2)] | None = None
     edges: list[list[int]] | None = None
-    adjacency: list[list[float]] | None = None
+    adjacency: list[list[Weight]] | None = None
     weights: RangeWeights | None = Field(None, description="one weight or one per edge")
     directed: bool = False
 
@@ -218,8 +290,8 @@ class CournotConfig(_Section):
     beta: NonNegNumbers | None = None
     gamma: NonNegNumbers | None = None
     c: NumberList | None = None
-    p: float | None = None
-    a: float | None = Field(None, ge=0)
+    p: float | None = Field(None, ge=-MAX_ABS, le=MAX_ABS)
+    a: float | None = Field(None, ge=0, le=MAX_ABS)
     x0: NumberList | None = None
 
     @model_validator(mode="after")
@@ -237,11 +309,11 @@ class CoverageConfig(_Section):
     """``[game] kind = "coverage"``: planar coverage with cohesion (:class:`CoverageGame`)."""
 
     kind: Literal["coverage"]
-    targets: list[list[float]] = Field(min_length=1)
+    targets: Points = Field(min_length=1)
     beta: NonNegNumbers
     gamma: NonNegNumbers
-    kappa: float = Field(ge=0)
-    x0: list[list[float]] | None = None
+    kappa: float = Field(ge=0, le=MAX_ABS)
+    x0: Points | None = None
 
 
 GameConfig = Annotated[CournotConfig | CoverageConfig, Field(discriminator="kind")]
@@ -264,7 +336,7 @@ class FaultsConfig(_Section):
     loss: float = Field(0.0, ge=0, lt=1, description="per-link loss probability")
     delay_steps: Annotated[Any, BeforeValidator(_delay)] = Field(
         0, description="delivery delay in steps: fixed or [low, high]")
-    quantum: float = Field(0.0, ge=0, description="broadcasts rounded to multiples of this")
+    quantum: float = Field(0.0, ge=0, le=MAX_ABS, description="broadcasts rounded to multiples of this")
     seed: int | None = Field(None, ge=0, description="default: simulation.seed")
 
 
@@ -272,17 +344,19 @@ class FaultsConfig(_Section):
 class PlantConfig(_Section):
     """``[plant]``: MuJoCo options (ignored by the ideal plant); see :func:`robots_nash.scene.build_scene`."""
 
-    scale: float = Field(1.0, gt=0, description="metres per strategy unit")
+    scale: float = Field(1.0, gt=0, le=1e3, description="metres per strategy unit")
     offset: Numbers | None = Field(None, description="metres, qpos = scale * x + offset")
     integrator: Literal["RK4", "Euler", "implicit", "implicitfast"] = "RK4"
-    ctrl_limit: float | None = Field(None, gt=0, description="|u| cap, strategy units / s^2")
-    damping: float = Field(0.0, ge=0, description="viscous joint damping (N s / m)")
-    friction: float = Field(0.0, ge=0, description="joint friction loss (N)")
+    ctrl_limit: float | None = Field(None, gt=0, le=1e9, description="|u| cap, strategy units / s^2")
+    damping: float = Field(0.0, ge=0, le=1e6, description="viscous joint damping (N s / m)")
+    friction: float = Field(0.0, ge=0, le=1e6, description="joint friction loss (N)")
     collisions: bool = False
-    robot_radius_m: float = Field(0.05, gt=0, le=10)
-    mass_kg: float = Field(1.0, gt=0)
-    rail_spacing_m: float = Field(0.3, gt=0, description="distance between rails (n = 1)")
-    arena_half_size_m: float | None = Field(None, gt=0, description="default: fit the scene")
+    robot_radius_m: float = Field(0.05, ge=1e-3, le=10)
+    mass_kg: float = Field(1.0, ge=1e-3, le=1e6)
+    rail_spacing_m: float = Field(0.3, ge=1e-3, le=1e3, description="distance between rails (n = 1)")
+    arena_half_size_m: float | None = Field(
+        None, ge=0.01, le=80, description="half the visible height of camera 'top' (MuJoCo needs "
+                                          "< 90 m); default: fit the scene")
 
 
 class OutputConfig(_Section):
@@ -292,7 +366,7 @@ class OutputConfig(_Section):
     gif: bool = Field(False, description="also write video.gif")
     camera: Literal["top", "persp"] = "top"
     fps: int = Field(30, ge=1, le=240)
-    speed: float = Field(1.0, gt=0, description="playback speed-up (1 = real time)")
+    speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
     width: int = Field(640, ge=16, le=1280)
     height: int = Field(480, ge=16, le=720)
 
@@ -353,7 +427,7 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     value = value.strip()
     try:
         parsed = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         parsed = value
     return parts, parsed
 
@@ -384,15 +458,46 @@ def apply_overrides(raw: dict, overrides: Sequence[str], source: str = "<scenari
 
 
 # ---- error formatting ------------------------------------------------------------------------
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 8, 6, 40, 40
+
+
 def _got(value: Any) -> str:
+    """A short description of an offending value (bounded in length and nesting)."""
     if isinstance(value, str):
-        return f"{value!r} (a string)"
+        return f"{_REPR.repr(value)} (a string)"
     if isinstance(value, bool):
         return f"{str(value).lower()} (a boolean)"
     if isinstance(value, dict):
-        return "a table" if not value else f"a table with keys {sorted(value)}"
-    text = repr(value)
+        if not value:
+            return "a table"
+        keys = sorted(map(str, value))
+        shown = ", ".join(map(repr, keys[:8])) + (", ..." if len(keys) > 8 else "")
+        return f"a table with keys [{shown}]"
+    text = _REPR.repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _key(part: Any) -> str:
+    """One segment of a field path; keys that are not plain words are quoted."""
+    text = str(part)
+    return text if text and text.replace("_", "").replace("-", "").isalnum() else repr(text)
+
+
+def _depth_problem(raw: Any) -> str | None:
+    """The path of the first value nested deeper than MAX_DEPTH (iterative: no recursion)."""
+    stack = [(raw, ())]
+    while stack:
+        node, path = stack.pop()
+        if len(path) > MAX_DEPTH:
+            where = ".".join(_key(p) for p in path[:3])
+            return (f"{where}: expected at most {MAX_DEPTH} levels of nested tables / arrays, "
+                    f"got deeper nesting")
+        if isinstance(node, dict):
+            stack.extend((v, path + (k,)) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, path + (i,)) for i, v in enumerate(node))
+    return None
 
 
 def _model_at(loc: tuple, raw: dict) -> type[BaseModel] | None:
@@ -418,7 +523,7 @@ def _clean_loc(loc: tuple) -> tuple:
 
 def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
     loc = _clean_loc(err["loc"])
-    path = ".".join(str(p) for p in loc) or "<top level>"
+    path = ".".join(_key(p) for p in loc) or "<top level>"
     kind, msg, value = err["type"], err["msg"], err.get("input")
     if kind == "missing":
         text = f"{path}: expected a value (this key is required), got nothing"
@@ -432,7 +537,7 @@ def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
         got = _got(value.get("kind")) if isinstance(value, dict) and "kind" in value else "nothing"
         path += ".kind"
         text = f"{path}: expected one of {', '.join(map(repr, tags))}, got {got}"
-    elif kind == "model_type":
+    elif kind in ("model_type", "model_attributes_type", "dict_type"):
         text = f"{path}: expected a table, got {_got(value)}"
     else:
         expected = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
@@ -453,7 +558,15 @@ def validate_scenario(raw: dict, source: str = "<scenario>",
     ScenarioError
         Listing every problem found.
     """
+    if not isinstance(raw, dict):
+        raise ScenarioError(source, [f"<top level>: expected a table of sections, got {_got(raw)}"])
+    deep = _depth_problem(raw)
+    if deep:
+        raise ScenarioError(source, [deep])
     data = apply_overrides(raw, overrides, source)
+    deep = _depth_problem(data)
+    if deep:
+        raise ScenarioError(source, [deep + " (from --set)"])
     overridden = {".".join(parse_override(o)[0]) for o in overrides}
     try:
         scenario = Scenario.model_validate(data)
@@ -465,16 +578,41 @@ def validate_scenario(raw: dict, source: str = "<scenario>",
     return scenario
 
 
-def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
-    """Read and validate a TOML scenario file (see :func:`validate_scenario`)."""
-    path = Path(path)
+def read_toml(path: str | Path) -> dict:
+    """The raw TOML dict of a scenario file, or :class:`ScenarioError` naming the file.
+
+    At most :data:`MAX_FILE_BYTES` are read (so ``/dev/zero`` or a huge file cannot exhaust
+    memory); the text must be UTF-8 (a leading byte-order mark is accepted).
+    """
+    source = str(path)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise ScenarioError(str(path), [f"<file>: expected a readable TOML file, got {exc.strerror}"]) from None
+        why = exc.strerror or type(exc).__name__
+        raise ScenarioError(source, [f"<file>: expected a readable TOML file, got {why}"]) from None
+    except ValueError as exc:  # e.g. an embedded NUL in the path
+        raise ScenarioError(source, [f"<file>: expected a readable TOML file, got {exc}"]) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(source, [f"<file>: expected a scenario of at most {MAX_FILE_BYTES} "
+                                     f"bytes, got a larger file"])
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(source, [f"<file>: expected UTF-8 text, got byte 0x{data[exc.start]:02x} "
+                                     f"at offset {exc.start}, which is not UTF-8"]) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(path), [f"<syntax>: expected valid TOML, got {exc}"]) from None
-    return validate_scenario(raw, str(path), overrides)
+        raise ScenarioError(source, [f"<syntax>: expected valid TOML, got {exc}"]) from None
+    except RecursionError:
+        raise ScenarioError(source, [f"<syntax>: expected at most {MAX_DEPTH} levels of nested "
+                                     f"tables / arrays, got far deeper nesting"]) from None
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Read and validate a TOML scenario file (see :func:`read_toml`, :func:`validate_scenario`)."""
+    return validate_scenario(read_toml(path), str(path), overrides)
 
 
 # ---- cross-field rules ------------------------------------------------------------------------
@@ -500,18 +638,34 @@ def graph_size(graph) -> int | None:
     return graph.n
 
 
+def strategy_dim(game: CournotConfig | CoverageConfig) -> int:
+    """n declared by the ``[game]`` table (0 when the targets have no coordinates)."""
+    if isinstance(game, CournotConfig):
+        return 1
+    return len(game.targets[0])
+
+
+def recorded_bytes(s: Scenario) -> int:
+    """Memory of the recorded positions and velocities of a run (2 arrays of float64)."""
+    sim = s.simulation
+    n_steps = int(round(sim.duration_s / sim.dt_s))
+    N = game_size(s.game) or 0
+    return 2 * 8 * (n_steps // sim.record_every + 2) * N * max(1, strategy_dim(s.game))
+
+
 def cross_check(s: Scenario) -> list[str]:
     """Rules spanning several fields; each problem as ``"path: expected ..., got ..."``."""
     out: list[str] = []
     sim, com = s.simulation, s.communication
+    steps = sim.duration_s / sim.dt_s
     if sim.duration_s < sim.dt_s:
         out.append(f"simulation.duration_s: expected >= dt_s = {sim.dt_s:g}, got {sim.duration_s:g}")
-    elif sim.duration_s / sim.dt_s > 1e8:
-        out.append(f"simulation.duration_s: expected at most 1e8 steps of dt_s, got "
-                   f"{sim.duration_s / sim.dt_s:.3g} steps")
+    elif steps > MAX_STEPS:
+        out.append(f"simulation.duration_s: expected at most {MAX_STEPS:.0e} steps of dt_s, got "
+                   f"{steps:.3g} steps")
     if com.period_s is not None:
         ratio = com.period_s / sim.dt_s
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+        if not (1 - 1e-6 <= ratio <= 1e12) or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
             out.append(f"communication.period_s: expected a positive integer multiple of "
                        f"simulation.dt_s = {sim.dt_s:g}, got {com.period_s:g}")
     elif com.scheme == "periodic":
@@ -522,7 +676,7 @@ def cross_check(s: Scenario) -> list[str]:
     if n_game is not None and n_graph is not None and n_game != n_graph:
         field = "graph.rows * graph.cols" if isinstance(s.graph, GridGraph) else "graph.n"
         out.append(f"{field}: expected {n_game} agents (the number of agents of [game]), got {n_graph}")
-    dim = 1 if isinstance(s.game, CournotConfig) else len(s.game.targets[0]) if s.game.targets[0] else 0
+    dim = strategy_dim(s.game)
     if sim.plant == "mujoco" and dim > 2:
         out.append(f"simulation.plant: expected 'ideal' for {dim}-dimensional strategies (the "
                    f"MuJoCo scene is 1-D or planar), got 'mujoco'")
@@ -532,6 +686,19 @@ def cross_check(s: Scenario) -> list[str]:
                    f"coordinate), got {len(off)}")
     if n_game is not None and n_game > MAX_AGENTS:
         out.append(f"game: expected at most {MAX_AGENTS} agents, got {n_game}")
+    if s.faults is not None and steps <= MAX_STEPS:
+        d = s.faults.delay_steps
+        longest = max(d) if isinstance(d, list) else d
+        if longest > round(steps):
+            out.append(f"faults.delay_steps: expected at most the number of steps "
+                       f"(duration_s / dt_s = {round(steps)}; a longer delay is a loss), got {d}")
+    if not out and recorded_bytes(s) > RECORD_BUDGET_BYTES:
+        per = recorded_bytes(s) / (round(steps) // sim.record_every + 2)
+        need = math.ceil(round(steps) / max(1.0, RECORD_BUDGET_BYTES / per - 2))
+        out.append(f"simulation.record_every: expected >= {need} so that the recorded positions "
+                   f"and velocities fit in {RECORD_BUDGET_BYTES / 2**30:g} GiB ({round(steps)} "
+                   f"steps, N = {n_game}, n = {dim}), got {sim.record_every} "
+                   f"({recorded_bytes(s) / 2**30:.3g} GiB)")
     return out
 
 
@@ -544,20 +711,26 @@ def _check_game(g) -> list[str]:
                 out.append(f"game.{key}: expected a value (required unless preset = 'paper'), got nothing")
         if N is None:
             return out
+        if N < 2:
+            out.append(f"game.c: expected at least 2 agents (one c_i per agent; consensus needs a "
+                       f"connected graph of N >= 2), got {N}")
         for key in ("delta", "beta", "gamma", "x0"):
             v = getattr(g, key)
             if isinstance(v, list) and len(v) != N:
                 out.append(f"game.{key}: expected {'a number or ' if key != 'x0' else ''}{N} numbers "
                            f"(one per agent of game.c), got {len(v)}")
-        if g.p is not None and not math.isfinite(g.p):
-            out.append(f"game.p: expected a finite number, got {g.p}")
         return out
     dims = {len(t) for t in g.targets}
     if len(dims) != 1 or 0 in dims:
         out.append(f"game.targets: expected a list of [x, y] points of one common dimension, "
-                   f"got points of lengths {sorted(dims)}")
+                   f"got points of lengths {sorted(dims)[:10]}")
         return out
     n = dims.pop()
+    if n > MAX_DIM:
+        out.append(f"game.targets: expected points of at most {MAX_DIM} coordinates, got {n}")
+    if N < 2:
+        out.append(f"game.targets: expected at least 2 targets (one per agent; consensus needs a "
+                   f"connected graph of N >= 2), got {N}")
     for key in ("beta", "gamma"):
         v = getattr(g, key)
         if isinstance(v, list) and len(v) != N:
@@ -571,7 +744,7 @@ def _check_game(g) -> list[str]:
 def _check_graph(g) -> list[str]:
     out: list[str] = []
     if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) != 2:
-        out.append(f"graph.weights: expected one number or a range [low, high], got {g.weights}")
+        out.append(f"graph.weights: expected one number or a range [low, high], got {_got(g.weights)}")
     if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) == 2 \
             and g.weights[0] > g.weights[1]:
         out.append(f"graph.weights: expected [low, high] with low <= high, got {g.weights}")
@@ -588,21 +761,33 @@ def _check_graph(g) -> list[str]:
     if g.adjacency is not None:
         if g.weights is not None:
             out.append("graph.weights: expected no weights with 'adjacency' (the matrix holds them), "
-                       f"got {g.weights}")
+                       f"got {_got(g.weights)}")
+        if len(g.adjacency) > MAX_AGENTS:
+            return out + [f"graph.adjacency: expected at most {MAX_AGENTS} rows, got {len(g.adjacency)}"]
         if any(len(row) != len(g.adjacency) for row in g.adjacency):
             out.append(f"graph.adjacency: expected a square N x N matrix, got rows of lengths "
-                       f"{[len(r) for r in g.adjacency]}")
+                       f"{_got([len(r) for r in g.adjacency])}")
         elif g.n is not None and g.n != len(g.adjacency):
             out.append(f"graph.n: expected {len(g.adjacency)} (the size of graph.adjacency), got {g.n}")
+        tiny = [(i, j) for i, row in enumerate(g.adjacency) for j, a in enumerate(row)
+                if 0 < a < MIN_WEIGHT]
+        if tiny:
+            i, j = tiny[0]
+            out.append(f"graph.adjacency.{i}.{j}: expected 0 (no edge) or a weight >= {MIN_WEIGHT:g}, "
+                       f"got {g.adjacency[i][j]!r}")
         return out
+    if not g.edges:
+        return out + ["graph.edges: expected at least one pair [i, j], got an empty list"]
+    if n is not None and n > MAX_AGENTS:
+        return out + [f"graph.n: expected <= {MAX_AGENTS} (agents 0..{MAX_AGENTS - 1} in graph.edges), "
+                      f"got {n}"]
     for m, e in enumerate(g.edges):
         if len(e) != 2 or not all(0 <= v < (n or 0) for v in e) or e[0] == e[1]:
-            out.append(f"graph.edges.{m}: expected a pair [i, j] of distinct agents in 0..{(n or 1) - 1}, got {e}")
+            out.append(f"graph.edges.{m}: expected a pair [i, j] of distinct agents in 0..{(n or 1) - 1}, "
+                       f"got {_got(e)}")
     if isinstance(g.weights, list) and len(g.weights) != len(g.edges):
         out.append(f"graph.weights: expected one number or {len(g.edges)} (one per edge), "
                    f"got {len(g.weights)}")
-    if n is not None and n > MAX_AGENTS:
-        out.append(f"graph.n: expected <= {MAX_AGENTS}, got {n}")
     return out
 
 
@@ -615,7 +800,7 @@ def _param_path(section: str, name: str, renames: dict[str, str]) -> str:
 def _core_problem(section: str, exc: Exception, renames: dict[str, str] | None = None) -> str:
     """A core ParameterError / AssumptionError re-phrased against the scenario field."""
     if isinstance(exc, ParameterError):
-        return f"{_param_path(section, exc.name, renames or {})}: expected {exc.expected}, got {exc.got!r}"
+        return f"{_param_path(section, exc.name, renames or {})}: expected {exc.expected}, got {_got(exc.got)}"
     text = str(exc)
     label, _, rest = text.partition(" violated: ")
     if rest:
@@ -683,6 +868,7 @@ class Setup:
     graph: Graph
     x0: np.ndarray
     nash: NashResult
+    _estimated: Constants | None = field(default=None, repr=False, compare=False)
 
     @property
     def is_paper_game(self) -> bool:
@@ -713,6 +899,12 @@ class Setup:
                                      **self.scene_extras())
         except ParameterError as exc:
             raise ScenarioError(self.source, [_core_problem("plant", exc)]) from None
+        except ValueError as exc:  # MuJoCo's compiler refused the scene
+            text = " ".join(str(exc).split())
+            hint = ("; the scene is too large for camera 'top' (visible height < 180 m): lower "
+                    "plant.scale or set plant.arena_half_size_m" if "fovy" in text else "")
+            raise ScenarioError(self.source, [f"plant: expected a scene MuJoCo can compile, got: "
+                                              f"{text}{hint}"]) from None
 
     def scene_extras(self) -> dict:
         """What the MuJoCo scene draws besides the robots: NE ghosts and coverage targets."""
@@ -745,12 +937,168 @@ class Setup:
         return Faults(loss=f.loss, delay_steps=delay, quantum=f.quantum, seed=f.seed)
 
     def theory(self, constants: Constants | None = None) -> TheoryReport:
-        """:func:`~robots_nash.theory.theory_report` with the scenario's k, alpha, period_s."""
+        """:func:`~robots_nash.theory.theory_report` with the scenario's k, alpha, period_s.
+
+        Without ``constants`` the estimated ``w``, ``theta`` are used (computed once per
+        setup, on the default region around x(0), the kinks and the NE).
+        """
         rule = self.scenario.rule
+        if constants is None:
+            if self._estimated is None:
+                self._estimated = estimate_constants(self.game, nash_equilibrium=self.nash.x,
+                                                     seed=self.scenario.simulation.seed)
+            constants = self._estimated
         return theory_report(self.game, self.graph, rule.k, rule.alpha,
                              period_s=self.scenario.communication.period_s,
                              nash_equilibrium=self.nash.x, constants=constants,
                              seed=self.scenario.simulation.seed)
+
+    def theorem_for(self, scheme: str | None = None) -> str | None:
+        """The result that covers ``scheme`` (default: the scenario's) on this graph, or None.
+
+        continuous -> Theorem 1 (Corollary 1 on a weight-balanced digraph), periodic ->
+        Theorem 2, event -> Theorem 4; the static trigger and, on a digraph, the sampled
+        schemes have none.
+        """
+        scheme = scheme or self.scenario.communication.scheme
+        if self.graph.directed:
+            return "Corollary 1" if scheme == "continuous" else None
+        return {"continuous": "Theorem 1", "periodic": "Theorem 2", "event": "Theorem 4"}.get(scheme)
+
+    def theory_warnings(self, report: TheoryReport | dict | None = None,
+                        scheme: str | None = None) -> list[str]:
+        """Why the theory does not guarantee convergence for ``scheme``; [] when it does.
+
+        One message per failing item, each naming the conditions with both sides:
+
+        * Assumption 2 when the estimated ``w <= 0`` (not strongly monotone on the region);
+        * the theorem of ``scheme`` (see :meth:`theorem_for`) when any of its conditions
+          fails, e.g. ``"Theorem 4 (sufficient) fails for scheme 'event': (4b) k > theta +
+          sqrt(theta^2 + 2 alpha ||RL||): 4 vs 6.537; ..."``;
+        * a sampled scheme on a digraph (no theorem covers it).
+
+        The conditions are sufficient, not necessary: these are warnings, runs go ahead.
+        """
+        scheme = scheme or self.scenario.communication.scheme
+        rep = (self.theory() if report is None else report)
+        rep = rep.to_dict() if isinstance(rep, TheoryReport) else rep
+        out = []
+        c = rep["constants"]
+        if not c["w"] > 0:
+            out.append(f"Assumption 2 (strongly monotone pseudo-gradient) fails: w > 0: w = "
+                       f"{c['w']:.4g} (estimated: {c['method']}); the NE found (certificate "
+                       f"{self.nash.max_residual:.1e}) may not be unique and no theorem applies")
+        name = self.theorem_for(scheme)
+        if name is None:
+            if self.graph.directed and scheme != "static":
+                out.append(f"no theorem covers scheme '{scheme}' on a directed graph (Corollary 1 "
+                           f"is for continuous communication)")
+            return out
+        check = next((t for t in rep["theorems"] if t["theorem"] == name), None)
+        if check is None or check["holds"]:
+            return out
+        fails = [f"({d['label']}) {d['text']}: {_side(d['lhs'])} vs {_side(d['rhs'])}"
+                 for d in check["conditions"] if not d["holds"]]
+        if name == "Theorem 2" and self.scenario.communication.period_s is None:
+            fails.append("(2e) tau > Delta: not checked (no communication.period_s)")
+        out.append(f"{name} (sufficient) fails for scheme '{scheme}': " + "; ".join(fails))
+        return out
+
+
+def _side(v) -> str:
+    """One side of a theorem condition: ``-inf`` is the undefined tau of Theorem 2."""
+    if v is None or v == -math.inf:
+        return "undefined (xi^2 <= 0)"
+    return f"{v:.4g}"
+
+
+def _graph_problems(graph: Graph) -> list[str]:
+    """Numerical connectivity: lambda2 must stand clear of round-off in lambda_max."""
+    if not graph.lambda2 > 1e-12 * max(graph.lambda_max, 1e-300):
+        return [f"graph: expected a numerically connected graph (lambda2 > 1e-12 lambda_max), got "
+                f"lambda2 = {graph.lambda2:.3g}, lambda_max = {graph.lambda_max:.3g}; the weights span "
+                f"too many orders of magnitude"]
+    return []
+
+
+def _flat_agents(game: Game) -> tuple[list[int], str]:
+    """Agents (1-based) whose cost does not depend on their own strategy, and why."""
+    if isinstance(game, CournotGame):
+        if game.a != 0:
+            return [], ""
+        flat = np.nonzero((game.gamma == 0) & (game.beta == 0))[0]
+        return [int(i) + 1 for i in flat], ("beta_i = gamma_i = 0 and a = 0: J_i = delta_i - p x_i is "
+                                            "linear in x_i (no best response, or all of R)")
+    if isinstance(game, CoverageGame):
+        if game.kappa != 0:
+            return [], ""
+        flat = np.nonzero((game.gamma == 0) & (game.beta == 0))[0]
+        return [int(i) + 1 for i in flat], ("beta_i = gamma_i = 0 and kappa = 0: J_i = 0 for every "
+                                            "x_i (every point is a best response)")
+    return [], ""
+
+
+def _no_ne_hint(game: Game) -> str:
+    if isinstance(game, CournotGame) and game.a == 0:
+        bad = np.nonzero((game.gamma == 0) & (game.beta < abs(game.p)))[0]
+        if bad.size:
+            return (f"; agents {[int(i) + 1 for i in bad]} have gamma_i = 0 and a = 0, so J_i is "
+                    f"linear beyond its kink and needs beta_i >= |p| = {abs(game.p):g} to have a best "
+                    f"response: make gamma_i or a positive")
+    if isinstance(game, CoverageGame) and game.kappa == 0:
+        return "; with kappa = 0 every agent needs gamma_i > 0 or beta_i > 0"
+    return ""
+
+
+def solver_tolerance(game: Game) -> float:
+    """The NE certificate asked of :func:`~robots_nash.nash.solve_nash`: ``1e-12`` for
+    games whose gradient terms are at most ~100 (every shipped scenario), relative
+    ``1e-14`` of that scale above it (an absolute 1e-12 is below float resolution when
+    the terms are ~1e12). The scale is the largest of ``beta_i`` and ``|F|`` at 0, x(0)
+    and the kinks.
+    """
+    scale = max(1.0, float(np.max(game.beta, initial=0.0)))
+    with np.errstate(all="ignore"):
+        for x in (np.zeros_like(game.centers), game.default_x0(), game.centers):
+            f = np.abs(game.smooth_pseudo_gradient(x))
+            scale = max(scale, float(np.max(f, initial=0.0)) if np.all(np.isfinite(f)) else scale)
+    return 1e-12 * max(1.0, scale / 100.0)
+
+
+def _solve(game: Game, seed: int, source: str) -> NashResult:
+    """The NE, or a ScenarioError naming ``game`` with the estimated ``w``.
+
+    A first attempt gets :data:`QUICK_SOLVER_ITERATIONS`; if it fails, ``w`` is estimated
+    and only a strongly monotone game (``w > 0``) gets the solver's full budget.
+    """
+    flat, why = _flat_agents(game)
+    if flat:
+        raise ScenarioError(source, [f"game: expected every agent's cost to depend on its own "
+                                     f"strategy (Assumption 2), got agents {flat} (numbered 1..N) with {why}"])
+    tol = solver_tolerance(game)
+    with np.errstate(all="ignore"):
+        try:
+            return solve_nash(game, tol=tol, max_iter=QUICK_SOLVER_ITERATIONS)
+        except RobotsNashError as exc:
+            first = exc
+        c = estimate_constants(game, samples=16, seed=seed)
+        cond = c.theta / c.w if c.w > 0 and math.isfinite(c.w) else math.inf
+        if cond <= MAX_CONDITION:
+            try:
+                return solve_nash(game, tol=tol)
+            except RobotsNashError as exc:
+                first = exc
+    if not c.w > 0:
+        mono = (f"a game that is not strongly monotone (estimated w = {c.w:.4g} <= 0 around x(0) "
+                f"and the kinks)")
+    elif cond > MAX_CONDITION:
+        mono = (f"an ill-conditioned game (estimated theta / w = {c.theta:.4g} / {c.w:.4g} = "
+                f"{cond:.3g} > {MAX_CONDITION:g}; the solver needs about 30 theta / w iterations)")
+    else:
+        mono = f"estimated w = {c.w:.4g}, theta = {c.theta:.4g}"
+    raise ScenarioError(source, [f"game: expected a game with a Nash equilibrium (Assumption 2: a "
+                                 f"strongly monotone pseudo-gradient, w > 0, makes it exist and "
+                                 f"unique), got {mono} for which {first}{_no_ne_hint(game)}"])
 
 
 def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
@@ -759,12 +1107,16 @@ def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
     Raises
     ------
     ScenarioError
-        A core object refused its parameters (named by field), or the NE solver failed.
+        A core object refused its parameters (named by field), the graph is numerically
+        disconnected, an agent's cost ignores its own strategy, or no NE was found.
+        A game that is merely not strongly monotone is accepted; see
+        :meth:`Setup.theory_warnings`.
     """
     problems: list[str] = []
     graph = game = None
     try:
         graph = build_graph(scenario.graph)
+        problems += _graph_problems(graph)
     except (ParameterError, AssumptionError) as exc:
         problems.append(_core_problem("graph", exc, {"n_agents": "n"}))
     try:
@@ -774,11 +1126,7 @@ def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
                                                     else "targets", "n_agents": "c"}))
     if problems:
         raise ScenarioError(source, problems)
-    try:
-        nash = solve_nash(game)
-    except RobotsNashError as exc:
-        raise ScenarioError(source, [f"game: expected a game with a unique NE (Assumption 2, "
-                                     f"strongly monotone), got: {exc}"]) from None
+    nash = _solve(game, scenario.simulation.seed, source)
     return Setup(scenario=scenario, source=source, game=game, graph=graph,
                  x0=game.default_x0(), nash=nash)
 

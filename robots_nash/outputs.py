@@ -1,9 +1,21 @@
 """Files a run writes: summary.json, trajectory.npz, events.csv, table.md and the figures.
 
-Every file is written atomically: to a temporary name in the destination directory,
-then :func:`os.replace`\\ d over the final name, so a reader never sees half a file.
-Numbers are deterministic: the same scenario and seed give the same ``summary.json``
-except ``wall_time_s``.
+Crash and interrupt safety
+--------------------------
+Every file is written to a temporary name (``.<name>.<random>.tmp``) in its destination
+directory, flushed to disk, then :func:`os.replace`\\ d over the final name, so a reader
+never sees half a file and an interrupted write leaves the previous file untouched.
+The files of one run go through one :func:`output_batch`: all of them are first written
+under temporary names, then moved into place together with SIGINT / SIGTERM held back
+(``summary.json`` last). An interrupt or error before that leaves the directory exactly
+as it was (temporary files removed, a directory the batch created removed again); an
+interrupt during the moves is delivered after them.
+
+Determinism
+-----------
+The same scenario and seed give byte-identical files except the ``wall_time_s`` line of
+``summary.json``: ``trajectory.npz`` is written with fixed zip timestamps (1980-01-01),
+unlike :func:`numpy.savez_compressed`, which stamps the current time.
 """
 from __future__ import annotations
 
@@ -13,8 +25,11 @@ import json
 import math
 import os
 import platform
+import signal
 import tempfile
-from collections.abc import Iterator
+import threading
+import zipfile
+from collections.abc import Iterable, Iterator
 from importlib import metadata
 from pathlib import Path
 
@@ -26,25 +41,145 @@ from .record import RunRecord
 #: The file names ``run`` writes (besides the optional video).
 RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
              *(f"{stem}.png" for stem in plots.RUN_FIGURES))
+#: Timestamp of every member of a written ``.npz`` (the zip format's epoch).
+ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; on success move it over ``path``."""
-    path = Path(path)
+def _temp_for(path: Path) -> Path:
+    """A new empty temporary file next to ``path`` with the usual permissions."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
+    return Path(tmp)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
     try:
-        yield Path(tmp)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold SIGINT / SIGTERM until the block is done, then deliver the first one that came.
+
+    Python runs signal handlers in the main thread whichever thread the OS picked, so
+    swapping the handlers (rather than masking the main thread) holds them reliably in a
+    process with native worker threads (BLAS, MuJoCo). Off the main thread: no effect.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    arrived: list[int] = []
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in old:
+        signal.signal(sig, lambda signum, frame: arrived.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+        if arrived:
+            signal.raise_signal(arrived[0])  # now handled as it would have been
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success move it over ``path``.
+
+    On any exception (including KeyboardInterrupt) the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    path = Path(path)
+    tmp = _temp_for(path)
+    try:
+        yield tmp
+        _fsync(tmp)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        raise
+
+
+class OutputBatch:
+    """Files of one run, written under temporary names and moved into place together.
+
+    Use through :func:`output_batch`. Each ``write_*`` method writes one file completely
+    under a temporary name; :meth:`commit` moves them all, in the order written.
+    """
+
+    def __init__(self, directory: Path):
+        self.directory = Path(directory)
+        self._files: list[tuple[Path, Path]] = []
+
+    def temp(self, name: str) -> Path:
+        """A temporary path that :meth:`commit` will move to ``directory / name``."""
+        tmp = _temp_for(self.directory / name)
+        self._files.append((tmp, self.directory / name))
+        return tmp
+
+    def write_bytes(self, name: str, data: bytes) -> Path:
+        tmp = self.temp(name)
+        tmp.write_bytes(data)
+        return self.directory / name
+
+    def write_text(self, name: str, text: str) -> Path:
+        return self.write_bytes(name, text.encode("utf-8"))
+
+    def write_summary(self, name: str, summary: dict) -> Path:
+        return self.write_text(name, _summary_text(summary))
+
+    def save_figure(self, name: str, fig, dpi: int = 120) -> Path:
+        return self.write_bytes(name, _png(fig, dpi))
+
+    def write_trajectory(self, name: str, record: RunRecord) -> Path:
+        _write_trajectory_to(self.temp(name), record)
+        return self.directory / name
+
+    def write_events_csv(self, name: str, record: RunRecord) -> Path:
+        _write_chunks(self.temp(name), _events_chunks(record))
+        return self.directory / name
+
+    def commit(self) -> None:
+        for tmp, _ in self._files:
+            _fsync(tmp)
+        with _signals_deferred():
+            for tmp, final in self._files:
+                os.replace(tmp, final)
+
+    def discard(self) -> None:
+        for tmp, _ in self._files:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def output_batch(directory: str | Path) -> Iterator[OutputBatch]:
+    """Write a set of files into ``directory`` all at once (see the module docstring).
+
+    ``directory`` (and missing parents) are created; if the block fails or is interrupted,
+    the temporary files are removed, the final names are untouched, and directories this
+    call created are removed again when empty.
+    """
+    d = Path(directory)
+    created = [q for q in (d, *d.parents) if not q.exists()]
+    d.mkdir(parents=True, exist_ok=True)
+    batch = OutputBatch(d)
+    try:
+        yield batch
+        batch.commit()
+    except BaseException:
+        batch.discard()
+        for q in created:  # deepest first
+            with contextlib.suppress(OSError):
+                q.rmdir()
         raise
 
 
@@ -60,11 +195,21 @@ def write_text(path: str | Path, text: str) -> Path:
     return write_bytes(path, text.encode("utf-8"))
 
 
-def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Atomically save a matplotlib figure as PNG."""
+def _png(fig, dpi: int) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    return write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
+    """Atomically save a matplotlib figure as PNG."""
+    return write_bytes(path, _png(fig, dpi))
+
+
+def _write_chunks(path: Path, chunks: Iterable[str]) -> None:
+    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        for chunk in chunks:
+            fh.write(chunk)
 
 
 def json_safe(obj):
@@ -142,22 +287,65 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
     return json_safe(out)
 
 
+def _summary_text(summary: dict) -> str:
+    return json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n"
+
+
 def write_summary(path: str | Path, summary: dict) -> Path:
     """Atomically write ``summary`` as indented JSON (strict: no NaN / Infinity)."""
-    return write_text(path, json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
+    return write_text(path, _summary_text(summary))
+
+
+def write_npz(fh, arrays: dict[str, np.ndarray]) -> None:
+    """:func:`numpy.savez_compressed` with fixed member timestamps (byte-reproducible)."""
+    with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+
+
+def _trajectory_arrays(record: RunRecord) -> dict[str, np.ndarray]:
+    ne = record.nash_equilibrium
+    return {"times": record.times_s, "positions": record.positions, "velocities": record.velocities,
+            "errors": record.errors, "estimates": record.estimates,
+            "estimate_times": record.estimate_times_s, "event_agents": record.events.agents,
+            "event_times": record.events.times_s,
+            "nash_equilibrium": np.full(record.positions.shape[1:], np.nan) if ne is None else ne,
+            "dt_s": np.float64(record.dt_s)}
+
+
+def _write_trajectory_to(path: Path, record: RunRecord) -> None:
+    with open(path, "wb") as fh:
+        write_npz(fh, _trajectory_arrays(record))
 
 
 def write_trajectory(path: str | Path, record: RunRecord) -> Path:
-    """``trajectory.npz``: times, positions, velocities, errors, estimates, estimate_times, events."""
-    ne = record.nash_equilibrium
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(
-            fh, times=record.times_s, positions=record.positions, velocities=record.velocities,
-            errors=record.errors, estimates=record.estimates, estimate_times=record.estimate_times_s,
-            event_agents=record.events.agents, event_times=record.events.times_s,
-            nash_equilibrium=np.full(record.positions.shape[1:], np.nan) if ne is None else ne,
-            dt_s=np.float64(record.dt_s))
+    """``trajectory.npz``: times, positions, velocities, errors, estimates, estimate_times, events.
+
+    Read it with :func:`numpy.load`; the bytes depend only on the record.
+    """
+    with atomic_path(path) as tmp:
+        _write_trajectory_to(tmp, record)
     return Path(path)
+
+
+def _events_chunks(record: RunRecord, rows: int = 65536) -> Iterator[str]:
+    """The lines of ``events.csv`` in chunks of about ``rows`` rows (bounded memory)."""
+    yield "agent,time_s\n"
+    ev = record.events
+    if ev.every_step:
+        per = max(1, rows // max(1, ev.n_agents))
+        for s0 in range(1, ev.n_steps + 1, per):
+            t = ev.dt_s * np.arange(s0, min(s0 + per, ev.n_steps + 1))
+            agents, times = np.tile(np.arange(ev.n_agents), t.size), np.repeat(t, ev.n_agents)
+            yield "".join(f"{int(a)},{x:.10g}\n" for a, x in zip(agents, times))
+    else:
+        for i in range(0, len(ev.agents), rows):
+            yield "".join(f"{int(a)},{x:.10g}\n" for a, x in
+                          zip(ev.agents[i:i + rows], ev.times_s[i:i + rows]))
 
 
 def events_csv(record: RunRecord) -> str:
@@ -165,15 +353,14 @@ def events_csv(record: RunRecord) -> str:
 
     For the continuous scheme every agent broadcasts at every step; the rows are expanded.
     """
-    ev = record.events
-    if ev.every_step:
-        t = ev.dt_s * np.arange(1, ev.n_steps + 1)
-        agents = np.tile(np.arange(ev.n_agents), t.size)
-        times = np.repeat(t, ev.n_agents)
-    else:
-        agents, times = ev.agents, ev.times_s
-    lines = ["agent,time_s"] + [f"{int(a)},{t:.10g}" for a, t in zip(agents, times)]
-    return "\n".join(lines) + "\n"
+    return "".join(_events_chunks(record))
+
+
+def write_events_csv(path: str | Path, record: RunRecord) -> Path:
+    """Atomically write :func:`events_csv`, streamed in chunks (long continuous runs)."""
+    with atomic_path(path) as tmp:
+        _write_chunks(tmp, _events_chunks(record))
+    return Path(path)
 
 
 def table_md(setup, record: RunRecord) -> str:
@@ -189,16 +376,19 @@ def table_md(setup, record: RunRecord) -> str:
 
 
 def write_run_outputs(out_dir: str | Path, setup, record: RunRecord, summary: dict) -> dict[str, Path]:
-    """Write every file of a run into ``out_dir`` (created if needed); return name -> path."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = {"summary.json": write_summary(out / "summary.json", summary),
-               "trajectory.npz": write_trajectory(out / "trajectory.npz", record),
-               "events.csv": write_text(out / "events.csv", events_csv(record)),
-               "table.md": write_text(out / "table.md", table_md(setup, record))}
+    """Write every file of a run into ``out_dir`` (created if needed); return name -> path.
+
+    All files go through one :func:`output_batch` (``summary.json`` moved into place last):
+    if this is interrupted, ``out_dir`` keeps exactly what it held before.
+    """
     title = setup.scenario.name or Path(setup.source).stem
-    for stem, make in plots.RUN_FIGURES.items():
-        fig = make(record)
-        fig.suptitle(title, fontsize="small")
-        written[f"{stem}.png"] = save_figure(fig, out / f"{stem}.png")
+    with output_batch(out_dir) as batch:
+        written = {"trajectory.npz": batch.write_trajectory("trajectory.npz", record),
+                   "events.csv": batch.write_events_csv("events.csv", record),
+                   "table.md": batch.write_text("table.md", table_md(setup, record))}
+        for stem, make in plots.RUN_FIGURES.items():
+            fig = make(record)
+            fig.suptitle(title, fontsize="small")
+            written[f"{stem}.png"] = batch.save_figure(f"{stem}.png", fig)
+        written["summary.json"] = batch.write_summary("summary.json", summary)
     return written
