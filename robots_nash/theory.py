@@ -245,11 +245,13 @@ def propose_gains(theorem: str, theta: float, w: float, graph: Graph,
         D = lam2 - RL / k - (0 if theorem == "1" else Ln / (2 * k))
         if D > 0:
             if theorem == "4":
-                a_min = 1 + (theta + k * k * theta / 4 - RL / k) / D
+                # the proof splits alpha as (alpha - 1) + 1 (beta_2 >= 0): alpha > 1 as well
+                a_min = max(1.0, 1 + (theta + k * k * theta / 4 - RL / k) / D)
             else:
-                a_min = (theta + k * k * theta / 4) / D
+                a_min = max(0.0, (theta + k * k * theta / 4) / D)
             a_max = ((k - theta) ** 2 - theta**2) / (c * RL)
-            lo, hi = a_min * (1 + margin), a_max / (1 + margin)
+            hi = a_max / (1 + margin)
+            lo = max(a_min * (1 + margin), 1e-6 * hi)
             if lo < hi:
                 alpha = math.sqrt(lo * hi)
                 return {"k": k, "alpha": alpha, "alpha_range": [a_min, a_max],

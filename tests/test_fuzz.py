@@ -20,7 +20,6 @@ import math
 import subprocess
 import sys
 import tomllib
-import traceback
 from pathlib import Path
 
 import pytest
@@ -640,13 +639,6 @@ def in_range_documents(draw):
             "graph": graph, "game": game}
 
 
-def known_core_bug(exc: BaseException) -> bool:
-    """theory.propose_gains("4", ...) takes sqrt of a negative when theta is tiny (reported;
-    see test_propose_gains_theorem4_with_tiny_theta). Remove once theory.py is fixed."""
-    return (isinstance(exc, ValueError) and "math domain error" in str(exc)
-            and traceback.extract_tb(exc.__traceback__)[-1].name == "propose_gains")
-
-
 @fuzz_settings(150)
 @given(doc=in_range_documents())
 def test_in_range_documents_load_or_are_refused_cleanly(fuzz_dir, doc):
@@ -657,22 +649,18 @@ def test_in_range_documents_load_or_are_refused_cleanly(fuzz_dir, doc):
         assert str(exc).startswith(f"{path}: ")
         return
     assert setup.nash.max_residual <= solver_tolerance(setup.game)
-    try:
-        report = setup.theory()
-    except ValueError as exc:
-        if known_core_bug(exc):
-            return
-        raise
+    report = setup.theory()
     for scheme in ("continuous", "periodic", "event", "static"):
         assert all(isinstance(w, str) for w in setup.theory_warnings(report, scheme=scheme))
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="core bug in theory.propose_gains: "
-                   "Theorem 4's alpha_min = 1 + (...)/D can be negative, then sqrt(lo * hi) fails")
 def test_propose_gains_theorem4_with_tiny_theta():
+    """Found by fuzzing: Theorem 4's alpha_min could be negative (sqrt of a negative)."""
     from robots_nash import graphs
-    from robots_nash.theory import propose_gains
-    propose_gains("4", theta=0.015625, w=0.015625, graph=graphs.ring(3))
+    from robots_nash.theory import propose_gains, theorem4
+    G = graphs.ring(3)
+    p = propose_gains("4", theta=0.015625, w=0.015625, graph=G)
+    assert p["alpha"] > 1 and theorem4(p["k"], p["alpha"], 0.015625, 0.015625, G).holds
 
 
 # ---- through the real command line --------------------------------------------------------------
