@@ -143,24 +143,21 @@ def _video_module():
 def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[list[Path], str]:
     """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``); ``(paths, reason skipped)``.
 
-    The call contract with :mod:`robots_nash.video`::
-
-        write_video(record, path, *, plant_options, fps, speed, width, height, camera,
-                    ne_positions, [targets]) -> path
-
-    the format following ``path``'s suffix; it raises ``VideoUnavailable`` when it cannot.
+    One call of :func:`robots_nash.video.write_video` renders the run once and writes both;
+    it raises ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason.
     """
     o = setup.scenario.output
-    names = ["video.mp4"] + (["video.gif"] if o.gif else [])
-    written = []
-    for name in names:
-        try:
-            result = write_video(record, out / name, plant_options=setup.scenario.plant,
-                                 fps=o.fps, speed=o.speed, width=o.width, height=o.height,
-                                 camera=o.camera, **setup.scene_extras())
-        except unavailable as exc:
-            return written, str(exc)
-        written.append(Path(result) if result else out / name)
+    gif = out / "video.gif" if o.gif else None
+    try:
+        result = write_video(record, out / "video.mp4", graph=setup.graph,
+                             plant_options=setup.scenario.plant, fps=o.fps, speed=o.speed,
+                             width=o.width, height=o.height, camera=o.camera, gif_path=gif,
+                             **setup.scene_extras())
+    except unavailable as exc:
+        return [], str(exc)
+    written = [Path(result["path"]) if isinstance(result, dict) else out / "video.mp4"]
+    if gif is not None:
+        written.append(gif)
     return written, ""
 
 

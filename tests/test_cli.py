@@ -199,7 +199,9 @@ class FakeVideo:
             raise self.VideoUnavailable("no OpenGL context (set MUJOCO_GL=egl or osmesa)")
         self.calls.append((record, Path(path), kwargs))
         Path(path).write_bytes(b"fake")
-        return path
+        if kwargs.get("gif_path"):
+            Path(kwargs["gif_path"]).write_bytes(b"fake")
+        return {"path": str(path), "gif_path": kwargs.get("gif_path")}
 
 
 def test_video_contract(tmp_path, monkeypatch, capsys):
@@ -212,8 +214,10 @@ def test_video_contract(tmp_path, monkeypatch, capsys):
     code = cli_module.main(["run", str(PAPER), "--out", str(out), "--set", "output.gif=true",
                             "--set", "output.fps=12", "--set", "simulation.duration_s=0.2"])
     assert code == 0
-    assert [c[1].name for c in fake.calls] == ["video.mp4", "video.gif"]
+    assert [c[1].name for c in fake.calls] == ["video.mp4"]  # one render writes both files
     record, _, kw = fake.calls[0]
+    assert kw["gif_path"].name == "video.gif" and (out / "video.gif").is_file()
+    assert kw["graph"].name == "ring(5)"  # the communication edges are drawn
     assert record.times_s[-1] == pytest.approx(0.2) and kw["fps"] == 12 and kw["speed"] == 1.0
     assert kw["plant_options"].scale == pytest.approx(0.1) and kw["camera"] == "top"
     np.testing.assert_allclose(kw["ne_positions"][:, 0], [22.6303, 21.2273, 14.6965, 27.6633, 30.4556], atol=1e-4)
