@@ -893,7 +893,14 @@ class Setup:
         N, n = self.game.n_agents, self.game.dim
         if kind == "ideal":
             return IdealPlant(N, n)
-        from .mujoco_plant import make_mujoco_plant  # lazy: MuJoCo only when asked for
+        try:
+            from .mujoco_plant import make_mujoco_plant  # lazy: MuJoCo only when asked for
+        except Exception as exc:  # a broken MUJOCO_GL makes `import mujoco` itself fail
+            from .glbackend import backend_problem
+            why = backend_problem() or f"{type(exc).__name__}: {exc}"
+            raise ScenarioError(self.source, [
+                f"simulation.plant: expected a MuJoCo that imports (or plant = \"ideal\"), got: "
+                f"import mujoco failed ({why})"]) from None
         try:
             return make_mujoco_plant(N, n, self.scenario.plant, dt_s=self.scenario.simulation.dt_s,
                                      **self.scene_extras())

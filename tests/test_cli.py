@@ -231,3 +231,24 @@ def test_video_contract(tmp_path, monkeypatch, capsys):
     assert "video skipped: no OpenGL context" in capsys.readouterr().out
     assert cli_module.main(args + ["--require-video"]) == 4
     assert (tmp_path / "w" / "summary.json").is_file()
+
+
+def test_no_gl_backend_run_completes_without_video(tmp_path):
+    """A machine where GL cannot work (here: MUJOCO_GL=osmesa without libOSMesa)."""
+    import os
+    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    from robots_nash.glbackend import library_loadable
+    if library_loadable("osmesa"):
+        pytest.skip("libOSMesa loads here: osmesa is not a broken backend on this machine")
+    common = [sys.executable, "-m", "robots_nash", "run", str(PAPER), "--set", "simulation.duration_s=0.3"]
+    ideal = ["--set", "simulation.plant=ideal"]
+    r = subprocess.run(common + ideal + ["--out", str(tmp_path / "a")], env=env, capture_output=True, text=True)
+    assert r.returncode == 0 and "video skipped: no OpenGL context" in r.stdout and "Traceback" not in r.stderr
+    assert (tmp_path / "a" / "summary.json").is_file() and not (tmp_path / "a" / "video.mp4").exists()
+    r = subprocess.run(common + ideal + ["--out", str(tmp_path / "b"), "--require-video"], env=env,
+                       capture_output=True, text=True)
+    assert r.returncode == 4 and "--require-video" in r.stderr and "Traceback" not in r.stderr
+    # the MuJoCo plant itself cannot load: a clear invalid-input error, nothing written
+    r = subprocess.run(common + ["--out", str(tmp_path / "c")], env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and "simulation.plant" in r.stderr and "MUJOCO_GL" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "c").exists()
