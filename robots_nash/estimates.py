@@ -47,6 +47,11 @@ class EagerEstimates:
         e = self._buf.reshape(self.X.shape[0], -1)
         return np.einsum("ij,ij->i", e, e)
 
+    def err2_rows(self, Xhat: np.ndarray, who: np.ndarray, s: int) -> np.ndarray:
+        """:meth:`err2` for agents ``who`` only."""
+        e = (Xhat[who] - self.X[who]).reshape(who.size, -1)
+        return np.einsum("ij,ij->i", e, e)
+
     def gradient(self, game: Game, s: int) -> np.ndarray:
         return game.smooth_gradient(self.X)
 
@@ -98,6 +103,10 @@ class LazyEstimates:
         d = own_entries(Xhat) - self.x
         out = self.p - 2.0 * m * self.q + m * m * self.DD + np.einsum("ij,ij->i", d, d)
         return np.maximum(out, 0.0)
+
+    def err2_rows(self, Xhat: np.ndarray, who: np.ndarray, s: int) -> np.ndarray:
+        """:meth:`err2` for agents ``who`` only."""
+        return self.err2(Xhat, s)[who]
 
     def row_sums(self, s: int) -> np.ndarray:
         """``sum_j x^i_j`` per agent (own entry included), shape (N, n)."""

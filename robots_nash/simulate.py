@@ -180,8 +180,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
                 who = np.nonzero(mask)[0]
                 changed = net.broadcast(s, who, est.rows(who, s))
                 est.rebase(changed, net.C, net.Xhat, s)
-                if needs_errors:
-                    err2 = est.err2(net.Xhat, s)
+                if needs_errors:  # only the broadcasters' errors changed (0 unless quantised)
+                    err2[who] = est.err2_rows(net.Xhat, who, s)
                 scheme.broadcasted(who, err2, net)
                 if not scheme.every_step:
                     ev_agents.append(who)
