@@ -236,7 +236,8 @@ def test_video_contract(tmp_path, monkeypatch, capsys):
 def test_no_gl_backend_run_completes_without_video(tmp_path):
     """A machine where GL cannot work (here: MUJOCO_GL=osmesa without libOSMesa)."""
     import os
-    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    # (mujoco's own import sets PYOPENGL_PLATFORM in this process; a fresh machine has none)
+    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"} | {"MUJOCO_GL": "osmesa"}
     from robots_nash.glbackend import library_loadable
     if library_loadable("osmesa"):
         pytest.skip("libOSMesa loads here: osmesa is not a broken backend on this machine")
