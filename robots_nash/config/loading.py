@@ -1,0 +1,402 @@
+"""Reading, overriding and validating scenario files (see :mod:`robots_nash.config`)."""
+from __future__ import annotations
+
+import copy
+import math
+import reprlib
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import (BaseModel, ValidationError)
+
+
+from .schema import (GAME_KINDS, GRAPH_KINDS, MAX_AGENTS, MAX_DEPTH, MAX_DIM, MAX_FILE_BYTES, MAX_STEPS,
+                     MIN_WEIGHT, RECORD_BUDGET_BYTES, SECTIONS, CournotConfig, CoverageConfig,
+                     ExplicitGraph, GridGraph, Scenario, ScenarioError, _BuiltGraph)
+
+# ---- overrides ---------------------------------------------------------------------------
+def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
+    """``"a.b.c=VALUE"`` -> ``(("a", "b", "c"), value)``.
+
+    ``VALUE`` is parsed as a TOML value (``0.5``, ``true``, ``[1, 2]``, ``"ring"``); anything
+    that is not valid TOML is taken as a plain string (``scheme=periodic``).
+
+    Raises
+    ------
+    ScenarioError
+        No ``=``, or an empty key segment.
+    """
+    key, sep, value = text.partition("=")
+    parts = tuple(p.strip() for p in key.split("."))
+    if not sep or not all(parts):
+        raise ScenarioError("--set", [f"{text}: expected KEY=VALUE with a dotted key such as "
+                                      f"simulation.duration_s=1.0, got {text!r}"])
+    value = value.strip()
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except (tomllib.TOMLDecodeError, RecursionError):
+        parsed = value
+    return parts, parsed
+
+
+def apply_overrides(raw: dict, overrides: Sequence[str], source: str = "<scenario>") -> dict:
+    """A deep copy of ``raw`` with every ``KEY=VALUE`` of ``overrides`` set.
+
+    Missing intermediate tables are created; setting *into* a value that is not a table
+    is an error. Unknown keys are left for the schema to reject (``extra="forbid"``).
+    """
+    out = copy.deepcopy(raw)
+    problems = []
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = out
+        for depth, part in enumerate(parts[:-1]):
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                problems.append(f"{'.'.join(parts[:depth + 1])}: expected a table to set "
+                                f"{'.'.join(parts)} in (--set), got {child!r}")
+                break
+            node = child
+        else:
+            node[parts[-1]] = value
+    if problems:
+        raise ScenarioError(source, problems)
+    return out
+
+
+# ---- error formatting ------------------------------------------------------------------------
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 8, 6, 40, 40
+
+
+def _got(value: Any) -> str:
+    """A short description of an offending value (bounded in length and nesting)."""
+    if isinstance(value, str):
+        return f"{_REPR.repr(value)} (a string)"
+    if isinstance(value, bool):
+        return f"{str(value).lower()} (a boolean)"
+    if isinstance(value, dict):
+        if not value:
+            return "a table"
+        keys = sorted(map(str, value))
+        shown = ", ".join(map(repr, keys[:8])) + (", ..." if len(keys) > 8 else "")
+        return f"a table with keys [{shown}]"
+    text = _REPR.repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _key(part: Any) -> str:
+    """One segment of a field path; keys that are not plain words are quoted."""
+    text = str(part)
+    return text if text and text.replace("_", "").replace("-", "").isalnum() else repr(text)
+
+
+def _depth_problem(raw: Any) -> str | None:
+    """The path of the first value nested deeper than MAX_DEPTH (iterative: no recursion)."""
+    stack = [(raw, ())]
+    while stack:
+        node, path = stack.pop()
+        if len(path) > MAX_DEPTH:
+            where = ".".join(_key(p) for p in path[:3])
+            return (f"{where}: expected at most {MAX_DEPTH} levels of nested tables / arrays, "
+                    f"got deeper nesting")
+        if isinstance(node, dict):
+            stack.extend((v, path + (k,)) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, path + (i,)) for i, v in enumerate(node))
+    return None
+
+
+def _model_at(loc: tuple, raw: dict) -> type[BaseModel] | None:
+    """The model whose keys are allowed at ``loc`` (a section path), for 'unknown key' hints."""
+    if len(loc) == 0:
+        return Scenario
+    if len(loc) == 1:
+        sec = loc[0]
+        if sec in SECTIONS:
+            return SECTIONS[sec]
+        table = raw.get(sec) if isinstance(raw.get(sec), dict) else {}
+        kinds = GRAPH_KINDS if sec == "graph" else GAME_KINDS if sec == "game" else {}
+        return kinds.get(table.get("kind"))
+    return None
+
+
+def _clean_loc(loc: tuple) -> tuple:
+    """Drop the union tag pydantic inserts (``graph.ring.n`` -> ``graph.n``)."""
+    if len(loc) >= 2 and loc[0] in ("graph", "game") and loc[1] in {**GRAPH_KINDS, **GAME_KINDS}:
+        return (loc[0],) + tuple(loc[2:])
+    return tuple(loc)
+
+
+def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
+    loc = _clean_loc(err["loc"])
+    path = ".".join(_key(p) for p in loc) or "<top level>"
+    kind, msg, value = err["type"], err["msg"], err.get("input")
+    if kind == "missing":
+        text = f"{path}: expected a value (this key is required), got nothing"
+    elif kind == "extra_forbidden":
+        model = _model_at(loc[:-1], raw)
+        keys = sorted(model.model_fields, key=lambda f: f != "kind") if model else []
+        allowed = f" (allowed: {', '.join(keys)})" if model else ""
+        text = f"{path}: expected no such key{allowed}, got {_got(value)}"
+    elif kind in ("union_tag_invalid", "union_tag_not_found"):
+        tags = GRAPH_KINDS if loc and loc[0] == "graph" else GAME_KINDS
+        got = _got(value.get("kind")) if isinstance(value, dict) and "kind" in value else "nothing"
+        path += ".kind"
+        text = f"{path}: expected one of {', '.join(map(repr, tags))}, got {got}"
+    elif kind in ("model_type", "model_attributes_type", "dict_type"):
+        text = f"{path}: expected a table, got {_got(value)}"
+    else:
+        expected = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
+        expected = (expected.replace("greater than or equal to", ">=").replace("greater than", ">")
+                    .replace("less than or equal to", "<=").replace("less than", "<"))
+        text = f"{path}: expected {expected}, got {_got(value)}"
+    if any(path == o or path.startswith(o + ".") or o.startswith(path + ".") for o in overridden):
+        text += " (from --set)"
+    return text
+
+
+def validate_scenario(raw: dict, source: str = "<scenario>",
+                      overrides: Sequence[str] = ()) -> Scenario:
+    """Validate a raw scenario dict (after ``overrides``) against the schema and cross-field rules.
+
+    Raises
+    ------
+    ScenarioError
+        Listing every problem found.
+    """
+    if not isinstance(raw, dict):
+        raise ScenarioError(source, [f"<top level>: expected a table of sections, got {_got(raw)}"])
+    deep = _depth_problem(raw)
+    if deep:
+        raise ScenarioError(source, [deep])
+    data = apply_overrides(raw, overrides, source)
+    deep = _depth_problem(data)
+    if deep:
+        raise ScenarioError(source, [deep + " (from --set)"])
+    overridden = {".".join(parse_override(o)[0]) for o in overrides}
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(source, [_describe(e, data, overridden) for e in exc.errors()]) from None
+    problems = cross_check(scenario)
+    if problems:
+        raise ScenarioError(source, problems)
+    return scenario
+
+
+def read_toml(path: str | Path) -> dict:
+    """The raw TOML dict of a scenario file, or :class:`ScenarioError` naming the file.
+
+    At most :data:`MAX_FILE_BYTES` are read (so ``/dev/zero`` or a huge file cannot exhaust
+    memory); the text must be UTF-8 (a leading byte-order mark is accepted).
+    """
+    source = str(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise ScenarioError(source, [f"<file>: expected a readable TOML file, got {why}"]) from None
+    except ValueError as exc:  # e.g. an embedded NUL in the path
+        raise ScenarioError(source, [f"<file>: expected a readable TOML file, got {exc}"]) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(source, [f"<file>: expected a scenario of at most {MAX_FILE_BYTES} "
+                                     f"bytes, got a larger file"])
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(source, [f"<file>: expected UTF-8 text, got byte 0x{data[exc.start]:02x} "
+                                     f"at offset {exc.start}, which is not UTF-8"]) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, [f"<syntax>: expected valid TOML, got {exc}"]) from None
+    except RecursionError:
+        raise ScenarioError(source, [f"<syntax>: expected at most {MAX_DEPTH} levels of nested "
+                                     f"tables / arrays, got far deeper nesting"]) from None
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Read and validate a TOML scenario file (see :func:`read_toml`, :func:`validate_scenario`)."""
+    return validate_scenario(read_toml(path), str(path), overrides)
+
+
+# ---- cross-field rules ------------------------------------------------------------------------
+def game_size(game: CournotConfig | CoverageConfig) -> int | None:
+    """N declared by the ``[game]`` table (None when it cannot be told)."""
+    if isinstance(game, CoverageConfig):
+        return len(game.targets)
+    return None if game.c is None else len(game.c) if isinstance(game.c, list) else 1
+
+
+def graph_size(graph) -> int | None:
+    """N declared by the ``[graph]`` table (None for an explicit graph without n / matrix)."""
+    if isinstance(graph, GridGraph):
+        return graph.rows * graph.cols
+    if isinstance(graph, ExplicitGraph):
+        if graph.n is not None:
+            return graph.n
+        if graph.adjacency is not None:
+            return len(graph.adjacency)
+        if graph.edges:
+            return 1 + max((max(e) for e in graph.edges if e), default=-1)
+        return None
+    return graph.n
+
+
+def strategy_dim(game: CournotConfig | CoverageConfig) -> int:
+    """n declared by the ``[game]`` table (0 when the targets have no coordinates)."""
+    if isinstance(game, CournotConfig):
+        return 1
+    return len(game.targets[0])
+
+
+def recorded_bytes(s: Scenario) -> int:
+    """Memory of the recorded positions and velocities of a run (2 arrays of float64)."""
+    sim = s.simulation
+    n_steps = int(round(sim.duration_s / sim.dt_s))
+    N = game_size(s.game) or 0
+    return 2 * 8 * (n_steps // sim.record_every + 2) * N * max(1, strategy_dim(s.game))
+
+
+def cross_check(s: Scenario) -> list[str]:
+    """Rules spanning several fields; each problem as ``"path: expected ..., got ..."``."""
+    out: list[str] = []
+    sim, com = s.simulation, s.communication
+    steps = sim.duration_s / sim.dt_s
+    if sim.duration_s < sim.dt_s:
+        out.append(f"simulation.duration_s: expected >= dt_s = {sim.dt_s:g}, got {sim.duration_s:g}")
+    elif steps > MAX_STEPS:
+        out.append(f"simulation.duration_s: expected at most {MAX_STEPS:.0e} steps of dt_s, got "
+                   f"{steps:.3g} steps")
+    if com.period_s is not None:
+        ratio = com.period_s / sim.dt_s
+        if not (1 - 1e-6 <= ratio <= 1e12) or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+            out.append(f"communication.period_s: expected a positive integer multiple of "
+                       f"simulation.dt_s = {sim.dt_s:g}, got {com.period_s:g}")
+    elif com.scheme == "periodic":
+        out.append("communication.period_s: expected a period (s) for scheme = 'periodic', got nothing")
+    out += _check_game(s.game)
+    out += _check_graph(s.graph)
+    n_game, n_graph = game_size(s.game), graph_size(s.graph)
+    if n_game is not None and n_graph is not None and n_game != n_graph:
+        field = "graph.rows * graph.cols" if isinstance(s.graph, GridGraph) else "graph.n"
+        out.append(f"{field}: expected {n_game} agents (the number of agents of [game]), got {n_graph}")
+    dim = strategy_dim(s.game)
+    if sim.plant == "mujoco" and dim > 2:
+        out.append(f"simulation.plant: expected 'ideal' for {dim}-dimensional strategies (the "
+                   f"MuJoCo scene is 1-D or planar), got 'mujoco'")
+    off = s.plant.offset
+    if isinstance(off, list) and len(off) != dim:
+        out.append(f"plant.offset: expected a number or {dim} numbers (one per strategy "
+                   f"coordinate), got {len(off)}")
+    if n_game is not None and n_game > MAX_AGENTS:
+        out.append(f"game: expected at most {MAX_AGENTS} agents, got {n_game}")
+    if s.faults is not None and steps <= MAX_STEPS:
+        d = s.faults.delay_steps
+        longest = max(d) if isinstance(d, list) else d
+        if longest > round(steps):
+            out.append(f"faults.delay_steps: expected at most the number of steps "
+                       f"(duration_s / dt_s = {round(steps)}; a longer delay is a loss), got {d}")
+    if not out and recorded_bytes(s) > RECORD_BUDGET_BYTES:
+        per = recorded_bytes(s) / (round(steps) // sim.record_every + 2)
+        need = math.ceil(round(steps) / max(1.0, RECORD_BUDGET_BYTES / per - 2))
+        out.append(f"simulation.record_every: expected >= {need} so that the recorded positions "
+                   f"and velocities fit in {RECORD_BUDGET_BYTES / 2**30:g} GiB ({round(steps)} "
+                   f"steps, N = {n_game}, n = {dim}), got {sim.record_every} "
+                   f"({recorded_bytes(s) / 2**30:.3g} GiB)")
+    return out
+
+
+def _check_game(g) -> list[str]:
+    out: list[str] = []
+    N = game_size(g)
+    if isinstance(g, CournotConfig):
+        for key in ("c", "beta", "gamma", "p", "a"):
+            if getattr(g, key) is None:
+                out.append(f"game.{key}: expected a value (required unless preset = 'paper'), got nothing")
+        if N is None:
+            return out
+        if N < 2:
+            out.append(f"game.c: expected at least 2 agents (one c_i per agent; consensus needs a "
+                       f"connected graph of N >= 2), got {N}")
+        for key in ("delta", "beta", "gamma", "x0"):
+            v = getattr(g, key)
+            if isinstance(v, list) and len(v) != N:
+                out.append(f"game.{key}: expected {'a number or ' if key != 'x0' else ''}{N} numbers "
+                           f"(one per agent of game.c), got {len(v)}")
+        return out
+    dims = {len(t) for t in g.targets}
+    if len(dims) != 1 or 0 in dims:
+        out.append(f"game.targets: expected a list of [x, y] points of one common dimension, "
+                   f"got points of lengths {sorted(dims)[:10]}")
+        return out
+    n = dims.pop()
+    if n > MAX_DIM:
+        out.append(f"game.targets: expected points of at most {MAX_DIM} coordinates, got {n}")
+    if N < 2:
+        out.append(f"game.targets: expected at least 2 targets (one per agent; consensus needs a "
+                   f"connected graph of N >= 2), got {N}")
+    for key in ("beta", "gamma"):
+        v = getattr(g, key)
+        if isinstance(v, list) and len(v) != N:
+            out.append(f"game.{key}: expected a number or {N} numbers (one per target), got {len(v)}")
+    if g.x0 is not None and (len(g.x0) != N or any(len(p) != n for p in g.x0)):
+        out.append(f"game.x0: expected {N} points of {n} coordinates (one per target), "
+                   f"got {len(g.x0)} points")
+    return out
+
+
+def _check_graph(g) -> list[str]:
+    out: list[str] = []
+    if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) != 2:
+        out.append(f"graph.weights: expected one number or a range [low, high], got {_got(g.weights)}")
+    if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) == 2 \
+            and g.weights[0] > g.weights[1]:
+        out.append(f"graph.weights: expected [low, high] with low <= high, got {g.weights}")
+    if isinstance(g, GridGraph) and g.rows * g.cols < 2:
+        out.append(f"graph.rows * graph.cols: expected >= 2, got {g.rows * g.cols}")
+    if isinstance(g, GridGraph) and g.rows * g.cols > MAX_AGENTS:
+        out.append(f"graph.rows * graph.cols: expected <= {MAX_AGENTS}, got {g.rows * g.cols}")
+    if not isinstance(g, ExplicitGraph):
+        return out
+    if (g.edges is None) == (g.adjacency is None):
+        return out + ["graph: expected exactly one of 'edges' or 'adjacency' for kind = 'explicit', "
+                      f"got {'both' if g.edges is not None else 'neither'}"]
+    n = graph_size(g)
+    if g.adjacency is not None:
+        if g.weights is not None:
+            out.append("graph.weights: expected no weights with 'adjacency' (the matrix holds them), "
+                       f"got {_got(g.weights)}")
+        if len(g.adjacency) > MAX_AGENTS:
+            return out + [f"graph.adjacency: expected at most {MAX_AGENTS} rows, got {len(g.adjacency)}"]
+        if any(len(row) != len(g.adjacency) for row in g.adjacency):
+            out.append(f"graph.adjacency: expected a square N x N matrix, got rows of lengths "
+                       f"{_got([len(r) for r in g.adjacency])}")
+        elif g.n is not None and g.n != len(g.adjacency):
+            out.append(f"graph.n: expected {len(g.adjacency)} (the size of graph.adjacency), got {g.n}")
+        tiny = [(i, j) for i, row in enumerate(g.adjacency) for j, a in enumerate(row)
+                if 0 < a < MIN_WEIGHT]
+        if tiny:
+            i, j = tiny[0]
+            out.append(f"graph.adjacency.{i}.{j}: expected 0 (no edge) or a weight >= {MIN_WEIGHT:g}, "
+                       f"got {g.adjacency[i][j]!r}")
+        return out
+    if not g.edges:
+        return out + ["graph.edges: expected at least one pair [i, j], got an empty list"]
+    if n is not None and n > MAX_AGENTS:
+        return out + [f"graph.n: expected <= {MAX_AGENTS} (agents 0..{MAX_AGENTS - 1} in graph.edges), "
+                      f"got {n}"]
+    for m, e in enumerate(g.edges):
+        if len(e) != 2 or not all(0 <= v < (n or 0) for v in e) or e[0] == e[1]:
+            out.append(f"graph.edges.{m}: expected a pair [i, j] of distinct agents in 0..{(n or 1) - 1}, "
+                       f"got {_got(e)}")
+    if isinstance(g.weights, list) and len(g.weights) != len(g.edges):
+        out.append(f"graph.weights: expected one number or {len(g.edges)} (one per edge), "
+                   f"got {len(g.weights)}")
+    return out
+
+

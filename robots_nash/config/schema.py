@@ -1,0 +1,349 @@
+"""The scenario schema: limits and pydantic models (see :mod:`robots_nash.config`)."""
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Sequence
+from typing import Annotated, Any, Literal
+
+import tomli_w
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, model_validator)
+from pydantic_core import PydanticCustomError
+
+from ..errors import RobotsNashError
+
+
+#: Largest accepted number of agents. Memory of a run grows as ``estimate_frames * N^2 * n``.
+MAX_AGENTS = 200
+#: Largest strategy dimension n (the theory's Jacobian is (N n) x (N n)).
+MAX_DIM = 3
+#: Bound on the magnitude of game numbers, coordinates and offsets (strategy units).
+MAX_ABS = 1e6
+#: Bound on the gains and rates k, alpha, b, rho, eta0 (keeps k^3 etc. far from overflow).
+MAX_GAIN = 1e6
+#: Accepted range of an edge weight a_ij > 0.
+MIN_WEIGHT, MAX_WEIGHT = 1e-6, 1e6
+#: Largest accepted number of integration steps duration_s / dt_s.
+MAX_STEPS = 10**8
+#: Memory the recorded positions and velocities may take (see ``simulation.record_every``).
+RECORD_BUDGET_BYTES = 2**30
+#: Largest scenario file read.
+MAX_FILE_BYTES = 4 * 2**20
+#: Deepest nesting of tables / arrays accepted in a scenario (the schema needs 4).
+MAX_DEPTH = 10
+#: At most this many problems are listed in one ScenarioError (the rest are counted).
+MAX_PROBLEMS = 20
+#: Iterations of the first NE solver attempt (well-posed games need tens to hundreds).
+QUICK_SOLVER_ITERATIONS = 2000
+#: Largest condition number theta / w given the solver's full budget after a failed first try.
+MAX_CONDITION = 2000
+
+#: The paper's Section V Cournot game (``CournotGame.paper()``), used to fill ``preset = "paper"``.
+PAPER_COURNOT = {"delta": [5.0, 8.0, 6.0, 9.0, 7.0], "beta": [12.0, 15.0, 8.0, 11.0, 13.0],
+                 "gamma": [0.4, 0.5, 0.5, 0.3, 0.3], "c": [25.0, 48.0, 15.0, 30.0, 45.0],
+                 "p": 10.0, "a": 0.001, "x0": [25.0, 30.0, 20.0, 30.0, 35.0]}
+
+
+class ScenarioError(RobotsNashError, ValueError):
+    """A scenario file (or a ``--set`` override) is invalid.
+
+    Attributes
+    ----------
+    source : str
+        The file name (or ``"<scenario>"`` for a dict).
+    problems : list[str]
+        One ``"<field.path>: expected <...>, got <...>"`` per problem.
+    """
+
+    def __init__(self, source: str, problems: Sequence[str]):
+        self.source, self.problems = str(source), list(problems)
+        shown = self.problems[:MAX_PROBLEMS]
+        if len(self.problems) > MAX_PROBLEMS:
+            shown.append(f"... and {len(self.problems) - MAX_PROBLEMS} more problems")
+        super().__init__("\n".join(f"{self.source}: {p}" for p in shown))
+
+
+# ---- number types -----------------------------------------------------------------------
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _numbers(ge: float | None = None, gt: float | None = None, le: float | None = MAX_ABS,
+             scalar: bool = True, min_len: int = 1, text: str | None = None):
+    """A field type accepting a finite number and/or a list of finite numbers with bounds.
+
+    ``le`` bounds the value from above and, when no lower bound is given, ``-le`` from
+    below (so the default is ``|x| <= MAX_ABS``). ``text`` replaces the bound's wording.
+    """
+    lo = ge if ge is not None else gt if gt is not None else (-le if le is not None else None)
+    if text is None:
+        if gt is not None:
+            text = f"> {gt:g}" + (f" and <= {le:g}" if le is not None else "")
+        elif ge is not None:
+            text = f">= {ge:g}" + (f" and <= {le:g}" if le is not None else "")
+        elif le is not None:
+            text = f"in [{-le:g}, {le:g}]"
+        else:
+            text = ""
+    bound = f" {text}" if text else ""
+    want = (f"a number{bound} or a list of numbers{bound}" if scalar
+            else f"a list of at least {min_len} numbers{bound}")
+
+    def ok(x: Any) -> bool:
+        return (_is_number(x) and math.isfinite(x) and (gt is None or x > gt)
+                and (lo is None or x >= lo) and (le is None or x <= le))
+
+    def check(v: Any):
+        if scalar and ok(v):
+            return float(v)
+        if isinstance(v, list) and len(v) >= min_len and all(ok(x) for x in v):
+            return [float(x) for x in v]
+        raise PydanticCustomError("numbers", want)
+
+    return Annotated[Any, BeforeValidator(check)]
+
+
+NonNegNumbers = _numbers(ge=0.0)
+Numbers = _numbers()
+NumberList = _numbers(scalar=False)
+#: One coordinate of a point (targets, x0): finite, |x| <= MAX_ABS.
+Coord = Annotated[float, Field(ge=-MAX_ABS, le=MAX_ABS)]
+Points = list[list[Coord]]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
+                              validate_assignment=False)
+
+
+# ---- [simulation], [rule], [communication] ---------------------------------------------------
+class SimulationConfig(_Section):
+    """``[simulation]``: horizon, step, plant and initial estimates."""
+
+    duration_s: float = Field(gt=0, description="horizon (s), at most 1e8 steps of dt_s")
+    dt_s: float = Field(gt=0, le=1.0, description="integration / communication step (s)")
+    plant: Literal["mujoco", "ideal"] = "ideal"
+    seed: int = Field(0, ge=0, description="seeds the theory constants and random graphs")
+    estimates0: Literal["zeros", "true"] = "zeros"
+    record_every: int = Field(1, ge=1, description="record positions / velocities every this "
+                              "many steps (memory and trajectory.npz size: 16 N n bytes per record)")
+    estimate_frames: int = Field(200, ge=1, le=100_000, description="estimate snapshots kept")
+
+
+class RuleConfig(_Section):
+    """``[rule]``: gains of eq. ``csur`` / ``dsur``."""
+
+    k: float = Field(gt=0, le=MAX_GAIN, description="damping gain k (1/s)")
+    alpha: float = Field(gt=0, le=MAX_GAIN, description="consensus gain alpha (1/s)")
+    kink: Literal["implicit", "explicit"] = Field(
+        "implicit", description="subgradient selection at kinks (see robots_nash.rule)")
+
+
+class CommunicationConfig(_Section):
+    """``[communication]``: the scheme and its parameters."""
+
+    scheme: Literal["continuous", "periodic", "event", "static"]
+    period_s: float | None = Field(None, gt=0, le=MAX_GAIN, description="Delta (s), a multiple of dt_s")
+    b: float = Field(0.01, gt=0, le=MAX_GAIN, description="decay rate of eta (eq. eta), 1/s")
+    rho: float = Field(3.0, gt=0, le=MAX_GAIN, description="weight of eta in eq. der")
+    eta0: float = Field(1.0, gt=0, le=MAX_GAIN, description="eta_i(0)")
+
+
+# ---- [graph] ------------------------------------------------------------------------------
+Agents = Annotated[int, Field(le=MAX_AGENTS)]
+RangeWeights = _numbers(gt=0.0, ge=MIN_WEIGHT, le=MAX_WEIGHT,
+                        text=f"> 0 (in [{MIN_WEIGHT:g}, {MAX_WEIGHT:g}])")
+Weight = Annotated[float, Field(ge=0, le=MAX_WEIGHT)]
+
+
+class _BuiltGraph(_Section):
+    weights: RangeWeights | None = Field(
+        None, description="all edges this weight, or [low, high]: uniform per edge (seeded)")
+    seed: int | None = Field(None, ge=0, description="default: simulation.seed")
+
+
+class RingGraph(_BuiltGraph):
+    kind: Literal["ring"]
+    n: Annotated[Agents, Field(ge=3)]
+
+
+class PathGraph(_BuiltGraph):
+    kind: Literal["path"]
+    n: Annotated[Agents, Field(ge=2)]
+
+
+class StarGraph(_BuiltGraph):
+    kind: Literal["star"]
+    n: Annotated[Agents, Field(ge=2)]
+
+
+class CompleteGraph(_BuiltGraph):
+    kind: Literal["complete"]
+    n: Annotated[Agents, Field(ge=2)]
+
+
+class GridGraph(_BuiltGraph):
+    kind: Literal["grid"]
+    rows: Annotated[Agents, Field(ge=1)]
+    cols: Annotated[Agents, Field(ge=1)]
+
+
+class RandomGraph(_BuiltGraph):
+    kind: Literal["random"]
+    n: Annotated[Agents, Field(ge=2)]
+    p: float = Field(ge=1e-3, le=1, description="edge probability (resampled until connected)")
+
+
+class DirectedRingGraph(_Section):
+    kind: Literal["directed_ring"]
+    n: Annotated[Agents, Field(ge=2)]
+    weights: float | None = Field(None, ge=MIN_WEIGHT, le=MAX_WEIGHT)
+
+
+class ExplicitGraph(_Section):
+    kind: Literal["explicit"]
+    n: Annotated[Agents, Field(ge=2)] | None = None
+    edges: list[list[int]] | None = None
+    adjacency: list[list[Weight]] | None = None
+    weights: RangeWeights | None = Field(None, description="one weight or one per edge")
+    directed: bool = False
+
+
+GraphConfig = Annotated[RingGraph | PathGraph | StarGraph | CompleteGraph | GridGraph
+                        | RandomGraph | DirectedRingGraph | ExplicitGraph,
+                        Field(discriminator="kind")]
+GRAPH_KINDS = {m.model_fields["kind"].annotation.__args__[0]: m
+               for m in (RingGraph, PathGraph, StarGraph, CompleteGraph, GridGraph, RandomGraph,
+                         DirectedRingGraph, ExplicitGraph)}
+
+
+# ---- [game] -------------------------------------------------------------------------------
+class CournotConfig(_Section):
+    """``[game] kind = "cournot"``: the paper's cost, as printed (see :class:`CournotGame`).
+
+    ``preset = "paper"`` fills every field not given from Section V.
+    """
+
+    kind: Literal["cournot"]
+    preset: Literal["paper"] | None = None
+    delta: Numbers | None = None
+    beta: NonNegNumbers | None = None
+    gamma: NonNegNumbers | None = None
+    c: NumberList | None = None
+    p: float | None = Field(None, ge=-MAX_ABS, le=MAX_ABS)
+    a: float | None = Field(None, ge=0, le=MAX_ABS)
+    x0: NumberList | None = None
+
+    @model_validator(mode="after")
+    def _fill(self) -> "CournotConfig":
+        if self.preset == "paper":
+            for key, value in PAPER_COURNOT.items():
+                if getattr(self, key) is None:
+                    setattr(self, key, copy.deepcopy(value))
+        if self.delta is None and self.c is not None:
+            self.delta = 0.0
+        return self
+
+
+class CoverageConfig(_Section):
+    """``[game] kind = "coverage"``: planar coverage with cohesion (:class:`CoverageGame`)."""
+
+    kind: Literal["coverage"]
+    targets: Points = Field(min_length=1)
+    beta: NonNegNumbers
+    gamma: NonNegNumbers
+    kappa: float = Field(ge=0, le=MAX_ABS)
+    x0: Points | None = None
+
+
+GameConfig = Annotated[CournotConfig | CoverageConfig, Field(discriminator="kind")]
+GAME_KINDS = {"cournot": CournotConfig, "coverage": CoverageConfig}
+
+
+# ---- [faults] -------------------------------------------------------------------------------
+def _delay(v: Any):
+    if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
+        return v
+    if (isinstance(v, list) and len(v) == 2 and all(isinstance(d, int) and not isinstance(d, bool)
+                                                    and d >= 0 for d in v) and v[0] <= v[1]):
+        return list(v)
+    raise PydanticCustomError("delay", "an integer >= 0 or a range [low, high] of them")
+
+
+class FaultsConfig(_Section):
+    """``[faults]``: communication faults (:class:`robots_nash.network.Faults`); absent = none."""
+
+    loss: float = Field(0.0, ge=0, lt=1, description="per-link loss probability")
+    delay_steps: Annotated[Any, BeforeValidator(_delay)] = Field(
+        0, description="delivery delay in steps: fixed or [low, high]")
+    quantum: float = Field(0.0, ge=0, le=MAX_ABS, description="broadcasts rounded to multiples of this")
+    seed: int | None = Field(None, ge=0, description="default: simulation.seed")
+
+
+# ---- [plant], [output] ----------------------------------------------------------------------
+class PlantConfig(_Section):
+    """``[plant]``: MuJoCo options (ignored by the ideal plant); see :func:`robots_nash.scene.build_scene`."""
+
+    scale: float = Field(1.0, gt=0, le=1e3, description="metres per strategy unit")
+    offset: Numbers | None = Field(None, description="metres, qpos = scale * x + offset")
+    integrator: Literal["RK4", "Euler", "implicit", "implicitfast"] = "RK4"
+    ctrl_limit: float | None = Field(None, gt=0, le=1e9, description="|u| cap, strategy units / s^2")
+    damping: float = Field(0.0, ge=0, le=1e6, description="viscous joint damping (N s / m)")
+    friction: float = Field(0.0, ge=0, le=1e6, description="joint friction loss (N)")
+    collisions: bool = False
+    robot_radius_m: float = Field(0.05, ge=1e-3, le=10)
+    mass_kg: float = Field(1.0, ge=1e-3, le=1e6)
+    rail_spacing_m: float = Field(0.3, ge=1e-3, le=1e3, description="distance between rails (n = 1)")
+    arena_half_size_m: float | None = Field(
+        None, ge=0.01, le=80, description="half the visible height of camera 'top' (MuJoCo needs "
+                                          "< 90 m); default: fit the scene")
+
+
+class OutputConfig(_Section):
+    """``[output]``: video options for ``run`` (``video.mp4``, plus ``video.gif`` if ``gif``)."""
+
+    video: bool = True
+    gif: bool = Field(False, description="also write video.gif")
+    camera: Literal["top", "persp"] = "top"
+    fps: int = Field(30, ge=1, le=240)
+    speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
+    width: int = Field(640, ge=16, le=1280)
+    height: int = Field(480, ge=16, le=720)
+
+
+class Scenario(_Section):
+    """A whole scenario file."""
+
+    name: str | None = None
+    description: str = ""
+    simulation: SimulationConfig
+    rule: RuleConfig
+    communication: CommunicationConfig
+    graph: GraphConfig
+    game: GameConfig
+    plant: PlantConfig = PlantConfig()
+    output: OutputConfig = OutputConfig()
+    faults: FaultsConfig | None = None
+
+    @model_validator(mode="after")
+    def _defaults(self) -> "Scenario":
+        if isinstance(self.graph, _BuiltGraph) and self.graph.seed is None:
+            self.graph.seed = self.simulation.seed
+        if self.faults is not None and self.faults.seed is None:
+            self.faults.seed = self.simulation.seed
+        return self
+
+    def to_dict(self) -> dict:
+        """The fully resolved scenario (defaults filled in) as plain JSON/TOML data."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+    def to_toml(self) -> str:
+        """:meth:`to_dict` as TOML text; loading it back gives an equal scenario."""
+        return tomli_w.dumps(self.to_dict())
+
+
+SECTIONS = {"simulation": SimulationConfig, "rule": RuleConfig,
+            "communication": CommunicationConfig, "plant": PlantConfig, "output": OutputConfig,
+            "faults": FaultsConfig}
+
+

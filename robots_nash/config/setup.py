@@ -1,0 +1,377 @@
+"""Building the core objects of a validated scenario (see :mod:`robots_nash.config`)."""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import graphs
+from ..communication import Scheme, make_scheme
+from ..errors import AssumptionError, ParameterError, RobotsNashError
+from ..games import CournotGame, CoverageGame, Game
+from ..graphs import Graph
+from ..nash import NashResult, solve_nash
+from ..network import Faults
+from ..plant import IdealPlant, Plant
+from ..record import RunRecord
+from ..simulate import simulate
+from ..theory import Constants, TheoryReport, estimate_constants, theory_report
+
+from .loading import _got, graph_size, load_scenario
+from .schema import (MAX_CONDITION, PAPER_COURNOT, QUICK_SOLVER_ITERATIONS, CournotConfig,
+                     DirectedRingGraph, ExplicitGraph, GridGraph, RandomGraph, Scenario, ScenarioError)
+
+# ---- building the core objects -------------------------------------------------------------
+def _param_path(section: str, name: str, renames: dict[str, str]) -> str:
+    key = name.split(":")[-1].strip()
+    return f"{section}.{renames.get(key, key)}"
+
+
+def _core_problem(section: str, exc: Exception, renames: dict[str, str] | None = None) -> str:
+    """A core ParameterError / AssumptionError re-phrased against the scenario field."""
+    if isinstance(exc, ParameterError):
+        return f"{_param_path(section, exc.name, renames or {})}: expected {exc.expected}, got {_got(exc.got)}"
+    text = str(exc)
+    label, _, rest = text.partition(" violated: ")
+    if rest:
+        return f"{section}: expected a graph satisfying {label}, got: {rest}"
+    return f"{section}: expected a valid {section}, got: {text}"
+
+
+def build_graph(g) -> Graph:
+    """The :class:`~robots_nash.graphs.Graph` of a validated ``[graph]`` table."""
+    weights = g.weights
+    if isinstance(g, ExplicitGraph):
+        n = graph_size(g)
+        if g.adjacency is not None:
+            return Graph(np.array(g.adjacency, dtype=float), directed=g.directed, name=f"explicit({n})")
+        A = np.zeros((n, n))
+        w = np.broadcast_to(np.asarray(1.0 if weights is None else weights, dtype=float), (len(g.edges),))
+        for (i, j), wij in zip(g.edges, w):
+            A[i, j] = wij
+            if not g.directed:
+                A[j, i] = wij
+        return Graph(A, directed=g.directed, name=f"explicit({n})")
+    if isinstance(g, DirectedRingGraph):
+        return graphs.directed_ring(g.n, weights=weights)
+    if isinstance(g, GridGraph):
+        return graphs.grid(g.rows, g.cols, weights=weights, seed=g.seed)
+    if isinstance(g, RandomGraph):
+        return graphs.random_connected(g.n, g.p, seed=g.seed, weights=weights)
+    builder = {"ring": graphs.ring, "path": graphs.path, "star": graphs.star,
+               "complete": graphs.complete}[g.kind]
+    return builder(g.n, weights=weights, seed=g.seed)
+
+
+def build_game(g) -> Game:
+    """The :class:`~robots_nash.games.Game` of a validated ``[game]`` table."""
+    if isinstance(g, CournotConfig):
+        return CournotGame(delta=g.delta, beta=g.beta, gamma=g.gamma, c=g.c, p=g.p, a=g.a, x0=g.x0)
+    return CoverageGame(targets=g.targets, beta=g.beta, gamma=g.gamma, kappa=g.kappa, x0=g.x0)
+
+
+#: The constants the paper states for its Cournot game (Section V).
+PAPER_CONSTANTS = Constants(w=0.601, theta=1.001, theta_F=1.001, theta_augmented=1.001,
+                            region_low=[], region_high=[], samples=0,
+                            method="as stated in the paper (Section V), not estimated")
+
+
+@dataclass
+class Setup:
+    """A validated scenario and the core objects built from it.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    source : str
+        File name, for messages.
+    game, graph : the core objects.
+    x0 : numpy.ndarray, shape (N, n)
+        Initial strategies.
+    nash : NashResult
+        The NE and its residual certificate.
+    """
+
+    scenario: Scenario
+    source: str
+    game: Game
+    graph: Graph
+    x0: np.ndarray
+    nash: NashResult
+    _estimated: Constants | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def is_paper_game(self) -> bool:
+        """True for the paper's Cournot costs (``preset = "paper"``, cost fields unchanged)."""
+        g = self.scenario.game
+        return (isinstance(g, CournotConfig) and g.preset == "paper"
+                and all(np.allclose(getattr(g, k), PAPER_COURNOT[k]) for k in PAPER_COURNOT if k != "x0"))
+
+    def make_scheme(self, name: str | None = None) -> Scheme:
+        """A fresh scheme: the scenario's, or ``name`` with the scenario's parameters."""
+        c = self.scenario.communication
+        return make_scheme(name or c.scheme, period_s=c.period_s, b=c.b, rho=c.rho, eta0=c.eta0)
+
+    def make_plant(self, kind: str | None = None) -> Plant:
+        """A fresh plant: ``"ideal"`` or ``"mujoco"`` (default: the scenario's).
+
+        The MuJoCo plant gets every ``[plant]`` option (see
+        :func:`robots_nash.mujoco_plant.make_mujoco_plant`) and draws the NE ghosts and,
+        for coverage, the targets. Raises :class:`ScenarioError` if the scene refuses them.
+        """
+        kind = kind or self.scenario.simulation.plant
+        N, n = self.game.n_agents, self.game.dim
+        if kind == "ideal":
+            return IdealPlant(N, n)
+        try:
+            from ..mujoco_plant import make_mujoco_plant  # lazy: MuJoCo only when asked for
+        except Exception as exc:  # a broken MUJOCO_GL makes `import mujoco` itself fail
+            from ..glbackend import backend_problem
+            why = backend_problem() or f"{type(exc).__name__}: {exc}"
+            raise ScenarioError(self.source, [
+                f"simulation.plant: expected a MuJoCo that imports (or plant = \"ideal\"), got: "
+                f"import mujoco failed ({why})"]) from None
+        try:
+            return make_mujoco_plant(N, n, self.scenario.plant, dt_s=self.scenario.simulation.dt_s,
+                                     **self.scene_extras())
+        except ParameterError as exc:
+            raise ScenarioError(self.source, [_core_problem("plant", exc)]) from None
+        except ValueError as exc:  # MuJoCo's compiler refused the scene
+            text = " ".join(str(exc).split())
+            hint = ("; the scene is too large for camera 'top' (visible height < 180 m): lower "
+                    "plant.scale or set plant.arena_half_size_m" if "fovy" in text else "")
+            raise ScenarioError(self.source, [f"plant: expected a scene MuJoCo can compile, got: "
+                                              f"{text}{hint}"]) from None
+
+    def scene_extras(self) -> dict:
+        """What the MuJoCo scene draws besides the robots: NE ghosts and coverage targets."""
+        extras = {"ne_positions": self.nash.x}
+        if isinstance(self.game, CoverageGame):
+            extras["targets"] = self.game.targets
+        return extras
+
+    def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
+            duration_s: float | None = None, progress=None,
+            raise_on_divergence: bool = True) -> RunRecord:
+        """Simulate the scenario (optionally with another scheme / plant / horizon)."""
+        sim, rule = self.scenario.simulation, self.scenario.rule
+        scheme = scheme if isinstance(scheme, Scheme) else self.make_scheme(scheme)
+        plant = plant if plant is not None and not isinstance(plant, str) else self.make_plant(plant)
+        return simulate(self.game, self.graph, k=rule.k, alpha=rule.alpha, scheme=scheme,
+                        duration_s=sim.duration_s if duration_s is None else duration_s,
+                        dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
+                        nash_equilibrium=self.nash.x, record_every=sim.record_every,
+                        estimate_frames=sim.estimate_frames, progress=progress,
+                        raise_on_divergence=raise_on_divergence, kink=rule.kink,
+                        faults=self.faults())
+
+    def faults(self) -> Faults | None:
+        """The ``[faults]`` table as :class:`~robots_nash.network.Faults` (None when absent)."""
+        f = self.scenario.faults
+        if f is None:
+            return None
+        delay = tuple(f.delay_steps) if isinstance(f.delay_steps, list) else f.delay_steps
+        return Faults(loss=f.loss, delay_steps=delay, quantum=f.quantum, seed=f.seed)
+
+    def theory(self, constants: Constants | None = None) -> TheoryReport:
+        """:func:`~robots_nash.theory.theory_report` with the scenario's k, alpha, period_s.
+
+        Without ``constants`` the estimated ``w``, ``theta`` are used (computed once per
+        setup, on the default region around x(0), the kinks and the NE).
+        """
+        rule = self.scenario.rule
+        if constants is None:
+            if self._estimated is None:
+                self._estimated = estimate_constants(self.game, nash_equilibrium=self.nash.x,
+                                                     seed=self.scenario.simulation.seed)
+            constants = self._estimated
+        return theory_report(self.game, self.graph, rule.k, rule.alpha,
+                             period_s=self.scenario.communication.period_s,
+                             nash_equilibrium=self.nash.x, constants=constants,
+                             seed=self.scenario.simulation.seed)
+
+    def theorem_for(self, scheme: str | None = None) -> str | None:
+        """The result that covers ``scheme`` (default: the scenario's) on this graph, or None.
+
+        continuous -> Theorem 1 (Corollary 1 on a weight-balanced digraph), periodic ->
+        Theorem 2, event -> Theorem 4; the static trigger and, on a digraph, the sampled
+        schemes have none.
+        """
+        scheme = scheme or self.scenario.communication.scheme
+        if self.graph.directed:
+            return "Corollary 1" if scheme == "continuous" else None
+        return {"continuous": "Theorem 1", "periodic": "Theorem 2", "event": "Theorem 4"}.get(scheme)
+
+    def theory_warnings(self, report: TheoryReport | dict | None = None,
+                        scheme: str | None = None) -> list[str]:
+        """Why the theory does not guarantee convergence for ``scheme``; [] when it does.
+
+        One message per failing item, each naming the conditions with both sides:
+
+        * Assumption 2 when the estimated ``w <= 0`` (not strongly monotone on the region);
+        * the theorem of ``scheme`` (see :meth:`theorem_for`) when any of its conditions
+          fails, e.g. ``"Theorem 4 (sufficient) fails for scheme 'event': (4b) k > theta +
+          sqrt(theta^2 + 2 alpha ||RL||): 4 vs 6.537; ..."``;
+        * a sampled scheme on a digraph (no theorem covers it).
+
+        The conditions are sufficient, not necessary: these are warnings, runs go ahead.
+        """
+        scheme = scheme or self.scenario.communication.scheme
+        rep = (self.theory() if report is None else report)
+        rep = rep.to_dict() if isinstance(rep, TheoryReport) else rep
+        out = []
+        c = rep["constants"]
+        if not c["w"] > 0:
+            out.append(f"Assumption 2 (strongly monotone pseudo-gradient) fails: w > 0: w = "
+                       f"{c['w']:.4g} (estimated: {c['method']}); the NE found (certificate "
+                       f"{self.nash.max_residual:.1e}) may not be unique and no theorem applies")
+        name = self.theorem_for(scheme)
+        if name is None:
+            if self.graph.directed and scheme != "static":
+                out.append(f"no theorem covers scheme '{scheme}' on a directed graph (Corollary 1 "
+                           f"is for continuous communication)")
+            return out
+        check = next((t for t in rep["theorems"] if t["theorem"] == name), None)
+        if check is None or check["holds"]:
+            return out
+        fails = [f"({d['label']}) {d['text']}: {_side(d['lhs'])} vs {_side(d['rhs'])}"
+                 for d in check["conditions"] if not d["holds"]]
+        if name == "Theorem 2" and self.scenario.communication.period_s is None:
+            fails.append("(2e) tau > Delta: not checked (no communication.period_s)")
+        out.append(f"{name} (sufficient) fails for scheme '{scheme}': " + "; ".join(fails))
+        return out
+
+
+def _side(v) -> str:
+    """One side of a theorem condition: ``-inf`` is the undefined tau of Theorem 2."""
+    if v is None or v == -math.inf:
+        return "undefined (xi^2 <= 0)"
+    return f"{v:.4g}"
+
+
+def _graph_problems(graph: Graph) -> list[str]:
+    """Numerical connectivity: lambda2 must stand clear of round-off in lambda_max."""
+    if not graph.lambda2 > 1e-12 * max(graph.lambda_max, 1e-300):
+        return [f"graph: expected a numerically connected graph (lambda2 > 1e-12 lambda_max), got "
+                f"lambda2 = {graph.lambda2:.3g}, lambda_max = {graph.lambda_max:.3g}; the weights span "
+                f"too many orders of magnitude"]
+    return []
+
+
+def _flat_agents(game: Game) -> tuple[list[int], str]:
+    """Agents (1-based) whose cost does not depend on their own strategy, and why."""
+    if isinstance(game, CournotGame):
+        if game.a != 0:
+            return [], ""
+        flat = np.nonzero((game.gamma == 0) & (game.beta == 0))[0]
+        return [int(i) + 1 for i in flat], ("beta_i = gamma_i = 0 and a = 0: J_i = delta_i - p x_i is "
+                                            "linear in x_i (no best response, or all of R)")
+    if isinstance(game, CoverageGame):
+        if game.kappa != 0:
+            return [], ""
+        flat = np.nonzero((game.gamma == 0) & (game.beta == 0))[0]
+        return [int(i) + 1 for i in flat], ("beta_i = gamma_i = 0 and kappa = 0: J_i = 0 for every "
+                                            "x_i (every point is a best response)")
+    return [], ""
+
+
+def _no_ne_hint(game: Game) -> str:
+    if isinstance(game, CournotGame) and game.a == 0:
+        bad = np.nonzero((game.gamma == 0) & (game.beta < abs(game.p)))[0]
+        if bad.size:
+            return (f"; agents {[int(i) + 1 for i in bad]} have gamma_i = 0 and a = 0, so J_i is "
+                    f"linear beyond its kink and needs beta_i >= |p| = {abs(game.p):g} to have a best "
+                    f"response: make gamma_i or a positive")
+    if isinstance(game, CoverageGame) and game.kappa == 0:
+        return "; with kappa = 0 every agent needs gamma_i > 0 or beta_i > 0"
+    return ""
+
+
+def solver_tolerance(game: Game) -> float:
+    """The NE certificate asked of :func:`~robots_nash.nash.solve_nash`: ``1e-12`` for
+    games whose gradient terms are at most ~100 (every shipped scenario), relative
+    ``1e-14`` of that scale above it (an absolute 1e-12 is below float resolution when
+    the terms are ~1e12). The scale is the largest of ``beta_i`` and ``|F|`` at 0, x(0)
+    and the kinks.
+    """
+    scale = max(1.0, float(np.max(game.beta, initial=0.0)))
+    with np.errstate(all="ignore"):
+        for x in (np.zeros_like(game.centers), game.default_x0(), game.centers):
+            f = np.abs(game.smooth_pseudo_gradient(x))
+            scale = max(scale, float(np.max(f, initial=0.0)) if np.all(np.isfinite(f)) else scale)
+    return 1e-12 * max(1.0, scale / 100.0)
+
+
+def _solve(game: Game, seed: int, source: str) -> NashResult:
+    """The NE, or a ScenarioError naming ``game`` with the estimated ``w``.
+
+    A first attempt gets :data:`QUICK_SOLVER_ITERATIONS`; if it fails, ``w`` is estimated
+    and only a strongly monotone game (``w > 0``) gets the solver's full budget.
+    """
+    flat, why = _flat_agents(game)
+    if flat:
+        raise ScenarioError(source, [f"game: expected every agent's cost to depend on its own "
+                                     f"strategy (Assumption 2), got agents {flat} (numbered 1..N) with {why}"])
+    tol = solver_tolerance(game)
+    with np.errstate(all="ignore"):
+        try:
+            return solve_nash(game, tol=tol, max_iter=QUICK_SOLVER_ITERATIONS)
+        except RobotsNashError as exc:
+            first = exc
+        c = estimate_constants(game, samples=16, seed=seed)
+        cond = c.theta / c.w if c.w > 0 and math.isfinite(c.w) else math.inf
+        if cond <= MAX_CONDITION:
+            try:
+                return solve_nash(game, tol=tol)
+            except RobotsNashError as exc:
+                first = exc
+    if not c.w > 0:
+        mono = (f"a game that is not strongly monotone (estimated w = {c.w:.4g} <= 0 around x(0) "
+                f"and the kinks)")
+    elif cond > MAX_CONDITION:
+        mono = (f"an ill-conditioned game (estimated theta / w = {c.theta:.4g} / {c.w:.4g} = "
+                f"{cond:.3g} > {MAX_CONDITION:g}; the solver needs about 30 theta / w iterations)")
+    else:
+        mono = f"estimated w = {c.w:.4g}, theta = {c.theta:.4g}"
+    raise ScenarioError(source, [f"game: expected a game with a Nash equilibrium (Assumption 2: a "
+                                 f"strongly monotone pseudo-gradient, w > 0, makes it exist and "
+                                 f"unique), got {mono} for which {first}{_no_ne_hint(game)}"])
+
+
+def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
+    """Build the game, the graph and the NE of a validated scenario.
+
+    Raises
+    ------
+    ScenarioError
+        A core object refused its parameters (named by field), the graph is numerically
+        disconnected, an agent's cost ignores its own strategy, or no NE was found.
+        A game that is merely not strongly monotone is accepted; see
+        :meth:`Setup.theory_warnings`.
+    """
+    problems: list[str] = []
+    graph = game = None
+    try:
+        graph = build_graph(scenario.graph)
+        problems += _graph_problems(graph)
+    except (ParameterError, AssumptionError) as exc:
+        problems.append(_core_problem("graph", exc, {"n_agents": "n"}))
+    try:
+        game = build_game(scenario.game)
+    except (ParameterError, AssumptionError) as exc:
+        problems.append(_core_problem("game", exc, {"centers": "c" if scenario.game.kind == "cournot"
+                                                    else "targets", "n_agents": "c"}))
+    if problems:
+        raise ScenarioError(source, problems)
+    nash = _solve(game, scenario.simulation.seed, source)
+    return Setup(scenario=scenario, source=source, game=game, graph=graph,
+                 x0=game.default_x0(), nash=nash)
+
+
+def load_setup(path: str | Path, overrides: Sequence[str] = ()) -> Setup:
+    """:func:`load_scenario` then :func:`build_setup`: everything validated, nothing run."""
+    return build_setup(load_scenario(path, overrides), str(path))
+
