@@ -320,15 +320,16 @@ def test_overlay_geoms_vectorised_path_matches_mujoco():
     """The fast geom writer passes its own field-by-field check against mjv_initGeom."""
     import mujoco
 
+    from robots_nash import video_overlay
     from robots_nash.scene import build_scene
 
     scene = build_scene(3, 2)
     off = video._make_offscreen(mujoco, scene.model, 64, 48, max_geom=200)
     try:
-        writer = video._GeomWriter(mujoco, off.scene)
+        writer = video_overlay._GeomWriter(mujoco, off.scene)
         assert writer.mode == "vectorised"
         a, b = np.zeros((2, 3)), np.array([[1.0, 0, 0], [0, 2.0, 0]])
-        pos, mat, L = video._segments(a, b)
+        pos, mat, L = video_overlay._segments(a, b)
         off.scene.ngeom = 0
         writer.add("line", pos, mat, np.column_stack([[2, 2], [2, 2], L]),
                    np.array([[1, 0, 0, 1], [0, 1, 0, 0.5]]))
