@@ -22,18 +22,7 @@ import scipy.sparse as sp
 
 from .errors import ParameterError
 from .graphs import Graph
-from .rule import StrategyRule
-
-
-def gather_ranges(ptr: np.ndarray, values: np.ndarray, who: np.ndarray) -> np.ndarray:
-    """``concatenate([values[ptr[j]:ptr[j + 1]] for j in who])`` without a Python loop."""
-    starts, ends = ptr[who], ptr[who + 1]
-    lens = ends - starts
-    total = int(lens.sum())
-    if total == 0:
-        return values[:0]
-    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens)
-    return values[offsets + np.arange(total)]
+from .rule import StrategyRule, gather_ranges
 
 
 class PerfectNetwork:
@@ -103,7 +92,7 @@ class PerfectNetwork:
         self.Xhat[who] = Xw
         self.rule.update_consensus(self.C, who, delta)
         self._refresh_edges(np.unique(gather_ranges(self._inc_ptr, self._inc_edges, who)))
-        return np.unique(gather_ranges(self.rule._col_ptr, self.rule._col_rows, who))
+        return self.rule.affected_rows(who)
 
     def stats(self) -> dict:
         return {"model": "perfect"}

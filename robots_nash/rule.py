@@ -21,6 +21,17 @@ from .games import Game, own_entries
 from .graphs import Graph
 
 
+def gather_ranges(ptr: np.ndarray, values: np.ndarray, who: np.ndarray) -> np.ndarray:
+    """``concatenate([values[ptr[j]:ptr[j + 1]] for j in who])`` without a Python loop."""
+    starts, ends = ptr[who], ptr[who + 1]
+    lens = ends - starts
+    total = int(lens.sum())
+    if total == 0:
+        return values[:0]
+    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens)
+    return values[offsets + np.arange(total)]
+
+
 def check_positive(name: str, value, what: str = "> 0") -> float:
     """Return ``value`` as a float if it is finite and > 0, else raise ParameterError."""
     try:
@@ -95,8 +106,6 @@ class StrategyRule:
         ``delta`` has shape (len(who), N, n). Costs O(len(who) * degree * N n) instead of a
         full product; the simulator uses it when few agents broadcast at once.
         """
-        from .network import gather_ranges
-
         N = self.n_agents
         D = delta.reshape(len(who), -1)
         ptr = self._col_ptr
@@ -108,9 +117,10 @@ class StrategyRule:
         first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # segments of equal rows
         C.reshape(N, -1)[rows[first]] += np.add.reduceat(contrib, first, axis=0)
 
-    def column_rows(self, j: int) -> np.ndarray:
-        """Agents whose consensus term depends on agent j's broadcast (j and its neighbours)."""
-        return self._col_rows[self._col_ptr[j]:self._col_ptr[j + 1]]
+    def affected_rows(self, who: np.ndarray) -> np.ndarray:
+        """Agents whose consensus term depends on the broadcasts of ``who`` (them and their
+        neighbours: the supports of columns ``who`` of L), sorted and unique."""
+        return np.unique(gather_ranges(self._col_ptr, self._col_rows, who))
 
     def control(self, v: np.ndarray, X: np.ndarray, C: np.ndarray) -> np.ndarray:
         """``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C[i]``, shape (N, n).
