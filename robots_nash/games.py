@@ -403,13 +403,10 @@ class QuadraticGame(Game):
         return np.einsum("iajb,ijb->ia", self._rows, X) + self.q
 
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
-        N, n = self.n_agents, self.dim
-        out = np.empty(N)
-        for i in range(N):
-            own = self._rows[i, :, i]
-            cross = sum(self._rows[i, :, j] @ x[j] for j in range(N) if j != i)
-            out[i] = 0.5 * x[i] @ own @ x[i] + x[i] @ (cross if N > 1 else 0) + self.q[i] @ x[i]
-        return out
+        """``x_i^T (M x)_i - 1/2 x_i^T M_ii x_i + q_i^T x_i`` for every agent, shape (N,)."""
+        Mx = np.einsum("iajb,jb->ia", self._rows, x)
+        own = np.einsum("ia,iab,ib->i", x, np.einsum("iaib->iab", self._rows), x)
+        return np.einsum("ia,ia->i", x, Mx) - 0.5 * own + np.einsum("ia,ia->i", self.q, x)
 
     def default_x0(self) -> np.ndarray:
         return self._x0.copy() if self._x0 is not None else super().default_x0()

@@ -89,8 +89,6 @@ class StrategyRule:
         Lc = graph.laplacian_sparse.tocsc()
         # column j of L: rows and weights that agent j's broadcast touches
         self._col_ptr, self._col_rows, self._col_vals = Lc.indptr, Lc.indices, Lc.data
-        self._own = np.zeros((self.n_agents, self.n_agents, 1), dtype=bool)
-        self._own[self._idx, self._idx] = True
 
     def consensus(self, Xhat: np.ndarray) -> np.ndarray:
         """``C[i] = sum_j a_ij (xh^i - xh^j) = (L xh)_i``, shape (N, N, n).

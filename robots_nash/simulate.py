@@ -53,8 +53,7 @@ def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
         X = np.array(mode, dtype=float)
         if X.shape != (N, N, n):
             raise ParameterError("estimates0", f"shape ({N}, {N}, {n})", f"shape {X.shape}")
-    idx = np.arange(N)
-    X[idx, idx] = x0
+    own_entries(X)[...] = x0
     return X
 
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 from robots_nash import graphs, theory
 from robots_nash.communication import Continuous, DynamicEvent, Periodic, StaticEvent
 from robots_nash.errors import DivergenceError

@@ -7,7 +7,6 @@ from robots_nash.communication import Continuous, DynamicEvent, Periodic
 from robots_nash.games import CournotGame, CoverageGame
 from robots_nash.mujoco_plant import MuJoCoPlant
 from robots_nash.nash import solve_nash
-from robots_nash.plant import IdealPlant
 from robots_nash.simulate import simulate
 
 DT = 0.01

@@ -100,3 +100,18 @@ def test_bad_game_parameters(make, match):
     from robots_nash.errors import ParameterError
     with pytest.raises(ParameterError, match=match):
         make()
+
+
+def test_quadratic_game_cost_matches_its_definition(rng):
+    from robots_nash.games import QuadraticGame
+    N, n = 3, 2
+    M = rng.normal(size=(N * n, N * n))
+    for i in range(N):
+        s = np.s_[i * n:(i + 1) * n]
+        M[s, s] = 0.5 * (M[s, s] + M[s, s].T)
+    q, x = rng.normal(size=(N, n)), rng.normal(size=(N, n))
+    g = QuadraticGame(M, q)
+    R = M.reshape(N, n, N, n)
+    by_hand = [0.5 * x[i] @ R[i, :, i] @ x[i] + sum(x[i] @ R[i, :, j] @ x[j] for j in range(N) if j != i)
+               + q[i] @ x[i] for i in range(N)]
+    np.testing.assert_allclose(g.cost(x), by_hand, atol=1e-12)
