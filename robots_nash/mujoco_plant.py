@@ -9,11 +9,16 @@ This module never creates a GL context or renderer.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
+import glob
+import os
+
 import mujoco
 import numpy as np
 
 from .errors import ParameterError
-from .plant import check_state_shape
+from .plant import CompiledIO, check_state_shape
 from .scene import SceneInfo, build_scene
 
 DT_RTOL = 1e-9  # relative slack when checking that dt is a multiple of the timestep
@@ -117,11 +122,32 @@ class MuJoCoPlant:
         ParameterError
             If ``dt`` is not a positive integer multiple of ``model.opt.timestep``.
         """
+        mujoco.mj_step(self.model, self.data, self._substeps(dt))
+
+    def _substeps(self, dt: float) -> int:
         h = self.model.opt.timestep
         n = round(dt / h)
         if n < 1 or abs(n * h - dt) > DT_RTOL * dt:
             raise ParameterError("dt", f"a positive integer multiple of the timestep {h} s", dt)
-        mujoco.mj_step(self.model, self.data, n)
+        return n
+
+    def compiled_io(self, dt: float) -> CompiledIO | None:
+        """Buffers and MuJoCo's C ``mj_step`` for the compiled loop (None if unavailable).
+
+        The loop writes ``ctrl``, calls ``mj_step(model, data)`` ``dt / timestep`` times per
+        step and reads ``qpos`` / ``qvel``: the same calls :meth:`apply`, :meth:`step`,
+        :meth:`positions` and :meth:`velocities` make, without Python in between.
+        """
+        fn = mj_step_address()
+        if fn is None:
+            return None
+        return CompiledIO("c_step", self._qpos, self._qvel, self._ctrl,
+                          np.ascontiguousarray(self.offset, dtype=float).reshape(self.dim),
+                          float(self.scale), self._substeps(dt), fn, self.model._address,
+                          self.data._address, (self.model, self.data))
+
+    def advanced(self, n_steps: int, dt: float) -> None:
+        """Nothing to do: ``data.time`` was advanced by ``mj_step``."""
 
 
 def make_mujoco_plant(n_agents: int, dim: int, options: object, *, dt_s: float,
@@ -147,6 +173,27 @@ def make_mujoco_plant(n_agents: int, dim: int, options: object, *, dt_s: float,
     timestep = dt_s / np.ceil(dt_s / MAX_TIMESTEP_S - DT_RTOL)
     kwargs = {k: getattr(options, k) for k in SCENE_OPTIONS if hasattr(options, k)} | scene_kwargs
     return MuJoCoPlant.build(n_agents, dim, timestep_s=float(timestep), **kwargs)
+
+
+@functools.cache
+def mj_step_address() -> int | None:
+    """Address of ``mj_step`` in the MuJoCo library the Python bindings loaded, or None.
+
+    Checked by comparing the library's version string with the bindings'.
+    """
+    here = os.path.dirname(mujoco.__file__)
+    candidates = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
+                        + glob.glob(os.path.join(here, "mujoco.dll")))
+    for path in candidates:
+        try:
+            lib = ctypes.CDLL(path)
+            lib.mj_versionString.restype = ctypes.c_char_p
+            if lib.mj_versionString().decode() != mujoco.mj_versionString():
+                continue
+            return int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
+        except (OSError, AttributeError):
+            continue
+    return None
 
 
 def _block_view(arr: np.ndarray, adr: np.ndarray, name: str) -> np.ndarray:

@@ -7,7 +7,7 @@ plant (:mod:`robots_nash.mujoco_plant`) implements the same interface.
 """
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -39,6 +39,44 @@ class Plant(Protocol):
 
     def step(self, dt: float) -> None:
         """Advance the plant by ``dt`` seconds under the held control."""
+
+
+class CompiledIO(NamedTuple):
+    """How the compiled loop (:mod:`robots_nash.kernels`) reads, drives and steps a plant.
+
+    Optional: a plant offering ``compiled_io(dt) -> CompiledIO | None`` can run inside the
+    compiled loop; others run in the numpy loop.
+
+    Attributes
+    ----------
+    kind : {"ideal", "c_step"}
+        ``"ideal"``: the loop integrates the exact zero-order hold on ``positions`` and
+        ``velocities`` itself. ``"c_step"``: it calls ``void step_fn(model, data)``
+        ``substeps`` times per step (addresses as integers).
+    positions, velocities : (N, n) arrays
+        Live buffers, in plant units: strategy = ``(positions - offset) / scale``.
+    control : (N, n) array
+        Live buffer that receives ``u`` (strategy units / s^2).
+    offset : (n,) array
+    scale : float
+    substeps : int
+    step_fn, model, data : int
+        Addresses (``"c_step"`` only; 0 otherwise).
+    keep_alive : tuple
+        Objects that own the buffers and addresses (held for the duration of the run).
+    """
+
+    kind: str
+    positions: np.ndarray
+    velocities: np.ndarray
+    control: np.ndarray
+    offset: np.ndarray
+    scale: float
+    substeps: int
+    step_fn: int
+    model: int
+    data: int
+    keep_alive: tuple
 
 
 def check_state_shape(name: str, a: np.ndarray, n_agents: int, dim: int) -> np.ndarray:
@@ -95,3 +133,12 @@ class IdealPlant:
         self._x += dt * self._v + (0.5 * dt * dt) * self._u
         self._v += dt * self._u
         self.time_s += dt
+
+    def compiled_io(self, dt: float) -> CompiledIO:
+        """The live buffers for the compiled loop, which applies the same formula."""
+        z = np.zeros(self.dim)
+        return CompiledIO("ideal", self._x, self._v, self._u, z, 1.0, 1, 0, 0, 0, (self,))
+
+    def advanced(self, n_steps: int, dt: float) -> None:
+        """Bookkeeping after the compiled loop advanced the state by ``n_steps`` of ``dt``."""
+        self.time_s += n_steps * dt

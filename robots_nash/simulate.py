@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from . import fastloop
 from .communication import Scheme
 from .errors import DivergenceError, ParameterError
 from .estimates import EagerEstimates, LazyEstimates
@@ -57,6 +58,69 @@ def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
     return X
 
 
+def _numpy_loop(game, rule, scheme, plant, net, est, *, n_steps, dt_s, record_every, est_every, bound,
+                times, pos, vel, est_t, est_buf, ev_steps, ev_agents, last, progress):
+    """The loop of :func:`simulate` in numpy (any game, scheme, network and plant).
+
+    Fills the record buffers and ``last``; returns ``(step, n_records, n_estimates, diverged)``.
+    """
+    r = e_r = 0
+    progress_every = max(1, n_steps // 100)
+    diverged = False
+    needs_errors = scheme.needs_errors
+    for s in range(n_steps + 1):
+        x = plant.positions()
+        v = plant.velocities()
+        est.set_own(x, s)
+        # 2. communication at t_s
+        err2 = None
+        if s > 0:
+            changed = net.deliver(s)
+            if changed is not None:
+                est.rebase(changed, net.C, net.Xhat, s)
+            if needs_errors:
+                err2 = est.err2(net.Xhat, s)
+            mask = scheme.decide(s, err2, net)
+            if mask is not None:
+                who = np.nonzero(mask)[0]
+                changed = net.broadcast(s, who, est.rows(who, s))
+                est.rebase(changed, net.C, net.Xhat, s)
+                if needs_errors:  # only the broadcasters' errors changed (0 unless quantised)
+                    err2[who] = est.err2_rows(net.Xhat, who, s)
+                scheme.broadcasted(who, err2, net)
+                if not scheme.every_step:
+                    ev_agents.append(who)
+                    ev_steps.append(np.full(who.size, s))
+        # 3. check, then record (a diverged state is reported, never recorded)
+        final = s == n_steps
+        snap = s % est_every == 0 or final
+        X = est.full(s) if snap else None
+        bad = not (np.abs(x).max() <= bound and np.abs(v).max() <= bound
+                   and (not snap or np.abs(X).max() <= bound))
+        if bad:
+            diverged = True
+            break
+        if s % record_every == 0 or final:
+            times[r] = s * dt_s
+            pos[r], vel[r] = x, v
+            r += 1
+        if snap:
+            est_t[e_r], est_buf[e_r] = s * dt_s, X
+            e_r += 1
+        last["x"][:], last["v"][:] = x, v
+        if final:
+            break
+        # 4. rule, estimates, scheme, plant
+        u = rule.control_from(v, x, est.gradient(game, s), own_entries(net.C))
+        est.advance(net.C)  # x^i_-i += -alpha dt S_i C_i (a no-op for the lazy store)
+        scheme.advance(net)
+        plant.apply(u)
+        plant.step(dt_s)
+        if progress is not None and s % progress_every == 0:
+            progress(s, n_steps)
+    return s, r, e_r, diverged
+
+
 def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme,
              duration_s: float, dt_s: float, plant: Plant | None = None,
              x0: np.ndarray | None = None, v0: np.ndarray | None = None,
@@ -67,7 +131,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
              progress: Callable[[int, int], None] | None = None,
              raise_on_divergence: bool = True, kink: str = "implicit",
              faults: Faults | None = None, keep_network_log: bool = False,
-             estimates: str | None = None) -> RunRecord:
+             estimates: str | None = None, engine: str = "auto") -> RunRecord:
     """Run eq. ``dsur`` under ``scheme`` on ``plant`` for ``duration_s`` seconds.
 
     Parameters
@@ -111,6 +175,15 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         Estimate store (:mod:`robots_nash.estimates`); default lazy for aggregative games
         with at least ``LAZY_MIN_AGENTS`` agents, eager otherwise. Both give the same
         trajectory up to rounding.
+    engine : {"auto", "compiled", "numpy"}
+        ``"compiled"``: the whole loop (rule, communication, recording and, for
+        :class:`~robots_nash.plant.IdealPlant` / :class:`~robots_nash.mujoco_plant.MuJoCoPlant`,
+        the plant) runs in machine code (:mod:`robots_nash.kernels`); it supports the
+        built-in games and schemes on a perfect network and raises ParameterError naming
+        what it does not support. ``"numpy"``: the reference numpy loop (any game, scheme,
+        network, plant). ``"auto"`` (default): compiled when supported, else numpy. Both
+        give the same trajectory and events up to rounding (tested);
+        ``record.meta["engine"]`` says which ran.
     raise_on_divergence : bool
         True: raise :class:`DivergenceError` (with the partial record attached);
         False: return the partial record with ``diverged = True``.
@@ -139,6 +212,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         estimates = "lazy" if N >= LAZY_MIN_AGENTS and game.aggregate is not None else "eager"
     if estimates not in ("lazy", "eager"):
         raise ParameterError("estimates", "'lazy', 'eager' or None (automatic)", estimates)
+    if engine not in ("auto", "compiled", "numpy"):
+        raise ParameterError("engine", "'auto', 'compiled' or 'numpy'", engine)
     est = (LazyEstimates if estimates == "lazy" else EagerEstimates)(X0, -rule.alpha * dt_s)
 
     n_rec = n_steps // record_every + 2
@@ -152,72 +227,37 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     est_buf = np.empty((n_est, N, N, n))
     ev_steps: list[np.ndarray] = []
     ev_agents: list[np.ndarray] = []
-    r = e_r = 0
-    progress_every = max(1, n_steps // 100)
-    diverged, message = False, ""
     last = {"x": x0.copy(), "v": v0.copy(), "estimates": None}
     net = PerfectNetwork(rule, graph) if faults is None or not faults.active else FaultyNetwork(
         rule, graph, faults, keep_log=keep_network_log)
     net.reset(X0)
     est.rebase(None, net.C, net.Xhat, 0)
-    needs_errors = scheme.needs_errors
 
-    for s in range(n_steps + 1):
-        x = plant.positions()
-        v = plant.velocities()
-        est.set_own(x, s)
-        # 2. communication at t_s
-        err2 = None
-        if s > 0:
-            changed = net.deliver(s)
-            if changed is not None:
-                est.rebase(changed, net.C, net.Xhat, s)
-            if needs_errors:
-                err2 = est.err2(net.Xhat, s)
-            mask = scheme.decide(s, err2, net)
-            if mask is not None:
-                who = np.nonzero(mask)[0]
-                changed = net.broadcast(s, who, est.rows(who, s))
-                est.rebase(changed, net.C, net.Xhat, s)
-                if needs_errors:  # only the broadcasters' errors changed (0 unless quantised)
-                    err2[who] = est.err2_rows(net.Xhat, who, s)
-                scheme.broadcasted(who, err2, net)
-                if not scheme.every_step:
-                    ev_agents.append(who)
-                    ev_steps.append(np.full(who.size, s))
-        # 3. check, then record (a diverged state is reported, never recorded)
-        final = s == n_steps
-        snap = s % est_every == 0 or final
-        X = est.full(s) if snap else None
-        bad = not (np.abs(x).max() <= divergence_bound and np.abs(v).max() <= divergence_bound
-                   and (not snap or np.abs(X).max() <= divergence_bound))
-        if bad:
-            diverged = True
-            message = (f"the run diverged at t = {s * dt_s:.4g} s (step {s}): a state became "
-                       f"non-finite or exceeded {divergence_bound:.3g} in magnitude")
-            break
-        if s % record_every == 0 or final:
-            times[r] = s * dt_s
-            pos[r], vel[r] = x, v
-            r += 1
-        if snap:
-            est_t[e_r], est_buf[e_r] = s * dt_s, X
-            e_r += 1
-        last["x"][:], last["v"][:] = x, v
-        if final:
-            break
-        # 4. rule, estimates, scheme, plant
-        u = rule.control_from(v, x, est.gradient(game, s), own_entries(net.C))
-        est.advance(net.C)  # x^i_-i += -alpha dt S_i C_i (a no-op for the lazy store)
-        scheme.advance(net)
-        plant.apply(u)
-        plant.step(dt_s)
-        if progress is not None and s % progress_every == 0:
-            progress(s, n_steps)
+    reason = None if engine == "numpy" else fastloop.compiled_problem(
+        game, scheme, plant, isinstance(net, PerfectNetwork) and type(net) is PerfectNetwork and not keep_network_log)
+    if engine == "compiled" and reason is not None:
+        raise ParameterError("engine", "a run the compiled engine supports (or engine='auto' / 'numpy')", reason)
+    used = "numpy" if engine == "numpy" or reason is not None else "compiled"
+    if used == "compiled":
+        out = fastloop.run(game=game, graph=graph, rule=rule, scheme=scheme, plant=plant, net=net, X0=X0,
+                           lazy=estimates == "lazy", n_steps=n_steps, dt_s=dt_s, record_every=record_every,
+                           est_every=est_every, bound=divergence_bound, times=times, pos=pos, vel=vel,
+                           est_t=est_t, est_buf=est_buf, progress=progress)
+        s, r, e_r, diverged = out.step, out.n_records, out.n_estimates, out.diverged
+        last["x"][:], last["v"][:] = out.last_x, out.last_v
+        ev_steps, ev_agents = [out.event_steps], [out.event_agents]
+    else:
+        s, r, e_r, diverged = _numpy_loop(
+            game, rule, scheme, plant, net, est, n_steps=n_steps, dt_s=dt_s, record_every=record_every,
+            est_every=est_every, bound=divergence_bound, times=times, pos=pos, vel=vel, est_t=est_t,
+            est_buf=est_buf, ev_steps=ev_steps, ev_agents=ev_agents, last=last, progress=progress)
+    message = "" if not diverged else (
+        f"the run diverged at t = {s * dt_s:.4g} s (step {s}): a state became "
+        f"non-finite or exceeded {divergence_bound:.3g} in magnitude")
 
     if progress is not None:
         progress(n_steps, n_steps)
-    last["estimates"] = est_buf[e_r - 1].copy() if diverged else np.array(X)
+    last["estimates"] = est_buf[e_r - 1].copy()  # the last snapshot (the final state unless diverged)
     if diverged and times[r - 1] < (s - 1) * dt_s:  # keep the last finite state in the record
         times[r], pos[r], vel[r] = (s - 1) * dt_s, last["x"], last["v"]
         r += 1
@@ -237,7 +277,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
                        diverged=diverged, message=message,
                        meta={"k": rule.k, "alpha": rule.alpha, **scheme.params(),
                              "duration_s": duration_s, "dt_s": dt_s, "n_steps": n_steps,
-                             "plant": type(plant).__name__, "kink": kink,
+                             "plant": type(plant).__name__, "kink": kink, "engine": used,
+                             "estimates": estimates,
                              "network": net.stats(), "graph": graph.name, "game": game.name})
     if keep_network_log:
         record.meta["network_object"] = net
