@@ -5,7 +5,8 @@ one of the built-in :class:`~robots_nash.games.CournotGame`,
 :class:`~robots_nash.games.CoverageGame` or :class:`~robots_nash.games.QuadraticGame`
 (not a subclass: its gradient is compiled from the coefficients), the scheme one of the
 four built-in ones, the network perfect, and the plant must offer ``compiled_io``
-(:class:`~robots_nash.plant.IdealPlant`, :class:`~robots_nash.mujoco_plant.MuJoCoPlant`).
+(:class:`~robots_nash.plant.IdealPlant`, :class:`~robots_nash.mujoco_plant.MuJoCoPlant`)
+without a subclass overriding the methods it replaces (``PLANT_METHODS``).
 Everything else runs in the numpy loop, which computes the same thing.
 """
 from __future__ import annotations
@@ -34,7 +35,21 @@ def compiled_problem(game: Game, scheme: Scheme, plant, network_is_perfect: bool
         return "communication faults (loss, delay, quantisation) run in the numpy loop"
     if not callable(getattr(plant, "compiled_io", None)):
         return f"the plant {type(plant).__name__} has no compiled_io()"
+    owner = _defining_class(type(plant), "compiled_io")
+    for name in PLANT_METHODS:
+        if _defining_class(type(plant), name) is not owner:
+            return (f"the plant {type(plant).__name__} overrides {name}() (the compiled loop would "
+                    "bypass it)")
     return None
+
+
+#: Plant methods the compiled loop replaces by direct buffer access; a subclass that overrides
+#: any of them (to instrument or modify the plant) runs in the numpy loop.
+PLANT_METHODS = ("positions", "velocities", "apply", "step")
+
+
+def _defining_class(cls: type, name: str) -> type | None:
+    return next((c for c in cls.__mro__ if name in vars(c)), None)
 
 
 def game_coefficients(game: Game) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float]:

@@ -1,4 +1,6 @@
-"""The optimised loop against a plain agent-by-agent implementation of the paper's equations."""
+"""Both engines of the loop against a plain agent-by-agent implementation of the paper's equations."""
+import functools
+
 import numpy as np
 import pytest
 
@@ -23,31 +25,47 @@ def games_and_graphs():
                                       x0=rng.uniform(-3, 3, (40, 2))), graphs.random_connected(40, 0.1, seed=2), 3.0, 3.0
 
 
+CASES = {c[0]: c for c in games_and_graphs()}
+
+
+@functools.cache
+def cached_reference(name, scheme, period, T, kink="implicit"):
+    _, game, graph, k, alpha = CASES[name]
+    return reference_run(game, graph, k=k, alpha=alpha, scheme=scheme, period_s=period, duration_s=T,
+                         dt_s=0.01, kink=kink)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("scheme", ["continuous", "periodic", "event", "static"])
 @pytest.mark.parametrize("case", list(games_and_graphs()), ids=lambda c: c[0])
-def test_loop_matches_reference(case, scheme):
+def test_loop_matches_reference(case, scheme, engine):
     name, game, graph, k, alpha = case
     T = 3.0 if name == "coverage-40" else 6.0
     period = 0.03 if name == "coverage-40" else 0.1  # 0.1 s is beyond that network's limit
-    ref, ref_events = reference_run(game, graph, k=k, alpha=alpha, scheme=scheme, period_s=period,
-                                    duration_s=T, dt_s=0.01)
+    ref, ref_events = cached_reference(name, scheme, period, T)
     assert np.all(np.isfinite(ref))
     rec = simulate(game, graph, k=k, alpha=alpha, scheme=make_scheme(scheme, period_s=period),
-                   duration_s=T, dt_s=0.01)
+                   duration_s=T, dt_s=0.01, engine=engine)
+    assert rec.meta["engine"] == engine
     np.testing.assert_allclose(rec.positions, ref, atol=1e-9, rtol=0)
     if scheme in ("event", "static"):
         got = sorted(zip((rec.events.times_s / 0.01).round().astype(int).tolist(), rec.events.agents.tolist()))
         assert got == sorted(ref_events)
 
 
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("store", ["eager", "lazy"])
-@pytest.mark.parametrize("case", [c for c in games_and_graphs() if c[0] != "quadratic"], ids=lambda c: c[0])
-def test_both_estimate_stores_match_reference(case, store):
+@pytest.mark.parametrize("case", list(games_and_graphs()), ids=lambda c: c[0])
+def test_both_estimate_stores_match_reference(case, store, engine):
+    """Both stores in both engines (the compiled lazy store also covers linear games, by moments)."""
     name, game, graph, k, alpha = case
+    if engine == "numpy" and store == "lazy" and name == "quadratic":
+        pytest.skip("the numpy lazy store materialises non-aggregative games (next test)")
     T = 3.0
-    ref, ref_events = reference_run(game, graph, k=k, alpha=alpha, scheme="event", duration_s=T, dt_s=0.01)
+    ref, ref_events = cached_reference(name, "event", None, T)
     rec = simulate(game, graph, k=k, alpha=alpha, scheme=make_scheme("event"), duration_s=T, dt_s=0.01,
-                   estimates=store)
+                   estimates=store, engine=engine)
+    assert (rec.meta["engine"], rec.meta["estimates"]) == (engine, store)
     np.testing.assert_allclose(rec.positions, ref, atol=1e-9, rtol=0)
     got = sorted(zip((rec.events.times_s / 0.01).round().astype(int).tolist(), rec.events.agents.tolist()))
     assert got == sorted(ref_events)
@@ -58,6 +76,8 @@ def test_both_estimate_stores_match_reference(case, store):
 def test_lazy_store_refuses_non_aggregative_gracefully():
     case = [c for c in games_and_graphs() if c[0] == "quadratic"][0]
     _, game, graph, k, alpha = case
-    a = simulate(game, graph, k=k, alpha=alpha, scheme=make_scheme("event"), duration_s=2, dt_s=0.01, estimates="lazy")
-    b = simulate(game, graph, k=k, alpha=alpha, scheme=make_scheme("event"), duration_s=2, dt_s=0.01, estimates="eager")
+    a = simulate(game, graph, k=k, alpha=alpha, scheme=make_scheme("event"), duration_s=2, dt_s=0.01, estimates="lazy",
+                 engine="numpy")
+    b = simulate(game, graph, k=k, alpha=alpha, scheme=make_scheme("event"), duration_s=2, dt_s=0.01, estimates="eager",
+                 engine="numpy")
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-10)
