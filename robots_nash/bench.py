@@ -35,6 +35,12 @@ class LoopRow:
     ideal_loop: float
     substeps: int = 5
     full_loop_substeps: float = float("nan")
+    numpy_loop: float = float("nan")
+
+    @property
+    def compiled_speedup(self) -> float:
+        """Full loop, compiled engine over the numpy engine (same MuJoCo plant)."""
+        return self.full_loop / self.numpy_loop
 
     @property
     def full_vs_raw(self) -> float:
@@ -111,9 +117,14 @@ def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
             L @ Xhat
 
     # recording as in a long run: positions every step, estimate snapshots every 100 steps
-    def full(k):
-        simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=plant,
-                 raise_on_divergence=False, estimate_frames=max(2, k // 100))
+    def full(k, engine="auto"):
+        rec = simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=plant,
+                       raise_on_divergence=False, estimate_frames=max(2, k // 100), engine=engine)
+        if rec.meta["engine"] != ("compiled" if engine == "auto" else engine):
+            raise RuntimeError(f"the benchmark expected the {engine} engine, got {rec.meta['engine']}")
+
+    def full_numpy(k):
+        full(k, "numpy")
 
     def ideal(k):
         simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT,
@@ -127,7 +138,8 @@ def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
                  raise_on_divergence=False, estimate_frames=max(2, k // 100))
 
     return LoopRow(n, graph_kind, _rate(raw, steps * 10), _rate(baseline, steps), _rate(full, steps),
-                   _rate(ideal, steps), sub, sub * _rate(full_sub, steps))
+                   _rate(ideal, steps), sub, sub * _rate(full_sub, steps),
+                   _rate(full_numpy, max(10, steps // 10)))
 
 
 def fit_exponent(rows: list[LoopRow], graph_kind: str) -> float:
@@ -152,7 +164,8 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                        "python": platform.python_version()},
            "loop": [asdict(r) | {"full_vs_raw": r.full_vs_raw, "full_cost_vs_baseline": r.full_cost_vs_baseline,
-                                 "substeps_vs_raw": r.substeps_vs_raw} for r in rows],
+                                 "substeps_vs_raw": r.substeps_vs_raw, "compiled_speedup": r.compiled_speedup}
+                    for r in rows],
            "exponent": {k: fit_exponent(rows, k) for k in graph_kinds}}
     if render:
         try:
@@ -169,15 +182,18 @@ def to_markdown(res: dict) -> str:
     m = res["machine"]
     lines = [f"Machine: {m['platform']}, {m['processor']}, Python {m['python']} (one run, one thread).", "",
              "| N | graph | raw mj_step /s | mj_step + consensus /s | full loop /s | ideal loop /s | full / raw "
-             "| full cost / baseline | full, 5 substeps (physics steps/s) | that / raw |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| full cost / baseline | full, 5 substeps (physics steps/s) | that / raw | full loop, numpy engine /s "
+             "| compiled / numpy |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["loop"]:
         lines.append(f"| {r['n_agents']} | {r['graph']} | {r['raw_mj_step']:,.0f} | {r['baseline']:,.0f} | "
                      f"{r['full_loop']:,.0f} | {r['ideal_loop']:,.0f} | {r['full_vs_raw']:.0%} | "
-                     f"{r['full_cost_vs_baseline']:.2f}x | {r['full_loop_substeps']:,.0f} | {r['substeps_vs_raw']:.0%} |")
+                     f"{r['full_cost_vs_baseline']:.2f}x | {r['full_loop_substeps']:,.0f} | {r['substeps_vs_raw']:.0%} | "
+                     f"{r['numpy_loop']:,.0f} | {r['compiled_speedup']:.1f}x |")
     lines += ["", "Rates are steps per second, RK4, dt = 0.01 s, coverage game, dynamic event trigger. "
               "*full loop*: MuJoCo + rule + communication + recording (positions every step, estimate "
-              "snapshots every 100 steps), controller at every physics step; *baseline*: raw mj_step "
+              "snapshots every 100 steps), controller at every physics step, compiled engine (the numpy "
+              "engine in the last columns); *ideal loop*: the same with the exact ideal plant; *baseline*: raw mj_step "
               "plus one sparse consensus product L @ xh per step; *5 substeps*: physics at 5x the "
               "controller rate (timestep 2 ms, control every 10 ms), in physics steps/s.",
               "", "Per-step cost of the full loop ~ (N^2 n)^p: " +
