@@ -22,7 +22,8 @@ from .games import CournotGame, CoverageGame, Game, QuadraticGame
 MAX_CHUNK_STEPS = 2000
 
 
-def compiled_problem(game: Game, scheme: Scheme, plant, network_is_perfect: bool) -> str | None:
+def compiled_problem(game: Game, scheme: Scheme, plant, network_is_perfect: bool,
+                     dt_s: float) -> str | None:
     """Why the compiled engine cannot run this combination, or None if it can."""
     from . import kernels
     if kernels.numba is None:
@@ -40,6 +41,10 @@ def compiled_problem(game: Game, scheme: Scheme, plant, network_is_perfect: bool
         if _defining_class(type(plant), name) is not owner:
             return (f"the plant {type(plant).__name__} overrides {name}() (the compiled loop would "
                     "bypass it)")
+    try:
+        plant.compiled_io(dt_s)
+    except NotImplementedError as exc:
+        return str(exc)
     return None
 
 
@@ -114,8 +119,6 @@ def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, 
     from . import kernels as K
     N, n = game.n_agents, game.dim
     io = plant.compiled_io(dt_s)
-    if io is None:
-        raise RuntimeError("the plant cannot run in the compiled loop")
     gk, lin, quad, const, M, ws, wq = game_coefficients(game)
     sk, period, m2, eta, rho, decay, gain = scheme_coefficients(scheme, N)
     L = graph.laplacian_sparse.tocsr()

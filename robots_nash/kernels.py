@@ -110,35 +110,39 @@ def lazy_rebase(i, s, g, B, D, s0, C, Xh, SB, SD, mom, GB, GD, M, dim, linear):
     ``mom[i] = (BB, BD, DD, p, q)``: ``sum B^2, sum B D, sum D^2, sum E^2, sum E D`` with
     ``E = xh^i - B_i`` off the own block.
     """
-    W = B.shape[1]
+    N = B.shape[0]
     m = float(s - s0[i])
-    lo, hi = i * dim, i * dim + dim
     BB = BD = DD = P = Q = 0.0
     for a in range(dim):
         SB[i, a] = 0.0
         SD[i, a] = 0.0
-    for c in range(W):
-        if lo <= c < hi:
-            B[i, c] = 0.0
-            D[i, c] = 0.0
+    for j in range(N):  # nested (j, a) loops: no integer division per entry
+        base = j * dim
+        if j == i:
+            for a in range(dim):
+                B[i, base + a] = 0.0
+                D[i, base + a] = 0.0
             continue
-        b = B[i, c] + m * D[i, c]
-        d = g * C[i, c]
-        e = Xh[i, c] - b
-        B[i, c], D[i, c] = b, d
-        SB[i, c % dim] += b
-        SD[i, c % dim] += d
-        BB += b * b
-        BD += b * d
-        DD += d * d
-        P += e * e
-        Q += e * d
+        for a in range(dim):
+            c = base + a
+            b = B[i, c] + m * D[i, c]
+            d = g * C[i, c]
+            e = Xh[i, c] - b
+            B[i, c] = b
+            D[i, c] = d
+            SB[i, a] += b
+            SD[i, a] += d
+            BB += b * b
+            BD += b * d
+            DD += d * d
+            P += e * e
+            Q += e * d
     s0[i] = s
     mom[i, 0], mom[i, 1], mom[i, 2], mom[i, 3], mom[i, 4] = BB, BD, DD, P, Q
     if linear:
         for a in range(dim):
             gb = gd = 0.0
-            for c in range(W):
+            for c in range(B.shape[1]):
                 gb += M[i, a, c] * B[i, c]
                 gd += M[i, a, c] * D[i, c]
             GB[i, a], GD[i, a] = gb, gd
@@ -372,9 +376,11 @@ def run_steps(s_end, fp, ip, ctr,
                         own2 += xi[a] * xi[a]
                     sq = mom[i, 0] + 2.0 * m * mom[i, 1] + m * m * mom[i, 2] + own2
                 else:
-                    for c in range(X.shape[1]):
-                        wbuf[c % n] += X[i, c]
-                        sq += X[i, c] * X[i, c]
+                    for j in range(N):
+                        for a in range(n):
+                            xe = X[i, j * n + a]
+                            wbuf[a] += xe
+                            sq += xe * xe
                 for a in range(n):
                     grad[i, a] = (lin[i] * xi[a] + quad[i] * xi[a] * xi[a] + fp[F_WS] * wbuf[a]
                                   + fp[F_WQ] * sq + const[i, a])

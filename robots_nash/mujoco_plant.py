@@ -131,16 +131,27 @@ class MuJoCoPlant:
             raise ParameterError("dt", f"a positive integer multiple of the timestep {h} s", dt)
         return n
 
-    def compiled_io(self, dt: float) -> CompiledIO | None:
-        """Buffers and MuJoCo's C ``mj_step`` for the compiled loop (None if unavailable).
+    def compiled_io(self, dt: float) -> CompiledIO:
+        """Buffers and MuJoCo's C ``mj_step`` for the compiled loop.
 
         The loop writes ``ctrl``, calls ``mj_step(model, data)`` ``dt / timestep`` times per
         step and reads ``qpos`` / ``qvel``: the same calls :meth:`apply`, :meth:`step`,
         :meth:`positions` and :meth:`velocities` make, without Python in between.
+
+        Raises
+        ------
+        NotImplementedError
+            With the reason, when the scene has contacts enabled (a MuJoCo error such as a
+            full constraint stack could then only end the process outside Python, so such
+            scenes step through the bindings, which turn it into an exception) or the
+            MuJoCo library cannot be located.
         """
+        if not self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
+            raise NotImplementedError("the MuJoCo scene has collisions on (stepped through the "
+                                      "Python bindings, which report MuJoCo errors as exceptions)")
         fn = mj_step_address()
         if fn is None:
-            return None
+            raise NotImplementedError("the MuJoCo shared library that the bindings use was not found")
         return CompiledIO("c_step", self._qpos, self._qvel, self._ctrl,
                           np.ascontiguousarray(self.offset, dtype=float).reshape(self.dim),
                           float(self.scale), self._substeps(dt), fn, self.model._address,

@@ -234,7 +234,7 @@ def json_safe(obj):
 def versions() -> dict:
     """Versions of Python and the numerical packages (None when not installed)."""
     out = {"python": platform.python_version()}
-    for name in ("numpy", "scipy", "mujoco", "robots_nash"):
+    for name in ("numpy", "scipy", "numba", "mujoco", "robots_nash"):
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:

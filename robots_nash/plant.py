@@ -44,8 +44,9 @@ class Plant(Protocol):
 class CompiledIO(NamedTuple):
     """How the compiled loop (:mod:`robots_nash.kernels`) reads, drives and steps a plant.
 
-    Optional: a plant offering ``compiled_io(dt) -> CompiledIO | None`` can run inside the
-    compiled loop; others run in the numpy loop.
+    Optional: a plant offering ``compiled_io(dt) -> CompiledIO`` can run inside the
+    compiled loop (``compiled_io`` raises NotImplementedError, with the reason, when this
+    instance cannot); others run in the numpy loop.
 
     Attributes
     ----------

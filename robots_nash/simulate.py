@@ -234,7 +234,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     est.rebase(None, net.C, net.Xhat, 0)
 
     reason = None if engine == "numpy" else fastloop.compiled_problem(
-        game, scheme, plant, isinstance(net, PerfectNetwork) and type(net) is PerfectNetwork and not keep_network_log)
+        game, scheme, plant, type(net) is PerfectNetwork and not keep_network_log, dt_s)
     if engine == "compiled" and reason is not None:
         raise ParameterError("engine", "a run the compiled engine supports (or engine='auto' / 'numpy')", reason)
     used = "numpy" if engine == "numpy" or reason is not None else "compiled"

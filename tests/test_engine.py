@@ -168,3 +168,13 @@ def test_unsupported_runs_fall_back_or_are_refused_by_name(ring5):
         simulate(paper, ring5, plant=LoggingPlant(5, 1), engine="compiled", **kw)
     with pytest.raises(ParameterError, match="engine"):
         simulate(paper, ring5, engine="fast", **kw)
+
+
+def test_mujoco_with_collisions_steps_through_the_bindings():
+    """Contacts could raise a MuJoCo error, which only the bindings turn into an exception."""
+    g = CoverageGame.demo()
+    kw = dict(k=3, alpha=3, scheme=DynamicEvent(), duration_s=0.5, dt_s=DT)
+    plant = MuJoCoPlant.build(8, 2, targets=g.targets, timestep_s=DT, collisions=True)
+    assert simulate(g, graphs.ring(8), plant=plant, **kw).meta["engine"] == "numpy"
+    with pytest.raises(ParameterError, match="collisions on"):
+        simulate(g, graphs.ring(8), plant=plant, engine="compiled", **kw)
