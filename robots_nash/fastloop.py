@@ -171,18 +171,17 @@ def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, 
                   floats(Lc.data), ints(net._ei), ints(net._ej), floats(net._aij), ints(net._inc_ptr),
                   ints(net._inc_edges))
     err2 = np.zeros(N)
-    chunk = max(1, min(MAX_CHUNK_STEPS, n_steps // 100 or 1))
-    status = K.RUNNING
-    while True:
-        s_end = min(n_steps + 1, int(ctr[K.C_STEP]) + chunk)
-        start = int(ctr[K.C_STEP])
-        status = K.run_steps(
-            s_end, fp, ip, ctr, floats(lin), floats(quad), floats(const), floats(M), floats(game.beta),
+    # progress about 100 times a run when asked for; otherwise only MAX_CHUNK_STEPS bounds a call
+    chunk = MAX_CHUNK_STEPS if progress is None else max(1, min(MAX_CHUNK_STEPS, n_steps // 100))
+    head = (fp, ip, ctr, floats(lin), floats(quad), floats(const), floats(M), floats(game.beta),
             floats(game.centers), *graph_args, m2, eta, err2,
             io.positions, io.velocities, io.control, io.offset, np.uintp(io.step_fn), np.uintp(io.model),
             np.uintp(io.data), X, B, D, s0, SB, SD, mom, GB, GD, Xh, C, edge_sq, dis,
-            times, pos, vel, est_t, est_flat, ev_s, ev_a, last_x, last_v,
-            x, v, grad, wbuf, row, mark, emark, who)
+            times, pos, vel, est_t, est_flat)
+    tail = (last_x, last_v, x, v, grad, wbuf, row, mark, emark, who)
+    while True:
+        start = int(ctr[K.C_STEP])
+        status = K.run_steps(min(n_steps + 1, start + chunk), *head, ev_s, ev_a, *tail)
         plant.advanced(int(ctr[K.C_STEP]) - start, dt_s)
         if status == K.EVENTS_FULL:
             ev_s, ev_a = np.concatenate([ev_s, np.zeros_like(ev_s)]), np.concatenate([ev_a, np.zeros_like(ev_a)])

@@ -181,41 +181,43 @@ def row_error2(i, s, lazy, X, s0, Xh, x, mom, dim):
 
 
 @njit
-def pull_control(w, x, v, centers, beta, dt, explicit, grad, u):
-    """``u = w - s`` with ``s`` the selected element of ``beta_i d||x_i - c_i||``.
+def pull_control(i, w, x, v, centers, beta, dt, explicit, grad, u):
+    """``u_i = w - s_i`` with ``s_i`` the selected element of ``beta_i d||x_i - c_i||``.
 
     Implicit (Moreau-Jean, :meth:`Game.implicit_pull`) or explicit (min-norm at the kink,
-    :meth:`Game.select_subgradient`) selection, for one agent (rows of length n).
+    :meth:`Game.select_subgradient`) selection for agent ``i``; ``w`` (n,) is the rest of
+    the control. Rows are indexed, never sliced (a view per agent costs reference counting).
     """
     n = w.size
+    b = beta[i]
     if explicit:
         r = 0.0
         for a in range(n):
-            d = x[a] - centers[a]
+            d = x[i, a] - centers[i, a]
             r += d * d
         r = np.sqrt(r)
         if r == 0.0:
             gn = 0.0
             for a in range(n):
-                gn += grad[a] * grad[a]
+                gn += grad[i, a] * grad[i, a]
             gn = np.sqrt(gn)
             for a in range(n):
-                kink = grad[a] * (1.0 - beta / gn) if gn > beta else 0.0
-                u[a] = w[a] - (kink - grad[a])
+                kink = grad[i, a] * (1.0 - b / gn) if gn > b else 0.0
+                u[i, a] = w[a] - (kink - grad[i, a])
         else:  # as numpy evaluates w - ((grad + beta * unit) - grad)
             for a in range(n):
-                u[a] = w[a] - ((grad[a] + beta * ((x[a] - centers[a]) / r)) - grad[a])
+                u[i, a] = w[a] - ((grad[i, a] + b * ((x[i, a] - centers[i, a]) / r)) - grad[i, a])
         return
     inv = 1.0 / (dt * dt)
     r = 0.0
     for a in range(n):
-        z = (x[a] - centers[a] + dt * v[a]) * inv + w[a]
-        u[a] = z
+        z = (x[i, a] - centers[i, a] + dt * v[i, a]) * inv + w[a]
+        u[i, a] = z
         r += z * z
     r = np.sqrt(r)
-    f = min(1.0, beta / max(r, 1e-300))
+    f = min(1.0, b / max(r, 1e-300))
     for a in range(n):
-        u[a] = w[a] - u[a] * f
+        u[i, a] = w[a] - u[i, a] * f
 
 
 @njit
@@ -351,7 +353,6 @@ def run_steps(s_end, fp, ip, ctr,
             return FINISHED
         # 4. rule (eq. dsur), estimates, eq. eta, plant
         for i in range(N):
-            xi = x[i]
             if linear:
                 for a in range(n):
                     acc = const[i, a]
@@ -359,7 +360,7 @@ def run_steps(s_end, fp, ip, ctr,
                         m = float(s - s0[i])
                         acc += GB[i, a] + m * GD[i, a]
                         for b in range(n):
-                            acc += M[i, a, i * n + b] * xi[b]
+                            acc += M[i, a, i * n + b] * x[i, b]
                     else:
                         for c in range(X.shape[1]):
                             acc += M[i, a, c] * X[i, c]
@@ -372,8 +373,8 @@ def run_steps(s_end, fp, ip, ctr,
                     m = float(s - s0[i])
                     own2 = 0.0
                     for a in range(n):
-                        wbuf[a] = SB[i, a] + m * SD[i, a] + xi[a]
-                        own2 += xi[a] * xi[a]
+                        wbuf[a] = SB[i, a] + m * SD[i, a] + x[i, a]
+                        own2 += x[i, a] * x[i, a]
                     sq = mom[i, 0] + 2.0 * m * mom[i, 1] + m * m * mom[i, 2] + own2
                 else:
                     for j in range(N):
@@ -382,11 +383,11 @@ def run_steps(s_end, fp, ip, ctr,
                             wbuf[a] += xe
                             sq += xe * xe
                 for a in range(n):
-                    grad[i, a] = (lin[i] * xi[a] + quad[i] * xi[a] * xi[a] + fp[F_WS] * wbuf[a]
+                    grad[i, a] = (lin[i] * x[i, a] + quad[i] * x[i, a] * x[i, a] + fp[F_WS] * wbuf[a]
                                   + fp[F_WQ] * sq + const[i, a])
             for a in range(n):
                 wbuf[a] = -k * v[i, a] - grad[i, a] - kc * C[i, i * n + a]
-            pull_control(wbuf[:n], xi, v[i], centers[i], beta[i], dt, ip[I_EXPLICIT] != 0, grad[i], U[i])
+            pull_control(i, wbuf, x, v, centers, beta, dt, ip[I_EXPLICIT] != 0, grad, U)
         if not lazy:
             for i in range(N):
                 for c in range(X.shape[1]):
