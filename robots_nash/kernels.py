@@ -48,7 +48,13 @@ C_STEP, C_REC, C_EST, C_EVENTS, C_STATUS = range(5)
 
 
 if numba is not None:
-    njit = numba.njit(cache=True, nogil=True, fastmath=False)
+    def njit(f):
+        """numba.njit with IEEE float semantics (as numpy), cached in ``__pycache__`` when
+        a writable cache location exists (otherwise compiled once per process)."""
+        try:
+            return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(f)
+        except RuntimeError:  # "cannot cache function ...: no locator available"
+            return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy")(f)
 
     @intrinsic
     def _call_c(typingctx, fptr, a, b):
