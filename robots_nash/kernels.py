@@ -238,9 +238,38 @@ def run_steps(s_end, fp, ip, ctr,
               x, v, grad, wbuf, row, mark, emark, who):
     """Advance the loop from step ``ctr[C_STEP]`` up to (not including) ``s_end``.
 
-    Returns the status (``RUNNING``, ``FINISHED``, ``DIVERGED`` or ``EVENTS_FULL``; the last
-    means: grow ``ev_s`` / ``ev_a`` and call again). All state lives in the arrays, so a
-    call can resume where the previous one stopped.
+    Parameters (all arrays C-contiguous float64 unless said; N agents, n = dim, W = N n,
+    E directed edges; :func:`robots_nash.fastloop.run` packs them)
+    ----------
+    s_end : int
+    fp, ip : (11,) float and (14,) int64 parameters, layouts ``F_*`` and ``I_*``
+        (gains k, alpha in 1/s; dt in s; the divergence bound; scheme and game kinds...).
+    ctr : (5,) int64
+        Counters, layout ``C_*`` (step, records, snapshots, events, status); updated.
+    lin, quad : (N,); const : (N, n); M : (N, n, W) or (1, 1, 1); beta : (N,); centers : (N, n)
+        Game coefficients (module docstring) and the nonsmooth pulls ``beta_i ||x_i - c_i||``.
+    indptr, indices, ldata / colptr, colrows, colvals
+        The Laplacian in CSR and CSC form (int64 index arrays).
+    ei, ej : (E,) int64; aij : (E,); inc_ptr, inc_edges : int64
+        Directed edges and the edges incident to each agent.
+    m2 : (N,) trigger weights ``beta_1 + beta_2 + 2 d_i``; eta : (N,); err2 : (N,)
+    P, V, U : (N, n)
+        The plant's live position, velocity and control buffers; ``offset`` (n,);
+        ``c_fn, c_model, c_data``: addresses for ``PLANT_C_STEP``.
+    X : (N, W) eager estimates, or B, D : (N, W) anchors and drifts, s0 : (N,) int64 anchor
+        steps, SB, SD, GB, GD : (N, n), mom : (N, 5) moments (lazy store).
+    Xh, C : (N, W) broadcast values and consensus terms; edge_sq : (E,); dis : (N,)
+    times, pos, vel, est_t, est_buf, ev_s, ev_a, last_x, last_v
+        The record buffers (preallocated by the simulator; event buffers int64).
+    x, v, grad, wbuf, row, mark, emark, who
+        Work arrays.
+
+    Returns
+    -------
+    int
+        ``RUNNING`` (reached ``s_end``), ``FINISHED``, ``DIVERGED`` or ``EVENTS_FULL`` (grow
+        ``ev_s`` / ``ev_a`` and call again). All state lives in the arrays, so a call
+        resumes where the previous one stopped.
     """
     N, n = ip[I_N], ip[I_DIM]
     k, alpha, dt, g = fp[F_K], fp[F_ALPHA], fp[F_DT], fp[F_GAIN]

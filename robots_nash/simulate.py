@@ -183,7 +183,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         what it does not support. ``"numpy"``: the reference numpy loop (any game, scheme,
         network, plant). ``"auto"`` (default): compiled when supported, else numpy. Both
         give the same trajectory and events up to rounding (tested);
-        ``record.meta["engine"]`` says which ran.
+        ``record.meta["engine"]`` says which ran and ``record.meta["engine_reason"]`` why
+        ``"auto"`` fell back to numpy.
     raise_on_divergence : bool
         True: raise :class:`DivergenceError` (with the partial record attached);
         False: return the partial record with ``diverged = True``.
@@ -278,6 +279,7 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
                        meta={"k": rule.k, "alpha": rule.alpha, **scheme.params(),
                              "duration_s": duration_s, "dt_s": dt_s, "n_steps": n_steps,
                              "plant": type(plant).__name__, "kink": kink, "engine": used,
+                             "engine_reason": (reason or "") if used == "numpy" and engine == "auto" else "",
                              "estimates": estimates,
                              "network": net.stats(), "graph": graph.name, "game": game.name})
     if keep_network_log:

@@ -154,7 +154,9 @@ class LoggingPlant(IdealPlant):
 def test_unsupported_runs_fall_back_or_are_refused_by_name(ring5):
     g = MyCournot.paper()
     kw = dict(k=4, alpha=5, scheme=DynamicEvent(), duration_s=1, dt_s=DT)
-    assert simulate(g, ring5, **kw).meta["engine"] == "numpy"
+    rec = simulate(g, ring5, **kw)
+    assert rec.meta["engine"] == "numpy" and "MyCournot is not a built-in game" in rec.meta["engine_reason"]
+    assert simulate(CournotGame.paper(), ring5, **kw).meta["engine_reason"] == ""
     with pytest.raises(ParameterError, match="MyCournot is not a built-in game"):
         simulate(g, ring5, engine="compiled", **kw)
     paper = CournotGame.paper()
