@@ -170,7 +170,8 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
     if render:
         try:
             from .video import benchmark_render
-            out["render"] = [benchmark_render(n_agents=5, width=w, height=h, frames=20 if quick else 150)
+            out["render"] = [benchmark_render(n_agents=5, width=w, height=h, frames=20 if quick else 150,
+                                              repeats=1 if quick else 3)  # best of 3, as the loop rates
                              for w, h in ((640, 480), (1280, 720))]
         except Exception as exc:  # no GL backend: say so, keep the loop numbers
             out["render"] = {"skipped": f"{type(exc).__name__}: {exc}"}
@@ -203,6 +204,9 @@ def to_markdown(res: dict) -> str:
         lines += ["", "| frame | bare renderer fps | export fps (all overlays + h264) | export / bare |", "|---|---|---|---|"]
         for r in rend:
             lines.append(f"| {r['width']}x{r['height']} | {r['bare_fps']:.1f} | {r['export_fps']:.1f} | {r['ratio']:.0%} |")
+        lines += ["", "N = 5 robots, event trigger; bare: update_scene + render + readback, fast visual "
+                  "settings; export: write_video with trails, edges, flashes and text to H.264; each the "
+                  "best of 3 alternating runs."]
     elif isinstance(rend, dict):
         lines += ["", f"Rendering skipped: {rend['skipped']}"]
     return "\n".join(lines)
