@@ -89,14 +89,19 @@ def consensus_full(indptr, indices, data, Xh, C):
 
 
 @njit
-def edge_term(ei, ej, e, Xh):
-    """``||xh^i - xh^j||^2`` for directed edge ``e = (i, j)``."""
-    i, j = ei[e], ej[e]
+def row_sqdist(A, i, B, j):
+    """``||A[i] - B[j]||^2`` for two (., W) arrays."""
     acc = 0.0
-    for c in range(Xh.shape[1]):
-        d = Xh[i, c] - Xh[j, c]
+    for c in range(A.shape[1]):
+        d = A[i, c] - B[j, c]
         acc += d * d
     return acc
+
+
+@njit
+def edge_term(ei, ej, e, Xh):
+    """``||xh^i - xh^j||^2`` for directed edge ``e = (i, j)``."""
+    return row_sqdist(Xh, ei[e], Xh, ej[e])
 
 
 @njit
@@ -179,11 +184,7 @@ def row_error2(i, s, lazy, X, s0, Xh, x, mom, dim):
             d = Xh[i, i * dim + a] - x[i, a]
             own += d * d
         return max(acc + own, 0.0)
-    acc = 0.0
-    for c in range(X.shape[1]):
-        d = Xh[i, c] - X[i, c]
-        acc += d * d
-    return acc
+    return row_sqdist(Xh, i, X, i)
 
 
 @njit
