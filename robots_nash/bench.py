@@ -8,6 +8,7 @@ norms, record allocation).
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 from dataclasses import asdict, dataclass
@@ -161,8 +162,9 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
         steps = 20 if quick else budget.get(n, max(20, int(4e5 / n**2)))
         for kind in graph_kinds:
             rows.append(loop_row(n, kind, steps))
+    from .outputs import versions
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                       "python": platform.python_version()},
+                       "python": platform.python_version(), "cpus": os.cpu_count(), "versions": versions()},
            "loop": [asdict(r) | {"full_vs_raw": r.full_vs_raw, "full_cost_vs_baseline": r.full_cost_vs_baseline,
                                  "substeps_vs_raw": r.substeps_vs_raw, "compiled_speedup": r.compiled_speedup}
                     for r in rows],
@@ -181,7 +183,9 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
 def to_markdown(res: dict) -> str:
     """The benchmark table as markdown."""
     m = res["machine"]
-    lines = [f"Machine: {m['platform']}, {m['processor']}, Python {m['python']} (one run, one thread).", "",
+    pkgs = ", ".join(f"{k} {v}" for k, v in m.get("versions", {}).items() if k != "python" and v)
+    lines = [f"Machine: {m['platform']}, {m['processor']}, {m.get('cpus', '?')} CPUs, Python {m['python']}"
+             f"{', ' + pkgs if pkgs else ''} (one run, one thread).", "",
              "| N | graph | raw mj_step /s | mj_step + consensus /s | full loop /s | ideal loop /s | full / raw "
              "| full cost / baseline | full, 5 substeps (physics steps/s) | that / raw | full loop, numpy engine /s "
              "| compiled / numpy |",
