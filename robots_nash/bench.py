@@ -85,14 +85,15 @@ def _rate(fn, steps: int, repeat: int = 3) -> float:
     """Steps/s of ``fn``: (best time of 3 s-step runs) - (best of s-step runs), over s.
 
     The difference cancels per-call setup; best-of-``repeat`` removes first-touch page
-    faults and scheduler noise.
+    faults and scheduler noise. When noise exceeds the difference (only for tiny step counts),
+    the plain rate of the longer runs is returned instead.
     """
     fn(max(1, steps // 10))  # warm caches
     t1 = _best(fn, steps, repeat)
     t3 = _best(fn, 3 * steps, repeat)
     dt = t3 - t1
-    if dt <= 0:
-        raise RuntimeError(f"timing too noisy: {3 * steps} steps took {t3:.3g} s, {steps} took {t1:.3g} s")
+    if dt <= 0:  # noise larger than the work (tiny quick-mode runs): the plain rate, setup included
+        return 3 * steps / t3
     return 2 * steps / dt
 
 

@@ -209,7 +209,16 @@ def test_interrupt_while_writing_leaves_the_directory_as_it_was(tmp_path, monkey
     assert listing(out) != before and set(map(str, listing(out))) == set(RUN_FILES)
 
 
-def test_signal_during_the_final_moves_is_held_until_all_are_done(tmp_path, monkeypatch):
+@pytest.fixture
+def default_sigint():
+    """Python's default SIGINT handler (KeyboardInterrupt) for the test, whatever the runner
+    inherited: a shell starts background jobs with SIGINT ignored, and Python keeps that."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_signal_during_the_final_moves_is_held_until_all_are_done(tmp_path, monkeypatch, default_sigint):
     real_replace = os.replace
     state = {"n": 0}
 
