@@ -161,15 +161,17 @@ def test_period_above_the_stability_limit_diverges_and_exits_3(tmp_path):
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_run_exits_cleanly_and_leaves_nothing(tmp_path, sig, code):
     out = tmp_path / "out"
+    # 2e7 steps: long enough (about 20 s even for the compiled loop) to be interrupted mid-run
     proc = subprocess.Popen([sys.executable, "-m", "robots_nash", "run", str(PAPER), "--set",
-                             "simulation.plant=ideal", "--set", "simulation.duration_s=2000",
+                             "simulation.plant=ideal", "--set", "simulation.duration_s=200000",
+                             "--set", "simulation.record_every=100",
                              "--no-video", "--out", str(out)], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen = []
     deadline = time.monotonic() + 60
     for line in proc.stderr:  # wait until it is simulating (one line for long runs off a terminal)
         seen.append(line)
-        if line.startswith("simulating: 200000 steps") or time.monotonic() > deadline:
+        if line.startswith("simulating: 20000000 steps") or time.monotonic() > deadline:
             break
     assert seen and seen[-1].startswith("simulating: "), seen
     time.sleep(0.5)
