@@ -44,7 +44,8 @@ class Plant(Protocol):
 class CompiledIO(NamedTuple):
     """How the compiled loop (:mod:`robots_nash.kernels`) reads, drives and steps a plant.
 
-    Optional: a plant offering ``compiled_io(dt) -> CompiledIO`` can run inside the
+    Optional: a plant offering ``compiled_io(dt) -> CompiledIO`` and
+    ``advanced(n_steps, dt)`` (bookkeeping after the loop advanced it) can run inside the
     compiled loop (``compiled_io`` raises NotImplementedError, with the reason, when this
     instance cannot); others run in the numpy loop.
 
