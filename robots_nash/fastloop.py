@@ -34,8 +34,9 @@ def compiled_problem(game: Game, scheme: Scheme, plant, network_is_perfect: bool
         return f"the scheme {type(scheme).__name__} is not a built-in scheme"
     if not network_is_perfect:
         return "communication faults (loss, delay, quantisation) run in the numpy loop"
-    if not callable(getattr(plant, "compiled_io", None)):
-        return f"the plant {type(plant).__name__} has no compiled_io()"
+    for name in ("compiled_io", "advanced"):
+        if not callable(getattr(plant, name, None)):
+            return f"the plant {type(plant).__name__} has no {name}()"
     owner = _defining_class(type(plant), "compiled_io")
     for name in PLANT_METHODS:
         if _defining_class(type(plant), name) is not owner:
