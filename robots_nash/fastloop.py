@@ -11,12 +11,11 @@ Everything else runs in the numpy loop, which computes the same thing.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .communication import Continuous, DynamicEvent, Periodic, Scheme, StaticEvent
 from .games import CournotGame, CoverageGame, Game, QuadraticGame
+from .record import LoopResult
 
 #: The compiled loop returns to Python at least this often (progress, Ctrl-C).
 MAX_CHUNK_STEPS = 2000
@@ -94,23 +93,9 @@ def scheme_coefficients(scheme: Scheme, n_agents: int) -> tuple[int, int, np.nda
     return kind, 1, m2, scheme.eta.astype(float).copy(), scheme.rho, scheme._decay, scheme._gain
 
 
-@dataclass
-class CompiledRun:
-    """What :func:`run` hands back to the simulator."""
-
-    step: int
-    n_records: int
-    n_estimates: int
-    diverged: bool
-    event_steps: np.ndarray
-    event_agents: np.ndarray
-    last_x: np.ndarray
-    last_v: np.ndarray
-
-
 def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, dt_s: float,
         record_every: int, est_every: int, bound: float, times, pos, vel, est_t, est_buf,
-        progress=None) -> CompiledRun:
+        progress=None) -> LoopResult:
     """Run the whole loop compiled, filling the simulator's preallocated record buffers.
 
     ``net`` is a reset :class:`~robots_nash.network.PerfectNetwork` (its ``Xhat``, ``C``,
@@ -195,6 +180,6 @@ def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, 
     if isinstance(scheme, (DynamicEvent, StaticEvent)):
         scheme.eta, scheme.err2 = eta, err2
     ne = int(ctr[K.C_EVENTS])
-    return CompiledRun(step=int(ctr[K.C_STEP]), n_records=int(ctr[K.C_REC]), n_estimates=int(ctr[K.C_EST]),
+    return LoopResult(step=int(ctr[K.C_STEP]), n_records=int(ctr[K.C_REC]), n_estimates=int(ctr[K.C_EST]),
                        diverged=status == K.DIVERGED, event_steps=ev_s[:ne].copy(), event_agents=ev_a[:ne].copy(),
                        last_x=last_x, last_v=last_v)

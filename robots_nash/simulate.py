@@ -27,7 +27,7 @@ from .games import Game, own_entries
 from .network import Faults, FaultyNetwork, PerfectNetwork
 from .graphs import Graph
 from .plant import IdealPlant, Plant, check_state_shape
-from .record import EventLog, RunRecord
+from .record import EventLog, LoopResult, RunRecord
 from .rule import StrategyRule, check_positive
 
 
@@ -59,11 +59,15 @@ def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
 
 
 def _numpy_loop(game, rule, scheme, plant, net, est, *, n_steps, dt_s, record_every, est_every, bound,
-                times, pos, vel, est_t, est_buf, ev_steps, ev_agents, last, progress):
+                times, pos, vel, est_t, est_buf, progress) -> LoopResult:
     """The loop of :func:`simulate` in numpy (any game, scheme, network and plant).
 
-    Fills the record buffers and ``last``; returns ``(step, n_records, n_estimates, diverged)``.
+    Fills the record buffers; ``net`` is reset and ``est`` anchored at t = 0.
     """
+    N, n = game.n_agents, game.dim
+    last_x, last_v = np.zeros((N, n)), np.zeros((N, n))
+    ev_steps: list[np.ndarray] = []
+    ev_agents: list[np.ndarray] = []
     r = e_r = 0
     progress_every = max(1, n_steps // 100)
     diverged = False
@@ -107,7 +111,7 @@ def _numpy_loop(game, rule, scheme, plant, net, est, *, n_steps, dt_s, record_ev
         if snap:
             est_t[e_r], est_buf[e_r] = s * dt_s, X
             e_r += 1
-        last["x"][:], last["v"][:] = x, v
+        last_x[:], last_v[:] = x, v
         if final:
             break
         # 4. rule, estimates, scheme, plant
@@ -118,7 +122,11 @@ def _numpy_loop(game, rule, scheme, plant, net, est, *, n_steps, dt_s, record_ev
         plant.step(dt_s)
         if progress is not None and s % progress_every == 0:
             progress(s, n_steps)
-    return s, r, e_r, diverged
+    empty = np.zeros(0, dtype=int)
+    return LoopResult(step=s, n_records=r, n_estimates=e_r, diverged=diverged,
+                      event_steps=np.concatenate(ev_steps) if ev_steps else empty,
+                      event_agents=np.concatenate(ev_agents) if ev_agents else empty,
+                      last_x=last_x, last_v=last_v)
 
 
 def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme,
@@ -215,7 +223,6 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
         raise ParameterError("estimates", "'lazy', 'eager' or None (automatic)", estimates)
     if engine not in ("auto", "compiled", "numpy"):
         raise ParameterError("engine", "'auto', 'compiled' or 'numpy'", engine)
-    est = (LazyEstimates if estimates == "lazy" else EagerEstimates)(X0, -rule.alpha * dt_s)
 
     n_rec = n_steps // record_every + 2
     times = np.empty(n_rec)
@@ -226,32 +233,27 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     n_est = n_steps // est_every + 2
     est_t = np.empty(n_est)
     est_buf = np.empty((n_est, N, N, n))
-    ev_steps: list[np.ndarray] = []
-    ev_agents: list[np.ndarray] = []
-    last = {"x": x0.copy(), "v": v0.copy(), "estimates": None}
     net = PerfectNetwork(rule, graph) if faults is None or not faults.active else FaultyNetwork(
         rule, graph, faults, keep_log=keep_network_log)
     net.reset(X0)
-    est.rebase(None, net.C, net.Xhat, 0)
 
     reason = None if engine == "numpy" else fastloop.compiled_problem(
         game, scheme, plant, type(net) is PerfectNetwork and not keep_network_log, dt_s)
     if engine == "compiled" and reason is not None:
         raise ParameterError("engine", "a run the compiled engine supports (or engine='auto' / 'numpy')", reason)
     used = "numpy" if engine == "numpy" or reason is not None else "compiled"
+    buffers = dict(n_steps=n_steps, dt_s=dt_s, record_every=record_every, est_every=est_every,
+                   bound=divergence_bound, times=times, pos=pos, vel=vel, est_t=est_t, est_buf=est_buf,
+                   progress=progress)
     if used == "compiled":
         out = fastloop.run(game=game, graph=graph, rule=rule, scheme=scheme, plant=plant, net=net, X0=X0,
-                           lazy=estimates == "lazy", n_steps=n_steps, dt_s=dt_s, record_every=record_every,
-                           est_every=est_every, bound=divergence_bound, times=times, pos=pos, vel=vel,
-                           est_t=est_t, est_buf=est_buf, progress=progress)
-        s, r, e_r, diverged = out.step, out.n_records, out.n_estimates, out.diverged
-        last["x"][:], last["v"][:] = out.last_x, out.last_v
-        ev_steps, ev_agents = [out.event_steps], [out.event_agents]
+                           lazy=estimates == "lazy", **buffers)
     else:
-        s, r, e_r, diverged = _numpy_loop(
-            game, rule, scheme, plant, net, est, n_steps=n_steps, dt_s=dt_s, record_every=record_every,
-            est_every=est_every, bound=divergence_bound, times=times, pos=pos, vel=vel, est_t=est_t,
-            est_buf=est_buf, ev_steps=ev_steps, ev_agents=ev_agents, last=last, progress=progress)
+        est = (LazyEstimates if estimates == "lazy" else EagerEstimates)(X0, -rule.alpha * dt_s)
+        est.rebase(None, net.C, net.Xhat, 0)
+        out = _numpy_loop(game, rule, scheme, plant, net, est, **buffers)
+    s, r, e_r, diverged = out.step, out.n_records, out.n_estimates, out.diverged
+    last = {"x": out.last_x if r else x0.copy(), "v": out.last_v if r else v0.copy()}
     message = "" if not diverged else (
         f"the run diverged at t = {s * dt_s:.4g} s (step {s}): a state became "
         f"non-finite or exceeded {divergence_bound:.3g} in magnitude")
@@ -262,9 +264,8 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     if diverged and times[r - 1] < (s - 1) * dt_s:  # keep the last finite state in the record
         times[r], pos[r], vel[r] = (s - 1) * dt_s, last["x"], last["v"]
         r += 1
-    ev_s = np.concatenate(ev_steps) if ev_steps else np.zeros(0, dtype=int)
-    events = EventLog(n_agents=N, agents=(np.concatenate(ev_agents) if ev_agents else np.zeros(0, dtype=int)),
-                      times_s=ev_s * dt_s, dt_s=dt_s, every_step=scheme.every_step,
+    events = EventLog(n_agents=N, agents=out.event_agents, times_s=out.event_steps * dt_s, dt_s=dt_s,
+                      every_step=scheme.every_step,
                       n_steps=(s if not diverged else s - 1) if scheme.every_step else s)
     P = pos[:r]
     if ne is not None:
