@@ -122,8 +122,9 @@ class _EventBase(Scheme):
         #: m_i^2 = beta_1 + beta_2 + 2 d_i, the weight of ||xh^i - x^i||^2 in eq. ``der``.
         self.m2 = self.beta1 + self.beta2 + 2.0 * graph.degrees
         self.eta = np.full(n_agents, self.eta0)
-        self._decay = math.exp(-self.b * dt)
-        self._gain = (1.0 - self._decay) / self.b
+        #: eq. ``eta`` over one step: ``eta <- decay eta + forcing_gain (dis - m2 err2)``.
+        self.decay = math.exp(-self.b * dt)
+        self.forcing_gain = (1.0 - self.decay) / self.b
         self.err2 = np.zeros(n_agents)
 
     @abstractmethod
@@ -142,7 +143,7 @@ class _EventBase(Scheme):
 
     def advance(self, net):
         """Eq. ``eta`` over one step: exact for ``-b eta``, forcing held at the step start."""
-        self.eta = self._decay * self.eta + self._gain * (net.dis - self.m2 * self.err2)
+        self.eta = self.decay * self.eta + self.forcing_gain * (net.dis - self.m2 * self.err2)
 
     def params(self):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}

@@ -19,6 +19,9 @@ from .record import LoopResult
 
 #: The compiled loop returns to Python at least this often (progress, Ctrl-C).
 MAX_CHUNK_STEPS = 2000
+#: Exact classes the kernel has a compiled form of (subclasses may override their maths).
+COMPILED_GAMES = (CournotGame, CoverageGame, QuadraticGame)
+COMPILED_SCHEMES = (Continuous, Periodic, DynamicEvent, StaticEvent)
 
 
 def compiled_problem(game: Game, scheme: Scheme, plant, network_is_perfect: bool,
@@ -27,9 +30,9 @@ def compiled_problem(game: Game, scheme: Scheme, plant, network_is_perfect: bool
     from . import kernels
     if kernels.numba is None:
         return f"numba is not importable ({kernels.NUMBA_ERROR})"
-    if type(game) not in (CournotGame, CoverageGame, QuadraticGame):
+    if type(game) not in COMPILED_GAMES:
         return f"the game {type(game).__name__} is not a built-in game (its gradient runs in Python)"
-    if type(scheme) not in (Continuous, Periodic, DynamicEvent, StaticEvent):
+    if type(scheme) not in COMPILED_SCHEMES:
         return f"the scheme {type(scheme).__name__} is not a built-in scheme"
     if not network_is_perfect:
         return "communication faults (loss, delay, quantisation) run in the numpy loop"
@@ -90,7 +93,7 @@ def scheme_coefficients(scheme: Scheme, n_agents: int) -> tuple[int, int, np.nda
         return K.SCHEME_PERIODIC, scheme.period_steps, zeros, zeros.copy(), 0.0, 0.0, 0.0
     kind = K.SCHEME_EVENT if isinstance(scheme, DynamicEvent) else K.SCHEME_STATIC
     m2 = np.array(np.broadcast_to(scheme.m2, (n_agents,)), dtype=float)
-    return kind, 1, m2, scheme.eta.astype(float).copy(), scheme.rho, scheme._decay, scheme._gain
+    return kind, 1, m2, scheme.eta.astype(float).copy(), scheme.rho, scheme.decay, scheme.forcing_gain
 
 
 def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, dt_s: float,
@@ -108,7 +111,6 @@ def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, 
     gk, lin, quad, const, M, ws, wq = game_coefficients(game)
     sk, period, m2, eta, rho, decay, gain = scheme_coefficients(scheme, N)
     L = graph.laplacian_sparse.tocsr()
-    Lc = graph.laplacian_sparse.tocsc()
     i64 = np.int64
 
     def ints(a):  # one compiled signature: C-contiguous, writeable, exact dtypes
@@ -130,7 +132,7 @@ def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, 
     Xh = net.Xhat.reshape(N, W)  # the network's arrays are updated in place
     C = np.ascontiguousarray(net.C).reshape(N, W)
     net.C = C.reshape(N, N, n)
-    edge_sq, dis = net._edge_sq, np.ascontiguousarray(net.dis, dtype=float)
+    edge_sq, dis = net.edge_sq, np.ascontiguousarray(net.dis, dtype=float)
     if lazy:
         X = np.zeros((1, 1))
         B = X0.reshape(N, W).copy()
@@ -153,9 +155,9 @@ def run(*, game, graph, rule, scheme, plant, net, X0, lazy: bool, n_steps: int, 
     wbuf, row = np.zeros(n), np.zeros(W)
     mark, emark, who = np.zeros(N, dtype=i64), np.zeros(max(1, edge_sq.size), dtype=i64), np.zeros(N, dtype=i64)
     est_flat = est_buf.reshape(est_buf.shape[0], N, W)
-    graph_args = (ints(L.indptr), ints(L.indices), floats(L.data), ints(Lc.indptr), ints(Lc.indices),
-                  floats(Lc.data), ints(net._ei), ints(net._ej), floats(net._aij), ints(net._inc_ptr),
-                  ints(net._inc_edges))
+    graph_args = (ints(L.indptr), ints(L.indices), floats(L.data), ints(rule.col_ptr), ints(rule.col_rows),
+                  floats(rule.col_vals), ints(net.edge_i), ints(net.edge_j), floats(net.edge_weight),
+                  ints(net.incident_ptr), ints(net.incident_edges))
     err2 = np.zeros(N)
     # progress about 100 times a run when asked for; otherwise only MAX_CHUNK_STEPS bounds a call
     chunk = MAX_CHUNK_STEPS if progress is None else max(1, min(MAX_CHUNK_STEPS, n_steps // 100))

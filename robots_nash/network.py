@@ -36,18 +36,24 @@ class PerfectNetwork:
         ``sum_j a_ij (xh^i - xh^j)`` (what eq. ``dsur`` uses).
     dis : (N,) array
         ``(1/2) sum_j a_ij ||xh^i - xh^j||^2`` (what eqs. ``eta`` / ``der`` use).
+    edge_i, edge_j : (E,) int arrays; edge_weight : (E,) array
+        The directed edges ``(i, j)`` with ``a_ij > 0`` and their weights.
+    incident_ptr, incident_edges : int arrays
+        CSR-style lists of the edges touching each agent (as sender or receiver).
+    edge_sq : (E,) array
+        ``||xh^i - xh^j||^2`` per edge (kept up to date with ``Xhat``).
     """
 
     def __init__(self, rule: StrategyRule, graph: Graph):
         self.rule, self.graph = rule, graph
         self.n_agents = graph.n_agents
         e = graph.edges
-        self._ei, self._ej, self._aij = e[:, 0], e[:, 1], graph.A[e[:, 0], e[:, 1]]
-        inc = np.concatenate([self._ei, self._ej])
+        self.edge_i, self.edge_j, self.edge_weight = e[:, 0], e[:, 1], graph.A[e[:, 0], e[:, 1]]
+        inc = np.concatenate([self.edge_i, self.edge_j])
         order = np.argsort(inc, kind="stable")
-        self._inc_edges = np.concatenate([np.arange(e.shape[0])] * 2)[order]
-        self._inc_ptr = np.searchsorted(inc[order], np.arange(self.n_agents + 1))
-        self._edge_sq = np.zeros(e.shape[0])
+        self.incident_edges = np.concatenate([np.arange(e.shape[0])] * 2)[order]
+        self.incident_ptr = np.searchsorted(inc[order], np.arange(self.n_agents + 1))
+        self.edge_sq = np.zeros(e.shape[0])
         self._all = np.arange(self.n_agents)
 
     def reset(self, X: np.ndarray) -> None:
@@ -59,9 +65,9 @@ class PerfectNetwork:
     def _refresh_edges(self, edges) -> None:
         N = self.n_agents
         Y = self.Xhat.reshape(N, -1)
-        d = Y[self._ei[edges]] - Y[self._ej[edges]]
-        self._edge_sq[edges] = np.einsum("ij,ij->i", d, d)
-        self.dis = 0.5 * np.bincount(self._ei, weights=self._aij * self._edge_sq, minlength=N)
+        d = Y[self.edge_i[edges]] - Y[self.edge_j[edges]]
+        self.edge_sq[edges] = np.einsum("ij,ij->i", d, d)
+        self.dis = 0.5 * np.bincount(self.edge_i, weights=self.edge_weight * self.edge_sq, minlength=N)
 
     def deliver(self, step: int) -> np.ndarray | None:
         """Deliver messages due at ``step``; agents whose ``C_i`` changed (None: none)."""
@@ -91,7 +97,7 @@ class PerfectNetwork:
         delta = Xw - self.Xhat[who]
         self.Xhat[who] = Xw
         self.rule.update_consensus(self.C, who, delta)
-        self._refresh_edges(np.unique(gather_ranges(self._inc_ptr, self._inc_edges, who)))
+        self._refresh_edges(np.unique(gather_ranges(self.incident_ptr, self.incident_edges, who)))
         return self.rule.affected_rows(who)
 
     def stats(self) -> dict:
@@ -154,13 +160,13 @@ class FaultyNetwork(PerfectNetwork):
         super().__init__(rule, graph)
         self.faults = faults
         self.rng = np.random.default_rng(faults.seed)
-        E = self._ei.size
+        E = self.edge_i.size
         # M[i, e] = a_ij for e = (i, j): sum_j a_ij r_ij = M @ R
-        self._M = sp.csr_array((self._aij, (self._ei, np.arange(E))), shape=(self.n_agents, E))
+        self._M = sp.csr_array((self.edge_weight, (self.edge_i, np.arange(E))), shape=(self.n_agents, E))
         # in-edges of each sender j: the edges e = (i, j) on which j's broadcast travels
-        order = np.argsort(self._ej, kind="stable")
+        order = np.argsort(self.edge_j, kind="stable")
         self._out_edges = order
-        self._out_ptr = np.searchsorted(self._ej[order], np.arange(self.n_agents + 1))
+        self._out_ptr = np.searchsorted(self.edge_j[order], np.arange(self.n_agents + 1))
         self._queue: list = []
         self._seq = 0
         self.keep_log = keep_log
@@ -171,7 +177,7 @@ class FaultyNetwork(PerfectNetwork):
 
     def reset(self, X):
         self.Xhat = self._quantise(X.copy())
-        self.R = self.Xhat[self._ej].copy()
+        self.R = self.Xhat[self.edge_j].copy()
         self._queue.clear()
         self._update_terms()
 
@@ -184,7 +190,7 @@ class FaultyNetwork(PerfectNetwork):
         flat = self.Xhat.reshape(N, -1)
         Rf = self.R.reshape(self.R.shape[0], -1)
         self.C = (self.graph.degrees[:, None] * flat - self._M @ Rf).reshape(self.Xhat.shape)
-        d = flat[self._ei] - Rf
+        d = flat[self.edge_i] - Rf
         self.dis = 0.5 * (self._M @ np.einsum("ij,ij->i", d, d))
 
     def _arrive(self, edges: np.ndarray, values: np.ndarray, step: int) -> None:

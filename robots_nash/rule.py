@@ -87,8 +87,8 @@ class StrategyRule:
         sparse = self.n_agents > self.sparse_threshold
         self._L = graph.laplacian_sparse if sparse else graph.laplacian
         Lc = graph.laplacian_sparse.tocsc()
-        # column j of L: rows and weights that agent j's broadcast touches
-        self._col_ptr, self._col_rows, self._col_vals = Lc.indptr, Lc.indices, Lc.data
+        #: Column j of L in CSC form: the rows and weights that agent j's broadcast touches.
+        self.col_ptr, self.col_rows, self.col_vals = Lc.indptr, Lc.indices, Lc.data
 
     def consensus(self, Xhat: np.ndarray) -> np.ndarray:
         """``C[i] = sum_j a_ij (xh^i - xh^j) = (L xh)_i``, shape (N, N, n).
@@ -106,9 +106,9 @@ class StrategyRule:
         """
         N = self.n_agents
         D = delta.reshape(len(who), -1)
-        ptr = self._col_ptr
-        rows = gather_ranges(ptr, self._col_rows, who)
-        vals = gather_ranges(ptr, self._col_vals, who)
+        ptr = self.col_ptr
+        rows = gather_ranges(ptr, self.col_rows, who)
+        vals = gather_ranges(ptr, self.col_vals, who)
         w = np.repeat(np.arange(len(who)), ptr[who + 1] - ptr[who])
         order = np.argsort(rows, kind="stable")
         rows, contrib = rows[order], vals[order, None] * D[w[order]]
@@ -118,7 +118,7 @@ class StrategyRule:
     def affected_rows(self, who: np.ndarray) -> np.ndarray:
         """Agents whose consensus term depends on the broadcasts of ``who`` (them and their
         neighbours: the supports of columns ``who`` of L), sorted and unique."""
-        return np.unique(gather_ranges(self._col_ptr, self._col_rows, who))
+        return np.unique(gather_ranges(self.col_ptr, self.col_rows, who))
 
     def control(self, v: np.ndarray, X: np.ndarray, C: np.ndarray) -> np.ndarray:
         """``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C[i]``, shape (N, n).
