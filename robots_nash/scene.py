@@ -21,14 +21,16 @@ from __future__ import annotations
 
 import colorsys
 from dataclasses import dataclass
-from pathlib import Path
+from importlib import resources
 
 import mujoco
 import numpy as np
 
 from .errors import ParameterError
 
-MJCF_DIR = Path(__file__).parent / "mjcf"
+#: The package that holds the MJCF templates (the repository's top-level ``mjcf/``, shipped
+#: in the wheel as ``robots_nash.mjcf``).
+MJCF_PACKAGE = "robots_nash.mjcf"
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "rk4": mujoco.mjtIntegrator.mjINT_RK4,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
@@ -36,6 +38,11 @@ TAB10 = ("1f77b4", "ff7f0e", "2ca02c", "d62728", "9467bd",
          "8c564b", "e377c2", "7f7f7f", "bcbd22", "17becf")
 GHOST_ALPHA, TARGET_ALPHA = 0.3, 0.55
 TOP_ASPECT = 16 / 9  # the floor and rails cover a 16:9 top view
+
+
+def mjcf_text(name: str) -> str:
+    """The text of the MJCF template ``name`` (``"arena.xml"`` or ``"robot.xml"``)."""
+    return resources.files(MJCF_PACKAGE).joinpath(name).read_text(encoding="utf-8")
 
 
 @dataclass(frozen=True)
@@ -221,7 +228,7 @@ def build_scene(n_agents: int, dim: int, *, colors: np.ndarray | None = None, sc
     half = (float(arena_half_size_m) if arena_half_size_m is not None
             else max(1.25 * float(np.max(hi - lo)) / 2 + 4 * r, 20 * r))
 
-    spec = mujoco.MjSpec.from_file(str(MJCF_DIR / "arena.xml"))
+    spec = mujoco.MjSpec.from_string(mjcf_text("arena.xml"))
     spec.copy_during_attach = True
     spec.option.timestep = float(timestep_s)
     spec.option.integrator = INTEGRATORS[integrator.lower()]
@@ -266,7 +273,7 @@ def build_scene(n_agents: int, dim: int, *, colors: np.ndarray | None = None, sc
 def _robot_template(dim: int, r: float, mass: float, scale: float, ctrl_limit: float | None,
                     damping: float, friction: float, collisions: bool) -> mujoco.MjsBody:
     """robot.xml with every per-scene setting applied; returns its body."""
-    robot = mujoco.MjSpec.from_file(str(MJCF_DIR / "robot.xml"))
+    robot = mujoco.MjSpec.from_string(mjcf_text("robot.xml"))
     if dim == 1:
         robot.delete(robot.actuator("ay"))
         robot.delete(robot.joint("y"))

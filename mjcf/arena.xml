@@ -1,6 +1,6 @@
 <!-- Arena of the robots_nash demo: floor, lights, cameras and fast visual settings.
 
-  robots_nash.scene.build_scene loads this file with mujoco.MjSpec.from_file, resizes the
+  robots_nash.scene.build_scene loads this file with mujoco.MjSpec.from_string, resizes the
   floor and re-aims both cameras to fit the scene, then attaches one robot.xml per agent.
   Units: metres, seconds, kilograms. z is up; the robots move in the plane z = const.
   Nothing here collides: the floor has contype = conaffinity = 0, so it never touches a robot.
