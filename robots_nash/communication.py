@@ -1,12 +1,12 @@
 """Communication schemes: who broadcasts ``xh^i <- x^i`` at each step.
 
-One small interface (:class:`Scheme`): at every step boundary ``t = step * dt`` after
-t = 0 (where every agent broadcasts, ``t_0^i = 0``) the simulator calls
-:meth:`Scheme.decide`, which returns a boolean mask of the agents that broadcast now;
-after the network (:mod:`robots_nash.network`) has sent them it calls
-:meth:`Scheme.broadcasted`, then :meth:`Scheme.advance` to move internal variables over
-the step. Schemes keep what they computed in ``decide`` for ``advance``, so each step
-costs one pass over the estimates.
+A scheme is its parameters plus a compiled form (:class:`SchemeForm`): the one loop
+(:mod:`robots_nash.sim`) evaluates the built-in rules below in machine code, eq. ``der`` and
+eq. ``eta`` in :mod:`robots_nash.sim.phases`. A scheme of your own subclasses :class:`Scheme`
+and implements :meth:`Scheme.decide` (and, if it has internal variables,
+:meth:`Scheme.broadcasted` / :meth:`Scheme.advance`); the loop calls them through its
+Python hook at every step boundary ``t = step * dt`` after t = 0 (where every agent
+broadcasts, ``t_0^i = 0``).
 
 * :class:`Continuous` -- everyone at every step (eq. ``csur`` sampled at the step).
 * :class:`Periodic` -- everyone every ``period_s`` seconds (Theorem 2, ``Delta``).
@@ -20,39 +20,81 @@ value carries no information (this only matters for the static rule at exact con
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
+from abc import ABC
+from typing import NamedTuple
 
 import numpy as np
 
+from .compiled import overridden
 from .errors import ParameterError
 from .graphs import Graph
 from .rule import check_positive
 
+__all__ = ["SCHEME_CONTINUOUS", "SCHEME_EVENT", "SCHEME_PERIODIC", "SCHEME_PYTHON", "SCHEME_STATIC", "Continuous",
+           "DynamicEvent", "Periodic", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]
+
+#: Kinds of :class:`SchemeForm`.
+SCHEME_CONTINUOUS, SCHEME_PERIODIC, SCHEME_EVENT, SCHEME_STATIC, SCHEME_PYTHON = range(5)
+
+
+class SchemeForm(NamedTuple):
+    """A scheme's compiled form (read by :func:`robots_nash.sim.phases.decide` and ``eta_step``).
+
+    Attributes
+    ----------
+    kind : int
+        ``SCHEME_*``; ``SCHEME_PYTHON`` calls the scheme's methods through the loop's hook.
+    period : int
+        Steps between periodic broadcasts (1 otherwise).
+    m2 : (N,)
+        ``m_i^2 = beta_1 + beta_2 + 2 d_i``, the weight of ``||xh^i - x^i||^2`` in eq. ``der``.
+    rho, decay, gain : float
+        eq. ``der``'s ``rho``; eq. ``eta`` over one step: ``eta <- decay eta + gain (dis - m2 err2)``.
+    eta : (N,)
+        ``eta_i``, advanced in place (the scheme's own :attr:`DynamicEvent.eta`).
+    """
+
+    kind: int
+    period: int
+    m2: np.ndarray
+    rho: float
+    decay: float
+    gain: float
+    eta: np.ndarray
+
 
 class Scheme(ABC):
-    """Decides, each step, which agents broadcast."""
+    """Decides, each step, which agents broadcast.
+
+    Subclass it for a scheme of your own and implement :meth:`decide`; the built-in schemes
+    are compiled (:meth:`compiled_form`) and do not go through these methods.
+    """
 
     name = "scheme"
     #: True when every agent broadcasts at every step (the log is then implicit).
     every_step = False
+    #: True when :meth:`decide` needs the errors ``||xh^i - x^i||^2``.
+    needs_errors = False
 
     def reset(self, graph: Graph, k: float, alpha: float, dt: float, n_agents: int) -> None:
         """Prepare for a run of ``n_agents`` with step ``dt`` (s)."""
         self.n_agents, self.dt = n_agents, dt
 
-    #: True when :meth:`decide` needs the errors ``||xh^i - x^i||^2``.
-    needs_errors = False
+    def compiled_form(self) -> SchemeForm:
+        """What the loop runs (after :meth:`reset`): here the Python hook."""
+        z = np.zeros(self.n_agents)
+        return SchemeForm(SCHEME_PYTHON, 1, z, 0.0, 0.0, 0.0, z.copy())
 
-    @abstractmethod
-    def decide(self, step: int, err2: np.ndarray | None, net) -> np.ndarray | None:
+    def decide(self, step: int, err2: np.ndarray, net) -> np.ndarray | None:
         """Agents that broadcast at ``t = step * dt``: bool (N,), or None for nobody.
 
-        ``err2`` (N,) are ``||xh^i - x^i||^2`` (None unless :attr:`needs_errors`); ``net``
-        (:mod:`robots_nash.network`) holds the broadcast values ``net.Xhat`` and the
-        disagreement ``net.dis``.
+        ``err2`` (N,) are ``||xh^i - x^i||^2``; ``net`` has read-only views ``Xhat`` (N, N, n),
+        the last broadcasts, ``C`` (N, N, n), the consensus terms, and ``dis`` (N,), the
+        disagreement ``(1/2) sum_j a_ij ||xh^i - xh^j||^2``.
         """
+        raise NotImplementedError(f"{type(self).__name__} must implement decide() (a scheme of your own)")
 
-    def broadcasted(self, who: np.ndarray, err2: np.ndarray | None, net) -> None:
+    def broadcasted(self, who: np.ndarray, err2: np.ndarray, net) -> None:
         """Agents ``who`` (int array) have just broadcast; ``err2`` are the errors after it."""
 
     def advance(self, net) -> None:
@@ -61,6 +103,12 @@ class Scheme(ABC):
     def params(self) -> dict:
         return {"scheme": self.name}
 
+    def _own_form(self, owner: type, form: SchemeForm) -> SchemeForm:
+        """``form`` unless ``type(self)`` overrides the Python methods (then the hook)."""
+        if overridden(self, owner, ("decide", "broadcasted", "advance")):
+            return Scheme.compiled_form(self)
+        return form
+
 
 class Continuous(Scheme):
     """Broadcast at every step: the sampled version of eq. ``csur``."""
@@ -68,12 +116,9 @@ class Continuous(Scheme):
     name = "continuous"
     every_step = True
 
-    def reset(self, graph, k, alpha, dt, n_agents):
-        super().reset(graph, k, alpha, dt, n_agents)
-        self._all = np.ones(n_agents, dtype=bool)
-
-    def decide(self, step, err2, net):
-        return self._all
+    def compiled_form(self) -> SchemeForm:
+        z = np.zeros(self.n_agents)
+        return self._own_form(Continuous, SchemeForm(SCHEME_CONTINUOUS, 1, z, 0.0, 0.0, 0.0, z.copy()))
 
 
 class Periodic(Scheme):
@@ -97,17 +142,20 @@ class Periodic(Scheme):
         if self.period_steps < 1 or abs(ratio - self.period_steps) > 1e-6 * max(1.0, ratio):
             raise ParameterError("period_s", f"a positive integer multiple of dt_s = {dt:g} s",
                                  self.period_s)
-        self._all = np.ones(n_agents, dtype=bool)
 
-    def decide(self, step, err2, net):
-        return self._all if step % self.period_steps == 0 else None
+    def compiled_form(self) -> SchemeForm:
+        z = np.zeros(self.n_agents)
+        return self._own_form(Periodic, SchemeForm(SCHEME_PERIODIC, self.period_steps, z, 0.0, 0.0, 0.0, z.copy()))
 
     def params(self):
         return {"scheme": self.name, "period_s": self.period_s}
 
 
 class _EventBase(Scheme):
-    """Shared machinery of the event-triggered rules (eq. ``der``)."""
+    """Shared parameters of the event-triggered rules (eq. ``der``)."""
+
+    needs_errors = True
+    kind = SCHEME_EVENT
 
     def __init__(self, b: float = 0.01, rho: float = 3.0, eta0: float = 1.0):
         self.b = check_positive("b", b)
@@ -125,25 +173,11 @@ class _EventBase(Scheme):
         #: eq. ``eta`` over one step: ``eta <- decay eta + forcing_gain (dis - m2 err2)``.
         self.decay = math.exp(-self.b * dt)
         self.forcing_gain = (1.0 - self.decay) / self.b
-        self.err2 = np.zeros(n_agents)
 
-    @abstractmethod
-    def _threshold(self, dis: np.ndarray) -> np.ndarray:
-        ...
-
-    needs_errors = True
-
-    def decide(self, step, err2, net):
-        self.err2 = err2
-        fire = (self.m2 * err2 >= self._threshold(net.dis)) & (err2 > 0.0)
-        return fire if fire.any() else None
-
-    def broadcasted(self, who, err2, net):
-        self.err2 = err2  # 0 for the broadcasters unless values are quantised
-
-    def advance(self, net):
-        """Eq. ``eta`` over one step: exact for ``-b eta``, forcing held at the step start."""
-        self.eta = self.decay * self.eta + self.forcing_gain * (net.dis - self.m2 * self.err2)
+    def compiled_form(self) -> SchemeForm:
+        m2 = np.ascontiguousarray(np.broadcast_to(self.m2, (self.n_agents,)), dtype=float)
+        return self._own_form(type(self)._owner(), SchemeForm(self.kind, 1, m2, self.rho, self.decay,
+                                                              self.forcing_gain, self.eta))
 
     def params(self):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
@@ -161,6 +195,8 @@ class DynamicEvent(_EventBase):
 
         eta_i' = -b eta_i + (1/2) sum_j a_ij ||xh^i - xh^j||^2 - (2 d_i + beta_1 + beta_2) ||xh^i - x^i||^2
 
+    Both are compiled (:func:`robots_nash.sim.phases.decide`, ``eta_step``).
+
     Parameters
     ----------
     b : float
@@ -172,21 +208,22 @@ class DynamicEvent(_EventBase):
     """
 
     name = "event"
+    kind = SCHEME_EVENT
 
-    def _threshold(self, dis):
-        return dis + self.rho * self.eta
+    @staticmethod
+    def _owner() -> type:
+        return DynamicEvent
 
 
 class StaticEvent(_EventBase):
     """Static baseline: eq. ``der`` without the ``rho eta_i`` term (eta is not used)."""
 
     name = "static"
+    kind = SCHEME_STATIC
 
-    def _threshold(self, dis):
-        return dis
-
-    def advance(self, net):
-        return None
+    @staticmethod
+    def _owner() -> type:
+        return StaticEvent
 
     def params(self):
         return {"scheme": self.name}

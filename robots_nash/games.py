@@ -26,10 +26,54 @@ estimate vector ``X[i]`` (``partial_{x_i} J_i(x_i, x^i_-i)`` in eq. ``csur``).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import NamedTuple
 
 import numpy as np
 
+from .compiled import overridden
 from .errors import ParameterError
+
+__all__ = ["GAME_AGGREGATIVE", "GAME_LINEAR", "GAME_PYTHON", "CournotGame", "CoverageGame", "Game", "GameForm",
+           "QuadraticGame", "own_entries"]
+
+#: Kinds of :class:`GameForm`: the loop's compiled gradient, or the game's Python hook.
+GAME_AGGREGATIVE, GAME_LINEAR, GAME_PYTHON = 0, 1, 2
+
+
+class GameForm(NamedTuple):
+    """A game's compiled form: its smooth gradient as coefficients, and its nonsmooth pulls.
+
+    ``kind = GAME_AGGREGATIVE``: ``grad_i = lin_i x_i + quad_i x_i^2 + ws sum_j x^i_j +
+    wq sum_j ||x^i_j||^2 + const_i`` (Cournot, coverage). ``GAME_LINEAR``:
+    ``grad_i = sum_j M_ij x^i_j + const_i`` (quadratic games). ``GAME_PYTHON``: the loop asks
+    the game's :meth:`Game.smooth_gradient` through its hook. The pulls
+    ``beta_i ||x_i - c_i||`` are compiled for every kind.
+
+    Attributes
+    ----------
+    kind : int
+    lin, quad : (N,); const : (N, n); M : (N, n, N n), or (1, 1, 1) unless linear
+    ws, wq : float
+    beta : (N,); centers : (N, n)
+    """
+
+    kind: int
+    lin: np.ndarray
+    quad: np.ndarray
+    const: np.ndarray
+    M: np.ndarray
+    ws: float
+    wq: float
+    beta: np.ndarray
+    centers: np.ndarray
+
+
+def _form(game: "Game", kind: int, lin=None, quad=None, const=None, M=None, ws: float = 0.0,
+          wq: float = 0.0) -> GameForm:
+    N, n = game.n_agents, game.dim
+    f64 = lambda a, shape: np.ascontiguousarray(np.zeros(shape) if a is None else a, dtype=float)  # noqa: E731
+    return GameForm(int(kind), f64(lin, N), f64(quad, N), f64(const, (N, n)), f64(M, (1, 1, 1)), float(ws),
+                    float(wq), f64(game.beta, N), f64(game.centers, (N, n)))
 
 
 def _as_vector(name: str, value, n_agents: int, positive: bool = False,
@@ -116,6 +160,18 @@ class Game(ABC):
     @abstractmethod
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
         """``f_i(x)`` for every agent, shape (N,); ``x`` is the profile (N, n)."""
+
+    def compiled_form(self) -> GameForm:
+        """What the loop runs: here the Python hook (:meth:`smooth_gradient`, called once a step
+        with the (N, N, n) estimates) and the compiled pulls. Built-in games return their
+        coefficients instead, unless a subclass overrides the gradient they encode."""
+        return _form(self, GAME_PYTHON)
+
+    def _own_form(self, owner: type, build) -> GameForm:
+        """``build()`` unless ``type(self)`` overrides ``owner``'s gradient methods."""
+        if overridden(self, owner, ("smooth_gradient", "gradient_from_aggregate")):
+            return _form(self, GAME_PYTHON)
+        return build()
 
     # ---- nonsmooth part ------------------------------------------------------------
     def nonsmooth_cost(self, x: np.ndarray) -> np.ndarray:
@@ -283,6 +339,13 @@ class CournotGame(Game):
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
         return self.gradient_from_aggregate(own_entries(X), np.einsum("ijk,ijk->i", X, X))
 
+    def compiled_form(self) -> GameForm:
+        """``2 gamma_i x_i + 2 a x_i^2 + a sum_j (x^i_j)^2 - p`` as aggregative coefficients."""
+        N = self.n_agents
+        return self._own_form(CournotGame, lambda: _form(
+            self, GAME_AGGREGATIVE, lin=2.0 * self.gamma, quad=np.full(N, 2.0 * self.a),
+            const=np.full((N, 1), -self.p), wq=self.a))
+
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
         xs = x[:, 0]
         return self.delta + self.gamma * xs**2 - (self.p - self.a * np.sum(xs**2)) * xs
@@ -353,6 +416,13 @@ class CoverageGame(Game):
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
         return self.gradient_from_aggregate(own_entries(X), np.einsum("ijk->ik", X))
 
+    def compiled_form(self) -> GameForm:
+        """``(gamma_i + kk) x_i - (kk / N) sum_j x^i_j - gamma_i q_i``, ``kk = kappa (1 - 1/N)``."""
+        N = self.n_agents
+        kk = self.kappa * (1.0 - 1.0 / N)
+        return self._own_form(CoverageGame, lambda: _form(
+            self, GAME_AGGREGATIVE, lin=self.gamma + kk, const=-self.gamma[:, None] * self.targets, ws=-kk / N))
+
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
         xbar = x.mean(axis=0)
         return (0.5 * self.gamma * np.sum((x - self.targets) ** 2, axis=-1)
@@ -401,6 +471,12 @@ class QuadraticGame(Game):
 
     def smooth_gradient(self, X: np.ndarray) -> np.ndarray:
         return np.einsum("iajb,ijb->ia", self._rows, X) + self.q
+
+    def compiled_form(self) -> GameForm:
+        """``M`` as agent i's row blocks (N, n, N n) acting on its estimate vector, and ``q``."""
+        N, n = self.n_agents, self.dim
+        return self._own_form(QuadraticGame, lambda: _form(
+            self, GAME_LINEAR, const=self.q, M=self.M.reshape(N, n, N * n)))
 
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
         """``x_i^T (M x)_i - 1/2 x_i^T M_ii x_i + q_i^T x_i`` for every agent, shape (N,)."""

@@ -18,7 +18,8 @@ import mujoco
 import numpy as np
 
 from .errors import ParameterError
-from .plant import CompiledIO, check_state_shape
+from .compiled import overridden
+from .plant import PLANT_C_STEP, PlantForm, check_state_shape
 from .scene import SceneInfo, build_scene
 
 DT_RTOL = 1e-9  # relative slack when checking that dt is a multiple of the timestep
@@ -60,6 +61,7 @@ class MuJoCoPlant:
         self._ctrl = _block_view(self.data.ctrl, scene.actuator_ids, "actuator_ids")
         shape = (self.n_agents, self.dim)
         self._x, self._v, self._a = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self.hook_reason = ""
         self.reset(self._x, self._v)
 
     @classmethod
@@ -131,34 +133,69 @@ class MuJoCoPlant:
             raise ParameterError("dt", f"a positive integer multiple of the timestep {h} s", dt)
         return n
 
-    def compiled_io(self, dt: float) -> CompiledIO:
-        """Buffers and MuJoCo's C ``mj_step`` for the compiled loop.
+    def push(self, agent: int, displacement: np.ndarray) -> None:
+        """Move robot ``agent`` by ``displacement`` (n,) strategy units now (``qpos`` += scale *
+        displacement, velocity unchanged) and recompute the derived quantities."""
+        self._qpos[agent] += self.scale * np.asarray(displacement, dtype=float)
+        mujoco.mj_forward(self.model, self.data)
+
+    def compiled_form(self, dt: float) -> PlantForm | None:
+        """Buffers and MuJoCo's C ``mj_step`` for the compiled loop, or None (then the loop
+        steps this plant through its Python hook, i.e. :meth:`apply` and :meth:`step`).
 
         The loop writes ``ctrl``, calls ``mj_step(model, data)`` ``dt / timestep`` times per
         step and reads ``qpos`` / ``qvel``: the same calls :meth:`apply`, :meth:`step`,
-        :meth:`positions` and :meth:`velocities` make, without Python in between.
-
-        Raises
-        ------
-        NotImplementedError
-            With the reason, when the scene has contacts enabled (a MuJoCo error such as a
-            full constraint stack could then only end the process outside Python, so such
-            scenes step through the bindings, which turn it into an exception) or the
-            MuJoCo library cannot be located.
+        :meth:`positions` and :meth:`velocities` make, without Python in between. None when
+        the scene has contacts (a MuJoCo error such as a full constraint stack raised inside a
+        raw C call could only end the process, while the bindings turn it into an exception),
+        when a subclass overrides one of those methods, or when the library is not found;
+        :attr:`hook_reason` says which.
         """
+        self.hook_reason = self._hook_reason()
+        if self.hook_reason:
+            return None
+        fn, model, data = c_step_handles(self.model, self.data)
+        return PlantForm(PLANT_C_STEP, self._qpos, self._qvel, self._ctrl,
+                         np.ascontiguousarray(self.offset, dtype=float).reshape(self.dim),
+                         float(self.scale), self._substeps(dt), fn, model, data)
+
+    def _hook_reason(self) -> str:
         if not self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
-            raise NotImplementedError("the MuJoCo scene has collisions on (stepped through the "
-                                      "Python bindings, which report MuJoCo errors as exceptions)")
-        fn = mj_step_address()
-        if fn is None:
-            raise NotImplementedError("the MuJoCo shared library that the bindings use was not found")
-        return CompiledIO("c_step", self._qpos, self._qvel, self._ctrl,
-                          np.ascontiguousarray(self.offset, dtype=float).reshape(self.dim),
-                          float(self.scale), self._substeps(dt), fn, self.model._address,
-                          self.data._address, (self.model, self.data))
+            return ("the MuJoCo scene has collisions on (stepped through the Python bindings, which "
+                    "report MuJoCo errors as exceptions)")
+        name = overridden(self, MuJoCoPlant, ("positions", "velocities", "apply", "step", "reset"))
+        if name:
+            return f"{type(self).__name__} overrides {name}() (the compiled loop would bypass it)"
+        if mj_step_address() is None:
+            return "the MuJoCo shared library that the bindings use was not found"
+        return ""
 
     def advanced(self, n_steps: int, dt: float) -> None:
         """Nothing to do: ``data.time`` was advanced by ``mj_step``."""
+
+
+def c_step_handles(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int, int]:
+    """``(mj_step, model, data)`` as addresses, for the compiled loop's C call.
+
+    The one place that reaches below MuJoCo's public Python API: the bindings expose no
+    public route for a compiled caller to step an ``MjData`` closed-loop (``rollout`` is
+    open-loop, ``batch`` owns its own data), so this reads the bindings' ``_address``
+    attributes of the two structs. ``tests/test_mujoco_plant.py`` steps a model through
+    these handles and through ``mujoco.mj_step`` and compares, so a release that changes
+    them fails there, loudly.
+
+    Raises
+    ------
+    RuntimeError
+        If the attributes are missing or not integers (a MuJoCo release changed them).
+    """
+    fn = mj_step_address()
+    handles = (fn, getattr(model, "_address", None), getattr(data, "_address", None))
+    if not all(isinstance(h, int) and h > 0 for h in handles):
+        raise RuntimeError(f"MuJoCo {mujoco.__version__}: the bindings no longer expose integer "
+                           f"MjModel/MjData addresses ({handles!r}); robots_nash.mujoco_plant.c_step_handles "
+                           "needs updating for this release")
+    return handles
 
 
 def make_mujoco_plant(n_agents: int, dim: int, options: object, *, dt_s: float,

@@ -2,8 +2,9 @@
 
 A plant owns the physical state of N double-integrator agents (eq. ``ad``:
 ``x_i' = v_i``, ``v_i' = u_i``) in *strategy units*. The simulator only talks to it
-through :class:`Plant`; :class:`IdealPlant` is the exact numpy reference and the MuJoCo
-plant (:mod:`robots_nash.mujoco_plant`) implements the same interface.
+through :class:`Plant` (or, when it has one, its compiled form :class:`PlantForm`);
+:class:`IdealPlant` is the exact reference and the MuJoCo plant
+(:mod:`robots_nash.mujoco_plant`) implements the same interface.
 """
 from __future__ import annotations
 
@@ -11,7 +12,10 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from .compiled import overridden
 from .errors import ParameterError
+
+__all__ = ["PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON", "IdealPlant", "Plant", "PlantForm", "check_state_shape"]
 
 
 @runtime_checkable
@@ -41,44 +45,47 @@ class Plant(Protocol):
         """Advance the plant by ``dt`` seconds under the held control."""
 
 
-class CompiledIO(NamedTuple):
-    """How the compiled loop (:mod:`robots_nash.kernels`) reads, drives and steps a plant.
+#: Kinds of :class:`PlantForm`: stepped by the loop exactly, by a C function, or by the
+#: plant's own Python methods (the loop's plant hook).
+PLANT_IDEAL, PLANT_C_STEP, PLANT_PYTHON = 0, 1, 2
 
-    Optional: a plant offering ``compiled_io(dt) -> CompiledIO`` and
-    ``advanced(n_steps, dt)`` (bookkeeping after the loop advanced it) can run inside the
-    compiled loop (``compiled_io`` raises NotImplementedError, with the reason, when this
-    instance cannot); others run in the numpy loop.
+
+class PlantForm(NamedTuple):
+    """How the one loop (:mod:`robots_nash.sim`) reads, drives and steps a plant.
+
+    A plant offering ``compiled_form(dt) -> PlantForm`` is stepped inside the compiled loop;
+    one without it (or returning None) goes through the loop's Python hook, which calls
+    :meth:`Plant.apply`, :meth:`Plant.step`, :meth:`Plant.positions` and
+    :meth:`Plant.velocities` once a step.
 
     Attributes
     ----------
-    kind : {"ideal", "c_step"}
-        ``"ideal"``: the loop integrates the exact zero-order hold on ``positions`` and
-        ``velocities`` itself. ``"c_step"``: it calls ``void step_fn(model, data)``
-        ``substeps`` times per step (addresses as integers).
-    positions, velocities : (N, n) arrays
-        Live buffers, in plant units: strategy = ``(positions - offset) / scale``.
-    control : (N, n) array
+    kind : int
+        ``PLANT_IDEAL``: the loop integrates the exact zero-order hold on ``P`` / ``V`` itself.
+        ``PLANT_C_STEP``: it writes ``U`` and calls ``void step_fn(model, data)`` ``substeps``
+        times per step. ``PLANT_PYTHON``: the hook.
+    P, V : (N, n) arrays
+        Live position and velocity buffers, in plant units: strategy = ``(P - offset) / scale``
+        (C-stepped plants; ``P`` itself otherwise).
+    U : (N, n) array
         Live buffer that receives ``u`` (strategy units / s^2).
     offset : (n,) array
     scale : float
     substeps : int
     step_fn, model, data : int
-        Addresses (``"c_step"`` only; 0 otherwise).
-    keep_alive : tuple
-        Objects that own the buffers and addresses (held for the duration of the run).
+        Addresses (``PLANT_C_STEP`` only; 0 otherwise).
     """
 
-    kind: str
-    positions: np.ndarray
-    velocities: np.ndarray
-    control: np.ndarray
+    kind: int
+    P: np.ndarray
+    V: np.ndarray
+    U: np.ndarray
     offset: np.ndarray
     scale: float
     substeps: int
     step_fn: int
     model: int
     data: int
-    keep_alive: tuple
 
 
 def check_state_shape(name: str, a: np.ndarray, n_agents: int, dim: int) -> np.ndarray:
@@ -136,10 +143,16 @@ class IdealPlant:
         self._v += dt * self._u
         self.time_s += dt
 
-    def compiled_io(self, dt: float) -> CompiledIO:
-        """The live buffers for the compiled loop, which applies the same formula."""
-        z = np.zeros(self.dim)
-        return CompiledIO("ideal", self._x, self._v, self._u, z, 1.0, 1, 0, 0, 0, (self,))
+    def push(self, agent: int, displacement: np.ndarray) -> None:
+        """Move agent ``agent`` by ``displacement`` (n,) now (velocity unchanged)."""
+        self._x[agent] += displacement
+
+    def compiled_form(self, dt: float) -> PlantForm | None:
+        """The live buffers; the loop applies the same formula (None if a subclass overrides
+        the methods it replaces, so they run through the hook)."""
+        if overridden(self, IdealPlant, ("positions", "velocities", "apply", "step", "reset")):
+            return None
+        return PlantForm(PLANT_IDEAL, self._x, self._v, self._u, np.zeros(self.dim), 1.0, 1, 0, 0, 0)
 
     def advanced(self, n_steps: int, dt: float) -> None:
         """Bookkeeping after the compiled loop advanced the state by ``n_steps`` of ``dt``."""

@@ -1,0 +1,133 @@
+"""The one loop: a compiled driver that calls the phases of :mod:`robots_nash.sim.phases`.
+
+Time is discretised with step ``dt``. At each step boundary ``t_s = s dt``:
+
+1. read ``x, v`` from the plant; own estimates are the true strategies (``x^i_i = x_i``);
+2. communication (after t = 0): messages due now arrive (faults), the scheme decides who
+   broadcasts (eq. ``der`` for the event rules), broadcasters set ``xh^i = x^i`` and the
+   consensus terms and the disagreement are updated;
+3. check for divergence and record;
+4. eq. ``dsur`` gives ``u`` (with the kink selection, and any control override), the
+   estimates advance over the step (``xh`` held), eq. ``eta`` advances, and the plant is
+   stepped with ``u`` held.
+
+The last boundary ``t = duration_s`` is evaluated too (steps 1-3), so a periodic scheme
+broadcasts exactly ``floor(duration_s / period_s)`` times after t = 0.
+
+:func:`advance` runs steps until ``s_end`` with no Python in between. Where an object has no
+compiled form (a game, scheme or plant of your own), :func:`advance` stops at that object's
+one hook point and returns a ``NEED_*`` status; :class:`~robots_nash.sim.simulation.Simulation`
+calls the Python method and calls :func:`advance` again, which resumes in the same step
+(the phase is kept in the counters). Every run goes through this one driver.
+"""
+from __future__ import annotations
+
+from ..communication import SCHEME_EVENT, SCHEME_PYTHON
+from ..compiled import njit
+from ..games import GAME_PYTHON
+from ..plant import PLANT_PYTHON
+from . import phases as ph
+from .forms import Counter
+
+__all__ = ["DIVERGED", "EVENTS_FULL", "FINISHED", "NEED_DECISION", "NEED_GRADIENT", "NEED_PLANT_STEP",
+           "NEED_SCHEME_ADVANCE", "RUNNING", "advance"]
+
+#: What :func:`advance` returns.
+RUNNING, FINISHED, DIVERGED, EVENTS_FULL = 0, 1, 2, 3
+NEED_DECISION, NEED_GRADIENT, NEED_SCHEME_ADVANCE, NEED_PLANT_STEP = 4, 5, 6, 7
+#: Where a step resumes (``ctr[Counter.PHASE]``).
+PH_START, PH_DECIDED, PH_GRADIENT, PH_SCHEME, PH_PLANT = 0, 1, 2, 3, 4
+
+_STEP, _PHASE, _NWHO, _EVENTS = Counter.STEP, Counter.PHASE, Counter.NWHO, Counter.EVENTS
+
+
+@njit
+def _broadcast(s, nw, par, game, net, store, work):
+    """Phase 2 after the decision: send, then re-anchor what changed and the senders' errors."""
+    if net.faulty:
+        ph.send_faulty(s, nw, par, net, store, work)
+    else:
+        ph.broadcast_perfect(s, nw, par, net, store, work)
+    ph.rebase_marked(s, par, store, net, game, work.mark)
+    for q in range(nw):
+        w = work.who[q]
+        work.err2[w] = ph.row_error2(w, s, par, store, net, work.x)
+
+
+@njit
+def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
+    """Advance the run from step ``ctr[STEP]`` (and phase ``ctr[PHASE]``) towards ``s_end``.
+
+    Parameters
+    ----------
+    s_end : int
+        Stop before reading step ``s_end`` (``RUNNING``).
+    par : Params; game : GameForm; scheme : SchemeForm; net : Net; store : Store;
+    plant : PlantForm; rec : Records; work : Work
+        The typed state (:mod:`robots_nash.sim.forms`); updated in place.
+    ctr : (Counter.SIZE,) int64
+        Counters: step, records, snapshots, events, phase, broadcasters this step.
+
+    Returns
+    -------
+    int
+        ``RUNNING``, ``FINISHED`` (the last step was recorded), ``DIVERGED`` (the state at
+        ``ctr[STEP]`` was not finite or beyond ``par.bound``; nothing of it was recorded),
+        ``EVENTS_FULL`` (grow the event buffers and call again), or ``NEED_*``: call the
+        Python hook of that object, then call again.
+    """
+    s, phase = ctr[_STEP], ctr[_PHASE]
+    while True:
+        if phase == PH_START:
+            if s >= s_end:
+                ctr[_STEP], ctr[_PHASE] = s, PH_START
+                return RUNNING
+            ph.read_plant(par, plant, store, work)
+            ctr[_NWHO] = 0
+            if s > 0:
+                if not par.every_step and ctr[_EVENTS] + work.who.size > rec.ev_s.size:
+                    ctr[_STEP] = s
+                    return EVENTS_FULL
+                if net.faulty and ph.deliver(s, net):
+                    work.mark[:] = 1
+                    ph.rebase_marked(s, par, store, net, game, work.mark)
+                if scheme.kind >= SCHEME_EVENT:  # event, static and Python schemes read them
+                    ph.all_errors(s, par, store, net, work)
+                phase = PH_DECIDED
+                if scheme.kind == SCHEME_PYTHON:
+                    ctr[_STEP], ctr[_PHASE] = s, phase
+                    return NEED_DECISION
+                ctr[_NWHO] = ph.decide(s, scheme, net, work)
+            phase = PH_DECIDED
+        if phase == PH_DECIDED:
+            nw = ctr[_NWHO]
+            if nw > 0:
+                _broadcast(s, nw, par, game, net, store, work)
+                ph.log_events(s, nw, par, rec, work, ctr)
+            if not ph.check_and_record(s, par, store, rec, work, ctr):
+                ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED
+                return DIVERGED
+            if s == par.n_steps:
+                ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED
+                return FINISHED
+            phase = PH_GRADIENT
+            if game.kind == GAME_PYTHON:
+                ctr[_STEP], ctr[_PHASE] = s, phase
+                return NEED_GRADIENT
+            ph.game_gradient(s, par, game, store, work)
+        if phase == PH_GRADIENT:
+            ph.control(par, game, net, work)
+            ph.advance_estimates(par, store, net)
+            phase = PH_SCHEME
+            if scheme.kind == SCHEME_PYTHON:
+                ctr[_STEP], ctr[_PHASE] = s, phase
+                return NEED_SCHEME_ADVANCE
+            ph.eta_step(scheme, net, work)
+        if phase == PH_SCHEME:
+            phase = PH_PLANT
+            if plant.kind == PLANT_PYTHON:
+                ctr[_STEP], ctr[_PHASE] = s, phase
+                return NEED_PLANT_STEP
+            ph.plant_step(par, plant, work)
+        s += 1
+        phase = PH_START

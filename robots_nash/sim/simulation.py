@@ -1,0 +1,602 @@
+"""A steppable simulation: the one thing the CLI, the viewer, the environment and the tests drive.
+
+:class:`Simulation` owns the typed state of a run (:mod:`robots_nash.sim.forms`), advances it
+with the one compiled loop (:func:`robots_nash.sim.loop.advance`), answers the loop's hook
+requests for Python objects (a game, scheme or plant of your own), and offers read-only views
+of the state, control overrides, pushes and the :class:`~robots_nash.record.RunRecord` so far.
+:func:`simulate` is a thin call of it.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ..communication import SCHEME_PYTHON, Scheme
+from ..errors import DivergenceError, ParameterError
+from ..games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
+from ..graphs import Graph
+from ..network import Faults
+from ..plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
+from ..record import EventLog, RunRecord
+from ..rule import StrategyRule, check_positive
+from . import loop as L
+from . import phases as ph
+from .forms import Counter, Net, Params, Records, Store, Work
+
+__all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RunOptions", "Simulation", "initial_estimates", "simulate"]
+
+#: From this many agents on, aggregative games use the O(N n)-per-step lazy estimate store.
+LAZY_MIN_AGENTS = 32
+#: The compiled loop returns to Python at least this often (Ctrl-C, progress).
+MAX_CHUNK_STEPS = 2000
+#: Below this N a full recomputation of the consensus terms is cheaper than incremental updates.
+INCREMENTAL_MIN_AGENTS = 32
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run starts and what it keeps (every field optional).
+
+    Attributes
+    ----------
+    x0, v0 : (N, n) arrays
+        Initial strategies (default ``game.default_x0()``) and velocities (default 0, as the
+        proof of Theorem 2 assumes).
+    estimates0 : "zeros" | "true" | (N, N, n) array
+        Initial estimates, see :func:`initial_estimates`.
+    nash_equilibrium : (N, n) array
+        Errors are measured against it.
+    record_every : int
+        Record positions / velocities every this many steps (and at the end).
+    estimate_frames : int
+        Approximate number of estimate snapshots kept (memory: frames * N^2 n floats).
+    estimate_budget_bytes : int
+        Upper bound on the memory of those snapshots (fewer frames for large N).
+    divergence_bound : float
+        A state with ``|value|`` above it counts as diverged. Default
+        ``1e6 * max(1, |x0|, |x*|, |c|)``.
+    kink : {"implicit", "explicit"}
+        Subgradient selection at kinks in the sampled loop (:func:`robots_nash.sim.phases.pull_control`).
+    faults : Faults
+        Communication faults (loss, delay, quantisation), see :class:`robots_nash.network.Faults`.
+    estimates : {"lazy", "eager"}
+        Estimate store; default lazy for aggregative games with at least ``LAZY_MIN_AGENTS``
+        agents, eager otherwise. Both give the same trajectory up to rounding.
+    """
+
+    x0: np.ndarray | None = None
+    v0: np.ndarray | None = None
+    estimates0: object = "zeros"
+    nash_equilibrium: np.ndarray | None = None
+    record_every: int = 1
+    estimate_frames: int = 200
+    estimate_budget_bytes: int = 64 * 2**20
+    divergence_bound: float | None = None
+    kink: str = "implicit"
+    faults: Faults | None = None
+    estimates: str | None = None
+
+    @classmethod
+    def of(cls, options: RunOptions | None, extra: dict) -> RunOptions:
+        """``options`` with the fields in ``extra`` replaced (unknown names: ParameterError)."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(extra) - names)
+        if unknown:
+            raise ParameterError(unknown[0], f"one of the run options {sorted(names)}", extra[unknown[0]])
+        base = options if options is not None else cls()
+        return cls(**{**{n: getattr(base, n) for n in names}, **extra})
+
+
+def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
+    """Initial estimate array (N, N, n).
+
+    ``"zeros"``: agents know nothing of the others (``x^i_j(0) = 0``, j != i);
+    ``"true"``: every agent knows ``x(0)``; or an explicit (N, N, n) array.
+    Own entries are always ``x_i(0)``.
+    """
+    N, n = x0.shape
+    if isinstance(mode, str):
+        if mode == "zeros":
+            X = np.zeros((N, N, n))
+        elif mode == "true":
+            X = np.broadcast_to(x0, (N, N, n)).copy()
+        else:
+            raise ParameterError("estimates0", "'zeros', 'true' or an (N, N, n) array", mode)
+    else:
+        X = np.array(mode, dtype=float)
+        if X.shape != (N, N, n):
+            raise ParameterError("estimates0", f"shape ({N}, {N}, {n})", f"shape {X.shape}")
+    own_entries(X)[...] = x0
+    return X
+
+
+class NetworkView:
+    """Read-only views of the network for a Python scheme: ``Xhat``, ``C`` (N, N, n), ``dis`` (N,)."""
+
+    def __init__(self, net: Net, N: int, n: int):
+        self.Xhat = _readonly(net.Xh.reshape(N, N, n))
+        self.C = _readonly(net.C.reshape(N, N, n))
+        self.dis = _readonly(net.dis)
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+def _ints(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def _floats(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults | None) -> Net:
+    """The network state at t = 0 (everyone has broadcast ``X0`` (N, N, n))."""
+    N = graph.n_agents
+    W = X0[0].size
+    e = graph.edges
+    ei, ej = _ints(e[:, 0]), _ints(e[:, 1])
+    E = ei.size
+    inc = np.concatenate([ei, ej])
+    order = np.argsort(inc, kind="stable")
+    out = np.argsort(ej, kind="stable")
+    Lr = graph.laplacian_sparse.tocsr()
+    faulty = faults is not None and faults.active
+    lo, hi = (0, 0) if not faulty else _delay_range(faults.delay_steps)
+    Q = E * max(hi, 1) + 1 if faulty else 1
+    quantum = float(faults.quantum) if faulty else 0.0
+    Xh = X0.reshape(N, W).copy()
+    if quantum:
+        Xh = np.rint(Xh / quantum) * quantum
+    net = Net(indptr=_ints(Lr.indptr), indices=_ints(Lr.indices), ldata=_floats(Lr.data),
+              colptr=_ints(rule.col_ptr), colrows=_ints(rule.col_rows), colvals=_floats(rule.col_vals),
+              ei=ei, ej=ej, aij=_floats(graph.A[ei, ej]),
+              inc_ptr=_ints(np.searchsorted(inc[order], np.arange(N + 1))),
+              inc_edges=_ints(np.concatenate([np.arange(E)] * 2)[order]),
+              out_ptr=_ints(np.searchsorted(ej[out], np.arange(N + 1))), out_edges=_ints(out),
+              degree=_floats(graph.degrees), Xh=Xh, C=np.zeros((N, W)), edge_sq=np.zeros(E), dis=np.zeros(N),
+              faulty=faulty, loss=float(faults.loss) if faulty else 0.0, quantum=quantum, lo=int(lo), hi=int(hi),
+              seed=np.uint64(faults.seed if faulty else 0), R=np.zeros((E, W) if faulty else (1, 1)),
+              q_edge=np.zeros(Q, dtype=np.int64), q_next=np.zeros(Q, dtype=np.int64), q_val=np.zeros((Q, W)),
+              q_head=np.full(hi + 1, -1, dtype=np.int64), q_tail=np.full(hi + 1, -1, dtype=np.int64),
+              q_free=np.arange(Q, dtype=np.int64), q_nfree=np.array([Q], dtype=np.int64),
+              sent=np.zeros(E, dtype=np.int64), dropped=np.zeros(E, dtype=np.int64),
+              delivered=np.zeros(E, dtype=np.int64))
+    ph.reset_network(net)
+    return net
+
+
+def _delay_range(d) -> tuple[int, int]:
+    return (int(d), int(d)) if np.isscalar(d) else (int(d[0]), int(d[1]))
+
+
+def _store(X0: np.ndarray, lazy: bool, n: int) -> Store:
+    N = X0.shape[0]
+    W = N * n
+    one = np.zeros((1, 1))
+    if not lazy:
+        return Store(X=X0.reshape(N, W).copy(), B=one, D=one, s0=np.zeros(N, dtype=np.int64), SB=one, SD=one,
+                     GB=one, GD=one, mom=np.zeros((1, 5)))
+    z = lambda: np.zeros((N, n))  # noqa: E731
+    return Store(X=one, B=X0.reshape(N, W).copy(), D=np.zeros((N, W)), s0=np.zeros(N, dtype=np.int64), SB=z(),
+                 SD=z(), GB=z(), GD=z(), mom=np.zeros((N, 5)))
+
+
+class Simulation:
+    """Eq. ``dsur`` under a communication scheme on a plant, advanced step by step.
+
+    Parameters
+    ----------
+    game, graph : Game, Graph
+        The game and the communication graph (validated objects).
+    k, alpha : float
+        Rule gains, both > 0 (1/s).
+    scheme : Scheme
+        Communication scheme (:mod:`robots_nash.communication`).
+    duration_s, dt_s : float
+        Horizon and step (s); ``duration_s / dt_s`` is rounded to whole steps.
+    plant : Plant, optional
+        Defaults to :class:`~robots_nash.plant.IdealPlant`.
+    options : RunOptions, optional
+        Initial state, recording, faults, kink selection, estimate store.
+    **option_fields
+        Any :class:`RunOptions` field, overriding ``options`` (``x0=...``, ``record_every=10``).
+
+    Notes
+    -----
+    ``step(n)`` advances ``n`` steps compiled, with no Python per step unless an object has
+    no compiled form; chunked stepping gives exactly the trajectory and event log of one
+    long call. The views (``time_s``, ``positions``, ``estimates``...) describe the state at
+    the current step boundary before its communication instant.
+    """
+
+    def __init__(self, game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme, duration_s: float,
+                 dt_s: float, plant: Plant | None = None, options: RunOptions | None = None, **option_fields):
+        _check_types(game, graph, scheme)
+        opt = RunOptions.of(options, option_fields)
+        self.game, self.graph, self.scheme, self.options = game, graph, scheme, opt
+        N, n = self.n_agents, self.dim = game.n_agents, game.dim
+        self.duration_s = check_positive("duration_s", duration_s)
+        self.dt_s = dt_s = check_positive("dt_s", dt_s)
+        self.n_steps = int(round(self.duration_s / dt_s))
+        if self.n_steps < 1:
+            raise ParameterError("duration_s", f">= dt_s = {dt_s:g}", duration_s)
+        self.rule = StrategyRule(game, graph, k, alpha, kink=opt.kink, dt_s=dt_s)
+        self.plant = plant if plant is not None else IdealPlant(N, n)
+        self.x0 = check_state_shape("x0", game.default_x0() if opt.x0 is None else opt.x0, N, n).copy()
+        self.v0 = check_state_shape("v0", np.zeros((N, n)) if opt.v0 is None else opt.v0, N, n).copy()
+        ne = opt.nash_equilibrium
+        self.nash_equilibrium = None if ne is None else check_state_shape("nash_equilibrium", ne, N, n).copy()
+        self._X0 = initial_estimates(opt.estimates0, self.x0)
+        self._game_form = game.compiled_form()
+        self.store_kind = self._choose_store(opt.estimates)
+        self._par = self._params(opt)
+        self._alloc_records(opt)
+        self.reset()
+
+    # ---- set-up ---------------------------------------------------------------------------------
+    def _choose_store(self, estimates: str | None) -> str:
+        if estimates is None:
+            estimates = ("lazy" if self.n_agents >= LAZY_MIN_AGENTS and self._game_form.kind == GAME_AGGREGATIVE
+                         else "eager")
+        if estimates not in ("lazy", "eager"):
+            raise ParameterError("estimates", "'lazy', 'eager' or None (automatic)", estimates)
+        if estimates == "lazy" and self._game_form.kind == GAME_PYTHON:
+            estimates = "eager"  # a Python gradient reads the materialised (N, N, n) estimates
+        return estimates
+
+    def _params(self, opt: RunOptions) -> Params:
+        re = opt.record_every
+        if isinstance(re, bool) or not isinstance(re, (int, np.integer)) or re < 1:
+            raise ParameterError("record_every", "an integer >= 1", re)
+        bound = opt.divergence_bound
+        if bound is None:
+            ne = self.nash_equilibrium
+            scale = max(1.0, float(np.abs(self.x0).max()), float(np.abs(self.game.centers).max()),
+                        0.0 if ne is None else float(np.abs(ne).max()))
+            bound = 1e6 * scale
+        self.divergence_bound = float(bound)
+        frames = int(max(2, min(opt.estimate_frames, opt.estimate_budget_bytes // self._X0.nbytes)))
+        return Params(k=self.rule.k, alpha=self.rule.alpha, dt=self.dt_s, gain=-self.rule.alpha * self.dt_s,
+                      bound=self.divergence_bound, n_steps=self.n_steps, record_every=int(min(re, self.n_steps + 1)),
+                      est_every=max(1, self.n_steps // frames), explicit=opt.kink == "explicit",
+                      lazy=self.store_kind == "lazy", incremental_min=INCREMENTAL_MIN_AGENTS,
+                      every_step=bool(self.scheme.every_step))
+
+    def _alloc_records(self, opt: RunOptions) -> None:
+        N, n, par = self.n_agents, self.dim, self._par
+        n_rec = self.n_steps // par.record_every + 2
+        n_est = self.n_steps // par.est_every + 2
+        cap = 1 if par.every_step else max(4 * N, 1024)
+        self._rec = Records(times=np.empty(n_rec), pos=np.empty((n_rec, N, n)), vel=np.empty((n_rec, N, n)),
+                            est_t=np.empty(n_est), est_buf=np.empty((n_est, N, N * n)),
+                            ev_s=np.zeros(cap, dtype=np.int64), ev_a=np.zeros(cap, dtype=np.int64),
+                            last_x=np.zeros((N, n)), last_v=np.zeros((N, n)))
+
+    def reset(self, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> None:
+        """Back to t = 0: from ``x0``, ``v0`` (default: the run's own), initial estimates, everyone
+        broadcasting; records cleared. Control overrides are kept."""
+        N, n = self.n_agents, self.dim
+        if x0 is not None:
+            self.x0 = check_state_shape("x0", x0, N, n).copy()
+            self._X0 = initial_estimates(self.options.estimates0, self.x0)
+        if v0 is not None:
+            self.v0 = check_state_shape("v0", v0, N, n).copy()
+        self.plant.reset(self.x0, self.v0)
+        self.scheme.reset(self.graph, self.rule.k, self.rule.alpha, self.dt_s, N)
+        self._scheme_form = self.scheme.compiled_form()
+        self._plant_form = self._plant_form_of(self.plant)
+        self._net = build_net(self.rule, self.graph, self._X0, self.options.faults)
+        self._store = _store(self._X0, self._par.lazy, n)
+        old = getattr(self, "_work", None)
+        self._work = Work(x=self.x0.copy(), v=self.v0.copy(), grad=np.zeros((N, n)), u=np.zeros((N, n)),
+                          err2=np.zeros(N), who=np.zeros(N, dtype=np.int64), counts=np.zeros(N, dtype=np.int64),
+                          ov_mask=np.zeros(N, dtype=np.bool_) if old is None else old.ov_mask,
+                          ov_u=np.zeros((N, n)) if old is None else old.ov_u, wbuf=np.zeros(n),
+                          row=np.zeros(N * n), mark=np.ones(N, dtype=np.int64),
+                          emark=np.zeros(max(1, self._net.ei.size), dtype=np.int64))
+        ph.rebase_marked(0, self._par, self._store, self._net, self._game_form, self._work.mark)
+        self._ctr = np.zeros(Counter.SIZE, dtype=np.int64)
+        self.status = L.RUNNING
+        self._netview = NetworkView(self._net, N, n)
+
+    def _plant_form_of(self, plant: Plant) -> PlantForm:
+        make = getattr(plant, "compiled_form", None)
+        form = make(self.dt_s) if callable(make) else None
+        if form is not None:
+            return form
+        N, n = self.n_agents, self.dim
+        P, V = np.array(plant.positions(), dtype=float), np.array(plant.velocities(), dtype=float)
+        return PlantForm(PLANT_PYTHON, P, V, np.zeros((N, n)), np.zeros(n), 1.0, 1, 0, 0, 0)
+
+    # ---- stepping -----------------------------------------------------------------------------
+    @property
+    def step_index(self) -> int:
+        """The current step ``s`` (``time_s = s dt_s``)."""
+        return int(self._ctr[Counter.STEP])
+
+    @property
+    def finished(self) -> bool:
+        """True once the last step was recorded or the run diverged."""
+        return self.status in (L.FINISHED, L.DIVERGED)
+
+    @property
+    def diverged(self) -> bool:
+        return self.status == L.DIVERGED
+
+    def step(self, n_steps: int = 1) -> int:
+        """Advance ``n_steps`` steps (reaching the horizon also records its last boundary).
+
+        Returns the loop status (``robots_nash.sim.loop.RUNNING``, ``FINISHED`` or ``DIVERGED``).
+        """
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ParameterError("n_steps", "an integer >= 0", n_steps)
+        target = self.step_index + int(n_steps)
+        if target >= self.n_steps:
+            target = self.n_steps + 1  # process the final boundary too
+        while not self.finished and self.step_index < target:
+            self._advance(min(target, self.step_index + MAX_CHUNK_STEPS))
+        return self.status
+
+    def run(self, progress: Callable[[int, int], None] | None = None) -> int:
+        """Advance to the end (``progress(step, n_steps)`` about 100 times when given)."""
+        every = max(1, self.n_steps // 100) if progress is not None else MAX_CHUNK_STEPS
+        while not self.finished:
+            self.step(min(every, MAX_CHUNK_STEPS))
+            if progress is not None and not self.finished:
+                progress(self.step_index, self.n_steps)
+        if progress is not None:
+            progress(self.n_steps, self.n_steps)
+        return self.status
+
+    def _advance(self, s_end: int) -> None:
+        start = self.step_index
+        while True:
+            status = L.advance(s_end, self._par, self._game_form, self._scheme_form, self._net, self._store,
+                               self._plant_form, self._rec, self._work, self._ctr)
+            if status == L.EVENTS_FULL:
+                self._grow_events()
+            elif status >= L.NEED_DECISION:
+                self._hook(status)
+            else:
+                break
+        self.status = status
+        advanced = getattr(self.plant, "advanced", None)
+        if self._plant_form.kind != PLANT_PYTHON and callable(advanced):
+            advanced(self.step_index - start, self.dt_s)
+
+    def _grow_events(self) -> None:
+        r = self._rec
+        self._rec = r._replace(ev_s=np.concatenate([r.ev_s, np.zeros_like(r.ev_s)]),
+                               ev_a=np.concatenate([r.ev_a, np.zeros_like(r.ev_a)]))
+
+    def _hook(self, status: int) -> None:
+        """The one place where Python objects plug into the loop."""
+        w, s = self._work, self.step_index
+        if status == L.NEED_DECISION:
+            mask = self.scheme.decide(s, w.err2.copy(), self._netview)
+            who = np.zeros(0, dtype=np.int64) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+            w.who[:who.size] = who
+            self._ctr[Counter.NWHO] = who.size
+        elif status == L.NEED_GRADIENT:
+            N, n = self.n_agents, self.dim
+            w.grad[:] = self.game.smooth_gradient(_readonly(self._store.X.reshape(N, N, n)))
+        elif status == L.NEED_SCHEME_ADVANCE:
+            nw = int(self._ctr[Counter.NWHO])
+            if nw:
+                self.scheme.broadcasted(w.who[:nw].copy(), w.err2.copy(), self._netview)
+            self.scheme.advance(self._netview)
+        elif status == L.NEED_PLANT_STEP:
+            p, f = self.plant, self._plant_form
+            p.apply(w.u)
+            p.step(self.dt_s)
+            f.P[:] = p.positions()
+            f.V[:] = p.velocities()
+
+    # ---- outside influence ---------------------------------------------------------------------
+    def set_control_override(self, agents, u) -> None:
+        """From the next step on, agents ``agents`` (int or sequence) receive ``u`` (len, n) (or
+        (n,) for all of them) instead of eq. ``dsur``'s control, until :meth:`clear_control_override`.
+
+        The rest of the loop (estimates, broadcasts, eq. ``eta``) runs as usual.
+        """
+        idx = self._agents("agents", agents)
+        u = np.broadcast_to(np.asarray(u, dtype=float), (idx.size, self.dim))
+        if not np.all(np.isfinite(u)):
+            raise ParameterError("u", "finite controls", u)
+        self._work.ov_u[idx] = u
+        self._work.ov_mask[idx] = True
+
+    def clear_control_override(self, agents=None) -> None:
+        """Give ``agents`` (default: all) eq. ``dsur``'s control again."""
+        idx = np.arange(self.n_agents) if agents is None else self._agents("agents", agents)
+        self._work.ov_mask[idx] = False
+
+    def push(self, agent: int, displacement) -> None:
+        """Displace robot ``agent`` by ``displacement`` (n,) strategy units, now; the rule sees the
+        new position at the next step and steers the robot back."""
+        (i,) = self._agents("agent", [agent])
+        d = np.asarray(displacement, dtype=float).reshape(-1)
+        if d.shape != (self.dim,) or not np.all(np.isfinite(d)):
+            raise ParameterError("displacement", f"{self.dim} finite numbers", displacement)
+        push = getattr(self.plant, "push", None)
+        if not callable(push):
+            raise ParameterError("plant", "a plant with a push(agent, displacement) method",
+                                 type(self.plant).__name__)
+        push(int(i), d)
+        f = self._plant_form
+        if f.kind == PLANT_PYTHON:  # the loop's copy of the state follows the plant
+            f.P[:] = self.plant.positions()
+            f.V[:] = self.plant.velocities()
+
+    def _agents(self, name: str, agents) -> np.ndarray:
+        idx = np.atleast_1d(np.asarray(agents))
+        if idx.dtype.kind not in "iu" or idx.ndim != 1 or np.any((idx < 0) | (idx >= self.n_agents)):
+            raise ParameterError(name, f"agent indices in 0..{self.n_agents - 1}", agents)
+        return idx.astype(np.int64)
+
+    # ---- views ------------------------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        return self.step_index * self.dt_s
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Strategies ``x`` (N, n) at the current step (read from the plant)."""
+        f = self._plant_form
+        return (np.array(f.P) - f.offset) / f.scale
+
+    @property
+    def velocities(self) -> np.ndarray:
+        f = self._plant_form
+        return np.array(f.V) / f.scale
+
+    @property
+    def estimates(self) -> np.ndarray:
+        """Every agent's estimate vector ``x^i`` (N, N, n), own entries the strategies."""
+        N, n, s = self.n_agents, self.dim, self.step_index
+        X, x, row = np.empty((N, N * n)), self.positions, np.empty(N * n)
+        for i in range(N):
+            ph.materialise_row(i, s, self._par, self._store, x, row)
+            X[i] = row
+        X = X.reshape(N, N, n)
+        own_entries(X)[...] = x
+        return X
+
+    @property
+    def eta(self) -> np.ndarray:
+        """``eta_i`` (N,) of the dynamic trigger (eq. ``eta``); zeros for other schemes."""
+        return self._scheme_form.eta.copy()
+
+    @property
+    def last_broadcasts(self) -> np.ndarray:
+        """``xh^i`` (N, N, n): what each agent last broadcast."""
+        return self._net.Xh.reshape(self.n_agents, self.n_agents, self.dim).copy()
+
+    @property
+    def received(self) -> np.ndarray:
+        """``r_ij`` per directed edge ``graph.edges[e] = (i, j)``: (E, N, n), the last value of j's
+        that reached i (``xh^j`` on a perfect network)."""
+        net, N, n = self._net, self.n_agents, self.dim
+        src = net.R if net.faulty else net.Xh[net.ej]
+        return np.array(src).reshape(-1, N, n)
+
+    @property
+    def broadcasts(self) -> np.ndarray:
+        """Broadcasts per agent after t = 0, int (N,)."""
+        return self._work.counts.copy()
+
+    @property
+    def error(self) -> float:
+        """``max_i ||x_i - x_i*||`` now (nan without a Nash equilibrium)."""
+        if self.nash_equilibrium is None:
+            return float("nan")
+        return float(np.max(np.linalg.norm(self.positions - self.nash_equilibrium, axis=-1)))
+
+    @property
+    def control(self) -> np.ndarray:
+        """The control ``u`` (N, n) of the last step (after overrides)."""
+        return self._work.u.copy()
+
+    @property
+    def hooks(self) -> dict[str, str]:
+        """The objects the loop calls in Python (no compiled form), and why."""
+        out = {}
+        if self._game_form.kind == GAME_PYTHON:
+            out["game"] = f"{type(self.game).__name__}.smooth_gradient (no compiled form)"
+        if self._scheme_form.kind == SCHEME_PYTHON:
+            out["scheme"] = f"{type(self.scheme).__name__}.decide (no compiled form)"
+        if self._plant_form.kind == PLANT_PYTHON:
+            out["plant"] = getattr(self.plant, "hook_reason", "") or f"{type(self.plant).__name__} (no compiled form)"
+        return out
+
+    def network_stats(self) -> dict:
+        net = self._net
+        if not net.faulty:
+            return {"model": "perfect"}
+        f = self.options.faults
+        return {"model": "faulty", "loss": f.loss, "delay_steps": f.delay_steps, "quantum": f.quantum,
+                "seed": f.seed, "messages_sent": int(net.sent.sum()), "messages_dropped": int(net.dropped.sum()),
+                "messages_delivered": int(net.delivered.sum())}
+
+    # ---- the record ----------------------------------------------------------------------------
+    def record(self) -> RunRecord:
+        """The :class:`~robots_nash.record.RunRecord` of everything so far (copies)."""
+        ctr, rec, par = self._ctr, self._rec, self._par
+        s, r, e_r = int(ctr[Counter.STEP]), int(ctr[Counter.REC]), int(ctr[Counter.EST])
+        times, pos, vel = rec.times[:r].copy(), rec.pos[:r].copy(), rec.vel[:r].copy()
+        if self.diverged and r and times[-1] < (s - 1) * self.dt_s:  # keep the last finite state
+            times = np.append(times, (s - 1) * self.dt_s)
+            pos, vel = np.concatenate([pos, rec.last_x[None]]), np.concatenate([vel, rec.last_v[None]])
+        ne = self.nash_equilibrium
+        errors = (np.max(np.linalg.norm(pos - ne, axis=-1), axis=-1) if ne is not None
+                  else np.full(len(times), np.nan))
+        n_ev = int(ctr[Counter.EVENTS])
+        every = bool(par.every_step)
+        if self.status == L.FINISHED or (self.diverged and not every):
+            evaluated = s  # communication instants 1..s were evaluated
+        else:
+            evaluated = max(s - 1, 0)
+        events = EventLog(n_agents=self.n_agents, agents=rec.ev_a[:n_ev].copy(),
+                          times_s=rec.ev_s[:n_ev] * self.dt_s, dt_s=self.dt_s, every_step=every, n_steps=evaluated)
+        est = rec.est_buf[:e_r].reshape(e_r, self.n_agents, self.n_agents, self.dim).copy()
+        return RunRecord(times_s=times, positions=pos, velocities=vel, errors=errors, estimates=est,
+                         estimate_times_s=rec.est_t[:e_r].copy(),
+                         final_estimates=est[-1].copy() if e_r else self._X0.copy(), events=events,
+                         nash_equilibrium=ne, dt_s=self.dt_s, diverged=self.diverged, message=self.message,
+                         meta=self._meta())
+
+    @property
+    def message(self) -> str:
+        if not self.diverged:
+            return ""
+        s = self.step_index
+        return (f"the run diverged at t = {s * self.dt_s:.4g} s (step {s}): a state became "
+                f"non-finite or exceeded {self.divergence_bound:.3g} in magnitude")
+
+    def _meta(self) -> dict:
+        hooks = self.hooks
+        return {"k": self.rule.k, "alpha": self.rule.alpha, **self.scheme.params(), "duration_s": self.duration_s,
+                "dt_s": self.dt_s, "n_steps": self.n_steps, "plant": type(self.plant).__name__,
+                "kink": self.options.kink, "engine": "compiled" if not hooks else "compiled+python hooks",
+                "python_hooks": hooks, "estimates": self.store_kind, "network": self.network_stats(),
+                "graph": self.graph.name, "game": self.game.name}
+
+
+def _check_types(game, graph, scheme) -> None:
+    for name, obj, cls in (("game", game, Game), ("graph", graph, Graph), ("scheme", scheme, Scheme)):
+        if not isinstance(obj, cls):
+            raise ParameterError(name, f"a {cls.__module__}.{cls.__name__}", obj)
+
+
+def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme, duration_s: float, dt_s: float,
+             plant: Plant | None = None, options: RunOptions | None = None,
+             progress: Callable[[int, int], None] | None = None, raise_on_divergence: bool = True,
+             **option_fields) -> RunRecord:
+    """Run eq. ``dsur`` under ``scheme`` on ``plant`` for ``duration_s`` seconds.
+
+    A thin call of :class:`Simulation` (same parameters, ``**option_fields`` are
+    :class:`RunOptions` fields) that runs to the end.
+
+    Parameters
+    ----------
+    progress : callable(step, n_steps), optional
+        Called about 100 times during the run.
+    raise_on_divergence : bool
+        True: raise :class:`~robots_nash.errors.DivergenceError` (with the partial record
+        attached); False: return the partial record with ``diverged = True``.
+    """
+    sim = Simulation(game, graph, k=k, alpha=alpha, scheme=scheme, duration_s=duration_s, dt_s=dt_s, plant=plant,
+                     options=options, **option_fields)
+    sim.run(progress)
+    record = sim.record()
+    if sim.diverged and raise_on_divergence:
+        rec = sim._rec
+        last = {"x": rec.last_x.copy(), "v": rec.last_v.copy(), "estimates": record.final_estimates}
+        raise DivergenceError(record.message, time_s=sim.time_s, step=sim.step_index, last_state=last, record=record)
+    return record
