@@ -18,6 +18,7 @@ import numpy as np
 from . import graphs
 from .communication import DynamicEvent
 from .games import CoverageGame
+from .network import Faults
 from .plant import IdealPlant
 from .simulate import simulate
 
@@ -36,12 +37,12 @@ class LoopRow:
     ideal_loop: float
     substeps: int = 5
     full_loop_substeps: float = float("nan")
-    numpy_loop: float = float("nan")
+    faulty_loop: float = float("nan")
 
     @property
-    def compiled_speedup(self) -> float:
-        """Full loop, compiled engine over the numpy engine (same MuJoCo plant)."""
-        return self.full_loop / self.numpy_loop
+    def faulty_vs_full(self) -> float:
+        """Full loop with 10 % loss and 5 steps of delay over the perfect network's."""
+        return self.faulty_loop / self.full_loop
 
     @property
     def full_vs_raw(self) -> float:
@@ -119,14 +120,14 @@ def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
             L @ Xhat
 
     # recording as in a long run: positions every step, estimate snapshots every 100 steps
-    def full(k, engine="auto"):
+    def full(k, faults=None):
         rec = simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=plant,
-                       raise_on_divergence=False, estimate_frames=max(2, k // 100), engine=engine)
-        if rec.meta["engine"] != ("compiled" if engine == "auto" else engine):
-            raise RuntimeError(f"the benchmark expected the {engine} engine, got {rec.meta['engine']}")
+                       raise_on_divergence=False, estimate_frames=max(2, k // 100), faults=faults)
+        if rec.meta["python_hooks"]:
+            raise RuntimeError(f"the benchmark expected no Python hooks, got {rec.meta['python_hooks']}")
 
-    def full_numpy(k):
-        full(k, "numpy")
+    def full_faulty(k):
+        full(k, Faults(loss=0.1, delay_steps=5, seed=1))
 
     def ideal(k):
         simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT,
@@ -141,7 +142,7 @@ def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
 
     return LoopRow(n, graph_kind, _rate(raw, steps * 10), _rate(baseline, steps), _rate(full, steps),
                    _rate(ideal, steps), sub, sub * _rate(full_sub, steps),
-                   _rate(full_numpy, max(10, steps // 10)))
+                   _rate(full_faulty, steps))
 
 
 def fit_exponent(rows: list[LoopRow], graph_kind: str) -> float:
@@ -167,7 +168,7 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                        "python": platform.python_version(), "cpus": os.cpu_count(), "versions": versions()},
            "loop": [asdict(r) | {"full_vs_raw": r.full_vs_raw, "full_cost_vs_baseline": r.full_cost_vs_baseline,
-                                 "substeps_vs_raw": r.substeps_vs_raw, "compiled_speedup": r.compiled_speedup}
+                                 "substeps_vs_raw": r.substeps_vs_raw, "faulty_vs_full": r.faulty_vs_full}
                     for r in rows],
            "exponent": {k: fit_exponent(rows, k) for k in graph_kinds}}
     if render:
@@ -188,18 +189,18 @@ def to_markdown(res: dict) -> str:
     lines = [f"Machine: {m['platform']}, {m['processor']}, {m.get('cpus', '?')} CPUs, Python {m['python']}"
              f"{', ' + pkgs if pkgs else ''} (one run, one thread).", "",
              "| N | graph | raw mj_step /s | mj_step + consensus /s | full loop /s | ideal loop /s | full / raw "
-             "| full cost / baseline | full, 5 substeps (physics steps/s) | that / raw | full loop, numpy engine /s "
-             "| compiled / numpy |",
+             "| full cost / baseline | full, 5 substeps (physics steps/s) | that / raw | full loop, faults /s "
+             "| faults / perfect |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["loop"]:
         lines.append(f"| {r['n_agents']} | {r['graph']} | {r['raw_mj_step']:,.0f} | {r['baseline']:,.0f} | "
                      f"{r['full_loop']:,.0f} | {r['ideal_loop']:,.0f} | {r['full_vs_raw']:.0%} | "
                      f"{r['full_cost_vs_baseline']:.2f}x | {r['full_loop_substeps']:,.0f} | {r['substeps_vs_raw']:.0%} | "
-                     f"{r['numpy_loop']:,.0f} | {r['compiled_speedup']:.1f}x |")
+                     f"{r['faulty_loop']:,.0f} | {r['faulty_vs_full']:.2f}x |")
     lines += ["", "Rates are steps per second, RK4, dt = 0.01 s, coverage game, dynamic event trigger. "
               "*full loop*: MuJoCo + rule + communication + recording (positions every step, estimate "
-              "snapshots every 100 steps), controller at every physics step, compiled engine (the numpy "
-              "engine in the last columns); *ideal loop*: the same with the exact ideal plant; *baseline*: raw mj_step "
+              "snapshots every 100 steps), controller at every physics step; *faults*: the same with 10 % "
+              "loss and 5 steps of delay per message and link; *ideal loop*: the same with the exact ideal plant; *baseline*: raw mj_step "
               "plus one sparse consensus product L @ xh per step; *5 substeps*: physics at 5x the "
               "controller rate (timestep 2 ms, control every 10 ms), in physics steps/s.",
               "", "Per-step cost of the full loop ~ (N^2 n)^p: " +

@@ -160,31 +160,3 @@ class RunRecord:
         if last + 1 >= self.times_s.size:
             return float("nan")
         return float(self.times_s[last + 1])
-
-
-@dataclass
-class LoopResult:
-    """What one run of a loop engine hands back to :func:`robots_nash.simulate.simulate`
-    (which fills the :class:`RunRecord` from it and from the record buffers).
-
-    Attributes
-    ----------
-    step : int
-        The last step evaluated (the diverged one, if ``diverged``).
-    n_records, n_estimates : int
-        Filled rows of the trajectory and snapshot buffers.
-    diverged : bool
-    event_steps, event_agents : (M,) int arrays
-        Broadcasts after t = 0 (empty for every-step schemes).
-    last_x, last_v : (N, n) arrays
-        The last finite state.
-    """
-
-    step: int
-    n_records: int
-    n_estimates: int
-    diverged: bool
-    event_steps: np.ndarray
-    event_agents: np.ndarray
-    last_x: np.ndarray
-    last_v: np.ndarray

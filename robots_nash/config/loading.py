@@ -301,10 +301,6 @@ def cross_check(s: Scenario) -> list[str]:
         if longest > round(steps):
             out.append(f"faults.delay_steps: expected at most the number of steps "
                        f"(duration_s / dt_s = {round(steps)}; a longer delay is a loss), got {d}")
-    if sim.engine == "compiled" and s.faults is not None and (
-            s.faults.loss > 0 or s.faults.quantum > 0 or s.faults.delay_steps not in (0, [0, 0])):
-        out.append("simulation.engine: expected 'auto' or 'numpy' with [faults] (faulty networks "
-                   "run in the numpy loop), got 'compiled'")
     if not out and recorded_bytes(s) > RECORD_BUDGET_BYTES:
         per = recorded_bytes(s) / (round(steps) // sim.record_every + 2)
         need = math.ceil(round(steps) / max(1.0, RECORD_BUDGET_BYTES / per - 2))

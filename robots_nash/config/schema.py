@@ -128,8 +128,6 @@ class SimulationConfig(_Section):
     record_every: int = Field(1, ge=1, description="record positions / velocities every this "
                               "many steps (memory and trajectory.npz size: 16 N n bytes per record)")
     estimate_frames: int = Field(200, ge=1, le=100_000, description="estimate snapshots kept")
-    engine: Literal["auto", "compiled", "numpy"] = Field(
-        "auto", description="loop implementation (robots_nash.simulate): compiled when supported")
 
 
 class RuleConfig(_Section):

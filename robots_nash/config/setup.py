@@ -166,7 +166,7 @@ class Setup:
                         nash_equilibrium=self.nash.x, record_every=sim.record_every,
                         estimate_frames=sim.estimate_frames, progress=progress,
                         raise_on_divergence=raise_on_divergence, kink=rule.kink,
-                        faults=self.faults(), engine=sim.engine)
+                        faults=self.faults())
 
     def faults(self) -> Faults | None:
         """The ``[faults]`` table as :class:`~robots_nash.network.Faults` (None when absent)."""

@@ -30,10 +30,10 @@ from . import phases as ph
 from .forms import Counter
 
 __all__ = ["DIVERGED", "EVENTS_FULL", "FINISHED", "NEED_DECISION", "NEED_GRADIENT", "NEED_PLANT_STEP",
-           "NEED_SCHEME_ADVANCE", "RUNNING", "advance"]
+           "NEED_SCHEME_ADVANCE", "QUEUE_FULL", "RUNNING", "advance"]
 
 #: What :func:`advance` returns.
-RUNNING, FINISHED, DIVERGED, EVENTS_FULL = 0, 1, 2, 3
+RUNNING, FINISHED, DIVERGED, EVENTS_FULL, QUEUE_FULL = 0, 1, 2, 3, 8
 NEED_DECISION, NEED_GRADIENT, NEED_SCHEME_ADVANCE, NEED_PLANT_STEP = 4, 5, 6, 7
 #: Where a step resumes (``ctr[Counter.PHASE]``).
 PH_START, PH_DECIDED, PH_GRADIENT, PH_SCHEME, PH_PLANT = 0, 1, 2, 3, 4
@@ -73,7 +73,8 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
     int
         ``RUNNING``, ``FINISHED`` (the last step was recorded), ``DIVERGED`` (the state at
         ``ctr[STEP]`` was not finite or beyond ``par.bound``; nothing of it was recorded),
-        ``EVENTS_FULL`` (grow the event buffers and call again), or ``NEED_*``: call the
+        ``EVENTS_FULL`` / ``QUEUE_FULL`` (grow the event buffers / the message pool and call
+        again), or ``NEED_*``: call the
         Python hook of that object, then call again.
     """
     s, phase = ctr[_STEP], ctr[_PHASE]
@@ -101,6 +102,9 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
             phase = PH_DECIDED
         if phase == PH_DECIDED:
             nw = ctr[_NWHO]
+            if net.faulty and nw > 0 and net.q_nfree[0] < net.ei.size:
+                ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED
+                return QUEUE_FULL
             if nw > 0:
                 _broadcast(s, nw, par, game, net, store, work)
                 ph.log_events(s, nw, par, rec, work, ctr)

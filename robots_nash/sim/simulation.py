@@ -148,7 +148,7 @@ def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults |
     Lr = graph.laplacian_sparse.tocsr()
     faulty = faults is not None and faults.active
     lo, hi = (0, 0) if not faulty else _delay_range(faults.delay_steps)
-    Q = E * max(hi, 1) + 1 if faulty else 1
+    Q = E * min(max(hi, 1), 8) + E if faulty else 1  # grown when full (messages in flight)
     quantum = float(faults.quantum) if faulty else 0.0
     Xh = X0.reshape(N, W).copy()
     if quantum:
@@ -169,6 +169,17 @@ def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults |
               delivered=np.zeros(E, dtype=np.int64))
     ph.reset_network(net)
     return net
+
+
+def grow_queue(net: Net) -> Net:
+    """``net`` with twice the message pool (the messages in flight keep their slots)."""
+    Q = net.q_edge.size
+    extra = np.arange(Q, 2 * Q, dtype=np.int64)
+    free = np.concatenate([net.q_free[:net.q_nfree[0]], extra, np.zeros(Q - net.q_nfree[0], dtype=np.int64)])
+    return net._replace(q_edge=np.concatenate([net.q_edge, np.zeros(Q, dtype=np.int64)]),
+                        q_next=np.concatenate([net.q_next, np.zeros(Q, dtype=np.int64)]),
+                        q_val=np.concatenate([net.q_val, np.zeros_like(net.q_val)]), q_free=free,
+                        q_nfree=np.array([net.q_nfree[0] + Q], dtype=np.int64))
 
 
 def _delay_range(d) -> tuple[int, int]:
@@ -361,6 +372,9 @@ class Simulation:
                                self._plant_form, self._rec, self._work, self._ctr)
             if status == L.EVENTS_FULL:
                 self._grow_events()
+            elif status == L.QUEUE_FULL:
+                self._net = grow_queue(self._net)
+                self._netview = NetworkView(self._net, self.n_agents, self.dim)
             elif status >= L.NEED_DECISION:
                 self._hook(status)
             else:
