@@ -3,10 +3,26 @@
 A sweep is the Cartesian product of ``--grid FIELD=v1,v2,...`` values (times the seeds),
 each point a scenario with those overrides, validated like a file. Points run through
 
-* ``"local"``: :class:`concurrent.futures.ProcessPoolExecutor` (default);
-* ``"dask"``: a ``dask.distributed`` cluster at ``address`` (``"local"`` starts a
-  :class:`~dask.distributed.LocalCluster` of ``workers`` processes);
-* ``"ray"``: Ray at ``address`` (when Ray is installed).
+* ``"local"``: :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
+  (default: one per CPU); ``address`` is not used;
+* ``"dask"`` (``pip install -e ".[dask]"``): ``address`` ``None`` or ``"local"`` starts a
+  :class:`~dask.distributed.LocalCluster` of ``workers`` single-threaded processes (default
+  2) and closes it afterwards; any other ``address`` (``"tcp://host:8786"``) connects to that
+  scheduler and ``workers`` is not used;
+* ``"ray"`` (``pip install -e ".[ray]"``): ``address`` ``None`` or ``"local"`` starts a
+  private local Ray instance with ``num_cpus=workers`` (default 2; one point per CPU at a
+  time, no dashboard, usage statistics off unless ``RAY_USAGE_STATS_ENABLED`` is set) and
+  shuts it down afterwards, even on error; any other ``address`` is passed to
+  :func:`ray.init` (``"auto"``: the cluster ``ray start`` runs on this machine;
+  ``"ray://host:10001"``: Ray Client), is disconnected from afterwards, and ``workers`` is
+  not used. A process already connected to Ray (:func:`ray.is_initialized`) keeps its
+  connection: it is used whatever ``address``/``workers`` say and left open.
+
+On a remote Dask or Ray cluster every worker must be able to ``import robots_nash`` and
+read the scenario file at the same path. A Dask or Ray engine that is not installed, or a
+cluster that cannot be started or reached, is a :class:`SweepError`; an exception raised by
+a point itself propagates (Ray wraps it in a ``RayTaskError`` that is also an instance of
+the original class).
 
 Results are plain rows (dicts) in grid order, identical whatever the engine: each point is
 a pure function of (scenario file, overrides).
@@ -14,7 +30,9 @@ a pure function of (scenario file, overrides).
 from __future__ import annotations
 
 import itertools
+import logging
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -65,8 +83,8 @@ def run_point(scenario: str, overrides: list[str], tol: float = 1e-3) -> dict:
 
 
 def _map_local(fn, args, workers):
-    from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
         return list(ex.map(fn, *zip(*args)))
@@ -86,14 +104,54 @@ def _map_dask(fn, args, address, workers):
         return client.gather(client.map(fn, *zip(*args), pure=False))
 
 
-def _map_ray(fn, args, address):
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast on a ``host:port`` / ``ray://host:port`` Ray address that nothing listens on.
+
+    :func:`ray.init` itself retries an unreachable address for many minutes. Other forms
+    (``"auto"``, other schemes) are left to Ray.
+    """
+    import socket
+
+    rest = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = rest.rpartition(":")
+    if not sep or "://" in rest or not port.isdigit():
+        return
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise SweepError(f"--engine ray: nothing answers at --address {address!r} ({exc}); start the cluster "
+                         f"(ray start --head) or omit --address for a local Ray") from None
+
+
+def _map_ray(fn, args, address, workers):
     try:
         import ray
     except ImportError as exc:
-        raise SweepError(f"--engine ray: ray is not installed ({exc}); pip install ray") from None
-    ray.init(address=address, ignore_reinit_error=True)
-    remote = ray.remote(fn)
-    return ray.get([remote.remote(*a) for a in args])
+        raise SweepError(f"--engine ray: Ray is not installed ({exc}); "
+                         f"install the ray extra: pip install -e \".[ray]\"") from None
+    started = False
+    if not ray.is_initialized():
+        local = address in (None, "local")
+        if local:
+            os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no phoning home from a private instance
+            kwargs = dict(address="local", num_cpus=workers or 2, include_dashboard=False)
+        else:
+            _check_reachable(address)
+            kwargs = dict(address=address)
+        try:
+            ray.init(**kwargs, logging_level=logging.WARNING)
+        except Exception as exc:  # ConnectionError, ValueError, RuntimeError ... depending on the failure
+            ray.shutdown()  # whatever a failed start left running
+            where = f"start a local Ray with {kwargs['num_cpus']} CPUs" if local else f"connect to Ray at {address!r}"
+            raise SweepError(f"--engine ray: could not {where}: {type(exc).__name__}: {exc}") from None
+        started = True
+    try:
+        remote = ray.remote(fn)
+        return ray.get([remote.remote(*a) for a in args])
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
@@ -134,7 +192,7 @@ def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
     elif engine == "dask":
         rows = _map_dask(run_point, args, address, workers)
     else:
-        rows = _map_ray(run_point, args, address)
+        rows = _map_ray(run_point, args, address, workers)
     return {"scenario": str(scenario), "grids": list(grids), "sets": list(sets), "seeds": list(seeds or []),
             "tol": tol, "engine": engine, "rows": rows[:len(points)], "periodic": rows[len(points):]}
 
@@ -172,7 +230,8 @@ def to_markdown(res: dict) -> str:
             rt = r["time_to_tol"] / ref["time_to_tol"]
         grid_part = r["overrides"][len(res["sets"]):]
         lines.append(f"| {' '.join(grid_part)} | {_fmt(r['time_to_tol'])} | {_fmt(r['broadcasts_to_tol'], 'd')} | "
-                     f"{_fmt(rb, '.0%')} | {_fmt(rt, '.3f') + ('x' if rt is not None else '')} | {_fmt(r['final_error'], '.2e')} | {r['diverged']} | "
+                     f"{_fmt(rb, '.0%')} | {_fmt(rt, '.3f') + ('x' if rt is not None else '')} | "
+                     f"{_fmt(r['final_error'], '.2e')} | {r['diverged']} | "
                      f"{'*' if i in front else ''} |")
     return "\n".join(lines) + "\n"
 

@@ -1,4 +1,4 @@
-"""Sweeps through the local process pool and a local Dask cluster; the quick benchmark."""
+"""Sweeps through the local process pool, a local Dask cluster and a local Ray; the quick benchmark."""
 import json
 import subprocess
 import sys
@@ -29,6 +29,70 @@ def test_local_and_dask_engines_agree():
     # the sweep is a sweep: different rho gives different broadcast counts
     assert len({r["broadcasts_total"] for r in local["rows"]}) > 1
     assert "Pareto" in sweep.to_markdown(local)
+
+
+def _require_ray():
+    try:
+        import ray
+    except ImportError as exc:  # not skipped: a skipped test would prove nothing about the engine
+        pytest.fail(f"Ray is not installed ({exc}); the test extra installs it: pip install -e \".[test]\"")
+    return ray
+
+
+RAY_HEAD = """
+import sys, ray
+ray.init(address="local", num_cpus=2, include_dashboard=False)
+print(ray.get_runtime_context().gcs_address, flush=True)
+sys.stdin.read()  # until the test closes stdin; then ray shuts down at exit
+"""
+
+
+def test_local_and_ray_engines_agree(monkeypatch):
+    ray = _require_ray()
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    grids = ["communication.rho=1,3", "communication.eta0=1,10"]
+    local = sweep.run_sweep(PAPER, grids, sets=SETS, workers=2)
+    res = sweep.run_sweep(PAPER, grids, sets=SETS, engine="ray", address="local", workers=2)
+    assert not ray.is_initialized()  # the private local instance was shut down
+    assert len(res["rows"]) == 4 and len(res["periodic"]) == 1
+    assert res["rows"] == local["rows"] and res["periodic"] == local["periodic"]
+    assert sweep.to_markdown(res) == sweep.to_markdown(local)
+    assert len({r["broadcasts_total"] for r in res["rows"]}) > 1
+    # an explicit address connects to a running cluster (here a 2-CPU head in another process)
+    head = subprocess.Popen([sys.executable, "-c", RAY_HEAD], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        address = head.stdout.readline().strip()
+        assert address, "the Ray head did not start"
+        remote = sweep.run_sweep(PAPER, grids, sets=SETS, engine="ray", address=address)
+        assert not ray.is_initialized()  # disconnected afterwards
+    finally:
+        try:
+            head.communicate(timeout=60)  # closes its stdin: the head shuts its Ray down and exits
+        except subprocess.TimeoutExpired:
+            head.kill()
+            head.wait()
+    assert remote["rows"] == local["rows"] and remote["periodic"] == local["periodic"]
+
+
+def test_ray_unreachable_address_fails_fast():
+    _require_ray()
+    import socket
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(sweep.SweepError, match=f"nothing answers at --address '127.0.0.1:{port}'"):
+        sweep.run_sweep(PAPER, ["communication.rho=1"], sets=SETS, engine="ray", address=f"127.0.0.1:{port}")
+
+
+def test_ray_missing_is_a_clear_sweep_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # "import ray" now raises ImportError
+    with pytest.raises(sweep.SweepError, match=r"Ray is not installed.*pip install -e \"\.\[ray\]\""):
+        sweep.run_sweep(PAPER, ["communication.rho=1"], sets=SETS, engine="ray")
+
+
+def test_unknown_engine_is_a_sweep_error():
+    with pytest.raises(sweep.SweepError, match="local, dask, ray"):
+        sweep.run_sweep(PAPER, ["communication.rho=1"], sets=SETS, engine="spark")
 
 
 def test_sweep_validates_every_point_first():
