@@ -91,19 +91,9 @@ def test_faults_table():
     assert "faults.loss: expected < 1" in problems(coverage_ring6(), "faults.loss=1.0")
 
 
-def test_engine_field():
-    """simulation.engine reaches the loop; 'compiled' with [faults] is refused by name."""
-    for engine, used in (("auto", "compiled"), ("numpy", "numpy"), ("compiled", "compiled")):
-        setup = load_setup(PAPER, [f"simulation.engine={engine}", "simulation.plant=ideal",
-                                   "simulation.duration_s=0.5"])
-        assert setup.run().meta["engine"] == used
-    lossy = load_setup(PAPER, ["faults={loss = 0.2}", "simulation.plant=ideal", "simulation.duration_s=0.5"])
-    assert lossy.run().meta["engine"] == "numpy"
-    assert "simulation.engine: expected 'auto' or 'numpy' with [faults]" in problems(
-        coverage_ring6(), "faults={loss = 0.2}", "simulation.engine=compiled")
-    assert "simulation.engine: expected 'auto', 'compiled' or 'numpy', got 'fast'" in problems(
-        coverage_ring6(), "simulation.engine=fast")
-
+def test_engine_field_is_gone():
+    """There is one loop: simulation.engine is an unknown key now."""
+    assert "simulation.engine: expected no such key" in problems(coverage_ring6(), "simulation.engine=auto")
 
 def test_paper_scenario_matches_section_v():
     s = load_scenario(PAPER)

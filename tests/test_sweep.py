@@ -119,9 +119,9 @@ def test_quick_benchmark_is_well_formed(tmp_path):
     res = bench.run_bench(sizes=(5, 12), graph_kinds=("ring",), quick=True, render=False)
     assert len(res["loop"]) == 2
     for row in res["loop"]:
-        for key in ("raw_mj_step", "baseline", "full_loop", "ideal_loop", "numpy_loop", "compiled_speedup"):
+        for key in ("raw_mj_step", "baseline", "full_loop", "ideal_loop", "faulty_loop", "faulty_vs_full"):
             assert row[key] > 0
     md = bench.to_markdown(res)
-    assert md.count("\n| 5 |") == 1 and "full / raw" in md and "compiled / numpy" in md
+    assert md.count("\n| 5 |") == 1 and "full / raw" in md and "faults / perfect" in md
     bench.write_results(res, tmp_path)
     assert json.loads((tmp_path / "bench.json").read_text())["loop"][0]["n_agents"] == 5
