@@ -20,7 +20,7 @@ geom ``target_j``, rail geom ``rail_i`` (dim 1), floor geom ``floor``, light ``s
 from __future__ import annotations
 
 import colorsys
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from importlib import resources
 
 import mujoco
@@ -137,13 +137,40 @@ def palette(n: int) -> np.ndarray:
     return np.column_stack([np.asarray(rgb, dtype=float), np.ones(n)])
 
 
-def build_scene(n_agents: int, dim: int, *, colors: np.ndarray | None = None, scale: float = 1.0,
-                offset: np.ndarray | float | None = None, rail_spacing_m: float = 0.3,
+@dataclass(frozen=True)
+class SceneOptions:
+    """The physical and visual settings of a robot scene (the ``[plant]`` table's fields).
+
+    See :func:`build_scene` for each field's meaning and units.
+    """
+
+    scale: float = 1.0
+    offset: np.ndarray | float | None = None
+    rail_spacing_m: float = 0.3
+    robot_radius_m: float = 0.05
+    mass_kg: float = 1.0
+    timestep_s: float = 0.01
+    integrator: str = "RK4"
+    ctrl_limit: float | None = None
+    damping: float = 0.0
+    friction: float = 0.0
+    collisions: bool = False
+    arena_half_size_m: float | None = None
+
+    @classmethod
+    def of(cls, options: SceneOptions | None, extra: dict) -> SceneOptions:
+        """``options`` with the fields in ``extra`` replaced (unknown names: ParameterError)."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(extra) - names)
+        if unknown:
+            raise ParameterError(unknown[0], f"one of the scene options {sorted(names)}", extra[unknown[0]])
+        base = options if options is not None else cls()
+        return cls(**{**{n: getattr(base, n) for n in names}, **extra})
+
+
+def build_scene(n_agents: int, dim: int, *, options: SceneOptions | None = None, colors: np.ndarray | None = None,
                 ne_positions: np.ndarray | None = None, targets: np.ndarray | None = None,
-                robot_radius_m: float = 0.05, mass_kg: float = 1.0, timestep_s: float = 0.01,
-                integrator: str = "RK4", ctrl_limit: float | None = None, damping: float = 0.0,
-                friction: float = 0.0, collisions: bool = False,
-                arena_half_size_m: float | None = None) -> SceneInfo:
+                **option_fields) -> SceneInfo:
     """Build and compile the scene of ``n_agents`` robots.
 
     Parameters
@@ -187,10 +214,17 @@ def build_scene(n_agents: int, dim: int, *, colors: np.ndarray | None = None, sc
         Half of the visible height of camera ``top`` (m). Default: fits the rails, ``offset``,
         the NE and the targets with a margin, at least ``20 * robot_radius_m``.
 
+    options : SceneOptions, optional
+        The settings below as one object; ``**option_fields`` (any of them by name) override it.
+
     Returns
     -------
     SceneInfo
     """
+    o = SceneOptions.of(options, option_fields)
+    scale, offset, rail_spacing_m, robot_radius_m = o.scale, o.offset, o.rail_spacing_m, o.robot_radius_m
+    mass_kg, timestep_s, integrator, ctrl_limit = o.mass_kg, o.timestep_s, o.integrator, o.ctrl_limit
+    damping, friction, collisions, arena_half_size_m = o.damping, o.friction, o.collisions, o.arena_half_size_m
     n_agents, dim = _check_int("n_agents", n_agents, 1), _check_int("dim", dim, 1)
     if dim > 2:
         raise ParameterError("dim", "1 or 2", dim)
@@ -266,8 +300,9 @@ def build_scene(n_agents: int, dim: int, *, colors: np.ndarray | None = None, sc
                                     pos=[p[0], p[1], 0.004], size=[1.8 * r, 0.003, 0],
                                     rgba=[*rgb, TARGET_ALPHA], contype=0, conaffinity=0, group=2)
     model = spec.compile()
-    return _scene_info(model, spec, n_agents, dim, float(scale), offset, r, rail_y, colors,
-                       center, half, cell, ne is not None, 0 if tg is None else len(tg))
+    return _scene_info(model, spec, dict(n_agents=n_agents, dim=dim, scale=float(scale), offset=offset, r=r,
+                                         rail_y=rail_y, colors=colors, center=center, half=half, cell=cell,
+                                         has_ne=ne is not None, n_targets=0 if tg is None else len(tg)))
 
 
 def _robot_template(dim: int, r: float, mass: float, scale: float, ctrl_limit: float | None,
@@ -306,8 +341,11 @@ def _layout_arena(spec: mujoco.MjSpec, center: np.ndarray, half: float, cell: fl
     persp.quat = [np.cos(tilt / 2), np.sin(tilt / 2), 0.0, 0.0]
 
 
-def _scene_info(model, spec, n_agents, dim, scale, offset, r, rail_y, colors, center, half,
-                cell, has_ne, n_targets) -> SceneInfo:
+def _scene_info(model, spec, layout: dict) -> SceneInfo:
+    """The ids of every named element; ``layout`` holds what :func:`build_scene` computed
+    (``n_agents, dim, scale, offset, r, rail_y, colors, center, half, cell, has_ne, n_targets``)."""
+    n_agents, dim, r, has_ne, n_targets = (layout[k] for k in ("n_agents", "dim", "r", "has_ne", "n_targets"))
+
     def ids(kind: mujoco.mjtObj, names: list[str]) -> np.ndarray:
         return np.array([mujoco.mj_name2id(model, kind, s) for s in names], dtype=np.intp)
 
@@ -315,9 +353,9 @@ def _scene_info(model, spec, n_agents, dim, scale, offset, r, rail_y, colors, ce
     axes = "xy"[:dim]
     jnt = ids(obj.mjOBJ_JOINT, [f"{b}_{a}" for b in robots for a in axes]).reshape(n_agents, dim)
     return SceneInfo(
-        model=model, spec=spec, n_agents=n_agents, dim=dim, scale=scale, offset=offset,
-        robot_radius_m=r, z_m=r, rail_y_m=rail_y, colors=colors, arena_center_m=center,
-        arena_half_size_m=half, grid_cell_m=cell,
+        model=model, spec=spec, n_agents=n_agents, dim=dim, scale=layout["scale"], offset=layout["offset"],
+        robot_radius_m=r, z_m=r, rail_y_m=layout["rail_y"], colors=layout["colors"],
+        arena_center_m=layout["center"], arena_half_size_m=layout["half"], grid_cell_m=layout["cell"],
         body_ids=ids(obj.mjOBJ_BODY, robots),
         geom_ids=ids(obj.mjOBJ_GEOM, [f"{b}_geom" for b in robots]),
         site_ids=ids(obj.mjOBJ_SITE, [f"{b}_site" for b in robots]),
