@@ -3,16 +3,21 @@
 Usage: python scripts/reproduce_paper.py [--horizon 15] [--long 120]
 
 Prints: the Table 2 analogue over the paper's horizon, next to the paper's numbers; the
-time and broadcasts each scheme needs to reach 1e-2 and 1e-3 of the NE; the largest
-periodic Delta that still converges (bisection on multiples of dt) next to tau of Theorem 2.
+time and broadcasts each scheme needs to reach 1e-2 and 1e-3 of the NE; the periodic
+stability limit for dt = 0.01 and 0.001 s, decided from growth rates: the spectral radius
+of the linearised one-period map (robots_nash.theory) next to a bisection on multiples of dt
+by the growth rate fitted to simulated runs, and tau of Theorem 2.
 """
 from __future__ import annotations
 
 import argparse
+import functools
+import math
+
+import numpy as np
 
 from robots_nash import graphs, theory
 from robots_nash.communication import Continuous, DynamicEvent, Periodic, StaticEvent
-from robots_nash.errors import DivergenceError
 from robots_nash.games import CournotGame
 from robots_nash.nash import solve_nash
 from robots_nash.simulate import simulate
@@ -36,12 +41,14 @@ def table2(horizon: float, dt: float) -> str:
     rows.append("| Event times (paper) | " + " | ".join(str(x) for x in PAPER_TABLE2["events"]) + " |")
     for key in ("min", "mean", "max"):
         rows.append(f"| {key.capitalize()} interval (ours) | " + " | ".join(f"{x:.4g}" for x in iv[key]) + " |")
-        rows.append(f"| {key.capitalize()} interval (paper) | " + " | ".join(f"{x:g}" for x in PAPER_TABLE2[key]) + " |")
+        rows.append(f"| {key.capitalize()} interval (paper) | "
+                    + " | ".join(f"{x:g}" for x in PAPER_TABLE2[key]) + " |")
     return "\n".join(rows)
 
 
 def convergence(long: float) -> str:
-    rows = ["| scheme | time to 1e-2 (s) | broadcasts to 1e-2 | time to 1e-3 (s) | broadcasts to 1e-3 | broadcasts in 15 s | final error |",
+    rows = ["| scheme | time to 1e-2 (s) | broadcasts to 1e-2 | time to 1e-3 (s) | broadcasts to 1e-3 | "
+            "broadcasts in 15 s | final error |",
             "|---|---|---|---|---|---|---|"]
     for sch in (Continuous(), Periodic(0.1), DynamicEvent(b=0.01, rho=3, eta0=1.0), StaticEvent()):
         rec = run(sch, long)
@@ -51,24 +58,77 @@ def convergence(long: float) -> str:
     return "\n".join(rows)
 
 
-def converges(period: float, dt: float, horizon: float) -> bool:
-    try:
-        rec = run(Periodic(period), horizon, dt)
-    except DivergenceError:
-        return False
-    return bool(rec.final_error < 1e-3)
+@functools.cache
+def growth_rate(period: float, dt: float, horizon: float = 60.0, eps: float = 1e-3, seed: int = 0) -> float:
+    """Growth rate (1/s) of the deviation from the NE, fitted to the late half of a run.
+
+    The run starts near the NE with every mode excited: x(0) = x* + eps N(0, 1) and
+    estimates x(0) + eps N(0, 1) (seeded). The paper's x^i_j(0) = 0 would not do: it has
+    no component along the estimate mode that loses stability first (see
+    robots_nash.theory.grounded_consensus_period_limit), which then grows from round-off
+    only. The deviation ||(x - x*, v, x^i_j - x*_j)|| is taken just after each broadcast;
+    a least-squares line through its log over the second half of the horizon (or, when it
+    grows, of the time until it reaches 1000 eps, still linear) gives the rate.
+    """
+    g, G = CournotGame.paper(), graphs.ring(5)
+    ne = solve_nash(g).x
+    N, n = ne.shape
+    steps = int(round(period / dt))
+    K = math.ceil(horizon / period)
+    rng = np.random.default_rng(seed)
+    x0 = ne + eps * rng.standard_normal(ne.shape)
+    X0 = np.broadcast_to(x0, (N, N, n)) + eps * rng.standard_normal((N, N, n))
+    rec = simulate(g, G, k=4, alpha=5, scheme=Periodic(period), duration_s=K * period, dt_s=dt, x0=x0,
+                   estimates0=X0, nash_equilibrium=ne, record_every=steps, estimate_frames=K,
+                   raise_on_divergence=False)
+    m = min(len(rec.times_s), len(rec.estimate_times_s))  # one entry per broadcast
+    dev = np.sqrt(((rec.positions[:m] - ne) ** 2).sum(axis=(1, 2)) + (rec.velocities[:m] ** 2).sum(axis=(1, 2))
+                  + ((rec.estimates[:m] - ne) ** 2).sum(axis=(1, 2, 3)))
+    big = np.flatnonzero(dev > 1e3 * eps)
+    m = int(big[0]) if big.size else m
+    late = slice(m // 2, m)
+    return float(np.polyfit(rec.times_s[late], np.log(dev[late]), 1)[0])
 
 
-def largest_period(dt: float, horizon: float) -> tuple[float, float]:
-    lo, hi = 1, int(round(0.3 / dt))  # in steps: lo converges, hi does not
-    assert converges(lo * dt, dt, horizon) and not converges(hi * dt, dt, horizon)
+def simulated_limit(dt: float) -> tuple[float, float]:
+    """Bisection on multiples of dt by the sign of :func:`growth_rate`: (stable, unstable) Delta."""
+    lo, hi = 1, int(round(0.3 / dt))  # in steps: lo decays, hi grows
+    assert growth_rate(lo * dt, dt) < 0 < growth_rate(hi * dt, dt)
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if converges(mid * dt, dt, horizon):
+        if growth_rate(mid * dt, dt) < 0:
             lo = mid
         else:
             hi = mid
     return lo * dt, hi * dt
+
+
+def paper_start(period: float, dt: float, duration: float = 900.0) -> str:
+    """What the paper's initial conditions show at ``period``: divergence time or final error."""
+    rec = run(Periodic(period), duration, dt, record_every=100, estimate_frames=10, raise_on_divergence=False)
+    if rec.diverged:
+        return f"diverges at t = {rec.times_s[-1]:.1f} s"
+    return f"error {rec.final_error:.1e} at {duration:g} s"
+
+
+def stability_limit() -> str:
+    """Theoretical vs simulated periodic stability limit for dt = 0.01 and 0.001 s."""
+    g, G = CournotGame.paper(), graphs.ring(5)
+    rows = ["| dt (s) | rho(0.1 s) | theory: largest stable / first unstable Delta (s), rho there | "
+            "theory: rho = 1 at Delta (s) | 2/(alpha lambda_max) (s) | simulated: largest decaying / first "
+            "growing Delta (s), rate there (1/s) | paper's start at the first unstable Delta |",
+            "|---|---|---|---|---|---|---|"]
+    for dt in (0.01, 0.001):
+        lin = theory.linearise_sampled_loop(g, G, 4, 5, dt)
+        lim = theory.periodic_stability_limit(g, G, 4, 5, dt, linearisation=lin)
+        ok, bad = simulated_limit(dt)
+        r_ok, r_bad = growth_rate(ok, dt), growth_rate(bad, dt)
+        rows.append(f"| {dt:g} | {lin.spectral_radius(0.1):.5f} | {lim.largest_stable_s:.3f} / "
+                    f"{lim.first_unstable_s:.3f}, {lim.rho_largest_stable:.5f} / {lim.rho_first_unstable:.5f} | "
+                    f"{lim.crossing_s:.6f} | {lim.consensus_limit_s:.6f} | {ok:.3f} / {bad:.3f}, "
+                    f"{r_ok:+.4f} / {r_bad:+.4f} (theory {math.log(lim.rho_largest_stable) / ok:+.4f} / "
+                    f"{math.log(lim.rho_first_unstable) / bad:+.4f}) | {paper_start(bad, dt)} |")
+    return "\n".join(rows)
 
 
 def main() -> None:
@@ -84,15 +144,16 @@ def main() -> None:
     print(convergence(a.long))
     g, G = CournotGame.paper(), graphs.ring(5)
     ne = solve_nash(g).x
-    print("\n## Largest periodic Delta that converges (to 1e-3 within 200 s)\n")
-    for dt in (0.01, 0.001):
-        ok, bad = largest_period(dt, 200.0)
-        print(f"- dt = {dt} s: Delta = {ok:.3f} s converges, {bad:.3f} s does not")
-    for name, c in (("paper's w = 0.601, theta = 1.001", theory.Constants(0.601, 1.001, 1.001, 1.001, [], [], 0, "paper")),
+    print("\n## Periodic stability limit (growth rates: linearised one-period map vs simulation)\n")
+    print(stability_limit())
+    print()
+    paper = theory.Constants(0.601, 1.001, 1.001, 1.001, [], [], 0, "paper")
+    for name, c in (("paper's w = 0.601, theta = 1.001", paper),
                     ("ours", theory.estimate_constants(g, nash_equilibrium=ne))):
         t = theory.tau_bound(4, 5, c.theta, G)
         tau = "undefined" if t["tau_s"] is None else f"{t['tau_s']:.4g} s"
         print(f"- tau of Theorem 2 with {name}: xi^2 = {t['xi_squared']:.4g} -> {tau}")
+
 
 if __name__ == "__main__":
     main()
