@@ -191,7 +191,8 @@ class Setup:
         return theory_report(self.game, self.graph, rule.k, rule.alpha,
                              period_s=self.scenario.communication.period_s,
                              nash_equilibrium=self.nash.x, constants=constants,
-                             seed=self.scenario.simulation.seed)
+                             seed=self.scenario.simulation.seed,
+                             dt_s=self.scenario.simulation.dt_s, kink=self.scenario.rule.kink)
 
     def theorem_for(self, scheme: str | None = None) -> str | None:
         """The result that covers ``scheme`` (default: the scenario's) on this graph, or None.
