@@ -12,15 +12,18 @@ the strategy-updating rule only needs a subgradient.
 Subgradient selection
 ---------------------
 Away from the kink ``x_i = c_i`` the subdifferential of ``J_i`` is a single gradient.
-*At* the kink it is the ball ``grad_i f_i + beta_i * B`` (B the unit ball); we select its
-**minimum-norm element** ``grad_i f_i - proj_{beta_i B}(grad_i f_i)``, which is 0 when the
-kink can hold the agent (``||grad_i f_i|| <= beta_i``). This is the element a Filippov
-solution slides along; it is documented once here and used everywhere.
+*At* the kink it is the ball ``grad_i f_i + beta_i * B`` (B the unit ball). The sampled loop
+selects an element of it in one place, :func:`robots_nash.sim.phases.pull_control`: by
+default the implicit-Euler (Moreau-Jean) selection, which lands an agent held by its kink
+exactly on it; with ``kink = "explicit"`` the **minimum-norm element**
+``grad_i f_i - proj_{beta_i B}(grad_i f_i)``, the element a Filippov solution slides along.
+The NE solver uses the proximal map (:meth:`Game.prox`), the certificate
+(:meth:`Game.residual`) the whole ball.
 
 Estimates
 ---------
 ``X`` has shape (N, N, n): ``X[i, j]`` is agent i's estimate of agent j and ``X[i, i]``
-is agent i's true strategy. ``subgradient(X)`` evaluates ``g_i`` at agent i's *own*
+is agent i's true strategy. ``smooth_gradient(X)`` evaluates ``g_i`` at agent i's *own*
 estimate vector ``X[i]`` (``partial_{x_i} J_i(x_i, x^i_-i)`` in eq. ``csur``).
 """
 from __future__ import annotations
@@ -198,71 +201,9 @@ class Game(ABC):
             shrink = np.where(r > thr, 1.0 - thr / np.where(r > 0, r, 1.0), 0.0)
         return self.centers + shrink * d
 
-    def select_subgradient(self, x: np.ndarray, grad: np.ndarray) -> np.ndarray:
-        """Add the selected element of ``beta_i dh`` to ``grad`` (min-norm at the kink).
-
-        Parameters
-        ----------
-        x : (N, n) strategies; grad : (N, n) smooth gradients.
-        """
-        d = x - self.centers
-        r = np.linalg.norm(d, axis=-1, keepdims=True)
-        at_kink = r == 0.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            unit = np.where(at_kink, 0.0, d / np.where(at_kink, 1.0, r))
-        g = grad + self.beta[:, None] * unit
-        if np.any(at_kink):
-            gn = np.linalg.norm(grad, axis=-1, keepdims=True)
-            b = self.beta[:, None]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                kink_g = np.where(gn > b, grad * (1.0 - b / np.where(gn > 0, gn, 1.0)), 0.0)
-            g = np.where(at_kink, kink_g, g)
-        return g
-
-    def implicit_pull(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
-        """Chattering-free selection ``s_i in beta_i dh_i`` for a sampled controller.
-
-        The rule's control is ``u = w - s`` with ``w`` everything but the nonsmooth pull.
-        We pick ``s`` as the implicit-Euler (Moreau-Jean) discretisation of the set-valued
-        term: ``s in beta dh(x_+)`` at the predicted ``x_+ = x + dt (v + dt u)``, which has
-        the closed form::
-
-            s_i = proj_{beta_i B}((x_i - c_i + dt v_i) / dt**2 + w_i)
-
-        Far from the kink this is ``beta_i`` times the unit vector towards the predicted
-        offset (the ordinary subgradient); near it, ``s`` is whatever element of the ball
-        lands the agent on ``c_i``, so an agent held by its kink settles there exactly
-        instead of chattering (Acary and Brogliato, Systems & Control Letters 59, 2010).
-        Fixed points are unchanged: at ``x_i = c_i, v_i = 0`` it gives ``u_i = 0`` exactly
-        when ``||w_i|| <= beta_i``, i.e. when 0 is in the subdifferential.
-
-        Parameters
-        ----------
-        x, v, w : (N, n) strategies, velocities, and the rest of the control.
-        dt : float
-            Control step (s).
-        """
-        z = (x - self.centers + dt * v) * (1.0 / (dt * dt)) + w
-        r = np.sqrt(np.einsum("ij,ij->i", z, z))
-        return z * np.minimum(1.0, self.beta / np.maximum(r, 1e-300))[:, None]
-
-    # ---- what the rule and the solver call -------------------------------------------
-    def subgradient(self, X: np.ndarray) -> np.ndarray:
-        """``g_i in partial_{x_i} J_i(x_i, x^i_-i)`` for all agents, shape (N, n).
-
-        ``X`` (N, N, n) holds every agent's estimate vector; agent i's own entry
-        ``X[i, i]`` is its strategy.
-        """
-        x = own_entries(X)
-        return self.select_subgradient(x, self.smooth_gradient(X))
-
     def broadcast(self, x: np.ndarray) -> np.ndarray:
         """The estimate array in which every agent knows the true profile ``x``: (N, N, n)."""
         return np.broadcast_to(x, (self.n_agents,) + x.shape)
-
-    def pseudo_gradient(self, x: np.ndarray) -> np.ndarray:
-        """Selected element of ``F(x) = prod_i partial_{x_i} J_i(x)``, shape (N, n)."""
-        return self.subgradient(self.broadcast(x))
 
     def smooth_pseudo_gradient(self, x: np.ndarray) -> np.ndarray:
         """``grad_{x_i} f_i(x)`` at the true profile, shape (N, n)."""

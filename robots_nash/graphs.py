@@ -77,7 +77,6 @@ class Graph:
                 raise AssumptionError(
                     f"Corollary 1 violated: the digraph '{name}' is not weight-balanced "
                     f"(agent {bad}: out-degree {out_d[bad]:g} != in-degree {in_d[bad]:g})")
-        self.nx_graph = G
 
     # ---- basic matrices ---------------------------------------------------------
     @cached_property
@@ -99,10 +98,6 @@ class Graph:
     def edges(self) -> np.ndarray:
         """Directed edge list ``(i, j)`` with ``a_ij > 0``, int array (E, 2)."""
         return np.argwhere(self.A > 0)
-
-    def neighbours(self, i: int) -> np.ndarray:
-        """Agents j with ``a_ij > 0``."""
-        return np.nonzero(self.A[i] > 0)[0]
 
     # ---- spectra and norms ------------------------------------------------------------
     @cached_property

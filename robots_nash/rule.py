@@ -54,10 +54,10 @@ class StrategyRule:
         Consensus gain ``alpha > 0`` (1/s).
     kink : {"implicit", "explicit"}
         How the subgradient of the nonsmooth pull is selected in the sampled loop.
-        ``"implicit"`` (default, needs ``dt_s``): :meth:`Game.implicit_pull`, the
-        chattering-free implicit-Euler selection. ``"explicit"``: the subgradient at the
-        current point (min-norm element at the kink, :meth:`Game.subgradient`); agents
-        held by a kink then chatter around it with an amplitude that grows with ``dt``.
+        ``"implicit"`` (default, needs ``dt_s``): the chattering-free implicit-Euler
+        selection. ``"explicit"``: the subgradient at the current point (min-norm element at
+        the kink); agents held by a kink then chatter around it with an amplitude that grows
+        with ``dt``. Both are computed in :func:`robots_nash.sim.phases.pull_control`.
     dt_s : float, optional
         Control step (s), required for ``kink="implicit"``.
     """

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from reference_loop import explicit_subgradient
 from robots_nash import graphs
 from robots_nash.communication import Continuous, DynamicEvent, Periodic, StaticEvent, make_scheme
 from robots_nash.errors import DivergenceError, ParameterError
@@ -121,7 +122,7 @@ def csur_rhs(game, graph, k, alpha):
         for i in range(N):
             X[i, i] = x[i]
         cons = np.array([sum(A[i, j] * (X[i] - X[j]) for j in range(N)) for i in range(N)])
-        g = game.subgradient(X)
+        g = explicit_subgradient(game, x, game.smooth_gradient(X))
         dv = -k * v - g - alpha / k * np.array([cons[i, i] for i in range(N)])
         dX = -alpha * cons
         for i in range(N):
