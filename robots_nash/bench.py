@@ -7,7 +7,6 @@ norms, record allocation).
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
 import time
@@ -216,12 +215,3 @@ def to_markdown(res: dict) -> str:
     elif isinstance(rend, dict):
         lines += ["", f"Rendering skipped: {rend['skipped']}"]
     return "\n".join(lines)
-
-
-def write_results(res: dict, out_dir) -> None:
-    """Write ``bench.md`` and ``bench.json`` into ``out_dir``."""
-    from pathlib import Path
-    p = Path(out_dir)
-    p.mkdir(parents=True, exist_ok=True)
-    (p / "bench.md").write_text(to_markdown(res) + "\n")
-    (p / "bench.json").write_text(json.dumps(res, indent=2) + "\n")

@@ -205,6 +205,9 @@ def cmd_run(args) -> int:
         print(f"error: --require-video: the video could not be written: {skip_reason}",
               file=sys.stderr)
         return EXIT_VIDEO
+    if want_video and skip_reason:  # the run is fine, but say on stderr why there is no video
+        print(f"warning: video skipped: {skip_reason}; every other output is written",
+              file=sys.stderr)
     return EXIT_OK
 
 
@@ -341,7 +344,7 @@ def cmd_bench(args) -> int:
         raise InputError(f"--out {out}: expected a directory, got an existing file")
     res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render)
     from .outputs import output_batch
-    with output_batch(out) as batch:  # what bench.write_results writes, atomically
+    with output_batch(out) as batch:
         batch.write_text("bench.md", bench.to_markdown(res) + "\n")
         batch.write_text("bench.json", json.dumps(res, indent=2) + "\n")
     print(bench.to_markdown(res))
@@ -413,8 +416,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seeds", metavar="S1,S2", help="run every point once per simulation.seed")
     q.add_argument("--engine", default="local", choices=["local", "dask", "ray"],
                    help="local processes (default), a Dask cluster, or Ray")
-    q.add_argument("--address", help="cluster address for dask/ray ('local' starts a local Dask cluster)")
-    q.add_argument("--workers", type=int, help="worker processes (local engine, local Dask cluster)")
+    q.add_argument("--address", help="cluster address for dask/ray (default 'local': a private local cluster, "
+                   "shut down afterwards)")
+    q.add_argument("--workers", type=int, help="worker processes (local engine; local Dask cluster / local Ray "
+                   "CPUs, default 2)")
     q.add_argument("--periodic", default="0.1", metavar="D1,D2",
                    help="periods (s) of the periodic reference runs (default 0.1; '' for none)")
     q.set_defaults(func=cmd_sweep)

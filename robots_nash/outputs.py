@@ -89,25 +89,6 @@ def _signals_deferred() -> Iterator[None]:
             signal.raise_signal(arrived[0])  # now handled as it would have been
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; on success move it over ``path``.
-
-    On any exception (including KeyboardInterrupt) the temporary file is removed and
-    ``path`` is left as it was.
-    """
-    path = Path(path)
-    tmp = _temp_for(path)
-    try:
-        yield tmp
-        _fsync(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 class OutputBatch:
     """Files of one run, written under temporary names and moved into place together.
 
@@ -183,27 +164,10 @@ def output_batch(directory: str | Path) -> Iterator[OutputBatch]:
         raise
 
 
-def write_bytes(path: str | Path, data: bytes) -> Path:
-    """Atomically write ``data`` to ``path``."""
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-    return Path(path)
-
-
-def write_text(path: str | Path, text: str) -> Path:
-    """Atomically write UTF-8 ``text`` to ``path``."""
-    return write_bytes(path, text.encode("utf-8"))
-
-
 def _png(fig, dpi: int) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
-
-
-def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Atomically save a matplotlib figure as PNG."""
-    return write_bytes(path, _png(fig, dpi))
 
 
 def _write_chunks(path: Path, chunks: Iterable[str]) -> None:
@@ -291,11 +255,6 @@ def _summary_text(summary: dict) -> str:
     return json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n"
 
 
-def write_summary(path: str | Path, summary: dict) -> Path:
-    """Atomically write ``summary`` as indented JSON (strict: no NaN / Infinity)."""
-    return write_text(path, _summary_text(summary))
-
-
 def write_npz(fh, arrays: dict[str, np.ndarray]) -> None:
     """:func:`numpy.savez_compressed` with fixed member timestamps (byte-reproducible)."""
     with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
@@ -322,16 +281,6 @@ def _write_trajectory_to(path: Path, record: RunRecord) -> None:
         write_npz(fh, _trajectory_arrays(record))
 
 
-def write_trajectory(path: str | Path, record: RunRecord) -> Path:
-    """``trajectory.npz``: times, positions, velocities, errors, estimates, estimate_times, events.
-
-    Read it with :func:`numpy.load`; the bytes depend only on the record.
-    """
-    with atomic_path(path) as tmp:
-        _write_trajectory_to(tmp, record)
-    return Path(path)
-
-
 def _events_chunks(record: RunRecord, rows: int = 65536) -> Iterator[str]:
     """The lines of ``events.csv`` in chunks of about ``rows`` rows (bounded memory)."""
     yield "agent,time_s\n"
@@ -354,13 +303,6 @@ def events_csv(record: RunRecord) -> str:
     For the continuous scheme every agent broadcasts at every step; the rows are expanded.
     """
     return "".join(_events_chunks(record))
-
-
-def write_events_csv(path: str | Path, record: RunRecord) -> Path:
-    """Atomically write :func:`events_csv`, streamed in chunks (long continuous runs)."""
-    with atomic_path(path) as tmp:
-        _write_chunks(tmp, _events_chunks(record))
-    return Path(path)
 
 
 def table_md(setup, record: RunRecord) -> str:

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from robots_nash import plots, tables
-from robots_nash.outputs import (atomic_path, events_csv, json_safe, save_figure, write_summary,
-                                 write_text)
+from robots_nash.outputs import events_csv, json_safe, output_batch
 from robots_nash.record import EventLog, RunRecord
 
 
@@ -83,24 +82,17 @@ def test_figures_hold_the_record():
 
 
 def test_save_figure_is_a_png_and_atomic(tmp_path):
-    path = save_figure(plots.error(record(*EVENTS)), tmp_path / "e.png")
+    with output_batch(tmp_path) as batch:
+        path = batch.save_figure("e.png", plots.error(record(*EVENTS)))
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in tmp_path.iterdir()] == ["e.png"]
-
-
-def test_atomic_path_keeps_the_old_file_on_failure(tmp_path):
-    target = write_text(tmp_path / "x.txt", "old")
-    with pytest.raises(RuntimeError):
-        with atomic_path(target) as tmp:
-            tmp.write_text("half")
-            raise RuntimeError("boom")
-    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["x.txt"]
 
 
 def test_summary_json_is_strict(tmp_path):
     data = {"a": np.array([1.0, np.nan]), "b": np.float64(np.inf), "c": np.int64(3), "d": (np.bool_(True),)}
     assert json_safe(data) == {"a": [1.0, None], "b": None, "c": 3, "d": [True]}
-    path = write_summary(tmp_path / "s.json", data)
+    with output_batch(tmp_path) as batch:
+        path = batch.write_summary("s.json", data)
     assert json.loads(path.read_text()) == {"a": [1.0, None], "b": None, "c": 3, "d": [True]}
 
 

@@ -240,7 +240,7 @@ def test_signal_during_the_final_moves_is_held_until_all_are_done(tmp_path, monk
         "a.txt": "a.txt", "b.txt": "b.txt", "c.txt": "c.txt"}
 
 
-# ---- atomic single files: a failing writer never touches the old file -----------------------------
+# ---- every writer of a batch: one failing midway never touches the old file ---------------------------
 def _record():
     return load_setup(PAPER, ["simulation.plant=ideal", "simulation.duration_s=0.3"]).run()
 
@@ -250,11 +250,15 @@ def test_a_writer_failing_midway_keeps_the_previous_file(tmp_path, monkeypatch, 
     rec = _record()
     path = tmp_path / f"x.{kind}"
     fig = plots.error(rec)
-    write = {"npz": lambda: outputs.write_trajectory(path, rec),
-             "csv": lambda: outputs.write_events_csv(path, rec),
-             "json": lambda: outputs.write_summary(path, {"a": [1.0, 2.0]}),
-             "md": lambda: outputs.write_text(path, "# table\n" * 1000),
-             "png": lambda: outputs.save_figure(fig, path)}[kind]
+    one = {"npz": lambda b: b.write_trajectory(path.name, rec),
+           "csv": lambda b: b.write_events_csv(path.name, rec),
+           "json": lambda b: b.write_summary(path.name, {"a": [1.0, 2.0]}),
+           "md": lambda b: b.write_text(path.name, "# table\n" * 1000),
+           "png": lambda b: b.save_figure(path.name, fig)}[kind]
+
+    def write():
+        with outputs.output_batch(tmp_path) as batch:
+            one(batch)
     write()
     old = path.read_bytes()
     assert old
@@ -343,12 +347,13 @@ def test_same_scenario_and_seed_give_byte_identical_outputs(tmp_path):
 
 def test_npz_members_carry_a_fixed_timestamp(tmp_path):
     rec = _record()
-    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    outputs.write_trajectory(a, rec)
+    with outputs.output_batch(tmp_path) as batch:
+        a = batch.write_trajectory("a.npz", rec)
     with zipfile.ZipFile(a) as z:
         assert {i.date_time for i in z.infolist()} == {ZIP_EPOCH}
     os.utime(a, (0, 0))
-    outputs.write_trajectory(b, rec)
+    with outputs.output_batch(tmp_path) as batch:
+        b = batch.write_trajectory("b.npz", rec)
     assert a.read_bytes() == b.read_bytes()
     data = np.load(b)
     np.testing.assert_array_equal(data["positions"], rec.positions)

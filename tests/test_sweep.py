@@ -123,5 +123,4 @@ def test_quick_benchmark_is_well_formed(tmp_path):
             assert row[key] > 0
     md = bench.to_markdown(res)
     assert md.count("\n| 5 |") == 1 and "full / raw" in md and "faults / perfect" in md
-    bench.write_results(res, tmp_path)
-    assert json.loads((tmp_path / "bench.json").read_text())["loop"][0]["n_agents"] == 5
+    assert json.loads(json.dumps(res))["loop"][0]["n_agents"] == 5  # plain JSON, as bench.json
