@@ -9,12 +9,30 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from pydantic import (BaseModel, ValidationError)
+from pydantic import BaseModel, ValidationError
 
+from .schema import (
+    GAME_KINDS,
+    GRAPH_KINDS,
+    MAX_AGENTS,
+    MAX_DEPTH,
+    MAX_DIM,
+    MAX_FILE_BYTES,
+    MAX_STEPS,
+    MIN_WEIGHT,
+    RECORD_BUDGET_BYTES,
+    SECTIONS,
+    CournotConfig,
+    CoverageConfig,
+    ExplicitGraph,
+    GridGraph,
+    Scenario,
+    ScenarioError,
+    _BuiltGraph,
+)
 
-from .schema import (GAME_KINDS, GRAPH_KINDS, MAX_AGENTS, MAX_DEPTH, MAX_DIM, MAX_FILE_BYTES, MAX_STEPS,
-                     MIN_WEIGHT, RECORD_BUDGET_BYTES, SECTIONS, CournotConfig, CoverageConfig,
-                     ExplicitGraph, GridGraph, Scenario, ScenarioError, _BuiltGraph)
+__all__ = ["apply_overrides", "cross_check", "describe_value", "game_size", "graph_size", "load_scenario",
+           "parse_override", "read_toml", "recorded_bytes", "strategy_dim", "validate_scenario"]
 
 # ---- overrides ---------------------------------------------------------------------------
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
@@ -71,7 +89,7 @@ _REPR = reprlib.Repr()
 _REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 8, 6, 40, 40
 
 
-def _got(value: Any) -> str:
+def describe_value(value: Any) -> str:
     """A short description of an offending value (bounded in length and nesting)."""
     if isinstance(value, str):
         return f"{_REPR.repr(value)} (a string)"
@@ -140,19 +158,19 @@ def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
         model = _model_at(loc[:-1], raw)
         keys = sorted(model.model_fields, key=lambda f: f != "kind") if model else []
         allowed = f" (allowed: {', '.join(keys)})" if model else ""
-        text = f"{path}: expected no such key{allowed}, got {_got(value)}"
+        text = f"{path}: expected no such key{allowed}, got {describe_value(value)}"
     elif kind in ("union_tag_invalid", "union_tag_not_found"):
         tags = GRAPH_KINDS if loc and loc[0] == "graph" else GAME_KINDS
-        got = _got(value.get("kind")) if isinstance(value, dict) and "kind" in value else "nothing"
+        got = describe_value(value.get("kind")) if isinstance(value, dict) and "kind" in value else "nothing"
         path += ".kind"
         text = f"{path}: expected one of {', '.join(map(repr, tags))}, got {got}"
     elif kind in ("model_type", "model_attributes_type", "dict_type"):
-        text = f"{path}: expected a table, got {_got(value)}"
+        text = f"{path}: expected a table, got {describe_value(value)}"
     else:
         expected = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
         expected = (expected.replace("greater than or equal to", ">=").replace("greater than", ">")
                     .replace("less than or equal to", "<=").replace("less than", "<"))
-        text = f"{path}: expected {expected}, got {_got(value)}"
+        text = f"{path}: expected {expected}, got {describe_value(value)}"
     if any(path == o or path.startswith(o + ".") or o.startswith(path + ".") for o in overridden):
         text += " (from --set)"
     return text
@@ -168,7 +186,7 @@ def validate_scenario(raw: dict, source: str = "<scenario>",
         Listing every problem found.
     """
     if not isinstance(raw, dict):
-        raise ScenarioError(source, [f"<top level>: expected a table of sections, got {_got(raw)}"])
+        raise ScenarioError(source, [f"<top level>: expected a table of sections, got {describe_value(raw)}"])
     deep = _depth_problem(raw)
     if deep:
         raise ScenarioError(source, [deep])
@@ -353,7 +371,7 @@ def _check_game(g) -> list[str]:
 def _check_graph(g) -> list[str]:
     out: list[str] = []
     if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) != 2:
-        out.append(f"graph.weights: expected one number or a range [low, high], got {_got(g.weights)}")
+        out.append(f"graph.weights: expected one number or a range [low, high], got {describe_value(g.weights)}")
     if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) == 2 \
             and g.weights[0] > g.weights[1]:
         out.append(f"graph.weights: expected [low, high] with low <= high, got {g.weights}")
@@ -370,12 +388,12 @@ def _check_graph(g) -> list[str]:
     if g.adjacency is not None:
         if g.weights is not None:
             out.append("graph.weights: expected no weights with 'adjacency' (the matrix holds them), "
-                       f"got {_got(g.weights)}")
+                       f"got {describe_value(g.weights)}")
         if len(g.adjacency) > MAX_AGENTS:
             return out + [f"graph.adjacency: expected at most {MAX_AGENTS} rows, got {len(g.adjacency)}"]
         if any(len(row) != len(g.adjacency) for row in g.adjacency):
             out.append(f"graph.adjacency: expected a square N x N matrix, got rows of lengths "
-                       f"{_got([len(r) for r in g.adjacency])}")
+                       f"{describe_value([len(r) for r in g.adjacency])}")
         elif g.n is not None and g.n != len(g.adjacency):
             out.append(f"graph.n: expected {len(g.adjacency)} (the size of graph.adjacency), got {g.n}")
         tiny = [(i, j) for i, row in enumerate(g.adjacency) for j, a in enumerate(row)
@@ -393,7 +411,7 @@ def _check_graph(g) -> list[str]:
     for m, e in enumerate(g.edges):
         if len(e) != 2 or not all(0 <= v < (n or 0) for v in e) or e[0] == e[1]:
             out.append(f"graph.edges.{m}: expected a pair [i, j] of distinct agents in 0..{(n or 1) - 1}, "
-                       f"got {_got(e)}")
+                       f"got {describe_value(e)}")
     if isinstance(g.weights, list) and len(g.weights) != len(g.edges):
         out.append(f"graph.weights: expected one number or {len(g.edges)} (one per edge), "
                    f"got {len(g.weights)}")

@@ -7,10 +7,18 @@ from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, model_validator)
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from ..errors import RobotsNashError
+
+__all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
+           "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
+           "GraphConfig", "GridGraph", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH", "MAX_DIM",
+           "MAX_FILE_BYTES", "MAX_GAIN", "MAX_PROBLEMS", "MAX_STEPS", "NonNegNumbers", "NumberList", "Numbers",
+           "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points", "QUICK_SOLVER_ITERATIONS",
+           "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig", "SECTIONS", "Scenario",
+           "ScenarioError", "SimulationConfig", "StarGraph", "Weight"]
 
 
 #: Largest accepted number of agents. Memory of a run grows as ``estimate_frames * N^2 * n``.
@@ -235,7 +243,7 @@ class CournotConfig(_Section):
     x0: NumberList | None = None
 
     @model_validator(mode="after")
-    def _fill(self) -> "CournotConfig":
+    def _fill(self) -> CournotConfig:
         if self.preset == "paper":
             for key, value in PAPER_COURNOT.items():
                 if getattr(self, key) is None:
@@ -326,7 +334,7 @@ class Scenario(_Section):
     faults: FaultsConfig | None = None
 
     @model_validator(mode="after")
-    def _defaults(self) -> "Scenario":
+    def _defaults(self) -> Scenario:
         if isinstance(self.graph, _BuiltGraph) and self.graph.seed is None:
             self.graph.seed = self.simulation.seed
         if self.faults is not None and self.faults.seed is None:

@@ -19,10 +19,21 @@ from ..plant import IdealPlant, Plant
 from ..record import RunRecord
 from ..simulate import simulate
 from ..theory import Constants, TheoryReport, estimate_constants, theory_report
+from .loading import describe_value, graph_size, load_scenario
+from .schema import (
+    MAX_CONDITION,
+    PAPER_COURNOT,
+    QUICK_SOLVER_ITERATIONS,
+    CournotConfig,
+    DirectedRingGraph,
+    ExplicitGraph,
+    GridGraph,
+    RandomGraph,
+    Scenario,
+    ScenarioError,
+)
 
-from .loading import _got, graph_size, load_scenario
-from .schema import (MAX_CONDITION, PAPER_COURNOT, QUICK_SOLVER_ITERATIONS, CournotConfig,
-                     DirectedRingGraph, ExplicitGraph, GridGraph, RandomGraph, Scenario, ScenarioError)
+__all__ = ["PAPER_CONSTANTS", "Setup", "build_game", "build_graph", "build_setup", "load_setup", "solver_tolerance"]
 
 # ---- building the core objects -------------------------------------------------------------
 def _param_path(section: str, name: str, renames: dict[str, str]) -> str:
@@ -33,7 +44,8 @@ def _param_path(section: str, name: str, renames: dict[str, str]) -> str:
 def _core_problem(section: str, exc: Exception, renames: dict[str, str] | None = None) -> str:
     """A core ParameterError / AssumptionError re-phrased against the scenario field."""
     if isinstance(exc, ParameterError):
-        return f"{_param_path(section, exc.name, renames or {})}: expected {exc.expected}, got {_got(exc.got)}"
+        where = _param_path(section, exc.name, renames or {})
+        return f"{where}: expected {exc.expected}, got {describe_value(exc.got)}"
     text = str(exc)
     label, _, rest = text.partition(" violated: ")
     if rest:
