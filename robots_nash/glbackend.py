@@ -4,33 +4,36 @@ MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, so
 :func:`choose_backend` must run before that import (the CLI calls it first thing). This
 module never imports ``mujoco`` at import time; only :func:`gl_status` does, on request.
 
-What happens with each setting (mujoco 4.0.1 on Linux, checked on a machine with Mesa's
-libEGL and without libOSMesa):
+What happens with each setting (mujoco 4.0.1, PyOpenGL 4.0.0 on Linux; each row is built
+and checked by a test, the hidden libraries by empty files of their names first on
+``LD_LIBRARY_PATH``):
 
 ======================================  =================================================
 ``MUJOCO_GL``                            effect
 ======================================  =================================================
 ``egl``, libEGL + a Mesa/GPU driver      works (headless, software or GPU)
-``egl``, libEGL missing / not loadable   ``import mujoco`` itself fails (AttributeError
-                                         from PyOpenGL: ``'NoneType' object has no
-                                         attribute 'eglQueryString'``)
-``egl``, libEGL but no EGL driver        import works; creating a renderer raises
+``egl``, libEGL missing / not loadable   import works; creating a context raises
+                                         ImportError ("PyOpenGL found no EGL library")
+``egl``, libEGL but no EGL driver        import works; creating a context raises
                                          ImportError ("Cannot initialize a EGL device
                                          display")
-``osmesa`` without libOSMesa             ``import mujoco`` itself fails (AttributeError:
-                                         ``'NoneType' object has no attribute
-                                         'glGetError'``)
+``osmesa``, libOSMesa                    works (headless, software)
+``osmesa`` without libOSMesa             import works; creating a context raises
+                                         NullFunctionError (``OSMesaCreateContextExt``)
 unset / ``glfw`` without a display       import works; creating a renderer raises
                                          ``mujoco.FatalError`` ("an OpenGL platform
                                          library has not been loaded")
 ``disable`` (``off``, ``0``...)          import works; no renderer (AttributeError)
 anything else                            ``import mujoco`` raises RuntimeError
                                          ("invalid value for environment variable")
-``PYOPENGL_PLATFORM`` != ``MUJOCO_GL``   import works; the renderer raises ImportError
+``PYOPENGL_PLATFORM`` != ``MUJOCO_GL``   import works; the context raises ImportError
 ======================================  =================================================
 
-So a wrong ``MUJOCO_GL`` can break *every* use of MuJoCo, not only rendering;
-:func:`backend_problem` predicts those cases without importing mujoco.
+So only an invalid ``MUJOCO_GL`` breaks *every* use of MuJoCo (physics too); every other
+row only takes the off-screen renderer away. (With PyOpenGL < 4 a backend whose library
+is missing also made ``import mujoco`` fail, with an AttributeError from PyOpenGL; nothing
+here relies on either behaviour.) :func:`backend_problem` predicts these cases without
+importing mujoco; :func:`gl_status` tries a real context.
 """
 from __future__ import annotations
 
@@ -116,10 +119,11 @@ def choose_backend(environ: MutableMapping[str, str] = os.environ) -> str | None
 def backend_problem(environ: MutableMapping[str, str] = os.environ) -> str | None:
     """Why ``import mujoco`` or its renderer would fail with this environment, or None.
 
-    Does not import mujoco. Detects an invalid ``MUJOCO_GL``, a backend whose library does
-    not load (which makes ``import mujoco`` itself fail), ``MUJOCO_GL`` disabling GL, and a
-    ``PYOPENGL_PLATFORM`` that contradicts ``MUJOCO_GL``. None does not guarantee a working
-    context (e.g. no display for GLFW, no EGL driver): :func:`gl_status` tries one.
+    Does not import mujoco. Detects an invalid ``MUJOCO_GL`` (the only case where
+    ``import mujoco`` itself fails with PyOpenGL 4), a backend whose library does not load,
+    ``MUJOCO_GL`` disabling GL, and a ``PYOPENGL_PLATFORM`` that contradicts ``MUJOCO_GL``.
+    None does not guarantee a working context (e.g. no display for GLFW, no EGL driver):
+    :func:`gl_status` tries one.
     """
     value = environ.get("MUJOCO_GL", "").strip().lower()
     if value not in _VALID:
@@ -129,8 +133,8 @@ def backend_problem(environ: MutableMapping[str, str] = os.environ) -> str | Non
         return f"MUJOCO_GL={value!r} disables OpenGL rendering; unset it or set MUJOCO_GL=egl"
     if value in _LIBS and not library_loadable(value):
         lib = "libEGL" if value == "egl" else "libOSMesa"
-        return (f"MUJOCO_GL={value} but {lib} cannot be loaded, so `import mujoco` fails; "
-                f"{_fix(value)}")
+        return (f"MUJOCO_GL={value} but {lib} cannot be loaded, so no OpenGL context can be "
+                f"made (with PyOpenGL < 4 `import mujoco` fails too); {_fix(value)}")
     pyopengl = environ.get("PYOPENGL_PLATFORM", "").strip().lower()
     if value in _LIBS and pyopengl and pyopengl != value:
         return (f"MUJOCO_GL={value} contradicts PYOPENGL_PLATFORM={pyopengl}; unset "
@@ -200,7 +204,7 @@ def _probe() -> tuple[bool, str, bool]:
             return False, f"no OpenGL context: {problem}", False
     try:
         import mujoco
-    except Exception as exc:  # AttributeError / RuntimeError / ImportError, see module doc
+    except Exception as exc:  # RuntimeError (invalid MUJOCO_GL), see the module doc
         return False, (f"no OpenGL context: `import mujoco` failed with {label} "
                        f"({type(exc).__name__}: {exc}); {_fix(backend)}"), True
     try:

@@ -29,10 +29,13 @@ Pipeline (software GL shares the CPU with the encoder, so every per-frame cost c
   ``mjv_initGeom`` / ``mjv_connector``; a per-geom fallback is used if the check fails);
 * the calling thread renders (the GL context belongs to it) with the public API
   (``mujoco.GLContext``, ``mjr_render``, ``mjr_overlay``, ``mjr_readPixels``) into a
-  small pool of frame buffers, rows bottom-up (no flip copy: ffmpeg's ``vflip`` is free);
-  the skybox is switched off when the camera cannot see it (the top view);
-* a writer thread pipes the frames to ffmpeg (imageio-ffmpeg, libx264 ``ultrafast``,
-  yuv420p), which encodes in its own process while the next frame renders.
+  small pool of frame buffers, rows bottom-up (OpenGL's order); the skybox is switched off
+  when the camera cannot see it (the top view);
+* a writer thread hands the frames to imageio's v3 API (``imopen``) while the next frame
+  renders: the MP4 to its ffmpeg plugin, which pipes them to an ``ffmpeg`` process
+  (libx264 ``ultrafast``, a fixed thread count, yuv420p; ``-vf vflip`` flips the rows
+  for free), the GIF to its pillow plugin (each frame flipped, scaled and quantised by
+  Pillow as it arrives, the file saved at the end). Same frames give byte-identical files.
 
 Files are written atomically: a temporary file in the same directory is renamed over
 ``path`` only when complete, so an interrupted export never leaves a truncated video.
@@ -57,10 +60,16 @@ import numpy as np
 
 from .errors import ParameterError, RobotsNashError
 from .record import EventLog, RunRecord
-from .video_overlay import _GeomWriter, _Plan, _draw_overlays, _scratch
+from .video_overlay import _draw_overlays, _GeomWriter, _Plan, _scratch
 
+X264_CODEC = "libx264"
 X264_PRESET = "ultrafast"  # encoding shares the CPU with software GL; 3x faster than veryfast
 X264_CRF = 23
+#: A fixed encoder thread count: x264 writes it into the stream, so ffmpeg's default (1.5 x
+#: the cores: 3 on the 2-core machines here) would make the bytes depend on the machine.
+X264_THREADS = 3
+X264_PARAMS = ["-vf", "vflip", "-preset", X264_PRESET, "-crf", str(X264_CRF),
+               "-threads", str(X264_THREADS)]
 POOL_SIZE = 4  # frame buffers in flight between the renderer and the writer thread
 GIF_TARGET_FPS = 10.0
 GIF_MAX_FRAMES = 400
@@ -139,7 +148,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     ParameterError
         Bad sizes, rates or record shapes.
     VideoUnavailable
-        No OpenGL context (or MuJoCo cannot be imported, or ffmpeg fails); the message says
+        No OpenGL context (or MuJoCo cannot be imported, or the encoder fails); the message says
         how to fix it.
 
     Notes
@@ -204,8 +213,9 @@ def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
     the robot scene, for ``frames`` frames of a synthetic moving record (poses set per frame
     as the export does; shadows, reflections and skybox off). *Export*: :func:`write_video`
     of the same record with every overlay (trails, edges of a ring graph, flashes, text) to
-    a temporary MP4; its frames/s runs from the first rendered frame until ffmpeg has
-    finished (GL context creation and ffmpeg start-up are ``export_setup_s``).
+    a temporary MP4; its frames/s runs from the first rendered frame until the encoder has
+    finished (GL context creation is ``export_setup_s``; ffmpeg starts with the first
+    frame, in the writer thread, while the next frames render).
     ``repeats > 1`` alternates both measurements and keeps the best of each (the machine's
     load changes between runs; software GL shares the CPU with everything else).
 
@@ -435,7 +445,8 @@ class _Offscreen:
 
     Public MuJoCo API only (``mujoco.GLContext``, ``mjv_updateScene``, ``mjr_render``,
     ``mjr_overlay``, ``mjr_readPixels``). Frames are read bottom-up (OpenGL's row order, no
-    flip copy); ffmpeg flips them (``-vf vflip``, free: it only negates the line stride).
+    flip copy here): ffmpeg flips them for free (``-vf vflip`` only negates the line
+    stride), Pillow for the GIF (:class:`_Mp4Sink`, :class:`_GifSink`).
     """
 
     def __init__(self, mujoco, model, width: int, height: int, max_geom: int):
@@ -527,78 +538,216 @@ def _make_offscreen(mujoco, model, width: int, height: int, max_geom: int) -> _O
 def _temp_path(final: Path) -> Path:
     """A fresh name next to ``final`` (same file system, so ``os.replace`` is atomic).
 
-    Not created here: ffmpeg / Pillow create it with the usual permissions (a mkstemp file
-    would be 0600 and keep that after the rename).
+    Not created here: the encoders create it with the usual permissions (a mkstemp file
+    would be 0600 and keep that after the rename). The suffix is kept: it picks the format.
     """
     return final.with_name(f".{final.stem}.{os.getpid()}.{secrets.token_hex(4)}"
                            f".partial{final.suffix}")
 
 
-class _Writer(threading.Thread):
-    """Feeds ffmpeg (and collects GIF frames) off the render thread.
+def _imageio_v3():
+    """``imageio.v3``, or :class:`VideoUnavailable` saying how to install it."""
+    try:
+        import imageio.v3 as iio
+    except ImportError as exc:
+        raise VideoUnavailable(f"imageio is not installed ({exc}); `pip install imageio`") from exc
+    return iio
 
-    Frames travel through a pool of ``POOL_SIZE`` buffers: the render thread takes a free
-    one, fills it and queues it; this thread writes it to ffmpeg's stdin (the pipe write
-    releases the GIL, ffmpeg encodes in its own process) and hands it back.
+
+def _require_imageio_ffmpeg():
+    """imageio-ffmpeg (the ffmpeg binary behind imageio's ffmpeg plugin), or
+    :class:`VideoUnavailable` saying how to install it."""
+    try:
+        import imageio_ffmpeg
+    except ImportError as exc:
+        raise VideoUnavailable(f"imageio-ffmpeg is not installed ({exc}); "
+                               f"`pip install imageio-ffmpeg`") from exc
+    return imageio_ffmpeg
+
+
+class _Mp4Sink:
+    """H.264 MP4 (libx264, yuv420p) through imageio's ffmpeg plugin (opened with ``imopen``).
+
+    The plugin pipes each frame to an ``ffmpeg`` process (imageio-ffmpeg's binary), which
+    flips the bottom-up rows (``-vf vflip``: free, it only negates the line stride),
+    converts to yuv420p and encodes while the next frame renders. The writer thread only
+    writes to the pipe, which releases the GIL once per frame; an in-process encoder
+    (imageio's pyav plugin) needs the GIL back several times per frame and then waits for
+    the render thread each time, which made the export slower on a loaded machine.
     """
 
-    def __init__(self, mp4_tmp, gif_stride, gif_size, width, height, fps):
+    def __init__(self, path: Path, fps: float) -> None:
+        iio = _imageio_v3()
+        _require_imageio_ffmpeg()
+        self.file = iio.imopen(path, "w", plugin="FFMPEG", legacy_mode=True)
+        self.writer = self.file.legacy_get_writer(
+            fps=fps, codec=X264_CODEC, pixelformat="yuv420p", quality=None,
+            macro_block_size=2, ffmpeg_log_level="error", output_params=X264_PARAMS)
+
+    def write(self, frame: np.ndarray) -> None:
+        """Queue one (H, W, 3) uint8 frame whose rows are bottom-up."""
+        self.writer.append_data(frame)
+
+    def close(self) -> None:
+        """Let ffmpeg finish the file."""
+        try:
+            self.writer.close()
+        finally:
+            self.file.close()
+
+
+class _GifSink:
+    """A GIF through imageio's pillow plugin (``write`` per frame, the file on ``close``).
+
+    Each frame is flipped and scaled to ``size`` by Pillow (bilinear), made RGBA and handed
+    to the plugin with ``bits=8``, which quantises it to 256 colours right away with
+    Pillow's fast octree (its default method for RGBA; for RGB it would be median cut,
+    about 10x slower). Pillow releases the GIL while it scales and quantises, so this
+    overlaps the rendering. Durations are stored in the format's 10 ms units.
+    """
+
+    def __init__(self, path: Path, size: tuple[int, int], frame_ms: float) -> None:
+        iio = _imageio_v3()
+        self.size, self.frames = size, 0
+        self.options = {"duration": _gif_duration_ms(frame_ms), "loop": 0, "bits": 8,
+                        "optimize": False, "disposal": 1}
+        self.file = iio.imopen(path, "w", plugin="pillow")
+
+    def write(self, frame: np.ndarray) -> None:
+        """Add one (H, W, 3) uint8 frame whose rows are bottom-up."""
+        from PIL import Image
+
+        img = Image.fromarray(frame).transpose(Image.Transpose.FLIP_TOP_BOTTOM)
+        if img.size != self.size:
+            img = img.resize(self.size, Image.Resampling.BILINEAR)
+        self.file.write(np.asarray(img.convert("RGBA")), is_batch=False, **self.options)
+        self.frames += 1
+
+    def close(self) -> None:
+        """Write the file (Pillow saves every frame at once)."""
+        self.file.close()
+        if self.frames == 0:
+            raise VideoUnavailable("no frames for the GIF")
+
+
+def _gif_duration_ms(frame_ms: float) -> int:
+    """Frame duration rounded to the GIF format's 10 ms units (at least 20 ms)."""
+    return max(20, int(round(frame_ms / 10.0)) * 10)
+
+
+class _Writer(threading.Thread):
+    """Feeds the MP4 and the GIF off the render thread.
+
+    Frames travel through a pool of ``POOL_SIZE`` buffers: the render thread takes a free
+    one, fills it and queues ``(k, frame)``; this thread writes it (the pipe to ffmpeg and
+    Pillow release the GIL; ffmpeg encodes in its own process) and hands it back. ``None``
+    ends the stream and this thread closes the files. After a failure frames are only
+    handed back, and ``error`` is set for the render thread to raise.
+    """
+
+    def __init__(self, mp4_tmp: Path | None, gif_tmp: Path | None, gif_stride: int,
+                 gif_size: tuple[int, int], gif_ms: float, shape: tuple[int, int, int],
+                 fps: float) -> None:
         super().__init__(name="robots_nash-video-writer", daemon=True)
         self.todo: queue.Queue = queue.Queue()
         self.free: queue.Queue = queue.Queue()
-        self.shape = (height, width, 3)
         for _ in range(POOL_SIZE):
-            self.free.put(np.empty(self.shape, np.uint8))
+            self.free.put(np.empty(shape, np.uint8))
         self.error: BaseException | None = None
-        self.gif_stride, self.gif_size, self.gif_frames = gif_stride, gif_size, []
-        self.gen = None
-        if mp4_tmp is not None:
-            try:
-                import imageio_ffmpeg
-            except ImportError as exc:
-                raise VideoUnavailable(f"imageio-ffmpeg is not installed ({exc}); "
-                                       f"`pip install imageio-ffmpeg`") from exc
-            self.gen = imageio_ffmpeg.write_frames(
-                str(mp4_tmp), (width, height), fps=fps, codec="libx264",
-                pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=None,
-                macro_block_size=2, ffmpeg_log_level="error",
-                input_params=[], output_params=["-vf", "vflip", "-preset", X264_PRESET,
-                                                "-crf", str(X264_CRF)])
-            self.gen.send(None)
+        self.gif_stride, self.mp4, self.gif, self._closed = gif_stride, None, None, False
+        try:
+            self.mp4 = _Mp4Sink(mp4_tmp, fps) if mp4_tmp is not None else None
+            self.gif = _GifSink(gif_tmp, gif_size, gif_ms) if gif_tmp is not None else None
+        except BaseException:
+            self.close_files()
+            raise
+
+    @property
+    def gif_frames(self) -> int:
+        """GIF frames written so far."""
+        return self.gif.frames if self.gif is not None else 0
 
     def run(self) -> None:
-        try:
-            while True:
-                item = self.todo.get()
-                if item is None:
-                    break
-                k, frame = item
-                if self.gen is not None:
-                    self.gen.send(frame)
-                if self.gif_stride and k % self.gif_stride == 0:
-                    self._gif_frame(frame)
-                self.free.put(frame)
-        except Exception as exc:  # reported by the render thread
-            self.error = exc
-            self.free.put(np.empty(self.shape, np.uint8))  # never let the renderer starve
-            while True:
-                item = self.todo.get()
-                if item is None:
-                    break
-                self.free.put(item[1])
+        while True:
+            item = self.todo.get()
+            if item is None:
+                break
+            k, frame = item
+            if self.error is None:
+                try:
+                    self._write(k, frame)
+                except Exception as exc:  # reported by the render thread
+                    self.error = exc
+            self.free.put(frame)
+        self.close_files()
 
-    def _gif_frame(self, frame: np.ndarray) -> None:
-        from PIL import Image
+    def _write(self, k: int, frame: np.ndarray) -> None:
+        if self.mp4 is not None:
+            self.mp4.write(frame)
+        if self.gif is not None and k % self.gif_stride == 0:
+            self.gif.write(frame)
 
-        img = Image.fromarray(np.ascontiguousarray(frame[::-1]))  # rows were bottom-up
-        if self.gif_size != img.size:
-            img = img.resize(self.gif_size, Image.Resampling.BILINEAR)
-        self.gif_frames.append(img.quantize(colors=256, method=Image.Quantize.FASTOCTREE))
+    def close_files(self) -> None:
+        """Finish both files (once); the first failure goes to ``error``."""
+        if self._closed:
+            return
+        self._closed = True
+        for sink in (self.mp4, self.gif):
+            if sink is None:
+                continue
+            try:
+                sink.close()
+            except Exception as exc:
+                if self.error is None:
+                    self.error = exc
 
-    def finish(self) -> None:
-        if self.gen is not None:
-            gen, self.gen = self.gen, None
-            gen.close()
+    def stop(self) -> None:
+        """End the thread (if it runs) and close the files."""
+        if self.is_alive():
+            self.todo.put(None)
+            self.join(timeout=60)
+        self.close_files()
+
+
+def _gif_plan(n_frames: int, fps: float, width: int, height: int) -> tuple[int, tuple[int, int]]:
+    """(every how many video frames a GIF frame, GIF size): about ``GIF_TARGET_FPS``, at most
+    ``GIF_MAX_FRAMES`` frames and ``GIF_MAX_WIDTH`` pixels wide."""
+    stride = max(1, round(fps / GIF_TARGET_FPS), math.ceil(n_frames / GIF_MAX_FRAMES))
+    gw = min(width, GIF_MAX_WIDTH)
+    return stride, (gw, max(2, round(height * gw / width)))
+
+
+def _start_writer(mp4_tmp, gif_tmp, gif_stride, gif_size, fps, width, height) -> _Writer:
+    """Open the encoders and start the writer thread (failures: :class:`VideoUnavailable`)."""
+    try:
+        writer = _Writer(mp4_tmp, gif_tmp, gif_stride, gif_size, 1000.0 * gif_stride / fps,
+                         (height, width, 3), fps)
+    except VideoUnavailable:
+        raise
+    except Exception as exc:  # no ffmpeg binary, cannot start it...
+        raise VideoUnavailable(f"the video encoder could not be started "
+                               f"({type(exc).__name__}: {exc})") from exc
+    writer.start()
+    return writer
+
+
+def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progress) -> None:
+    """Render every frame into a free buffer of ``writer`` and queue it."""
+    model = off.model
+    every = max(1, plan.n_frames // 100)
+    qpos, adr = data.qpos, plan.qpos_adr
+    for k in range(plan.n_frames):
+        qpos[adr] = plan.qpos[k]
+        _pose(mujoco, model, data)
+        off.update(data, cam)
+        _draw_overlays(geoms, plan, k, scratch)
+        frame = writer.free.get()
+        if writer.error is not None:
+            raise writer.error
+        off.render(frame, plan.text(k))
+        writer.todo.put((k, frame))
+        if progress is not None and ((k + 1) % every == 0 or k + 1 == plan.n_frames):
+            progress(k + 1, plan.n_frames)
 
 
 def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height, fps,
@@ -611,49 +760,22 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
     cam = _fixed_camera(mujoco, cam_id)
     off.gl.make_current()
     off.drop_invisible_skybox(data, cam)
-    writer_geoms = _GeomWriter(mujoco, off.scene)
+    geoms = _GeomWriter(mujoco, off.scene)
     scratch = _scratch(plan, width)
-    gif_stride, gif_size = 0, (0, 0)
-    if gif_path is not None:
-        gif_stride = max(1, round(fps / GIF_TARGET_FPS),
-                         math.ceil(plan.n_frames / GIF_MAX_FRAMES))
-        gw = min(width, GIF_MAX_WIDTH)
-        gif_size = (gw, max(2, round(height * gw / width)))
+    gif_stride, gif_size = (_gif_plan(plan.n_frames, fps, width, height) if gif_path is not None
+                            else (0, (0, 0)))
     tmp_mp4 = _temp_path(mp4_path) if mp4_path is not None else None
     tmp_gif = _temp_path(gif_path) if gif_path is not None else None
     writer = None
     try:
-        try:
-            writer = _Writer(tmp_mp4, gif_stride, gif_size, width, height, fps)
-        except VideoUnavailable:
-            raise
-        except Exception as exc:  # no ffmpeg binary, cannot start it...
-            raise VideoUnavailable(f"ffmpeg could not be started ({type(exc).__name__}: "
-                                   f"{exc})") from exc
-        writer.start()
-        every = max(1, plan.n_frames // 100)
-        qpos, adr = data.qpos, plan.qpos_adr
+        writer = _start_writer(tmp_mp4, tmp_gif, gif_stride, gif_size, fps, width, height)
         t0 = time.perf_counter()
-        for k in range(plan.n_frames):
-            qpos[adr] = plan.qpos[k]
-            _pose(mujoco, model, data)
-            off.update(data, cam)
-            _draw_overlays(writer_geoms, plan, k, scratch)
-            frame = writer.free.get()
-            if writer.error is not None:
-                raise writer.error
-            off.render(frame, plan.text(k))
-            writer.todo.put((k, frame))
-            if progress is not None and ((k + 1) % every == 0 or k + 1 == plan.n_frames):
-                progress(k + 1, plan.n_frames)
+        _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progress)
         writer.todo.put(None)
         writer.join()
         if writer.error is not None:
             raise writer.error
-        writer.finish()
         render_s = time.perf_counter() - t0
-        if tmp_gif is not None:
-            _save_gif(writer.gif_frames, tmp_gif, 1000.0 * gif_stride / fps)
         if tmp_mp4 is not None:
             os.replace(tmp_mp4, mp4_path)
             tmp_mp4 = None
@@ -662,42 +784,34 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
             tmp_gif = None
     except BaseException as exc:
         if writer is not None:
-            if writer.is_alive():
-                writer.todo.put(None)
-                writer.join(timeout=60)
-            try:
-                writer.finish()
-            except Exception:
-                pass
-            if exc is writer.error and isinstance(exc, Exception):
+            writer.stop()
+            if (exc is writer.error and isinstance(exc, Exception)
+                    and not isinstance(exc, VideoUnavailable)):
                 raise VideoUnavailable(f"the video encoder failed: {exc}") from exc
         raise
     finally:
         for tmp in (tmp_mp4, tmp_gif):
             if tmp is not None:
                 Path(tmp).unlink(missing_ok=True)
-    encoder = "GIF only (Pillow)"
-    if mp4_path is not None:
-        import imageio_ffmpeg
-
-        encoder = (f"libx264 (preset {X264_PRESET}, crf {X264_CRF}, yuv420p) via "
-                   f"imageio-ffmpeg {imageio_ffmpeg.__version__}")
     return VideoResult(
         frames=plan.n_frames, width=width, height=height, fps=fps,
         path=str(mp4_path) if mp4_path is not None else None,
         gif_path=str(gif_path) if gif_path is not None else None,
-        gif_frames=len(writer.gif_frames), render_fps=plan.n_frames / render_s,
-        wall_s=time.perf_counter() - t_setup, setup_s=t0 - t_setup, encoder=encoder,
-        gl_backend=_imported_backend() or "default (glfw)", overlay=writer_geoms.mode)
+        gif_frames=writer.gif_frames, render_fps=plan.n_frames / render_s,
+        wall_s=time.perf_counter() - t_setup, setup_s=t0 - t_setup,
+        encoder=_encoder_label(mp4_path is not None),
+        gl_backend=_imported_backend() or "default (glfw)", overlay=geoms.mode)
 
 
-def _save_gif(frames: list, path: Path, frame_ms: float) -> None:
-    """GIF with frame durations rounded to the format's 10 ms units."""
-    if not frames:
-        raise VideoUnavailable("no frames for the GIF")
-    duration = max(20, int(round(frame_ms / 10.0)) * 10)
-    frames[0].save(str(path), format="GIF", save_all=True, append_images=frames[1:],
-                   duration=duration, loop=0, optimize=False, disposal=1)
+def _encoder_label(mp4: bool) -> str:
+    """What wrote the files, with versions (``VideoResult["encoder"]``)."""
+    import imageio
+
+    if not mp4:
+        return f"GIF only (imageio {imageio.__version__}, pillow plugin)"
+    return (f"libx264 (preset {X264_PRESET}, crf {X264_CRF}, yuv420p, {X264_THREADS} "
+            f"threads) via imageio {imageio.__version__} (ffmpeg plugin, imageio-ffmpeg "
+            f"{_require_imageio_ffmpeg().__version__})")
 
 
 # ---- synthetic record for the benchmark ------------------------------------------------------

@@ -233,23 +233,103 @@ def test_video_contract(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "w" / "summary.json").is_file()
 
 
-def test_no_gl_backend_run_completes_without_video(tmp_path):
-    """A machine where GL cannot work (here: MUJOCO_GL=osmesa without libOSMesa)."""
-    import os
-    # (mujoco's own import sets PYOPENGL_PLATFORM in this process; a fresh machine has none)
-    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"} | {"MUJOCO_GL": "osmesa"}
-    from robots_nash.glbackend import library_loadable
-    if library_loadable("osmesa"):
-        pytest.skip("libOSMesa loads here: osmesa is not a broken backend on this machine")
-    common = [sys.executable, "-m", "robots_nash", "run", str(PAPER), "--set", "simulation.duration_s=0.3"]
-    ideal = ["--set", "simulation.plant=ideal"]
-    r = subprocess.run(common + ideal + ["--out", str(tmp_path / "a")], env=env, capture_output=True, text=True)
-    assert r.returncode == 0 and "video skipped: no OpenGL context" in r.stdout and "Traceback" not in r.stderr
-    assert (tmp_path / "a" / "summary.json").is_file() and not (tmp_path / "a" / "video.mp4").exists()
-    r = subprocess.run(common + ideal + ["--out", str(tmp_path / "b"), "--require-video"], env=env,
-                       capture_output=True, text=True)
-    assert r.returncode == 4 and "--require-video" in r.stderr and "Traceback" not in r.stderr
-    # the MuJoCo plant itself cannot load: a clear invalid-input error, nothing written
-    r = subprocess.run(common + ["--out", str(tmp_path / "c")], env=env, capture_output=True, text=True)
-    assert r.returncode == 2 and "simulation.plant" in r.stderr and "MUJOCO_GL" in r.stderr
-    assert "Traceback" not in r.stderr and not (tmp_path / "c").exists()
+# ---- GL: what we promise, each broken state built by the test itself -------------------------
+COVERAGE = ROOT / "scenarios" / "coverage.toml"
+SHORT = ["--set", "simulation.duration_s=0.5"]
+GL_LIBS = {"egl": "EGL", "osmesa": "OSMesa"}
+
+
+def gl_env(**overrides) -> dict:
+    """This process's environment with ``overrides``; PYOPENGL_PLATFORM dropped unless given
+    (``import mujoco`` in the test process set it, a fresh shell has none)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}
+    return env | overrides
+
+
+def no_context_env(tmp_path: Path, state: str) -> dict:
+    """An environment where ``import mujoco`` works but no OpenGL context can be made.
+
+    ``egl`` / ``osmesa``: that backend, with its library hidden by empty files of every name
+    PyOpenGL and ctypes try, first on LD_LIBRARY_PATH (glibc's loader stops at the first
+    file of a name, "file too short"), so it fails the same way on a machine that has the
+    library. ``off``: MUJOCO_GL disables OpenGL.
+    """
+    if state == "off":
+        return gl_env(MUJOCO_GL="off")
+    hide = tmp_path / "hidden_libs"
+    hide.mkdir(exist_ok=True)
+    for suffix in ["", *(f".{i}" for i in range(10))]:
+        (hide / f"lib{GL_LIBS[state]}.so{suffix}").touch()
+    path = os.pathsep.join(p for p in (str(hide), os.environ.get("LD_LIBRARY_PATH")) if p)
+    return gl_env(MUJOCO_GL=state, PYOPENGL_PLATFORM=state, LD_LIBRARY_PATH=path)
+
+
+PROBE_CONTEXT = """
+import mujoco
+model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
+try:
+    mujoco.Renderer(model, 16, 16).close()
+except Exception as exc:
+    print("no context:", type(exc).__name__)
+else:
+    print("context made")
+"""
+
+
+def assert_import_works_but_no_context(env: dict) -> None:
+    """The premise of a test: ``import mujoco`` works, ``mujoco.Renderer`` fails."""
+    r = subprocess.run([sys.executable, "-c", PROBE_CONTEXT], env=env, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.startswith("no context:"), r.stdout + r.stderr
+
+
+def run_cli(env: dict, *args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "robots_nash", "run", *map(str, args)], env=env,
+                          cwd=cwd, capture_output=True, text=True, timeout=180)
+
+
+@pytest.mark.parametrize("state", ["egl", "osmesa", "off"])
+def test_mujoco_plant_run_without_gl_context_writes_everything_but_the_video(tmp_path, state):
+    """Physics never needs GL; without a context the run says why and exits 0."""
+    env = no_context_env(tmp_path, state)
+    assert_import_works_but_no_context(env)
+    out = tmp_path / "out"
+    r = run_cli(env, COVERAGE, "--out", out, *SHORT)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "warning: video skipped: no OpenGL context" in r.stderr
+    assert f"MUJOCO_GL={state}" in r.stderr
+    assert "plant mujoco" in r.stdout and "video skipped: no OpenGL context" in r.stdout
+    assert {p.name for p in out.iterdir()} == set(RUN_FILES)  # no video, no temporary file
+    assert json.loads((out / "summary.json").read_text())["final_time_s"] == pytest.approx(0.5)
+
+
+def test_require_video_without_gl_context_exits_4_and_keeps_outputs(tmp_path):
+    env = no_context_env(tmp_path, "osmesa")
+    out = tmp_path / "out"
+    r = run_cli(env, COVERAGE, "--out", out, "--require-video", *SHORT)
+    assert r.returncode == 4, r.stderr
+    assert "error: --require-video: the video could not be written: no OpenGL context" in r.stderr
+    assert "MUJOCO_GL=osmesa" in r.stderr and "Traceback" not in r.stderr
+    assert {p.name for p in out.iterdir()} == set(RUN_FILES)
+
+
+@pytest.mark.parametrize("extra", [[], ["--no-video"]])
+def test_mujoco_gl_that_breaks_import_exits_2_and_writes_nothing(tmp_path, extra):
+    """MUJOCO_GL=bogus: MuJoCo refuses it at import (on every machine), so the MuJoCo plant
+    cannot be made: invalid input, before anything is written."""
+    env = gl_env(MUJOCO_GL="bogus")
+    r = run_cli(env, COVERAGE, "--out", tmp_path / "out", *extra, *SHORT, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "simulation.plant" in r.stderr and "MUJOCO_GL='bogus'" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert listing(tmp_path) == set()
+
+
+def test_ideal_plant_with_mujoco_gl_that_breaks_import_skips_only_the_video(tmp_path):
+    """The ideal plant needs no MuJoCo: the same MUJOCO_GL only costs the video."""
+    r = run_cli(gl_env(MUJOCO_GL="bogus"), COVERAGE, "--out", tmp_path / "out", *SHORT,
+                "--set", "simulation.plant=ideal")
+    assert r.returncode == 0, r.stderr
+    assert "warning: video skipped:" in r.stderr and "MUJOCO_GL='bogus'" in r.stderr
+    assert {p.name for p in (tmp_path / "out").iterdir()} == set(RUN_FILES)

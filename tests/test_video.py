@@ -19,7 +19,6 @@ import imageio.v3 as iio  # noqa: E402
 import imageio_ffmpeg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-from PIL import Image  # noqa: E402
 
 from robots_nash import graphs, video  # noqa: E402
 from robots_nash.communication import Continuous, DynamicEvent  # noqa: E402
@@ -79,10 +78,36 @@ def stationary_record(events: EventLog | None = None, T: float = 2.0) -> RunReco
 
 
 def read_meta(path: Path) -> dict:
+    """Codec, pixel format, size and frame rate of the video stream of ``path`` (ffprobe-like)."""
     gen = imageio_ffmpeg.read_frames(str(path))
     meta = next(gen)
     gen.close()
     return meta
+
+
+def read_mp4(path: Path) -> np.ndarray:
+    """Every frame of an MP4, (n, H, W, 3) uint8, through imageio's ffmpeg plugin."""
+    return iio.imread(path, plugin="FFMPEG", index=None)
+
+
+def read_gif(path: Path) -> tuple[np.ndarray, dict]:
+    """(frames (n, H, W, 3), metadata of frame 0) of a GIF."""
+    frames = iio.imread(path, plugin="pillow", index=None, mode="RGB")
+    return frames, iio.immeta(path, plugin="pillow", index=0)
+
+
+def no_context_env(tmp_path: Path, backend: str) -> dict:
+    """``import mujoco`` works, no context can be made: ``backend``'s library is hidden by
+    empty files of every name PyOpenGL and ctypes try, first on LD_LIBRARY_PATH (glibc stops
+    at the first file of a name), also on a machine that has the library."""
+    hide = tmp_path / "hidden_libs"
+    hide.mkdir(exist_ok=True)
+    lib = {"egl": "EGL", "osmesa": "OSMesa"}[backend]
+    for suffix in ["", *(f".{i}" for i in range(10))]:
+        (hide / f"lib{lib}.so{suffix}").touch()
+    path = os.pathsep.join(p for p in (str(hide), os.environ.get("LD_LIBRARY_PATH")) if p)
+    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}
+    return env | {"MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend, "LD_LIBRARY_PATH": path}
 
 
 # ---- glbackend ------------------------------------------------------------------------------
@@ -101,14 +126,15 @@ def test_choose_backend_respects_user_and_detects_libraries():
     assert choose_backend(env) == ("osmesa" if library_loadable("osmesa") else None)
 
 
-def test_backend_problem_predicts_import_failures():
+def test_backend_problem_predicts_missing_contexts():
     assert "not a valid value" in backend_problem({"MUJOCO_GL": "bogus"})
+    assert "import mujoco" in backend_problem({"MUJOCO_GL": "bogus"})
     assert "disables" in backend_problem({"MUJOCO_GL": "off"})
     for name, lib in (("egl", "libEGL"), ("osmesa", "libOSMesa")):
         problem = backend_problem({"MUJOCO_GL": name})
         assert (problem is None) == library_loadable(name)
         if problem:
-            assert lib in problem and "import mujoco" in problem
+            assert lib in problem and "no OpenGL context" in problem
     if library_loadable("egl"):
         assert "PYOPENGL_PLATFORM" in backend_problem({"MUJOCO_GL": "egl",
                                                        "PYOPENGL_PLATFORM": "osmesa"})
@@ -124,20 +150,25 @@ def test_core_and_video_import_without_gl():
     assert res.stdout.strip() == "False"
 
 
-def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path):
-    """A real broken backend: osmesa without libOSMesa makes `import mujoco` itself fail; on a
-    machine that has libOSMesa, a PYOPENGL_PLATFORM mismatch breaks context creation."""
-    env = dict(os.environ, MUJOCO_GL="osmesa")
-    env.pop("PYOPENGL_PLATFORM", None)
-    if library_loadable("osmesa"):
-        env.update(MUJOCO_GL="egl", PYOPENGL_PLATFORM="osmesa")
+@pytest.mark.parametrize("backend", ["egl", "osmesa"])
+def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path, backend):
+    """``import mujoco`` works (PyOpenGL 4) but the backend's library is hidden: the physics
+    runs, the video raises VideoUnavailable naming MUJOCO_GL, nothing is written."""
+    env = no_context_env(tmp_path, backend)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
     code = textwrap.dedent(f"""
         import json
+        import mujoco
         from robots_nash.glbackend import gl_status
+        from robots_nash.scene import build_scene
         from robots_nash.video import VideoUnavailable, _synthetic_record, write_video
+        scene = build_scene(3, 2)
+        data = mujoco.MjData(scene.model)
+        mujoco.mj_step(scene.model, data)  # physics needs no GL
         rec = _synthetic_record(3, 0.5)
         try:
-            write_video(rec, {str(tmp_path / 'v.mp4')!r}, fps=10, width=64, height=48)
+            write_video(rec, {str(out_dir / 'v.mp4')!r}, fps=10, width=64, height=48)
             out = {{"raised": False}}
         except VideoUnavailable as exc:
             out = {{"raised": True, "msg": str(exc)}}
@@ -149,9 +180,9 @@ def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path):
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["raised"], out
-    assert "MUJOCO_GL" in out["msg"] or "PYOPENGL_PLATFORM" in out["msg"]
+    assert out["msg"].startswith("no OpenGL context") and f"MUJOCO_GL={backend}" in out["msg"]
     assert out["status"][0] is False and out["status"][1] == out["msg"]
-    assert list(tmp_path.iterdir()) == []  # nothing written, not even a temp file
+    assert list(out_dir.iterdir()) == []  # nothing written, not even a temp file
 
 
 def test_no_context_raises_video_unavailable(monkeypatch, tmp_path):
@@ -209,7 +240,7 @@ def test_mp4_frames_size_codec(coverage_video):
     meta = read_meta(out / "video.mp4")
     assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
     assert tuple(meta["size"]) == (W, H) and meta["fps"] == pytest.approx(FPS)
-    frames = iio.imread(out / "video.mp4")
+    frames = read_mp4(out / "video.mp4")
     assert frames.shape == (n, H, W, 3)
     assert calls[-1] == (n, n) and len(calls) <= 101
     assert sorted(p.name for p in out.iterdir()) == ["video.gif", "video.mp4"]  # no temp files
@@ -218,10 +249,70 @@ def test_mp4_frames_size_codec(coverage_video):
 @needs_gl
 def test_gif_written(coverage_video):
     res, out, _ = coverage_video
-    with Image.open(out / "video.gif") as gif:
-        assert gif.n_frames == res["gif_frames"] == res["frames"]  # 10 fps: every frame
-        assert gif.size == (W, H)
-        assert gif.info["duration"] == 100 and gif.info["duration"] % 10 == 0
+    gif, meta = read_gif(out / "video.gif")
+    assert gif.shape == (res["gif_frames"], H, W, 3) and res["gif_frames"] == res["frames"]
+    assert meta["duration"] == 100 and meta["loop"] == 0  # 10 fps, loops forever
+    # same orientation and picture as the MP4 (rows arrive bottom-up: both writers flip)
+    mp4 = read_mp4(out / "video.mp4").astype(float)
+    diff = np.abs(gif.astype(float) - mp4).mean(axis=(1, 2, 3))
+    assert diff.max() < 6.0, diff.max()
+    assert np.abs(gif[0, ::-1].astype(float) - mp4[0]).mean() > 3 * diff[0]
+
+
+@needs_gl
+def test_same_frames_give_byte_identical_files(coverage, tmp_path):
+    """Deterministic output: libx264 runs a fixed number of threads (its bytes depend on the
+    thread count), ultrafast, crf 23 (its settings are in the stream's SEI); the GIF too."""
+    rec, graph, _ = coverage
+    for name in ("a", "b"):
+        write_video(rec, tmp_path / f"{name}.mp4", graph=graph, fps=FPS, width=W, height=H,
+                    gif_path=tmp_path / f"{name}.gif")
+    for ext in ("mp4", "gif"):
+        assert (tmp_path / f"a.{ext}").read_bytes() == (tmp_path / f"b.{ext}").read_bytes()
+    sei = (tmp_path / "a.mp4").read_bytes()
+    assert b"x264 - core" in sei and b"cabac=0 " in sei  # ultrafast: no CABAC
+    assert f"threads={video.X264_THREADS} ".encode() in sei
+    assert b"crf=23.0" in sei
+
+
+@needs_gl
+def test_gif_is_scaled_and_flipped_like_the_mp4(tmp_path):
+    """A 640 x 480 video gets a 480 x 360 GIF of the same picture."""
+    rec = stationary_record(T=0.3)
+    res = write_video(rec, tmp_path / "v.mp4", fps=FPS, width=640, height=480,
+                      gif_path=tmp_path / "v.gif")
+    gif, _ = read_gif(tmp_path / "v.gif")
+    assert gif.shape == (res["gif_frames"], 360, 480, 3) and res["gif_frames"] == 4
+    mp4 = read_mp4(tmp_path / "v.mp4")[0].astype(float)
+    small = mp4.reshape(120, 4, 160, 4, 3).mean(axis=(1, 3))  # 4x4 blocks of both: 160 x 120
+    gif_small = gif[0].astype(float).reshape(120, 3, 160, 3, 3).mean(axis=(1, 3))
+    assert np.abs(gif_small - small).mean() < 4.0
+    assert np.abs(gif_small[::-1] - small).mean() > 10.0
+
+
+@needs_gl
+def test_encoding_runs_in_the_writer_thread(monkeypatch, tmp_path):
+    """Encoding overlaps rendering: the render thread only queues frames."""
+    import threading
+
+    threads = set()
+    write = video._Mp4Sink.write
+
+    def spy(self, frame):
+        threads.add(threading.current_thread().name)
+        write(self, frame)
+
+    monkeypatch.setattr(video._Mp4Sink, "write", spy)
+    write_video(stationary_record(T=0.3), tmp_path / "v.mp4", fps=FPS, width=64, height=48)
+    assert threads == {"robots_nash-video-writer"}
+
+
+@needs_gl
+def test_missing_imageio_ffmpeg_is_video_unavailable(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # `import` raises ImportError
+    with pytest.raises(VideoUnavailable, match="pip install imageio-ffmpeg"):
+        write_video(stationary_record(T=0.2), tmp_path / "v.mp4", fps=FPS, width=64, height=48)
+    assert list(tmp_path.iterdir()) == []
 
 
 def changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
@@ -232,11 +323,11 @@ def changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
 @needs_gl
 def test_frames_differ_when_robots_move(coverage_video, tmp_path):
     _, out, _ = coverage_video
-    moving = iio.imread(out / "video.mp4")
+    moving = read_mp4(out / "video.mp4")
     assert changed_pixels(moving[-1], moving[0]) > 300
     assert all(changed_pixels(moving[k + 1], moving[k]) > 20 for k in range(5))
     write_video(stationary_record(), tmp_path / "still.mp4", fps=FPS, width=W, height=H)
-    still = iio.imread(tmp_path / "still.mp4")
+    still = read_mp4(tmp_path / "still.mp4")
     # only the text box (the time) changes: nothing below it
     below = slice(H // 2, H)
     assert changed_pixels(still[-1, below], still[1, below]) <= 2
@@ -252,7 +343,7 @@ def test_flash_visible_at_broadcast(tmp_path):
     scene = build_scene(4, 2, ne_positions=TARGETS, arena_half_size_m=1.6)
     write_video(rec, tmp_path / "flash.mp4", scene=scene, fps=FPS, width=W, height=H,
                 flash_s=0.2)
-    frames = iio.imread(tmp_path / "flash.mp4").astype(float)
+    frames = read_mp4(tmp_path / "flash.mp4").astype(float)
     # pixel of robot 0 in the orthographic top view
     px = H / (2 * scene.arena_half_size_m)
     xy = scene.world_positions(rec.positions[0])[0, :2]
@@ -291,9 +382,9 @@ def test_cli_contract_gif_only_and_cournot_continuous(tmp_path):
                       ne_positions=ne, graph=graphs.ring(5))
     assert Path(res) == tmp_path / "video.gif" and res["path"] is None
     assert res["frames"] == int(np.floor(1.0 * 20 / 2.0)) + 1
-    with Image.open(tmp_path / "video.gif") as gif:
-        assert gif.n_frames == res["gif_frames"] == 6  # every 2nd of 11 frames (10 per s)
-        assert gif.info["duration"] == 100
+    gif, meta = read_gif(tmp_path / "video.gif")
+    assert len(gif) == res["gif_frames"] == 6  # every 2nd of 11 frames (10 per s)
+    assert meta["duration"] == 100
     assert [p.name for p in tmp_path.iterdir()] == ["video.gif"]
 
 
