@@ -1,6 +1,6 @@
 """``python -m robots_nash``: the same command line as ``robots-nash``."""
 import sys
 
-from .cli import main
+from .app.cli import main
 
 sys.exit(main())

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["AssumptionError", "DivergenceError", "ParameterError", "RobotsNashError"]
+
 
 class RobotsNashError(Exception):
     """Base class of every error this package raises on purpose."""

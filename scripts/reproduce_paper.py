@@ -5,7 +5,7 @@ Usage: python scripts/reproduce_paper.py [--horizon 15] [--long 120]
 Prints: the Table 2 analogue over the paper's horizon, next to the paper's numbers; the
 time and broadcasts each scheme needs to reach 1e-2 and 1e-3 of the NE; the periodic
 stability limit for dt = 0.01 and 0.001 s, decided from growth rates: the spectral radius
-of the linearised one-period map (robots_nash.theory) next to a bisection on multiples of dt
+of the linearised one-period map (robots_nash.model.theory) next to a bisection on multiples of dt
 by the growth rate fitted to simulated runs, and tau of Theorem 2.
 """
 from __future__ import annotations
@@ -16,11 +16,12 @@ import math
 
 import numpy as np
 
-from robots_nash import graphs, theory
-from robots_nash.communication import Continuous, DynamicEvent, Periodic, StaticEvent
-from robots_nash.games import CournotGame
-from robots_nash.nash import solve_nash
-from robots_nash.simulate import simulate
+from robots_nash import graphs
+from robots_nash.model import theory
+from robots_nash.model.communication import Continuous, DynamicEvent, Periodic, StaticEvent
+from robots_nash.model.games import CournotGame
+from robots_nash.model.nash import solve_nash
+from robots_nash.sim.simulation import simulate
 
 PAPER_TABLE2 = {"events": [78, 81, 88, 92, 84], "min": [0.05, 0.05, 0.04, 0.05, 0.05],
                 "mean": [0.1906, 0.1848, 0.1686, 0.1628, 0.1783], "max": [0.62, 0.49, 0.52, 0.34, 0.53]}
@@ -65,7 +66,7 @@ def growth_rate(period: float, dt: float, horizon: float = 60.0, eps: float = 1e
     The run starts near the NE with every mode excited: x(0) = x* + eps N(0, 1) and
     estimates x(0) + eps N(0, 1) (seeded). The paper's x^i_j(0) = 0 would not do: it has
     no component along the estimate mode that loses stability first (see
-    robots_nash.theory.grounded_consensus_period_limit), which then grows from round-off
+    robots_nash.model.theory.grounded_consensus_period_limit), which then grows from round-off
     only. The deviation ||(x - x*, v, x^i_j - x*_j)|| is taken just after each broadcast;
     a least-squares line through its log over the second half of the horizon (or, when it
     grows, of the time until it reaches 1000 eps, still linear) gives the rate.

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from robots_nash import graphs
-from robots_nash.games import CournotGame
-from robots_nash.nash import solve_nash
+from robots_nash.model.games import CournotGame
+from robots_nash.model.nash import solve_nash
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,7 @@
 
 Written from the paper, agent by agent with dense matrices and explicit sums, sharing no
 code with robots_nash's loop except the game's smooth gradient (its numpy definition) and
-the plant formula. Faults follow the documented model (robots_nash.network): per directed
+the plant formula. Faults follow the documented model (robots_nash.model.network): per directed
 edge e = (i, j) agent i holds r_ij, the last value of j's that arrived; the message j sends
 on e at step s is lost when u0 < loss and otherwise arrives d = lo + floor(u1 (hi - lo + 1))
 steps later, with u0, u1 the counter-based draws below; values are rounded to the quantum.

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robots_nash.config import load_setup
+from robots_nash.app.config import load_setup
+from robots_nash.app.outputs import RUN_FILES
 from robots_nash.errors import DivergenceError
-from robots_nash.outputs import RUN_FILES
 
 ROOT = Path(__file__).parent.parent
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"
@@ -165,8 +165,8 @@ def test_period_half_a_second_diverges(tmp_path):
     assert {p.name for p in out.iterdir()} == set(RUN_FILES)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("robots_nash.video") is not None,
-                    reason="robots_nash.video exists: the video is available")
+@pytest.mark.skipif(importlib.util.find_spec("robots_nash.render.video") is not None,
+                    reason="robots_nash.render.video exists: the video is available")
 def test_require_video_without_writer_is_invalid(tmp_path):
     res = cli("run", PAPER, "--require-video", "--out", tmp_path / "o", *FAST, cwd=tmp_path)
     assert res.returncode == 2 and "--require-video" in res.stderr
@@ -186,7 +186,7 @@ def test_console_script_matches_module():
 
 
 class FakeVideo:
-    """Stands in for robots_nash.video: records the calls, or refuses like a GL-less machine."""
+    """Stands in for robots_nash.render.video: records the calls, or refuses like a GL-less machine."""
 
     class VideoUnavailable(RuntimeError):
         pass
@@ -205,9 +205,9 @@ class FakeVideo:
 
 
 def test_video_contract(tmp_path, monkeypatch, capsys):
-    from robots_nash import cli as cli_module
+    from robots_nash.app import cli as cli_module
     fake = FakeVideo()
-    monkeypatch.setitem(sys.modules, "robots_nash.video", fake)
+    monkeypatch.setitem(sys.modules, "robots_nash.render.video", fake)
     import robots_nash
     monkeypatch.setattr(robots_nash, "video", fake, raising=False)
     out = tmp_path / "v"
@@ -224,7 +224,7 @@ def test_video_contract(tmp_path, monkeypatch, capsys):
     assert "video: " in capsys.readouterr().out
 
     refusing = FakeVideo(fail=True)
-    monkeypatch.setitem(sys.modules, "robots_nash.video", refusing)
+    monkeypatch.setitem(sys.modules, "robots_nash.render.video", refusing)
     monkeypatch.setattr(robots_nash, "video", refusing, raising=False)
     args = ["run", str(PAPER), "--out", str(tmp_path / "w"), "--set", "simulation.duration_s=0.1"]
     assert cli_module.main(args) == 0

@@ -5,9 +5,16 @@ import numpy as np
 import pytest
 
 from robots_nash import graphs
-from robots_nash.config import (PAPER_COURNOT, ScenarioError, build_setup, load_scenario,
-                                load_setup, parse_override, validate_scenario)
-from robots_nash.games import CournotGame
+from robots_nash.app.config import (
+    PAPER_COURNOT,
+    ScenarioError,
+    build_setup,
+    load_scenario,
+    load_setup,
+    parse_override,
+    validate_scenario,
+)
+from robots_nash.model.games import CournotGame
 
 SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.toml"))
 PAPER = Path(__file__).parent.parent / "scenarios" / "cournot_paper.toml"
@@ -133,10 +140,10 @@ def test_coverage_ring_ne_is_the_symmetric_circle():
 def test_explicit_edges_and_adjacency_build_the_ring():
     L = graphs.ring(5).laplacian
     edges = [[i, (i + 1) % 5] for i in range(5)]
-    by_edges = load_setup(PAPER, ["graph={kind = 'explicit', edges = %s}" % edges]).graph
+    by_edges = load_setup(PAPER, [f"graph={{kind = 'explicit', edges = {edges}}}"]).graph
     np.testing.assert_array_equal(by_edges.laplacian, L)
     A = (np.diag(np.diag(L)) - L).astype(int).tolist()
-    by_adj = load_setup(PAPER, ["graph={kind = 'explicit', adjacency = %s}" % A]).graph
+    by_adj = load_setup(PAPER, [f"graph={{kind = 'explicit', adjacency = {A}}}"]).graph
     np.testing.assert_array_equal(by_adj.laplacian, L)
 
 

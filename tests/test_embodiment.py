@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from robots_nash import graphs
-from robots_nash.communication import Continuous, DynamicEvent, Periodic
-from robots_nash.games import CournotGame, CoverageGame
-from robots_nash.mujoco_plant import MuJoCoPlant
-from robots_nash.nash import solve_nash
-from robots_nash.simulate import simulate
+from robots_nash.model.communication import Continuous, DynamicEvent, Periodic
+from robots_nash.model.games import CournotGame, CoverageGame
+from robots_nash.model.nash import solve_nash
+from robots_nash.physics.mujoco_plant import MuJoCoPlant
+from robots_nash.sim.simulation import simulate
 
 DT = 0.01
 COURNOT_SCALE = 0.1  # metres per Cournot strategy unit (x* ~ 14..31 -> 1.4..3.1 m)
@@ -142,7 +142,7 @@ def test_collisions_keep_robots_apart():
 def test_coverage_scenario_is_the_demo_game():
     from pathlib import Path
 
-    from robots_nash.config import load_setup
+    from robots_nash.app.config import load_setup
     setup = load_setup(Path(__file__).parent.parent / "scenarios" / "coverage.toml")
     demo = CoverageGame.demo()
     np.testing.assert_allclose(setup.game.targets, demo.targets)

@@ -1,5 +1,5 @@
 """Property-based fuzzing of scenario files: every malformed or hostile document is refused
-with the project's own :class:`~robots_nash.config.ScenarioError`, whose every line reads
+with the project's own :class:`~robots_nash.app.config.ScenarioError`, whose every line reads
 ``"<file>: <field.path>: expected ..."`` -- never another exception, never a hang, never a
 large allocation.
 
@@ -27,10 +27,22 @@ import tomli_w
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from robots_nash.config import (MAX_PROBLEMS, CournotConfig, CoverageConfig, FaultsConfig,
-                                OutputConfig, PlantConfig, RuleConfig, Scenario, ScenarioError,
-                                SimulationConfig, CommunicationConfig, RingGraph, load_setup,
-                                solver_tolerance)
+from robots_nash.app.config import (
+    MAX_PROBLEMS,
+    CommunicationConfig,
+    CournotConfig,
+    CoverageConfig,
+    FaultsConfig,
+    OutputConfig,
+    PlantConfig,
+    RingGraph,
+    RuleConfig,
+    Scenario,
+    ScenarioError,
+    SimulationConfig,
+    load_setup,
+    solver_tolerance,
+)
 
 ROOT = Path(__file__).parent.parent
 SCEN = ROOT / "scenarios"
@@ -657,7 +669,7 @@ def test_in_range_documents_load_or_are_refused_cleanly(fuzz_dir, doc):
 def test_propose_gains_theorem4_with_tiny_theta():
     """Found by fuzzing: Theorem 4's alpha_min could be negative (sqrt of a negative)."""
     from robots_nash import graphs
-    from robots_nash.theory import propose_gains, theorem4
+    from robots_nash.model.theory import propose_gains, theorem4
     G = graphs.ring(3)
     p = propose_gains("4", theta=0.015625, w=0.015625, graph=G)
     assert p["alpha"] > 1 and theorem4(p["k"], p["alpha"], 0.015625, 0.015625, G).holds

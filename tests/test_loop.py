@@ -6,18 +6,18 @@ own ``mj_step`` through the bindings against the compiled C call.
 """
 import numpy as np
 import pytest
-
 from reference_loop import reference_run
+
 from robots_nash import graphs
-from robots_nash.communication import DynamicEvent, Periodic, Scheme, make_scheme
 from robots_nash.errors import DivergenceError, ParameterError
-from robots_nash.games import GAME_PYTHON, CournotGame, CoverageGame
-from robots_nash.mujoco_plant import MuJoCoPlant, c_step_handles
-from robots_nash.network import Faults
-from robots_nash.nash import solve_nash
-from robots_nash.plant import IdealPlant
-from robots_nash.simulate import Simulation, simulate
+from robots_nash.model.communication import DynamicEvent, Periodic, Scheme, make_scheme
+from robots_nash.model.games import GAME_PYTHON, CournotGame, CoverageGame
+from robots_nash.model.nash import solve_nash
+from robots_nash.model.network import Faults
+from robots_nash.physics.mujoco_plant import MuJoCoPlant, c_step_handles
 from robots_nash.sim import loop
+from robots_nash.sim.plant import IdealPlant
+from robots_nash.sim.simulation import Simulation, simulate
 
 DT = 0.01
 

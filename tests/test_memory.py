@@ -4,9 +4,9 @@ import tracemalloc
 import numpy as np
 
 from robots_nash import graphs
-from robots_nash.communication import DynamicEvent
-from robots_nash.games import CoverageGame
-from robots_nash.simulate import simulate
+from robots_nash.model.communication import DynamicEvent
+from robots_nash.model.games import CoverageGame
+from robots_nash.sim.simulation import simulate
 
 BOUND_BYTES = 40 * 2**20  # stated bound for N = 100: 40 MiB of Python-tracked allocations
 

@@ -1,4 +1,4 @@
-"""Tests of robots_nash.mujoco_plant: MuJoCo against the exact double integrator, and the knobs."""
+"""Tests of robots_nash.physics.mujoco_plant: MuJoCo against the exact double integrator, and the knobs."""
 from __future__ import annotations
 
 import os
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from robots_nash.errors import ParameterError
-from robots_nash.mujoco_plant import MuJoCoPlant, make_mujoco_plant
-from robots_nash.plant import IdealPlant, Plant
+from robots_nash.physics.mujoco_plant import MuJoCoPlant, make_mujoco_plant
+from robots_nash.sim.plant import IdealPlant, Plant
 
 CASES = [(2, 1.0, None), (2, 0.37, [1.0, -2.0]), (1, 2.5, 0.3)]  # (dim, scale, offset)
 N, DT, H = 5, 0.05, 0.01  # agents, control period (s), MuJoCo timestep (s)
@@ -249,7 +249,7 @@ def test_imports_and_runs_without_gl():
     ``MUJOCO_GL=disable`` no GL library is ever loaded.)"""
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
     env["MUJOCO_GL"] = "disable"
-    code = ("import os, numpy as np; from robots_nash.mujoco_plant import MuJoCoPlant; "
+    code = ("import os, numpy as np; from robots_nash.physics.mujoco_plant import MuJoCoPlant; "
             "p = MuJoCoPlant.build(2, 2); p.apply(np.ones((2, 2))); p.step(0.1); "
             "assert os.environ['MUJOCO_GL'] == 'disable'; assert np.all(p.positions() > 0)")
     subprocess.run([sys.executable, "-c", code], check=True, env=env,

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from robots_nash.errors import RobotsNashError
-from robots_nash.games import CournotGame, CoverageGame
-from robots_nash.nash import solve_nash
+from robots_nash.model.games import CournotGame, CoverageGame
+from robots_nash.model.nash import solve_nash
 
 
 def test_decoupled_cournot_closed_form():
@@ -70,7 +70,7 @@ def test_solver_reports_non_convergence():
 
 
 def test_quadratic_game_linear_solve(rng):
-    from robots_nash.games import QuadraticGame
+    from robots_nash.model.games import QuadraticGame
     N, n = 4, 2
     B = rng.normal(size=(N * n, N * n))
     M = B @ B.T + 2 * np.eye(N * n)
@@ -103,7 +103,7 @@ def test_bad_game_parameters(make, match):
 
 
 def test_quadratic_game_cost_matches_its_definition(rng):
-    from robots_nash.games import QuadraticGame
+    from robots_nash.model.games import QuadraticGame
     N, n = 3, 2
     M = rng.normal(size=(N * n, N * n))
     for i in range(N):

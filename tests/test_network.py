@@ -2,11 +2,10 @@
 import numpy as np
 import pytest
 
-from robots_nash import graphs
-from robots_nash.communication import DynamicEvent, Periodic
 from robots_nash.errors import ParameterError
-from robots_nash.network import Faults
-from robots_nash.simulate import Simulation, simulate
+from robots_nash.model.communication import DynamicEvent, Periodic
+from robots_nash.model.network import Faults
+from robots_nash.sim.simulation import Simulation, simulate
 
 
 def test_faults_off_is_the_perfect_network(paper_game, ring5):

@@ -39,7 +39,7 @@ def test_wheel_holds_every_module_and_the_mjcf_files(wheel):
 def test_a_scene_loads_from_the_unpacked_wheel(wheel, tmp_path):
     zipfile.ZipFile(wheel).extractall(tmp_path)
     code = (
-        "import robots_nash, robots_nash.mjcf, robots_nash.scene as s\n"
+        "import robots_nash, robots_nash.mjcf, robots_nash.physics.scene as s\n"
         "from pathlib import Path\n"
         "assert Path(robots_nash.__file__).is_relative_to(Path(sys.argv[1])), robots_nash.__file__\n"
         "assert Path(robots_nash.mjcf.__file__).is_relative_to(Path(sys.argv[1])), robots_nash.mjcf.__file__\n"

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from robots_nash import plots, tables
-from robots_nash.outputs import events_csv, json_safe, output_batch
-from robots_nash.record import EventLog, RunRecord
+from robots_nash.app import plots, tables
+from robots_nash.app.outputs import events_csv, json_safe, output_batch
+from robots_nash.sim.record import EventLog, RunRecord
 
 
 def record(agents, times, n_agents=3, every_step=False, T=1.0, dt=0.01, dim=1) -> RunRecord:

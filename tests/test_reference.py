@@ -3,14 +3,13 @@ import functools
 
 import numpy as np
 import pytest
+from reference_loop import reference_run
 
 from robots_nash import graphs
-from robots_nash.communication import make_scheme
-from robots_nash.games import CournotGame, CoverageGame, QuadraticGame
-from robots_nash.network import Faults
-from robots_nash.simulate import simulate
-
-from reference_loop import reference_run
+from robots_nash.model.communication import make_scheme
+from robots_nash.model.games import CournotGame, CoverageGame, QuadraticGame
+from robots_nash.model.network import Faults
+from robots_nash.sim.simulation import simulate
 
 
 def games_and_graphs():
@@ -19,11 +18,13 @@ def games_and_graphs():
     yield "coverage", CoverageGame.demo(), graphs.ring(8), 3.0, 3.0
     M = rng.normal(size=(8, 8)) * 0.2 + np.eye(8) * 2
     for i in range(4):
-        M[2 * i:2 * i + 2, 2 * i:2 * i + 2] = 0.5 * (M[2 * i:2 * i + 2, 2 * i:2 * i + 2] + M[2 * i:2 * i + 2, 2 * i:2 * i + 2].T)
+        b = slice(2 * i, 2 * i + 2)
+        M[b, b] = 0.5 * (M[b, b] + M[b, b].T)
     yield "quadratic", QuadraticGame(M, rng.normal(size=(4, 2)), beta=0.3, centers=rng.normal(size=(4, 2)),
                                      x0=rng.normal(size=(4, 2))), graphs.star(4), 3.0, 2.0
-    yield "coverage-40", CoverageGame(targets=rng.uniform(-3, 3, (40, 2)), beta=0.4, gamma=1.0, kappa=1.0,
-                                      x0=rng.uniform(-3, 3, (40, 2))), graphs.random_connected(40, 0.1, seed=2), 3.0, 3.0
+    game = CoverageGame(targets=rng.uniform(-3, 3, (40, 2)), beta=0.4, gamma=1.0, kappa=1.0,
+                        x0=rng.uniform(-3, 3, (40, 2)))
+    yield "coverage-40", game, graphs.random_connected(40, 0.1, seed=2), 3.0, 3.0
 
 
 CASES = {c[0]: c for c in games_and_graphs()}

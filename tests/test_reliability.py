@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robots_nash import cli as cli_module
-from robots_nash import outputs, plots
-from robots_nash.config import ScenarioError, load_setup
-from robots_nash.outputs import RUN_FILES, ZIP_EPOCH
+from robots_nash.app import cli as cli_module
+from robots_nash.app import outputs, plots
+from robots_nash.app.config import ScenarioError, load_setup
+from robots_nash.app.outputs import RUN_FILES, ZIP_EPOCH
 
 ROOT = Path(__file__).parent.parent
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"

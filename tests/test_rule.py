@@ -4,9 +4,9 @@ import pytest
 
 from robots_nash import graphs
 from robots_nash.errors import ParameterError
-from robots_nash.games import CoverageGame
-from robots_nash.communication import Continuous
-from robots_nash.rule import StrategyRule
+from robots_nash.model.communication import Continuous
+from robots_nash.model.games import CoverageGame
+from robots_nash.model.rule import StrategyRule
 from robots_nash.sim import phases as ph
 from robots_nash.sim.simulation import Simulation, build_net
 

@@ -1,4 +1,4 @@
-"""Tests of robots_nash.scene: naming, colours, determinism, marker placement, knobs, input checks."""
+"""Tests of robots_nash.physics.scene: naming, colours, determinism, marker placement, knobs, input checks."""
 from __future__ import annotations
 
 import re
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from robots_nash.errors import ParameterError
-from robots_nash.scene import build_scene, palette
+from robots_nash.physics.scene import build_scene, palette
 
 OBJ = mujoco.mjtObj
 

@@ -3,15 +3,15 @@ import math
 
 import numpy as np
 import pytest
+from reference_loop import explicit_subgradient
 from scipy.integrate import solve_ivp
 
-from reference_loop import explicit_subgradient
 from robots_nash import graphs
-from robots_nash.communication import Continuous, DynamicEvent, Periodic, StaticEvent, make_scheme
 from robots_nash.errors import DivergenceError, ParameterError
-from robots_nash.games import CoverageGame
-from robots_nash.plant import IdealPlant
-from robots_nash.simulate import simulate
+from robots_nash.model.communication import Continuous, DynamicEvent, Periodic, StaticEvent, make_scheme
+from robots_nash.model.games import CoverageGame
+from robots_nash.sim.plant import IdealPlant
+from robots_nash.sim.simulation import simulate
 
 DT = 0.01
 
@@ -173,7 +173,7 @@ def demo_coverage():
 
 
 def test_implicit_kink_parks_exactly_explicit_chatters():
-    from robots_nash.nash import solve_nash
+    from robots_nash.model.nash import solve_nash
     g = demo_coverage()
     ne = solve_nash(g)
     parked = ne.on_kink

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from robots_nash import bench, sweep
+from robots_nash.app import bench, sweep
 
 ROOT = Path(__file__).parent.parent
 PAPER = str(ROOT / "scenarios" / "cournot_paper.toml")
@@ -96,7 +96,7 @@ def test_unknown_engine_is_a_sweep_error():
 
 
 def test_sweep_validates_every_point_first():
-    from robots_nash.config import ScenarioError
+    from robots_nash.app.config import ScenarioError
     with pytest.raises(ScenarioError, match="communication.rho"):
         sweep.run_sweep(PAPER, ["communication.rho=1,-3"], sets=SETS)
 

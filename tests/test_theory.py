@@ -5,12 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from robots_nash import graphs, theory
-from robots_nash.communication import Periodic
+from robots_nash import graphs
 from robots_nash.errors import DivergenceError, ParameterError
-from robots_nash.games import CournotGame, CoverageGame
-from robots_nash.nash import solve_nash
-from robots_nash.simulate import simulate
+from robots_nash.model import theory
+from robots_nash.model.communication import Periodic
+from robots_nash.model.games import CournotGame, CoverageGame
+from robots_nash.model.nash import solve_nash
+from robots_nash.sim.simulation import simulate
 
 
 def test_constants_near_origin_match_paper(paper_game):

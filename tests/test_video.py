@@ -1,9 +1,9 @@
-"""Off-screen video export (robots_nash.video) and the GL backend choice (robots_nash.glbackend).
+"""Off-screen video export (robots_nash.render.video) and the GL backend choice (robots_nash.render.glbackend).
 
 Rendering tests need an OpenGL context; they are skipped only when gl_status() says there is
 none (they run with EGL on the project machines).
 """
-from robots_nash.glbackend import backend_problem, choose_backend, gl_status, library_loadable
+from robots_nash.render.glbackend import backend_problem, choose_backend, gl_status, library_loadable
 
 choose_backend()  # before anything imports mujoco
 
@@ -20,14 +20,15 @@ import imageio_ffmpeg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from robots_nash import graphs, video  # noqa: E402
-from robots_nash.communication import Continuous, DynamicEvent  # noqa: E402
+from robots_nash import graphs  # noqa: E402
 from robots_nash.errors import ParameterError, RobotsNashError  # noqa: E402
-from robots_nash.games import CournotGame, CoverageGame  # noqa: E402
-from robots_nash.nash import solve_nash  # noqa: E402
-from robots_nash.record import EventLog, RunRecord  # noqa: E402
-from robots_nash.simulate import simulate  # noqa: E402
-from robots_nash.video import VideoUnavailable, benchmark_render, write_video  # noqa: E402
+from robots_nash.model.communication import Continuous, DynamicEvent  # noqa: E402
+from robots_nash.model.games import CournotGame, CoverageGame  # noqa: E402
+from robots_nash.model.nash import solve_nash  # noqa: E402
+from robots_nash.render import video  # noqa: E402
+from robots_nash.render.video import VideoUnavailable, benchmark_render, write_video  # noqa: E402
+from robots_nash.sim.record import EventLog, RunRecord  # noqa: E402
+from robots_nash.sim.simulation import simulate  # noqa: E402
 
 GL_OK, GL_REASON = gl_status()
 needs_gl = pytest.mark.skipif(not GL_OK, reason=f"no OpenGL context: {GL_REASON}")
@@ -141,8 +142,8 @@ def test_backend_problem_predicts_missing_contexts():
 
 
 def test_core_and_video_import_without_gl():
-    code = ("import sys, robots_nash.video, robots_nash.glbackend, robots_nash.simulate, "
-            "robots_nash.cli; print('mujoco' in sys.modules)")
+    code = ("import sys, robots_nash.render.video, robots_nash.render.glbackend, robots_nash.sim.simulation, "
+            "robots_nash.app.cli; print('mujoco' in sys.modules)")
     env = dict(os.environ, MUJOCO_GL="bogus")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          cwd=ROOT, timeout=60)
@@ -160,9 +161,9 @@ def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path, backend):
     code = textwrap.dedent(f"""
         import json
         import mujoco
-        from robots_nash.glbackend import gl_status
-        from robots_nash.scene import build_scene
-        from robots_nash.video import VideoUnavailable, _synthetic_record, write_video
+        from robots_nash.render.glbackend import gl_status
+        from robots_nash.physics.scene import build_scene
+        from robots_nash.render.video import VideoUnavailable, _synthetic_record, write_video
         scene = build_scene(3, 2)
         data = mujoco.MjData(scene.model)
         mujoco.mj_step(scene.model, data)  # physics needs no GL
@@ -186,7 +187,7 @@ def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path, backend):
 
 
 def test_no_context_raises_video_unavailable(monkeypatch, tmp_path):
-    from robots_nash import glbackend
+    from robots_nash.render import glbackend
 
     monkeypatch.setattr(glbackend, "_status", glbackend._status)  # restored afterwards
     rec = stationary_record(T=0.5)
@@ -336,7 +337,7 @@ def test_frames_differ_when_robots_move(coverage_video, tmp_path):
 
 @needs_gl
 def test_flash_visible_at_broadcast(tmp_path):
-    from robots_nash.scene import build_scene
+    from robots_nash.physics.scene import build_scene
 
     events = EventLog(4, np.array([0]), np.array([1.0]), 0.01, n_steps=200)
     rec = stationary_record(events)
@@ -411,13 +412,13 @@ def test_overlay_geoms_vectorised_path_matches_mujoco():
     """The fast geom writer passes its own field-by-field check against mjv_initGeom."""
     import mujoco
 
-    from robots_nash import video_overlay
-    from robots_nash.scene import build_scene
+    from robots_nash.physics.scene import build_scene
+    from robots_nash.render import overlay as video_overlay
 
     scene = build_scene(3, 2)
     off = video._make_offscreen(mujoco, scene.model, 64, 48, max_geom=200)
     try:
-        writer = video_overlay._GeomWriter(mujoco, off.scene)
+        writer = video_overlay.GeomWriter(mujoco, off.scene)
         assert writer.mode == "vectorised"
         a, b = np.zeros((2, 3)), np.array([[1.0, 0, 0], [0, 2.0, 0]])
         pos, mat, L = video_overlay._segments(a, b)

@@ -3,8 +3,8 @@
 Each NamedTuple groups what one part of the loop owns (:mod:`robots_nash.sim.phases` reads
 them, :mod:`robots_nash.sim.loop` drives them). Arrays are float64 unless said, C-contiguous;
 N agents, n = dim, W = N n (an estimate vector), E directed edges. Integer fields are int64.
-Games, schemes and plants contribute their own forms (:class:`~robots_nash.games.GameForm`,
-:class:`~robots_nash.communication.SchemeForm`, :class:`~robots_nash.plant.PlantForm`).
+Games, schemes and plants contribute their own forms (:class:`~robots_nash.model.games.GameForm`,
+:class:`~robots_nash.model.communication.SchemeForm`, :class:`~robots_nash.sim.plant.PlantForm`).
 """
 from __future__ import annotations
 

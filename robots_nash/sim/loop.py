@@ -22,12 +22,12 @@ calls the Python method and calls :func:`advance` again, which resumes in the sa
 """
 from __future__ import annotations
 
-from ..communication import SCHEME_EVENT, SCHEME_PYTHON
-from ..compiled import njit
-from ..games import GAME_PYTHON
-from ..plant import PLANT_PYTHON
+from ..model.communication import SCHEME_EVENT, SCHEME_PYTHON
+from ..model.compiled import njit
+from ..model.games import GAME_PYTHON
 from . import phases as ph
 from .forms import Counter
+from .plant import PLANT_PYTHON
 
 __all__ = ["DIVERGED", "EVENTS_FULL", "FINISHED", "NEED_DECISION", "NEED_GRADIENT", "NEED_PLANT_STEP",
            "NEED_SCHEME_ADVANCE", "QUEUE_FULL", "RUNNING", "advance"]

@@ -2,8 +2,8 @@
 
 :mod:`robots_nash.sim.loop` calls these in order (see its docstring). Every function works on
 the typed state of :mod:`robots_nash.sim.forms` and the objects' own forms
-(:class:`~robots_nash.games.GameForm`, :class:`~robots_nash.communication.SchemeForm`,
-:class:`~robots_nash.plant.PlantForm`); rows are indexed, never sliced (a view per agent costs
+(:class:`~robots_nash.model.games.GameForm`, :class:`~robots_nash.model.communication.SchemeForm`,
+:class:`~robots_nash.sim.plant.PlantForm`); rows are indexed, never sliced (a view per agent costs
 reference counting). Estimate arrays are (N, W) with W = N n: row i is agent i's estimate vector
 ``x^i``, its own block ``x^i_i`` at columns ``i n .. i n + n - 1``.
 
@@ -28,11 +28,11 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
-from ..communication import SCHEME_CONTINUOUS, SCHEME_EVENT, SCHEME_PERIODIC, SCHEME_STATIC
-from ..compiled import njit
-from ..games import GAME_LINEAR
-from ..plant import PLANT_C_STEP, PLANT_IDEAL
+from ..model.communication import SCHEME_CONTINUOUS, SCHEME_EVENT, SCHEME_PERIODIC, SCHEME_STATIC
+from ..model.compiled import njit
+from ..model.games import GAME_LINEAR
 from .forms import Counter
+from .plant import PLANT_C_STEP, PLANT_IDEAL
 
 __all__ = ["call_c_step", "fault_uniform", "mix64"]
 
@@ -48,7 +48,7 @@ def call_c_step(typingctx, fptr, a, b):
     """Call ``void f(void *a, void *b)`` given the three addresses as integers.
 
     The loop steps MuJoCo with it (``mj_step(model, data)``, the addresses from
-    :func:`robots_nash.mujoco_plant.c_step_handles`); nothing here knows MuJoCo.
+    :func:`robots_nash.physics.mujoco_plant.c_step_handles`); nothing here knows MuJoCo.
     """
     sig = types.void(types.uintp, types.uintp, types.uintp)
 
@@ -236,7 +236,7 @@ def game_gradient(s, par, game, store, work):
     """``grad_i = grad_{x_i} f_i(x_i, x^i_-i)`` of a compiled game, into ``work.grad``.
 
     Aggregative: ``lin_i x_i + quad_i x_i^2 + ws sum_j x^i_j + wq sum_j ||x^i_j||^2 + const_i``;
-    linear: ``sum_j M_ij x^i_j + const_i`` (:class:`~robots_nash.games.GameForm`).
+    linear: ``sum_j M_ij x^i_j + const_i`` (:class:`~robots_nash.model.games.GameForm`).
     """
     x, grad, wbuf = work.x, work.grad, work.wbuf
     N, n = x.shape

@@ -3,7 +3,7 @@
 :class:`Simulation` owns the typed state of a run (:mod:`robots_nash.sim.forms`), advances it
 with the one compiled loop (:func:`robots_nash.sim.loop.advance`), answers the loop's hook
 requests for Python objects (a game, scheme or plant of your own), and offers read-only views
-of the state, control overrides, pushes and the :class:`~robots_nash.record.RunRecord` so far.
+of the state, control overrides, pushes and the :class:`~robots_nash.sim.record.RunRecord` so far.
 :func:`simulate` is a thin call of it.
 """
 from __future__ import annotations
@@ -13,17 +13,17 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..communication import SCHEME_PYTHON, Scheme
 from ..errors import DivergenceError, ParameterError
-from ..games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
-from ..graphs import Graph
-from ..network import Faults
-from ..plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
-from ..record import EventLog, RunRecord
-from ..rule import StrategyRule, check_positive
+from ..model.communication import SCHEME_PYTHON, Scheme
+from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
+from ..model.graphs import Graph
+from ..model.network import Faults
+from ..model.rule import StrategyRule, check_positive
 from . import loop as L
 from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
+from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
+from .record import EventLog, RunRecord
 
 __all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RunOptions", "Simulation", "initial_estimates", "simulate"]
 
@@ -60,7 +60,7 @@ class RunOptions:
     kink : {"implicit", "explicit"}
         Subgradient selection at kinks in the sampled loop (:func:`robots_nash.sim.phases.pull_control`).
     faults : Faults
-        Communication faults (loss, delay, quantisation), see :class:`robots_nash.network.Faults`.
+        Communication faults (loss, delay, quantisation), see :class:`robots_nash.model.network.Faults`.
     estimates : {"lazy", "eager"}
         Estimate store; default lazy for aggregative games with at least ``LAZY_MIN_AGENTS``
         agents, eager otherwise. Both give the same trajectory up to rounding.
@@ -208,11 +208,11 @@ class Simulation:
     k, alpha : float
         Rule gains, both > 0 (1/s).
     scheme : Scheme
-        Communication scheme (:mod:`robots_nash.communication`).
+        Communication scheme (:mod:`robots_nash.model.communication`).
     duration_s, dt_s : float
         Horizon and step (s); ``duration_s / dt_s`` is rounded to whole steps.
     plant : Plant, optional
-        Defaults to :class:`~robots_nash.plant.IdealPlant`.
+        Defaults to :class:`~robots_nash.sim.plant.IdealPlant`.
     options : RunOptions, optional
         Initial state, recording, faults, kink selection, estimate store.
     **option_fields
@@ -540,7 +540,7 @@ class Simulation:
 
     # ---- the record ----------------------------------------------------------------------------
     def record(self) -> RunRecord:
-        """The :class:`~robots_nash.record.RunRecord` of everything so far (copies)."""
+        """The :class:`~robots_nash.sim.record.RunRecord` of everything so far (copies)."""
         ctr, rec, par = self._ctr, self._rec, self._par
         s, r, e_r = int(ctr[Counter.STEP]), int(ctr[Counter.REC]), int(ctr[Counter.EST])
         times, pos, vel = rec.times[:r].copy(), rec.pos[:r].copy(), rec.vel[:r].copy()

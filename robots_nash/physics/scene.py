@@ -26,7 +26,10 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
+
+__all__ = ["GHOST_ALPHA", "INTEGRATORS", "MJCF_PACKAGE", "SceneInfo", "SceneOptions", "TAB10", "TARGET_ALPHA",
+           "TOP_ASPECT", "build_scene", "mjcf_text", "palette"]
 
 #: The package that holds the MJCF templates (the repository's top-level ``mjcf/``, shipped
 #: in the wheel as ``robots_nash.mjcf``).

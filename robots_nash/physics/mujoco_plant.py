@@ -1,9 +1,9 @@
-"""The MuJoCo plant: N point-mass robots driven through :class:`robots_nash.plant.Plant`.
+"""The MuJoCo plant: N point-mass robots driven through :class:`robots_nash.sim.plant.Plant`.
 
 Everything crossing this boundary is in strategy units; MuJoCo works in metres with
 ``qpos = scale * x + offset``, ``qvel = scale * v`` and ``qacc = scale * u`` (motor gear
 ``mass * scale``, so ``ctrl = u``). With RK4, no realism knob on and the control held over a
-step, this reproduces :class:`robots_nash.plant.IdealPlant` to rounding error.
+step, this reproduces :class:`robots_nash.sim.plant.IdealPlant` to rounding error.
 
 This module never creates a GL context or renderer.
 """
@@ -17,10 +17,13 @@ import os
 import mujoco
 import numpy as np
 
-from .errors import ParameterError
-from .compiled import overridden
-from .plant import PLANT_C_STEP, PlantForm, check_state_shape
+from ..errors import ParameterError
+from ..model.compiled import overridden
+from ..sim.plant import PLANT_C_STEP, PlantForm, check_state_shape
 from .scene import SceneInfo, build_scene
+
+__all__ = ["DT_RTOL", "MAX_TIMESTEP_S", "MuJoCoPlant", "SCENE_OPTIONS", "c_step_handles", "make_mujoco_plant",
+           "mj_step_address"]
 
 DT_RTOL = 1e-9  # relative slack when checking that dt is a multiple of the timestep
 MAX_TIMESTEP_S = 0.01  # make_mujoco_plant splits each simulation step into substeps <= this
@@ -29,7 +32,7 @@ SCENE_OPTIONS = ("scale", "offset", "integrator", "ctrl_limit", "damping", "fric
 
 
 class MuJoCoPlant:
-    """Plant backed by a compiled robot scene (see :func:`robots_nash.scene.build_scene`).
+    """Plant backed by a compiled robot scene (see :func:`robots_nash.physics.scene.build_scene`).
 
     Parameters
     ----------
@@ -65,8 +68,8 @@ class MuJoCoPlant:
         self.reset(self._x, self._v)
 
     @classmethod
-    def build(cls, n_agents: int, dim: int, **scene_kwargs) -> "MuJoCoPlant":
-        """Build the scene with :func:`robots_nash.scene.build_scene` and wrap it."""
+    def build(cls, n_agents: int, dim: int, **scene_kwargs) -> MuJoCoPlant:
+        """Build the scene with :func:`robots_nash.physics.scene.build_scene` and wrap it."""
         return cls(build_scene(n_agents, dim, **scene_kwargs))
 
     @property
@@ -193,7 +196,7 @@ def c_step_handles(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int
     handles = (fn, getattr(model, "_address", None), getattr(data, "_address", None))
     if not all(isinstance(h, int) and h > 0 for h in handles):
         raise RuntimeError(f"MuJoCo {mujoco.__version__}: the bindings no longer expose integer "
-                           f"MjModel/MjData addresses ({handles!r}); robots_nash.mujoco_plant.c_step_handles "
+                           f"MjModel/MjData addresses ({handles!r}); robots_nash.physics.mujoco_plant.c_step_handles "
                            "needs updating for this release")
     return handles
 
@@ -208,12 +211,12 @@ def make_mujoco_plant(n_agents: int, dim: int, options: object, *, dt_s: float,
         N and n.
     options : object
         Has (some of) the attributes named in ``SCENE_OPTIONS`` (e.g. the scenario's
-        ``PlantConfig``); those present are passed to :func:`robots_nash.scene.build_scene`.
+        ``PlantConfig``); those present are passed to :func:`robots_nash.physics.scene.build_scene`.
     dt_s : float
         The simulator's step (s). The MuJoCo timestep is ``dt_s / ceil(dt_s / 0.01)``, so
         ``step(dt_s)`` is an exact number of substeps of at most 10 ms.
     **scene_kwargs
-        Further :func:`~robots_nash.scene.build_scene` arguments (``ne_positions``,
+        Further :func:`~robots_nash.physics.scene.build_scene` arguments (``ne_positions``,
         ``targets``, ``colors``...).
     """
     if not (np.isfinite(dt_s) and dt_s > 0):
@@ -230,7 +233,8 @@ def mj_step_address() -> int | None:
     Checked by comparing the library's version string with the bindings'.
     """
     here = os.path.dirname(mujoco.__file__)
-    candidates = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
+    candidates = sorted(glob.glob(os.path.join(here, "libmujoco.so*"))
+                        + glob.glob(os.path.join(here, "libmujoco*.dylib"))
                         + glob.glob(os.path.join(here, "mujoco.dll")))
     for path in candidates:
         try:

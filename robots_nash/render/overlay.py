@@ -1,8 +1,8 @@
 """Per-frame plan and overlay geoms of the video (trails, graph edges, broadcast flashes, text).
 
-Everything drawn in a frame is precomputed by :class:`_Plan` (vectorised, before rendering);
-:class:`_GeomWriter` writes the overlay geoms into MuJoCo's ``MjvScene`` in bulk. Used by
-:mod:`robots_nash.video`; nothing here creates a GL context.
+Everything drawn in a frame is precomputed by :class:`Plan` (vectorised, before rendering);
+:class:`GeomWriter` writes the overlay geoms into MuJoCo's ``MjvScene`` in bulk. Used by
+:mod:`robots_nash.render.video`; nothing here creates a GL context.
 """
 from __future__ import annotations
 
@@ -11,7 +11,10 @@ import math
 
 import numpy as np
 
-from .record import EventLog
+from ..sim.record import EventLog
+
+__all__ = ["EDGE_RGBA", "EMISSION", "FLASH_RGB", "GLOW_ALPHA", "GeomWriter", "MAX_TRAIL_GEOMS", "Plan",
+           "TEXT_LABELS", "TRAIL_ALPHA", "TRAIL_SEGMENTS", "draw_overlays", "make_scratch"]
 
 EDGE_RGBA = (0.45, 0.47, 0.50, 1.0)  # opaque: cheaper to render than blended lines
 FLASH_RGB = (1.0, 0.85, 0.15)
@@ -23,7 +26,7 @@ TEXT_LABELS = "time\nerror max|x_i - x_i*|\nbroadcasts"
 EMISSION = {"line": 1.0, "sphere": 0.6, "ellipsoid": 0.8}  # overlay geoms glow a little
 
 # ---- per-frame plan (all vectorised, before rendering) --------------------------------------
-class _Plan:
+class Plan:
     """Everything drawn in each frame, precomputed."""
 
     def __init__(self, scene, record, times, positions, graph, *, fps, speed, trail_s,
@@ -152,7 +155,7 @@ _SCALAR_FIELDS = ("type", "dataid", "objtype", "objid", "category", "matid", "te
 _ARRAY_FIELDS = ("size", "pos", "mat", "rgba", "texrepeat")
 
 
-class _GeomWriter:
+class GeomWriter:
     """Appends overlay geoms to ``MjvScene.geoms`` after ``update_scene``.
 
     Fast path: a numpy view of the C array of ``mjvGeom`` (its stride and field offsets read
@@ -311,7 +314,7 @@ def _same_geom(g, ref) -> bool:
     return True
 
 
-def _draw_overlays(writer: _GeomWriter, plan: _Plan, k: int, scratch: dict) -> None:
+def draw_overlays(writer: GeomWriter, plan: Plan, k: int, scratch: dict) -> None:
     """Trails, edges and flashes of frame ``k``."""
     P = plan.world[k]  # (N, 3)
     N, r = plan.N, plan.r
@@ -362,7 +365,7 @@ def _draw_overlays(writer: _GeomWriter, plan: _Plan, k: int, scratch: dict) -> N
             writer.add("ellipsoid", P[on], scratch["eye"][:on.size], size, rgba)
 
 
-def _scratch(plan: _Plan, width: int) -> dict:
+def make_scratch(plan: Plan, width: int) -> dict:
     N, r = plan.N, plan.r
     lw = max(1.0, width / 640.0)
     head = np.empty((N, 4))

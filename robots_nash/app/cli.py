@@ -23,7 +23,7 @@ every failing condition with both sides. The conditions are sufficient, not nece
 
 Interrupts: the first SIGINT / SIGTERM stops the command (further ones are ignored while
 it cleans up). Outputs are written all at once at the end (see
-:func:`robots_nash.outputs.output_batch`), so an interrupted run leaves its output
+:func:`robots_nash.app.outputs.output_batch`), so an interrupted run leaves its output
 directory as it was: no partial file, no temporary file, no new empty directory.
 """
 from __future__ import annotations
@@ -41,8 +41,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import DivergenceError, RobotsNashError
 from .config import PAPER_CONSTANTS, ScenarioError, Setup, load_setup
-from .errors import DivergenceError, RobotsNashError
+
+__all__ = ["EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO", "InputError",
+           "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "build_parser", "cmd_bench", "cmd_check", "cmd_compare",
+           "cmd_run", "cmd_show", "cmd_sweep", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
 #: After SIGINT / SIGTERM the exit code is 128 + the signal number: 130 / 143.
@@ -133,9 +137,9 @@ def _print_ne(setup: Setup) -> None:
 def _video_module():
     """``(write_video, VideoUnavailable, None)`` or ``(None, None, reason)``."""
     try:
-        from . import video
+        from ..render import video
     except ImportError as exc:
-        return None, None, f"robots_nash.video could not be imported ({exc})"
+        return None, None, f"robots_nash.render.video could not be imported ({exc})"
     unavailable = getattr(video, "VideoUnavailable", RuntimeError)
     return video.write_video, unavailable, None
 
@@ -143,7 +147,7 @@ def _video_module():
 def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[list[Path], str]:
     """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``); ``(paths, reason skipped)``.
 
-    One call of :func:`robots_nash.video.write_video` renders the run once and writes both;
+    One call of :func:`robots_nash.render.video.write_video` renders the run once and writes both;
     it raises ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason.
     """
     o = setup.scenario.output

@@ -8,7 +8,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from .record import RunRecord
+from ..sim.record import RunRecord
+
+__all__ = ["TOLERANCES", "compare_table", "convergence_facts", "table2"]
 
 #: Error tolerances (strategy units) of the comparison table.
 TOLERANCES = (1e-2, 1e-3)

@@ -1,4 +1,4 @@
-"""Reading, overriding and validating scenario files (see :mod:`robots_nash.config`)."""
+"""Reading, overriding and validating scenario files (see :mod:`robots_nash.app.config`)."""
 from __future__ import annotations
 
 import copy

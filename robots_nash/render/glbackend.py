@@ -44,6 +44,9 @@ import sys
 import warnings
 from collections.abc import MutableMapping
 
+__all__ = ["FIX", "HEADLESS", "backend_problem", "choose_backend", "gl_status", "imported_backend",
+           "library_loadable", "note_failure"]
+
 #: Headless backends in order of preference, with the shared libraries each one loads.
 HEADLESS = ("egl", "osmesa")
 _LIBS = {"egl": ("EGL", ("libEGL.so.1", "libEGL.so")),
@@ -78,7 +81,7 @@ def library_loadable(backend: str) -> bool:
     return False
 
 
-def _imported_backend() -> str | None:
+def imported_backend() -> str | None:
     """The ``MUJOCO_GL`` value mujoco was imported with, if it already is (else None)."""
     gl_context = sys.modules.get("mujoco.rendering.classic.gl_context")
     if gl_context is not None:
@@ -102,7 +105,7 @@ def choose_backend(environ: MutableMapping[str, str] = os.environ) -> str | None
     is written and the value mujoco was imported with is returned (None for its default).
     """
     if "mujoco" in sys.modules and environ is os.environ:
-        return _imported_backend()
+        return imported_backend()
     current = environ.get("MUJOCO_GL", "").strip().lower()
     if current:
         return current
@@ -182,7 +185,7 @@ def _fix(current: str = "") -> str:
     usable = [b for b in HEADLESS if b != current and library_loadable(b)]
     if usable:
         return (f"set MUJOCO_GL={usable[0]} before mujoco is first imported (its library "
-                f"loads on this machine; robots_nash.glbackend.choose_backend() does that)")
+                f"loads on this machine; robots_nash.render.glbackend.choose_backend() does that)")
     return FIX
 
 
@@ -195,7 +198,7 @@ def _describe(backend: str) -> str:
 def _probe() -> tuple[bool, str, bool]:
     """(ok, reason, final): final once mujoco was imported (or its import failed)."""
     imported = "mujoco" in sys.modules and "mujoco.rendering.classic.gl_context" in sys.modules
-    backend = (_imported_backend() if imported
+    backend = (imported_backend() if imported
                else os.environ.get("MUJOCO_GL", "").strip().lower()) or ""
     label = f"MUJOCO_GL={backend}" if backend else "MUJOCO_GL unset"
     if not imported:

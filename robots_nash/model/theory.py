@@ -23,7 +23,7 @@ Periodic sampling
 Theorem 2's ``tau`` is sufficient (and undefined for the paper's gains). The necessary and
 sufficient local answer is the spectral radius ``rho(Delta)`` of the loop's one-period map
 linearised at the NE (:func:`linearise_sampled_loop`, :meth:`LoopLinearisation.spectral_radius`):
-exactly the discrete step :mod:`robots_nash.simulate` performs with the ideal plant, the
+exactly the discrete step :mod:`robots_nash.sim.simulation` performs with the ideal plant, the
 smooth gradient by central differences, the nonsmooth pull by its exact derivative
 (:func:`pull_derivative`). :func:`periodic_stability_limit` finds where ``rho`` crosses 1
 and sets it beside the consensus bounds :func:`consensus_period_limit` and
@@ -38,10 +38,18 @@ from functools import cached_property
 import numpy as np
 from scipy.optimize import brentq
 
-from .errors import ParameterError
+from ..errors import ParameterError
 from .games import Game
 from .graphs import Graph
 from .nash import solve_nash
+
+__all__ = ["Condition", "Constants", "LINEARISATION_MAX_STATES", "LoopLinearisation", "PeriodicLimit",
+           "TheoremCheck", "TheoryReport", "augmented_jacobian_norm", "consensus_period_limit",
+           "default_max_period", "default_region", "estimate_constants", "estimate_gradient_jacobian",
+           "event_betas", "grounded_consensus_period_limit", "linearise_sampled_loop",
+           "periodic_linearisation_summary", "periodic_spectral_radius", "periodic_stability_limit",
+           "periodic_text", "propose_gains", "pseudo_gradient_jacobian", "pull_derivative", "tau_bound", "theorem1",
+           "theorem2", "theorem4", "theory_report"]
 
 
 # ---- constants -------------------------------------------------------------------------
@@ -417,7 +425,7 @@ def pull_derivative(game: Game, x: np.ndarray, dt_s: float, kink: str = "implici
 
 @dataclass
 class LoopLinearisation:
-    """The sampled loop of :mod:`robots_nash.simulate` linearised around the NE.
+    """The sampled loop of :mod:`robots_nash.sim.simulation` linearised around the NE.
 
     State ``z = (x, v, y, xh)``, flattened: strategies ``x`` (N n), velocities ``v`` (N n),
     the off-diagonal estimates ``y = (x^i_j)_{j != i}`` (N (N-1) n, row-major in (i, j, c))
@@ -594,7 +602,7 @@ def _rho(M: np.ndarray) -> float:
 def linearise_sampled_loop(game: Game, graph: Graph, k: float, alpha: float, dt_s: float,
                            nash_equilibrium: np.ndarray | None = None, kink: str = "implicit",
                            h: float = 1e-6) -> LoopLinearisation:
-    """Linearise the loop of :func:`robots_nash.simulate.simulate` (IdealPlant) at the NE.
+    """Linearise the loop of :func:`robots_nash.sim.simulation.simulate` (IdealPlant) at the NE.
 
     Per step, with ``xh`` held: ``w = -k v - g(x^i) - (alpha / k) R (L kron I) xh``,
     ``u = w - s`` (``s`` the pull selection, see :func:`pull_derivative`), the exact
@@ -610,7 +618,7 @@ def linearise_sampled_loop(game: Game, graph: Graph, k: float, alpha: float, dt_
     dt_s : float
         Loop step (s).
     nash_equilibrium : (N, n) array, optional
-        Defaults to :func:`~robots_nash.nash.solve_nash`.
+        Defaults to :func:`~robots_nash.model.nash.solve_nash`.
     kink : {"implicit", "explicit"}
         The rule's pull selection.
     h : float

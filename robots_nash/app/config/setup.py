@@ -1,4 +1,4 @@
-"""Building the core objects of a validated scenario (see :mod:`robots_nash.config`)."""
+"""Building the core objects of a validated scenario (see :mod:`robots_nash.app.config`)."""
 from __future__ import annotations
 
 import math
@@ -8,17 +8,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import graphs
-from ..communication import Scheme, make_scheme
-from ..errors import AssumptionError, ParameterError, RobotsNashError
-from ..games import CournotGame, CoverageGame, Game
-from ..graphs import Graph
-from ..nash import NashResult, solve_nash
-from ..network import Faults
-from ..plant import IdealPlant, Plant
-from ..record import RunRecord
-from ..simulate import simulate
-from ..theory import Constants, TheoryReport, estimate_constants, theory_report
+from ...errors import AssumptionError, ParameterError, RobotsNashError
+from ...model import graphs
+from ...model.communication import Scheme, make_scheme
+from ...model.games import CournotGame, CoverageGame, Game
+from ...model.graphs import Graph
+from ...model.nash import NashResult, solve_nash
+from ...model.network import Faults
+from ...model.theory import Constants, TheoryReport, estimate_constants, theory_report
+from ...sim.plant import IdealPlant, Plant
+from ...sim.record import RunRecord
+from ...sim.simulation import simulate
 from .loading import describe_value, graph_size, load_scenario
 from .schema import (
     MAX_CONDITION,
@@ -54,7 +54,7 @@ def _core_problem(section: str, exc: Exception, renames: dict[str, str] | None =
 
 
 def build_graph(g) -> Graph:
-    """The :class:`~robots_nash.graphs.Graph` of a validated ``[graph]`` table."""
+    """The :class:`~robots_nash.model.graphs.Graph` of a validated ``[graph]`` table."""
     weights = g.weights
     if isinstance(g, ExplicitGraph):
         n = graph_size(g)
@@ -79,7 +79,7 @@ def build_graph(g) -> Graph:
 
 
 def build_game(g) -> Game:
-    """The :class:`~robots_nash.games.Game` of a validated ``[game]`` table."""
+    """The :class:`~robots_nash.model.games.Game` of a validated ``[game]`` table."""
     if isinstance(g, CournotConfig):
         return CournotGame(delta=g.delta, beta=g.beta, gamma=g.gamma, c=g.c, p=g.p, a=g.a, x0=g.x0)
     return CoverageGame(targets=g.targets, beta=g.beta, gamma=g.gamma, kappa=g.kappa, x0=g.x0)
@@ -131,7 +131,7 @@ class Setup:
         """A fresh plant: ``"ideal"`` or ``"mujoco"`` (default: the scenario's).
 
         The MuJoCo plant gets every ``[plant]`` option (see
-        :func:`robots_nash.mujoco_plant.make_mujoco_plant`) and draws the NE ghosts and,
+        :func:`robots_nash.physics.mujoco_plant.make_mujoco_plant`) and draws the NE ghosts and,
         for coverage, the targets. Raises :class:`ScenarioError` if the scene refuses them.
         """
         kind = kind or self.scenario.simulation.plant
@@ -139,9 +139,9 @@ class Setup:
         if kind == "ideal":
             return IdealPlant(N, n)
         try:
-            from ..mujoco_plant import make_mujoco_plant  # lazy: MuJoCo only when asked for
+            from ...physics.mujoco_plant import make_mujoco_plant  # lazy: MuJoCo only when asked for
         except Exception as exc:  # a broken MUJOCO_GL makes `import mujoco` itself fail
-            from ..glbackend import backend_problem
+            from ...render.glbackend import backend_problem
             why = backend_problem() or f"{type(exc).__name__}: {exc}"
             raise ScenarioError(self.source, [
                 f"simulation.plant: expected a MuJoCo that imports (or plant = \"ideal\"), got: "
@@ -181,7 +181,7 @@ class Setup:
                         faults=self.faults())
 
     def faults(self) -> Faults | None:
-        """The ``[faults]`` table as :class:`~robots_nash.network.Faults` (None when absent)."""
+        """The ``[faults]`` table as :class:`~robots_nash.model.network.Faults` (None when absent)."""
         f = self.scenario.faults
         if f is None:
             return None
@@ -189,7 +189,7 @@ class Setup:
         return Faults(loss=f.loss, delay_steps=delay, quantum=f.quantum, seed=f.seed)
 
     def theory(self, constants: Constants | None = None) -> TheoryReport:
-        """:func:`~robots_nash.theory.theory_report` with the scenario's k, alpha, period_s.
+        """:func:`~robots_nash.model.theory.theory_report` with the scenario's k, alpha, period_s.
 
         Without ``constants`` the estimated ``w``, ``theta`` are used (computed once per
         setup, on the default region around x(0), the kinks and the NE).
@@ -304,7 +304,7 @@ def _no_ne_hint(game: Game) -> str:
 
 
 def solver_tolerance(game: Game) -> float:
-    """The NE certificate asked of :func:`~robots_nash.nash.solve_nash`: ``1e-12`` for
+    """The NE certificate asked of :func:`~robots_nash.model.nash.solve_nash`: ``1e-12`` for
     games whose gradient terms are at most ~100 (every shipped scenario), relative
     ``1e-14`` of that scale above it (an absolute 1e-12 is below float resolution when
     the terms are ~1e12). The scale is the largest of ``beta_i`` and ``|F|`` at 0, x(0)

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+__all__ = ["EventLog", "RunRecord"]
+
 
 @dataclass
 class EventLog:

@@ -20,18 +20,17 @@ value carries no information (this only matters for the static rule at exact con
 from __future__ import annotations
 
 import math
-from abc import ABC
 from typing import NamedTuple
 
 import numpy as np
 
+from ..errors import ParameterError
 from .compiled import overridden
-from .errors import ParameterError
 from .graphs import Graph
 from .rule import check_positive
 
-__all__ = ["SCHEME_CONTINUOUS", "SCHEME_EVENT", "SCHEME_PERIODIC", "SCHEME_PYTHON", "SCHEME_STATIC", "Continuous",
-           "DynamicEvent", "Periodic", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]
+__all__ = ["Continuous", "DynamicEvent", "Periodic", "SCHEME_CONTINUOUS", "SCHEME_EVENT", "SCHEME_PERIODIC",
+           "SCHEME_PYTHON", "SCHEME_STATIC", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]
 
 #: Kinds of :class:`SchemeForm`.
 SCHEME_CONTINUOUS, SCHEME_PERIODIC, SCHEME_EVENT, SCHEME_STATIC, SCHEME_PYTHON = range(5)
@@ -63,7 +62,7 @@ class SchemeForm(NamedTuple):
     eta: np.ndarray
 
 
-class Scheme(ABC):
+class Scheme:
     """Decides, each step, which agents broadcast.
 
     Subclass it for a scheme of your own and implement :meth:`decide`; the built-in schemes

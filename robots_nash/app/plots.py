@@ -1,7 +1,7 @@
 """Figures read from run records (matplotlib, Agg canvas; never pyplot's global state).
 
-Every function takes a :class:`~robots_nash.record.RunRecord` (or several) and returns a
-:class:`matplotlib.figure.Figure`; :mod:`robots_nash.outputs` saves them. Agents are
+Every function takes a :class:`~robots_nash.sim.record.RunRecord` (or several) and returns a
+:class:`matplotlib.figure.Figure`; :mod:`robots_nash.app.outputs` saves them. Agents are
 labelled 1..N, as in the paper's figures.
 """
 from __future__ import annotations
@@ -12,7 +12,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .record import RunRecord
+from ..sim.record import RunRecord
+
+__all__ = ["RUN_FIGURES", "TOLERANCES", "broadcasts", "compare", "error", "events", "strategies"]
 
 #: Tolerance lines drawn on error plots (strategy units).
 TOLERANCES = (1e-2, 1e-3)

@@ -16,8 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import RobotsNashError
+from ..errors import RobotsNashError
 from .games import Game
+
+__all__ = ["NashResult", "solve_nash"]
 
 
 @dataclass

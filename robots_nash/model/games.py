@@ -6,7 +6,7 @@ Every game here has costs of the form (Assumption 1)::
 
 with ``f_i`` smooth and ``h_i(x_i) = beta_i * ||x_i - c_i||`` a convex, nonsmooth
 "pull" towards ``c_i`` (``|x_i - c_i|`` for n = 1, the Euclidean norm for n > 1).
-The split is what the NE solver (:mod:`robots_nash.nash`, proximal splitting) needs;
+The split is what the NE solver (:mod:`robots_nash.model.nash`, proximal splitting) needs;
 the strategy-updating rule only needs a subgradient.
 
 Subgradient selection
@@ -33,10 +33,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..errors import ParameterError
 from .compiled import overridden
-from .errors import ParameterError
 
-__all__ = ["GAME_AGGREGATIVE", "GAME_LINEAR", "GAME_PYTHON", "CournotGame", "CoverageGame", "Game", "GameForm",
+__all__ = ["CournotGame", "CoverageGame", "GAME_AGGREGATIVE", "GAME_LINEAR", "GAME_PYTHON", "Game", "GameForm",
            "QuadraticGame", "own_entries"]
 
 #: Kinds of :class:`GameForm`: the loop's compiled gradient, or the game's Python hook.
@@ -71,7 +71,7 @@ class GameForm(NamedTuple):
     centers: np.ndarray
 
 
-def _form(game: "Game", kind: int, lin=None, quad=None, const=None, M=None, ws: float = 0.0,
+def _form(game: Game, kind: int, lin=None, quad=None, const=None, M=None, ws: float = 0.0,
           wq: float = 0.0) -> GameForm:
     N, n = game.n_agents, game.dim
     f64 = lambda a, shape: np.ascontiguousarray(np.zeros(shape) if a is None else a, dtype=float)  # noqa: E731
@@ -264,7 +264,7 @@ class CournotGame(Game):
         self._x0 = _as_points("x0", x0, n_agents, 1)
 
     @classmethod
-    def paper(cls) -> "CournotGame":
+    def paper(cls) -> CournotGame:
         """The five-agent game of Section V with its ``x(0) = [25, 30, 20, 30, 35]``."""
         return cls(delta=[5, 8, 6, 9, 7], beta=[12, 15, 8, 11, 13],
                    gamma=[0.4, 0.5, 0.5, 0.3, 0.3], c=[25, 48, 15, 30, 45],
@@ -334,7 +334,7 @@ class CoverageGame(Game):
         self._x0 = _as_points("x0", x0, self.n_agents, self.dim)
 
     @classmethod
-    def demo(cls) -> "CoverageGame":
+    def demo(cls) -> CoverageGame:
         """The default 8-robot demo (``scenarios/coverage.toml`` lists the same numbers).
 
         Targets on rays at 45 degree steps; robots 1, 3 and 6 (0-based) park exactly on their

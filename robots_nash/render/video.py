@@ -1,7 +1,7 @@
 """Off-screen video of a run: MuJoCo renders the robots from a :class:`RunRecord`.
 
 :func:`write_video` replays ``record.positions`` in the robot scene of
-:func:`robots_nash.scene.build_scene` (so records of the ideal plant render too) and draws,
+:func:`robots_nash.physics.scene.build_scene` (so records of the ideal plant render too) and draws,
 per frame:
 
 * the robots (scene geoms), the NE ghosts and the coverage targets (already in the scene);
@@ -42,7 +42,7 @@ Files are written atomically: a temporary file in the same directory is renamed 
 
 The module imports MuJoCo lazily: importing it never needs OpenGL. Any failure to get a GL
 context raises :class:`VideoUnavailable` with the reason from
-:func:`robots_nash.glbackend.gl_status`.
+:func:`robots_nash.render.glbackend.gl_status`.
 """
 from __future__ import annotations
 
@@ -58,9 +58,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError, RobotsNashError
-from .record import EventLog, RunRecord
-from .video_overlay import _draw_overlays, _GeomWriter, _Plan, _scratch
+from ..errors import ParameterError, RobotsNashError
+from ..sim.record import EventLog, RunRecord
+from .overlay import GeomWriter, Plan, draw_overlays, make_scratch
+
+__all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "VideoResult",
+           "VideoUnavailable", "X264_CODEC", "X264_CRF", "X264_PARAMS", "X264_PRESET", "X264_THREADS",
+           "benchmark_render", "write_video"]
 
 X264_CODEC = "libx264"
 X264_PRESET = "ultrafast"  # encoding shares the CPU with software GL; 3x faster than veryfast
@@ -115,9 +119,9 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         ``plant_options``, then ``scene_kwargs``, then ``ne_positions`` / ``targets``
         (NE ghosts default to ``record.nash_equilibrium``).
     scene_kwargs : dict, optional
-        :func:`robots_nash.scene.build_scene` arguments (scale, offset, targets...).
+        :func:`robots_nash.physics.scene.build_scene` arguments (scale, offset, targets...).
     plant_options : object, optional
-        An object with some of :data:`robots_nash.mujoco_plant.SCENE_OPTIONS` as attributes
+        An object with some of :data:`robots_nash.physics.mujoco_plant.SCENE_OPTIONS` as attributes
         (the scenario's ``[plant]`` section).
     ne_positions, targets : array_like, optional
         (N, n) NE ghosts and (m, n) targets in strategy units.
@@ -153,7 +157,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
 
     Notes
     -----
-    Call :func:`robots_nash.glbackend.choose_backend` before mujoco's first import in the
+    Call :func:`robots_nash.render.glbackend.choose_backend` before mujoco's first import in the
     process (this function does it too, which only helps if mujoco is not imported yet).
     When no scale is given (no ``scene``, no ``scale`` in ``scene_kwargs`` or
     ``plant_options``) the run, the NE, the targets and the origin are drawn about
@@ -192,7 +196,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     cam_id = _camera_id(mujoco, model, camera)
     _require_gl()
 
-    plan = _Plan(scene, record, times, positions, graph, fps=fps, speed=speed,
+    plan = Plan(scene, record, times, positions, graph, fps=fps, speed=speed,
                  trail_s=trail_s, flash_s=flash_s)
     off = _make_offscreen(mujoco, model, width, height,
                           max_geom=model.ngeom + plan.max_overlay + 64)
@@ -225,14 +229,14 @@ def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
         ``bare_fps, export_fps, ratio (export / bare), export_total_fps`` (including setup),
         ``export_setup_s, n_agents, width, height, frames, encoder, gl_backend, overlay``.
     """
-    from . import graphs
+    from ..model import graphs
 
     n_agents = _int_at_least("n_agents", n_agents, 1)
     frames = _int_at_least("frames", frames, 2)
     repeats = _int_at_least("repeats", repeats, 1)
     width, height = _frame_size(width, height)
     mujoco = _import_mujoco()
-    from .scene import build_scene
+    from ..physics.scene import build_scene
 
     fps = 30.0
     record = _synthetic_record(n_agents, duration=(frames - 1) / fps)
@@ -240,7 +244,7 @@ def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
     scene = build_scene(n_agents, 2, ne_positions=record.nash_equilibrium,
                         targets=record.nash_equilibrium + 0.1)
     _check_framebuffer(scene.model, width, height)
-    qpos_frames = _Plan(scene, record, record.times_s, record.positions, None, fps=fps,
+    qpos_frames = Plan(scene, record, record.times_s, record.positions, None, fps=fps,
                         speed=1.0, trail_s=0.0, flash_s=0.0).qpos
     bare, export, total, res = 0.0, 0.0, 0.0, {}
     for _ in range(repeats):
@@ -359,7 +363,7 @@ def _camera_id(mujoco, model, camera) -> int:
 
 # ---- GL / MuJoCo -----------------------------------------------------------------------------
 def _import_mujoco():
-    """``mujoco``, imported after :func:`~robots_nash.glbackend.choose_backend`."""
+    """``mujoco``, imported after :func:`~robots_nash.render.glbackend.choose_backend`."""
     from .glbackend import choose_backend, gl_status
 
     choose_backend()  # no-op if the user set MUJOCO_GL or mujoco is already imported
@@ -376,7 +380,7 @@ def _require_gl() -> None:
     """Raise :class:`VideoUnavailable` unless a GL context can be made in this process.
 
     Asked *before* any context of our own: after one failed ``mjr_makeContext`` another
-    attempt aborts the process (see :func:`robots_nash.glbackend.gl_status`).
+    attempt aborts the process (see :func:`robots_nash.render.glbackend.gl_status`).
     """
     from .glbackend import gl_status
 
@@ -403,8 +407,8 @@ def _fixed_camera(mujoco, cam_id: int):
 
 
 def _build_scene(record, scene_kwargs, plant_options, ne_positions, targets):
-    from .mujoco_plant import SCENE_OPTIONS
-    from .scene import build_scene
+    from ..physics.mujoco_plant import SCENE_OPTIONS
+    from ..physics.scene import build_scene
 
     kwargs = {}
     if plant_options is not None:
@@ -740,7 +744,7 @@ def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progres
         qpos[adr] = plan.qpos[k]
         _pose(mujoco, model, data)
         off.update(data, cam)
-        _draw_overlays(geoms, plan, k, scratch)
+        draw_overlays(geoms, plan, k, scratch)
         frame = writer.free.get()
         if writer.error is not None:
             raise writer.error
@@ -752,7 +756,7 @@ def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progres
 
 def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height, fps,
             progress, t_setup) -> VideoResult:
-    from .glbackend import _imported_backend
+    from .glbackend import imported_backend
 
     model = scene.model
     data = mujoco.MjData(model)
@@ -760,8 +764,8 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
     cam = _fixed_camera(mujoco, cam_id)
     off.gl.make_current()
     off.drop_invisible_skybox(data, cam)
-    geoms = _GeomWriter(mujoco, off.scene)
-    scratch = _scratch(plan, width)
+    geoms = GeomWriter(mujoco, off.scene)
+    scratch = make_scratch(plan, width)
     gif_stride, gif_size = (_gif_plan(plan.n_frames, fps, width, height) if gif_path is not None
                             else (0, (0, 0)))
     tmp_mp4 = _temp_path(mp4_path) if mp4_path is not None else None
@@ -800,7 +804,7 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
         gif_frames=writer.gif_frames, render_fps=plan.n_frames / render_s,
         wall_s=time.perf_counter() - t_setup, setup_s=t0 - t_setup,
         encoder=_encoder_label(mp4_path is not None),
-        gl_backend=_imported_backend() or "default (glfw)", overlay=geoms.mode)
+        gl_backend=imported_backend() or "default (glfw)", overlay=geoms.mode)
 
 
 def _encoder_label(mp4: bool) -> str:

@@ -14,12 +14,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from . import graphs
-from .communication import DynamicEvent
-from .games import CoverageGame
-from .network import Faults
-from .plant import IdealPlant
-from .simulate import simulate
+from ..model import graphs
+from ..model.communication import DynamicEvent
+from ..model.games import CoverageGame
+from ..model.network import Faults
+from ..sim.plant import IdealPlant
+from ..sim.simulation import simulate
+
+__all__ = ["DT", "LoopRow", "coverage_game", "fit_exponent", "loop_row", "make_graph", "run_bench", "to_markdown"]
 
 DT = 0.01
 
@@ -100,7 +102,7 @@ def _rate(fn, steps: int, repeat: int = 3) -> float:
 def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
     import mujoco
 
-    from .mujoco_plant import MuJoCoPlant
+    from ..physics.mujoco_plant import MuJoCoPlant
 
     game, G = coverage_game(n), make_graph(graph_kind, n)
     G.summary()  # warm the cached norms
@@ -172,7 +174,7 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
            "exponent": {k: fit_exponent(rows, k) for k in graph_kinds}}
     if render:
         try:
-            from .video import benchmark_render
+            from ..render.video import benchmark_render
             out["render"] = [benchmark_render(n_agents=5, width=w, height=h, frames=20 if quick else 150,
                                               repeats=1 if quick else 3)  # best of 3, as the loop rates
                              for w, h in ((640, 480), (1280, 720))]
@@ -194,21 +196,25 @@ def to_markdown(res: dict) -> str:
     for r in res["loop"]:
         lines.append(f"| {r['n_agents']} | {r['graph']} | {r['raw_mj_step']:,.0f} | {r['baseline']:,.0f} | "
                      f"{r['full_loop']:,.0f} | {r['ideal_loop']:,.0f} | {r['full_vs_raw']:.0%} | "
-                     f"{r['full_cost_vs_baseline']:.2f}x | {r['full_loop_substeps']:,.0f} | {r['substeps_vs_raw']:.0%} | "
+                     f"{r['full_cost_vs_baseline']:.2f}x | {r['full_loop_substeps']:,.0f} | "
+                     f"{r['substeps_vs_raw']:.0%} | "
                      f"{r['faulty_loop']:,.0f} | {r['faulty_vs_full']:.2f}x |")
     lines += ["", "Rates are steps per second, RK4, dt = 0.01 s, coverage game, dynamic event trigger. "
               "*full loop*: MuJoCo + rule + communication + recording (positions every step, estimate "
               "snapshots every 100 steps), controller at every physics step; *faults*: the same with 10 % "
-              "loss and 5 steps of delay per message and link; *ideal loop*: the same with the exact ideal plant; *baseline*: raw mj_step "
+              "loss and 5 steps of delay per message and link; *ideal loop*: the same with the exact ideal "
+              "plant; *baseline*: raw mj_step "
               "plus one sparse consensus product L @ xh per step; *5 substeps*: physics at 5x the "
               "controller rate (timestep 2 ms, control every 10 ms), in physics steps/s.",
               "", "Per-step cost of the full loop ~ (N^2 n)^p: " +
               ", ".join(f"p = {v:.2f} ({k})" for k, v in res["exponent"].items())]
     rend = res.get("render")
     if isinstance(rend, list):
-        lines += ["", "| frame | bare renderer fps | export fps (all overlays + h264) | export / bare |", "|---|---|---|---|"]
+        lines += ["", "| frame | bare renderer fps | export fps (all overlays + h264) | export / bare |",
+                  "|---|---|---|---|"]
         for r in rend:
-            lines.append(f"| {r['width']}x{r['height']} | {r['bare_fps']:.1f} | {r['export_fps']:.1f} | {r['ratio']:.0%} |")
+            lines.append(f"| {r['width']}x{r['height']} | {r['bare_fps']:.1f} | {r['export_fps']:.1f} | "
+                         f"{r['ratio']:.0%} |")
         lines += ["", "N = 5 robots, event trigger; bare: update_scene + render + readback, fast visual "
                   "settings; export: write_video with trails, edges, flashes and text to H.264; each the "
                   "best of 3 alternating runs."]

@@ -36,7 +36,10 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import RobotsNashError
+from ..errors import RobotsNashError
+
+__all__ = ["ENGINES", "SweepError", "expand", "pareto", "parse_grid", "plot", "run_point", "run_sweep",
+           "to_markdown"]
 
 ENGINES = ("local", "dask", "ray")
 

@@ -12,7 +12,7 @@ got <...>"``:
 
 1. the schema (types, ranges, unknown keys);
 2. cross-field rules (``period_s`` a multiple of ``dt_s``, graph size = game size, ...);
-3. building the core objects (:mod:`robots_nash.graphs`, :mod:`robots_nash.games`) and
+3. building the core objects (:mod:`robots_nash.model.graphs`, :mod:`robots_nash.model.games`) and
    solving for the NE; their :class:`~robots_nash.errors.ParameterError` /
    :class:`~robots_nash.errors.AssumptionError` are re-reported against the field.
 
@@ -109,8 +109,8 @@ __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotCo
            "GraphConfig", "GridGraph", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH", "MAX_DIM",
            "MAX_FILE_BYTES", "MAX_GAIN", "MAX_PROBLEMS", "MAX_STEPS", "NonNegNumbers", "NumberList", "Numbers",
            "OutputConfig", "PAPER_CONSTANTS", "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points",
-           "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig",
-           "SECTIONS", "Scenario", "ScenarioError", "Setup", "SimulationConfig", "StarGraph", "Weight",
-           "apply_overrides", "build_game", "build_graph", "build_setup", "cross_check", "describe_value",
-           "game_size", "graph_size", "load_scenario", "load_setup", "parse_override", "read_toml", "recorded_bytes",
-           "solver_tolerance", "strategy_dim", "validate_scenario"]
+           "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights", "RingGraph",
+           "RuleConfig", "SECTIONS", "Scenario", "ScenarioError", "Setup", "SimulationConfig", "StarGraph",
+           "Weight", "apply_overrides", "build_game", "build_graph", "build_setup", "cross_check", "describe_value",
+           "game_size", "graph_size", "load_scenario", "load_setup", "parse_override", "read_toml",
+           "recorded_bytes", "solver_tolerance", "strategy_dim", "validate_scenario"]

@@ -35,8 +35,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..sim.record import RunRecord
 from . import plots, tables
-from .record import RunRecord
+
+__all__ = ["OutputBatch", "RUN_FILES", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch", "run_summary",
+           "table_md", "versions", "write_npz", "write_run_outputs"]
 
 #: The file names ``run`` writes (besides the optional video).
 RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
@@ -212,7 +215,7 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
 
     Parameters
     ----------
-    setup : robots_nash.config.Setup
+    setup : robots_nash.app.config.Setup
         The scenario and its core objects.
     record : RunRecord
         The (possibly partial, when diverged) run.

@@ -1,4 +1,4 @@
-"""The scenario schema: limits and pydantic models (see :mod:`robots_nash.config`)."""
+"""The scenario schema: limits and pydantic models (see :mod:`robots_nash.app.config`)."""
 from __future__ import annotations
 
 import copy
@@ -10,7 +10,7 @@ import tomli_w
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from ..errors import RobotsNashError
+from ...errors import RobotsNashError
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
            "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
@@ -144,7 +144,7 @@ class RuleConfig(_Section):
     k: float = Field(gt=0, le=MAX_GAIN, description="damping gain k (1/s)")
     alpha: float = Field(gt=0, le=MAX_GAIN, description="consensus gain alpha (1/s)")
     kink: Literal["implicit", "explicit"] = Field(
-        "implicit", description="subgradient selection at kinks (see robots_nash.rule)")
+        "implicit", description="subgradient selection at kinks (see robots_nash.model.rule)")
 
 
 class CommunicationConfig(_Section):
@@ -279,7 +279,7 @@ def _delay(v: Any):
 
 
 class FaultsConfig(_Section):
-    """``[faults]``: communication faults (:class:`robots_nash.network.Faults`); absent = none."""
+    """``[faults]``: communication faults (:class:`robots_nash.model.network.Faults`); absent = none."""
 
     loss: float = Field(0.0, ge=0, lt=1, description="per-link loss probability")
     delay_steps: Annotated[Any, BeforeValidator(_delay)] = Field(
@@ -290,7 +290,7 @@ class FaultsConfig(_Section):
 
 # ---- [plant], [output] ----------------------------------------------------------------------
 class PlantConfig(_Section):
-    """``[plant]``: MuJoCo options (ignored by the ideal plant); see :func:`robots_nash.scene.build_scene`."""
+    """``[plant]``: MuJoCo options (ignored by the ideal plant); see :func:`robots_nash.physics.scene.build_scene`."""
 
     scale: float = Field(1.0, gt=0, le=1e3, description="metres per strategy unit")
     offset: Numbers | None = Field(None, description="metres, qpos = scale * x + offset")

@@ -4,7 +4,7 @@ A plant owns the physical state of N double-integrator agents (eq. ``ad``:
 ``x_i' = v_i``, ``v_i' = u_i``) in *strategy units*. The simulator only talks to it
 through :class:`Plant` (or, when it has one, its compiled form :class:`PlantForm`);
 :class:`IdealPlant` is the exact reference and the MuJoCo plant
-(:mod:`robots_nash.mujoco_plant`) implements the same interface.
+(:mod:`robots_nash.physics.mujoco_plant`) implements the same interface.
 """
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from .compiled import overridden
-from .errors import ParameterError
+from ..errors import ParameterError
+from ..model.compiled import overridden
 
-__all__ = ["PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON", "IdealPlant", "Plant", "PlantForm", "check_state_shape"]
+__all__ = ["IdealPlant", "PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON", "Plant", "PlantForm", "check_state_shape"]
 
 
 @runtime_checkable

@@ -23,7 +23,10 @@ import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import AssumptionError, ParameterError
+from ..errors import AssumptionError, ParameterError
+
+__all__ = ["Graph", "complete", "directed_ring", "from_networkx", "grid", "path", "random_connected", "ring",
+           "star"]
 
 
 class Graph:

@@ -1,0 +1,69 @@
+"""The package's layers: imports point down only, the math never imports MuJoCo or draws, and the
+flat module names of earlier releases still import as the very same modules."""
+import ast
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from robots_nash._legacy import MOVED
+
+PKG = Path(__file__).resolve().parents[1] / "robots_nash"
+ORDER = ["model", "sim", "physics", "render", "app"]  # each may import only those before it
+
+
+def _imports(path: Path) -> set[str]:
+    """Absolute names of the robots_nash modules ``path`` imports (relative imports resolved)."""
+    mod = path.relative_to(PKG.parent).with_suffix("").parts
+    pkg = list(mod if path.name == "__init__.py" else mod[:-1])
+    if path.name == "__init__.py":
+        pkg = list(mod[:-1])
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = pkg[:len(pkg) - node.level + 1]
+            target = ".".join(base + ([node.module] if node.module else []))
+            out |= {target} if node.module else {f"{target}.{a.name}" for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("robots_nash"):
+            out.add(node.module)
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+    return out
+
+
+@pytest.mark.parametrize("layer", ORDER)
+def test_imports_point_down_only(layer):
+    allowed = set(ORDER[:ORDER.index(layer) + 1])
+    for path in (PKG / layer).rglob("*.py"):
+        for name in _imports(path):
+            parts = name.split(".")
+            if parts[0] == "robots_nash" and len(parts) > 1 and parts[1] in ORDER:
+                assert parts[1] in allowed, f"{path.relative_to(PKG)} imports {name}"
+
+
+def test_the_math_and_the_loop_never_import_mujoco_or_draw():
+    for layer in ("model", "sim"):
+        for path in (PKG / layer).rglob("*.py"):
+            roots = {n.split(".")[0] for n in _imports(path)}
+            assert not roots & {"mujoco", "matplotlib", "imageio", "PIL", "rich"}, path
+
+
+def test_importing_the_package_imports_no_mujoco():
+    code = "import sys, robots_nash, robots_nash.sim; print('mujoco' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_old_module_names_are_the_new_modules(old):
+    a = importlib.import_module(f"robots_nash.{old}")
+    b = importlib.import_module(f"robots_nash.{MOVED[old]}")
+    assert a is b and a.__spec__.name == f"robots_nash.{MOVED[old]}"
+
+
+def test_every_module_declares_its_public_names():
+    for path in PKG.rglob("*.py"):
+        if path.name != "__main__.py":
+            assert "__all__" in path.read_text(), path.relative_to(PKG)
