@@ -208,8 +208,8 @@ def test_video_contract(tmp_path, monkeypatch, capsys):
     from robots_nash.app import cli as cli_module
     fake = FakeVideo()
     monkeypatch.setitem(sys.modules, "robots_nash.render.video", fake)
-    import robots_nash
-    monkeypatch.setattr(robots_nash, "video", fake, raising=False)
+    import robots_nash.render
+    monkeypatch.setattr(robots_nash.render, "video", fake, raising=False)
     out = tmp_path / "v"
     code = cli_module.main(["run", str(PAPER), "--out", str(out), "--set", "output.gif=true",
                             "--set", "output.fps=12", "--set", "simulation.duration_s=0.2"])
@@ -225,7 +225,7 @@ def test_video_contract(tmp_path, monkeypatch, capsys):
 
     refusing = FakeVideo(fail=True)
     monkeypatch.setitem(sys.modules, "robots_nash.render.video", refusing)
-    monkeypatch.setattr(robots_nash, "video", refusing, raising=False)
+    monkeypatch.setattr(robots_nash.render, "video", refusing, raising=False)
     args = ["run", str(PAPER), "--out", str(tmp_path / "w"), "--set", "simulation.duration_s=0.1"]
     assert cli_module.main(args) == 0
     assert "video skipped: no OpenGL context" in capsys.readouterr().out
