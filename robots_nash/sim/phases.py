@@ -77,38 +77,54 @@ def row_sqdist(A, i, B, j):
 @njit
 def consensus_full(net):
     """``C = L @ Xh`` (perfect network), O(E W)."""
-    N, W = net.Xh.shape
+    net_C = net.C
+    net_Xh = net.Xh
+    net_indices = net.indices
+    net_indptr = net.indptr
+    net_ldata = net.ldata
+    N, W = net_Xh.shape
     for i in range(N):
         for c in range(W):
-            net.C[i, c] = 0.0
-        for p in range(net.indptr[i], net.indptr[i + 1]):
-            j, a = net.indices[p], net.ldata[p]
+            net_C[i, c] = 0.0
+        for p in range(net_indptr[i], net_indptr[i + 1]):
+            j, a = net_indices[p], net_ldata[p]
             for c in range(W):
-                net.C[i, c] += a * net.Xh[j, c]
+                net_C[i, c] += a * net_Xh[j, c]
 
 
 @njit
 def disagreement(net):
     """``dis_i = (1/2) sum_j a_ij ||xh^i - r_ij||^2`` from the per-edge terms."""
-    net.dis[:] = 0.0
-    for e in range(net.ei.size):
-        net.dis[net.ei[e]] += net.aij[e] * net.edge_sq[e]
-    for i in range(net.dis.size):
-        net.dis[i] *= 0.5
+    net_aij = net.aij
+    net_dis = net.dis
+    net_edge_sq = net.edge_sq
+    net_ei = net.ei
+    net_dis[:] = 0.0
+    for e in range(net_ei.size):
+        net_dis[net_ei[e]] += net_aij[e] * net_edge_sq[e]
+    for i in range(net_dis.size):
+        net_dis[i] *= 0.5
 
 
 @njit
 def faulty_terms(net):
     """``C_i = d_i xh^i - sum_j a_ij r_ij`` and the edge terms from the received values ``R``."""
-    N, W = net.Xh.shape
+    net_C = net.C
+    net_R = net.R
+    net_Xh = net.Xh
+    net_aij = net.aij
+    net_degree = net.degree
+    net_edge_sq = net.edge_sq
+    net_ei = net.ei
+    N, W = net_Xh.shape
     for i in range(N):
         for c in range(W):
-            net.C[i, c] = net.degree[i] * net.Xh[i, c]
-    for e in range(net.ei.size):
-        i, a = net.ei[e], net.aij[e]
+            net_C[i, c] = net_degree[i] * net_Xh[i, c]
+    for e in range(net_ei.size):
+        i, a = net_ei[e], net_aij[e]
         for c in range(W):
-            net.C[i, c] -= a * net.R[e, c]
-        net.edge_sq[e] = row_sqdist(net.Xh, i, net.R, e)
+            net_C[i, c] -= a * net_R[e, c]
+        net_edge_sq[e] = row_sqdist(net_Xh, i, net_R, e)
     disagreement(net)
 
 
@@ -132,13 +148,26 @@ def reset_network(net):
 def lazy_rebase(i, s, par, store, net, game):
     """Re-anchor row ``i`` of the lazy store at step ``s`` with drift ``-alpha dt C_i`` (own
     block 0), and refresh its moments (and ``M_i B_i``, ``M_i D_i`` for linear games)."""
-    B, D, n = store.B, store.D, store.SB.shape[1]
+    game_M = game.M
+    game_kind = game.kind
+    net_C = net.C
+    net_Xh = net.Xh
+    par_gain = par.gain
+    store_B = store.B
+    store_D = store.D
+    store_GB = store.GB
+    store_GD = store.GD
+    store_SB = store.SB
+    store_SD = store.SD
+    store_mom = store.mom
+    store_s0 = store.s0
+    B, D, n = store_B, store_D, store_SB.shape[1]
     N = B.shape[0]
-    m = float(s - store.s0[i])
+    m = float(s - store_s0[i])
     BB = BD = DD = P = Q = 0.0
     for a in range(n):
-        store.SB[i, a] = 0.0
-        store.SD[i, a] = 0.0
+        store_SB[i, a] = 0.0
+        store_SD[i, a] = 0.0
     for j in range(N):
         base = j * n
         if j == i:
@@ -149,26 +178,26 @@ def lazy_rebase(i, s, par, store, net, game):
         for a in range(n):
             c = base + a
             b = B[i, c] + m * D[i, c]
-            d = par.gain * net.C[i, c]
-            e = net.Xh[i, c] - b
+            d = par_gain * net_C[i, c]
+            e = net_Xh[i, c] - b
             B[i, c] = b
             D[i, c] = d
-            store.SB[i, a] += b
-            store.SD[i, a] += d
+            store_SB[i, a] += b
+            store_SD[i, a] += d
             BB += b * b
             BD += b * d
             DD += d * d
             P += e * e
             Q += e * d
-    store.s0[i] = s
-    store.mom[i, 0], store.mom[i, 1], store.mom[i, 2], store.mom[i, 3], store.mom[i, 4] = BB, BD, DD, P, Q
-    if game.kind == GAME_LINEAR:
+    store_s0[i] = s
+    store_mom[i, 0], store_mom[i, 1], store_mom[i, 2], store_mom[i, 3], store_mom[i, 4] = BB, BD, DD, P, Q
+    if game_kind == GAME_LINEAR:
         for a in range(n):
             gb = gd = 0.0
             for c in range(B.shape[1]):
-                gb += game.M[i, a, c] * B[i, c]
-                gd += game.M[i, a, c] * D[i, c]
-            store.GB[i, a], store.GD[i, a] = gb, gd
+                gb += game_M[i, a, c] * B[i, c]
+                gd += game_M[i, a, c] * D[i, c]
+            store_GB[i, a], store_GD[i, a] = gb, gd
 
 
 @njit
@@ -183,39 +212,49 @@ def rebase_marked(s, par, store, net, game, mark):
 @njit
 def materialise_row(i, s, par, store, x, out):
     """Agent i's estimate vector at step ``s`` into ``out`` (W,)."""
+    _materialise(i, s, par.lazy, store.X, store.B, store.D, store.s0, x, out)
+
+
+@njit
+def _materialise(i, s, lazy, X, B, D, s0, x, out):
     n = x.shape[1]
-    if par.lazy:
-        m = float(s - store.s0[i])
-        for c in range(store.B.shape[1]):
-            out[c] = store.B[i, c] + m * store.D[i, c]
+    if lazy:
+        m = float(s - s0[i])
+        for c in range(B.shape[1]):
+            out[c] = B[i, c] + m * D[i, c]
         for a in range(n):
             out[i * n + a] = x[i, a]
     else:
-        for c in range(store.X.shape[1]):
-            out[c] = store.X[i, c]
+        for c in range(X.shape[1]):
+            out[c] = X[i, c]
 
 
 @njit
 def row_error2(i, s, par, store, net, x):
     """``||xh^i - x^i||^2`` (lazy: from the moments, clamped at 0)."""
-    if par.lazy:
+    return _error2(i, s, par.lazy, store.X, store.s0, store.mom, net.Xh, x)
+
+
+@njit
+def _error2(i, s, lazy, X, s0, mom, Xh, x):
+    if lazy:
         n = x.shape[1]
-        m = float(s - store.s0[i])
-        mom = store.mom
+        m = float(s - s0[i])
         acc = mom[i, 3] - 2.0 * m * mom[i, 4] + m * m * mom[i, 2]
         own = 0.0
         for a in range(n):
-            d = net.Xh[i, i * n + a] - x[i, a]
+            d = Xh[i, i * n + a] - x[i, a]
             own += d * d
         return max(acc + own, 0.0)
-    return row_sqdist(net.Xh, i, store.X, i)
+    return row_sqdist(Xh, i, X, i)
 
 
 @njit
 def all_errors(s, par, store, net, work):
     """``err2_i = ||xh^i - x^i||^2`` for every agent."""
-    for i in range(work.err2.size):
-        work.err2[i] = row_error2(i, s, par, store, net, work.x)
+    lazy, X, s0, mom, Xh, x, err2 = par.lazy, store.X, store.s0, store.mom, net.Xh, work.x, work.err2
+    for i in range(err2.size):
+        err2[i] = _error2(i, s, lazy, X, s0, mom, Xh, x)
 
 
 @njit
@@ -223,11 +262,15 @@ def advance_estimates(par, store, net):
     """One step of ``x^i_-i += -alpha dt S_i C_i`` (eager; the lazy store moves by ``s - s0``).
 
     Own blocks move too and are overwritten by the plant's strategies at the next read."""
-    if not par.lazy:
-        X = store.X
+    net_C = net.C
+    par_gain = par.gain
+    par_lazy = par.lazy
+    store_X = store.X
+    if not par_lazy:
+        X = store_X
         for i in range(X.shape[0]):
             for c in range(X.shape[1]):
-                X[i, c] += par.gain * net.C[i, c]
+                X[i, c] += par_gain * net_C[i, c]
 
 
 # ---- games and eq. dsur --------------------------------------------------------------------------
@@ -238,54 +281,77 @@ def game_gradient(s, par, game, store, work):
     Aggregative: ``lin_i x_i + quad_i x_i^2 + ws sum_j x^i_j + wq sum_j ||x^i_j||^2 + const_i``;
     linear: ``sum_j M_ij x^i_j + const_i`` (:class:`~robots_nash.model.games.GameForm`).
     """
-    x, grad, wbuf = work.x, work.grad, work.wbuf
+    game_M = game.M
+    game_const = game.const
+    game_kind = game.kind
+    game_lin = game.lin
+    game_quad = game.quad
+    game_wq = game.wq
+    game_ws = game.ws
+    par_lazy = par.lazy
+    store_GB = store.GB
+    store_GD = store.GD
+    store_SB = store.SB
+    store_SD = store.SD
+    store_X = store.X
+    store_mom = store.mom
+    store_s0 = store.s0
+    work_grad = work.grad
+    work_wbuf = work.wbuf
+    work_x = work.x
+    x, grad, wbuf = work_x, work_grad, work_wbuf
     N, n = x.shape
     for i in range(N):
-        m = float(s - store.s0[i]) if par.lazy else 0.0
-        if game.kind == GAME_LINEAR:
+        m = float(s - store_s0[i]) if par_lazy else 0.0
+        if game_kind == GAME_LINEAR:
             for a in range(n):
-                acc = game.const[i, a]
-                if par.lazy:
-                    acc += store.GB[i, a] + m * store.GD[i, a]
+                acc = game_const[i, a]
+                if par_lazy:
+                    acc += store_GB[i, a] + m * store_GD[i, a]
                     for b in range(n):
-                        acc += game.M[i, a, i * n + b] * x[i, b]
+                        acc += game_M[i, a, i * n + b] * x[i, b]
                 else:
-                    for c in range(store.X.shape[1]):
-                        acc += game.M[i, a, c] * store.X[i, c]
+                    for c in range(store_X.shape[1]):
+                        acc += game_M[i, a, c] * store_X[i, c]
                 grad[i, a] = acc
             continue
         sq = 0.0
-        if par.lazy:
+        if par_lazy:
             own2 = 0.0
             for a in range(n):
-                wbuf[a] = store.SB[i, a] + m * store.SD[i, a] + x[i, a]
+                wbuf[a] = store_SB[i, a] + m * store_SD[i, a] + x[i, a]
                 own2 += x[i, a] * x[i, a]
-            mom = store.mom
+            mom = store_mom
             sq = mom[i, 0] + 2.0 * m * mom[i, 1] + m * m * mom[i, 2] + own2
         else:
             for a in range(n):
                 wbuf[a] = 0.0
             for j in range(N):
                 for a in range(n):
-                    xe = store.X[i, j * n + a]
+                    xe = store_X[i, j * n + a]
                     wbuf[a] += xe
                     sq += xe * xe
         for a in range(n):
-            grad[i, a] = (game.lin[i] * x[i, a] + game.quad[i] * x[i, a] * x[i, a] + game.ws * wbuf[a]
-                          + game.wq * sq + game.const[i, a])
+            grad[i, a] = (game_lin[i] * x[i, a] + game_quad[i] * x[i, a] * x[i, a] + game_ws * wbuf[a]
+                          + game_wq * sq + game_const[i, a])
 
 
 @njit
 def pull_control(i, w, par, game, work):
+    """Agent i's control from the rest ``w`` (n,) and its pull; see :func:`_pull`."""
+    _pull(i, w, work.x, work.v, game.centers, game.beta, par.dt, par.explicit, work.grad, work.u)
+
+
+@njit
+def _pull(i, w, x, v, centers, beta, dt, explicit, grad, u):
     """``u_i = w - s_i`` with ``s_i`` the selected element of ``beta_i d||x_i - c_i||``.
 
     Implicit (Moreau-Jean): ``s_i = proj_{beta_i B}((x_i - c_i + dt v_i) / dt^2 + w)``, which lands
     an agent held by its kink exactly on it; explicit: the subgradient at ``x_i`` (min-norm
     element ``grad_i - proj_{beta_i B}(grad_i)`` at the kink). ``w`` (n,) is the rest of the control.
     """
-    x, v, grad, u, centers = work.x, work.v, work.grad, work.u, game.centers
-    n, b, dt = w.size, game.beta[i], par.dt
-    if par.explicit:
+    n, b = w.size, beta[i]
+    if explicit:
         r = 0.0
         for a in range(n):
             d = x[i, a] - centers[i, a]
@@ -322,17 +388,19 @@ def control(par, game, net, work):
     ``g_i`` is the smooth gradient in ``work.grad`` plus the selected element of the pull
     (:func:`pull_control`); an agent with ``work.ov_mask[i]`` gets ``work.ov_u[i]`` instead.
     """
-    x, v, w = work.x, work.v, work.wbuf
+    x, v, w, u, grad, C, ov_mask, ov_u = work.x, work.v, work.wbuf, work.u, work.grad, net.C, work.ov_mask, work.ov_u
+    centers, beta, dt, explicit = game.centers, game.beta, par.dt, par.explicit
     N, n = x.shape
-    kc = par.alpha / par.k
+    k = par.k
+    kc = par.alpha / k
     for i in range(N):
-        if work.ov_mask[i]:
+        if ov_mask[i]:
             for a in range(n):
-                work.u[i, a] = work.ov_u[i, a]
+                u[i, a] = ov_u[i, a]
             continue
         for a in range(n):
-            w[a] = -par.k * v[i, a] - work.grad[i, a] - kc * net.C[i, i * n + a]
-        pull_control(i, w, par, game, work)
+            w[a] = -k * v[i, a] - grad[i, a] - kc * C[i, i * n + a]
+        _pull(i, w, x, v, centers, beta, dt, explicit, grad, u)
 
 
 # ---- communication: eqs. der and eta ------------------------------------------------------------
@@ -345,17 +413,25 @@ def decide(s, scheme, net, work):
     ``m_i^2 = beta_1 + beta_2 + 2 d_i``; static: the same without ``rho eta_i``.
     ``work.err2`` must hold this step's errors for the event rules.
     """
-    N, nw = work.err2.size, 0
-    if scheme.kind == SCHEME_CONTINUOUS or (scheme.kind == SCHEME_PERIODIC and s % scheme.period == 0):
+    net_dis = net.dis
+    scheme_eta = scheme.eta
+    scheme_kind = scheme.kind
+    scheme_m2 = scheme.m2
+    scheme_period = scheme.period
+    scheme_rho = scheme.rho
+    work_err2 = work.err2
+    work_who = work.who
+    N, nw = work_err2.size, 0
+    if scheme_kind == SCHEME_CONTINUOUS or (scheme_kind == SCHEME_PERIODIC and s % scheme_period == 0):
         for i in range(N):
-            work.who[nw] = i
+            work_who[nw] = i
             nw += 1
-    elif scheme.kind == SCHEME_EVENT or scheme.kind == SCHEME_STATIC:
+    elif scheme_kind == SCHEME_EVENT or scheme_kind == SCHEME_STATIC:
         for i in range(N):
-            e2 = work.err2[i]
-            thr = net.dis[i] + scheme.rho * scheme.eta[i] if scheme.kind == SCHEME_EVENT else net.dis[i]
-            if scheme.m2[i] * e2 >= thr and e2 > 0.0:
-                work.who[nw] = i
+            e2 = work_err2[i]
+            thr = net_dis[i] + scheme_rho * scheme_eta[i] if scheme_kind == SCHEME_EVENT else net_dis[i]
+            if scheme_m2[i] * e2 >= thr and e2 > 0.0:
+                work_who[nw] = i
                 nw += 1
     return nw
 
@@ -364,9 +440,16 @@ def decide(s, scheme, net, work):
 def eta_step(scheme, net, work):
     """Eq. ``eta`` over one step, exact for ``-b eta`` with the forcing held at the step start:
     ``eta_i <- e^{-b dt} eta_i + (1 - e^{-b dt}) / b (dis_i - m_i^2 ||xh^i - x^i||^2)``."""
-    if scheme.kind == SCHEME_EVENT:
-        for i in range(scheme.eta.size):
-            scheme.eta[i] = scheme.decay * scheme.eta[i] + scheme.gain * (net.dis[i] - scheme.m2[i] * work.err2[i])
+    net_dis = net.dis
+    scheme_decay = scheme.decay
+    scheme_eta = scheme.eta
+    scheme_gain = scheme.gain
+    scheme_kind = scheme.kind
+    scheme_m2 = scheme.m2
+    work_err2 = work.err2
+    if scheme_kind == SCHEME_EVENT:
+        for i in range(scheme_eta.size):
+            scheme_eta[i] = scheme_decay * scheme_eta[i] + scheme_gain * (net_dis[i] - scheme_m2[i] * work_err2[i])
 
 
 @njit
@@ -377,38 +460,54 @@ def broadcast_perfect(s, nw, par, net, store, work):
     terms only (O(nw deg W)); otherwise a full recomputation (O(E W)). Marks in ``work.mark``
     the agents whose ``C_i`` changed.
     """
-    N = net.Xh.shape[0]
-    row, mark, who = work.row, work.mark, work.who
-    full = N < par.incremental_min or nw > N // 4
+    net_C = net.C
+    net_Xh = net.Xh
+    net_colptr = net.colptr
+    net_colrows = net.colrows
+    net_colvals = net.colvals
+    net_edge_sq = net.edge_sq
+    net_ei = net.ei
+    net_ej = net.ej
+    net_inc_edges = net.inc_edges
+    net_inc_ptr = net.inc_ptr
+    par_incremental_min = par.incremental_min
+    work_emark = work.emark
+    work_mark = work.mark
+    work_row = work.row
+    work_who = work.who
+    work_x = work.x
+    N = net_Xh.shape[0]
+    row, mark, who = work_row, work_mark, work_who
+    full = N < par_incremental_min or nw > N // 4
     mark[:] = 0
     for q in range(nw):
         w = who[q]
-        materialise_row(w, s, par, store, work.x, row)
+        materialise_row(w, s, par, store, work_x, row)
         if full:
-            net.Xh[w, :] = row
+            net_Xh[w, :] = row
             continue
         for c in range(row.size):
-            delta = row[c] - net.Xh[w, c]
-            net.Xh[w, c] = row[c]
+            delta = row[c] - net_Xh[w, c]
+            net_Xh[w, c] = row[c]
             row[c] = delta
-        for p in range(net.colptr[w], net.colptr[w + 1]):
-            r, a_rw = net.colrows[p], net.colvals[p]
+        for p in range(net_colptr[w], net_colptr[w + 1]):
+            r, a_rw = net_colrows[p], net_colvals[p]
             mark[r] = 1
             for c in range(row.size):
-                net.C[r, c] += a_rw * row[c]
+                net_C[r, c] += a_rw * row[c]
     if full:
         consensus_full(net)
-        for e in range(net.ei.size):
-            net.edge_sq[e] = row_sqdist(net.Xh, net.ei[e], net.Xh, net.ej[e])
+        for e in range(net_ei.size):
+            net_edge_sq[e] = row_sqdist(net_Xh, net_ei[e], net_Xh, net_ej[e])
         mark[:] = 1
     else:
-        work.emark[:] = 0
+        work_emark[:] = 0
         for q in range(nw):
-            for p in range(net.inc_ptr[who[q]], net.inc_ptr[who[q] + 1]):
-                work.emark[net.inc_edges[p]] = 1
-        for e in range(net.ei.size):
-            if work.emark[e]:
-                net.edge_sq[e] = row_sqdist(net.Xh, net.ei[e], net.Xh, net.ej[e])
+            for p in range(net_inc_ptr[who[q]], net_inc_ptr[who[q] + 1]):
+                work_emark[net_inc_edges[p]] = 1
+        for e in range(net_ei.size):
+            if work_emark[e]:
+                net_edge_sq[e] = row_sqdist(net_Xh, net_ei[e], net_Xh, net_ej[e])
     disagreement(net)
 
 
@@ -500,78 +599,117 @@ def deliver(s, net):
 def read_plant(par, plant, store, work):
     """``x, v`` from the plant's buffers (``(qpos - offset) / scale`` for a C-stepped plant); own
     estimates are the true strategies (eager store)."""
-    N, n = work.x.shape
+    par_lazy = par.lazy
+    plant_P = plant.P
+    plant_V = plant.V
+    plant_kind = plant.kind
+    plant_offset = plant.offset
+    plant_scale = plant.scale
+    store_X = store.X
+    work_v = work.v
+    work_x = work.x
+    N, n = work_x.shape
     for i in range(N):
         for a in range(n):
-            if plant.kind == PLANT_C_STEP:
-                work.x[i, a] = (plant.P[i, a] - plant.offset[a]) / plant.scale
-                work.v[i, a] = plant.V[i, a] / plant.scale
+            if plant_kind == PLANT_C_STEP:
+                work_x[i, a] = (plant_P[i, a] - plant_offset[a]) / plant_scale
+                work_v[i, a] = plant_V[i, a] / plant_scale
             else:
-                work.x[i, a] = plant.P[i, a]
-                work.v[i, a] = plant.V[i, a]
-            if not par.lazy:
-                store.X[i, i * n + a] = work.x[i, a]
+                work_x[i, a] = plant_P[i, a]
+                work_v[i, a] = plant_V[i, a]
+            if not par_lazy:
+                store_X[i, i * n + a] = work_x[i, a]
 
 
 @njit
 def plant_step(par, plant, work):
     """Hold ``u`` over one step: the exact zero-order hold ``x += dt v + dt^2/2 u, v += dt u``
     (ideal), or ``ctrl = u`` and ``substeps`` calls of the C step (MuJoCo's ``mj_step``)."""
-    N, n = work.u.shape
-    if plant.kind == PLANT_C_STEP:
+    par_dt = par.dt
+    plant_P = plant.P
+    plant_U = plant.U
+    plant_V = plant.V
+    plant_data = plant.data
+    plant_kind = plant.kind
+    plant_model = plant.model
+    plant_step_fn = plant.step_fn
+    plant_substeps = plant.substeps
+    work_u = work.u
+    N, n = work_u.shape
+    if plant_kind == PLANT_C_STEP:
         for i in range(N):
             for a in range(n):
-                plant.U[i, a] = work.u[i, a]
-        for _ in range(plant.substeps):
-            call_c_step(np.uint64(plant.step_fn), np.uint64(plant.model), np.uint64(plant.data))
-    elif plant.kind == PLANT_IDEAL:
-        h = 0.5 * par.dt * par.dt
+                plant_U[i, a] = work_u[i, a]
+        for _ in range(plant_substeps):
+            call_c_step(np.uint64(plant_step_fn), np.uint64(plant_model), np.uint64(plant_data))
+    elif plant_kind == PLANT_IDEAL:
+        h = 0.5 * par_dt * par_dt
         for i in range(N):
             for a in range(n):
-                plant.U[i, a] = work.u[i, a]
-                plant.P[i, a] += par.dt * plant.V[i, a] + h * work.u[i, a]
-                plant.V[i, a] += par.dt * work.u[i, a]
+                plant_U[i, a] = work_u[i, a]
+                plant_P[i, a] += par_dt * plant_V[i, a] + h * work_u[i, a]
+                plant_V[i, a] += par_dt * work_u[i, a]
 
 
 @njit
 def check_and_record(s, par, store, rec, work, ctr):
     """Record step ``s`` (positions every ``record_every``, estimates every ``est_every``, and
     the last step); False if a state is non-finite or beyond ``bound`` (then nothing is kept)."""
-    x, v = work.x, work.v
+    par_bound = par.bound
+    par_dt = par.dt
+    par_est_every = par.est_every
+    par_n_steps = par.n_steps
+    par_record_every = par.record_every
+    rec_est_buf = rec.est_buf
+    rec_est_t = rec.est_t
+    rec_last_v = rec.last_v
+    rec_last_x = rec.last_x
+    rec_pos = rec.pos
+    rec_times = rec.times
+    rec_vel = rec.vel
+    work_row = work.row
+    work_v = work.v
+    work_x = work.x
+    x, v = work_x, work_v
     N, n = x.shape
-    final = s == par.n_steps
-    snap = s % par.est_every == 0 or final
+    final = s == par_n_steps
+    snap = s % par_est_every == 0 or final
     for i in range(N):
         for a in range(n):
-            if not (abs(x[i, a]) <= par.bound and abs(v[i, a]) <= par.bound):
+            if not (abs(x[i, a]) <= par_bound and abs(v[i, a]) <= par_bound):
                 return False
     if snap:
         e_r = ctr[_EST]
         for i in range(N):
-            materialise_row(i, s, par, store, x, work.row)
-            for c in range(work.row.size):
-                rec.est_buf[e_r, i, c] = work.row[c]
-                if not (abs(work.row[c]) <= par.bound):
+            materialise_row(i, s, par, store, x, work_row)
+            for c in range(work_row.size):
+                rec_est_buf[e_r, i, c] = work_row[c]
+                if not (abs(work_row[c]) <= par_bound):
                     return False
-        rec.est_t[e_r] = s * par.dt
+        rec_est_t[e_r] = s * par_dt
         ctr[_EST] = e_r + 1
-    if s % par.record_every == 0 or final:
+    if s % par_record_every == 0 or final:
         r = ctr[_REC]
-        rec.times[r] = s * par.dt
-        rec.pos[r] = x
-        rec.vel[r] = v
+        rec_times[r] = s * par_dt
+        rec_pos[r] = x
+        rec_vel[r] = v
         ctr[_REC] = r + 1
-    rec.last_x[:] = x
-    rec.last_v[:] = v
+    rec_last_x[:] = x
+    rec_last_v[:] = v
     return True
 
 
 @njit
 def log_events(s, nw, par, rec, work, ctr):
     """Append this step's broadcasters to the event log and the per-agent counts."""
+    par_every_step = par.every_step
+    rec_ev_a = rec.ev_a
+    rec_ev_s = rec.ev_s
+    work_counts = work.counts
+    work_who = work.who
     for q in range(nw):
-        work.counts[work.who[q]] += 1
-        if not par.every_step:
-            rec.ev_s[ctr[_EVENTS]] = s
-            rec.ev_a[ctr[_EVENTS]] = work.who[q]
+        work_counts[work_who[q]] += 1
+        if not par_every_step:
+            rec_ev_s[ctr[_EVENTS]] = s
+            rec_ev_a[ctr[_EVENTS]] = work_who[q]
             ctr[_EVENTS] += 1
