@@ -5,9 +5,12 @@ scenario author can fix the input without reading a traceback.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["AssumptionError", "DivergenceError", "ParameterError", "RobotsNashError"]
+__all__ = ["AssumptionError", "DivergenceError", "ParameterError", "RobotsNashError", "check_int",
+           "check_nonnegative", "check_positive"]
 
 
 class RobotsNashError(Exception):
@@ -55,3 +58,36 @@ class DivergenceError(RobotsNashError, ArithmeticError):
                  last_state: dict[str, np.ndarray], record: object | None = None):
         self.time_s, self.step, self.last_state, self.record = time_s, step, last_state, record
         super().__init__(message)
+
+
+# ---- the one set of argument validators (every layer raises the same messages) ----------------------
+def _number(name: str, value, what: str) -> float:
+    if isinstance(value, (str, bytes, bool)):
+        raise ParameterError(name, f"a number {what}", value)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(name, f"a number {what}", value) from None
+
+
+def check_positive(name: str, value, what: str = "> 0") -> float:
+    """``value`` as a float if it is a finite number > 0, else :class:`ParameterError` naming ``name``."""
+    f = _number(name, value, what)
+    if not (math.isfinite(f) and f > 0):
+        raise ParameterError(name, f"a finite number {what}", value)
+    return f
+
+
+def check_nonnegative(name: str, value) -> float:
+    """``value`` as a float if it is a finite number >= 0, else :class:`ParameterError`."""
+    f = _number(name, value, ">= 0")
+    if not (math.isfinite(f) and f >= 0):
+        raise ParameterError(name, "a finite number >= 0", value)
+    return f
+
+
+def check_int(name: str, value, lo: int) -> int:
+    """``value`` as an int if it is an integer (not a bool) >= ``lo``, else :class:`ParameterError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ParameterError(name, f"an integer >= {lo}", value)
+    return int(value)

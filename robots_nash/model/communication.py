@@ -24,10 +24,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, check_positive
 from .compiled import overridden
 from .graphs import Graph
-from .rule import check_positive
 
 __all__ = ["Continuous", "DynamicEvent", "Periodic", "SCHEME_CONTINUOUS", "SCHEME_EVENT", "SCHEME_PERIODIC",
            "SCHEME_PYTHON", "SCHEME_STATIC", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]

@@ -14,26 +14,11 @@ Agent i's update reads only its own state (``x_i, v_i, x^i``), its own broadcast
 """
 from __future__ import annotations
 
-import numpy as np
-
-from ..errors import ParameterError
+from ..errors import ParameterError, check_positive
 from .games import Game
 from .graphs import Graph
 
 __all__ = ["StrategyRule", "check_positive"]
-
-
-def check_positive(name: str, value, what: str = "> 0") -> float:
-    """Return ``value`` as a float if it is finite and > 0, else raise ParameterError."""
-    if isinstance(value, (str, bytes, bool)):
-        raise ParameterError(name, f"a number {what}", value)
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"a number {what}", value) from None
-    if not (np.isfinite(f) and f > 0):
-        raise ParameterError(name, f"a finite number {what}", value)
-    return f
 
 
 class StrategyRule:

@@ -26,7 +26,7 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, check_int, check_positive
 
 __all__ = ["GHOST_ALPHA", "INTEGRATORS", "MJCF_PACKAGE", "SceneInfo", "SceneOptions", "TAB10", "TARGET_ALPHA",
            "TOP_ASPECT", "build_scene", "mjcf_text", "palette"]
@@ -228,20 +228,20 @@ def build_scene(n_agents: int, dim: int, *, options: SceneOptions | None = None,
     scale, offset, rail_spacing_m, robot_radius_m = o.scale, o.offset, o.rail_spacing_m, o.robot_radius_m
     mass_kg, timestep_s, integrator, ctrl_limit = o.mass_kg, o.timestep_s, o.integrator, o.ctrl_limit
     damping, friction, collisions, arena_half_size_m = o.damping, o.friction, o.collisions, o.arena_half_size_m
-    n_agents, dim = _check_int("n_agents", n_agents, 1), _check_int("dim", dim, 1)
+    n_agents, dim = check_int("n_agents", n_agents, 1), check_int("dim", dim, 1)
     if dim > 2:
         raise ParameterError("dim", "1 or 2", dim)
     for name, val in (("scale", scale), ("rail_spacing_m", rail_spacing_m),
                       ("robot_radius_m", robot_radius_m), ("mass_kg", mass_kg),
                       ("timestep_s", timestep_s)):
-        _check_positive(name, val)
+        check_positive(name, val)
     for name, val in (("damping", damping), ("friction", friction)):
         if not (np.isfinite(val) and val >= 0):
             raise ParameterError(name, "finite >= 0", val)
     if ctrl_limit is not None:
-        _check_positive("ctrl_limit", ctrl_limit)
+        check_positive("ctrl_limit", ctrl_limit)
     if arena_half_size_m is not None:
-        _check_positive("arena_half_size_m", arena_half_size_m)
+        check_positive("arena_half_size_m", arena_half_size_m)
     if str(integrator).lower() not in INTEGRATORS:
         raise ParameterError("integrator", "one of RK4, Euler, implicit, implicitfast", integrator)
     offset = np.zeros(dim) if offset is None else np.asarray(offset, dtype=float)
@@ -383,17 +383,6 @@ def _nice_step(x: float) -> float:
     """Largest 1, 2 or 5 times a power of ten that is <= ``x`` (> 0)."""
     p = 10.0 ** np.floor(np.log10(x))
     return float(max(m * p for m in (1, 2, 5) if m * p <= x))
-
-
-def _check_int(name: str, val: object, lo: int) -> int:
-    if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
-        raise ParameterError(name, f"integer >= {lo}", val)
-    return int(val)
-
-
-def _check_positive(name: str, val: float) -> None:
-    if not (isinstance(val, (int, float, np.number)) and np.isfinite(val) and val > 0):
-        raise ParameterError(name, "finite > 0", val)
 
 
 def _check_points(name: str, a: object, dim: int, rows: int | None) -> np.ndarray:

@@ -54,16 +54,17 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError, RobotsNashError
+from ..errors import ParameterError, RobotsNashError, check_int, check_nonnegative, check_positive
 from ..sim.record import EventLog, RunRecord
 from .overlay import GeomWriter, Plan, draw_overlays, make_scratch
 
-__all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "VideoResult",
-           "VideoUnavailable", "X264_CODEC", "X264_CRF", "X264_PARAMS", "X264_PRESET", "X264_THREADS",
+__all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "X264_CODEC", "X264_CRF",
+           "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoOptions", "VideoResult", "VideoUnavailable",
            "benchmark_render", "write_video"]
 
 X264_CODEC = "libx264"
@@ -97,11 +98,34 @@ class VideoResult(dict):
 
 
 # ---- public API ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class VideoOptions:
+    """How a video looks: ``fps``, ``speed``, ``width``, ``height``, ``camera``, ``trail_s``,
+    ``flash_s`` (see :func:`write_video`)."""
+
+    fps: float = 30
+    speed: float = 1.0
+    width: int = 640
+    height: int = 480
+    camera: str = "top"
+    trail_s: float = 3.0
+    flash_s: float = 0.2
+
+    @classmethod
+    def of(cls, options: VideoOptions | None, extra: dict) -> VideoOptions:
+        """``options`` with the fields in ``extra`` replaced (unknown names: ParameterError)."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(extra) - names)
+        if unknown:
+            raise ParameterError(unknown[0], f"one of the video options {sorted(names)}", extra[unknown[0]])
+        base = options if options is not None else cls()
+        return cls(**{**{n: getattr(base, n) for n in names}, **extra})
+
+
 def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs=None,
-                plant_options=None, ne_positions=None, targets=None, fps: float = 30,
-                speed: float = 1.0, width: int = 640, height: int = 480, gif_path=None,
-                camera: str = "top", trail_s: float = 3.0, flash_s: float = 0.2,
-                progress: Callable[[int, int], None] | None = None) -> VideoResult:
+                plant_options=None, ne_positions=None, targets=None, gif_path=None,
+                progress: Callable[[int, int], None] | None = None, options: VideoOptions | None = None,
+                **option_fields) -> VideoResult:
     """Render ``record`` off-screen to an H.264 MP4 (and optionally a GIF).
 
     Parameters
@@ -140,6 +164,9 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         Trail length and flash duration in seconds of video (>= 0; 0 disables).
     progress : callable(frame, n_frames), optional
         Called about 100 times, last with ``frame == n_frames``.
+    options : VideoOptions, optional
+        ``fps`` ... ``flash_s`` above as one object; ``**option_fields`` (any of them by name)
+        override it.
 
     Returns
     -------
@@ -166,16 +193,19 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     t = 0, as ``record.events.until(t)``.
     """
     t_setup = time.perf_counter()
+    o = VideoOptions.of(options, option_fields)
+    fps, speed, width, height, camera, trail_s, flash_s = (o.fps, o.speed, o.width, o.height, o.camera, o.trail_s,
+                                                           o.flash_s)
     path = Path(path)
     gif_only = path.suffix.lower() == ".gif"
     mp4_path = None if gif_only else path
     if gif_only and gif_path is not None and Path(gif_path) != path:
         raise ParameterError("gif_path", f"None when path is itself a GIF ({path})", gif_path)
     gif_path = path if gif_only else (Path(gif_path) if gif_path is not None else None)
-    fps = _positive("fps", fps)
-    speed = _positive("speed", speed)
-    trail_s = _nonnegative("trail_s", trail_s)
-    flash_s = _nonnegative("flash_s", flash_s)
+    fps = check_positive("fps", fps)
+    speed = check_positive("speed", speed)
+    trail_s = check_nonnegative("trail_s", trail_s)
+    flash_s = check_nonnegative("flash_s", flash_s)
     width, height = _frame_size(width, height)
     times, positions = _check_record(record)
     if progress is not None and not callable(progress):
@@ -231,9 +261,9 @@ def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
     """
     from ..model import graphs
 
-    n_agents = _int_at_least("n_agents", n_agents, 1)
-    frames = _int_at_least("frames", frames, 2)
-    repeats = _int_at_least("repeats", repeats, 1)
+    n_agents = check_int("n_agents", n_agents, 1)
+    frames = check_int("frames", frames, 2)
+    repeats = check_int("repeats", repeats, 1)
     width, height = _frame_size(width, height)
     mujoco = _import_mujoco()
     from ..physics.scene import build_scene
@@ -297,26 +327,6 @@ def _bare_fps(mujoco, scene, qpos_frames: np.ndarray, width: int, height: int) -
 
 
 # ---- validation ------------------------------------------------------------------------------
-def _positive(name: str, val) -> float:
-    if isinstance(val, bool) or not isinstance(val, (int, float, np.number)) \
-            or not np.isfinite(val) or val <= 0:
-        raise ParameterError(name, "a finite number > 0", val)
-    return float(val)
-
-
-def _nonnegative(name: str, val) -> float:
-    if isinstance(val, bool) or not isinstance(val, (int, float, np.number)) \
-            or not np.isfinite(val) or val < 0:
-        raise ParameterError(name, "a finite number >= 0", val)
-    return float(val)
-
-
-def _int_at_least(name: str, val, lo: int) -> int:
-    if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
-        raise ParameterError(name, f"an integer >= {lo}", val)
-    return int(val)
-
-
 def _frame_size(width, height) -> tuple[int, int]:
     for name, val in (("width", width), ("height", height)):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 16:

@@ -13,12 +13,12 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..errors import DivergenceError, ParameterError
+from ..errors import DivergenceError, ParameterError, check_positive
 from ..model.communication import SCHEME_PYTHON, Scheme
 from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
 from ..model.graphs import Graph
 from ..model.network import Faults
-from ..model.rule import StrategyRule, check_positive
+from ..model.rule import StrategyRule
 from . import loop as L
 from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
