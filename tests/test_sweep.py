@@ -118,9 +118,27 @@ def test_sweep_cli(tmp_path):
 def test_quick_benchmark_is_well_formed(tmp_path):
     res = bench.run_bench(sizes=(5, 12), graph_kinds=("ring",), quick=True, render=False)
     assert len(res["loop"]) == 2
+    assert res["repeats"] >= 3
+    for when in ("start", "end"):  # the machine's load, as bench.md and bench.json report it
+        assert len(res["load_average"][when]) == 3 and all(x >= 0 for x in res["load_average"][when])
+    ratios = ("full_vs_raw", "full_cost_vs_baseline", "substeps_vs_raw", "faulty_vs_full")
     for row in res["loop"]:
-        for key in ("raw_mj_step", "baseline", "full_loop", "ideal_loop", "faulty_loop", "faulty_vs_full"):
-            assert row[key] > 0
+        assert row["repeats"] == res["repeats"]
+        for key in ("raw_mj_step", "baseline", "full_loop", "ideal_loop", "full_loop_substeps", "faulty_loop",
+                    *ratios):
+            lo, hi = row[key + "_range"]
+            assert 0 < lo <= row[key] <= hi, key  # the median lies within the min-max spread
+        for key in ratios:  # each ratio is the median of per-repeat ratios
+            num, den = bench.RATIOS[key]
+            per = [a / b for a, b in zip(row["samples"][num], row["samples"][den])]
+            assert len(per) == res["repeats"] and row[key] == pytest.approx(sorted(per)[len(per) // 2])
     md = bench.to_markdown(res)
     assert md.count("\n| 5 |") == 1 and "full / raw" in md and "faults / perfect" in md
+    assert "Load average" in md and "median of 3 interleaved repeats" in md
+    assert bench.ratio_flag("full_vs_raw", 5, (0.2, 0.4)) == "spread crosses target"
+    assert bench.ratio_flag("full_vs_raw", 5, (0.31, 0.4)) == ""
+    assert bench.ratio_flag("full_cost_vs_baseline", 500, (1.6, 1.9)) == "misses target"
+    assert bench.ratio_flag("full_cost_vs_baseline", 20, (1.6, 1.9)) == ""  # no target at N = 20
+    row = dict(res["loop"][0], full_vs_raw_range=[0.2, 0.4], flags={"full_vs_raw": "spread crosses target"})
+    assert "(spread crosses target)" in bench.to_markdown(dict(res, loop=[row]))
     assert json.loads(json.dumps(res))["loop"][0]["n_agents"] == 5  # plain JSON, as bench.json

@@ -1,16 +1,27 @@
 """Benchmarks: the simulation loop against the physics limit, and video export.
 
-Every number in one table comes from one run on one machine, so ratios are meaningful even
-when absolute rates are noisy. Loop rates are measured as the difference between two run
-lengths (``steps`` and ``2 * steps``), which cancels setup costs (scene compilation, graph
-norms, record allocation).
+Every number in one table comes from one run on one machine. On a shared machine the load
+changes while the benchmark runs, so a single timing per rate can move a ratio by half its
+value (full/raw at N = 5 has read 96 % and then 155 % for the same code). Hence:
+
+* every loop rate is measured ``repeats`` times (5 by default), *interleaved*: in each repeat
+  raw ``mj_step``, baseline, full loop, ideal loop, substeps and faults of one cell are
+  measured back to back, then the next repeat starts, so a load change hits all of them alike;
+* each ratio (full/raw, full cost/baseline, substeps/raw, faults/perfect) is computed within
+  each repeat; the table reports the median over repeats and its min–max spread, and flags a
+  ratio whose spread crosses its target (:data:`TARGETS`);
+* one measurement is the difference between a run of ``s`` and one of ``3 s`` steps, which
+  cancels setup costs (scene compilation, graph norms, record allocation); ``s`` is calibrated
+  per function and cell so that the difference takes about :data:`MEASURE_S` seconds;
+* the load average (``os.getloadavg``) is recorded at the start and at the end.
 """
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -21,14 +32,34 @@ from ..model.network import Faults
 from ..sim.plant import IdealPlant
 from ..sim.simulation import simulate
 
-__all__ = ["DT", "LoopRow", "coverage_game", "fit_exponent", "loop_row", "make_graph", "run_bench", "to_markdown"]
+__all__ = ["DT", "MEASURE_S", "RATES", "RATIOS", "REPEATS", "TARGETS", "LoopRow", "coverage_game",
+           "fit_exponent", "loop_row", "make_graph", "ratio_flag", "run_bench", "to_markdown"]
 
 DT = 0.01
+REPEATS = 5
+#: seconds of work in the differenced part of one measurement (the 3 s-step run minus the s-step run)
+MEASURE_S = 0.2
+#: the rates of one cell, in the order they are measured within a repeat
+RATES = ("raw_mj_step", "baseline", "full_loop", "ideal_loop", "full_loop_substeps", "faulty_loop")
+#: ratio name -> (numerator, denominator); each is computed within a repeat
+RATIOS = {"full_vs_raw": ("full_loop", "raw_mj_step"), "full_cost_vs_baseline": ("baseline", "full_loop"),
+          "substeps_vs_raw": ("full_loop_substeps", "raw_mj_step"), "faulty_vs_full": ("faulty_loop", "full_loop")}
+#: ratio name -> list of (smallest N, largest N, ">=" or "<=", bound): the README's targets
+TARGETS = {"full_vs_raw": [(5, 5, ">=", 0.30), (500, math.inf, ">=", 0.60)],
+           "full_cost_vs_baseline": [(100, math.inf, "<=", 1.5)]}
+
+
+def _median(xs) -> float:
+    return float(np.median(np.asarray(xs, dtype=float)))
 
 
 @dataclass
 class LoopRow:
-    """Rates (steps/s) for one (N, graph) cell."""
+    """Rates (steps/s) for one (N, graph) cell: medians over ``repeats`` interleaved repeats.
+
+    ``samples`` holds every repeat's rate of each of :data:`RATES`; the ratios are medians of
+    the per-repeat ratios (not ratios of medians), ``range_of`` gives their min and max.
+    """
 
     n_agents: int
     graph: str
@@ -39,25 +70,80 @@ class LoopRow:
     substeps: int = 5
     full_loop_substeps: float = float("nan")
     faulty_loop: float = float("nan")
+    samples: dict[str, list[float]] = field(default_factory=dict)
+    steps: dict[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def from_samples(cls, n: int, graph: str, samples: dict[str, list[float]], substeps: int = 5,
+                     steps: dict[str, int] | None = None) -> LoopRow:
+        return cls(n, graph, *(_median(samples[k]) for k in RATES[:4]), substeps,
+                   _median(samples["full_loop_substeps"]), _median(samples["faulty_loop"]),
+                   {k: [float(v) for v in samples[k]] for k in RATES}, dict(steps or {}))
+
+    @property
+    def repeats(self) -> int:
+        return len(self.samples.get("full_loop", ()))
+
+    def ratio_samples(self, name: str) -> list[float]:
+        """The ratio ``name`` (a key of :data:`RATIOS`) in each repeat."""
+        num, den = RATIOS[name]
+        if not self.samples:  # built from single rates
+            return [getattr(self, num) / getattr(self, den)]
+        return [a / b for a, b in zip(self.samples[num], self.samples[den])]
+
+    def range_of(self, name: str) -> list[float]:
+        """[min, max] over repeats of a rate (:data:`RATES`) or a ratio (:data:`RATIOS`)."""
+        xs = self.ratio_samples(name) if name in RATIOS else self.samples.get(name) or [getattr(self, name)]
+        return [float(min(xs)), float(max(xs))]
 
     @property
     def faulty_vs_full(self) -> float:
         """Full loop with 10 % loss and 5 steps of delay over the perfect network's."""
-        return self.faulty_loop / self.full_loop
+        return _median(self.ratio_samples("faulty_vs_full"))
 
     @property
     def full_vs_raw(self) -> float:
-        return self.full_loop / self.raw_mj_step
+        return _median(self.ratio_samples("full_vs_raw"))
 
     @property
     def substeps_vs_raw(self) -> float:
         """Physics steps/s of the loop with the controller every ``substeps`` physics steps."""
-        return self.full_loop_substeps / self.raw_mj_step
+        return _median(self.ratio_samples("substeps_vs_raw"))
 
     @property
     def full_cost_vs_baseline(self) -> float:
         """Per-step cost of the full loop over the (mj_step + one consensus pass) baseline."""
-        return self.baseline / self.full_loop
+        return _median(self.ratio_samples("full_cost_vs_baseline"))
+
+    def to_json(self) -> dict:
+        """Plain JSON: medians under the rate and ratio names, spreads as ``<name>_range``."""
+        out = {"n_agents": self.n_agents, "graph": self.graph, "substeps": self.substeps,
+               "repeats": self.repeats}
+        for k in RATES:
+            out[k] = getattr(self, k)
+            out[k + "_range"] = self.range_of(k)
+        for k in RATIOS:
+            out[k] = getattr(self, k)
+            out[k + "_range"] = self.range_of(k)
+        out["flags"] = {k: f for k in RATIOS if (f := ratio_flag(k, self.n_agents, self.range_of(k)))}
+        out["samples"] = self.samples
+        out["steps"] = self.steps
+        return out
+
+
+def ratio_flag(name: str, n: int, spread) -> str:
+    """"" when the ratio's whole spread meets its target at this N (or it has none there);
+    "spread crosses target" when the target lies inside [min, max]; "misses target" when the
+    whole spread is on the wrong side."""
+    lo, hi = spread
+    for n_lo, n_hi, op, bound in TARGETS.get(name, ()):
+        if not n_lo <= n <= n_hi:
+            continue
+        ok_lo, ok_hi = (lo >= bound, hi >= bound) if op == ">=" else (lo <= bound, hi <= bound)
+        if ok_lo and ok_hi:
+            return ""
+        return "spread crosses target" if ok_lo or ok_hi else "misses target"
+    return ""
 
 
 def coverage_game(n: int, seed: int = 0) -> CoverageGame:
@@ -74,32 +160,52 @@ def make_graph(kind: str, n: int, seed: int = 0) -> graphs.Graph:
     return graphs.random_connected(n, min(1.0, 4.0 / n), seed=seed)
 
 
-def _best(fn, k: int, repeat: int) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn(k)
-        best = min(best, time.perf_counter() - t0)
-    return best
+def _pair(fn, s: int) -> tuple[float, float]:
+    """Seconds of ``fn(s)`` and of ``fn(3 s)``, back to back."""
+    t0 = time.perf_counter()
+    fn(s)
+    t1 = time.perf_counter()
+    fn(3 * s)
+    return t1 - t0, time.perf_counter() - t1
 
 
-def _rate(fn, steps: int, repeat: int = 3) -> float:
-    """Steps/s of ``fn``: (best time of 3 s-step runs) - (best of s-step runs), over s.
+def _rate(fn, s: int) -> float:
+    """Steps/s of ``fn`` from one measurement: 2 s / (time of 3 s steps - time of s steps).
 
-    The difference cancels per-call setup; best-of-``repeat`` removes first-touch page
-    faults and scheduler noise. When noise exceeds the difference (only for tiny step counts),
-    the plain rate of the longer runs is returned instead.
+    The difference cancels per-call setup. When noise exceeds the difference (only for the
+    tiny quick-mode runs), the plain rate of the longer run, setup included, is returned.
     """
-    fn(max(1, steps // 10))  # warm caches
-    t1 = _best(fn, steps, repeat)
-    t3 = _best(fn, 3 * steps, repeat)
+    t1, t3 = _pair(fn, s)
     dt = t3 - t1
-    if dt <= 0:  # noise larger than the work (tiny quick-mode runs): the plain rate, setup included
-        return 3 * steps / t3
-    return 2 * steps / dt
+    if dt <= 0:
+        return 3 * s / t3
+    return 2 * s / dt
 
 
-def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
+def _calibrate(fn, start: int, target_s: float, max_steps: int = 10**6) -> int:
+    """Steps ``s`` such that the differenced part of one measurement (2 s steps) takes about
+    ``target_s`` seconds; also warms ``fn`` (compilation, caches, first-touch pages)."""
+    fn(start)
+    s = start
+    while True:
+        t1, t3 = _pair(fn, s)
+        d = t3 - t1
+        if d >= target_s / 4 or s >= max_steps:
+            break
+        s = min(max_steps, 4 * s if d <= 0 else max(2 * s, math.ceil(s * target_s / (4 * d))))
+    per_step = d / (2 * s) if d > 0 else t3 / (3 * s)
+    return int(min(max_steps, max(start, math.ceil(target_s / (2 * per_step)))))
+
+
+def loop_row(n: int, graph_kind: str, steps: int | None = None, repeats: int = REPEATS,
+             measure_s: float = MEASURE_S) -> LoopRow:
+    """One cell, ``repeats`` interleaved repeats of every rate in :data:`RATES`.
+
+    ``steps`` fixes the loop's step count ``s`` of a measurement (raw mj_step: 10 s) and skips
+    the calibration (quick mode); ``None`` calibrates each function to ``measure_s``. Within a
+    repeat the rates are measured back to back, in reverse order every other repeat, so a
+    load change (or a drift) touches all of them alike.
+    """
     import mujoco
 
     from ..physics.mujoco_plant import MuJoCoPlant
@@ -141,9 +247,20 @@ def loop_row(n: int, graph_kind: str, steps: int) -> LoopRow:
         simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=plant_sub,
                  raise_on_divergence=False, estimate_frames=max(2, k // 100))
 
-    return LoopRow(n, graph_kind, _rate(raw, steps * 10), _rate(baseline, steps), _rate(full, steps),
-                   _rate(ideal, steps), sub, sub * _rate(full_sub, steps),
-                   _rate(full_faulty, steps))
+    fns = {"raw_mj_step": raw, "baseline": baseline, "full_loop": full, "ideal_loop": ideal,
+           "full_loop_substeps": full_sub, "faulty_loop": full_faulty}
+    scale = {"full_loop_substeps": sub}  # physics steps per controller step
+    if steps is None:
+        s = {k: _calibrate(f, 200 if k == "raw_mj_step" else 20, measure_s) for k, f in fns.items()}
+    else:
+        s = {k: 10 * steps if k == "raw_mj_step" else steps for k in fns}
+        for k, f in fns.items():
+            f(max(1, s[k] // 10))  # warm caches, compile
+    samples: dict[str, list[float]] = {k: [] for k in RATES}
+    for i in range(repeats):
+        for k in (RATES if i % 2 == 0 else RATES[::-1]):
+            samples[k].append(scale.get(k, 1) * _rate(fns[k], s[k]))
+    return LoopRow.from_samples(n, graph_kind, samples, sub, s)
 
 
 def fit_exponent(rows: list[LoopRow], graph_kind: str) -> float:
@@ -156,57 +273,108 @@ def fit_exponent(rows: list[LoopRow], graph_kind: str) -> float:
     return float(np.polyfit(size, cost, 1)[0])
 
 
+def _load() -> list[float]:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):  # not on this platform
+        return []
+
+
 def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bool = False,
-              render: bool = True) -> dict:
-    """Measure everything; ``quick`` uses tiny step counts (for the test suite)."""
-    budget = {5: 3000, 20: 2000, 100: 400, 500: 100}
-    rows = []
-    for n in sizes:
-        steps = 20 if quick else budget.get(n, max(20, int(4e5 / n**2)))
-        for kind in graph_kinds:
-            rows.append(loop_row(n, kind, steps))
+              render: bool = True, repeats: int | None = None, measure_s: float = MEASURE_S) -> dict:
+    """Measure everything; ``quick`` uses tiny fixed step counts and 3 repeats (for the test suite)."""
+    t_start = time.perf_counter()
+    load_start = _load()
+    reps = repeats or (3 if quick else REPEATS)
+    rows = [loop_row(n, kind, 20 if quick else None, reps, measure_s) for n in sizes for kind in graph_kinds]
     from .outputs import versions
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                        "python": platform.python_version(), "cpus": os.cpu_count(), "versions": versions()},
-           "loop": [asdict(r) | {"full_vs_raw": r.full_vs_raw, "full_cost_vs_baseline": r.full_cost_vs_baseline,
-                                 "substeps_vs_raw": r.substeps_vs_raw, "faulty_vs_full": r.faulty_vs_full}
-                    for r in rows],
+           "repeats": reps, "measure_s": None if quick else measure_s,
+           "load_average": {"start": load_start},
+           "loop": [r.to_json() for r in rows],
            "exponent": {k: fit_exponent(rows, k) for k in graph_kinds}}
     if render:
         try:
             from ..render.video import benchmark_render
             out["render"] = [benchmark_render(n_agents=5, width=w, height=h, frames=20 if quick else 150,
-                                              repeats=1 if quick else 3)  # best of 3, as the loop rates
+                                              repeats=1 if quick else 3)  # best of 3 alternating runs
                              for w, h in ((640, 480), (1280, 720))]
         except Exception as exc:  # no GL backend: say so, keep the loop numbers
             out["render"] = {"skipped": f"{type(exc).__name__}: {exc}"}
+    out["load_average"]["end"] = _load()
+    out["wall_s"] = round(time.perf_counter() - t_start, 1)
     return out
 
 
+def _short(x: float) -> str:
+    if x >= 1e4:
+        return f"{x / 1e3:.0f}k"
+    if x >= 1e3:
+        return f"{x / 1e3:.1f}k"
+    return f"{x:.0f}"
+
+
+def _rate_cell(r: dict, key: str) -> str:
+    lo, hi = r.get(key + "_range", (None, None))
+    spread = f" ({_short(lo)}–{_short(hi)})" if lo is not None and r.get("repeats", 1) > 1 else ""
+    return f"{r[key]:,.0f}{spread}"
+
+
+def _ratio_cell(r: dict, key: str, pct: bool) -> str:
+    def fmt(x, unit=True):
+        return (f"{x:.0%}" if unit else f"{100 * x:.0f}") if pct else (f"{x:.2f}x" if unit else f"{x:.2f}")
+    lo, hi = r.get(key + "_range", (None, None))
+    cell = fmt(r[key])
+    if lo is not None and r.get("repeats", 1) > 1:
+        cell += f" ({fmt(lo, False)}–{fmt(hi)})"
+    flag = r.get("flags", {}).get(key) or (ratio_flag(key, r["n_agents"], (lo, hi)) if lo is not None else "")
+    return cell + (f" **({flag})**" if flag else "")
+
+
+def _load_text(la) -> str:
+    return ", ".join(f"{x:.2f}" for x in la) if la else "n/a"
+
+
 def to_markdown(res: dict) -> str:
-    """The benchmark table as markdown."""
+    """The benchmark table as markdown: medians over repeats, (min–max) spreads, flagged targets."""
     m = res["machine"]
     pkgs = ", ".join(f"{k} {v}" for k, v in m.get("versions", {}).items() if k != "python" and v)
+    reps = res.get("repeats", 1)
+    la = res.get("load_average", {})
     lines = [f"Machine: {m['platform']}, {m['processor']}, {m.get('cpus', '?')} CPUs, Python {m['python']}"
              f"{', ' + pkgs if pkgs else ''} (one run, one thread).", "",
+             f"Load average (1, 5, 15 min): {_load_text(la.get('start'))} at the start, "
+             f"{_load_text(la.get('end'))} at the end"
+             + (f"; wall time {res['wall_s']:.0f} s." if "wall_s" in res else "."), "",
              "| N | graph | raw mj_step /s | mj_step + consensus /s | full loop /s | ideal loop /s | full / raw "
              "| full cost / baseline | full, 5 substeps (physics steps/s) | that / raw | full loop, faults /s "
              "| faults / perfect |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["loop"]:
-        lines.append(f"| {r['n_agents']} | {r['graph']} | {r['raw_mj_step']:,.0f} | {r['baseline']:,.0f} | "
-                     f"{r['full_loop']:,.0f} | {r['ideal_loop']:,.0f} | {r['full_vs_raw']:.0%} | "
-                     f"{r['full_cost_vs_baseline']:.2f}x | {r['full_loop_substeps']:,.0f} | "
-                     f"{r['substeps_vs_raw']:.0%} | "
-                     f"{r['faulty_loop']:,.0f} | {r['faulty_vs_full']:.2f}x |")
-    lines += ["", "Rates are steps per second, RK4, dt = 0.01 s, coverage game, dynamic event trigger. "
+        lines.append(f"| {r['n_agents']} | {r['graph']} | {_rate_cell(r, 'raw_mj_step')} | "
+                     f"{_rate_cell(r, 'baseline')} | {_rate_cell(r, 'full_loop')} | {_rate_cell(r, 'ideal_loop')} | "
+                     f"{_ratio_cell(r, 'full_vs_raw', True)} | {_ratio_cell(r, 'full_cost_vs_baseline', False)} | "
+                     f"{_rate_cell(r, 'full_loop_substeps')} | {_ratio_cell(r, 'substeps_vs_raw', True)} | "
+                     f"{_rate_cell(r, 'faulty_loop')} | {_ratio_cell(r, 'faulty_vs_full', False)} |")
+    measure = res.get("measure_s")
+    lines += ["", f"Each number is the median of {reps} interleaved repeats (in each repeat every rate of a "
+              "row is measured back to back, so a load change hits all of them alike), with the min–max "
+              "over repeats in parentheses; each ratio is computed within each repeat, then its median and "
+              "min–max are taken. One measurement is the time of 3 s steps minus that of s steps (setup "
+              "cancels), " + (f"s chosen so the difference takes ~{measure:g} s. " if measure else
+                              "tiny fixed s (quick mode). ") +
+              "Targets: full / raw ≥ 30 % at N = 5 and ≥ 60 % at N ≥ 500, full cost / baseline ≤ 1.5x at "
+              "N ≥ 100; *spread crosses target*: the target lies within the min–max, so this run cannot "
+              "tell whether it is met; *misses target*: the whole spread is on the wrong side.",
+              "", "Rates are steps per second, RK4, dt = 0.01 s, coverage game, dynamic event trigger. "
               "*full loop*: MuJoCo + rule + communication + recording (positions every step, estimate "
               "snapshots every 100 steps), controller at every physics step; *faults*: the same with 10 % "
               "loss and 5 steps of delay per message and link; *ideal loop*: the same with the exact ideal "
               "plant; *baseline*: raw mj_step "
               "plus one sparse consensus product L @ xh per step; *5 substeps*: physics at 5x the "
               "controller rate (timestep 2 ms, control every 10 ms), in physics steps/s.",
-              "", "Per-step cost of the full loop ~ (N^2 n)^p: " +
+              "", "Per-step cost of the full loop ~ (N^2 n)^p (medians): " +
               ", ".join(f"p = {v:.2f} ({k})" for k, v in res["exponent"].items())]
     rend = res.get("render")
     if isinstance(rend, list):
