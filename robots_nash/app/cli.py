@@ -42,11 +42,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DivergenceError, RobotsNashError
-from .config import PAPER_CONSTANTS, ScenarioError, Setup, load_setup
+from .config import PAPER_CONSTANTS, ScenarioError, Setup, build_setup, load_scenario
+from .config.loading import tag_overrides
 
-__all__ = ["EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO", "InputError",
-           "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "build_parser", "cmd_bench", "cmd_check", "cmd_compare",
-           "cmd_run", "cmd_show", "cmd_sweep", "main"]
+__all__ = ["BENCH_SIZES", "EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO",
+           "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "build_parser", "cmd_bench", "cmd_check",
+           "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
 #: After SIGINT / SIGTERM the exit code is 128 + the signal number: 130 / 143.
@@ -59,12 +60,35 @@ class InputError(RobotsNashError):
     """Invalid command-line input that is not part of a scenario file (exit code 2)."""
 
 
+#: Robot counts ``bench --sizes`` accepts (its graphs include a ring: n >= 3).
+BENCH_SIZES = (3, 2000)
+
+
 # ---- helpers -------------------------------------------------------------------------------
+def _out_path(out: str | None, default: Path) -> Path:
+    """``--out`` (``default`` when not given): an empty or blank DIR is refused, not defaulted."""
+    if out is not None and not out.strip():
+        raise InputError(f"--out: expected a directory name, got {out!r} (leave --out out for the "
+                         f"default {default}/)")
+    path = default if out is None else Path(out)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"--out {path}: expected a directory, got an existing file")
+    return path
+
+
+def _load(args) -> Setup:
+    """:func:`~robots_nash.app.config.load_setup` of ``args.scenario`` with ``args.set``; the
+    problems found while building the core objects (graph, game, NE) are tagged ``(from --set)``
+    like the schema's and cross-field ones when they involve an overridden field."""
+    scenario = load_scenario(args.scenario, args.set)
+    try:
+        return build_setup(scenario, str(args.scenario))
+    except ScenarioError as exc:
+        raise ScenarioError(exc.source, tag_overrides(exc.problems, args.set)) from None
+
+
 def _out_dir(args, setup: Setup, suffix: str = "") -> Path:
-    out = Path(args.out) if args.out else Path("runs") / (Path(setup.source).stem + suffix)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: expected a directory, got an existing file")
-    return out
+    return _out_path(args.out, Path("runs") / (Path(setup.source).stem + suffix))
 
 
 def _progress(setup: Setup, label: str):
@@ -169,7 +193,7 @@ def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> t
 def cmd_run(args) -> int:
     if args.no_video and args.require_video:
         raise InputError("--no-video and --require-video: expected at most one of them, got both")
-    setup = load_setup(args.scenario, args.set)
+    setup = _load(args)
     out = _out_dir(args, setup)
     want_video = not args.no_video and (setup.scenario.output.video or args.require_video)
     write_video = unavailable = None
@@ -235,7 +259,7 @@ def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipp
 
 
 def cmd_check(args) -> int:
-    setup = load_setup(args.scenario, args.set)
+    setup = _load(args)
     s = setup.scenario
     if s.simulation.plant == "mujoco":
         setup.make_plant()  # the MuJoCo scene must compile, as `run` would need it
@@ -263,7 +287,7 @@ def cmd_compare(args) -> int:
     if bad or not schemes:
         raise InputError(f"--schemes: expected a comma-separated list of {', '.join(SCHEMES)}, "
                          f"got {args.schemes!r}")
-    setup = load_setup(args.scenario, args.set)
+    setup = _load(args)
     if "periodic" in schemes and setup.scenario.communication.period_s is None:
         raise ScenarioError(setup.source, ["communication.period_s: expected a period (s) for "
                                            "'periodic' in --schemes, got nothing"])
@@ -300,15 +324,18 @@ def cmd_compare(args) -> int:
     return EXIT_OK
 
 
-def _int_list(flag: str, text: str | None) -> list[int] | None:
+def _int_list(flag: str, text: str | None, bounds: tuple[int, int | None] = (0, None)) -> list[int] | None:
+    """Comma-separated integers in ``bounds`` (``[low, high]``, ``high`` None: no upper bound)."""
     if text is None:
         return None
+    low, high = bounds
+    want = f"integers >= {low}" if high is None else f"integers in {low}..{high}"
     try:
         vals = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise InputError(f"{flag}: expected comma-separated integers, got {text!r}") from None
-    if not vals or min(vals) < 0:
-        raise InputError(f"{flag}: expected comma-separated integers >= 0, got {text!r}")
+        raise InputError(f"{flag}: expected comma-separated {want}, got {text!r}") from None
+    if not vals or min(vals) < low or (high is not None and max(vals) > high):
+        raise InputError(f"{flag}: expected comma-separated {want}, got {text!r}")
     return vals
 
 
@@ -320,14 +347,12 @@ def cmd_sweep(args) -> int:
         periods = [float(v) for v in args.periodic.split(",") if v.strip()] if args.periodic else []
     except ValueError:
         raise InputError(f"--periodic: expected comma-separated periods in seconds, got {args.periodic!r}") from None
+    out = _out_path(args.out, Path("runs") / (Path(args.scenario).stem + "-sweep"))  # before any run
     try:
         res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
                               address=args.address, workers=args.workers, periodic_reference=periods)
     except sweep.SweepError as exc:
         raise InputError(str(exc)) from None
-    out = Path(args.out) if args.out else Path("runs") / (Path(args.scenario).stem + "-sweep")
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: expected a directory, got an existing file")
     table = sweep.to_markdown(res)
     with output_batch(out) as batch:
         batch.write_text("sweep.md", f"# Sweep of {args.scenario}\n\nGrids: {', '.join(args.grid)}; "
@@ -342,10 +367,8 @@ def cmd_sweep(args) -> int:
 
 def cmd_bench(args) -> int:
     from . import bench
-    sizes = _int_list("--sizes", args.sizes) or ([5, 20] if args.quick else [5, 20, 100, 500])
-    out = Path(args.out) if args.out else Path("runs") / "bench"
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: expected a directory, got an existing file")
+    sizes = _int_list("--sizes", args.sizes, BENCH_SIZES) or ([5, 20] if args.quick else [5, 20, 100, 500])
+    out = _out_path(args.out, Path("runs") / "bench")
     res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render)
     from .outputs import output_batch
     with output_batch(out) as batch:
@@ -357,7 +380,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_show(args) -> int:
-    setup = load_setup(args.scenario, args.set)
+    setup = _load(args)
     print(setup.scenario.to_toml(), end="")
     return EXIT_OK
 
@@ -429,7 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=cmd_sweep)
     q = sub.add_parser("bench", help="benchmark the loop against raw mj_step, and video export")
     q.add_argument("--quick", action="store_true", help="tiny step counts (smoke test)")
-    q.add_argument("--sizes", metavar="N1,N2", help="robot counts (default 5,20,100,500)")
+    q.add_argument("--sizes", metavar="N1,N2", help=f"robot counts in {BENCH_SIZES[0]}..{BENCH_SIZES[1]} "
+                   "(default 5,20,100,500)")
     q.add_argument("--no-render", action="store_true", help="skip the rendering benchmark")
     q.add_argument("--out", metavar="DIR", help="output directory (default runs/bench)")
     q.set_defaults(func=cmd_bench)

@@ -3,7 +3,10 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import re
 import reprlib
+import stat
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,18 +31,21 @@ from .schema import (
     GridGraph,
     Scenario,
     ScenarioError,
+    SimulationConfig,
     _BuiltGraph,
 )
 
 __all__ = ["apply_overrides", "cross_check", "describe_value", "game_size", "graph_size", "load_scenario",
-           "parse_override", "read_toml", "recorded_bytes", "strategy_dim", "validate_scenario"]
+           "overridden_paths", "parse_override", "read_toml", "recorded_bytes", "strategy_dim", "tag_overrides",
+           "validate_scenario"]
 
 # ---- overrides ---------------------------------------------------------------------------
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     """``"a.b.c=VALUE"`` -> ``(("a", "b", "c"), value)``.
 
     ``VALUE`` is parsed as a TOML value (``0.5``, ``true``, ``[1, 2]``, ``"ring"``); anything
-    that is not valid TOML is taken as a plain string (``scheme=periodic``).
+    that is not valid TOML is taken as a plain string (``scheme=periodic``). A key with quotes
+    is a TOML dotted key (``'"rule.k"'`` is the one key ``rule.k``, not ``rule`` then ``k``).
 
     Raises
     ------
@@ -47,7 +53,7 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
         No ``=``, or an empty key segment.
     """
     key, sep, value = text.partition("=")
-    parts = tuple(p.strip() for p in key.split("."))
+    parts = _override_key(key)
     if not sep or not all(parts):
         raise ScenarioError("--set", [f"{text}: expected KEY=VALUE with a dotted key such as "
                                       f"simulation.duration_s=1.0, got {text!r}"])
@@ -57,6 +63,67 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     except (tomllib.TOMLDecodeError, RecursionError):
         parsed = value
     return parts, parsed
+
+
+def _override_key(key: str) -> tuple[str, ...]:
+    """The segments of an override's key: split at dots, or parsed as a TOML key if quoted."""
+    if ('"' in key or "'" in key) and not any(ch < " " for ch in key):
+        try:
+            node: Any = tomllib.loads(f"{key} = 0")
+        except (tomllib.TOMLDecodeError, RecursionError):
+            node = None
+        parts: list[str] = []
+        while isinstance(node, dict) and len(node) == 1:
+            (part, node), = node.items()
+            parts.append(part)
+        if parts and node == 0 and not isinstance(node, (bool, dict)):  # one chain of keys: a dotted key
+            return tuple(parts)
+    return tuple(p.strip() for p in key.split("."))
+
+
+def overridden_paths(overrides: Sequence[str]) -> set[str]:
+    """The field paths set by ``overrides``, spelt as error messages spell them (quoted if needed)."""
+    out = set()
+    for text in overrides:
+        parts, _ = parse_override(text)
+        out.add(".".join(_key(p) for p in parts))
+    return out
+
+
+def _touches(path: str, overridden: set[str]) -> bool:
+    """Whether ``path`` is, contains or lies in an overridden field."""
+    return any(path == o or path.startswith(o + ".") or o.startswith(path + ".") for o in overridden)
+
+
+_DOTTED = re.compile(r"\[([a-z_]+)\]|(?<![\w.'])([a-z_][a-z0-9_]*(?:\.[a-z0-9_]+)+)(?![\w'])")
+_BARE = re.compile(r"(?<![\w.'])([a-z]+_[a-z0-9_]+)(?![\w.'])")
+
+
+def _mentioned_fields(problem: str) -> set[str]:
+    """The field paths a cross-field problem names: its own, any ``a.b`` / ``[section]`` in the
+    text, and bare field names (``dt_s``) of its section or of ``[simulation]``."""
+    path, _, rest = problem.partition(": expected ")
+    fields = {path.split(" ")[0]}
+    fields.update(m.group(1) or m.group(2) for m in _DOTTED.finditer(problem))
+    section = path.split(".")[0]
+    model = SECTIONS.get(section)
+    for word in _BARE.findall(rest):
+        if model is not None and word in model.model_fields:
+            fields.add(f"{section}.{word}")
+        elif word in SimulationConfig.model_fields:
+            fields.add(f"simulation.{word}")
+    return fields
+
+
+def tag_overrides(problems: Sequence[str], overrides: Sequence[str]) -> list[str]:
+    """``problems`` (``"path: expected ..."``) with `` (from --set)`` appended to each one that
+    involves a field set by ``overrides`` (for cross-field and later problems, which name
+    several fields; see :func:`validate_scenario`)."""
+    overridden = overridden_paths(overrides)
+    if not overridden:
+        return list(problems)
+    return [p if p.endswith("(from --set)") or not any(_touches(f, overridden) for f in _mentioned_fields(p))
+            else p + " (from --set)" for p in problems]
 
 
 def apply_overrides(raw: dict, overrides: Sequence[str], source: str = "<scenario>") -> dict:
@@ -170,8 +237,9 @@ def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
         expected = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
         expected = (expected.replace("greater than or equal to", ">=").replace("greater than", ">")
                     .replace("less than or equal to", "<=").replace("less than", "<"))
-        text = f"{path}: expected {expected}, got {describe_value(value)}"
-    if any(path == o or path.startswith(o + ".") or o.startswith(path + ".") for o in overridden):
+        got = (err.get("ctx") or {}).get("got")  # a custom error may say what is wrong itself
+        text = f"{path}: expected {expected}, got {got if got is not None else describe_value(value)}"
+    if _touches(path, overridden):
         text += " (from --set)"
     return text
 
@@ -194,32 +262,58 @@ def validate_scenario(raw: dict, source: str = "<scenario>",
     deep = _depth_problem(data)
     if deep:
         raise ScenarioError(source, [deep + " (from --set)"])
-    overridden = {".".join(parse_override(o)[0]) for o in overrides}
+    overridden = overridden_paths(overrides)
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(source, [_describe(e, data, overridden) for e in exc.errors()]) from None
     problems = cross_check(scenario)
     if problems:
-        raise ScenarioError(source, problems)
+        raise ScenarioError(source, tag_overrides(problems, overrides))
     return scenario
+
+
+#: Extra flags of the scenario file's open(): never block (a FIFO), never adopt a terminal.
+_OPEN_FLAGS = getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_BINARY", 0)
+
+
+def _not_regular(mode: int) -> str:
+    """``""`` for a regular file, else what it is (``"a named pipe (FIFO)"``, ...)."""
+    if stat.S_ISREG(mode):
+        return ""
+    kinds = [(stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+             (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+             (stat.S_ISSOCK, "a socket")]
+    return next((text for test, text in kinds if test(mode)), "not a regular file")
 
 
 def read_toml(path: str | Path) -> dict:
     """The raw TOML dict of a scenario file, or :class:`ScenarioError` naming the file.
 
-    At most :data:`MAX_FILE_BYTES` are read (so ``/dev/zero`` or a huge file cannot exhaust
-    memory); the text must be UTF-8 (a leading byte-order mark is accepted).
+    Only a regular file is opened (a FIFO, a socket or a device such as ``/dev/zero`` or a
+    terminal is refused first: reading it could block or never end); at most
+    :data:`MAX_FILE_BYTES` are read; the text must be UTF-8 (a leading byte-order mark is
+    accepted).
     """
     source = str(path)
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_FILE_BYTES + 1)
+        not_regular = _not_regular(os.stat(path).st_mode)
+        if not not_regular:  # O_NONBLOCK: should it become a FIFO after the stat, open() cannot block
+            fd = os.open(path, os.O_RDONLY | _OPEN_FLAGS)
+            with open(fd, "rb") as fh:
+                not_regular = _not_regular(os.fstat(fd).st_mode)
+                data = b"" if not_regular else fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         why = exc.strerror or type(exc).__name__
         raise ScenarioError(source, [f"<file>: expected a readable TOML file, got {why}"]) from None
     except ValueError as exc:  # e.g. an embedded NUL in the path
         raise ScenarioError(source, [f"<file>: expected a readable TOML file, got {exc}"]) from None
+    if not_regular == "a directory":
+        raise ScenarioError(source, ["<file>: expected a readable TOML file, got a directory"])
+    if not_regular:
+        raise ScenarioError(source, [f"<file>: expected a scenario of at most {MAX_FILE_BYTES} bytes in a "
+                                     f"regular file, got {not_regular} (not read: reading it could block "
+                                     f"or never end)"])
     if len(data) > MAX_FILE_BYTES:
         raise ScenarioError(source, [f"<file>: expected a scenario of at most {MAX_FILE_BYTES} "
                                      f"bytes, got a larger file"])
@@ -324,7 +418,7 @@ def cross_check(s: Scenario) -> list[str]:
         need = math.ceil(round(steps) / max(1.0, RECORD_BUDGET_BYTES / per - 2))
         out.append(f"simulation.record_every: expected >= {need} so that the recorded positions "
                    f"and velocities fit in {RECORD_BUDGET_BYTES / 2**30:g} GiB ({round(steps)} "
-                   f"steps, N = {n_game}, n = {dim}), got {sim.record_every} "
+                   f"steps of duration_s / dt_s, N = {n_game}, n = {dim}), got {sim.record_every} "
                    f"({recorded_bytes(s) / 2**30:.3g} GiB)")
     return out
 
@@ -408,10 +502,20 @@ def _check_graph(g) -> list[str]:
     if n is not None and n > MAX_AGENTS:
         return out + [f"graph.n: expected <= {MAX_AGENTS} (agents 0..{MAX_AGENTS - 1} in graph.edges), "
                       f"got {n}"]
+    seen: dict[tuple[int, int], int] = {}
     for m, e in enumerate(g.edges):
         if len(e) != 2 or not all(0 <= v < (n or 0) for v in e) or e[0] == e[1]:
             out.append(f"graph.edges.{m}: expected a pair [i, j] of distinct agents in 0..{(n or 1) - 1}, "
                        f"got {describe_value(e)}")
+            continue
+        key = (e[0], e[1]) if g.directed else (min(e), max(e))
+        if key in seen:  # a second weight for the same edge would silently replace the first
+            first = seen[key]
+            same = "the same edge" if g.directed else "the same undirected edge"
+            out.append(f"graph.edges.{m}: expected each edge once (graph.edges.{first} = "
+                       f"{list(g.edges[first])} is {same}), got {list(e)} again")
+        else:
+            seen[key] = m
     if isinstance(g.weights, list) and len(g.weights) != len(g.edges):
         out.append(f"graph.weights: expected one number or {len(g.edges)} (one per edge), "
                    f"got {len(g.weights)}")

@@ -7,18 +7,19 @@ from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from ...errors import RobotsNashError
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
-           "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
-           "GraphConfig", "GridGraph", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH", "MAX_DIM",
-           "MAX_FILE_BYTES", "MAX_GAIN", "MAX_PROBLEMS", "MAX_STEPS", "NonNegNumbers", "NumberList", "Numbers",
-           "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points", "QUICK_SOLVER_ITERATIONS",
-           "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig", "SECTIONS", "Scenario",
-           "ScenarioError", "SimulationConfig", "StarGraph", "Weight"]
+           "Description", "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS",
+           "GameConfig", "GraphConfig", "GridGraph", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH",
+           "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN", "MAX_NAME_CHARS", "MAX_PROBLEMS",
+           "MAX_STEPS", "MIN_QUANTUM", "Name", "NonNegNumbers", "NumberList", "Numbers", "OutputConfig",
+           "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES",
+           "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig", "SECTIONS", "Scenario", "ScenarioError",
+           "SimulationConfig", "StarGraph", "Weight"]
 
 
 #: Largest accepted number of agents. Memory of a run grows as ``estimate_frames * N^2 * n``.
@@ -41,6 +42,11 @@ MAX_FILE_BYTES = 4 * 2**20
 MAX_DEPTH = 10
 #: At most this many problems are listed in one ScenarioError (the rest are counted).
 MAX_PROBLEMS = 20
+#: Longest accepted ``name`` (drawn as every figure title) and ``description``, in characters.
+MAX_NAME_CHARS, MAX_DESCRIPTION_CHARS = 200, 2000
+#: Smallest non-zero ``faults.quantum`` (below it rounding is meaningless, and subnormal quanta
+#: turn every broadcast into inf / nan: a fake divergence).
+MIN_QUANTUM = 1e-12
 #: Iterations of the first NE solver attempt (well-posed games need tens to hundreds).
 QUICK_SOLVER_ITERATIONS = 2000
 #: Largest condition number theta / w given the solver's full budget after a failed first try.
@@ -111,6 +117,45 @@ def _numbers(ge: float | None = None, gt: float | None = None, le: float | None 
     return Annotated[Any, BeforeValidator(check)]
 
 
+def _is_control(ch: str) -> bool:
+    """C0 controls (NUL..US, including TAB, CR, LF, ESC), DEL and C1 controls (U+0080..U+009F)."""
+    return ch < " " or "\x7f" <= ch <= "\x9f"
+
+
+def _text(max_chars: int, single_line: bool):
+    """A string field of at most ``max_chars`` characters; ``single_line``: no control characters.
+
+    The error's ``got`` (``ctx["got"]``, see :func:`robots_nash.app.config.loading._describe`)
+    says what is wrong: the length, or the first control character and its position.
+    """
+    want = f"a string of at most {max_chars} characters" + (
+        " without control characters (no ESC, CR, LF, TAB or other C0 / C1 controls)" if single_line else "")
+
+    def check(v: Any):
+        if not isinstance(v, str):
+            raise PydanticCustomError("text", want)
+        if len(v) > max_chars:
+            raise PydanticCustomError("text", want, {"got": f"a string of {len(v)} characters"})
+        if single_line:
+            bad = next((i for i, ch in enumerate(v) if _is_control(ch)), None)
+            if bad is not None:
+                raise PydanticCustomError("text", want, {"got": f"control character U+{ord(v[bad]):04X} "
+                                                                f"at position {bad}"})
+        return v
+
+    return Annotated[Any, BeforeValidator(check)]
+
+
+def _quantum(v: float) -> float:
+    if 0 < v < MIN_QUANTUM:
+        raise PydanticCustomError("quantum", f"0 (no rounding) or a quantum >= {MIN_QUANTUM:g}",
+                                  {"got": repr(v)})
+    return v
+
+
+#: The top-level ``name`` (one line, used as figure and table titles) and ``description``.
+Name = _text(MAX_NAME_CHARS, single_line=True)
+Description = _text(MAX_DESCRIPTION_CHARS, single_line=False)
 NonNegNumbers = _numbers(ge=0.0)
 Numbers = _numbers()
 NumberList = _numbers(scalar=False)
@@ -133,7 +178,7 @@ class SimulationConfig(_Section):
     plant: Literal["mujoco", "ideal"] = "ideal"
     seed: int = Field(0, ge=0, description="seeds the theory constants and random graphs")
     estimates0: Literal["zeros", "true"] = "zeros"
-    record_every: int = Field(1, ge=1, description="record positions / velocities every this "
+    record_every: int = Field(1, ge=1, le=MAX_STEPS, description="record positions / velocities every this "
                               "many steps (memory and trajectory.npz size: 16 N n bytes per record)")
     estimate_frames: int = Field(200, ge=1, le=100_000, description="estimate snapshots kept")
 
@@ -284,7 +329,8 @@ class FaultsConfig(_Section):
     loss: float = Field(0.0, ge=0, lt=1, description="per-link loss probability")
     delay_steps: Annotated[Any, BeforeValidator(_delay)] = Field(
         0, description="delivery delay in steps: fixed or [low, high]")
-    quantum: float = Field(0.0, ge=0, le=MAX_ABS, description="broadcasts rounded to multiples of this")
+    quantum: Annotated[float, AfterValidator(_quantum)] = Field(
+        0.0, ge=0, le=MAX_ABS, description=f"broadcasts rounded to multiples of this (0 or >= {MIN_QUANTUM:g})")
     seed: int | None = Field(None, ge=0, description="default: simulation.seed")
 
 
@@ -322,8 +368,8 @@ class OutputConfig(_Section):
 class Scenario(_Section):
     """A whole scenario file."""
 
-    name: str | None = None
-    description: str = ""
+    name: Name | None = None
+    description: Description = ""
     simulation: SimulationConfig
     rule: RuleConfig
     communication: CommunicationConfig

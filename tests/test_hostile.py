@@ -1,0 +1,201 @@
+"""Hostile input through the real command line: each attack of issue 16 is refused with the
+README's promise -- exit code 2, one message naming the file, the field, what was expected
+and what was got, no traceback, and nothing written (no output directory, no ``runs/``).
+"""
+from __future__ import annotations
+
+import copy
+import os
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+from robots_nash.app.config import ScenarioError, load_setup
+
+ROOT = Path(__file__).parent.parent
+PAPER = ROOT / "scenarios" / "cournot_paper.toml"
+BASE = tomllib.loads(PAPER.read_text())
+BASE["simulation"].update(plant="ideal", duration_s=0.5)
+
+
+def cli(*args, cwd, timeout=60):
+    return subprocess.run([sys.executable, "-m", "robots_nash", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def scenario(tmp_path: Path, edit=None, name: str = "hostile.toml") -> Path:
+    """The paper's scenario (ideal plant, 0.5 s) with ``edit(doc)`` applied, written to tmp_path."""
+    doc = copy.deepcopy(BASE)
+    if edit is not None:
+        edit(doc)
+    path = tmp_path / name
+    path.write_text(tomli_w.dumps(doc))
+    return path
+
+
+def refused(tmp_path: Path, res, source, field: str, expected: str, got: str) -> str:
+    """The promise: exit 2, `error: FILE: FIELD: expected ..., got ...`, no traceback, nothing written."""
+    err = res.stderr
+    assert res.returncode == 2, (res.returncode, err)
+    assert "Traceback" not in err, err
+    assert err.startswith(f"error: {source}: {field}: expected "), err
+    line = err.splitlines()[0]
+    assert expected in line and f"got {got}".strip() in line and line.index(expected) < line.index(", got"), line
+    assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
+    return line
+
+
+def run(tmp_path, scen, *extra, timeout=60):
+    return cli("run", scen, "--no-video", "--out", tmp_path / "out", *extra, cwd=tmp_path, timeout=timeout)
+
+
+# ---- item 2: name and description ------------------------------------------------------------
+def test_a_20000_character_name_is_refused_at_once(tmp_path):
+    scen = scenario(tmp_path, lambda d: d.update(name="x" * 20_000))
+    t0 = time.perf_counter()
+    res = run(tmp_path, scen)
+    assert time.perf_counter() - t0 < 20  # it took 26 s to draw as every figure title
+    refused(tmp_path, res, scen, "name", "a string of at most 200 characters", "a string of 20000 characters")
+
+
+@pytest.mark.parametrize("char", ["\x1b", "\r", "\n", "\t", "\x00", "\x07", "\x7f", "\x9b"])
+def test_control_characters_in_the_name_are_refused(tmp_path, char):
+    scen = scenario(tmp_path, lambda d: d.update(name=f"demo{char}[2J"))
+    refused(tmp_path, run(tmp_path, scen), scen, "name", "without control characters",
+            f"control character U+{ord(char):04X} at position 4")
+
+
+def test_a_long_description_is_refused_and_the_limits_are_inclusive(tmp_path):
+    scen = scenario(tmp_path, lambda d: d.update(description="y" * 2001))
+    refused(tmp_path, run(tmp_path, scen), scen, "description", "a string of at most 2000 characters",
+            "a string of 2001 characters")
+    ok = scenario(tmp_path, lambda d: d.update(name="n" * 200, description="line 1\nline 2\t" + "y" * 1985),
+                  name="ok.toml")
+    assert load_setup(ok).scenario.name == "n" * 200
+
+
+def test_name_must_be_a_string_from_set_too(tmp_path):
+    res = run(tmp_path, PAPER, "--set", "name=3")
+    line = refused(tmp_path, res, PAPER, "name", "a string of at most 200 characters", "3")
+    assert line.endswith("(from --set)")
+
+
+# ---- item 5: a FIFO (or any file that is not regular) --------------------------------------------
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes here")
+@pytest.mark.parametrize("command", ["run", "show", "check"])
+def test_a_fifo_is_refused_without_blocking(tmp_path, command):
+    fifo = tmp_path / "scenario.toml"
+    os.mkfifo(fifo)
+    extra = ["--no-video", "--out", tmp_path / "out"] if command == "run" else []
+    res = cli(command, fifo, *extra, cwd=tmp_path, timeout=30)  # it blocked forever in open()
+    refused(tmp_path, res, fifo, "<file>", "in a regular file", "a named pipe (FIFO)")
+
+
+def test_a_directory_is_still_refused(tmp_path):
+    d = tmp_path / "dir.toml"
+    d.mkdir()
+    refused(tmp_path, run(tmp_path, d), d, "<file>", "a readable TOML file", "a directory")
+
+
+# ---- item 6: faults.quantum ------------------------------------------------------------------------
+@pytest.mark.parametrize("quantum", [5e-324, 1e-300, 9.9e-13])
+def test_a_subnormal_or_tiny_quantum_is_refused(tmp_path, quantum):
+    scen = scenario(tmp_path, lambda d: d.update(faults={"quantum": quantum}))
+    refused(tmp_path, run(tmp_path, scen), scen, "faults.quantum", "0 (no rounding) or a quantum >= 1e-12",
+            repr(quantum))
+
+
+def test_quantum_zero_and_the_smallest_quantum_are_accepted(tmp_path):
+    for q in (0.0, 1e-12):
+        scen = scenario(tmp_path, lambda d, q=q: d.update(faults={"quantum": q}))
+        assert load_setup(scen).scenario.faults.quantum == q
+
+
+# ---- item 7: duplicate explicit edges -------------------------------------------------------------
+RING5 = [[0, 1], [1, 2], [2, 3], [3, 4], [4, 0]]
+
+
+def test_an_undirected_edge_listed_both_ways_is_refused(tmp_path):
+    scen = scenario(tmp_path, lambda d: d.update(graph={"kind": "explicit", "edges": RING5 + [[1, 0]],
+                                                        "weights": [1, 1, 1, 1, 1, 7]}))
+    line = refused(tmp_path, run(tmp_path, scen), scen, "graph.edges.5", "each edge once", "[1, 0] again")
+    assert "graph.edges.0 = [0, 1]" in line  # both list indices
+
+
+def test_a_directed_edge_listed_twice_is_refused(tmp_path):
+    scen = scenario(tmp_path, lambda d: d.update(graph={"kind": "explicit", "directed": True,
+                                                        "edges": RING5 + [[2, 3]]}))
+    line = refused(tmp_path, run(tmp_path, scen), scen, "graph.edges.5", "each edge once", "[2, 3] again")
+    assert "graph.edges.2 = [2, 3]" in line
+
+
+def test_both_directions_of_a_directed_edge_are_two_edges(tmp_path):
+    edges = RING5 + [[j, i] for i, j in RING5]
+    setup = load_setup(scenario(tmp_path, lambda d: d.update(graph={"kind": "explicit", "directed": True,
+                                                                    "edges": edges})))
+    assert setup.graph.directed
+
+
+# ---- item 8: record_every ----------------------------------------------------------------------------
+def test_a_huge_record_every_in_the_file_is_refused(tmp_path):
+    scen = scenario(tmp_path, lambda d: d["simulation"].update(record_every=2**63))
+    refused(tmp_path, run(tmp_path, scen), scen, "simulation.record_every", "<= 100000000", str(2**63))
+
+
+@pytest.mark.parametrize("value", ["1e20", str(2**63), "100000001"])
+def test_a_huge_record_every_from_set_is_refused(tmp_path, value):
+    res = run(tmp_path, PAPER, "--set", "simulation.plant=ideal", "--set", f"simulation.record_every={value}")
+    line = refused(tmp_path, res, PAPER, "simulation.record_every", "expected ", "")
+    assert line.endswith("(from --set)"), line
+
+
+# ---- item 9: every --set error carries the tag --------------------------------------------------------
+@pytest.mark.parametrize("override, field, expected, got", [
+    ("graph.n=6", "graph.n", "5 agents", "6"),
+    ("communication.period_s=0.015", "communication.period_s", "multiple of simulation.dt_s", "0.015"),
+    ("simulation.dt_s=0.03", "communication.period_s", "multiple of simulation.dt_s = 0.03", "0.1"),
+    ("simulation.duration_s=0.001", "simulation.duration_s", ">= dt_s", "0.001"),
+    ('"rule.k"=3', "'rule.k'", "no such key", "3"),
+    ("graph={kind = 'explicit', edges = [[0, 1], [2, 3], [3, 4]]}", "graph", "Assumption 3", ""),
+])
+def test_set_errors_are_tagged(tmp_path, override, field, expected, got):
+    res = run(tmp_path, PAPER, "--set", "simulation.plant=ideal", "--set", override)
+    line = refused(tmp_path, res, PAPER, field, expected, got)
+    assert line.endswith("(from --set)"), line
+
+
+def test_file_errors_are_not_tagged(tmp_path):
+    scen = scenario(tmp_path, lambda d: d["graph"].update(n=6))
+    line = refused(tmp_path, run(tmp_path, scen, "--set", "rule.k=3"), scen, "graph.n", "5 agents", "6")
+    assert "(from --set)" not in line
+
+
+def test_a_quoted_key_is_one_toml_key():
+    from robots_nash.app.config import parse_override
+    assert parse_override('"rule.k"=3') == (("rule.k",), 3)
+    assert parse_override("rule.'k'=3") == (("rule", "k"), 3)
+    with pytest.raises(ScenarioError) as info:
+        load_setup(PAPER, ['"rule.k"=3'])
+    assert info.value.problems[0].startswith("'rule.k': expected no such key")
+
+
+# ---- item 13: --out "" and bench --sizes 0 --------------------------------------------------------------
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_an_empty_out_is_refused(tmp_path, command):
+    res = cli(command, PAPER, "--set", "simulation.plant=ideal", "--out", "", cwd=tmp_path)
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert res.stderr.startswith("error: --out: expected a directory name, got ''"), res.stderr
+    assert list(tmp_path.iterdir()) == []  # not runs/cournot_paper
+
+
+@pytest.mark.parametrize("sizes", ["0", "2", "5,0", "1000000000"])
+def test_bench_sizes_out_of_range_exit_2(tmp_path, sizes):
+    res = cli("bench", "--quick", "--no-render", "--sizes", sizes, "--out", tmp_path / "out", cwd=tmp_path)
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert res.stderr.startswith(f"error: --sizes: expected comma-separated integers in 3..2000, got '{sizes}'")
+    assert list(tmp_path.iterdir()) == []
