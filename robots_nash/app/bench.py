@@ -32,15 +32,18 @@ from ..model.network import Faults
 from ..sim.plant import IdealPlant
 from ..sim.simulation import simulate
 
-__all__ = ["DT", "MEASURE_S", "RATES", "RATIOS", "REPEATS", "TARGETS", "LoopRow", "coverage_game",
+__all__ = ["DT", "MEASURE_ORDER", "MEASURE_S", "RATES", "RATIOS", "REPEATS", "TARGETS", "LoopRow", "coverage_game",
            "fit_exponent", "loop_row", "make_graph", "ratio_flag", "run_bench", "to_markdown"]
 
 DT = 0.01
 REPEATS = 5
 #: seconds of work in the differenced part of one measurement (the 3 s-step run minus the s-step run)
 MEASURE_S = 0.2
-#: the rates of one cell, in the order they are measured within a repeat
+#: the rates of one cell
 RATES = ("raw_mj_step", "baseline", "full_loop", "ideal_loop", "full_loop_substeps", "faulty_loop")
+#: the order they are measured in within a repeat: the two rates of a ratio next to each other
+#: (baseline, which has to share full_loop with raw and faults, one apart)
+MEASURE_ORDER = ("ideal_loop", "full_loop_substeps", "raw_mj_step", "full_loop", "faulty_loop", "baseline")
 #: ratio name -> (numerator, denominator); each is computed within a repeat
 RATIOS = {"full_vs_raw": ("full_loop", "raw_mj_step"), "full_cost_vs_baseline": ("baseline", "full_loop"),
           "substeps_vs_raw": ("full_loop_substeps", "raw_mj_step"), "faulty_vs_full": ("faulty_loop", "full_loop")}
@@ -203,8 +206,9 @@ def loop_row(n: int, graph_kind: str, steps: int | None = None, repeats: int = R
 
     ``steps`` fixes the loop's step count ``s`` of a measurement (raw mj_step: 10 s) and skips
     the calibration (quick mode); ``None`` calibrates each function to ``measure_s``. Within a
-    repeat the rates are measured back to back, in reverse order every other repeat, so a
-    load change (or a drift) touches all of them alike.
+    repeat the rates are measured back to back (:data:`MEASURE_ORDER`: the two rates of each
+    ratio adjacent or one apart), in reverse order every other repeat, so a load change (or a
+    drift) touches all of them alike.
     """
     import mujoco
 
@@ -258,7 +262,7 @@ def loop_row(n: int, graph_kind: str, steps: int | None = None, repeats: int = R
             f(max(1, s[k] // 10))  # warm caches, compile
     samples: dict[str, list[float]] = {k: [] for k in RATES}
     for i in range(repeats):
-        for k in (RATES if i % 2 == 0 else RATES[::-1]):
+        for k in (MEASURE_ORDER if i % 2 == 0 else MEASURE_ORDER[::-1]):
             samples[k].append(scale.get(k, 1) * _rate(fns[k], s[k]))
     return LoopRow.from_samples(n, graph_kind, samples, sub, s)
 
