@@ -128,6 +128,16 @@ not_a_table = st.one_of(st.integers(), st.floats(), texts, st.booleans(), dates,
                         st.lists(st.integers(), max_size=3))
 
 
+#: Strings the schema refuses whatever their type check: too long (a 20,000-character name took
+#: 26 s to draw as every figure title) or, for ``name``, holding a control character.
+controls = st.one_of(st.characters(max_codepoint=0x1F), st.sampled_from(["\x7f", "\x85", "\x9b"]))
+with_control = st.builds(lambda a, c, b: a + c + b, texts, controls, texts)
+
+
+def too_long(limit: int):
+    return st.builds(lambda c, k: c * k, st.characters(), st.integers(limit + 1, 20 * limit))
+
+
 def finite(lo=None, hi=None):
     return st.floats(min_value=lo, max_value=hi, allow_nan=False, allow_infinity=False)
 
@@ -197,14 +207,14 @@ def bad_points(n_points: int, dim: int = 2):
 
 #: (base, dotted path) -> values that path refuses whatever the rest of the document holds.
 FIELDS = {
-    ("paper", "name"): not_a_string,
-    ("paper", "description"): not_a_string,
+    ("paper", "name"): st.one_of(not_a_string, too_long(200), with_control),
+    ("paper", "description"): st.one_of(not_a_string, too_long(2000)),
     ("paper", "simulation.duration_s"): st.one_of(not_a_number, nonfinite, finite(hi=0.0), above(1e6)),
     ("paper", "simulation.dt_s"): bad_float(0.0, 1.0, lo_open=True),
     ("paper", "simulation.plant"): bad_enum("mujoco", "ideal"),
     ("paper", "simulation.seed"): bad_int(0),
     ("paper", "simulation.estimates0"): bad_enum("zeros", "true"),
-    ("paper", "simulation.record_every"): bad_int(1),
+    ("paper", "simulation.record_every"): bad_int(1, 10**8),
     ("paper", "simulation.estimate_frames"): bad_int(1, 100_000),
     ("paper", "rule.k"): bad_float(0.0, 1e6, lo_open=True),
     ("paper", "rule.alpha"): bad_float(0.0, 1e6, lo_open=True),
@@ -261,7 +271,9 @@ FIELDS = {
     ("paper", "faults.delay_steps"): st.one_of(
         not_an_int, st.integers(-2**63, -1), st.lists(st.integers(0, 5), min_size=3, max_size=4),
         st.tuples(st.integers(3, 9), st.integers(0, 2)).map(list), st.just([])),
-    ("paper", "faults.quantum"): bad_float(0.0, 1e6),
+    ("paper", "faults.quantum"): st.one_of(  # subnormal and tiny quanta fake a divergence
+        bad_float(0.0, 1e6), st.floats(min_value=5e-324, max_value=9.9e-13, exclude_min=False),
+        st.sampled_from([5e-324, 2.2250738585072014e-308, 1e-300])),
     ("paper", "faults.seed"): bad_int(0),
 }
 SCHEMA_FIELDS = sorted(FIELDS)
@@ -421,7 +433,7 @@ def graph_documents(draw):
     N = 5 if base == "paper" else 8
     kind = draw(st.sampled_from(["disconnected", "zero-row", "asymmetric", "self-loop", "range",
                                  "negative", "diagonal", "tiny", "non-square", "unbalanced",
-                                 "random-p", "grid-size", "huge-n", "both", "neither"]))
+                                 "random-p", "grid-size", "huge-n", "both", "neither", "duplicate"]))
     g: dict = {"kind": "explicit"}
     if kind == "disconnected":
         edges = draw(disconnected_edges(N))
@@ -469,6 +481,15 @@ def graph_documents(draw):
             g["p"] = 0.5
     elif kind == "both":
         g.update(edges=[[0, 1]], adjacency=[[0.0, 1.0], [1.0, 0.0]])
+    elif kind == "duplicate":  # an edge listed twice (undirected: also reversed) would overwrite its weight
+        directed = draw(st.booleans())
+        edges = [[v, (v + 1) % N] for v in range(N)] + ([[(v + 1) % N, v] for v in range(N)] if directed else [])
+        i, j = draw(st.sampled_from(edges))
+        again = [j, i] if not directed and draw(st.booleans()) else [i, j]
+        edges.insert(draw(st.integers(0, len(edges))), again)
+        g.update(n=N, directed=directed, edges=edges)
+        if draw(st.booleans()):
+            g["weights"] = draw(st.lists(finite(1.0, 10.0), min_size=len(edges), max_size=len(edges)))
     doc["graph"] = g
     return doc
 
