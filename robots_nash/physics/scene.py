@@ -20,13 +20,14 @@ geom ``target_j``, rail geom ``rail_i`` (dim 1), floor geom ``floor``, light ``s
 from __future__ import annotations
 
 import colorsys
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from importlib import resources
 
 import mujoco
 import numpy as np
 
 from ..errors import ParameterError, check_int, check_positive
+from ..options import with_fields
 
 __all__ = ["GHOST_ALPHA", "INTEGRATORS", "MJCF_PACKAGE", "SceneInfo", "SceneOptions", "TAB10", "TARGET_ALPHA",
            "TOP_ASPECT", "build_scene", "mjcf_text", "palette"]
@@ -163,12 +164,7 @@ class SceneOptions:
     @classmethod
     def of(cls, options: SceneOptions | None, extra: dict) -> SceneOptions:
         """``options`` with the fields in ``extra`` replaced (unknown names: ParameterError)."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(extra) - names)
-        if unknown:
-            raise ParameterError(unknown[0], f"one of the scene options {sorted(names)}", extra[unknown[0]])
-        base = options if options is not None else cls()
-        return cls(**{**{n: getattr(base, n) for n in names}, **extra})
+        return with_fields(cls, options, extra, "scene")
 
 
 def build_scene(n_agents: int, dim: int, *, options: SceneOptions | None = None, colors: np.ndarray | None = None,

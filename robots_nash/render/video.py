@@ -54,12 +54,13 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ParameterError, RobotsNashError, check_int, check_nonnegative, check_positive
+from ..options import with_fields
 from ..sim.record import EventLog, RunRecord
 from .overlay import GeomWriter, Plan, draw_overlays, make_scratch
 
@@ -114,12 +115,7 @@ class VideoOptions:
     @classmethod
     def of(cls, options: VideoOptions | None, extra: dict) -> VideoOptions:
         """``options`` with the fields in ``extra`` replaced (unknown names: ParameterError)."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(extra) - names)
-        if unknown:
-            raise ParameterError(unknown[0], f"one of the video options {sorted(names)}", extra[unknown[0]])
-        base = options if options is not None else cls()
-        return cls(**{**{n: getattr(base, n) for n in names}, **extra})
+        return with_fields(cls, options, extra, "video")
 
 
 def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs=None,

@@ -9,7 +9,7 @@ of the state, control overrides, pushes and the :class:`~robots_nash.sim.record.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
 from ..model.graphs import Graph
 from ..model.network import Faults
 from ..model.rule import StrategyRule
+from ..options import with_fields
 from . import loop as L
 from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
@@ -81,12 +82,7 @@ class RunOptions:
     @classmethod
     def of(cls, options: RunOptions | None, extra: dict) -> RunOptions:
         """``options`` with the fields in ``extra`` replaced (unknown names: ParameterError)."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(extra) - names)
-        if unknown:
-            raise ParameterError(unknown[0], f"one of the run options {sorted(names)}", extra[unknown[0]])
-        base = options if options is not None else cls()
-        return cls(**{**{n: getattr(base, n) for n in names}, **extra})
+        return with_fields(cls, options, extra, "run")
 
 
 def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
