@@ -246,7 +246,8 @@ def test_progress_is_reported(paper_game, ring5):
 @pytest.mark.parametrize("kw,field", [
     ({"scheme": "event"}, "scheme"), ({"scheme": None}, "scheme"), ({"graph": None}, "graph"),
     ({"record_every": 0}, "record_every"), ({"estimates": "fast"}, "estimates"), ({"colour": 1}, "colour"),
-    ({"duration_s": "15"}, "duration_s"), ({"dt_s": -1}, "dt_s")])
+    ({"duration_s": "15"}, "duration_s"), ({"dt_s": -1}, "dt_s"), ({"estimate_frames": 0}, "estimate_frames"),
+    ({"estimate_frames": -5}, "estimate_frames"), ({"estimate_frames": 2.5}, "estimate_frames")])
 def test_bad_arguments_name_the_argument(paper_game, ring5, kw, field):
     args = dict(game=paper_game, graph=ring5, k=4, alpha=5, scheme=DynamicEvent(), duration_s=1, dt_s=DT) | kw
     with pytest.raises(ParameterError, match=field):
@@ -261,3 +262,13 @@ def test_bad_steering_names_the_argument(paper_game, ring5):
                         (lambda: sim.set_control_override(0, np.nan), "u")):
         with pytest.raises(ParameterError, match=field):
             call()
+
+
+def test_a_run_too_large_to_record_is_refused_before_allocating(paper_game, ring5):
+    """1e12 steps would need TiB of records: a ParameterError naming record_every, not a MemoryError."""
+    with pytest.raises(ParameterError, match=r"record_every: expected a run whose records fit in 8 GiB \(it would "
+                                              r"need .* GiB for 1000000000000 steps; record_every >= \d+ makes it fit"):
+        Simulation(paper_game, ring5, k=4, alpha=5, scheme=DynamicEvent(), duration_s=1e10, dt_s=DT)
+    fit = Simulation(paper_game, ring5, k=4, alpha=5, scheme=DynamicEvent(), duration_s=1e6, dt_s=DT,
+                     record_every=1000, estimate_frames=10)  # 1e8 steps, decimated: fits
+    assert fit.n_steps == 10**8

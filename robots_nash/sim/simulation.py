@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DivergenceError, ParameterError, check_positive
+from ..errors import DivergenceError, ParameterError, check_int, check_positive
 from ..model.communication import SCHEME_PYTHON, Scheme
 from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
 from ..model.graphs import Graph
@@ -26,12 +26,15 @@ from .forms import Counter, Net, Params, Records, Store, Work
 from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
 from .record import EventLog, RunRecord
 
-__all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RunOptions", "Simulation", "initial_estimates", "simulate"]
+__all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RECORD_LIMIT_BYTES", "RunOptions", "Simulation", "initial_estimates",
+           "simulate"]
 
 #: From this many agents on, aggregative games use the O(N n)-per-step lazy estimate store.
 LAZY_MIN_AGENTS = 32
 #: The compiled loop returns to Python at least this often (Ctrl-C, progress).
 MAX_CHUNK_STEPS = 2000
+#: The most memory the record buffers of one run may take (positions, velocities, snapshots).
+RECORD_LIMIT_BYTES = 8 * 2**30
 #: Below this N a full recomputation of the consensus terms is cheaper than incremental updates.
 INCREMENTAL_MIN_AGENTS = 32
 
@@ -258,9 +261,9 @@ class Simulation:
         return estimates
 
     def _params(self, opt: RunOptions) -> Params:
-        re = opt.record_every
-        if isinstance(re, bool) or not isinstance(re, (int, np.integer)) or re < 1:
-            raise ParameterError("record_every", "an integer >= 1", re)
+        re = check_int("record_every", opt.record_every, 1)
+        check_int("estimate_frames", opt.estimate_frames, 1)
+        check_int("estimate_budget_bytes", opt.estimate_budget_bytes, 1)
         bound = opt.divergence_bound
         if bound is None:
             ne = self.nash_equilibrium
@@ -279,6 +282,13 @@ class Simulation:
         N, n, par = self.n_agents, self.dim, self._par
         n_rec = self.n_steps // par.record_every + 2
         n_est = self.n_steps // par.est_every + 2
+        need = 8 * (n_rec * (1 + 2 * N * n) + n_est * (1 + N * N * n))
+        if need > RECORD_LIMIT_BYTES:  # refuse before allocating, naming what makes it fit
+            per = 8 * (1 + 2 * N * n)
+            fit = -(-self.n_steps * per // max(1, RECORD_LIMIT_BYTES - 8 * n_est * (1 + N * N * n))) + 1
+            raise ParameterError("record_every", f"a run whose records fit in {RECORD_LIMIT_BYTES / 2**30:.0f} GiB "
+                                 f"(it would need {need / 2**30:.3g} GiB for {self.n_steps} steps; record_every >= "
+                                 f"{fit} makes it fit)", opt.record_every)
         cap = 1 if par.every_step else max(4 * N, 1024)
         self._rec = Records(times=np.empty(n_rec), pos=np.empty((n_rec, N, n)), vel=np.empty((n_rec, N, n)),
                             est_t=np.empty(n_est), est_buf=np.empty((n_est, N, N * n)),
