@@ -138,9 +138,18 @@ def reset_network(net):
         faulty_terms(net)
     else:
         consensus_full(net)
-        for e in range(net.ei.size):
-            net.edge_sq[e] = row_sqdist(net.Xh, net.ei[e], net.Xh, net.ej[e])
+        edge_terms(net, net.ei, True)
         disagreement(net)
+
+
+@njit
+def edge_terms(net, emark, every):
+    """``edge_sq[e] = ||xh^i - xh^j||^2`` (perfect network) for every edge (``every``), or for
+    those with ``emark[e] != 0``."""
+    Xh, ei, ej, edge_sq = net.Xh, net.ei, net.ej, net.edge_sq
+    for e in range(ei.size):
+        if every or emark[e]:
+            edge_sq[e] = row_sqdist(Xh, ei[e], Xh, ej[e])
 
 
 # ---- estimate stores -----------------------------------------------------------------------------
@@ -465,9 +474,6 @@ def broadcast_perfect(s, nw, par, net, store, work):
     net_colptr = net.colptr
     net_colrows = net.colrows
     net_colvals = net.colvals
-    net_edge_sq = net.edge_sq
-    net_ei = net.ei
-    net_ej = net.ej
     net_inc_edges = net.inc_edges
     net_inc_ptr = net.inc_ptr
     par_incremental_min = par.incremental_min
@@ -497,17 +503,13 @@ def broadcast_perfect(s, nw, par, net, store, work):
                 net_C[r, c] += a_rw * row[c]
     if full:
         consensus_full(net)
-        for e in range(net_ei.size):
-            net_edge_sq[e] = row_sqdist(net_Xh, net_ei[e], net_Xh, net_ej[e])
         mark[:] = 1
     else:
         work_emark[:] = 0
         for q in range(nw):
             for p in range(net_inc_ptr[who[q]], net_inc_ptr[who[q] + 1]):
                 work_emark[net_inc_edges[p]] = 1
-        for e in range(net_ei.size):
-            if work_emark[e]:
-                net_edge_sq[e] = row_sqdist(net_Xh, net_ei[e], net_Xh, net_ej[e])
+    edge_terms(net, work_emark, full)
     disagreement(net)
 
 
