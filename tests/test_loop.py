@@ -81,7 +81,6 @@ class PythonDynamicEvent(Scheme):
     """Eqs. der / eta written here in numpy: the scheme hook against the compiled rule."""
 
     name = "python-event"
-    needs_errors = True
 
     def reset(self, graph, k, alpha, dt, n_agents):
         super().reset(graph, k, alpha, dt, n_agents)

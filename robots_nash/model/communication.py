@@ -71,8 +71,6 @@ class Scheme:
     name = "scheme"
     #: True when every agent broadcasts at every step (the log is then implicit).
     every_step = False
-    #: True when :meth:`decide` needs the errors ``||xh^i - x^i||^2``.
-    needs_errors = False
 
     def reset(self, graph: Graph, k: float, alpha: float, dt: float, n_agents: int) -> None:
         """Prepare for a run of ``n_agents`` with step ``dt`` (s)."""
@@ -152,7 +150,6 @@ class Periodic(Scheme):
 class _EventBase(Scheme):
     """Shared parameters of the event-triggered rules (eq. ``der``)."""
 
-    needs_errors = True
     kind = SCHEME_EVENT
 
     def __init__(self, b: float = 0.01, rho: float = 3.0, eta0: float = 1.0):
