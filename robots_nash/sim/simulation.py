@@ -26,8 +26,8 @@ from .forms import Counter, Net, Params, Records, Store, Work
 from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
 from .record import EventLog, RunRecord
 
-__all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RECORD_LIMIT_BYTES", "RunOptions", "Simulation", "initial_estimates",
-           "simulate"]
+__all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RECORD_LIMIT_BYTES", "RunOptions", "Simulation", "finish",
+           "initial_estimates", "simulate"]
 
 #: From this many agents on, aggregative games use the O(N n)-per-step lazy estimate store.
 LAZY_MIN_AGENTS = 32
@@ -613,6 +613,12 @@ def simulate(game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme
     """
     sim = Simulation(game, graph, k=k, alpha=alpha, scheme=scheme, duration_s=duration_s, dt_s=dt_s, plant=plant,
                      options=options, **option_fields)
+    return finish(sim, progress=progress, raise_on_divergence=raise_on_divergence)
+
+
+def finish(sim: Simulation, *, progress: Callable[[int, int], None] | None = None,
+           raise_on_divergence: bool = True) -> RunRecord:
+    """Run ``sim`` to its end and return its record (see :func:`simulate` for the parameters)."""
     sim.run(progress)
     record = sim.record()
     if sim.diverged and raise_on_divergence:

@@ -18,7 +18,7 @@ from ...model.network import Faults
 from ...model.theory import Constants, TheoryReport, estimate_constants, theory_report
 from ...sim.plant import IdealPlant, Plant
 from ...sim.record import RunRecord
-from ...sim.simulation import simulate
+from ...sim.simulation import Simulation, finish
 from .loading import describe_value, graph_size, load_scenario
 from .schema import (
     MAX_CONDITION,
@@ -165,20 +165,28 @@ class Setup:
             extras["targets"] = self.game.targets
         return extras
 
-    def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
-            duration_s: float | None = None, progress=None,
-            raise_on_divergence: bool = True) -> RunRecord:
-        """Simulate the scenario (optionally with another scheme / plant / horizon)."""
+    def simulation(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
+                   duration_s: float | None = None) -> Simulation:
+        """A steppable :class:`~robots_nash.sim.simulation.Simulation` of the scenario.
+
+        What the CLI's ``run``, the viewer and the environment drive; ``scheme`` (a name or an
+        object), ``plant`` and ``duration_s`` replace the scenario's own.
+        """
         sim, rule = self.scenario.simulation, self.scenario.rule
         scheme = scheme if isinstance(scheme, Scheme) else self.make_scheme(scheme)
         plant = plant if plant is not None and not isinstance(plant, str) else self.make_plant(plant)
-        return simulate(self.game, self.graph, k=rule.k, alpha=rule.alpha, scheme=scheme,
-                        duration_s=sim.duration_s if duration_s is None else duration_s,
-                        dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
-                        nash_equilibrium=self.nash.x, record_every=sim.record_every,
-                        estimate_frames=sim.estimate_frames, progress=progress,
-                        raise_on_divergence=raise_on_divergence, kink=rule.kink,
-                        faults=self.faults())
+        return Simulation(self.game, self.graph, k=rule.k, alpha=rule.alpha, scheme=scheme,
+                          duration_s=sim.duration_s if duration_s is None else duration_s,
+                          dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
+                          nash_equilibrium=self.nash.x, record_every=sim.record_every,
+                          estimate_frames=sim.estimate_frames, kink=rule.kink, faults=self.faults())
+
+    def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
+            duration_s: float | None = None, progress=None,
+            raise_on_divergence: bool = True) -> RunRecord:
+        """Simulate the scenario to the end (optionally with another scheme / plant / horizon)."""
+        return finish(self.simulation(scheme=scheme, plant=plant, duration_s=duration_s), progress=progress,
+                      raise_on_divergence=raise_on_divergence)
 
     def faults(self) -> Faults | None:
         """The ``[faults]`` table as :class:`~robots_nash.model.network.Faults` (None when absent)."""
