@@ -17,7 +17,7 @@ except Exception as exc:  # pragma: no cover - exercised only without numba
     numba = None
     NUMBA_ERROR = f"{type(exc).__name__}: {exc}"
 
-__all__ = ["NUMBA_ERROR", "njit", "overridden"]
+__all__ = ["NUMBA_ERROR", "njit", "njit_inline", "overridden"]
 
 
 def njit(f: Callable) -> Callable:
@@ -29,6 +29,22 @@ def njit(f: Callable) -> Callable:
         return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(f)
     except RuntimeError:  # "cannot cache function ...: no locator available"
         return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy")(f)
+
+
+def njit_inline(f: Callable) -> Callable:
+    """:func:`njit`, inlined into every compiled caller (numba's ``inline="always"``).
+
+    For the small per-agent and per-element helpers of the loop: a call that LLVM does not
+    inline passes every array of its arguments and costs about as much as the helper's own
+    work at small N (measured: the kink selection of 5 agents took 490 ns called, 43 ns inlined).
+    Inlining happens on numba's IR and changes no floating-point operation.
+    """
+    if numba is None:  # pragma: no cover
+        raise ImportError(f"robots_nash needs numba for its simulation loop ({NUMBA_ERROR})")
+    try:
+        return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")(f)
+    except RuntimeError:
+        return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy", inline="always")(f)
 
 
 def overridden(obj: object, owner: type, names: Iterable[str]) -> str | None:

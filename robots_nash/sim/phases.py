@@ -29,7 +29,7 @@ from numba.core import types
 from numba.extending import intrinsic
 
 from ..model.communication import SCHEME_CONTINUOUS, SCHEME_EVENT, SCHEME_PERIODIC, SCHEME_STATIC
-from ..model.compiled import njit
+from ..model.compiled import njit, njit_inline
 from ..model.games import GAME_LINEAR
 from .forms import Counter
 from .plant import PLANT_C_STEP, PLANT_IDEAL
@@ -64,7 +64,7 @@ def call_c_step(typingctx, fptr, a, b):
 
 
 # ---- consensus and disagreement --------------------------------------------------------------
-@njit
+@njit_inline
 def row_sqdist(A, i, B, j):
     """``||A[i] - B[j]||^2`` for two (., W) arrays."""
     acc = 0.0
@@ -218,13 +218,13 @@ def rebase_marked(s, par, store, net, game, mark):
                 lazy_rebase(i, s, par, store, net, game)
 
 
-@njit
+@njit_inline
 def materialise_row(i, s, par, store, x, out):
     """Agent i's estimate vector at step ``s`` into ``out`` (W,)."""
     _materialise(i, s, par.lazy, store.X, store.B, store.D, store.s0, x, out)
 
 
-@njit
+@njit_inline
 def _materialise(i, s, lazy, X, B, D, s0, x, out):
     n = x.shape[1]
     if lazy:
@@ -238,13 +238,13 @@ def _materialise(i, s, lazy, X, B, D, s0, x, out):
             out[c] = X[i, c]
 
 
-@njit
+@njit_inline
 def row_error2(i, s, par, store, net, x):
     """``||xh^i - x^i||^2`` (lazy: from the moments, clamped at 0)."""
     return _error2(i, s, par.lazy, store.X, store.s0, store.mom, net.Xh, x)
 
 
-@njit
+@njit_inline
 def _error2(i, s, lazy, X, s0, mom, Xh, x):
     if lazy:
         n = x.shape[1]
@@ -345,13 +345,13 @@ def game_gradient(s, par, game, store, work):
                           + game_wq * sq + game_const[i, a])
 
 
-@njit
+@njit_inline
 def pull_control(i, w, par, game, work):
     """Agent i's control from the rest ``w`` (n,) and its pull; see :func:`_pull`."""
     _pull(i, w, work.x, work.v, game.centers, game.beta, par.dt, par.explicit, work.grad, work.u)
 
 
-@njit
+@njit_inline
 def _pull(i, w, x, v, centers, beta, dt, explicit, grad, u):
     """``u_i = w - s_i`` with ``s_i`` the selected element of ``beta_i d||x_i - c_i||``.
 
@@ -513,7 +513,7 @@ def broadcast_perfect(s, nw, par, net, store, work):
     disagreement(net)
 
 
-@njit
+@njit_inline
 def mix64(z):
     """The splitmix64 finaliser: a bijective hash of a uint64."""
     z = (z ^ (z >> _S30)) * _K1
@@ -521,7 +521,7 @@ def mix64(z):
     return z ^ (z >> _S31)
 
 
-@njit
+@njit_inline
 def fault_uniform(seed, step, edge, stream):
     """A uniform number in [0, 1) for message (``step``, ``edge``): stream 0 decides its loss,
     stream 1 its delay. Counter-based (``mix64(mix64(mix64(seed) + step) + 2 edge + stream)``,
@@ -530,13 +530,13 @@ def fault_uniform(seed, step, edge, stream):
     return float(h >> _S11) * _TWO53
 
 
-@njit
+@njit_inline
 def quantise(value, quantum):
     """``value`` rounded to the nearest multiple of ``quantum`` (ties to even; 0: unchanged)."""
     return value if quantum == 0.0 else np.rint(value / quantum) * quantum
 
 
-@njit
+@njit_inline
 def _arrive(net, e, src, k):
     for c in range(net.R.shape[1]):
         net.R[e, c] = src[k, c]
