@@ -197,5 +197,5 @@ class Work(NamedTuple):
 class Counter:
     """Layout of the int64 counter array the loop reads and writes."""
 
-    STEP, REC, EST, EVENTS, PHASE, NWHO = range(6)
-    SIZE = 6
+    STEP, REC, EST, EVENTS, PHASE, NWHO, PAUSE = range(7)
+    SIZE = 7

@@ -29,16 +29,18 @@ from . import phases as ph
 from .forms import Counter
 from .plant import PLANT_PYTHON
 
-__all__ = ["DIVERGED", "EVENTS_FULL", "FINISHED", "NEED_DECISION", "NEED_GRADIENT", "NEED_PLANT_STEP",
+__all__ = ["AT_CONTROL", "DIVERGED", "EVENTS_FULL", "FINISHED", "NEED_DECISION", "NEED_GRADIENT", "NEED_PLANT_STEP",
            "NEED_SCHEME_ADVANCE", "QUEUE_FULL", "RUNNING", "advance"]
 
 #: What :func:`advance` returns.
 RUNNING, FINISHED, DIVERGED, EVENTS_FULL, QUEUE_FULL = 0, 1, 2, 3, 8
 NEED_DECISION, NEED_GRADIENT, NEED_SCHEME_ADVANCE, NEED_PLANT_STEP = 4, 5, 6, 7
+#: Paused where eq. ``dsur`` is about to compute the control (``ctr[Counter.PAUSE]``).
+AT_CONTROL = 9
 #: Where a step resumes (``ctr[Counter.PHASE]``).
 PH_START, PH_DECIDED, PH_GRADIENT, PH_SCHEME, PH_PLANT = 0, 1, 2, 3, 4
 
-_STEP, _PHASE, _NWHO, _EVENTS = Counter.STEP, Counter.PHASE, Counter.NWHO, Counter.EVENTS
+_STEP, _PHASE, _NWHO, _EVENTS, _PAUSE = Counter.STEP, Counter.PHASE, Counter.NWHO, Counter.EVENTS, Counter.PAUSE
 
 
 @njit
@@ -66,7 +68,9 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
     plant : PlantForm; rec : Records; work : Work
         The typed state (:mod:`robots_nash.sim.forms`); updated in place.
     ctr : (Counter.SIZE,) int64
-        Counters: step, records, snapshots, events, phase, broadcasters this step.
+        Counters: step, records, snapshots, events, phase, broadcasters this step, and the
+        pause: ``ctr[PAUSE] = s + 1`` stops step ``s`` after its communication instant and
+        gradients, just before eq. ``dsur`` (``AT_CONTROL``; the counter is cleared).
 
     Returns
     -------
@@ -74,7 +78,7 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
         ``RUNNING``, ``FINISHED`` (the last step was recorded), ``DIVERGED`` (the state at
         ``ctr[STEP]`` was not finite or beyond ``par.bound``; nothing of it was recorded),
         ``EVENTS_FULL`` / ``QUEUE_FULL`` (grow the event buffers / the message pool and call
-        again), or ``NEED_*``: call the
+        again), ``AT_CONTROL`` (the pause asked for; calling again resumes), or ``NEED_*``: call the
         Python hook of that object, then call again.
     """
     s, phase = ctr[_STEP], ctr[_PHASE]
@@ -120,6 +124,10 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
                 return NEED_GRADIENT
             ph.game_gradient(s, par, game, store, work)
         if phase == PH_GRADIENT:
+            if ctr[_PAUSE] == s + 1:
+                ctr[_PAUSE] = 0
+                ctr[_STEP], ctr[_PHASE] = s, PH_GRADIENT
+                return AT_CONTROL
             ph.control(par, game, net, work)
             ph.advance_estimates(par, store, net)
             phase = PH_SCHEME

@@ -34,7 +34,7 @@ from ..model.games import GAME_LINEAR
 from .forms import Counter
 from .plant import PLANT_C_STEP, PLANT_IDEAL
 
-__all__ = ["call_c_step", "fault_uniform", "mix64"]
+__all__ = ["agent_control", "call_c_step", "fault_uniform", "mix64", "row_gradient"]
 
 _STEP, _REC, _EST, _EVENTS = Counter.STEP, Counter.REC, Counter.EST, Counter.EVENTS
 _K1, _K2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
@@ -225,6 +225,13 @@ def materialise_row(i, s, par, store, x, out):
 
 
 @njit
+def materialise_rows(s, par, store, x, out):
+    """Every agent's estimate vector at step ``s`` into ``out`` (N, W) (:func:`materialise_row`)."""
+    for i in range(out.shape[0]):
+        _materialise(i, s, par.lazy, store.X, store.B, store.D, store.s0, x, out[i])
+
+
+@njit
 def _materialise(i, s, lazy, X, B, D, s0, x, out):
     n = x.shape[1]
     if lazy:
@@ -289,15 +296,11 @@ def game_gradient(s, par, game, store, work):
 
     Aggregative: ``lin_i x_i + quad_i x_i^2 + ws sum_j x^i_j + wq sum_j ||x^i_j||^2 + const_i``;
     linear: ``sum_j M_ij x^i_j + const_i`` (:class:`~robots_nash.model.games.GameForm`).
+    The eager store's rows go through :func:`row_gradient` (what an outside policy calls too).
     """
     game_M = game.M
     game_const = game.const
     game_kind = game.kind
-    game_lin = game.lin
-    game_quad = game.quad
-    game_wq = game.wq
-    game_ws = game.ws
-    par_lazy = par.lazy
     store_GB = store.GB
     store_GD = store.GD
     store_SB = store.SB
@@ -311,38 +314,58 @@ def game_gradient(s, par, game, store, work):
     x, grad, wbuf = work_x, work_grad, work_wbuf
     N, n = x.shape
     for i in range(N):
-        m = float(s - store_s0[i]) if par_lazy else 0.0
+        if not par.lazy:
+            row_gradient(i, game, store_X, x, grad, wbuf)
+            continue
+        m = float(s - store_s0[i])
         if game_kind == GAME_LINEAR:
             for a in range(n):
                 acc = game_const[i, a]
-                if par_lazy:
-                    acc += store_GB[i, a] + m * store_GD[i, a]
-                    for b in range(n):
-                        acc += game_M[i, a, i * n + b] * x[i, b]
-                else:
-                    for c in range(store_X.shape[1]):
-                        acc += game_M[i, a, c] * store_X[i, c]
+                acc += store_GB[i, a] + m * store_GD[i, a]
+                for b in range(n):
+                    acc += game_M[i, a, i * n + b] * x[i, b]
                 grad[i, a] = acc
             continue
-        sq = 0.0
-        if par_lazy:
-            own2 = 0.0
-            for a in range(n):
-                wbuf[a] = store_SB[i, a] + m * store_SD[i, a] + x[i, a]
-                own2 += x[i, a] * x[i, a]
-            mom = store_mom
-            sq = mom[i, 0] + 2.0 * m * mom[i, 1] + m * m * mom[i, 2] + own2
-        else:
-            for a in range(n):
-                wbuf[a] = 0.0
-            for j in range(N):
-                for a in range(n):
-                    xe = store_X[i, j * n + a]
-                    wbuf[a] += xe
-                    sq += xe * xe
+        own2 = 0.0
         for a in range(n):
-            grad[i, a] = (game_lin[i] * x[i, a] + game_quad[i] * x[i, a] * x[i, a] + game_ws * wbuf[a]
-                          + game_wq * sq + game_const[i, a])
+            wbuf[a] = store_SB[i, a] + m * store_SD[i, a] + x[i, a]
+            own2 += x[i, a] * x[i, a]
+        mom = store_mom
+        sq = mom[i, 0] + 2.0 * m * mom[i, 1] + m * m * mom[i, 2] + own2
+        _aggregative(i, game, x, wbuf, sq, grad)
+
+
+@njit
+def row_gradient(i, game, X, x, grad, wbuf):
+    """Agent i's smooth gradient from its materialised estimate vector ``X[i]`` (W,) and its
+    strategy ``x[i]`` (n,), into ``grad[i]`` (``wbuf`` (n,) is scratch)."""
+    game_M = game.M
+    game_const = game.const
+    n = x.shape[1]
+    if game.kind == GAME_LINEAR:
+        for a in range(n):
+            acc = game_const[i, a]
+            for c in range(X.shape[1]):
+                acc += game_M[i, a, c] * X[i, c]
+            grad[i, a] = acc
+        return
+    sq = 0.0
+    for a in range(n):
+        wbuf[a] = 0.0
+    for j in range(X.shape[1] // n):
+        for a in range(n):
+            xe = X[i, j * n + a]
+            wbuf[a] += xe
+            sq += xe * xe
+    _aggregative(i, game, x, wbuf, sq, grad)
+
+
+@njit
+def _aggregative(i, game, x, agg, sq, grad):
+    """An aggregative game's gradient from the sum ``agg`` (n,) and the sum of squares ``sq``."""
+    for a in range(x.shape[1]):
+        grad[i, a] = (game.lin[i] * x[i, a] + game.quad[i] * x[i, a] * x[i, a] + game.ws * agg[a]
+                      + game.wq * sq + game.const[i, a])
 
 
 @njit
@@ -392,24 +415,32 @@ def _pull(i, w, x, v, centers, beta, dt, explicit, grad, u):
 
 @njit
 def control(par, game, net, work):
-    """Eq. ``dsur``: ``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C_i``, then the overrides.
-
-    ``g_i`` is the smooth gradient in ``work.grad`` plus the selected element of the pull
-    (:func:`pull_control`); an agent with ``work.ov_mask[i]`` gets ``work.ov_u[i]`` instead.
-    """
+    """Eq. ``dsur`` for every agent (:func:`agent_control`), then the overrides: an agent with
+    ``work.ov_mask[i]`` gets ``work.ov_u[i]`` instead."""
     x, v, w, u, grad, C, ov_mask, ov_u = work.x, work.v, work.wbuf, work.u, work.grad, net.C, work.ov_mask, work.ov_u
-    centers, beta, dt, explicit = game.centers, game.beta, par.dt, par.explicit
-    N, n = x.shape
-    k = par.k
-    kc = par.alpha / k
-    for i in range(N):
+    for i in range(x.shape[0]):
         if ov_mask[i]:
-            for a in range(n):
+            for a in range(x.shape[1]):
                 u[i, a] = ov_u[i, a]
             continue
-        for a in range(n):
-            w[a] = -k * v[i, a] - grad[i, a] - kc * C[i, i * n + a]
-        _pull(i, w, x, v, centers, beta, dt, explicit, grad, u)
+        agent_control(i, par, game, x, v, grad, C, w, u)
+
+
+@njit
+def agent_control(i, par, game, x, v, grad, C, w, u):
+    """Eq. ``dsur`` for agent i: ``u_i = -k v_i - g_i(x^i) - (alpha/k) R_i C_i`` into ``u[i]``.
+
+    ``g_i`` is the smooth gradient ``grad[i]`` plus the selected element of the pull
+    (:func:`pull_control`); ``C[i]`` (W,) is the agent's consensus term, ``w`` (n,) scratch.
+    Reads row i of ``x``, ``v``, ``grad``, ``C`` only: an outside policy calls it with one
+    robot's observation (:class:`robots_nash.env.NashSeekingPolicy`).
+    """
+    n = x.shape[1]
+    k = par.k
+    kc = par.alpha / k
+    for a in range(n):
+        w[a] = -k * v[i, a] - grad[i, a] - kc * C[i, i * n + a]
+    _pull(i, w, x, v, game.centers, game.beta, par.dt, par.explicit, grad, u)
 
 
 # ---- communication: eqs. der and eta ------------------------------------------------------------

@@ -222,7 +222,8 @@ class Simulation:
     ``step(n)`` advances ``n`` steps compiled, with no Python per step unless an object has
     no compiled form; chunked stepping gives exactly the trajectory and event log of one
     long call. The views (``time_s``, ``positions``, ``estimates``...) describe the state at
-    the current step boundary before its communication instant.
+    the current step boundary before its communication instant (after it, while paused by
+    :meth:`step_to_control`).
     """
 
     def __init__(self, game: Game, graph: Graph, *, k: float, alpha: float, scheme: Scheme, duration_s: float,
@@ -360,6 +361,40 @@ class Simulation:
             self._advance(min(target, self.step_index + MAX_CHUNK_STEPS))
         return self.status
 
+    @property
+    def at_control(self) -> bool:
+        """True while paused by :meth:`step_to_control`: the current step's communication
+        instant has happened and eq. ``dsur`` has not yet computed its control."""
+        return self.status == L.RUNNING and int(self._ctr[Counter.PHASE]) == L.PH_GRADIENT
+
+    def step_to_control(self, n_steps: int = 0) -> int:
+        """Advance ``n_steps`` steps, then through the next step's communication instant, and
+        pause just before eq. ``dsur`` computes that step's control.
+
+        The views then show what every agent knows when it chooses ``u`` (after this
+        instant's broadcasts), and :meth:`set_control_override` acts on this very step: an
+        outside policy observes, sets the control, and calls ``step_to_control(1)`` (what
+        :mod:`robots_nash.env` does). Interleaved with :meth:`step`, the trajectory and
+        event log are exactly those of an uninterrupted run. At the horizon the last
+        boundary is recorded and the run finishes (there is no control to choose).
+
+        Returns the loop status, as :meth:`step`.
+        """
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ParameterError("n_steps", "an integer >= 0", n_steps)
+        target = self.step_index + int(n_steps)
+        if self.finished or target >= self.n_steps:
+            return self.step(n_steps)
+        if self.at_control and n_steps == 0:
+            return self.status
+        self._ctr[Counter.PAUSE] = target + 1
+        while True:
+            self._advance(min(target + 1, self.step_index + MAX_CHUNK_STEPS))
+            if self.finished or self.at_control:
+                break
+        self._ctr[Counter.PAUSE] = 0
+        return self.status
+
     def run(self, progress: Callable[[int, int], None] | None = None) -> int:
         """Advance to the end (``progress(step, n_steps)`` about 100 times when given)."""
         every = max(1, self.n_steps // 100) if progress is not None else MAX_CHUNK_STEPS
@@ -381,6 +416,9 @@ class Simulation:
             elif status == L.QUEUE_FULL:
                 self._net = grow_queue(self._net)
                 self._netview = NetworkView(self._net, self.n_agents, self.dim)
+            elif status == L.AT_CONTROL:
+                status = L.RUNNING  # paused inside the step (see at_control)
+                break
             elif status >= L.NEED_DECISION:
                 self._hook(status)
             else:
@@ -479,11 +517,9 @@ class Simulation:
     @property
     def estimates(self) -> np.ndarray:
         """Every agent's estimate vector ``x^i`` (N, N, n), own entries the strategies."""
-        N, n, s = self.n_agents, self.dim, self.step_index
-        X, x, row = np.empty((N, N * n)), self.positions, np.empty(N * n)
-        for i in range(N):
-            ph.materialise_row(i, s, self._par, self._store, x, row)
-            X[i] = row
+        N, n = self.n_agents, self.dim
+        X, x = np.empty((N, N * n)), self.positions
+        ph.materialise_rows(self.step_index, self._par, self._store, x, X)
         X = X.reshape(N, N, n)
         own_entries(X)[...] = x
         return X
@@ -505,6 +541,12 @@ class Simulation:
         net, N, n = self._net, self.n_agents, self.dim
         src = net.R if net.faulty else net.Xh[net.ej]
         return np.array(src).reshape(-1, N, n)
+
+    @property
+    def consensus(self) -> np.ndarray:
+        """``C_i = sum_j a_ij (xh^i - r_ij)`` (N, N, n): each agent's consensus term of eq.
+        ``dsur`` (the loop's own numbers), a function of its own broadcast and what it received."""
+        return self._net.C.reshape(self.n_agents, self.n_agents, self.dim).copy()
 
     @property
     def broadcasts(self) -> np.ndarray:
@@ -558,7 +600,7 @@ class Simulation:
                   else np.full(len(times), np.nan))
         n_ev = int(ctr[Counter.EVENTS])
         every = bool(par.every_step)
-        if self.status == L.FINISHED or (self.diverged and not every):
+        if self.status == L.FINISHED or (self.diverged and not every) or self.at_control:
             evaluated = s  # communication instants 1..s were evaluated
         else:
             evaluated = max(s - 1, 0)
