@@ -1,0 +1,354 @@
+"""The PettingZoo ``ParallelEnv`` of a scenario: each robot is an agent choosing its acceleration.
+
+The environment drives the scenario's steppable :class:`~robots_nash.sim.simulation.Simulation`
+(``Setup.simulation()``): the agents' actions become the control override of the step, and
+:meth:`~robots_nash.sim.simulation.Simulation.step_to_control` advances one step and through the
+next communication instant, so an observation is what the robot knows when it chooses ``u``.
+The communication scheme still decides who broadcasts; broadcasts are counted in ``infos``.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..app.config.setup import Setup, build_setup, load_setup
+from ..errors import ParameterError
+from ..model.games import GAME_AGGREGATIVE, GAME_LINEAR, CoverageGame
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+    from pettingzoo import ParallelEnv
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ImportError(f"robots_nash.env needs PettingZoo and Gymnasium: pip install -e \".[marl]\" ({exc})") from exc
+
+__all__ = ["DEFAULT_ACTION_LIMIT", "RESET_OPTIONS", "REWARDS", "RobotsNashParallelEnv", "parallel_env"]
+
+#: |u_i| bound (strategy units / s^2) when neither ``action_limit`` nor ``plant.ctrl_limit`` is set.
+DEFAULT_ACTION_LIMIT = 1000.0
+#: The reward options: ``-J_i(x)`` or the shaped ``-||x_i - x_i*||``.
+REWARDS = ("cost", "ne_distance")
+#: The keys :meth:`RobotsNashParallelEnv.reset` reads from ``options``.
+RESET_OPTIONS = ("x0", "x0_spread", "targets_spread")
+
+
+def _toml_value(value) -> str:
+    """``value`` as a TOML literal for a scenario override."""
+    import tomli_w
+
+    return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
+
+
+def parallel_env(scenario, *, render_mode: str | None = None, reward: str = "cost",
+                 action_limit: float | None = None, flatten: bool = False, **overrides) -> RobotsNashParallelEnv:
+    """A PettingZoo ``ParallelEnv`` of a scenario file.
+
+    Parameters
+    ----------
+    scenario : str, Path or Setup
+        A scenario TOML file (validated as by the CLI) or a built
+        :class:`~robots_nash.app.config.setup.Setup`.
+    render_mode : {None, "rgb_array"}
+        ``"rgb_array"``: :meth:`~RobotsNashParallelEnv.render` returns the video's frame.
+    reward : {"cost", "ne_distance"}
+        ``"cost"``: ``-J_i(x)`` at the true strategies after the step; ``"ne_distance"`` (shaped):
+        ``-||x_i - x_i*||``.
+    action_limit : float, optional
+        ``|u_i|`` bound per coordinate (strategy units / s^2); default ``plant.ctrl_limit``,
+        else :data:`DEFAULT_ACTION_LIMIT`.
+    flatten : bool
+        Observations as flat float64 vectors (``gymnasium.spaces.flatten`` of the Dict).
+    **overrides
+        Scenario fields, by dotted path (``**{"simulation.duration_s": 5}``) or with ``__``
+        for the dot (``simulation__duration_s=5``); validated like ``--set``.
+
+    Raises
+    ------
+    ScenarioError
+        A bad scenario or override (naming the file and the field).
+    ParameterError
+        A bad environment option.
+    """
+    if isinstance(scenario, Setup):
+        if overrides:
+            raise ParameterError("overrides", "none when a built Setup is given", sorted(overrides))
+        setup = scenario
+    else:
+        sets = [f"{key.replace('__', '.')}={_toml_value(value)}" for key, value in overrides.items()]
+        setup = load_setup(scenario, sets)
+    return RobotsNashParallelEnv(setup, render_mode=render_mode, reward=reward, action_limit=action_limit,
+                                 flatten=flatten)
+
+
+class RobotsNashParallelEnv(ParallelEnv):
+    """The robots of a scenario as PettingZoo agents ``robot_0 .. robot_{N-1}``.
+
+    **Actions.** Agent i's action is its acceleration ``u_i`` (strategy units / s^2), a
+    ``Box(-L, L, (n,), float64)`` with ``L`` = ``action_limit``, else ``plant.ctrl_limit``, else
+    :data:`DEFAULT_ACTION_LIMIT`; actions are clipped to it (as MuJoCo's ``ctrlrange`` does).
+    It is held over one step ``dt_s`` and replaces eq. ``dsur``'s control; the estimates, the
+    broadcasts and eq. ``eta`` run as in the paper.
+
+    **Observations** (a ``Dict`` of float64 ``Box`` es; exactly robot i's information structure,
+    after this instant's broadcasts):
+
+    ``position`` (n,), ``velocity`` (n,)
+        its own ``x_i``, ``v_i`` (strategy units, per s);
+    ``estimates`` (N, n)
+        its estimate vector ``x^i`` (row i is ``x_i``);
+    ``broadcast`` (N, n)
+        ``xh^i``, what it last broadcast;
+    ``received`` (d_i, N, n)
+        ``r_ij``, the last value of each in-neighbour j that reached it (``neighbours(agent)``
+        lists the j, in this order; ``xh^j`` on a perfect network);
+    ``consensus`` (N, n)
+        ``C_i = sum_j a_ij (xh^i - r_ij)``, computed from the two above (the loop's own numbers);
+    ``eta`` (1,)
+        ``eta_i`` of the dynamic trigger (eq. ``eta``; 0 for other schemes);
+    ``cost`` (m,)
+        its own cost's coefficients: aggregative games (Cournot, coverage)
+        ``[lin_i, quad_i, ws, wq, const_i (n), beta_i, c_i (n)]`` with
+        ``grad f_i = lin_i x_i + quad_i x_i^2 + ws sum_j x^i_j + wq sum_j ||x^i_j||^2 + const_i``
+        and the pull ``beta_i ||x_i - c_i||``; linear games ``[M_i (n N n), const_i, beta_i, c_i]``;
+        other games ``[beta_i, c_i]``;
+    ``time_s`` (1,)
+        the time.
+
+    Never another robot's true position or velocity: those reach it only through broadcasts.
+
+    **Rewards.** ``-J_i(x)`` at the true strategies after the step (``reward="cost"``), or
+    ``-||x_i - x_i*||`` (``"ne_distance"``).
+
+    **Episodes.** ``duration_s / dt_s`` steps; after the last every agent is truncated. A run
+    that diverges (``Simulation.diverged``) terminates every agent.
+
+    **Infos** (per agent): ``broadcasts`` (its broadcasts after t = 0), ``broadcast`` (it
+    broadcast at this instant), ``broadcasts_total`` (all agents), ``time_s``, ``error``
+    (``max_i ||x_i - x_i*||``).
+
+    **reset(seed, options)** is deterministic for a seed. ``options`` may hold ``x0`` ((N, n)
+    initial strategies), ``x0_spread`` (each coordinate of the scenario's ``x0`` moved by a
+    uniform draw in ``[-s, s]``) and, for coverage games, ``targets_spread`` (the same for the
+    targets; the NE is solved again). Without options every reset starts the scenario itself.
+    """
+
+    def __init__(self, setup: Setup, *, render_mode: str | None = None, reward: str = "cost",
+                 action_limit: float | None = None, flatten: bool = False):
+        if render_mode not in (None, "rgb_array"):
+            raise ParameterError("render_mode", "None or 'rgb_array'", render_mode)
+        if reward not in REWARDS:
+            raise ParameterError("reward", f"one of {list(REWARDS)}", reward)
+        self.base_setup = setup
+        self.render_mode, self.reward_kind, self.flatten = render_mode, reward, bool(flatten)
+        out = setup.scenario.output
+        self.metadata = {"name": f"robots_nash_{setup.scenario.name}_v0", "render_modes": ["rgb_array"],
+                         "render_fps": out.fps, "is_parallelizable": True}
+        limit = action_limit if action_limit is not None else setup.scenario.plant.ctrl_limit
+        limit = DEFAULT_ACTION_LIMIT if limit is None else limit
+        if not (isinstance(limit, (int, float)) and not isinstance(limit, bool) and 0 < limit < math.inf):
+            raise ParameterError("action_limit", "a finite number > 0 (strategy units / s^2)", action_limit)
+        self.action_limit = float(limit)
+        self._use(setup)
+        N, n = self.n_agents, self.dim
+        self.possible_agents = [f"robot_{i}" for i in range(N)]
+        self.agent_index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        edges = np.asarray(self.sim.graph.edges, dtype=np.int64).reshape(-1, 2)
+        self._in_edges = [np.flatnonzero(edges[:, 0] == i) for i in range(N)]
+        self._neighbours = [edges[e, 1].copy() for e in self._in_edges]
+        box = lambda *shape: spaces.Box(-np.inf, np.inf, shape, np.float64)  # noqa: E731
+        self._dict_spaces = {
+            a: spaces.Dict({"position": box(n), "velocity": box(n), "estimates": box(N, n), "broadcast": box(N, n),
+                            "received": box(len(self._in_edges[i]), N, n), "consensus": box(N, n), "eta": box(1),
+                            "cost": box(self._cost.shape[1]), "time_s": box(1)})
+            for i, a in enumerate(self.possible_agents)}
+        self.observation_spaces = ({a: spaces.flatten_space(s) for a, s in self._dict_spaces.items()} if self.flatten
+                                   else dict(self._dict_spaces))
+        L = self.action_limit
+        self.action_spaces = {a: spaces.Box(-L, L, (n,), np.float64) for a in self.possible_agents}
+        self.state_space = box(2 * N * n)
+        self._u = np.zeros((N, n))
+        self._all = np.arange(N)
+        self._counts = np.zeros(N, dtype=np.int64)
+        self.np_random, self.np_random_seed = None, None
+        self._renderer = None
+
+    # ---- set-up ------------------------------------------------------------------------------
+    def _use(self, setup: Setup) -> None:
+        """Drive a (new) simulation of ``setup``."""
+        self.setup = setup
+        self.sim = setup.simulation()
+        self.game = self.sim.game
+        self.n_agents, self.dim = self.sim.n_agents, self.sim.dim
+        self._cost = _cost_rows(self.game)
+        self._ne = self.sim.nash_equilibrium
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    def dict_observation_space(self, agent: str) -> spaces.Dict:
+        """The Dict space of ``agent``'s observation (what ``flatten=True`` flattens)."""
+        return self._dict_spaces[agent]
+
+    def neighbours(self, agent: str) -> np.ndarray:
+        """Indices j of ``agent``'s in-neighbours, in the order of its ``received`` rows."""
+        return self._neighbours[self.agent_index[agent]].copy()
+
+    # ---- episodes ------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: Mapping | None = None):
+        """Start an episode; returns ``(observations, infos)`` (see the class docstring)."""
+        if seed is not None or self.np_random is None:
+            self.np_random, self.np_random_seed = gymnasium.utils.seeding.np_random(seed)
+        x0 = self._reset_options(options or {})
+        self.sim.reset(x0=x0 if x0 is not None else self.setup.x0)
+        self.sim.step_to_control(0)
+        self.agents = list(self.possible_agents)
+        self._counts[:] = 0
+        return self._observe(), self._infos(np.zeros(self.n_agents, dtype=bool))
+
+    def _reset_options(self, options: Mapping) -> np.ndarray | None:
+        if not isinstance(options, Mapping):
+            raise ParameterError("options", "a mapping (dict) or None", options)
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            warnings.warn(f"reset options {unknown} are ignored; known: {list(RESET_OPTIONS)}", stacklevel=3)
+        spread_t = _spread("targets_spread", options.get("targets_spread"))
+        if spread_t is not None and not isinstance(self.base_setup.game, CoverageGame):
+            raise ParameterError("targets_spread", "a coverage game (only its targets move)", spread_t)
+        if spread_t is not None:
+            self._use(_moved_targets(self.base_setup, self.np_random.uniform(-1, 1, self.base_setup.game.centers.shape)
+                                     * spread_t))
+        elif self.setup is not self.base_setup:
+            self._use(self.base_setup)
+        spread_x = _spread("x0_spread", options.get("x0_spread"))
+        x0 = options.get("x0")
+        if x0 is not None and spread_x is not None:
+            raise ParameterError("options", "at most one of x0 and x0_spread", sorted(options))
+        if x0 is not None:
+            x0 = np.asarray(x0, dtype=float)
+            if x0.shape != (self.n_agents, self.dim) or not np.all(np.isfinite(x0)):
+                raise ParameterError("x0", f"({self.n_agents}, {self.dim}) finite numbers", options["x0"])
+        elif spread_x is not None:
+            x0 = self.setup.x0 + self.np_random.uniform(-1, 1, self.setup.x0.shape) * spread_x
+        return x0
+
+    def step(self, actions: Mapping):
+        """Hold every agent's ``u_i`` for one step ``dt_s``; returns ``(observations, rewards,
+        terminations, truncations, infos)``."""
+        if not self.agents:
+            raise RuntimeError("the episode is over (or never started): call reset() first")
+        u, idx = self._u, self.agent_index
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ParameterError("actions", f"an action for every live agent {self.agents}", f"none for {missing}")
+        L, n = self.action_limit, self.dim
+        for agent, a in actions.items():
+            if agent not in idx:
+                raise ParameterError("actions", f"agents among {self.possible_agents}", agent)
+            a = np.asarray(a, dtype=float).reshape(-1)
+            if a.shape != (n,) or not np.all(np.isfinite(a)):
+                raise ParameterError(f"actions[{agent!r}]", f"{n} finite numbers", actions[agent])
+            np.clip(a, -L, L, out=u[idx[agent]])
+        sim = self.sim
+        sim.set_control_override(self._all, u)
+        before = self._counts.copy()
+        sim.step_to_control(1)
+        now = self._infos(sim.broadcasts > before)
+        obs = self._observe()
+        x = self._pos  # the true strategies after the step (read once by _observe)
+        r = -self.game.cost(x) if self.reward_kind == "cost" else -np.linalg.norm(x - self._ne, axis=-1)
+        agents = self.agents
+        done = sim.finished
+        rewards = {a: float(r[idx[a]]) for a in agents}
+        terminations = dict.fromkeys(agents, bool(sim.diverged))
+        truncations = dict.fromkeys(agents, bool(done and not sim.diverged))
+        if done:
+            self.agents = []
+        return obs, rewards, terminations, truncations, now
+
+    def _observe(self) -> dict:
+        """Every live agent's observation, from one read of each view."""
+        sim = self.sim
+        x, v, X, Xh, R, C, eta = (sim.positions, sim.velocities, sim.estimates, sim.last_broadcasts, sim.received,
+                                  sim.consensus, sim.eta)
+        self._pos = x
+        t = np.array([sim.time_s])
+        obs = {}
+        cost, edges = self._cost, self._in_edges
+        for a in self.possible_agents:
+            i = self.agent_index[a]
+            o = {"position": x[i], "velocity": v[i], "estimates": X[i], "broadcast": Xh[i], "received": R[edges[i]],
+                 "consensus": C[i], "eta": eta[i:i + 1], "cost": cost[i].copy(), "time_s": t}
+            obs[a] = spaces.flatten(self._dict_spaces[a], o) if self.flatten else o
+        return obs
+
+    def _infos(self, broadcast_now: np.ndarray) -> dict:
+        sim = self.sim
+        counts = sim.broadcasts
+        self._counts[:] = counts
+        total, t, err = int(counts.sum()), sim.time_s, sim.error
+        return {a: {"broadcasts": int(counts[i]), "broadcast": bool(broadcast_now[i]), "broadcasts_total": total,
+                    "time_s": t, "error": err}
+                for i, a in enumerate(self.possible_agents)}
+
+    def state(self) -> np.ndarray:
+        """The true state ``[x.ravel(), v.ravel()]`` (2 N n,), for centralised critics only."""
+        return np.concatenate([self.sim.positions.ravel(), self.sim.velocities.ravel()])
+
+    # ---- rendering ---------------------------------------------------------------------------------
+    def render(self):
+        """The video's frame of the current state as an (H, W, 3) uint8 array (``render_mode =
+        "rgb_array"``; None with a warning otherwise). Needs OpenGL: without it raises
+        :class:`robots_nash.render.video.VideoUnavailable` saying why."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from .rendering import FrameRenderer  # lazy: GL only when a frame is asked for
+
+            self._renderer = FrameRenderer(self.setup)
+        return self._renderer.frame(self.sim.record(), self.setup)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    _pos = None
+
+
+def _spread(name: str, value) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+            0 <= value < math.inf):
+        raise ParameterError(name, "a finite number >= 0 (strategy units)", value)
+    return float(value)
+
+
+def _moved_targets(setup: Setup, delta: np.ndarray) -> Setup:
+    """``setup`` with the coverage targets moved by ``delta`` (N, n), NE solved again."""
+    sc = setup.scenario
+    targets = (np.asarray(sc.game.targets, dtype=float) + delta).tolist()
+    scenario = sc.model_copy(update={"game": sc.game.model_copy(update={"targets": targets})})
+    return build_setup(scenario, setup.source)
+
+
+def _cost_rows(game) -> np.ndarray:
+    """Each agent's cost coefficients (N, m), the ``cost`` observation (see the class docstring)."""
+    f = game.compiled_form()
+    N = game.n_agents
+    pull = np.concatenate([f.beta[:, None], f.centers], axis=1)
+    if f.kind == GAME_AGGREGATIVE:
+        head = np.column_stack([f.lin, f.quad, np.full(N, f.ws), np.full(N, f.wq), f.const])
+    elif f.kind == GAME_LINEAR:
+        head = np.concatenate([f.M.reshape(N, -1), f.const], axis=1)
+    else:
+        head = np.zeros((N, 0))
+    return np.ascontiguousarray(np.concatenate([head, pull], axis=1), dtype=float)
