@@ -1,0 +1,283 @@
+"""The PettingZoo environment: PettingZoo's own API and seed tests, the information structure,
+the baseline policy against ``Setup.run()`` (bit for bit), resets, action bounds and frames.
+
+Independent checks: PettingZoo's test suite, a second run through the CLI's own path
+(``Setup.run()``), MuJoCo's response to a clipped action (``dv = u dt``), the pixels of a
+rendered frame at the robots' projected positions, and a twin environment whose robot was
+pushed.
+"""
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pettingzoo")
+from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
+
+from robots_nash.app.config.setup import load_setup  # noqa: E402
+from robots_nash.env import DEFAULT_ACTION_LIMIT, NashSeekingPolicy, parallel_env  # noqa: E402
+from robots_nash.errors import ParameterError  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+COVERAGE = ROOT / "scenarios" / "coverage.toml"
+COURNOT = ROOT / "scenarios" / "cournot_paper.toml"
+
+
+def env_of(path=COVERAGE, duration=1.0, **kw):
+    return parallel_env(path, **{"simulation.duration_s": duration}, **kw)
+
+
+def test_pettingzoo_parallel_api_test():
+    env = env_of(duration=0.5)
+    assert env.metadata["name"] == "robots_nash_coverage_v0"
+    assert env.metadata["render_modes"] == ["rgb_array"] and env.metadata["render_fps"] == 30
+    assert env.possible_agents == [f"robot_{i}" for i in range(8)]
+    with pytest.warns(UserWarning, match="ignored"):  # the API test passes options={"options": 1}
+        parallel_api_test(env, num_cycles=1000)
+
+
+def test_pettingzoo_parallel_seed_test():
+    parallel_seed_test(lambda: env_of(COURNOT, duration=0.5))
+
+
+def test_a_random_policy_runs_1000_steps_on_mujoco_with_finite_rewards():
+    env = env_of(duration=10.0)
+    assert type(env.sim.plant).__name__ == "MuJoCoPlant"
+    obs, _ = env.reset(seed=1)
+    for a in env.possible_agents:
+        env.action_space(a).seed(7)
+    steps, total = 0, 0.0
+    while env.agents:
+        obs, rew, term, trunc, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+        assert all(np.isfinite(r) for r in rew.values())
+        assert all(env.observation_space(a).contains(obs[a]) for a in obs)
+        total += sum(rew.values())
+        steps += 1
+    assert steps == 1000 and all(trunc.values()) and not any(term.values())
+    assert np.isfinite(total) and infos["robot_0"]["time_s"] == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("path,duration", [(COVERAGE, 4.0), (COURNOT, 3.0)])
+def test_the_nash_seeking_policy_reproduces_the_run(path, duration):
+    """The baseline in the environment against ``Setup.run()`` of the same scenario: every
+    recorded array and the event log, bit for bit."""
+    env = env_of(path, duration)
+    obs, infos = env.reset(seed=0)
+    policy = NashSeekingPolicy(env)
+    counts = np.zeros(env.n_agents, dtype=int)
+    while env.agents:
+        obs, rew, term, trunc, infos = env.step(policy(obs))
+        counts += [infos[a]["broadcast"] for a in env.possible_agents]
+    got = env.sim.record()
+    want = load_setup(path, [f"simulation.duration_s={duration}"]).run()
+    for name in ("times_s", "positions", "velocities", "errors", "estimates", "estimate_times_s", "final_estimates"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    np.testing.assert_array_equal(got.events.agents, want.events.agents)
+    np.testing.assert_array_equal(got.events.times_s, want.events.times_s)
+    assert got.events.n_steps == want.events.n_steps
+    np.testing.assert_array_equal(counts, want.events.counts())
+    assert [infos[a]["broadcasts"] for a in env.possible_agents] == list(want.events.counts())
+    assert len(want.events.agents) > 50  # the scheme really decided broadcasts
+
+
+def test_one_agent_at_a_time_gives_the_same_controls():
+    env = env_of(COURNOT, 0.2)
+    obs, _ = env.reset()
+    policy = NashSeekingPolicy(env)
+    both = policy(obs)
+    for a in env.agents:
+        np.testing.assert_array_equal(policy.act(a, obs[a]), both[a])
+    flat = env_of(COURNOT, 0.2, flatten=True)
+    fobs, _ = flat.reset()
+    assert fobs["robot_0"].ndim == 1 and flat.observation_space("robot_0").contains(fobs["robot_0"])
+    got = NashSeekingPolicy(flat)(fobs)
+    for a in env.agents:
+        np.testing.assert_array_equal(got[a], both[a])
+
+
+def _twin_run(scheme, push_at=5, pushed=3, steps=25):
+    """Observations of two environments, the second with robot ``pushed`` displaced at step
+    ``push_at`` (while paused, after that instant's broadcasts); both driven by the baseline."""
+    envs = [env_of(duration=1.0, **{"communication.scheme": scheme, "communication.period_s": 100.0})
+            for _ in range(2)]
+    out = [[], []]
+    for k, env in enumerate(envs):
+        obs, _ = env.reset(seed=0)
+        policy = NashSeekingPolicy(env)
+        for s in range(steps):
+            if k == 1 and s == push_at:
+                env.sim.push(pushed, [0.3, -0.2])
+                obs = env._observe()
+            out[k].append(obs)
+            obs, *_ = env.step(policy(obs))
+    return out
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(a[key], b[key]) for key in a)
+
+
+def test_observations_hold_no_other_robots_true_state():
+    """Moving robot 3 without a broadcast (periodic with a period beyond the horizon) leaves
+    every other robot's observation unchanged, bit for bit, at every later step; robot 3's own
+    observation changes. With continuous communication its neighbours do notice."""
+    plain, pushed = _twin_run("periodic")
+    for s in range(len(plain)):
+        for a in plain[s]:
+            if a != "robot_3" or s < 5:
+                assert _same(plain[s][a], pushed[s][a]), (s, a)
+    assert not np.array_equal(plain[5]["robot_3"]["position"], pushed[5]["robot_3"]["position"])
+    plain, pushed = _twin_run("continuous")
+    assert not _same(plain[7]["robot_2"], pushed[7]["robot_2"])  # robot 2 hears from robot 3
+
+
+def test_observation_contents_follow_the_simulation():
+    env = env_of(duration=0.5)
+    obs, _ = env.reset()
+    for _ in range(10):
+        obs, *_ = env.step({a: np.zeros(2) for a in env.agents})
+    sim, o = env.sim, obs["robot_2"]
+    np.testing.assert_array_equal(o["position"], sim.positions[2])
+    np.testing.assert_array_equal(o["estimates"], sim.estimates[2])
+    np.testing.assert_array_equal(o["broadcast"], sim.last_broadcasts[2])
+    assert list(env.neighbours("robot_2")) == [1, 3]  # ring(8)
+    # consensus = sum_j a_ij (xh^i - r_ij), from the agent's own numbers
+    np.testing.assert_allclose(o["consensus"], (o["broadcast"] - o["received"]).sum(axis=0), atol=1e-12)
+    game = env.game
+    np.testing.assert_array_equal(o["cost"][-3:], [game.beta[2], *game.targets[2]])
+
+
+def test_reset_is_deterministic_and_options_randomise_within_their_range():
+    env = env_of(duration=0.3)
+    base, _ = env.reset()
+    a, _ = env.reset(seed=3, options={"x0_spread": 0.25})
+    b, _ = env.reset(seed=3, options={"x0_spread": 0.25})
+    c, _ = env.reset(seed=4, options={"x0_spread": 0.25})
+    x = lambda o: np.array([o[f"robot_{i}"]["position"] for i in range(8)])  # noqa: E731
+    np.testing.assert_array_equal(x(a), x(b))
+    assert not np.array_equal(x(a), x(c))
+    d = x(a) - x(base)
+    assert np.all(np.abs(d) <= 0.25) and np.abs(d).max() > 0.1
+    again, _ = env.reset()
+    assert all(_same(again[k], base[k]) for k in base)
+    x0 = x(base) + 0.5
+    o, _ = env.reset(options={"x0": x0})
+    np.testing.assert_array_equal(x(o), x0)
+    ne0 = env.sim.nash_equilibrium
+    env.reset(seed=5, options={"targets_spread": 0.2})
+    moved = env.game.targets - env.base_setup.game.targets
+    assert np.all(np.abs(moved) <= 0.2) and np.abs(moved).max() > 0.05
+    assert np.abs(env.game.residual(env.sim.nash_equilibrium)).max() < 1e-9  # the NE of the moved targets
+    assert not np.array_equal(env.sim.nash_equilibrium, ne0)
+    env.reset()
+    np.testing.assert_array_equal(env.game.targets, env.base_setup.game.targets)
+    with pytest.raises(ParameterError, match="x0_spread"):
+        env.reset(options={"x0_spread": -1})
+    with pytest.raises(ParameterError, match="x0"):
+        env.reset(options={"x0": np.zeros((3, 2))})
+    with pytest.raises(ParameterError, match="targets_spread"):
+        env_of(COURNOT).reset(options={"targets_spread": 0.1})
+
+
+def test_actions_are_bounded_and_clipped():
+    env = env_of(duration=0.2)
+    assert np.all(env.action_space("robot_0").high == DEFAULT_ACTION_LIMIT)
+    limited = env_of(duration=0.2, **{"plant.ctrl_limit": 2.0})
+    box = limited.action_space("robot_0")
+    assert box.shape == (2,) and np.all(box.high == 2.0) and np.all(box.low == -2.0)
+    limited.reset()
+    v0 = limited.sim.velocities
+    big = {a: np.array([50.0, -0.5]) for a in limited.agents}
+    limited.step(big)
+    np.testing.assert_array_equal(limited.sim.control, np.tile([2.0, -0.5], (8, 1)))
+    # MuJoCo integrated the clipped control: dv = u dt
+    np.testing.assert_allclose(limited.sim.velocities - v0, np.tile([2.0, -0.5], (8, 1)) * 0.01, atol=1e-12)
+    assert np.all(env_of(duration=0.2, action_limit=5.0).action_space("robot_1").high == 5.0)
+    with pytest.raises(ParameterError, match="robot_0"):
+        limited.step({**big, "robot_0": np.zeros(3)})
+    with pytest.raises(ParameterError, match="none for"):
+        limited.step({"robot_0": np.zeros(2)})
+    with pytest.raises(ParameterError, match="action_limit"):
+        env_of(action_limit=-1.0)
+    with pytest.raises(ParameterError, match="reward"):
+        env_of(reward="profit")
+
+
+def test_rewards_are_minus_the_costs_or_the_shaped_distance():
+    env = env_of(COURNOT, 0.2)
+    shaped = env_of(COURNOT, 0.2, reward="ne_distance")
+    for e in (env, shaped):
+        e.reset()
+    acts = {a: np.array([1.0]) for a in env.agents}
+    _, r, *_ = env.step(acts)
+    _, rs, *_ = shaped.step(acts)
+    x = env.sim.positions
+    np.testing.assert_allclose([r[a] for a in env.possible_agents], -env.game.cost(x), rtol=1e-15)
+    np.testing.assert_allclose([rs[a] for a in env.possible_agents],
+                               -np.abs(x - env.sim.nash_equilibrium)[:, 0], rtol=1e-15)
+
+
+def _render_ok() -> bool:
+    from robots_nash.render.glbackend import gl_status
+
+    return gl_status()[0]
+
+
+def test_render_gives_the_video_frame_with_each_robot_where_it_is():
+    if not _render_ok():
+        pytest.skip("no OpenGL context here")
+    env = env_of(duration=2.0, render_mode="rgb_array")
+    obs, _ = env.reset()
+    policy = NashSeekingPolicy(env)
+    for _ in range(150):
+        obs, *_ = env.step(policy(obs))
+    frame = env.render()
+    out = env.setup.scenario.output
+    assert frame.shape == (out.height, out.width, 3) and frame.dtype == np.uint8
+    sc = env._renderer.scene
+    h = sc.arena_half_size_m  # camera "top": orthographic, visible height 2 h, centred on the arena
+    px = out.height / (2 * h)
+    colors = sc.colors[:, :3] / np.linalg.norm(sc.colors[:, :3], axis=1, keepdims=True)  # hue, not shading
+    for i, (xm, ym) in enumerate(env.sim.positions * sc.scale + sc.offset):
+        c = int(round(out.width / 2 + (xm - sc.arena_center_m[0]) * px))
+        r = int(round(out.height / 2 - (ym - sc.arena_center_m[1]) * px))
+        patch = frame[r - 1:r + 2, c - 1:c + 2].reshape(-1, 3).astype(float).mean(axis=0)
+        assert np.argmax(colors @ (patch / np.linalg.norm(patch))) == i, (i, patch)
+    assert frame[5:60, 5:200].std() > 20  # the text box
+    env.step(policy(obs))
+    assert not np.array_equal(env.render(), frame)
+    env.close()
+
+
+def test_render_without_gl_says_why_and_the_env_imports_without_it():
+    code = textwrap.dedent(f"""
+        import sys
+        import robots_nash.env as E
+        assert 'mujoco' not in sys.modules
+        env = E.parallel_env({str(COURNOT)!r}, render_mode="rgb_array", **{{"simulation.plant": "ideal",
+                             "simulation.duration_s": 0.1}})
+        env.reset(); env.step({{a: [0.0] for a in env.agents}})
+        try:
+            env.render()
+        except Exception as exc:
+            print(type(exc).__name__, exc)
+    """)
+    envvars = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=envvars, timeout=300)
+    assert out.returncode == 0, out.stderr
+    if "VideoUnavailable" not in out.stdout:
+        pytest.skip(f"OSMesa works here: {out.stdout.strip()}")
+    assert "OpenGL" in out.stdout or "osmesa" in out.stdout.lower()
+
+
+def test_bad_scenario_overrides_name_the_field():
+    from robots_nash.app.config.schema import ScenarioError
+
+    with pytest.raises(ScenarioError, match="simulation.duration_s"):
+        env_of(duration=-1.0)
+    with pytest.raises(ParameterError, match="render_mode"):
+        env_of(render_mode="human")
