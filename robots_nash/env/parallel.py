@@ -159,6 +159,8 @@ class RobotsNashParallelEnv(ParallelEnv):
         edges = np.asarray(self.sim.graph.edges, dtype=np.int64).reshape(-1, 2)
         self._in_edges = [np.flatnonzero(edges[:, 0] == i) for i in range(N)]
         self._neighbours = [edges[e, 1].copy() for e in self._in_edges]
+        self._gather = np.concatenate(self._in_edges).astype(np.intp)
+        self._cut = np.concatenate([[0], np.cumsum([e.size for e in self._in_edges])])
         box = lambda *shape: spaces.Box(-np.inf, np.inf, shape, np.float64)  # noqa: E731
         self._dict_spaces = {
             a: spaces.Dict({"position": box(n), "velocity": box(n), "estimates": box(N, n), "broadcast": box(N, n),
@@ -243,27 +245,29 @@ class RobotsNashParallelEnv(ParallelEnv):
         terminations, truncations, infos)``."""
         if not self.agents:
             raise RuntimeError("the episode is over (or never started): call reset() first")
-        u, idx = self._u, self.agent_index
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ParameterError("actions", f"an action for every live agent {self.agents}", f"none for {missing}")
-        L, n = self.action_limit, self.dim
-        for agent, a in actions.items():
-            if agent not in idx:
-                raise ParameterError("actions", f"agents among {self.possible_agents}", agent)
-            a = np.asarray(a, dtype=float).reshape(-1)
-            if a.shape != (n,) or not np.all(np.isfinite(a)):
-                raise ParameterError(f"actions[{agent!r}]", f"{n} finite numbers", actions[agent])
-            np.clip(a, -L, L, out=u[idx[agent]])
+        u, idx, agents = self._u, self.agent_index, self.agents
+        if len(actions) != len(agents) or any(a not in actions for a in agents):
+            missing = [a for a in agents if a not in actions]
+            extra = [a for a in actions if a not in agents]
+            raise ParameterError("actions", f"one action for every live agent {agents}",
+                                 f"none for {missing}" if missing else f"actions for {extra}")
+        try:
+            A = np.array([actions[a] for a in agents], dtype=float)
+        except (TypeError, ValueError):
+            A = None
+        if A is None or A.shape != u.shape or not np.isfinite(A).all():
+            bad = next((a for a in agents if np.shape(actions[a]) != (self.dim,)
+                        or not np.all(np.isfinite(np.asarray(actions[a], dtype=float)))), agents[0])
+            raise ParameterError(f"actions[{bad!r}]", f"{self.dim} finite numbers", actions[bad])
+        np.clip(A, -self.action_limit, self.action_limit, out=u)
         sim = self.sim
-        sim.set_control_override(self._all, u)
+        sim.set_controls(u)
         before = self._counts.copy()
         sim.step_to_control(1)
-        now = self._infos(sim.broadcasts > before)
         obs = self._observe()
+        now = self._infos(sim.broadcasts > before)
         x = self._pos  # the true strategies after the step (read once by _observe)
         r = -self.game.cost(x) if self.reward_kind == "cost" else -np.linalg.norm(x - self._ne, axis=-1)
-        agents = self.agents
         done = sim.finished
         rewards = {a: float(r[idx[a]]) for a in agents}
         terminations = dict.fromkeys(agents, bool(sim.diverged))
@@ -273,18 +277,18 @@ class RobotsNashParallelEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, now
 
     def _observe(self) -> dict:
-        """Every live agent's observation, from one read of each view."""
+        """Every agent's observation, from one read of each view (rows of fresh copies)."""
         sim = self.sim
-        x, v, X, Xh, R, C, eta = (sim.positions, sim.velocities, sim.estimates, sim.last_broadcasts, sim.received,
-                                  sim.consensus, sim.eta)
+        x, v, X, Xh, C = sim.positions, sim.velocities, sim.estimates, sim.last_broadcasts, sim.consensus
+        R = sim.received[self._gather]  # every agent's in-edges, agent after agent
+        eta = sim.eta.reshape(-1, 1)
         self._pos = x
-        t = np.array([sim.time_s])
+        t = np.full((self.n_agents, 1), sim.time_s)
+        cost, cut = self._cost.copy(), self._cut
         obs = {}
-        cost, edges = self._cost, self._in_edges
-        for a in self.possible_agents:
-            i = self.agent_index[a]
-            o = {"position": x[i], "velocity": v[i], "estimates": X[i], "broadcast": Xh[i], "received": R[edges[i]],
-                 "consensus": C[i], "eta": eta[i:i + 1], "cost": cost[i].copy(), "time_s": t}
+        for i, a in enumerate(self.possible_agents):
+            o = {"position": x[i], "velocity": v[i], "estimates": X[i], "broadcast": Xh[i],
+                 "received": R[cut[i]:cut[i + 1]], "consensus": C[i], "eta": eta[i], "cost": cost[i], "time_s": t[i]}
             obs[a] = spaces.flatten(self._dict_spaces[a], o) if self.flatten else o
         return obs
 
@@ -292,7 +296,9 @@ class RobotsNashParallelEnv(ParallelEnv):
         sim = self.sim
         counts = sim.broadcasts
         self._counts[:] = counts
-        total, t, err = int(counts.sum()), sim.time_s, sim.error
+        x = self._pos if self._pos is not None else sim.positions  # as Simulation.error, from one read
+        err = float(np.max(np.linalg.norm(x - self._ne, axis=-1)))
+        total, t = int(counts.sum()), sim.time_s
         return {a: {"broadcasts": int(counts[i]), "broadcast": bool(broadcast_now[i]), "broadcasts_total": total,
                     "time_s": t, "error": err}
                 for i, a in enumerate(self.possible_agents)}

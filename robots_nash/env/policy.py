@@ -69,8 +69,8 @@ class NashSeekingPolicy:
     def __call__(self, observations: Mapping) -> dict:
         agents = list(observations)
         idx = np.array([self.env.agent_index[a] for a in agents], dtype=np.int64)
-        u = self._compute(idx, [observations[a] for a in agents])
-        return {a: u[i].copy() for a, i in zip(agents, idx)}
+        u = self._compute(idx, [observations[a] for a in agents]).copy()
+        return {a: u[i] for a, i in zip(agents, idx)}
 
     def act(self, agent: str, observation) -> np.ndarray:
         """``u_i`` (n,) of one agent."""
@@ -79,18 +79,18 @@ class NashSeekingPolicy:
 
     def _compute(self, idx: np.ndarray, observations: list) -> np.ndarray:
         env, form = self.env, self._game_form()
-        for i, o in zip(idx, observations):
-            if env.flatten:
-                from gymnasium.spaces import unflatten
+        if env.flatten:
+            from gymnasium.spaces import unflatten
 
-                o = unflatten(env.dict_observation_space(env.possible_agents[i]), o)
-            self._X[i] = np.ravel(o["estimates"])
-            self._C[i] = np.ravel(o["consensus"])
-            self._x[i] = o["position"]
-            self._v[i] = o["velocity"]
+            observations = [unflatten(env.dict_observation_space(env.possible_agents[i]), o)
+                            for i, o in zip(idx, observations)]
+        N, n = self._x.shape
+        self._X[idx] = np.array([o["estimates"] for o in observations], dtype=float).reshape(idx.size, N * n)
+        self._C[idx] = np.array([o["consensus"] for o in observations], dtype=float).reshape(idx.size, N * n)
+        self._x[idx] = np.array([o["position"] for o in observations], dtype=float).reshape(idx.size, n)
+        self._v[idx] = np.array([o["velocity"] for o in observations], dtype=float).reshape(idx.size, n)
         compiled = form.kind != GAME_PYTHON
         if not compiled:  # a Python game: its own smooth_gradient on the agents' rows
-            N, n = self._x.shape
             self._grad[idx] = env.game.smooth_gradient(self._X.reshape(N, N, n))[idx]
         _controls(idx, self._par, form, self._X, self._x, self._v, self._C, self._grad, self._wbuf, self._u,
                   compiled)

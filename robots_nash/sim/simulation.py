@@ -470,6 +470,16 @@ class Simulation:
         self._work.ov_u[idx] = u
         self._work.ov_mask[idx] = True
 
+    def set_controls(self, u) -> None:
+        """Every agent receives ``u`` (N, n) from the next control on (the fast form of
+        :meth:`set_control_override` for all agents, what an environment step calls)."""
+        w = self._work
+        u = np.asarray(u, dtype=float)
+        if u.shape != w.ov_u.shape or not np.isfinite(u).all():
+            raise ParameterError("u", f"({self.n_agents}, {self.dim}) finite controls", u)
+        w.ov_u[...] = u
+        w.ov_mask[...] = True
+
     def clear_control_override(self, agents=None) -> None:
         """Give ``agents`` (default: all) eq. ``dsur``'s control again."""
         idx = np.arange(self.n_agents) if agents is None else self._agents("agents", agents)
@@ -518,8 +528,12 @@ class Simulation:
     def estimates(self) -> np.ndarray:
         """Every agent's estimate vector ``x^i`` (N, N, n), own entries the strategies."""
         N, n = self.n_agents, self.dim
-        X, x = np.empty((N, N * n)), self.positions
-        ph.materialise_rows(self.step_index, self._par, self._store, x, X)
+        x = self.positions
+        if self._par.lazy:
+            X = np.empty((N, N * n))
+            ph.materialise_rows(self.step_index, self._par, self._store, x, X)
+        else:  # the eager store holds the rows themselves (materialise_row copies them)
+            X = self._store.X.copy()
         X = X.reshape(N, N, n)
         own_entries(X)[...] = x
         return X
