@@ -281,3 +281,43 @@ def test_bad_scenario_overrides_name_the_field():
         env_of(duration=-1.0)
     with pytest.raises(ParameterError, match="render_mode"):
         env_of(render_mode="human")
+
+
+def test_step_to_control_pauses_after_the_broadcasts_and_changes_nothing():
+    """Simulation.step_to_control: stepping through the pauses gives the uninterrupted run bit
+    for bit, and at a pause the views show this instant's broadcasts (a periodic instant:
+    everyone has just sent its current estimates)."""
+    from robots_nash import graphs
+    from robots_nash.model.communication import Periodic
+    from robots_nash.model.games import CournotGame
+    from robots_nash.sim.simulation import Simulation
+
+    def make():
+        return Simulation(CournotGame.paper(), graphs.ring(5), k=4.0, alpha=5.0, scheme=Periodic(period_s=0.1),
+                          duration_s=1.0, dt_s=0.01)
+
+    plain, paused = make(), make()
+    plain.run()
+    paused.step_to_control(0)
+    assert paused.at_control and paused.step_index == 0
+    while not paused.finished:
+        s = paused.step_index
+        assert paused.at_control
+        if s % 10 == 0 and s > 0:
+            np.testing.assert_array_equal(paused.last_broadcasts, paused.estimates)
+        if s % 3 == 0:  # mixed with plain steps
+            paused.step(1)
+            paused.step_to_control(0)
+        else:
+            paused.step_to_control(1)
+    a, b = plain.record(), paused.record()
+    for name in ("times_s", "positions", "velocities", "estimates", "final_estimates"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(a.events.times_s, b.events.times_s)
+    sim = make()
+    sim.step(10)  # before the instant at s = 10
+    assert not np.array_equal(sim.last_broadcasts, sim.estimates)
+    sim.step_to_control(0)
+    np.testing.assert_array_equal(sim.last_broadcasts, sim.estimates)
+    with pytest.raises(ParameterError, match="u"):
+        sim.set_controls(np.zeros((4, 1)))
