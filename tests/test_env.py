@@ -321,3 +321,46 @@ def test_step_to_control_pauses_after_the_broadcasts_and_changes_nothing():
     np.testing.assert_array_equal(sim.last_broadcasts, sim.estimates)
     with pytest.raises(ParameterError, match="u"):
         sim.set_controls(np.zeros((4, 1)))
+
+
+def test_the_environment_sits_on_top_of_the_layers():
+    """robots_nash.env reads scenarios through app.config; nothing below it imports it."""
+    import ast
+
+    pkg = ROOT / "robots_nash"
+    for layer in ("model", "sim", "physics", "render", "app"):
+        for path in (pkg / layer).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                         else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+                assert not any(n == "robots_nash.env" or n.startswith("robots_nash.env.")
+                               or (isinstance(node, ast.ImportFrom) and node.level and n.split(".")[0] == "env")
+                               for n in names), path
+
+
+def test_the_frame_is_the_videos_frame(tmp_path):
+    """render() at t = 2 s against frame 30 of the MP4 that ``run`` would write of the same
+    record (fps 30, speed 2: frame k shows t = k / 15 s): equal up to the H.264 encoding."""
+    if not _render_ok():
+        pytest.skip("no OpenGL context here")
+    import imageio.v3 as iio
+
+    from robots_nash.render.video import write_video
+
+    env = env_of(duration=3.0, render_mode="rgb_array")
+    obs, _ = env.reset()
+    policy = NashSeekingPolicy(env)
+    for _ in range(200):
+        obs, *_ = env.step(policy(obs))
+    frame = env.render().astype(float)
+    setup, o = env.setup, env.setup.scenario.output
+    write_video(env.sim.record(), tmp_path / "v.mp4", graph=setup.graph, plant_options=setup.scenario.plant,
+                fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera, **setup.scene_extras())
+    video = iio.imread(tmp_path / "v.mp4").astype(float)
+    assert len(video) == 31
+    H, W, _ = frame.shape
+    blocks = lambda a: a.reshape(H // 8, 8, W // 8, 8, 3).mean(axis=(1, 3))  # noqa: E731 (codec loss averages out)
+    same = np.abs(blocks(video[30]) - blocks(frame)).max()
+    one_frame_earlier = np.abs(blocks(video[29]) - blocks(frame)).max()
+    assert same < 15 and one_frame_earlier > 30, (same, one_frame_earlier)  # here: 6 and 61 (of 255)
+    env.close()
