@@ -84,6 +84,39 @@ def test_the_nash_seeking_policy_reproduces_the_run(path, duration):
     assert len(want.events.agents) > 50  # the scheme really decided broadcasts
 
 
+def _run_both(path, sets):
+    env = parallel_env(path, **sets)
+    obs, _ = env.reset()
+    policy = NashSeekingPolicy(env)
+    while env.agents:
+        obs, *_ = env.step(policy(obs))
+    overrides = [f"{k}={v!r}".replace("'", '"') for k, v in sets.items()]
+    return env, env.sim.record(), load_setup(path, overrides).run()
+
+
+def test_the_baseline_reproduces_a_run_with_a_lossy_delaying_network():
+    sets = {"simulation.duration_s": 2.0, "faults.loss": 0.2, "faults.delay_steps": [0, 3], "faults.quantum": 1e-3,
+            "faults.seed": 4}
+    env, got, want = _run_both(COVERAGE, sets)
+    assert env.sim.network_stats()["messages_dropped"] > 0
+    np.testing.assert_array_equal(got.positions, want.positions)
+    np.testing.assert_array_equal(got.events.times_s, want.events.times_s)
+
+
+def test_on_the_lazy_store_the_baseline_agrees_to_rounding():
+    """N = 40 aggregative: the loop's g_i comes from the lazy store's moments, the policy's
+    from the materialised row (README: equal up to rounding)."""
+    N = 40
+    ang = np.linspace(0, 2 * np.pi, N, endpoint=False)
+    sets = {"simulation.duration_s": 2.0, "simulation.plant": "ideal", "graph.n": N,
+            "game.targets": np.round(np.c_[1.5 * np.cos(ang), 1.5 * np.sin(ang)], 3).tolist(),
+            "game.beta": [0.5] * N, "game.x0": np.c_[np.linspace(-2, 2, N), np.full(N, -2.2)].tolist()}
+    env, got, want = _run_both(COVERAGE, sets)
+    assert env.sim.store_kind == "lazy"
+    np.testing.assert_allclose(got.positions, want.positions, rtol=0, atol=1e-12)
+    assert len(want.events.times_s) > 100
+
+
 def test_one_agent_at_a_time_gives_the_same_controls():
     env = env_of(COURNOT, 0.2)
     obs, _ = env.reset()
