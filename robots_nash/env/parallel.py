@@ -160,6 +160,7 @@ class RobotsNashParallelEnv(ParallelEnv):
         self._in_edges = [np.flatnonzero(edges[:, 0] == i) for i in range(N)]
         self._neighbours = [edges[e, 1].copy() for e in self._in_edges]
         self._gather = np.concatenate(self._in_edges).astype(np.intp)
+        self._sources = edges[self._gather, 1].astype(np.intp)
         self._cut = np.concatenate([[0], np.cumsum([e.size for e in self._in_edges])])
         box = lambda *shape: spaces.Box(-np.inf, np.inf, shape, np.float64)  # noqa: E731
         self._dict_spaces = {
@@ -187,6 +188,7 @@ class RobotsNashParallelEnv(ParallelEnv):
         self.n_agents, self.dim = self.sim.n_agents, self.sim.dim
         self._cost = _cost_rows(self.game)
         self._ne = self.sim.nash_equilibrium
+        self._perfect = self.sim.network_stats()["model"] == "perfect"
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self.observation_spaces[agent]
@@ -280,7 +282,8 @@ class RobotsNashParallelEnv(ParallelEnv):
         """Every agent's observation, from one read of each view (rows of fresh copies)."""
         sim = self.sim
         x, v, X, Xh, C = sim.positions, sim.velocities, sim.estimates, sim.last_broadcasts, sim.consensus
-        R = sim.received[self._gather]  # every agent's in-edges, agent after agent
+        # every agent's in-edges, agent after agent (a perfect network delivers xh^j itself)
+        R = Xh[self._sources] if self._perfect else sim.received[self._gather]
         eta = sim.eta.reshape(-1, 1)
         self._pos = x
         t = np.full((self.n_agents, 1), sim.time_s)
@@ -297,7 +300,8 @@ class RobotsNashParallelEnv(ParallelEnv):
         counts = sim.broadcasts
         self._counts[:] = counts
         x = self._pos if self._pos is not None else sim.positions  # as Simulation.error, from one read
-        err = float(np.max(np.linalg.norm(x - self._ne, axis=-1)))
+        d = x - self._ne
+        err = float(np.sqrt(np.add.reduce(d * d, axis=-1)).max())
         total, t = int(counts.sum()), sim.time_s
         return {a: {"broadcasts": int(counts[i]), "broadcast": bool(broadcast_now[i]), "broadcasts_total": total,
                     "time_s": t, "error": err}

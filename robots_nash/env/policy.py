@@ -59,6 +59,7 @@ class NashSeekingPolicy:
         self._x, self._v = np.zeros((N, n)), np.zeros((N, n))
         self._grad, self._u, self._wbuf = np.zeros((N, n)), np.zeros((N, n)), np.zeros(n)
         self._game = self._form = None
+        self._all = np.arange(N)
 
     def _game_form(self):
         game = self.env.game  # a reset with moved targets brings a new game
@@ -85,10 +86,11 @@ class NashSeekingPolicy:
             observations = [unflatten(env.dict_observation_space(env.possible_agents[i]), o)
                             for i, o in zip(idx, observations)]
         N, n = self._x.shape
-        self._X[idx] = np.array([o["estimates"] for o in observations], dtype=float).reshape(idx.size, N * n)
-        self._C[idx] = np.array([o["consensus"] for o in observations], dtype=float).reshape(idx.size, N * n)
-        self._x[idx] = np.array([o["position"] for o in observations], dtype=float).reshape(idx.size, n)
-        self._v[idx] = np.array([o["velocity"] for o in observations], dtype=float).reshape(idx.size, n)
+        rows = slice(None) if idx.size == N and np.array_equal(idx, self._all) else idx  # all agents: no gather
+        self._X[rows] = np.array([o["estimates"] for o in observations], dtype=float).reshape(idx.size, N * n)
+        self._C[rows] = np.array([o["consensus"] for o in observations], dtype=float).reshape(idx.size, N * n)
+        self._x[rows] = np.array([o["position"] for o in observations], dtype=float).reshape(idx.size, n)
+        self._v[rows] = np.array([o["velocity"] for o in observations], dtype=float).reshape(idx.size, n)
         compiled = form.kind != GAME_PYTHON
         if not compiled:  # a Python game: its own smooth_gradient on the agents' rows
             self._grad[idx] = env.game.smooth_gradient(self._X.reshape(N, N, n))[idx]
