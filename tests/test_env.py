@@ -283,6 +283,9 @@ def test_render_gives_the_video_frame_with_each_robot_where_it_is():
     assert frame[5:60, 5:200].std() > 20  # the text box
     env.step(policy(obs))
     assert not np.array_equal(env.render(), frame)
+    old_scene = env._renderer.scene
+    env.reset(seed=1, options={"targets_spread": 0.3})  # a new game: the frame shows its targets
+    assert env.render().shape == frame.shape and env._renderer.scene is not old_scene
     env.close()
 
 

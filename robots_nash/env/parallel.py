@@ -181,7 +181,9 @@ class RobotsNashParallelEnv(ParallelEnv):
 
     # ---- set-up ------------------------------------------------------------------------------
     def _use(self, setup: Setup) -> None:
-        """Drive a (new) simulation of ``setup``."""
+        """Drive a (new) simulation of ``setup`` (a frame renderer of the old scene is closed)."""
+        if getattr(self, "_renderer", None) is not None:
+            self.close()
         self.setup = setup
         self.sim = setup.simulation()
         self.game = self.sim.game
