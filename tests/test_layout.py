@@ -11,7 +11,7 @@ import pytest
 from robots_nash._legacy import MOVED
 
 PKG = Path(__file__).resolve().parents[1] / "robots_nash"
-ORDER = ["model", "sim", "physics", "render", "app"]  # each may import only those before it
+ORDER = ["model", "sim", "physics", "render", "app", "env"]  # each may import only those before it
 
 
 def _imports(path: Path) -> set[str]:
