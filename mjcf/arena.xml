@@ -11,8 +11,8 @@
   <option timestep="0.01" integrator="RK4" gravity="0 0 0"/>
 
   <visual>
-    <!-- offwidth/offheight cap the offscreen frame size: 1280x720 frames are possible. -->
-    <global offwidth="1280" offheight="720" fovy="45"/>
+    <!-- offwidth/offheight cap the offscreen frame size: frames up to 1920x1080 (slides). -->
+    <global offwidth="1920" offheight="1080" fovy="45"/>
     <!-- Multisampling and shadows dominate software-GL cost; keep tessellation low. -->
     <quality offsamples="0" shadowsize="0" numslices="16" numstacks="8" numquads="1"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.55 0.55 0.55" specular="0 0 0"/>
@@ -22,8 +22,9 @@
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.78" rgb2="0.12 0.14 0.18"
              width="32" height="256"/>
+    <!-- A calm floor: one light tone with faint grid lines (the robots and markers stand out). -->
     <texture name="grid" type="2d" builtin="checker" width="64" height="64"
-             rgb1="0.86 0.87 0.89" rgb2="0.78 0.80 0.83" mark="edge" markrgb="0.6 0.62 0.66"/>
+             rgb1="0.93 0.935 0.94" rgb2="0.93 0.935 0.94" mark="edge" markrgb="0.86 0.865 0.875"/>
     <!-- texuniform: one checker square is 1 / texrepeat metres (set by build_scene). -->
     <material name="floor" texture="grid" texuniform="true" texrepeat="1 1" reflectance="0"/>
     <material name="rail" rgba="0.35 0.37 0.40 1" reflectance="0"/>

@@ -63,6 +63,7 @@ from ..errors import ParameterError, RobotsNashError, check_int, check_nonnegati
 from ..options import with_fields
 from ..sim.record import EventLog, RunRecord
 from .overlay import GeomWriter, Plan, draw_overlays, make_scratch
+from .panel import LAYOUTS, Compositor, frame_layout, poster
 
 __all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "X264_CODEC", "X264_CRF",
            "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoOptions", "VideoResult", "VideoUnavailable",
@@ -102,7 +103,7 @@ class VideoResult(dict):
 @dataclass(frozen=True)
 class VideoOptions:
     """How a video looks: ``fps``, ``speed``, ``width``, ``height``, ``camera``, ``trail_s``,
-    ``flash_s`` (see :func:`write_video`)."""
+    ``flash_s``, ``layout``, ``caption``, ``labels``, ``stills`` (see :func:`write_video`)."""
 
     fps: float = 30
     speed: float = 1.0
@@ -111,6 +112,10 @@ class VideoOptions:
     camera: str = "top"
     trail_s: float = 3.0
     flash_s: float = 0.2
+    layout: str = "view"
+    caption: str = ""
+    labels: bool = True
+    stills: bool = False
 
     @classmethod
     def of(cls, options: VideoOptions | None, extra: dict) -> VideoOptions:
@@ -158,6 +163,19 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         Camera name: ``"top"`` (orthographic, default) or ``"persp"``.
     trail_s, flash_s : float
         Trail length and flash duration in seconds of video (>= 0; 0 disables).
+    layout : {"view", "panel", "scene"}
+        ``"view"`` (default): the MuJoCo view with MuJoCo's text box over it. ``"panel"``: a
+        square view and a side panel (legend, scenario line, live error and broadcast plots;
+        ``width >= 1.5 * height``, e.g. 1280 x 720). ``"scene"``: the view under a HUD strip.
+        See :mod:`robots_nash.render.panel`.
+    caption : str
+        The scenario line of the panel / strip (a first line ending in a newline is the title).
+    labels : bool
+        Robot numbers beside the robots in the panel and scene layouts.
+    stills : bool
+        Also return ``final_frame`` (the last frame) and, for the panel and scene layouts,
+        ``poster_frame`` (the whole run's trajectories over it): (H, W, 3) uint8 arrays,
+        rows from the top.
     progress : callable(frame, n_frames), optional
         Called about 100 times, last with ``frame == n_frames``.
     options : VideoOptions, optional
@@ -168,7 +186,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     -------
     VideoResult
         A dict (frames, width, height, fps, path, gif_path, seconds_of_simulation,
-        render_fps, encoder, ...) that ``os.fspath`` turns into the written file.
+        render_fps, encoder, layout, ...) that ``os.fspath`` turns into the written file.
 
     Raises
     ------
@@ -203,6 +221,9 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     trail_s = check_nonnegative("trail_s", trail_s)
     flash_s = check_nonnegative("flash_s", flash_s)
     width, height = _frame_size(width, height)
+    if o.layout not in LAYOUTS:
+        raise ParameterError("layout", f"one of {', '.join(LAYOUTS)}", o.layout)
+    lay = frame_layout(o.layout, width, height)
     times, positions = _check_record(record)
     if progress is not None and not callable(progress):
         raise ParameterError("progress", "a callable(frame, n_frames) or None", progress)
@@ -224,19 +245,28 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
 
     plan = Plan(scene, record, times, positions, graph, fps=fps, speed=speed,
                  trail_s=trail_s, flash_s=flash_s)
-    off = _make_offscreen(mujoco, model, width, height,
+    comp = (Compositor(lay, record, plan.t, scene, cam_id, graph=graph, caption=o.caption, labels=o.labels)
+            if lay.kind != "view" else None)
+    off = _make_offscreen(mujoco, model, lay.view_w, lay.view_h,
                           max_geom=model.ngeom + plan.max_overlay + 64)
     try:
         result = _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path,
-                         width, height, fps, progress, t_setup)
+                         width, height, fps, (progress, comp), t_setup)
     finally:
         off.close()
-    result.update(speed=speed, seconds_of_simulation=plan.duration)
+    result.update(speed=speed, seconds_of_simulation=plan.duration, layout=lay.kind)
+    if o.stills:
+        final = result.pop("_final")
+        result.update(final_frame=final, poster_frame=poster(comp, record, final) if comp is not None else None)
+    else:
+        result.pop("_final")
+    if mp4_path is not None and isinstance(getattr(record, "meta", None), dict):
+        record.meta["video_path"] = str(mp4_path)  # what RunRecord.show() plays
     return result
 
 
 def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
-                     frames: int = 120, repeats: int = 1) -> dict:
+                     frames: int = 120, repeats: int = 1, layout: str = "view") -> dict:
     """Bare renderer vs full export frames/s, measured in one run.
 
     *Bare*: ``mujoco.Renderer.update_scene`` + ``render`` (which reads the pixels back) of
@@ -248,12 +278,14 @@ def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
     frame, in the writer thread, while the next frames render).
     ``repeats > 1`` alternates both measurements and keeps the best of each (the machine's
     load changes between runs; software GL shares the CPU with everything else).
+    ``layout`` is the export's layout (``"panel"``: the bare renderer still renders the whole
+    frame, the export a square view plus the painted panel).
 
     Returns
     -------
     dict
         ``bare_fps, export_fps, ratio (export / bare), export_total_fps`` (including setup),
-        ``export_setup_s, n_agents, width, height, frames, encoder, gl_backend, overlay``.
+        ``export_setup_s, n_agents, width, height, frames, encoder, gl_backend, overlay, layout``.
     """
     from ..model import graphs
 
@@ -278,14 +310,15 @@ def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
         with tempfile.TemporaryDirectory(prefix="robots_nash_bench_") as tmp:
             t0 = time.perf_counter()
             res = write_video(record, Path(tmp) / "bench.mp4", graph=graph, scene=scene,
-                              fps=fps, width=width, height=height)
+                              fps=fps, width=width, height=height, layout=layout,
+                              caption="benchmark\nsynthetic record, ring graph")
             total = max(total, res["frames"] / (time.perf_counter() - t0))
         export = max(export, res["render_fps"])
     return {"bare_fps": bare, "export_fps": export, "ratio": export / bare,
             "export_total_fps": total, "export_setup_s": res["setup_s"],
             "n_agents": n_agents, "width": width, "height": height, "frames": res["frames"],
             "encoder": res["encoder"], "gl_backend": res["gl_backend"],
-            "overlay": res["overlay"]}
+            "overlay": res["overlay"], "layout": layout}
 
 
 def _bare_fps(mujoco, scene, qpos_frames: np.ndarray, width: int, height: int) -> float:
@@ -741,8 +774,11 @@ def _start_writer(mp4_tmp, gif_tmp, gif_stride, gif_size, fps, width, height) ->
     return writer
 
 
-def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progress) -> None:
-    """Render every frame into a free buffer of ``writer`` and queue it."""
+def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, hooks) -> np.ndarray:
+    """Render every frame into a free buffer of ``writer`` and queue it; returns the last frame
+    (rows from the top). ``hooks`` is ``(progress callback or None, Compositor or None)``."""
+    progress, comp = hooks
+    final = None
     model = off.model
     every = max(1, plan.n_frames // 100)
     qpos, adr = data.qpos, plan.qpos_adr
@@ -754,14 +790,21 @@ def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progres
         frame = writer.free.get()
         if writer.error is not None:
             raise writer.error
-        off.render(frame, plan.text(k))
+        if comp is None:
+            off.render(frame, plan.text(k))
+        else:  # the view into its place in the frame, then the panel / strip around it
+            off.render(comp.view_buffer(frame))
+            comp.compose(frame, k)
+        if k == plan.n_frames - 1:
+            final = frame[::-1].copy()
         writer.todo.put((k, frame))
         if progress is not None and ((k + 1) % every == 0 or k + 1 == plan.n_frames):
             progress(k + 1, plan.n_frames)
+    return final
 
 
 def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height, fps,
-            progress, t_setup) -> VideoResult:
+            hooks, t_setup) -> VideoResult:
     from .glbackend import imported_backend
 
     model = scene.model
@@ -780,7 +823,7 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
     try:
         writer = _start_writer(tmp_mp4, tmp_gif, gif_stride, gif_size, fps, width, height)
         t0 = time.perf_counter()
-        _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progress)
+        final = _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, hooks)
         writer.todo.put(None)
         writer.join()
         if writer.error is not None:
@@ -810,7 +853,7 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
         gif_frames=writer.gif_frames, render_fps=plan.n_frames / render_s,
         wall_s=time.perf_counter() - t_setup, setup_s=t0 - t_setup,
         encoder=_encoder_label(mp4_path is not None),
-        gl_backend=imported_backend() or "default (glfw)", overlay=geoms.mode)
+        gl_backend=imported_backend() or "default (glfw)", overlay=geoms.mode, _final=final)
 
 
 def _encoder_label(mp4: bool) -> str:
