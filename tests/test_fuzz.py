@@ -265,8 +265,9 @@ FIELDS = {
     ("paper", "output.camera"): bad_enum("top", "persp"),
     ("paper", "output.fps"): bad_int(1, 240),
     ("paper", "output.speed"): bad_float(0.0, 1000.0, lo_open=True),
-    ("paper", "output.width"): bad_int(16, 1280),
-    ("paper", "output.height"): bad_int(16, 720),
+    ("paper", "output.width"): bad_int(16, 1920),
+    ("paper", "output.height"): bad_int(16, 1080),
+    ("paper", "output.layout"): bad_enum("panel", "scene", "view"),
     ("paper", "faults.loss"): st.one_of(bad_float(0.0, None), finite(1.0, 1e300)),
     ("paper", "faults.delay_steps"): st.one_of(
         not_an_int, st.integers(-2**63, -1), st.lists(st.integers(0, 5), min_size=3, max_size=4),

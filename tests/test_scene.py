@@ -104,7 +104,7 @@ def test_cameras_and_visual_settings():
     assert m.cam_projection[persp] == mujoco.mjtProjection.mjPROJ_PERSPECTIVE
     assert m.cam_fovy[top] == pytest.approx(2 * s.arena_half_size_m)
     np.testing.assert_allclose(m.cam_pos[top][:2], s.arena_center_m)
-    assert (m.vis.global_.offwidth, m.vis.global_.offheight) == (1280, 720)
+    assert (m.vis.global_.offwidth, m.vis.global_.offheight) == (1920, 1080)
     assert m.vis.quality.offsamples == 0 and m.vis.quality.shadowsize == 0
 
 

@@ -214,8 +214,8 @@ def test_no_context_raises_video_unavailable(monkeypatch, tmp_path):
 @pytest.mark.parametrize("w, h, match", [(321, 240, "width: expected an even"),
                                          (320, 241, "height: expected an even"),
                                          (8, 240, ">= 16"),
-                                         (1282, 720, "<= 1280 pixels"),
-                                         (1280, 722, "<= 720 pixels")])
+                                         (1922, 720, "<= 1920 pixels"),
+                                         (1280, 1082, "<= 1080 pixels")])
 def test_bad_sizes(tmp_path, w, h, match):
     with pytest.raises(ParameterError, match=match):
         write_video(stationary_record(T=0.2), tmp_path / "v.mp4", width=w, height=h)

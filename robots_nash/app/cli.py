@@ -91,6 +91,11 @@ def _out_dir(args, setup: Setup, suffix: str = "") -> Path:
     return _out_path(args.out, Path("runs") / (Path(setup.source).stem + suffix))
 
 
+def _on_terminal() -> bool:
+    """Progress bars only when both stdout and stderr are terminals (never in logs or pipes)."""
+    return sys.stdout.isatty() and sys.stderr.isatty()
+
+
 def _progress(setup: Setup, label: str):
     """A ``(callback, context manager)`` pair: a rich bar on a terminal for long runs.
 
@@ -100,7 +105,7 @@ def _progress(setup: Setup, label: str):
     steps = round(sim.duration_s / sim.dt_s)
     if steps < LONG_RUN_STEPS and sim.plant != "mujoco":
         return None, contextlib.nullcontext()
-    if not sys.stderr.isatty():  # a log: one line instead of a bar
+    if not _on_terminal():  # a log: one line instead of a bar
         print(f"{label}: {steps} steps of dt = {sim.dt_s:g} s on the {sim.plant} plant ...",
               file=sys.stderr, flush=True)
         return None, contextlib.nullcontext()
@@ -111,6 +116,27 @@ def _progress(setup: Setup, label: str):
                    TimeRemainingColumn(), console=Console(stderr=True), transient=True)
     task = bar.add_task(label, total=steps)
     return (lambda s, n: bar.update(task, completed=s)), bar
+
+
+def _video_progress():
+    """``(callback(frame, n_frames), context manager)``: a rich bar with frames done / total, frames
+    per second and the time left, on a terminal only (else ``(None, nullcontext)``)."""
+    if not _on_terminal():
+        return None, contextlib.nullcontext()
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn("video"), BarColumn(), MofNCompleteColumn(), TextColumn("frames"),
+                   TextColumn("{task.fields[fps]} fps"), TimeRemainingColumn(), console=Console(stderr=True),
+                   transient=True)
+    task = bar.add_task("video", total=None, fps="-")
+    start = time.perf_counter()
+
+    def update(k: int, n: int) -> None:
+        rate = k / max(time.perf_counter() - start, 1e-9)
+        bar.update(task, completed=k, total=n, fps=f"{rate:.1f}")
+
+    return update, bar
 
 
 def _simulate(setup: Setup, label: str, **kwargs):
@@ -169,24 +195,22 @@ def _video_module():
 
 
 def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[list[Path], str]:
-    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``); ``(paths, reason skipped)``.
+    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``), ``final.png`` and ``poster.png``;
+    ``(paths, reason skipped)``.
 
-    One call of :func:`robots_nash.render.video.write_video` renders the run once and writes both;
-    it raises ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason.
+    :func:`robots_nash.app.outputs.write_run_video` renders the run once and writes all of them;
+    it raises ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason. On a terminal a
+    progress bar shows the frames.
     """
-    o = setup.scenario.output
-    gif = out / "video.gif" if o.gif else None
+    from .outputs import write_run_video
+
+    callback, bar = _video_progress()
     try:
-        result = write_video(record, out / "video.mp4", graph=setup.graph,
-                             plant_options=setup.scenario.plant, fps=o.fps, speed=o.speed,
-                             width=o.width, height=o.height, camera=o.camera, gif_path=gif,
-                             **setup.scene_extras())
+        with bar:
+            written = write_run_video(out, setup, record, progress=callback, write_video=write_video)
     except unavailable as exc:
         return [], str(exc)
-    written = [Path(result["path"]) if isinstance(result, dict) else out / "video.mp4"]
-    if gif is not None:
-        written.append(gif)
-    return written, ""
+    return list(written.values()), ""
 
 
 # ---- commands ------------------------------------------------------------------------------
@@ -218,13 +242,16 @@ def cmd_run(args) -> int:
     summary = run_summary(setup, record, theory=theory, wall_time_s=wall,
                           theory_paper_constants=paper)
     write_run_outputs(out, setup, record, summary)
+    _print_run(setup, summary, out)  # the results now, before the (long) video export
     videos: list[Path] = []
     if write_video is not None and record.diverged:
         skip_reason = "the run diverged"
     elif write_video is not None:
         videos, skip_reason = _write_video(write_video, unavailable, setup, record, out)
-
-    _print_run(setup, summary, out, videos, skip_reason)
+    for video in videos:
+        print(f"  {'still' if video.suffix == '.png' else 'video'}: {video}")
+    if skip_reason:
+        print(f"  video skipped: {skip_reason}")
     if record.diverged:
         print(f"error: {setup.source}: {record.message}; {_divergence_hint(setup, theory)}",
               file=sys.stderr)
@@ -239,7 +266,7 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
-def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipped: str) -> None:
+def _print_run(setup: Setup, summary: dict, out: Path) -> None:
     s = setup.scenario
     print(f"{s.name or Path(setup.source).stem}: {setup.game.name} game, N = {setup.game.n_agents}, "
           f"graph {setup.graph.name}, scheme {s.communication.scheme}, plant {s.simulation.plant}")
@@ -251,11 +278,7 @@ def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipp
         t = summary[f"time_to_{tol}"]
         print(f"  time to {tol}: " + ("not reached" if t is None else f"{t:g} s"))
     print(f"  broadcasts per agent (after t = 0): {summary['broadcasts']}")
-    print(f"  outputs: {out}/")
-    for video in videos:
-        print(f"  video: {video}")
-    if skipped:
-        print(f"  video skipped: {skipped}")
+    print(f"  outputs: {out}/", flush=True)
 
 
 def cmd_check(args) -> int:

@@ -1,4 +1,5 @@
-"""Files a run writes: summary.json, trajectory.npz, events.csv, table.md and the figures.
+"""Files a run writes: summary.json, trajectory.npz, events.csv, table.md and the figures;
+then the video and its stills (final.png, poster.png; :func:`write_run_video`).
 
 Crash and interrupt safety
 --------------------------
@@ -38,12 +39,15 @@ import numpy as np
 from ..sim.record import RunRecord
 from . import plots, tables
 
-__all__ = ["OutputBatch", "RUN_FILES", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch", "run_summary",
-           "table_md", "versions", "write_npz", "write_run_outputs"]
+__all__ = ["OutputBatch", "RUN_FILES", "STILL_FILES", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch",
+           "png_bytes", "run_summary", "table_md", "versions", "video_caption", "write_npz", "write_run_outputs",
+           "write_run_video"]
 
 #: The file names ``run`` writes (besides the optional video).
 RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
              *(f"{stem}.png" for stem in plots.RUN_FIGURES))
+#: The stills ``run`` writes next to the video: the last frame, and the whole run's trajectories over it.
+STILL_FILES = ("final.png", "poster.png")
 #: Timestamp of every member of a written ``.npz`` (the zip format's epoch).
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
@@ -336,4 +340,80 @@ def write_run_outputs(out_dir: str | Path, setup, record: RunRecord, summary: di
             fig.suptitle(title, fontsize="small")
             written[f"{stem}.png"] = batch.save_figure(f"{stem}.png", fig)
         written["summary.json"] = batch.write_summary("summary.json", summary)
+    return written
+
+
+# ---- video and stills ---------------------------------------------------------------------------
+def png_bytes(image: np.ndarray) -> bytes:
+    """A (H, W, 3) uint8 image (rows from the top) as PNG bytes (Pillow; no timestamp, reproducible)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def video_caption(setup) -> str:
+    """The scenario line of the video's panel: the scenario's name, then game, N, graph, scheme, gains."""
+    s = setup.scenario
+    com = s.communication
+    scheme = com.scheme
+    if scheme == "periodic" and com.period_s is not None:
+        scheme += f" (Delta = {com.period_s:g} s)"
+    elif scheme == "event":
+        scheme += f" (b = {com.b:g}, rho = {com.rho:g})"
+    return (f"{s.name or Path(setup.source).stem}\n{setup.game.name} game, N = {setup.game.n_agents}, "
+            f"graph {setup.graph.name}, scheme {scheme}, k = {s.rule.k:g}, alpha = {s.rule.alpha:g}, "
+            f"{s.simulation.plant} plant")
+
+
+def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=None,
+                    write_video=None) -> dict[str, Path]:
+    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``), then ``final.png`` and ``poster.png``.
+
+    The run is rendered once (:func:`robots_nash.render.video.write_video`, with the scenario's
+    ``[output]`` and ``[plant]`` settings); the video is written atomically by the renderer and
+    the stills through one :func:`output_batch`, so an interrupt leaves no partial file.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        An existing directory (``run`` writes the other outputs there first).
+    setup : robots_nash.app.config.Setup
+        The scenario and its core objects.
+    record : RunRecord
+        The run to draw.
+    progress : callable(frame, n_frames), optional
+        Called about 100 times during the export.
+    write_video : callable, optional
+        The renderer (default :func:`robots_nash.render.video.write_video`); the stills are
+        written when its result holds ``final_frame`` / ``poster_frame``.
+
+    Returns
+    -------
+    dict
+        File name -> path of everything written.
+
+    Raises
+    ------
+    robots_nash.render.video.VideoUnavailable
+        No GL context, or the encoder failed (nothing of the video is written then).
+    """
+    if write_video is None:
+        from ..render.video import write_video
+    out, o = Path(out_dir), setup.scenario.output
+    gif = out / "video.gif" if o.gif else None
+    result = write_video(record, out / "video.mp4", graph=setup.graph, plant_options=setup.scenario.plant,
+                         fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera,
+                         layout=o.layout, caption=video_caption(setup), stills=True, gif_path=gif,
+                         progress=progress, **setup.scene_extras())
+    written = {"video.mp4": Path(result["path"])}
+    if gif is not None:
+        written["video.gif"] = gif
+    stills = {name: result.get(key) for name, key in zip(STILL_FILES, ("final_frame", "poster_frame"))}
+    if any(image is not None for image in stills.values()):
+        with output_batch(out) as batch:
+            for name, image in stills.items():
+                if image is not None:
+                    written[name] = batch.write_bytes(name, png_bytes(image))
     return written

@@ -47,7 +47,7 @@ from ..errors import ParameterError
 from . import overlay
 
 __all__ = ["BACKGROUND", "CURSOR_RGB", "LAYOUTS", "MAX_LABELS", "PANEL_MIN_ASPECT", "Compositor", "FrameLayout",
-           "frame_layout", "poster"]
+           "Projector", "frame_layout", "poster"]
 
 LAYOUTS = ("panel", "scene", "view")
 #: The panel layout needs a frame at least this many times wider than high (a view of side
@@ -204,7 +204,7 @@ def _counts(events, t: np.ndarray, N: int) -> np.ndarray:
     return np.searchsorted(np.sort(np.asarray(events.times_s, float)), t + 1e-12, side="right")
 
 
-class _Projector:
+class Projector:
     """World points -> pixel (column, row-from-top) in a ``w`` x ``h`` view of camera ``cam_id``."""
 
     def __init__(self, model, cam_id: int, w: int, h: int) -> None:
@@ -276,7 +276,7 @@ class Compositor:
         self.events = getattr(record, "events", None)
         self.counts = _counts(self.events, self.t, scene.n_agents)
         self.duration = float(times[-1])
-        self.project = _Projector(scene.model, cam_id, layout.view_w, layout.view_h)
+        self.project = Projector(scene.model, cam_id, layout.view_w, layout.view_h)
         world = _world(scene, X)  # (F, N, 3)
         self.pixels = self.project(world)  # (F, N, 2) in the view
         self.view_buf = (np.empty((layout.view_h, layout.view_w, 3), np.uint8) if layout.kind == "panel"
@@ -419,8 +419,8 @@ class Compositor:
         fig.text(fx(pad), fy(y), title, fontsize=size_t * pt, weight="bold", va="top", color=txt_rgb)
         y += round(size_t * 1.45)
         chars = max(20, int((W - 2 * pad) / (0.56 * size_d)))
-        for line in textwrap.wrap(rest, chars)[:3]:
-            fig.text(fx(pad), fy(y), line, fontsize=size_d * pt, va="top", color=muted)
+        for line in textwrap.wrap(rest.replace(" = ", "\u00a0=\u00a0"), chars)[:3]:  # never wrap inside "k = 4"
+            fig.text(fx(pad), fy(y), line.replace("\u00a0", " "), fontsize=size_d * pt, va="top", color=muted)
             y += round(size_d * 1.45)
         y += round(10 * u)
 
@@ -574,13 +574,17 @@ class Compositor:
         return img
 
 
-def poster(compositor: Compositor, record, final: np.ndarray) -> np.ndarray:
+def poster(layout: FrameLayout, scene, project: Projector, record, final: np.ndarray) -> np.ndarray:
     """The whole run's trajectories drawn over the final frame.
 
     Parameters
     ----------
-    compositor : Compositor
-        The one that painted the video (for the view's place and the camera projection).
+    layout : FrameLayout
+        The video's layout (where the view sits in the frame).
+    scene : SceneInfo
+        The rendered scene (colours, strategy-to-metre map).
+    project : Projector
+        World points to view pixels of the rendered camera.
     record : RunRecord
         The run; its positions (decimated to at most 2000 points per robot) are drawn.
     final : numpy.ndarray
@@ -595,7 +599,7 @@ def poster(compositor: Compositor, record, final: np.ndarray) -> np.ndarray:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    lay, scene = compositor.layout, compositor.scene
+    lay = layout
     H, W = final.shape[:2]
     fig = Figure(figsize=(W / 100, H / 100), dpi=100)
     FigureCanvasAgg(fig)
@@ -611,11 +615,11 @@ def poster(compositor: Compositor, record, final: np.ndarray) -> np.ndarray:
     X = np.asarray(record.positions, float)
     step = max(1, len(X) // 2000)
     idx = np.unique(np.r_[np.arange(0, len(X), step), len(X) - 1])
-    px = compositor.project(_world(scene, X[idx]))  # (T', N, 2)
-    u = lay.unit
+    px = project(_world(scene, X[idx]))  # (T', N, 2)
+    pt = 0.72 * lay.unit  # points per design pixel
     for i in range(scene.n_agents):
         c = scene.colors[i, :3]
-        view.plot(px[:, i, 0], px[:, i, 1], color=c, lw=2.2 * u * 0.72, alpha=0.9, solid_capstyle="round")
-        view.plot(px[:1, i, 0], px[:1, i, 1], "o", ms=7 * u * 0.72 * 1.4, mfc="white", mec=c, mew=1.8 * u * 0.72)
+        view.plot(px[:, i, 0], px[:, i, 1], color=c, lw=2.2 * pt, alpha=0.9, solid_capstyle="round")
+        view.plot(px[:1, i, 0], px[:1, i, 1], "o", ms=10 * pt, mfc="white", mec=c, mew=1.8 * pt)
     fig.canvas.draw()
     return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()

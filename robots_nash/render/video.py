@@ -63,7 +63,7 @@ from ..errors import ParameterError, RobotsNashError, check_int, check_nonnegati
 from ..options import with_fields
 from ..sim.record import EventLog, RunRecord
 from .overlay import GeomWriter, Plan, draw_overlays, make_scratch
-from .panel import LAYOUTS, Compositor, frame_layout, poster
+from .panel import LAYOUTS, Compositor, Projector, frame_layout, poster
 
 __all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "X264_CODEC", "X264_CRF",
            "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoOptions", "VideoResult", "VideoUnavailable",
@@ -156,7 +156,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         Simulated seconds per second of video (> 0).
     width, height : int
         Frame size in pixels: even, >= 16, at most the model's off-screen framebuffer
-        (``<visual><global offwidth offheight>``, 1280 x 720 in the robot scene).
+        (``<visual><global offwidth offheight>``, 1920 x 1080 in the robot scene).
     gif_path : str or Path, optional
         Also write a GIF there (about 10 frames/s, at most 480 px wide and 400 frames).
     camera : str
@@ -173,9 +173,8 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     labels : bool
         Robot numbers beside the robots in the panel and scene layouts.
     stills : bool
-        Also return ``final_frame`` (the last frame) and, for the panel and scene layouts,
-        ``poster_frame`` (the whole run's trajectories over it): (H, W, 3) uint8 arrays,
-        rows from the top.
+        Also return ``final_frame`` (the last frame) and ``poster_frame`` (the whole run's
+        trajectories over it): (H, W, 3) uint8 arrays, rows from the top.
     progress : callable(frame, n_frames), optional
         Called about 100 times, last with ``frame == n_frames``.
     options : VideoOptions, optional
@@ -257,7 +256,8 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     result.update(speed=speed, seconds_of_simulation=plan.duration, layout=lay.kind)
     if o.stills:
         final = result.pop("_final")
-        result.update(final_frame=final, poster_frame=poster(comp, record, final) if comp is not None else None)
+        project = comp.project if comp is not None else Projector(model, cam_id, lay.view_w, lay.view_h)
+        result.update(final_frame=final, poster_frame=poster(lay, scene, project, record, final))
     else:
         result.pop("_final")
     if mp4_path is not None and isinstance(getattr(record, "meta", None), dict):

@@ -11,6 +11,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 from pydantic_core import PydanticCustomError
 
 from ...errors import RobotsNashError
+from ...render.panel import PANEL_MIN_ASPECT
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
            "Description", "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS",
@@ -354,15 +355,32 @@ class PlantConfig(_Section):
 
 
 class OutputConfig(_Section):
-    """``[output]``: video options for ``run`` (``video.mp4``, plus ``video.gif`` if ``gif``)."""
+    """``[output]``: video options for ``run`` (``video.mp4``, plus ``video.gif`` if ``gif``, and the
+    stills ``final.png`` / ``poster.png``)."""
 
     video: bool = True
     gif: bool = Field(False, description="also write video.gif")
     camera: Literal["top", "persp"] = "top"
+    layout: Literal["panel", "scene", "view"] = Field(
+        "panel", description="panel: view + legend and live plots; scene: view under a HUD strip; view: bare")
     fps: int = Field(30, ge=1, le=240)
     speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
-    width: int = Field(640, ge=16, le=1280)
-    height: int = Field(480, ge=16, le=720)
+    width: int = Field(1280, ge=16, le=1920)
+    height: int = Field(720, ge=16, le=1080)
+
+    @model_validator(mode="after")
+    def _frame(self) -> OutputConfig:
+        for name in ("width", "height"):
+            if getattr(self, name) % 2:
+                raise PydanticCustomError("frame", f"an even output.{name} (H.264 needs even frame sizes)",
+                                          {"got": f"output.{name} = {getattr(self, name)}"})
+        need = 2 * math.ceil(PANEL_MIN_ASPECT * self.height / 2)
+        if self.layout == "panel" and self.width < need:
+            raise PydanticCustomError(
+                "frame", f"output.width >= {need} for layout 'panel' at output.height = {self.height} (a square "
+                         f"view plus the side panel; e.g. 1280 x 720 or 1920 x 1080), or layout 'scene' / 'view'",
+                {"got": f"output.width = {self.width}"})
+        return self
 
 
 class Scenario(_Section):
