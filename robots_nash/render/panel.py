@@ -57,7 +57,7 @@ MAX_LABELS = 40  # robot number labels beyond this many robots would only clutte
 BACKGROUND = (255, 255, 255)
 TEXT_RGB = (34, 34, 34)
 MUTED_RGB = (110, 110, 110)
-CURSOR_RGB = (200, 30, 30)
+CURSOR_RGB = (220, 20, 20)
 ERROR_RGB = (30, 30, 30)
 # The overlay colours are drawn in the legend as the video draws them (getattr: the overlay
 # module is being rewritten; these are its documented colours).
@@ -317,7 +317,7 @@ class Compositor:
         region[:] = self.empty
         if self.plots:
             frac = 0.0 if self.duration <= 0 else min(1.0, self.t[k] / self.duration)
-            lw = max(1, round(2 * lay.unit))
+            lw = max(2, round(3 * lay.unit))  # >= 2 px: yuv420p halves the chroma resolution
             for px0, py0, px1, py1 in self.plots:
                 c = px0 + int(round(frac * (px1 - px0)))
                 region[py0:py1, px0:c] = self.full[py0:py1, px0:c]
