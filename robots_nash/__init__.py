@@ -38,6 +38,18 @@ from .sim.plant import IdealPlant, Plant  # noqa: E402
 from .sim.record import EventLog, RunRecord  # noqa: E402
 from .sim.simulation import RunOptions, Simulation  # noqa: E402
 
+
+def _notebook_viewer():
+    """How a RunRecord draws itself in Jupyter (the app layer's, handed down from the top level)."""
+    from .app import notebook
+
+    return notebook
+
+
+from .sim import record as _record  # noqa: E402
+
+_record.set_viewer(_notebook_viewer)
+
 __version__ = "0.1.0"
 __all__ = ["Continuous", "CournotGame", "CoverageGame", "DivergenceError", "DynamicEvent", "EventLog", "Faults",
            "Game", "IdealPlant", "ParameterError", "Periodic", "Plant", "QuadraticGame", "RobotsNashError",

@@ -378,7 +378,7 @@ def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=N
     Parameters
     ----------
     out_dir : str or Path
-        An existing directory (``run`` writes the other outputs there first).
+        The directory (created if missing; ``run`` writes the other outputs there first).
     setup : robots_nash.app.config.Setup
         The scenario and its core objects.
     record : RunRecord
@@ -402,6 +402,7 @@ def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=N
     if write_video is None:
         from ..render.video import write_video
     out, o = Path(out_dir), setup.scenario.output
+    out.mkdir(parents=True, exist_ok=True)
     gif = out / "video.gif" if o.gif else None
     result = write_video(record, out / "video.mp4", graph=setup.graph, plant_options=setup.scenario.plant,
                          fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera,

@@ -2,14 +2,31 @@
 
 Plots, tables, videos and ``summary.json`` only *read* a :class:`RunRecord`; nothing in
 it refers back to the simulator, the plant or MuJoCo.
+
+In a notebook a record shows itself (:meth:`RunRecord._repr_html_`, :meth:`RunRecord.show`). The
+drawing lives in :mod:`robots_nash.app.notebook`; this layer imports no plotting code, so the
+package's top level hands it over with :func:`set_viewer` (without one, the HTML is the summary
+table alone).
 """
 from __future__ import annotations
 
+import html
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EventLog", "RunRecord"]
+__all__ = ["EventLog", "RunRecord", "set_viewer", "summary_html"]
+
+_viewer: Callable[[], object] | None = None
+
+
+def set_viewer(loader: Callable[[], object] | None) -> None:
+    """Install ``loader()``, which returns the module drawing records in notebooks: it has
+    ``record_html(record) -> str`` and ``show(record, video=None)`` (see :mod:`robots_nash.app.notebook`).
+    Called once by ``robots_nash/__init__.py``."""
+    global _viewer
+    _viewer = loader
 
 
 @dataclass
@@ -153,6 +170,41 @@ class RunRecord:
         """``max_i ||x_i(T) - x_i*||`` at the last recorded time."""
         return float(self.errors[-1])
 
+    def summary(self) -> dict:
+        """The headline facts as plain Python values (what the notebook table shows).
+
+        Keys: ``agents, dim, duration_s, dt_s, recorded, final_error, time_to_1e-2,
+        time_to_1e-3, broadcasts_total, broadcasts, diverged, message`` (times in s; errors in
+        strategy units; ``None`` where there is no value).
+        """
+        def num(x):
+            return None if x is None or not np.isfinite(x) else float(x)
+        counts = self.events.counts()
+        return {"agents": self.n_agents, "dim": self.dim, "duration_s": float(self.times_s[-1]),
+                "dt_s": float(self.dt_s), "recorded": int(self.times_s.size),
+                "final_error": num(self.final_error), "time_to_1e-2": num(self.time_to(1e-2)),
+                "time_to_1e-3": num(self.time_to(1e-3)), "broadcasts_total": int(counts.sum()),
+                "broadcasts": [int(c) for c in counts], "diverged": bool(self.diverged), "message": self.message}
+
+    def _repr_html_(self) -> str:
+        """A summary table and the error plot (an inline PNG), for Jupyter."""
+        if _viewer is None:
+            return summary_html(self)
+        return _viewer().record_html(self)
+
+    def show(self, video: str | None = None) -> None:
+        """Display the run in a notebook: the summary, the figures of ``run`` and the video.
+
+        Parameters
+        ----------
+        video : str or path-like, optional
+            An MP4 to play inline; default the last one :func:`robots_nash.render.video.write_video`
+            wrote of this record (``meta["video_path"]``), if any.
+        """
+        if _viewer is None:
+            raise RuntimeError("RunRecord.show() needs robots_nash's notebook viewer (import robots_nash)")
+        _viewer().show(self, video)
+
     def time_to(self, tol: float) -> float:
         """First recorded time after which the error stays below ``tol`` (s); nan if never."""
         above = np.nonzero(~(self.errors < tol))[0]
@@ -162,3 +214,27 @@ class RunRecord:
         if last + 1 >= self.times_s.size:
             return float("nan")
         return float(self.times_s[last + 1])
+
+
+def summary_html(record: RunRecord) -> str:
+    """:meth:`RunRecord.summary` as an HTML table (plain text, no plot)."""
+    s = record.summary()
+
+    def fmt(v, unit=""):
+        if v is None:
+            return "&ndash;"
+        if isinstance(v, float):
+            return f"{v:.3g}{unit}" if abs(v) >= 1e-2 or v == 0 else f"{v:.2e}{unit}"
+        return html.escape(str(v)) + unit
+
+    shown = s["broadcasts"] if len(s["broadcasts"]) <= 12 else s["broadcasts"][:12] + ["..."]
+    rows = [("robots N, dimension n", f"{s['agents']}, {s['dim']}"),
+            ("simulated", f"{fmt(s['duration_s'], ' s')} (dt = {fmt(s['dt_s'], ' s')}, {s['recorded']} records)"),
+            ("final error max<sub>i</sub> |x<sub>i</sub> &minus; x<sub>i</sub>*|", fmt(s["final_error"])),
+            ("time to 1e-2 / 1e-3", f"{fmt(s['time_to_1e-2'], ' s')} / {fmt(s['time_to_1e-3'], ' s')}"),
+            ("broadcasts after t = 0", f"{s['broadcasts_total']} (per agent: {html.escape(str(shown))})")]
+    if s["diverged"]:
+        rows.append(("diverged", html.escape(s["message"])))
+    body = "".join(f"<tr><th style='text-align:left'>{k}</th><td style='text-align:left'>{v}</td></tr>"
+                   for k, v in rows)
+    return f"<table><caption style='text-align:left'><b>RunRecord</b></caption>{body}</table>"
