@@ -23,7 +23,7 @@
     <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.78" rgb2="0.12 0.14 0.18"
              width="32" height="256"/>
     <!-- A calm floor: one light tone with faint grid lines (the robots and markers stand out). -->
-    <texture name="grid" type="2d" builtin="checker" width="64" height="64"
+    <texture name="grid" type="2d" builtin="checker" width="512" height="512"
              rgb1="0.93 0.935 0.94" rgb2="0.93 0.935 0.94" mark="edge" markrgb="0.86 0.865 0.875"/>
     <!-- texuniform: one checker square is 1 / texrepeat metres (set by build_scene). -->
     <material name="floor" texture="grid" texuniform="true" texrepeat="1 1" reflectance="0"/>
