@@ -201,7 +201,8 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     process (this function does it too, which only helps if mujoco is not imported yet).
     When no scale is given (no ``scene``, no ``scale`` in ``scene_kwargs`` or
     ``plant_options``) the run, the NE, the targets and the origin are drawn about
-    ``AUTO_SPAN_M`` = 2 m across. Flashes come from ``record.events``; schemes that
+    ``AUTO_SPAN_M`` = 2 m across. After an MP4 is written, ``record.meta["video_path"]`` names it
+    (what :meth:`RunRecord.show` plays). Flashes come from ``record.events``; schemes that
     broadcast at every step get a steady glow instead. The text shows the broadcasts after
     t = 0, as ``record.events.until(t)``.
     """
