@@ -407,31 +407,66 @@ def test_interrupted_export_leaves_old_file(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["video.mp4"]
 
 
-@needs_gl
-def test_overlay_geoms_vectorised_path_matches_mujoco():
-    """The fast geom writer passes its own field-by-field check against mjv_initGeom."""
+def test_overlay_ribbons_join_their_end_points_and_hidden_geoms_are_skipped():
+    """Overlay geoms through mjv_addGeoms: each ribbon spans exactly its two points (its box's
+    x axis, rotated by MuJoCo's own kinematics, from centre -/+ half-length), its colour is the
+    robot's (divided by the light a face gets from above), and alpha-0 geoms are not added."""
     import mujoco
 
     from robots_nash.physics.scene import build_scene
-    from robots_nash.render import overlay as video_overlay
+    from robots_nash.render.overlay import EDGE_WIDTH, TRAIL_WIDTH, Overlay, OverlayFrame, top_light_gain
 
     scene = build_scene(3, 2)
-    off = video._make_offscreen(mujoco, scene.model, 64, 48, max_geom=200)
-    try:
-        writer = video_overlay.GeomWriter(mujoco, off.scene)
-        assert writer.mode == "vectorised"
-        a, b = np.zeros((2, 3)), np.array([[1.0, 0, 0], [0, 2.0, 0]])
-        pos, mat, L = video_overlay._segments(a, b)
-        off.scene.ngeom = 0
-        writer.add("line", pos, mat, np.column_stack([[2, 2], [2, 2], L]),
-                   np.array([[1, 0, 0, 1], [0, 1, 0, 0.5]]))
-        assert off.scene.ngeom == 2
-        g = off.scene.geoms[1]
-        assert g.type == mujoco.mjtGeom.mjGEOM_LINE and g.size[2] == pytest.approx(2.0)
-        np.testing.assert_allclose(g.mat.reshape(3, 3)[:, 2], [0, 1, 0], atol=1e-6)
-        np.testing.assert_allclose(g.rgba, [0, 1, 0, 0.5])
-    finally:
-        off.close()
+    ov = Overlay(scene, [(0, 1), (1, 0), (2, 2)], trail_points=2, trail_sim_s=1.0, line_m=0.01)
+    assert len(ov.edges) == 1 and ov.capacity == 1 + 3 * 2 + 3  # duplicate and self-loop dropped
+    z = scene.z_m
+    robots = np.array([[0.0, 0, z], [0.3, 0.4, z], [-0.2, 0.1, z]])
+    trail = np.stack([robots - [0.2, 0, 0], robots - [0.1, 0.05, 0]], axis=1)  # (N, M = 2, 3)
+    frame = OverlayFrame(t=1.0, robots=robots, trail=trail, trail_t=np.array([0.6, 0.8]),
+                         flash=np.array([0.0, 1.0, 0.0]))
+    scn = mujoco.MjvScene(scene.model, maxgeom=50)
+    scn.ngeom = 0
+    added = ov.draw(scn, frame)
+    # 1 edge + 3 x 2 trail ribbons + 1 flash (robots 0 and 2 do not flash)
+    assert added == scn.ngeom == 8
+    d = ov.data
+    gain = top_light_gain(scene.model)
+
+    def ends(k):
+        x_axis = d.geom_xmat[k].reshape(3, 3)[:, 0]
+        half = ov.model.geom_size[k, 0] - ov.model.geom_size[k, 1]  # minus the half-width overhang
+        return d.geom_xpos[k] - half * x_axis, d.geom_xpos[k] + half * x_axis
+
+    a, b = ends(0)
+    np.testing.assert_allclose([a, b], [robots[0], robots[1]], atol=1e-12)
+    assert ov.model.geom_size[0, 1] == pytest.approx(EDGE_WIDTH * 0.01 / 2)
+    for i in range(3):
+        k = ov.slices["trail"].start + 2 * i
+        np.testing.assert_allclose(ends(k), [trail[i, 0], trail[i, 1]], atol=1e-12)
+        np.testing.assert_allclose(ends(k + 1), [trail[i, 1], robots[i]], atol=1e-12)
+        assert ov.model.geom_size[k, 1] == pytest.approx(TRAIL_WIDTH * 0.01 / 2)
+        np.testing.assert_allclose(ov.model.geom_rgba[k, :3] * gain, scene.colors[i, :3], atol=1e-6)
+    # what reached the scene is what the overlay model holds (poses from MuJoCo's kinematics)
+    visible = np.flatnonzero(ov.model.geom_rgba[:, 3] > 0)
+    assert visible.size == 8
+    for slot, k in enumerate(visible):
+        g = scn.geoms[slot]
+        np.testing.assert_allclose(g.pos, d.geom_xpos[k], atol=1e-6)
+        np.testing.assert_allclose(g.rgba, ov.model.geom_rgba[k], atol=1e-6)
+    # the ribbon older than the trail window disappears; a flash-free frame adds no flash
+    late = frame._replace(t=1.7, flash=np.zeros(3))
+    scn.ngeom = 0
+    assert ov.draw(scn, late) == 1 + 3  # the edge and the three ribbons to the robots
+
+
+def test_no_ctypes_in_the_package():
+    """MuJoCo through its public Python API: no ctypes anywhere in robots_nash/."""
+    import re
+
+    use = re.compile(r"^\s*(import|from)\s+ctypes\b|\bctypes\.|__array_interface__|from_address", re.M)
+    offenders = [str(p.relative_to(ROOT)) for p in (ROOT / "robots_nash").rglob("*.py")
+                 if use.search(p.read_text(encoding="utf-8"))]
+    assert offenders == []
 
 
 @needs_gl

@@ -9,7 +9,6 @@ This module never creates a GL context or renderer.
 """
 from __future__ import annotations
 
-import ctypes
 import functools
 import glob
 import os
@@ -230,21 +229,28 @@ def make_mujoco_plant(n_agents: int, dim: int, options: object, *, dt_s: float,
 def mj_step_address() -> int | None:
     """Address of ``mj_step`` in the MuJoCo library the Python bindings loaded, or None.
 
-    Checked by comparing the library's version string with the bindings'.
+    The library next to the bindings whose file name carries the bindings' version
+    (``libmujoco.so.4.0.1``; the only one, where names carry none) is opened with the dynamic
+    loader that numba's llvmlite wraps (``dlopen``: the bindings already loaded that file, so
+    this is their copy) and ``mj_step`` looked up in it.
     """
+    from llvmlite import binding  # numba's own dependency: dlopen / dlsym without ctypes
+
     here = os.path.dirname(mujoco.__file__)
+    version = mujoco.mj_versionString()
     candidates = sorted(glob.glob(os.path.join(here, "libmujoco.so*"))
                         + glob.glob(os.path.join(here, "libmujoco*.dylib"))
                         + glob.glob(os.path.join(here, "mujoco.dll")))
+    if len(candidates) > 1:
+        candidates = [p for p in candidates if version in os.path.basename(p)]
     for path in candidates:
         try:
-            lib = ctypes.CDLL(path)
-            lib.mj_versionString.restype = ctypes.c_char_p
-            if lib.mj_versionString().decode() != mujoco.mj_versionString():
-                continue
-            return int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
-        except (OSError, AttributeError):
+            binding.load_library_permanently(path)
+        except RuntimeError:
             continue
+        address = binding.address_of_symbol("mj_step")
+        if address:
+            return int(address)
     return None
 
 

@@ -37,8 +37,6 @@ importing mujoco; :func:`gl_status` tries a real context.
 """
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import os
 import sys
 import warnings
@@ -64,19 +62,19 @@ _status: tuple[bool, str] | None = None  # final answer of gl_status for this pr
 def library_loadable(backend: str) -> bool:
     """True if the shared library ``backend`` ("egl" or "osmesa") needs can be loaded.
 
-    ``ctypes.util.find_library`` alone is not enough (it reads the linker cache, which can
-    list a library that no longer loads), so the library is actually opened with
-    :class:`ctypes.CDLL`.
+    Finding the file is not enough (the linker cache can list a library that no longer
+    loads), so each soname is actually opened, with the dynamic loader that numba's llvmlite
+    wraps (``dlopen`` with the usual search path: ``LD_LIBRARY_PATH``, the cache, the defaults).
     """
     if backend not in _LIBS:
         return False
-    short, sonames = _LIBS[backend]
-    names = [n for n in (ctypes.util.find_library(short),) if n] + list(sonames)
-    for name in names:
+    from llvmlite import binding  # numba's own dependency: dlopen without ctypes
+
+    for name in _LIBS[backend][1]:
         try:
-            ctypes.CDLL(name)
+            binding.load_library_permanently(name)
             return True
-        except OSError:
+        except RuntimeError:
             continue
     return False
 

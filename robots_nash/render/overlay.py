@@ -1,36 +1,305 @@
-"""Per-frame plan and overlay geoms of the video (trails, graph edges, broadcast flashes, text).
+"""The overlay geoms that both the video and the live viewer draw, through MuJoCo's public API.
 
-Everything drawn in a frame is precomputed by :class:`Plan` (vectorised, before rendering);
-:class:`GeomWriter` writes the overlay geoms into MuJoCo's ``MjvScene`` in bulk. Used by
-:mod:`robots_nash.render.video`; nothing here creates a GL context.
+What is drawn over the robot scene, per frame:
+
+* a fading trail behind each robot (flat ribbons whose alpha decays with age);
+* the graph's communication edges (thin grey ribbons between robots);
+* a flash on each robot when it broadcasts (a flat disc around it that grows and fades), or, for
+  schemes that broadcast at every step (the continuous scheme), a steady subtle glow.
+
+The NE ghosts (``ne_i``, geom group 1) and the coverage targets (``target_j``, group 2) are
+static geoms of the robot scene itself (:func:`robots_nash.physics.scene.build_scene`), so the
+video and the viewer draw them with the robots; :class:`Overlay` draws everything that moves.
+
+How it is drawn (public API only, no address arithmetic on MuJoCo structs): :class:`Overlay`
+builds a small MuJoCo model of its own with :class:`mujoco.MjSpec`, one mocap body with one
+named geom per overlay element (``edge_e``, ``trail_i_j``, ``flash_i``), never stepped. Each
+frame, :meth:`Overlay.geoms` turns an :class:`OverlayFrame` (a small per-frame state: time,
+robot positions, recent trail points, flash intensities) into poses, sizes and colours for all
+of them at once (numpy); :meth:`Overlay.draw` stores those in ``data.mocap_pos`` /
+``data.mocap_quat`` / ``model.geom_size`` / ``model.geom_rgba``, runs ``mj_kinematics`` on the
+overlay model and appends its visible geoms (alpha > 0) to *any* :class:`mujoco.MjvScene` with
+one ``mujoco.mjv_addGeoms`` call: the off-screen renderer's scene after ``mjv_updateScene``
+(the video) or the passive viewer's ``user_scn`` (``robots-nash watch``).
+
+Where the per-frame state comes from:
+
+* a finished :class:`~robots_nash.sim.record.RunRecord`: :class:`Plan` precomputes every frame
+  of a video (poses, trail grid, flash intensities, counts, errors) before the first frame;
+* a live :class:`~robots_nash.sim.simulation.Simulation`: :class:`LiveTrail` keeps a ring buffer
+  of recent positions on the same time grid and the start time of each robot's newest broadcast.
+
+Geoms are lit like the robots (the scene's headlight and sun); their colours are divided by
+the light an upward face receives (:func:`top_light_gain`), so a ribbon seen from above shows
+its robot's colour. Nothing here creates a GL context; ``mujoco`` is imported only when an
+:class:`Overlay` is built.
 """
 from __future__ import annotations
 
-import ctypes
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from ..sim.record import EventLog
 
-__all__ = ["EDGE_RGBA", "EMISSION", "FLASH_RGB", "GLOW_ALPHA", "GeomWriter", "MAX_TRAIL_GEOMS", "Plan",
-           "TEXT_LABELS", "TRAIL_ALPHA", "TRAIL_SEGMENTS", "draw_overlays", "make_scratch"]
+__all__ = ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay",
+           "OverlayFrame", "OverlayGeoms", "Plan", "TEXT_LABELS", "TRAIL_ALPHA", "TRAIL_SEGMENTS", "TRAIL_WIDTH",
+           "top_light_gain", "trail_segments"]
 
-EDGE_RGBA = (0.45, 0.47, 0.50, 1.0)  # opaque: cheaper to render than blended lines
+EDGE_RGBA = (0.45, 0.47, 0.50, 1.0)  # opaque: cheaper to render than blended ribbons
 FLASH_RGB = (1.0, 0.85, 0.15)
 GLOW_ALPHA = 0.18  # every_step schemes: steady glow instead of flashes
 TRAIL_ALPHA = 0.85
-TRAIL_SEGMENTS = 16  # segments per robot per trail (fewer for large N, see _trail_segments)
-MAX_TRAIL_GEOMS = 600  # many robots: shorter-resolution trails (each LINE is a GL draw call)
+TRAIL_SEGMENTS = 16  # segments per robot per trail (fewer for large N, see trail_segments)
+MAX_TRAIL_GEOMS = 600  # many robots: coarser trails (each ribbon is one GL draw call)
+TRAIL_WIDTH, EDGE_WIDTH = 2.0, 1.5  # ribbon widths in line units (a pixel at 640 x 480)
 TEXT_LABELS = "time\nerror max|x_i - x_i*|\nbroadcasts"
-EMISSION = {"line": 1.0, "sphere": 0.6, "ellipsoid": 0.8}  # overlay geoms glow a little
+_THICKNESS = 0.02  # half-height of a ribbon, in robot radii (flat from above, thin from the side)
 
-# ---- per-frame plan (all vectorised, before rendering) --------------------------------------
+
+def trail_segments(n_agents: int) -> int:
+    """Trail segments per robot (``TRAIL_SEGMENTS``, fewer when N robots would exceed
+    ``MAX_TRAIL_GEOMS``, at least 4)."""
+    return int(max(4, min(TRAIL_SEGMENTS, MAX_TRAIL_GEOMS // n_agents)))
+
+
+def top_light_gain(model) -> float:
+    """The light an upward-facing surface receives in ``model``: headlight ambient + diffuse
+    plus the diffuse of every light (mean over r, g, b), at least 1e-3."""
+    head = model.vis.headlight
+    gain = float(np.mean(np.asarray(head.ambient) + np.asarray(head.diffuse)))
+    if model.nlight:
+        gain += float(np.sum(np.mean(np.asarray(model.light_diffuse), axis=1)))
+    return max(gain, 1e-3)
+
+
+# ---- the per-frame state ---------------------------------------------------------------------
+class OverlayFrame(NamedTuple):
+    """What one frame's overlays depend on (world coordinates, metres; times in simulated s).
+
+    Attributes
+    ----------
+    t : float
+        Simulated time of the frame (s).
+    robots : numpy.ndarray
+        (N, 3) robot centres.
+    trail : numpy.ndarray
+        (N, M, 3) earlier trail points, oldest first; the trail runs through them to ``robots``.
+    trail_t : numpy.ndarray
+        (M,) their times (s); ``nan`` marks a point that does not exist (yet).
+    flash : numpy.ndarray
+        (N,) flash intensity in [0, 1] (1 at the broadcast, 0 when over).
+    glow : bool
+        Draw the steady glow of an every-step scheme instead of flashes.
+    """
+
+    t: float
+    robots: np.ndarray
+    trail: np.ndarray
+    trail_t: np.ndarray
+    flash: np.ndarray
+    glow: bool = False
+
+
+class OverlayGeoms(NamedTuple):
+    """Every overlay geom of one frame, in :class:`Overlay`'s order (edges, trails, flashes).
+
+    ``pos`` (K, 3) m, ``quat`` (K, 4) (w, x, y, z), ``size`` (K, 3) half-sizes m, ``rgba`` (K, 4);
+    a geom with ``rgba[:, 3] == 0`` is hidden (``mjv_addGeoms`` skips it).
+    """
+
+    pos: np.ndarray
+    quat: np.ndarray
+    size: np.ndarray
+    rgba: np.ndarray
+
+
+# ---- the overlay model -----------------------------------------------------------------------
+class Overlay:
+    """The overlay geoms of one robot scene, in a small MuJoCo model of their own.
+
+    Parameters
+    ----------
+    scene : SceneInfo
+        The robot scene (:func:`robots_nash.physics.scene.build_scene`): N, colours, radius,
+        lighting.
+    edges : array_like, optional
+        (E, 2) robot index pairs to connect (duplicates, both directions and self-loops are
+        dropped); none by default.
+    trail_points : int
+        M, earlier trail points per robot (the trail has M ribbons: M - 1 between them and one
+        to the robot). 0: no trails.
+    trail_sim_s : float
+        Trail length in simulated seconds (a ribbon starting earlier than ``t - trail_sim_s`` is
+        hidden; alpha fades to 0 over it).
+    line_m : float
+        Metres per line unit: ribbons are ``TRAIL_WIDTH`` / ``EDGE_WIDTH`` units wide.
+
+    Notes
+    -----
+    Capacity ``K = E + N M + N`` geoms; the scene drawn into needs ``K`` free slots.
+    """
+
+    def __init__(self, scene, edges=None, *, trail_points: int, trail_sim_s: float, line_m: float):
+        import mujoco
+
+        self.mj, self.scene = mujoco, scene
+        N, r = scene.n_agents, float(scene.robot_radius_m)
+        self.N, self.r, self.M = N, r, int(trail_points)
+        self.trail_sim_s, self.line_m = float(trail_sim_s), float(line_m)
+        self.edges = _unique_edges(edges, N)
+        E, M = len(self.edges), self.M
+        self.slices = {"edge": slice(0, E), "trail": slice(E, E + N * M), "flash": slice(E + N * M, E + N * M + N)}
+        self.capacity = E + N * M + N
+        gain = top_light_gain(scene.model)
+        colors = np.asarray(scene.colors, float)[:, :3]
+        self._edge_rgba = np.array([*np.minimum(np.asarray(EDGE_RGBA[:3]) / gain, 1), EDGE_RGBA[3]])
+        self._trail_rgb = np.minimum(colors / gain, 1.0)
+        self._flash_rgb = np.minimum(np.asarray(FLASH_RGB) / gain, 1.0)
+        self.model = self._build(mujoco, E, N, M)
+        self.data = mujoco.MjData(self.model)
+        self.opt = mujoco.MjvOption()
+        self.pert = mujoco.MjvPerturb()
+        self.catmask = int(mujoco.mjtCatBit.mjCAT_ALL)
+        self.mode = "mocap geoms + mjv_addGeoms (public API)"
+
+    def _build(self, mujoco, E: int, N: int, M: int):
+        spec = mujoco.MjSpec()
+        spec.modelname = "robots_nash_overlay"
+        box, disc = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER
+        names = ([(f"edge_{e}", box) for e in range(E)]
+                 + [(f"trail_{i}_{j}", box) for i in range(N) for j in range(M)]
+                 + [(f"flash_{i}", disc) for i in range(N)])
+        for name, kind in names:
+            body = spec.worldbody.add_body(name=name, mocap=True)
+            body.add_geom(name=name, type=kind, size=[self.r, self.r, self.r], rgba=[0, 0, 0, 0],
+                          contype=0, conaffinity=0, group=0)
+        model = spec.compile()
+        assert model.nmocap == model.ngeom == len(names)  # geom k sits on mocap body k
+        return model
+
+    # -- the one function both the video and the viewer use
+    def geoms(self, frame: OverlayFrame) -> OverlayGeoms:
+        """Poses, sizes and colours of every overlay geom of ``frame`` (see :class:`OverlayGeoms`)."""
+        K, N, r = self.capacity, self.N, self.r
+        pos, quat = np.zeros((K, 3)), np.zeros((K, 4))
+        quat[:, 0] = 1.0
+        size, rgba = np.full((K, 3), 1e-6), np.zeros((K, 4))
+        P = np.asarray(frame.robots, float)
+        half_h = _THICKNESS * r
+        if len(self.edges):
+            s = self.slices["edge"]
+            a, b = P[self.edges[:, 0]], P[self.edges[:, 1]]
+            pos[s], quat[s], size[s], L = _ribbons(a, b, EDGE_WIDTH * self.line_m / 2, half_h)
+            rgba[s] = self._edge_rgba
+            rgba[s, 3] *= L > 0
+        if self.M:
+            s = self.slices["trail"]
+            pts = np.concatenate([np.asarray(frame.trail, float), P[:, None]], axis=1)  # (N, M + 1, 3)
+            tt = np.asarray(frame.trail_t, float)
+            p, q, z, L = _ribbons(pts[:, :-1], pts[:, 1:], TRAIL_WIDTH * self.line_m / 2, half_h)
+            pos[s], quat[s], size[s] = p.reshape(-1, 3), q.reshape(-1, 4), z.reshape(-1, 3)
+            alpha = np.zeros(self.M)
+            with np.errstate(invalid="ignore"):
+                if self.M > 1:  # ribbons between earlier points: fade with the age of their middle
+                    mid = (tt[:-1] + tt[1:]) / 2
+                    fade = np.clip(1 - (frame.t - mid) / max(self.trail_sim_s, 1e-12), 0, 1) * TRAIL_ALPHA
+                    live = np.isfinite(tt[:-1]) & np.isfinite(tt[1:]) & (tt[:-1] >= frame.t - self.trail_sim_s
+                                                                        - 1e-9 * max(1.0, abs(frame.t)))
+                    alpha[:-1] = np.where(live, fade, 0.0)
+                alpha[-1] = TRAIL_ALPHA if np.isfinite(tt[-1]) else 0.0  # the ribbon to the robot
+            c = rgba[s].reshape(N, self.M, 4)
+            c[..., :3] = self._trail_rgb[:, None, :]
+            c[..., 3] = alpha[None, :] * (L > 0)
+        s = self.slices["flash"]
+        pos[s] = P
+        rgba[s, :3] = self._flash_rgb
+        if frame.glow:
+            size[s] = (1.6 * r, 0.3 * r, 0.0)
+            rgba[s, 3] = GLOW_ALPHA
+        else:
+            a = np.clip(np.asarray(frame.flash, float), 0.0, 1.0)
+            rad = (1.7 + 1.3 * (1 - a)) * r
+            size[s] = np.column_stack([rad, np.full(N, 0.3 * r), np.zeros(N)])
+            rgba[s, 3] = 0.9 * a
+        return OverlayGeoms(pos, quat, size, rgba)
+
+    def draw(self, scn, frame: OverlayFrame) -> int:
+        """Append the visible overlay geoms of ``frame`` to the MjvScene ``scn``; returns how many.
+
+        Works on any scene: after ``mjv_updateScene`` on a renderer's scene, or on the viewer's
+        ``user_scn`` (set ``user_scn.ngeom = 0`` first). Geoms beyond ``scn.maxgeom`` are dropped
+        by MuJoCo.
+        """
+        g = self.geoms(frame)
+        m, d = self.model, self.data
+        d.mocap_pos[:] = g.pos
+        d.mocap_quat[:] = g.quat
+        m.geom_size[:] = g.size
+        m.geom_rgba[:] = g.rgba
+        self.mj.mj_kinematics(m, d)
+        k0 = scn.ngeom
+        self.mj.mjv_addGeoms(m, d, self.opt, self.pert, self.catmask, scn)
+        return scn.ngeom - k0
+
+
+def _unique_edges(edges, N: int) -> np.ndarray:
+    """Unordered index pairs (E, 2) with i < j < N, sorted, no duplicates."""
+    if edges is None:
+        return np.zeros((0, 2), dtype=np.intp)
+    e = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
+    if not e.size:
+        return np.zeros((0, 2), dtype=np.intp)
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    return e[(e[:, 0] != e[:, 1]) & (e.max(axis=1) < N) & (e.min(axis=1) >= 0)]
+
+
+def _ribbons(a: np.ndarray, b: np.ndarray, half_w: float, half_h: float):
+    """Flat boxes from ``a`` to ``b`` (..., 3) in a horizontal plane: centre, quat, half-sizes, length.
+
+    The box's x axis runs along the segment (rotation about z, so the segment's z extent is
+    ignored: every overlay lies in the robots' plane), lengthened by half a width at each end
+    so that consecutive ribbons join without gaps.
+    """
+    d = b - a
+    L = np.hypot(d[..., 0], d[..., 1])
+    half_angle = 0.5 * np.arctan2(d[..., 1], d[..., 0])
+    quat = np.zeros(a.shape[:-1] + (4,))
+    quat[..., 0], quat[..., 3] = np.cos(half_angle), np.sin(half_angle)
+    size = np.empty(a.shape)
+    size[..., 0] = L / 2 + half_w
+    size[..., 1], size[..., 2] = half_w, half_h
+    return (a + b) / 2, quat, size, L
+
+
+# ---- from a finished record: the video's plan ---------------------------------------------------
 class Plan:
-    """Everything drawn in each frame, precomputed."""
+    """Everything a video draws in each frame, precomputed from a record.
 
-    def __init__(self, scene, record, times, positions, graph, *, fps, speed, trail_s,
-                 flash_s):
+    Parameters
+    ----------
+    scene : SceneInfo
+    record : RunRecord
+        Errors and broadcast events are read from it (both optional).
+    times, positions : numpy.ndarray
+        (T,) s and (T, N, n) strategy units.
+    graph : Graph, optional
+        Its edges are drawn.
+    fps, speed : float
+        Frames per second of video; simulated seconds per second of video.
+    trail_s, flash_s : float
+        Trail length and flash duration in seconds of *video* (0 disables).
+
+    Attributes
+    ----------
+    n_frames, t, qpos, world, errors, counts, flash, edges, every_step
+        Frame count; frame times (F,) s; robot qpos (F, N n); world positions (F, N, 3);
+        errors (F,); cumulative broadcasts (F,); flash intensities (F, N); edges (E, 2);
+        whether the scheme broadcast at every step.
+    """
+
+    def __init__(self, scene, record, times, positions, graph, *, fps, speed, trail_s, flash_s):
         N = scene.n_agents
         self.N, self.scene = N, scene
         self.duration = float(times[-1])
@@ -40,7 +309,6 @@ class Plan:
         self.qpos_adr = scene.qpos_adr.ravel()
         self.qpos = (scene.scale * X + scene.offset).reshape(self.n_frames, -1)
         self.world = self._world(X)  # (F, N, 3)
-        self.r = scene.robot_radius_m
 
         errors = np.asarray(getattr(record, "errors", np.full(len(times), np.nan)), float)
         self.errors = (_interp(times, errors[:, None, None], self.t)[:, 0, 0]
@@ -61,25 +329,40 @@ class Plan:
                 age = self.t - ti[np.maximum(j, 0)]
                 self.flash[:, i] = np.where(j >= 0, np.clip(1 - age / dur, 0, 1), 0.0)
 
-        # edges: unique unordered pairs of the graph
-        self.edges = np.zeros((0, 2), dtype=np.intp)
-        if graph is not None:
-            e = np.asarray(graph.edges, dtype=np.intp).reshape(-1, 2)
-            e = np.unique(np.sort(e, axis=1), axis=0)
-            e = e[(e[:, 0] != e[:, 1]) & (e.max(axis=1, initial=-1) < N)] if e.size else e
-            self.edges = e
+        self.edges = _unique_edges(None if graph is None else graph.edges, N)
 
         # trails on a global time grid (coherent from frame to frame)
         self.trail_sim = trail_s * speed
-        self.n_seg = _trail_segments(N) if self.trail_sim > 0 and self.duration > 0 else 0
+        self.n_seg = trail_segments(N) if self.trail_sim > 0 and self.duration > 0 else 0
         if self.n_seg:
             self.delta = self.trail_sim / self.n_seg
             J = int(math.ceil(self.duration / self.delta - 1e-9))
             self.grid_t = np.arange(J + 1) * self.delta
-            G = self._world(_interp(times, positions, self.grid_t))  # (J+1, N, 3)
-            self.grid = G
-            self.seg_pos, self.seg_mat, self.seg_len = _segments(G[:-1], G[1:])  # (J, N, ..)
-        self.max_overlay = len(self.edges) + N * (self.n_seg + 2) + N
+            self.grid = self._world(_interp(times, positions, self.grid_t))  # (J+1, N, 3)
+
+    @property
+    def trail_points(self) -> int:
+        """M, earlier trail points per robot in each frame (0 without trails)."""
+        return self.n_seg + 1 if self.n_seg else 0
+
+    def overlay(self, line_m: float) -> Overlay:
+        """The :class:`Overlay` these frames are drawn with (``line_m`` metres per line unit)."""
+        return Overlay(self.scene, self.edges, trail_points=self.trail_points, trail_sim_s=self.trail_sim,
+                       line_m=line_m)
+
+    def frame(self, k: int) -> OverlayFrame:
+        """The overlay state of frame ``k``: the last ``M`` grid points at or before its time."""
+        t = float(self.t[k])
+        N, M = self.N, self.trail_points
+        if M:
+            jb = min(int(math.floor(t / self.delta + 1e-9)), len(self.grid_t) - 1)
+            idx = np.arange(jb - M + 1, jb + 1)
+            ok = idx >= 0
+            trail = self.grid[np.maximum(idx, 0)].transpose(1, 0, 2)  # (N, M, 3)
+            trail_t = np.where(ok, self.grid_t[np.maximum(idx, 0)], np.nan)
+        else:
+            trail, trail_t = np.zeros((N, 0, 3)), np.zeros(0)
+        return OverlayFrame(t, self.world[k], trail, trail_t, self.flash[k], self.every_step)
 
     def _world(self, X: np.ndarray) -> np.ndarray:
         s = self.scene
@@ -90,17 +373,13 @@ class Plan:
         else:
             xy = q
         z = np.full(q.shape[:-1] + (1,), s.z_m)
-        return np.concatenate([xy, z], axis=-1).astype(np.float32)  # what mjvGeom stores
+        return np.concatenate([xy, z], axis=-1)
 
     def text(self, k: int) -> tuple[str, str]:
         """(labels, values) of the text box of frame ``k``: two aligned columns."""
         err = self.errors[k]
         e = f"{err:.2e}" if np.isfinite(err) else "n/a"
         return TEXT_LABELS, f"{self.t[k]:.2f} s\n{e}\n{int(self.counts[k])}"
-
-
-def _trail_segments(N: int) -> int:
-    return int(max(4, min(TRAIL_SEGMENTS, MAX_TRAIL_GEOMS // N)))
 
 
 def _interp(times: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -127,257 +406,61 @@ def _broadcast_counts(events: EventLog | None, t: np.ndarray, N: int) -> np.ndar
     return np.searchsorted(ts, t + 1e-12, side="right").astype(np.int64)
 
 
-def _segments(a: np.ndarray, b: np.ndarray):
-    """LINE geoms from ``a`` to ``b`` (..., 3): pos, row-major mat (..., 9), length (...).
+# ---- from a live simulation: the viewer's state -----------------------------------------------
+class LiveTrail:
+    """The overlay state of a running simulation: recent positions and newest broadcasts.
 
-    The matrix turns z onto the segment direction (as ``mjv_connector``, Rodrigues' formula);
-    zero-length segments get the identity and length 0 (nothing drawn).
-    """
-    d = b - a
-    L = np.linalg.norm(d, axis=-1)
-    u = np.divide(d, L[..., None], out=np.zeros_like(d), where=L[..., None] > 0)
-    u[L == 0] = (0.0, 0.0, 1.0)
-    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
-    flip = uz < -1 + 1e-9
-    k = 1.0 / np.where(flip, 1.0, 1.0 + uz)
-    mat = np.stack([1 - k * ux * ux, -k * ux * uy, ux,
-                    -k * ux * uy, 1 - k * uy * uy, uy,
-                    -ux, -uy, uz], axis=-1)
-    if np.any(flip):
-        mat[flip] = (1, 0, 0, 0, -1, 0, 0, 0, -1)
-    return a, mat, L
+    Positions are kept on the same global time grid as :class:`Plan`'s (a point each time the
+    simulated time passes a multiple of ``trail_sim_s / trail_segments(N)``) in a ring buffer of
+    the last ``M`` points; a robot's flash starts when its broadcast count rises.
 
-
-# ---- overlay geoms ---------------------------------------------------------------------------
-_SCALAR_FIELDS = ("type", "dataid", "objtype", "objid", "category", "matid", "texid",
-                  "texuniform", "texcoord", "segid", "emission", "specular", "shininess",
-                  "reflectance", "castshadow", "label", "camdist", "modelrbound", "transparent")
-_ARRAY_FIELDS = ("size", "pos", "mat", "rgba", "texrepeat")
-
-
-class GeomWriter:
-    """Appends overlay geoms to ``MjvScene.geoms`` after ``update_scene``.
-
-    Fast path: a numpy view of the C array of ``mjvGeom`` (its stride and field offsets read
-    from the bindings' own array views; the struct start found by probing the int fields),
-    one template per kind written by ``mjv_initGeom`` and copied bytewise, then pos / size /
-    mat / rgba stored for all geoms of a kind at once. The fast path is checked field by
-    field against geoms made by ``mjv_initGeom`` / ``mjv_connector``; on any mismatch the
-    slow path (one ``mjv_initGeom`` call per geom) is used.
+    Parameters
+    ----------
+    n_agents : int
+    trail_sim_s : float
+        Trail length in simulated seconds (0: no trail).
+    flash_sim_s : float
+        Flash duration in simulated seconds (may be changed later, e.g. with the speed).
     """
 
-    def __init__(self, mujoco, scene):
-        self.mj, self.scene = mujoco, scene
-        self.geoms = scene.geoms  # tuple of wrappers, built once
-        self.maxgeom = scene.maxgeom
-        self.kinds = {}
-        mj = mujoco
-        self.kind_types = {"line": int(mj.mjtGeom.mjGEOM_LINE),
-                           "sphere": int(mj.mjtGeom.mjGEOM_SPHERE),
-                           "ellipsoid": int(mj.mjtGeom.mjGEOM_ELLIPSOID)}
-        self.fast = False
-        try:
-            self._setup_fast()
-            self.fast = self._verify()
-        except Exception:  # any surprise in the binding layout: slow but safe
-            self.fast = False
-        self.mode = "vectorised" if self.fast else "per-geom"
+    def __init__(self, n_agents: int, *, trail_sim_s: float, flash_sim_s: float):
+        self.N = int(n_agents)
+        self.trail_sim_s, self.flash_sim_s = float(trail_sim_s), float(flash_sim_s)
+        n_seg = trail_segments(self.N) if self.trail_sim_s > 0 else 0
+        self.M = n_seg + 1 if n_seg else 0
+        self.delta = self.trail_sim_s / n_seg if n_seg else math.inf
+        self.points = np.zeros((self.N, self.M, 3))
+        self.times = np.full(self.M, np.nan)
+        self.flash_t = np.full(self.N, -np.inf)
+        self._counts = np.zeros(self.N, dtype=np.int64)
+        self._next_j = 0
 
-    # -- templates
-    def _init(self, g, kind: str, size=(0.0, 0.0, 0.0), pos=(0.0, 0.0, 0.0),
-              mat=(1, 0, 0, 0, 1, 0, 0, 0, 1), rgba=(1.0, 1.0, 1.0, 0.5)) -> None:
-        """``mjv_initGeom`` plus the fields it leaves unset (as MuJoCo's own decor geoms)."""
-        mj = self.mj
-        mj.mjv_initGeom(g, self.kind_types[kind], np.asarray(size, float),
-                        np.asarray(pos, float), np.asarray(mat, float).ravel(),
-                        np.asarray(rgba, np.float32))
-        g.objtype = int(mj.mjtObj.mjOBJ_UNKNOWN)
-        g.objid, g.segid, g.category = -1, -1, int(mj.mjtCatBit.mjCAT_DECOR)
-        g.camdist, g.modelrbound = 0.0, 0.0
-        g.emission = EMISSION[kind]
-        g.specular, g.castshadow, g.transparent = 0.0, 0, 1
+    def reset(self, t: float, robots: np.ndarray, broadcasts: np.ndarray | None = None) -> None:
+        """Forget everything: the trail starts at ``robots`` (N, 3) at time ``t``; no flash."""
+        self.times[:] = np.nan
+        self.flash_t[:] = -np.inf
+        self._counts = (np.zeros(self.N, dtype=np.int64) if broadcasts is None
+                        else np.asarray(broadcasts, dtype=np.int64).copy())
+        self._next_j = int(math.floor(t / self.delta + 1e-9)) if self.M else 0
+        self.observe(t, robots, None)
 
-    def _setup_fast(self) -> None:
-        g0, g1 = self.geoms[0], self.geoms[1]
-        addr = lambda a: a.__array_interface__["data"][0]  # noqa: E731
-        stride = addr(g1.size) - addr(g0.size)
-        # probe the int fields with magic values to find where the struct starts
-        probe = self.geoms[self.maxgeom - 3]  # a full struct follows it
-        saved = {}
-        magic = {"dataid": 0x1A2B3C01, "objid": 0x1A2B3C02, "segid": 0x1A2B3C03,
-                 "matid": 0x1A2B3C04, "texid": 0x1A2B3C05}
-        for f, v in magic.items():
-            saved[f] = getattr(probe, f)
-            setattr(probe, f, v)
-        base = addr(probe.size)
-        window = np.frombuffer((ctypes.c_uint8 * (2 * stride)).from_address(base - stride),
-                               dtype=np.uint8).copy()
-        ints = window[:(len(window) // 4) * 4].view(np.int32)
-        found = []
-        for v in magic.values():
-            hits = np.nonzero(ints == v)[0]
-            if hits.size != 1:
-                raise RuntimeError("layout probe failed")
-            found.append(int(hits[0]) * 4 - stride)  # offset relative to size
-        for f, v in saved.items():
-            setattr(probe, f, v)
-        rel_start = min(found) - 4  # 'type' precedes 'dataid' (mjvisualize.h)
-        start0 = addr(g0.size) + rel_start
-        mem = (ctypes.c_uint8 * (stride * self.maxgeom)).from_address(start0)
-        self.raw = np.frombuffer(mem, dtype=np.uint8).reshape(self.maxgeom, stride)
+    def observe(self, t: float, robots: np.ndarray, broadcasts: np.ndarray | None) -> None:
+        """Record the state at simulated time ``t``: robots (N, 3) world positions and the
+        cumulative broadcasts per agent (N,) (None: no change)."""
+        if self.M and t >= self._next_j * self.delta - 1e-9 * self.delta:
+            self.points[:, :-1] = self.points[:, 1:]
+            self.times[:-1] = self.times[1:]
+            self.points[:, -1] = robots
+            self.times[-1] = t
+            self._next_j = int(math.floor(t / self.delta + 1e-9)) + 1
+        if broadcasts is not None:
+            b = np.asarray(broadcasts, dtype=np.int64)
+            self.flash_t[b > self._counts] = t
+            self._counts = b.copy()
 
-        def view(field: str, count: int) -> np.ndarray:
-            off = addr(getattr(g0, field)) - start0
-            return self.raw[:, off:off + 4 * count].view(np.float32)
-
-        self.v_size, self.v_pos = view("size", 3), view("pos", 3)
-        self.v_mat, self.v_rgba = view("mat", 9), view("rgba", 4)
-        # templates made by mjv_initGeom in scratch slots at the end of the buffer
-        for j, kind in enumerate(self.kind_types):
-            slot = self.maxgeom - 1 - j
-            self._init(self.geoms[slot], kind)
-            self.kinds[kind] = self.raw[slot].copy()
-        self.maxgeom -= len(self.kind_types)  # keep the scratch slots out of use
-
-    def _verify(self) -> bool:
-        """Fast path vs mjv_connector / mjv_initGeom, every exposed field."""
-        mj = self.mj
-        rng = np.random.default_rng(0)
-        a, b = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
-        pos, mat, L = _segments(a, b)
-        size = np.column_stack([np.full(3, 2.0), np.full(3, 2.0), L])
-        rgba = rng.uniform(size=(3, 4))
-        k0 = self.maxgeom - 8
-        self._write_fast("line", k0, pos, mat, size, rgba)
-        ok = True
-        for j in range(3):
-            ref = self.geoms[k0 + 4]
-            self._init(ref, "line")
-            mj.mjv_connector(ref, self.kind_types["line"], 2.0, a[j], b[j])
-            ref.rgba[:] = rgba[j]
-            ok &= _same_geom(self.geoms[k0 + j], ref)
-        eye = np.tile(np.eye(3).ravel(), (3, 1))
-        sizes = rng.uniform(0.1, 1.0, size=(3, 3))
-        for kind in self.kind_types:
-            if kind == "line":
-                continue
-            sz = np.repeat(sizes[:, :1], 3, axis=1) if kind == "sphere" else sizes
-            self._write_fast(kind, k0, a, eye, sz, rgba)
-            for j in range(3):
-                ref = self.geoms[k0 + 4]
-                self._init(ref, kind, sz[j], a[j], eye[j], rgba[j])
-                ok &= _same_geom(self.geoms[k0 + j], ref)
-        return bool(ok)
-
-    # -- writing
-    def _write_fast(self, kind, k0, pos, mat, size, rgba) -> None:
-        k1 = k0 + len(pos)
-        self.raw[k0:k1] = self.kinds[kind]
-        self.v_pos[k0:k1] = pos
-        self.v_mat[k0:k1] = mat
-        self.v_size[k0:k1] = size
-        self.v_rgba[k0:k1] = rgba
-
-    def _write_slow(self, kind, k0, pos, mat, size, rgba) -> None:
-        for j in range(len(pos)):
-            self._init(self.geoms[k0 + j], kind, size[j], pos[j], mat[j], rgba[j])
-
-    def add(self, kind: str, pos, mat, size, rgba) -> None:
-        """Append ``len(pos)`` geoms of ``kind`` ("line", "sphere", "ellipsoid") to the scene.
-
-        ``pos`` (k, 3), ``mat`` (k, 9) row-major, ``size`` (k, 3), ``rgba`` (k, 4); geoms beyond
-        the scene's ``maxgeom`` are dropped.
-        """
-        n = len(pos)
-        if n == 0:
-            return
-        k0 = self.scene.ngeom
-        n = min(n, self.maxgeom - k0)
-        if n <= 0:
-            return
-        (self._write_fast if self.fast else self._write_slow)(kind, k0, pos[:n], mat[:n],
-                                                               size[:n], rgba[:n])
-        self.scene.ngeom = k0 + n
-
-
-def _same_geom(g, ref) -> bool:
-    for f in _SCALAR_FIELDS:
-        a, b = getattr(g, f), getattr(ref, f)
-        if isinstance(a, float) or isinstance(b, float):
-            if not math.isclose(float(a), float(b), rel_tol=1e-5, abs_tol=1e-6):
-                return False
-        elif a != b:
-            return False
-    for f in _ARRAY_FIELDS:
-        if not np.allclose(getattr(g, f), getattr(ref, f), rtol=1e-5, atol=1e-5):
-            return False
-    return True
-
-
-def draw_overlays(writer: GeomWriter, plan: Plan, k: int, scratch: dict) -> None:
-    """Trails, edges and flashes of frame ``k``."""
-    P = plan.world[k]  # (N, 3)
-    N, r = plan.N, plan.r
-    if len(plan.edges):
-        e = plan.edges
-        pos, mat, L = _segments(P[e[:, 0]], P[e[:, 1]])
-        size = scratch["edge_size"]
-        size[:, 2] = L
-        writer.add("line", pos, mat, size, scratch["edge_rgba"])
-    if plan.n_seg:
-        t = plan.t[k]
-        jb = min(int(math.floor(t / plan.delta + 1e-9)), len(plan.grid_t) - 1)
-        ja = max(0, int(math.ceil((t - plan.trail_sim) / plan.delta - 1e-9)))
-        if jb > ja:
-            sl = slice(ja, jb)
-            pos = plan.seg_pos[sl].reshape(-1, 3)
-            mat = plan.seg_mat[sl].reshape(-1, 9)
-            L = plan.seg_len[sl].reshape(-1)
-            mid = plan.grid_t[sl] + plan.delta / 2
-            fade = np.clip(1 - (t - mid) / plan.trail_sim, 0, 1) * TRAIL_ALPHA  # (W,)
-            rgba = np.empty((jb - ja, N, 4))
-            rgba[..., :3] = plan.scene.colors[:, :3]
-            rgba[..., 3] = fade[:, None]
-            size = np.empty((len(L), 3))
-            size[:, :2] = scratch["trail_width"]
-            size[:, 2] = L
-            writer.add("line", pos, mat, size, rgba.reshape(-1, 4))
-        head, hmat, hL = _segments(plan.grid[jb], P)
-        size = np.empty((N, 3))
-        size[:, :2] = scratch["trail_width"]
-        size[:, 2] = hL
-        rgba = scratch["head_rgba"]
-        writer.add("line", head, hmat, size, rgba)
-    if plan.every_step:
-        writer.add("ellipsoid", P, scratch["eye"], scratch["glow_size"], scratch["glow_rgba"])
-    else:
-        a = plan.flash[k]
-        on = np.nonzero(a > 0)[0]
-        if on.size:
-            # a flat glowing disc around the robot (the sphere pokes out of it), growing and
-            # fading over the flash
-            size = np.empty((on.size, 3))
-            size[:, :2] = ((1.7 + 1.3 * (1 - a[on])) * r)[:, None]
-            size[:, 2] = 0.3 * r
-            rgba = np.empty((on.size, 4))
-            rgba[:, :3] = FLASH_RGB
-            rgba[:, 3] = 0.9 * a[on]
-            writer.add("ellipsoid", P[on], scratch["eye"][:on.size], size, rgba)
-
-
-def make_scratch(plan: Plan, width: int) -> dict:
-    N, r = plan.N, plan.r
-    lw = max(1.0, width / 640.0)
-    head = np.empty((N, 4))
-    head[:, :3] = plan.scene.colors[:, :3]
-    head[:, 3] = TRAIL_ALPHA
-    glow = np.empty((N, 4))
-    glow[:, :3] = FLASH_RGB
-    glow[:, 3] = GLOW_ALPHA
-    edge_size = np.empty((len(plan.edges), 3))
-    edge_size[:, :2] = 1.5 * lw
-    return {"edge_size": edge_size, "edge_rgba": np.tile(EDGE_RGBA, (len(plan.edges), 1)),
-            "trail_width": 2.0 * lw, "head_rgba": head, "eye": np.tile(np.eye(3).ravel(), (N, 1)),
-            "glow_size": np.tile((1.6 * r, 1.6 * r, 0.3 * r), (N, 1)), "glow_rgba": glow}
-
-
+    def frame(self, t: float, robots: np.ndarray, glow: bool = False) -> OverlayFrame:
+        """The :class:`OverlayFrame` at time ``t`` with the robots at ``robots`` (N, 3)."""
+        dur = max(self.flash_sim_s, 1e-12)
+        flash = np.clip(1 - (t - self.flash_t) / dur, 0.0, 1.0) if not glow else np.zeros(self.N)
+        return OverlayFrame(float(t), np.asarray(robots, float), self.points.copy(), self.times.copy(), flash,
+                            bool(glow))

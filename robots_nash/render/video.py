@@ -5,8 +5,8 @@
 per frame:
 
 * the robots (scene geoms), the NE ghosts and the coverage targets (already in the scene);
-* a fading trail behind each robot (LINE geoms whose alpha decays over ``trail_s``);
-* the communication edges of the graph (thin grey LINE geoms between robots);
+* a fading trail behind each robot (flat ribbons whose alpha decays over ``trail_s``);
+* the communication edges of the graph (thin grey ribbons between robots);
 * a flash on each robot when it broadcasts: a bright flat disc around it (the robot's sphere
   pokes out of it) that grows and fades over ``flash_s``. For schemes where every agent
   broadcasts at every step (``record.events.every_step``, the continuous scheme) there are
@@ -24,9 +24,10 @@ Pipeline (software GL shares the CPU with the encoder, so every per-frame cost c
 
 * everything per frame (poses, trail segments, flash intensities, counts, errors) is
   precomputed with numpy before the first frame;
-* the overlay geoms are appended to ``MjvScene.geoms`` with vectorised numpy stores into
-  the C array (its layout is discovered at start-up and checked field by field against
-  ``mjv_initGeom`` / ``mjv_connector``; a per-geom fallback is used if the check fails);
+* the overlay geoms come from :class:`robots_nash.render.overlay.Overlay` (the same module
+  the live viewer draws with): a small overlay model of mocap geoms whose poses, sizes and
+  colours are set with numpy, appended to the frame's ``MjvScene`` by one
+  ``mujoco.mjv_addGeoms`` call (public API only);
 * the calling thread renders (the GL context belongs to it) with the public API
   (``mujoco.GLContext``, ``mjr_render``, ``mjr_overlay``, ``mjr_readPixels``) into a
   small pool of frame buffers, rows bottom-up (OpenGL's order); the skybox is switched off
@@ -62,7 +63,7 @@ import numpy as np
 from ..errors import ParameterError, RobotsNashError, check_int, check_nonnegative, check_positive
 from ..options import with_fields
 from ..sim.record import EventLog, RunRecord
-from .overlay import GeomWriter, Plan, draw_overlays, make_scratch
+from .overlay import Plan
 
 __all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "X264_CODEC", "X264_CRF",
            "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoOptions", "VideoResult", "VideoUnavailable",
@@ -224,10 +225,11 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
 
     plan = Plan(scene, record, times, positions, graph, fps=fps, speed=speed,
                  trail_s=trail_s, flash_s=flash_s)
+    overlay = plan.overlay(line_m=_line_m(scene, width, height))
     off = _make_offscreen(mujoco, model, width, height,
-                          max_geom=model.ngeom + plan.max_overlay + 64)
+                          max_geom=model.ngeom + overlay.capacity + 64)
     try:
-        result = _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path,
+        result = _export(mujoco, off, scene, plan, overlay, cam_id, mp4_path, gif_path,
                          width, height, fps, progress, t_setup)
     finally:
         off.close()
@@ -403,6 +405,12 @@ def _pose(mujoco, model, data) -> None:
     """
     mujoco.mj_kinematics(model, data)
     mujoco.mj_camlight(model, data)
+
+
+def _line_m(scene, width: int, height: int) -> float:
+    """Metres per overlay line unit: one pixel of camera ``top`` at this height, times
+    ``width / 640`` (at least 1), so ribbons keep their look in bigger frames."""
+    return 2.0 * scene.arena_half_size_m / height * max(1.0, width / 640.0)
 
 
 def _fixed_camera(mujoco, cam_id: int):
@@ -741,7 +749,7 @@ def _start_writer(mp4_tmp, gif_tmp, gif_stride, gif_size, fps, width, height) ->
     return writer
 
 
-def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progress) -> None:
+def _render_frames(mujoco, off, plan, overlay, data, cam, writer, progress) -> None:
     """Render every frame into a free buffer of ``writer`` and queue it."""
     model = off.model
     every = max(1, plan.n_frames // 100)
@@ -750,7 +758,7 @@ def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progres
         qpos[adr] = plan.qpos[k]
         _pose(mujoco, model, data)
         off.update(data, cam)
-        draw_overlays(geoms, plan, k, scratch)
+        overlay.draw(off.scene, plan.frame(k))
         frame = writer.free.get()
         if writer.error is not None:
             raise writer.error
@@ -760,7 +768,7 @@ def _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progres
             progress(k + 1, plan.n_frames)
 
 
-def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height, fps,
+def _export(mujoco, off, scene, plan, overlay, cam_id, mp4_path, gif_path, width, height, fps,
             progress, t_setup) -> VideoResult:
     from .glbackend import imported_backend
 
@@ -770,8 +778,6 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
     cam = _fixed_camera(mujoco, cam_id)
     off.gl.make_current()
     off.drop_invisible_skybox(data, cam)
-    geoms = GeomWriter(mujoco, off.scene)
-    scratch = make_scratch(plan, width)
     gif_stride, gif_size = (_gif_plan(plan.n_frames, fps, width, height) if gif_path is not None
                             else (0, (0, 0)))
     tmp_mp4 = _temp_path(mp4_path) if mp4_path is not None else None
@@ -780,7 +786,7 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
     try:
         writer = _start_writer(tmp_mp4, tmp_gif, gif_stride, gif_size, fps, width, height)
         t0 = time.perf_counter()
-        _render_frames(mujoco, off, plan, data, cam, geoms, scratch, writer, progress)
+        _render_frames(mujoco, off, plan, overlay, data, cam, writer, progress)
         writer.todo.put(None)
         writer.join()
         if writer.error is not None:
@@ -810,7 +816,7 @@ def _export(mujoco, off, scene, plan, cam_id, mp4_path, gif_path, width, height,
         gif_frames=writer.gif_frames, render_fps=plan.n_frames / render_s,
         wall_s=time.perf_counter() - t_setup, setup_s=t0 - t_setup,
         encoder=_encoder_label(mp4_path is not None),
-        gl_backend=imported_backend() or "default (glfw)", overlay=geoms.mode)
+        gl_backend=imported_backend() or "default (glfw)", overlay=overlay.mode)
 
 
 def _encoder_label(mp4: bool) -> str:
