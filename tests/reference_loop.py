@@ -54,6 +54,10 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
                   duration_s, dt_s, x0=None, kink="implicit", faults=None, info=None):
     """Trajectory (steps + 1, N, n) and events [(step, agent)] of the paper's loop.
 
+    ``scheme`` is a name, or a callable ``step -> name`` for a run whose scheme changes: from a
+    step whose name differs from the previous step's, that scheme decides, and a trigger that
+    starts there starts with ``eta = eta0`` (as ``Simulation.set_scheme``).
+
     ``info`` (a dict), if given, receives ``first_tie``: the first step at which a quantised
     broadcast value lay within 1e-9 of half-way between two grid points (where any rounding
     difference picks the other grid point; None if none did).
@@ -99,7 +103,12 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
     steps = int(round(duration_s / dt_s))
     per = None if period_s is None else int(round(period_s / dt_s))
     events, traj, sent = [], [x.copy()], 0
+    scheme_at = scheme if callable(scheme) else (lambda step: scheme)
+    current = scheme_at(0)
     for s in range(steps + 1):
+        if scheme_at(s) != current:
+            current = scheme_at(s)
+            eta = np.full(N, eta0)
         for i in range(N):
             X[i, i] = x[i]
         due = sorted(m for m in queue if m[0] == s)
@@ -112,11 +121,11 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
             fired = []
             for i in range(N):
                 m2 = beta1 + beta2 + 2 * deg[i]
-                if scheme == "continuous":
+                if current == "continuous":
                     fire = True
-                elif scheme == "periodic":
+                elif current == "periodic":
                     fire = s % per == 0
-                elif scheme == "event":
+                elif current == "event":
                     fire = m2 * err2[i] >= dis[i] + rho * eta[i] and err2[i] > 0
                 else:  # static
                     fire = m2 * err2[i] >= dis[i] and err2[i] > 0

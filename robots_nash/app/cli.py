@@ -6,6 +6,7 @@ Sub-commands::
     robots-nash check SCENARIO [--set KEY=VALUE ...]
     robots-nash compare SCENARIO --schemes continuous,periodic,event[,static] [--out DIR] [--set ...]
     robots-nash show SCENARIO [--set KEY=VALUE ...]
+    robots-nash watch SCENARIO [--set ...] [--speed X] [--for SECONDS] [--kick-at T] [--trace FILE]
     robots-nash sweep SCENARIO --grid FIELD=V1,V2,... [--grid ...] [--set ...] [--seeds 0,1]
                       [--engine local|dask|ray] [--address ADDR] [--workers N] [--periodic 0.1] [--out DIR]
     robots-nash bench [--quick] [--sizes 5,20,100,500] [--no-render] [--out DIR]
@@ -47,7 +48,7 @@ from .config.loading import tag_overrides
 
 __all__ = ["BENCH_SIZES", "EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO",
            "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "build_parser", "cmd_bench", "cmd_check",
-           "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "main"]
+           "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "cmd_watch", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
 #: After SIGINT / SIGTERM the exit code is 128 + the signal number: 130 / 143.
@@ -379,6 +380,34 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
+def cmd_watch(args) -> int:
+    """``watch``: the scenario live in MuJoCo's passive viewer (:mod:`robots_nash.app.watch`)."""
+    from . import watch
+    setup = _load(args)
+    speed, lo_hi = args.speed, watch.SPEED_RANGE
+    if not (np.isfinite(speed) and lo_hi[0] <= speed <= lo_hi[1]):
+        raise InputError(f"--speed: expected a number in {lo_hi[0]:g}..{lo_hi[1]:g}, got {speed:g}")
+    if args.for_s is not None and not (np.isfinite(args.for_s) and args.for_s > 0):
+        raise InputError(f"--for: expected seconds > 0, got {args.for_s:g}")
+    if any(not (np.isfinite(t) and t >= 0) for t in args.kick_at):
+        raise InputError(f"--kick-at: expected simulated times >= 0 (s), got {args.kick_at}")
+    N = setup.game.n_agents
+    if args.kick_agent is not None and not 0 <= args.kick_agent < N:
+        raise InputError(f"--kick-agent: expected a robot index in 0..{N - 1}, got {args.kick_agent}")
+    if args.kick_size is not None and not (np.isfinite(args.kick_size) and args.kick_size > 0):
+        raise InputError(f"--kick-size: expected a distance > 0 (strategy units), got {args.kick_size:g}")
+    if args.trace is not None and not Path(args.trace).resolve().parent.is_dir():
+        raise InputError(f"--trace {args.trace}: expected a file in an existing directory")
+    options = watch.WatchOptions(speed=speed, for_s=args.for_s, kick_at=tuple(args.kick_at),
+                                 kick_agent=args.kick_agent, kick_size=args.kick_size,
+                                 trace=None if args.trace is None else Path(args.trace), ui=args.ui)
+    try:
+        return watch.run_watch(setup, options)
+    except watch.NoDisplay as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+
+
 def cmd_show(args) -> int:
     setup = _load(args)
     print(setup.scenario.to_toml(), end="")
@@ -457,10 +486,36 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-render", action="store_true", help="skip the rendering benchmark")
     q.add_argument("--out", metavar="DIR", help="output directory (default runs/bench)")
     q.set_defaults(func=cmd_bench)
+    q = sub.add_parser("watch", help="watch the scenario live in MuJoCo's viewer (needs a display)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Open MuJoCo's passive viewer on SCENARIO's scene and simulate it in real "
+                                   "time x --speed, with the video's overlays, a HUD and live plots. Runs on the "
+                                   "MuJoCo plant (also for plant = \"ideal\"); closing the window exits 0.",
+                       epilog="keys (in the window):\n" + "".join(f"  {k:<16} {v}\n" for k, v in _watch_keys())
+                              + "\nno display (no DISPLAY, or no OpenGL window possible): one line on stderr, "
+                                "exit 2;\n`robots-nash run SCENARIO` renders a video without one.\n\n" + EPILOG)
+    common(q, out=False)
+    q.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    q.add_argument("--for", dest="for_s", type=float, metavar="SECONDS",
+                   help="close the window after SECONDS of wall time (scripts, tests)")
+    q.add_argument("--kick-at", type=float, action="append", default=[], metavar="T",
+                   help="kick a robot at simulated time T s, as the K key (repeatable)")
+    q.add_argument("--kick-agent", type=int, metavar="I", help="the robot kicks displace (default: a random one)")
+    q.add_argument("--kick-size", type=float, metavar="D",
+                   help="kick distance in strategy units (default: a quarter of the visible half-height)")
+    q.add_argument("--trace", metavar="FILE", help="write a JSON trace of the session (time, error, broadcasts "
+                   "per frame) to FILE at the end")
+    q.add_argument("--ui", action="store_true", help="show the viewer's own side panels")
+    q.set_defaults(func=cmd_watch)
     q = sub.add_parser("show", help="print the fully resolved scenario as TOML")
     common(q, out=False)
     q.set_defaults(func=cmd_show)
     return p
+
+
+def _watch_keys():
+    from .watch import KEYS
+    return KEYS
 
 
 class Interrupted(KeyboardInterrupt):

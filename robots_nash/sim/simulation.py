@@ -454,6 +454,25 @@ class Simulation:
             f.P[:] = self.plant.positions()
             f.V[:] = self.plant.velocities()
 
+    def set_scheme(self, scheme: Scheme) -> None:
+        """Communicate by ``scheme`` from the current step on, keeping the state of the run.
+
+        Positions, velocities, estimates, last broadcasts, the step and the broadcast counts carry
+        on; ``scheme`` is reset for this run's graph, gains and step, so a dynamic trigger starts
+        with ``eta = eta0`` and decides at the current step's communication instant. A periodic
+        scheme broadcasts at the steps that are multiples of its period, as in a run that used it
+        from the start.
+
+        The event log of :meth:`record` keeps individual broadcasts only for the stretches of the
+        run under schemes that do not broadcast at every step, and its ``every_step`` describes
+        the scheme in use when it is made; :attr:`broadcasts` counts every broadcast of the run.
+        """
+        _check_types(self.game, self.graph, scheme)
+        scheme.reset(self.graph, self.rule.k, self.rule.alpha, self.dt_s, self.n_agents)
+        self.scheme = scheme
+        self._scheme_form = scheme.compiled_form()
+        self._par = self._par._replace(every_step=bool(scheme.every_step))
+
     def _agents(self, name: str, agents) -> np.ndarray:
         idx = np.atleast_1d(np.asarray(agents))
         if idx.dtype.kind not in "iu" or idx.ndim != 1 or np.any((idx < 0) | (idx >= self.n_agents)):

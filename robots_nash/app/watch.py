@@ -1,0 +1,486 @@
+"""``robots-nash watch``: a scenario live in MuJoCo's own passive viewer, with the video's overlays.
+
+:func:`run_watch` opens :func:`mujoco.viewer.launch_passive` on the scenario's MuJoCo scene and
+drives :meth:`Setup.simulation() <robots_nash.app.config.Setup.simulation>` chunk by chunk in
+real time x ``speed`` from this (the main) thread; the viewer renders in its own thread.
+
+* Each frame (about ``FRAME_HZ`` per second): the steps that bring simulated time to
+  ``speed`` x the wall time run (at most what fits in half a frame; the clock then slips, and
+  the trace shows it), under the viewer's lock. Then the overlays of
+  :class:`robots_nash.render.overlay.Overlay`, the module the video draws with, go into the
+  viewer's ``user_scn`` (trails from a ring buffer of recent positions, flashes from the newest
+  broadcasts: :class:`~robots_nash.render.overlay.LiveTrail`), the HUD into ``set_texts`` and
+  two live plots (log10 of the error, cumulative broadcasts) into ``set_figures``, and
+  ``sync()`` hands it all to the viewer, which also writes the mouse perturbation (Ctrl+drag)
+  into the plant's ``data.xfrc_applied``; the next ``mj_step`` applies it.
+* Keys (:data:`KEYS`): space pause, ``+`` / ``-`` speed, R restart, K kick, C cycle the scheme.
+  The viewer's own bindings for these keys (space: its run flag; R, K, C: reflection,
+  skybox, contact-point toggles) still act, and change nothing visible in this scene.
+* ``simulation.plant = "ideal"``: the scenario runs on the MuJoCo plant instead (with RK4 and
+  no realism knob it reproduces the ideal plant to rounding error) so that dragging acts on
+  physics; a note on stderr says so.
+* The run stops at ``simulation.duration_s`` (the window stays open; R restarts).
+
+Nothing here runs without a display: :func:`display_problem` says what is missing, and the CLI
+exits 2 with that line.
+"""
+from __future__ import annotations
+
+import collections
+import json
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RobotsNashError
+from ..render.overlay import TEXT_LABELS, LiveTrail, Overlay
+
+__all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE", "TRAIL_S",
+           "WatchOptions", "display_problem", "run_watch"]
+
+FRAME_HZ = 60.0  # frames per second the loop aims at
+TRAIL_S, FLASH_S = 3.0, 0.25  # trail length and flash duration, seconds of wall time at the start speed
+SPEED_RANGE = (1 / 16, 64.0)
+SCHEME_CYCLE = ("continuous", "periodic", "event")
+#: GLFW key codes: space, '=' / '+' (and keypad +), '-' (and keypad -), R, K, C.
+_KEY_ACTIONS = {32: "pause", 61: "faster", 43: "faster", 334: "faster", 45: "slower", 333: "slower",
+                82: "restart", 75: "kick", 67: "scheme"}
+KEYS = (("space", "pause / resume"), ("+ / -", "speed x2 / x1/2"), ("R", "restart from x(0)"),
+        ("K", "kick a robot"), ("C", "scheme: continuous > periodic > event"),
+        ("Ctrl+right drag", "push the robot double-clicked"))
+_PROBE = """
+import sys
+import glfw
+messages = []
+glfw.set_error_callback(lambda code, text: messages.append(text.decode() if isinstance(text, bytes) else str(text)))
+if not glfw.init():
+    print("GLFW could not be initialised: " + "; ".join(messages)); sys.exit(1)
+glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
+w = glfw.create_window(64, 64, "robots-nash probe", None, None)
+if not w:
+    print("no OpenGL window could be made: " + "; ".join(messages)); glfw.terminate(); sys.exit(1)
+glfw.make_context_current(w)
+glfw.swap_buffers(w)
+glfw.destroy_window(w)
+glfw.terminate()
+print("ok")
+"""
+
+
+class NoDisplay(RobotsNashError):
+    """The viewer cannot open a window here (the message says what is missing)."""
+
+
+def display_problem(environ=None, timeout_s: float = 30.0) -> str | None:
+    """Why no viewer window can be opened here, in one line, or None if one can.
+
+    Checks a display variable (``DISPLAY`` / ``WAYLAND_DISPLAY``; macOS needs ``mjpython``),
+    the ``glfw`` package, then makes a hidden GLFW window with an OpenGL context and swaps it,
+    in a subprocess (a failing GL driver can abort the process that tries).
+    """
+    env = dict(os.environ if environ is None else environ)
+    if sys.platform == "darwin":
+        if "mjpython" not in os.path.basename(sys.executable):
+            return "the MuJoCo viewer needs `mjpython` on macOS (run `mjpython -m robots_nash watch ...`)"
+    elif not (env.get("DISPLAY") or env.get("WAYLAND_DISPLAY")):
+        return "no display: DISPLAY is not set (no X server to open the viewer window on)"
+    try:
+        import glfw  # noqa: F401
+    except Exception as exc:  # ImportError, or the glfw package finding no library
+        return f"no GLFW: `import glfw` failed ({type(exc).__name__}: {exc})"
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env,
+                             timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return f"no OpenGL window: a test window on {env.get('DISPLAY', '?')} did not open within {timeout_s:g} s"
+    out = (res.stdout.strip().splitlines() or [""])[-1]
+    if res.returncode == 0 and out == "ok":
+        return None
+    why = out or " ".join(res.stderr.split())[-300:] or f"exit code {res.returncode}"
+    return f"no OpenGL window on display {env.get('DISPLAY', env.get('WAYLAND_DISPLAY', '?'))!r}: {why}"
+
+
+@dataclass
+class WatchOptions:
+    """``robots-nash watch`` options.
+
+    Attributes
+    ----------
+    speed : float
+        Simulated seconds per wall second (``SPEED_RANGE``).
+    for_s : float or None
+        Close the window after this many wall seconds (None: when the user closes it).
+    kick_at : tuple of float
+        Simulated times (s) of scripted kicks (as the K key).
+    kick_agent : int or None
+        The robot a kick displaces (None: a random one each time, seeded by ``simulation.seed``).
+    kick_size : float or None
+        Kick distance in strategy units (None: a quarter of the visible half-height).
+    trace : Path or None
+        Write a JSON trace there at the end (per frame: wall and simulated time, error, broadcasts,
+        scheme, speed; plus the viewport and the last robot positions).
+    ui : bool
+        Show the viewer's own side panels.
+    """
+
+    speed: float = 1.0
+    for_s: float | None = None
+    kick_at: tuple[float, ...] = ()
+    kick_agent: int | None = None
+    kick_size: float | None = None
+    trace: Path | None = None
+    ui: bool = False
+
+
+# ---- the live run (no window needed: tested headless) ----------------------------------------
+@dataclass
+class _Figure:
+    """One live plot: a ring of the last points of a line."""
+
+    title: str
+    points: collections.deque = field(default_factory=lambda: collections.deque(maxlen=1000))
+
+
+class LiveRun:
+    """The scenario's :class:`~robots_nash.sim.simulation.Simulation` on the MuJoCo plant, driven
+    in real time x ``speed``, with everything the viewer shows.
+
+    Parameters
+    ----------
+    setup : Setup
+    plant : MuJoCoPlant
+        The plant whose model and data the viewer shows.
+    options : WatchOptions
+    """
+
+    def __init__(self, setup, plant, options: WatchOptions):
+        self.setup, self.plant, self.options = setup, plant, options
+        self.scene = scene = plant.scene
+        self.sim = setup.simulation(plant=plant)
+        self.speed = float(np.clip(options.speed, *SPEED_RANGE))
+        self.scheme_name = setup.scenario.communication.scheme
+        self.paused, self.message = False, ""
+        self.rng = np.random.default_rng(setup.scenario.simulation.seed)
+        self.kick_size = (float(options.kick_size) if options.kick_size is not None
+                          else 0.25 * scene.arena_half_size_m / scene.scale)
+        self.trail = LiveTrail(scene.n_agents, trail_sim_s=TRAIL_S * self.speed, flash_sim_s=FLASH_S * self.speed)
+        self.overlay = Overlay(scene, setup.graph.edges, trail_points=self.trail.M, trail_sim_s=TRAIL_S * self.speed,
+                               line_m=2.0 * scene.arena_half_size_m / 480)  # as the video at 640 x 480
+        self.figures = (_Figure("log10 error max|x_i - x_i*|"), _Figure("broadcasts"))
+        self.trace: list[dict] = []
+        self._actions: collections.deque = collections.deque()
+        self._lock = threading.Lock()
+        self.kicks: list[dict] = []
+        self.restart()
+
+    # -- keys (called from the viewer's thread: only queued here)
+    def on_key(self, key: int) -> None:
+        """The viewer's key callback: queue the action of GLFW key code ``key`` (if any)."""
+        action = _KEY_ACTIONS.get(int(key))
+        if action is not None:
+            self._actions.append(action)
+
+    def apply_actions(self) -> None:
+        """Carry out the queued key actions (main thread)."""
+        while self._actions:
+            action = self._actions.popleft()
+            if action == "pause":
+                self.paused = not self.paused
+            elif action in ("faster", "slower"):
+                factor = 2.0 if action == "faster" else 0.5
+                self.speed = float(np.clip(self.speed * factor, *SPEED_RANGE))
+                self.trail.flash_sim_s = FLASH_S * self.speed
+            elif action == "restart":
+                self.restart()
+            elif action == "kick":
+                self.kick()
+            elif action == "scheme":
+                self.cycle_scheme()
+
+    # -- actions
+    def restart(self) -> None:
+        """Back to x(0) at t = 0 (scheme and speed as they are now)."""
+        self.sim.reset()
+        self.clock = 0.0
+        self.trail.reset(0.0, self.world(), self.sim.broadcasts)
+        for f in self.figures:
+            f.points.clear()
+        self.pending_kicks = sorted(float(t) for t in self.options.kick_at)
+        self.message = ""
+
+    def kick(self) -> dict:
+        """Displace a robot by ``kick_size`` in a random direction now; returns what was done."""
+        N, n = self.sim.n_agents, self.sim.dim
+        i = int(self.options.kick_agent) if self.options.kick_agent is not None else int(self.rng.integers(N))
+        if n == 1:
+            d = np.array([self.kick_size * (1 if self.rng.random() < 0.5 else -1)])
+        else:
+            ang = self.rng.uniform(0, 2 * np.pi)
+            d = self.kick_size * np.array([np.cos(ang), np.sin(ang)] + [0.0] * (n - 2))
+        self.sim.push(i, d)
+        event = {"t": self.sim.time_s, "agent": i, "displacement": d.tolist(), "error_after": self.sim.error}
+        self.kicks.append(event)
+        self.message = f"kicked robot {i} by {self.kick_size:.3g}"
+        return event
+
+    def cycle_scheme(self) -> str:
+        """Switch to the next scheme of ``SCHEME_CYCLE`` from the current state; returns its name."""
+        names = list(SCHEME_CYCLE)
+        if self.setup.scenario.communication.period_s is None:
+            names.remove("periodic")  # no period to use
+        k = names.index(self.scheme_name) + 1 if self.scheme_name in names else 0
+        self.scheme_name = names[k % len(names)]
+        self.sim.set_scheme(self.setup.make_scheme(self.scheme_name))
+        self.message = f"scheme: {self.scheme_name} from t = {self.sim.time_s:.2f} s"
+        return self.scheme_name
+
+    # -- time
+    def advance(self, wall_dt: float, budget_s: float) -> int:
+        """Let ``wall_dt`` seconds of wall time pass: the steps that bring simulated time to the
+        clock (``speed`` x wall time), at most what fits in ``budget_s`` (then the clock waits).
+        Scripted kicks fire at their step. Returns the steps taken."""
+        sim = self.sim
+        if self.paused or sim.finished:
+            return 0
+        self.clock += wall_dt * self.speed
+        want = int(math.floor((self.clock - sim.time_s) / sim.dt_s + 1e-9))
+        taken, t0 = 0, time.perf_counter()
+        while want > taken and not sim.finished:
+            chunk = want - taken
+            if self.pending_kicks:
+                to_kick = int(math.ceil(self.pending_kicks[0] / sim.dt_s - 1e-9)) - sim.step_index
+                if to_kick <= 0:
+                    self.pending_kicks.pop(0)
+                    self.kick()
+                    continue
+                chunk = min(chunk, to_kick)
+            chunk = min(chunk, 200)
+            sim.step(chunk)
+            taken += chunk
+            if time.perf_counter() - t0 > budget_s:
+                break
+        if sim.time_s < self.clock - sim.dt_s:  # could not keep up: the clock waits for the simulation
+            self.clock = sim.time_s
+        self.trail.observe(sim.time_s, self.world(), sim.broadcasts)
+        return taken
+
+    def world(self) -> np.ndarray:
+        """Robot centres (N, 3), metres."""
+        return self.scene.world_positions(self.sim.positions)
+
+    # -- what the viewer shows
+    def frame(self):
+        """This moment's :class:`~robots_nash.render.overlay.OverlayFrame`."""
+        frame = self.trail.frame(self.sim.time_s, self.world(), glow=bool(self.sim.scheme.every_step))
+        return frame._replace(flash=frame.flash * 0) if self.sim.finished else frame  # no flash frozen at the end
+
+    def draw(self, scn) -> int:
+        """Replace the geoms of ``scn`` (the viewer's ``user_scn``) by this moment's overlays."""
+        scn.ngeom = 0
+        return self.overlay.draw(scn, self.frame())
+
+    def texts(self) -> tuple[tuple[str, str], tuple[str, str]]:
+        """(HUD labels, values) and (key names, what they do)."""
+        sim = self.sim
+        err = sim.error
+        state = ("finished (R restarts)" if sim.finished and not sim.diverged else "diverged (R restarts)"
+                 if sim.diverged else "paused" if self.paused else "")
+        values = (f"{sim.time_s:.2f} s\n{err:.2e}\n{int(sim.broadcasts.sum())}\n{self.scheme_name}\n"
+                  f"{self.speed:g}x {state}")
+        labels = TEXT_LABELS + "\nscheme\nspeed"
+        if self.message:
+            labels, values = labels + "\n ", values + "\n" + self.message
+        return (labels, values), ("\n".join(k for k, _ in KEYS), "\n".join(v for _, v in KEYS))
+
+    def sample_figures(self) -> None:
+        """Add this moment to the live plots."""
+        t, err = self.sim.time_s, self.sim.error
+        if np.isfinite(err) and err > 0:
+            self.figures[0].points.append((t, math.log10(err)))
+        self.figures[1].points.append((t, float(self.sim.broadcasts.sum())))
+
+    def figure_data(self) -> list[tuple[str, np.ndarray]]:
+        """(title, points (P, 2)) of each live plot, copied."""
+        return [(f.title, np.array(f.points, dtype=float).reshape(-1, 2)) for f in self.figures]
+
+    def record(self, wall_s: float, steps: int) -> None:
+        """One trace entry (see :class:`WatchOptions` ``trace``)."""
+        self.trace.append({"wall_s": round(wall_s, 4), "t": self.sim.time_s, "error": self.sim.error,
+                           "broadcasts": int(self.sim.broadcasts.sum()), "scheme": self.scheme_name,
+                           "speed": self.speed, "paused": self.paused, "steps": steps})
+
+
+def _mj_figures(mujoco, figures, viewport):
+    """(rect, MjvFigure) pairs of the live plots ``figures`` ((title, points (P, 2)) pairs), stacked
+    on the right edge of ``viewport``."""
+    out = []
+    w, h = max(int(viewport.width * 0.28), 120), max(int(viewport.height * 0.22), 90)
+    for k, (title, pts) in enumerate(figures):
+        fig = mujoco.MjvFigure()
+        mujoco.mjv_defaultFigure(fig)
+        fig.title = title
+        fig.flg_extend = 1
+        fig.gridsize = [3, 3]
+        fig.figurergba[:] = (0.1, 0.1, 0.12, 0.65)
+        fig.linergb[0] = (1.0, 0.85, 0.15) if k else (0.45, 0.8, 1.0)
+        pts = np.asarray(pts, float).reshape(-1, 2)
+        n = len(pts)
+        fig.linepnt[0] = n
+        if n:
+            fig.linedata[0, 0:2 * n:2] = pts[:, 0]
+            fig.linedata[0, 1:2 * n:2] = pts[:, 1]
+        rect = mujoco.MjrRect(viewport.left + viewport.width - w, viewport.bottom + viewport.height - (k + 1) * h,
+                              w, h)
+        out.append((rect, fig))
+    return out
+
+
+# ---- the window --------------------------------------------------------------------------------
+class _Hud(threading.Thread):
+    """Hands the HUD text and the live plots to the viewer from a thread of its own.
+
+    ``set_texts`` / ``set_figures`` wait until the viewer's render thread has taken them (one
+    rendered frame, ~0.1-0.3 s in software GL here), so the stepping loop never calls them; it
+    only posts the newest content. ``rounds`` counts the round trips: one per rendered frame
+    while the viewer keeps up, so ``rounds / time`` measures the viewer's frames per second.
+    """
+
+    def __init__(self, handle, mujoco):
+        super().__init__(name="robots_nash-watch-hud", daemon=True)
+        self.handle, self.mj = handle, mujoco
+        self.texts = None
+        self.figures = None
+        self.rounds = 0
+        self.first = threading.Event()
+        self.stop = threading.Event()
+
+    def post(self, texts, figures=None) -> None:
+        self.texts = texts
+        if figures is not None:
+            self.figures = figures
+
+    def run(self) -> None:
+        mj, h = self.mj, self.handle
+        while not self.stop.is_set() and h.is_running():
+            texts, figures = self.texts, self.figures
+            if texts is None:
+                time.sleep(0.005)
+                continue
+            (hud_l, hud_v), (keys_l, keys_v) = texts
+            h.set_texts([(mj.mjtFontScale.mjFONTSCALE_150, mj.mjtGridPos.mjGRID_TOPLEFT, hud_l, hud_v),
+                         (mj.mjtFontScale.mjFONTSCALE_100, mj.mjtGridPos.mjGRID_BOTTOMLEFT, keys_l, keys_v)])
+            if figures is not None and hasattr(h, "set_figures"):
+                viewport = h.viewport
+                if viewport is not None:
+                    h.set_figures(_mj_figures(mj, figures, viewport))
+            self.rounds += 1
+            self.first.set()
+
+
+def run_watch(setup, options: WatchOptions) -> int:
+    """Watch ``setup`` in the passive viewer until the window closes (or ``options.for_s``); 0.
+
+    The clock starts when the viewer has rendered its first frame with the HUD (opening a
+    window takes a few seconds in software GL), so ``--for`` counts from there.
+
+    Raises
+    ------
+    NoDisplay
+        No viewer window can be opened here (checked before anything is simulated).
+    """
+    problem = display_problem()
+    if problem is not None:
+        raise NoDisplay(f"watch: {problem}; `robots-nash run {setup.source}` writes a video without a display")
+    if "mujoco" not in sys.modules:
+        os.environ.setdefault("MUJOCO_GL", "glfw")
+    if setup.scenario.simulation.plant != "mujoco":
+        print(f"note: {setup.source}: simulation.plant = \"{setup.scenario.simulation.plant}\": watch runs the MuJoCo "
+              f"plant (with RK4 and no realism knob the same trajectory to rounding error) so that dragging a robot "
+              f"acts on physics", file=sys.stderr)
+    plant = setup.make_plant("mujoco")
+    run = LiveRun(setup, plant, options)
+    run.sim.step(1)  # compile (or load) the loop before the window opens
+    run.restart()
+
+    import mujoco
+    import mujoco.viewer
+
+    before = set(threading.enumerate())
+    handle = mujoco.viewer.launch_passive(plant.model, plant.data, key_callback=run.on_key,
+                                          show_left_ui=options.ui, show_right_ui=options.ui)
+    viewer_threads = [t for t in threading.enumerate() if t not in before]
+    hud = _Hud(handle, mujoco)
+    facts = {"frames": 0, "wall_s": 0.0, "viewport": None, "viewer_fps": None, "sim_per_wall": None}
+    try:
+        with handle.lock():
+            handle.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            handle.cam.fixedcamid = plant.scene.camera_ids["top"]
+            if handle.user_scn is not None:
+                run.draw(handle.user_scn)
+        handle.sync()
+        hud.post(run.texts(), run.figure_data())
+        hud.start()
+        while handle.is_running() and not hud.first.wait(0.1):
+            pass
+        facts.update(_loop(handle, run, hud, options))
+        viewport = handle.viewport
+        facts["viewport"] = None if viewport is None else [int(viewport.width), int(viewport.height)]
+    finally:
+        hud.stop.set()
+        handle.close()
+        for t in [hud, *viewer_threads]:
+            if t.is_alive() or t is not hud:
+                t.join(timeout=10)
+    if options.trace is not None:
+        _write_trace(options.trace, run, **facts)
+    return 0
+
+
+def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
+    """Step, draw and sync at ``FRAME_HZ`` until the window closes or ``options.for_s`` passed."""
+    frames, t_run, sim_run = 0, 0.0, 0.0
+    start = last = time.perf_counter()
+    rounds0 = hud.rounds
+    period = 1.0 / FRAME_HZ
+    while handle.is_running():
+        now = time.perf_counter()
+        if options.for_s is not None and now - start >= options.for_s:
+            break
+        run.apply_actions()
+        with handle.lock():
+            t_sim = run.sim.time_s
+            steps = run.advance(now - last, 0.5 * period)
+            if steps:
+                t_run += now - last
+                sim_run += run.sim.time_s - t_sim
+            if handle.user_scn is not None:
+                run.draw(handle.user_scn)
+        last = now
+        if frames % 3 == 0:
+            run.sample_figures()
+        hud.post(run.texts(), run.figure_data() if frames % 3 == 0 else None)
+        handle.sync()
+        run.record(now - start, steps)
+        frames += 1
+        time.sleep(max(0.0, period - (time.perf_counter() - now)))
+    wall = time.perf_counter() - start
+    return {"frames": frames, "wall_s": wall, "loop_fps": frames / wall if wall > 0 else None,
+            "viewer_fps": (hud.rounds - rounds0) / wall if wall > 0 else None,
+            "sim_per_wall": sim_run / t_run if t_run > 0 else None}
+
+
+def _write_trace(path: Path, run: LiveRun, **facts) -> None:
+    scene = run.scene
+    doc = {"scenario": run.setup.source, "n_agents": scene.n_agents, **facts, "camera": "top",
+           "arena_center_m": scene.arena_center_m.tolist(),
+           "arena_half_size_m": scene.arena_half_size_m, "robot_radius_m": scene.robot_radius_m,
+           "colors": np.asarray(scene.colors).tolist(), "final_world": run.world().tolist(),
+           "kicks": run.kicks, "frames_log": run.trace}
+    Path(path).write_text(json.dumps(doc, indent=1, default=float) + "\n", encoding="utf-8")
