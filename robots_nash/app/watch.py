@@ -42,10 +42,11 @@ import numpy as np
 from ..errors import RobotsNashError
 from ..render.overlay import TEXT_LABELS, LiveTrail, Overlay
 
-__all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE", "TRAIL_S",
+__all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "KEYS_S", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE", "TRAIL_S",
            "WatchOptions", "display_problem", "run_watch"]
 
 FRAME_HZ = 60.0  # frames per second the loop aims at
+KEYS_S = 15.0  # the key list shows for this many wall seconds, and whenever paused
 TRAIL_S, FLASH_S = 3.0, 0.25  # trail length and flash duration, seconds of wall time at the start speed
 SPEED_RANGE = (1 / 16, 64.0)
 SCHEME_CYCLE = ("continuous", "periodic", "event")
@@ -286,8 +287,8 @@ class LiveRun:
         scn.ngeom = 0
         return self.overlay.draw(scn, self.frame())
 
-    def texts(self) -> tuple[tuple[str, str], tuple[str, str]]:
-        """(HUD labels, values) and (key names, what they do)."""
+    def texts(self, keys: bool = True) -> tuple[tuple[str, str], tuple[str, str] | None]:
+        """(HUD labels, values) and (key names, what they do), the latter None unless ``keys``."""
         sim = self.sim
         err = sim.error
         state = ("finished (R restarts)" if sim.finished and not sim.diverged else "diverged (R restarts)"
@@ -297,7 +298,8 @@ class LiveRun:
         labels = TEXT_LABELS + "\nscheme\nspeed"
         if self.message:
             labels, values = labels + "\n ", values + "\n" + self.message
-        return (labels, values), ("\n".join(k for k, _ in KEYS), "\n".join(v for _, v in KEYS))
+        keys_text = ("\n".join(k for k, _ in KEYS), "\n".join(v for _, v in KEYS)) if keys else None
+        return (labels, values), keys_text
 
     def sample_figures(self) -> None:
         """Add this moment to the live plots."""
@@ -310,11 +312,11 @@ class LiveRun:
         """(title, points (P, 2)) of each live plot, copied."""
         return [(f.title, np.array(f.points, dtype=float).reshape(-1, 2)) for f in self.figures]
 
-    def record(self, wall_s: float, steps: int) -> None:
-        """One trace entry (see :class:`WatchOptions` ``trace``)."""
+    def record(self, wall_s: float, steps: int, geoms: int = 0) -> None:
+        """One trace entry (see :class:`WatchOptions` ``trace``); ``geoms``: overlay geoms drawn."""
         self.trace.append({"wall_s": round(wall_s, 4), "t": self.sim.time_s, "error": self.sim.error,
                            "broadcasts": int(self.sim.broadcasts.sum()), "scheme": self.scheme_name,
-                           "speed": self.speed, "paused": self.paused, "steps": steps})
+                           "speed": self.speed, "paused": self.paused, "steps": steps, "geoms": geoms})
 
 
 def _mj_figures(mujoco, figures, viewport):
@@ -373,9 +375,11 @@ class _Hud(threading.Thread):
             if texts is None:
                 time.sleep(0.005)
                 continue
-            (hud_l, hud_v), (keys_l, keys_v) = texts
-            h.set_texts([(mj.mjtFontScale.mjFONTSCALE_150, mj.mjtGridPos.mjGRID_TOPLEFT, hud_l, hud_v),
-                         (mj.mjtFontScale.mjFONTSCALE_100, mj.mjtGridPos.mjGRID_BOTTOMLEFT, keys_l, keys_v)])
+            (hud_l, hud_v), keys = texts
+            boxes = [(mj.mjtFontScale.mjFONTSCALE_150, mj.mjtGridPos.mjGRID_TOPLEFT, hud_l, hud_v)]
+            if keys is not None:
+                boxes.append((mj.mjtFontScale.mjFONTSCALE_100, mj.mjtGridPos.mjGRID_BOTTOMLEFT, *keys))
+            h.set_texts(boxes)
             if figures is not None and hasattr(h, "set_figures"):
                 viewport = h.viewport
                 if viewport is not None:
@@ -435,9 +439,10 @@ def run_watch(setup, options: WatchOptions) -> int:
     finally:
         hud.stop.set()
         handle.close()
-        for t in [hud, *viewer_threads]:
-            if t.is_alive() or t is not hud:
-                t.join(timeout=10)
+        for t in viewer_threads:  # the viewer's thread frees its window and GL context before we exit
+            t.join(timeout=10)
+        if hud.is_alive():
+            hud.join(timeout=1)  # daemon: a set_texts left waiting for a frame that never comes ends with us
     if options.trace is not None:
         _write_trace(options.trace, run, **facts)
     return 0
@@ -460,14 +465,13 @@ def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
             if steps:
                 t_run += now - last
                 sim_run += run.sim.time_s - t_sim
-            if handle.user_scn is not None:
-                run.draw(handle.user_scn)
+            geoms = run.draw(handle.user_scn) if handle.user_scn is not None else 0
         last = now
         if frames % 3 == 0:
             run.sample_figures()
-        hud.post(run.texts(), run.figure_data() if frames % 3 == 0 else None)
+        hud.post(run.texts(keys=now - start < KEYS_S or run.paused), run.figure_data() if frames % 3 == 0 else None)
         handle.sync()
-        run.record(now - start, steps)
+        run.record(now - start, steps, geoms)
         frames += 1
         time.sleep(max(0.0, period - (time.perf_counter() - now)))
     wall = time.perf_counter() - start
