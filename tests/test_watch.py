@@ -281,7 +281,7 @@ def test_watch_scripted_kick_spikes_and_decays_and_keeps_real_time(session):
     assert after.max() > before[-1] + 0.6  # the spike (a kick of 1.0)
     assert e[-1] < 0.05 * after.max()  # decays again by the end (t = 40 s)
     assert t[-1] == pytest.approx(40.0)
-    assert trace["frames"] > 20 and trace["viewer_fps"] > 0
+    assert trace["frames"] > 20 and 0 < trace["viewer_fps"][0] <= trace["viewer_fps"][1]
     assert 0.5 < trace["sim_per_wall"] / 8.0 < 1.2  # speed 8 kept up with (within the frame-budget rule)
 
 

@@ -350,8 +350,10 @@ class _Hud(threading.Thread):
 
     ``set_texts`` / ``set_figures`` wait until the viewer's render thread has taken them (one
     rendered frame, ~0.1-0.3 s in software GL here), so the stepping loop never calls them; it
-    only posts the newest content. ``rounds`` counts the round trips: one per rendered frame
-    while the viewer keeps up, so ``rounds / time`` measures the viewer's frames per second.
+    only posts the newest content. ``rounds`` counts the HUD updates (``set_texts``, and
+    ``set_figures`` when new plot data came), ``waits`` the calls: each call waits for the
+    render loop to take it, so the viewer's frames per second lie between ``rounds / time``
+    (both calls served by one frame) and ``waits / time`` (one frame each).
     """
 
     def __init__(self, handle, mujoco):
@@ -359,7 +361,7 @@ class _Hud(threading.Thread):
         self.handle, self.mj = handle, mujoco
         self.texts = None
         self.figures = None
-        self.rounds = 0
+        self.waits = self.rounds = 0
         self.first = threading.Event()
         self.stop = threading.Event()
 
@@ -380,12 +382,14 @@ class _Hud(threading.Thread):
             if keys is not None:
                 boxes.append((mj.mjtFontScale.mjFONTSCALE_100, mj.mjtGridPos.mjGRID_BOTTOMLEFT, *keys))
             h.set_texts(boxes)
+            self.waits += 1
+            self.first.set()
             if figures is not None and hasattr(h, "set_figures"):
                 viewport = h.viewport
                 if viewport is not None:
                     h.set_figures(_mj_figures(mj, figures, viewport))
+                    self.waits += 1
             self.rounds += 1
-            self.first.set()
 
 
 def run_watch(setup, options: WatchOptions) -> int:
@@ -452,7 +456,7 @@ def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
     """Step, draw and sync at ``FRAME_HZ`` until the window closes or ``options.for_s`` passed."""
     frames, t_run, sim_run = 0, 0.0, 0.0
     start = last = time.perf_counter()
-    rounds0 = hud.rounds
+    waits0, rounds0 = hud.waits, hud.rounds
     period = 1.0 / FRAME_HZ
     while handle.is_running():
         now = time.perf_counter()
@@ -476,7 +480,7 @@ def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
         time.sleep(max(0.0, period - (time.perf_counter() - now)))
     wall = time.perf_counter() - start
     return {"frames": frames, "wall_s": wall, "loop_fps": frames / wall if wall > 0 else None,
-            "viewer_fps": (hud.rounds - rounds0) / wall if wall > 0 else None,
+            "viewer_fps": [(hud.rounds - rounds0) / wall, (hud.waits - waits0) / wall] if wall > 0 else None,
             "sim_per_wall": sim_run / t_run if t_run > 0 else None}
 
 
