@@ -177,7 +177,6 @@ class LiveRun:
         self.figures = (_Figure("log10 error max|x_i - x_i*|"), _Figure("broadcasts"))
         self.trace: list[dict] = []
         self._actions: collections.deque = collections.deque()
-        self._lock = threading.Lock()
         self.kicks: list[dict] = []
         self.restart()
 
