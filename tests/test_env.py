@@ -280,7 +280,8 @@ def test_render_gives_the_video_frame_with_each_robot_where_it_is():
         r = int(round(out.height / 2 - (ym - sc.arena_center_m[1]) * px))
         patch = frame[r - 1:r + 2, c - 1:c + 2].reshape(-1, 3).astype(float).mean(axis=0)
         assert np.argmax(colors @ (patch / np.linalg.norm(patch))) == i, (i, patch)
-    assert frame[5:60, 5:200].std() > 20  # the text box
+    box = frame[5:60, 5:200]  # the text box: a dark box with light text on the light floor
+    assert (box.max(axis=2) < 150).mean() > 0.5 and (box.min(axis=2) > 200).any()
     env.step(policy(obs))
     assert not np.array_equal(env.render(), frame)
     old_scene = env._renderer.scene

@@ -1,8 +1,8 @@
 """``render()`` of the environment: the video's frame of the run so far, as an RGB array.
 
 One adapter over the render layer's public pieces: the video's scene options and overlay
-plan (:class:`robots_nash.render.overlay.Plan`, :class:`~robots_nash.render.overlay.GeomWriter`,
-:func:`~robots_nash.render.overlay.draw_overlays`, :func:`~robots_nash.render.overlay.make_scratch`)
+plan (:class:`robots_nash.render.overlay.Plan` and the :class:`~robots_nash.render.overlay.Overlay`
+it draws with, appended to the scene through MuJoCo's public ``mjv_addGeoms``)
 and its text box, drawn with MuJoCo's public rendering API into an off-screen buffer of the
 scenario's output size. When the overlay module changes, :meth:`FrameRenderer.frame` is the
 one place to re-point. MuJoCo and OpenGL are imported only when a frame is asked for.
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..render.overlay import GeomWriter, Plan, draw_overlays, make_scratch
-from ..render.video import VideoOptions, VideoUnavailable
+from ..render.overlay import Plan
+from ..render.video import VideoOptions, VideoUnavailable, line_m
 
 __all__ = ["FrameRenderer"]
 
@@ -70,7 +70,6 @@ class FrameRenderer:
         self.cam.type = mj.mjtCamera.mjCAMERA_FIXED
         self.cam.fixedcamid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_CAMERA, self.options.camera)
         self.rect = mj.MjrRect(0, 0, w, h)
-        self.writer = GeomWriter(mj, self.mjv)
         self._buf = np.empty((h, w, 3), np.uint8)
 
     def frame(self, record, setup) -> np.ndarray:
@@ -86,7 +85,7 @@ class FrameRenderer:
         mj.mj_camlight(self.model, self.data)
         self.gl.make_current()
         mj.mjv_updateScene(self.model, self.data, self.opt, None, self.cam, int(mj.mjtCatBit.mjCAT_ALL), self.mjv)
-        draw_overlays(self.writer, plan, k, make_scratch(plan, o.width))
+        plan.overlay(line_m(self.scene, o.width, o.height)).draw(self.mjv, plan.frame(k))
         mj.mjr_render(self.rect, self.mjv, self.con)
         labels, values = plan.text(k)
         mj.mjr_overlay(int(mj.mjtFont.mjFONT_NORMAL), int(mj.mjtGridPos.mjGRID_TOPLEFT), self.rect, labels, values,
