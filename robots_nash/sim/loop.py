@@ -7,7 +7,8 @@ Time is discretised with step ``dt``. At each step boundary ``t_s = s dt``:
    broadcasts (eq. ``der`` for the event rules), broadcasters set ``xh^i = x^i`` and the
    consensus terms and the disagreement are updated;
 3. check for divergence and record;
-4. eq. ``dsur`` gives ``u`` (with the kink selection, and any control override), the
+4. eq. ``dsur`` gives ``u`` (with the kink selection, and any control override), the safety
+   filter (when on) minimally changes it to keep robots apart and inside the arena, the
    estimates advance over the step (``xh`` held), eq. ``eta`` advances, and the plant is
    stepped with ``u`` held.
 
@@ -55,7 +56,7 @@ def _broadcast(s, nw, par, game, net, store, work):
 
 
 @njit
-def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
+def advance(s_end, par, game, scheme, net, store, plant, rec, work, safety, ctr):
     """Advance the run from step ``ctr[STEP]`` (and phase ``ctr[PHASE]``) towards ``s_end``.
 
     Parameters
@@ -65,6 +66,9 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
     par : Params; game : GameForm; scheme : SchemeForm; net : Net; store : Store;
     plant : PlantForm; rec : Records; work : Work
         The typed state (:mod:`robots_nash.sim.forms`); updated in place.
+    safety : SafetyForm
+        The safety filter (:class:`~robots_nash.model.safety.SafetyForm`; skipped when ``safety.on``
+        is False).
     ctr : (Counter.SIZE,) int64
         Counters: step, records, snapshots, events, phase, broadcasters this step.
 
@@ -121,6 +125,8 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, ctr):
             ph.game_gradient(s, par, game, store, work)
         if phase == PH_GRADIENT:
             ph.control(par, game, net, work)
+            if safety.on:
+                ph.safety_filter(safety, work, ctr)
             ph.advance_estimates(par, store, net)
             phase = PH_SCHEME
             if scheme.kind == SCHEME_PYTHON:

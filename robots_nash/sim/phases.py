@@ -16,6 +16,7 @@ Where each equation lives:
   :func:`materialise_row`, :func:`row_error2`, :func:`advance_estimates`;
 * the games' gradients: :func:`game_gradient`; the kink selection: :func:`pull_control`;
 * eq. ``dsur``: :func:`control`; eq. ``der``: :func:`decide`; eq. ``eta``: :func:`eta_step`;
+* the barrier-certificate safety filter between eq. ``dsur`` and the plant: :func:`safety_filter`;
 * faults (loss, delay, quantisation; seeded, counter-based): :func:`fault_uniform`,
   :func:`send_faulty`, :func:`deliver`;
 * the plants (ideal zero-order hold, a C step function): :func:`read_plant`, :func:`plant_step`;
@@ -31,6 +32,7 @@ from numba.extending import intrinsic
 from ..model.communication import SCHEME_CONTINUOUS, SCHEME_EVENT, SCHEME_PERIODIC, SCHEME_STATIC
 from ..model.compiled import njit
 from ..model.games import GAME_LINEAR
+from ..model.safety import filter_controls
 from .forms import Counter
 from .plant import PLANT_C_STEP, PLANT_IDEAL
 
@@ -410,6 +412,17 @@ def control(par, game, net, work):
         for a in range(n):
             w[a] = -k * v[i, a] - grad[i, a] - kc * C[i, i * n + a]
         _pull(i, w, x, v, centers, beta, dt, explicit, grad, u)
+
+
+@njit
+def safety_filter(saf, work, ctr):
+    """The safety filter (:mod:`robots_nash.model.safety`) on this step's control ``work.u``, in place.
+
+    Robots sense their neighbours' *physical* positions and velocities (``work.x``, ``work.v``,
+    read from the plant), not the communicated estimates. The largest correction of each robot
+    goes to the correction record of the last recorded step (``ctr[REC] - 1``).
+    """
+    filter_controls(work.x, work.v, work.u, saf, ctr[_REC] - 1)
 
 
 # ---- communication: eqs. der and eta ------------------------------------------------------------

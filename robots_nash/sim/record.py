@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["EventLog", "RunRecord"]
+__all__ = ["EventLog", "RunRecord", "SafetyLog"]
 
 
 @dataclass
@@ -87,6 +87,33 @@ class EventLog:
 
 
 @dataclass
+class SafetyLog:
+    """What the safety filter (:mod:`robots_nash.model.safety`) did during a run.
+
+    Attributes
+    ----------
+    corrections : numpy.ndarray
+        (T, N) float, aligned with ``RunRecord.times_s``: the largest correction
+        ``||u_filtered - u_nom||`` (strategy units / s^2) of each robot from that record to the next
+        (0: the filter left its control alone; a renderer flashes the robot's safety disc where > 0).
+    interventions : numpy.ndarray
+        (N,) int, steps at which the filter changed each robot's control.
+    stats : dict
+        ``interventions`` (robot-steps), ``steps_with_interventions``, ``infeasible_steps`` (steps at
+        which some robot's QP was infeasible and the fallback acted), ``infeasible_robot_steps``,
+        ``max_correction``, ``min_sensed_distance`` (strategy units, pairs within the sensing
+        radius), ``steps`` (filtered steps).
+    min_distance : float
+        ``D`` (strategy units).
+    """
+
+    corrections: np.ndarray
+    interventions: np.ndarray
+    stats: dict
+    min_distance: float
+
+
+@dataclass
 class RunRecord:
     """Everything a run produced.
 
@@ -119,6 +146,8 @@ class RunRecord:
         Human-readable note (empty on success; why it stopped when diverged).
     meta : dict
         Free-form facts about the run (scheme, parameters, plant) for summaries.
+    safety : SafetyLog or None
+        The safety filter's log (None when the run had no filter).
     """
 
     times_s: np.ndarray
@@ -134,6 +163,7 @@ class RunRecord:
     diverged: bool = False
     message: str = ""
     meta: dict = field(default_factory=dict)
+    safety: SafetyLog | None = None
 
     @property
     def n_agents(self) -> int:

@@ -19,12 +19,13 @@ from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
 from ..model.graphs import Graph
 from ..model.network import Faults
 from ..model.rule import StrategyRule
+from ..model.safety import STAT_FIELDS, SafetyFilter, SafetyForm, safety_off
 from ..options import with_fields
 from . import loop as L
 from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
 from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
-from .record import EventLog, RunRecord
+from .record import EventLog, RunRecord, SafetyLog
 
 __all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RECORD_LIMIT_BYTES", "RunOptions", "Simulation", "finish",
            "initial_estimates", "simulate"]
@@ -68,6 +69,10 @@ class RunOptions:
     estimates : {"lazy", "eager"}
         Estimate store; default lazy for aggregative games with at least ``LAZY_MIN_AGENTS``
         agents, eager otherwise. Both give the same trajectory up to rounding.
+    safety : SafetyFilter
+        The barrier-certificate safety filter between eq. ``dsur`` and the plant
+        (:class:`robots_nash.model.safety.SafetyFilter`, strategy units); default none. It filters
+        every robot's control, overridden ones included.
     """
 
     x0: np.ndarray | None = None
@@ -81,6 +86,7 @@ class RunOptions:
     kink: str = "implicit"
     faults: Faults | None = None
     estimates: str | None = None
+    safety: SafetyFilter | None = None
 
     @classmethod
     def of(cls, options: RunOptions | None, extra: dict) -> RunOptions:
@@ -247,6 +253,8 @@ class Simulation:
         self.store_kind = self._choose_store(opt.estimates)
         self._par = self._params(opt)
         self._alloc_records(opt)
+        if opt.safety is not None and not isinstance(opt.safety, SafetyFilter):
+            raise ParameterError("safety", "a robots_nash.model.safety.SafetyFilter or None", opt.safety)
         self.reset()
 
     # ---- set-up ---------------------------------------------------------------------------------
@@ -319,8 +327,15 @@ class Simulation:
                           emark=np.zeros(max(1, self._net.ei.size), dtype=np.int64))
         ph.rebase_marked(0, self._par, self._store, self._net, self._game_form, self._work.mark)
         self._ctr = np.zeros(Counter.SIZE, dtype=np.int64)
+        self._safety = self._safety_form()
         self.status = L.RUNNING
         self._netview = NetworkView(self._net, N, n)
+
+    def _safety_form(self) -> SafetyForm:
+        f = self.options.safety
+        if f is None:
+            return safety_off(self.dim)
+        return f.compiled_form(self.n_agents, self.dim, self._rec.times.size)
 
     def _plant_form_of(self, plant: Plant) -> PlantForm:
         make = getattr(plant, "compiled_form", None)
@@ -375,7 +390,7 @@ class Simulation:
         start = self.step_index
         while True:
             status = L.advance(s_end, self._par, self._game_form, self._scheme_form, self._net, self._store,
-                               self._plant_form, self._rec, self._work, self._ctr)
+                               self._plant_form, self._rec, self._work, self._safety, self._ctr)
             if status == L.EVENTS_FULL:
                 self._grow_events()
             elif status == L.QUEUE_FULL:
@@ -524,6 +539,25 @@ class Simulation:
         return self._work.u.copy()
 
     @property
+    def nominal_control(self) -> np.ndarray:
+        """The rule's control ``u`` (N, n) of the last step before the safety filter (after
+        overrides); equals :attr:`control` without a filter."""
+        return self._safety.u_nom.copy() if self._safety.on else self._work.u.copy()
+
+    @property
+    def safety_stats(self) -> dict | None:
+        """The safety filter's counters so far (see :class:`~robots_nash.sim.record.SafetyLog`),
+        or None without a filter."""
+        f = self._safety
+        if not f.on:
+            return None
+        out = {name: float(f.stats[k]) for k, name in enumerate(STAT_FIELDS)}
+        for name in ("interventions", "steps_with_interventions", "infeasible_steps", "infeasible_robot_steps",
+                     "steps"):
+            out[name] = int(out[name])
+        return out
+
+    @property
     def hooks(self) -> dict[str, str]:
         """The objects the loop calls in Python (no compiled form), and why."""
         out = {}
@@ -569,7 +603,17 @@ class Simulation:
                          estimate_times_s=rec.est_t[:e_r].copy(),
                          final_estimates=est[-1].copy() if e_r else self._X0.copy(), events=events,
                          nash_equilibrium=ne, dt_s=self.dt_s, diverged=self.diverged, message=self.message,
-                         meta=self._meta())
+                         meta=self._meta(), safety=self._safety_log(len(times)))
+
+    def _safety_log(self, rows: int) -> SafetyLog | None:
+        f = self._safety
+        if not f.on:
+            return None
+        corr = np.zeros((rows, self.n_agents))
+        r = min(rows, int(self._ctr[Counter.REC]))
+        corr[:r] = f.corr[:r]
+        return SafetyLog(corrections=corr, interventions=f.acted.copy(), stats=self.safety_stats,
+                         min_distance=float(np.sqrt(f.d2)))
 
     @property
     def message(self) -> str:
@@ -585,7 +629,20 @@ class Simulation:
                 "dt_s": self.dt_s, "n_steps": self.n_steps, "plant": type(self.plant).__name__,
                 "kink": self.options.kink, "engine": "compiled" if not hooks else "compiled+python hooks",
                 "python_hooks": hooks, "estimates": self.store_kind, "network": self.network_stats(),
-                "graph": self.graph.name, "game": self.game.name}
+                "graph": self.graph.name, "game": self.game.name, **self._safety_meta()}
+
+    def _safety_meta(self) -> dict:
+        out = {}
+        f = self.options.safety
+        if f is not None:
+            out["safety"] = {"min_distance": f.min_distance, "k0": f.k0, "k1": f.k1, "sensing_radius": f.radius,
+                             "walls": None if f.arena_lo is None else [list(map(float, f.arena_lo)),
+                                                                      list(map(float, f.arena_hi))],
+                             "ctrl_limit": f.ctrl_limit, "swerve": f.swerve, "slack_weight": f.slack_weight}
+        contacts = getattr(self.plant, "contact_stats", None)
+        if callable(contacts) and contacts() is not None:
+            out["contacts"] = contacts()
+        return out
 
 
 def _check_types(game, graph, scheme) -> None:

@@ -1,0 +1,550 @@
+"""A control-barrier-function safety filter between the rule (eq. ``dsur``) and the motors.
+
+The robots are double integrators (``p_i'' = u_i``), so distances are kept with second-order
+(exponential) control barrier functions. For a pair ``(i, j)`` within the sensing radius,
+``h_ij = ||p_i - p_j||^2 - D^2`` and the filter asks
+
+    h'' + k1 h' + k0 h >= 0,     h' = 2 p_ij . v_ij,   h'' = 2 ||v_ij||^2 + 2 p_ij . (u_i - u_j),
+
+(``p_ij = p_i - p_j``, ``v_ij = v_i - v_j``). With ``s^2 + k1 s + k0`` Hurwitz (``k0, k1 > 0``) and
+``h(0) >= 0``, ``h' (0) + r h(0) >= 0`` (``r`` its slower root; robots at rest satisfy it), ``h``
+stays non-negative in continuous time. Each robot takes half of each pair's condition
+(Robotarium's decentralised certificates, Wang, Ames & Egerstedt 2017):
+
+    2 p_ij . u_i >= -||v_ij||^2 - k1 p_ij . v_ij - k0 h_ij / 2,
+
+so the two halves add up to the pair's condition whenever both robots are filtered. The arena
+walls ``lo_a <= p_{i,a} <= hi_a`` get the same condition on ``h = hi_a - p_{i,a}`` and
+``h = p_{i,a} - lo_a`` (``h'' = -u_{i,a}``, ``u_{i,a}``), fully the robot's own. Robot i then solves
+
+    min ||u_i - u_nom_i||^2   s.t. its pair and wall rows,   |u_i|_inf <= ctrl_limit (when set),
+
+exactly, with a dual active-set method (Goldfarb & Idnani 1983 with an identity Hessian:
+:func:`project_polytope`), compiled. When ``u_nom_i`` meets every row it is returned unchanged
+(bit for bit), so robots far apart run exactly as without the filter.
+
+**Infeasible QP** (e.g. a robot squeezed between two neighbours and a wall, or a ctrl_limit too
+small to brake): the ctrl_limit box stays hard (the actuators saturate anyway) and every barrier
+row gets a slack, ``min ||u_i - u_nom_i||^2 + w sum_k s_k^2`` s.t. ``g_k . u_i + s_k >= c_k``
+(rows scaled to unit normals, ``w = slack_weight``): the control that violates the barrier
+rows least in the least-squares sense, ties broken towards ``u_nom_i``. It always has a solution;
+it is counted (``infeasible_steps``). A non-finite result (never seen) would fall back to
+``u_nom_i`` clipped to the box.
+
+**Symmetry breaking** (a head-on approach has no lateral force and would end in a deadlock):
+robot i adds ``swerve * c_ij * t_ij`` to its nominal control for each pair whose row its nominal
+control violates, with ``c_ij = max(0, (v_i - v_j) . e_ij)`` the closing speed,
+``e_ij = (p_j - p_i) / ||p_j - p_i||`` and ``t_ij = (e_y, -e_x)`` (the right-hand side of the
+line to j): both robots keep to their right, as on a road, and pass each other. It acts only on
+approaching pairs whose constraint binds, and vanishes when they are at rest (no drift at an
+equilibrium). Planar strategies (n = 2) only.
+
+Units are strategy units (the caller converts metres). Nothing here imports MuJoCo.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import ParameterError, check_positive
+from .compiled import njit
+
+__all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "STAT_FIELDS", "SafetyFilter", "SafetyForm", "filter_controls",
+           "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
+
+#: What :func:`project_polytope` returns.
+FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
+#: The entries of ``SafetyForm.stats``.
+STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", "infeasible_robot_steps",
+               "max_correction", "min_sensed_distance", "steps")
+_INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS = range(7)
+_TOL = 1e-12  # violation tolerance of a unit-normal row, relative to the problem's scale
+_DEP = 1e-14  # below this |z|^2 a row is taken as dependent on the active ones (unit normals)
+
+
+@dataclass(frozen=True)
+class SafetyFilter:
+    """The safety filter's settings, in strategy units.
+
+    Parameters
+    ----------
+    min_distance : float
+        ``D`` > 0: the smallest allowed distance between two robots' centres.
+    k0, k1 : float
+        Gains of ``h'' + k1 h' + k0 h >= 0`` (1/s^2 and 1/s), both > 0. The defaults put both
+        roots of ``s^2 + k1 s + k0`` at -2 /s.
+    sensing_radius : float, optional
+        Neighbours within this distance are considered (default ``5 D``); must exceed ``D``.
+    arena_lo, arena_hi : (n,) arrays, optional
+        The arena's walls (both or neither): ``arena_lo < arena_hi`` componentwise.
+    ctrl_limit : float, optional
+        ``|u_{i,a}| <= ctrl_limit``, a hard constraint of every QP.
+    swerve : float
+        Gain (1/s) of the keep-right symmetry breaking (0: off); see the module docstring.
+    slack_weight : float
+        ``w`` of the fallback for infeasible QPs (> 0).
+    """
+
+    min_distance: float
+    k0: float = 4.0
+    k1: float = 4.0
+    sensing_radius: float | None = None
+    arena_lo: tuple | np.ndarray | None = None
+    arena_hi: tuple | np.ndarray | None = None
+    ctrl_limit: float | None = None
+    swerve: float = 1.0
+    slack_weight: float = 1e4
+
+    def __post_init__(self):
+        check_positive("min_distance", self.min_distance)
+        check_positive("k0", self.k0)
+        check_positive("k1", self.k1)
+        check_positive("slack_weight", self.slack_weight)
+        if self.sensing_radius is not None:
+            check_positive("sensing_radius", self.sensing_radius)
+            if not self.sensing_radius > self.min_distance:
+                raise ParameterError("sensing_radius", f"> min_distance = {self.min_distance:g}", self.sensing_radius)
+        if self.ctrl_limit is not None:
+            check_positive("ctrl_limit", self.ctrl_limit)
+        if not (isinstance(self.swerve, (int, float)) and math.isfinite(self.swerve) and self.swerve >= 0):
+            raise ParameterError("swerve", "a finite number >= 0", self.swerve)
+        if (self.arena_lo is None) != (self.arena_hi is None):
+            raise ParameterError("arena_lo, arena_hi", "both or neither", (self.arena_lo, self.arena_hi))
+        if self.arena_lo is not None:
+            lo, hi = np.asarray(self.arena_lo, dtype=float), np.asarray(self.arena_hi, dtype=float)
+            if lo.ndim != 1 or lo.shape != hi.shape or not np.all(np.isfinite(lo) & np.isfinite(hi)) \
+                    or not np.all(lo < hi):
+                raise ParameterError("arena_lo, arena_hi", "finite (n,) arrays with arena_lo < arena_hi",
+                                     (self.arena_lo, self.arena_hi))
+
+    @property
+    def radius(self) -> float:
+        """The sensing radius in use."""
+        return 5.0 * self.min_distance if self.sensing_radius is None else float(self.sensing_radius)
+
+    def compiled_form(self, n_agents: int, dim: int, n_records: int) -> SafetyForm:
+        """The loop's form of this filter for ``n_agents`` robots of dimension ``dim``, with room for
+        ``n_records`` recorded correction rows."""
+        if self.arena_lo is not None and np.asarray(self.arena_lo).shape != (dim,):
+            raise ParameterError("arena_lo", f"shape ({dim},)", np.asarray(self.arena_lo).shape)
+        walls = self.arena_lo is not None
+        lo = np.asarray(self.arena_lo, dtype=float) if walls else np.full(dim, -np.inf)
+        hi = np.asarray(self.arena_hi, dtype=float) if walls else np.full(dim, np.inf)
+        return _form(True, self.min_distance, self.k0, self.k1, self.radius, walls, lo, hi,
+                     np.inf if self.ctrl_limit is None else float(self.ctrl_limit), self.swerve,
+                     self.slack_weight, n_agents, dim, n_records)
+
+
+class SafetyForm(NamedTuple):
+    """The filter as the one loop reads it (strategy units), with its scratch and statistics.
+
+    Attributes
+    ----------
+    on : bool
+        False: the loop skips the filter (every array below is (1,)-sized).
+    d2, k0, k1, r2 : float
+        ``D^2``, the gains, the squared sensing radius.
+    walls : bool; lo, hi : (n,)
+        Arena walls (``-inf`` / ``inf`` without).
+    ulim : float
+        ``ctrl_limit`` (``inf`` without).
+    swerve, soft : float
+        Keep-right gain; ``1 / sqrt(slack_weight)`` (the fallback's slack column).
+    u_nom : (N, n)
+        The rule's control (after overrides) of the last filtered step.
+    corr : (R, N)
+        Largest ``||u_filtered - u_nom||`` of each robot between record ``r`` and ``r + 1``.
+    acted : (N,) int64
+        Steps at which the filter changed each robot's control.
+    stats : (len(STAT_FIELDS),)
+        See :data:`STAT_FIELDS` (``min_sensed_distance`` over pairs within the sensing radius).
+    G, c : (M, d) rows and (M,) right-hand sides of one robot's QP; y, y0 : (d,) its unknowns and
+    centre; act : (d,) int64; lam, r, z : (d,); gram : (d, d); nbr : (N,) int64: scratch.
+    """
+
+    on: bool
+    d2: float
+    k0: float
+    k1: float
+    r2: float
+    walls: bool
+    lo: np.ndarray
+    hi: np.ndarray
+    ulim: float
+    swerve: float
+    soft: float
+    u_nom: np.ndarray
+    corr: np.ndarray
+    acted: np.ndarray
+    stats: np.ndarray
+    G: np.ndarray
+    c: np.ndarray
+    y: np.ndarray
+    y0: np.ndarray
+    act: np.ndarray
+    lam: np.ndarray
+    r: np.ndarray
+    z: np.ndarray
+    gram: np.ndarray
+    nbr: np.ndarray
+
+
+def _form(on, D, k0, k1, radius, walls, lo, hi, ulim, swerve, weight, N, n, n_rec) -> SafetyForm:
+    M = (N - 1) + 4 * n if on else 1
+    d = n + (N - 1) + 2 * n if on else 1
+    stats = np.zeros(len(STAT_FIELDS))
+    stats[_MINDIST] = np.inf
+    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(radius) ** 2, bool(walls),
+                      np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float), float(ulim),
+                      float(swerve), 1.0 / math.sqrt(weight), np.zeros((N, n) if on else (1, 1)),
+                      np.zeros((n_rec, N) if on else (1, 1)), np.zeros(N if on else 1, dtype=np.int64), stats,
+                      np.zeros((M, d)), np.zeros(M), np.zeros(d), np.zeros(d), np.zeros(d, dtype=np.int64),
+                      np.zeros(d), np.zeros(d), np.zeros(d), np.zeros((d, d)), np.zeros(N if on else 1, dtype=np.int64))
+
+
+def safety_off(n: int) -> SafetyForm:
+    """The form of a run without the filter (the loop skips it)."""
+    return _form(False, 1.0, 1.0, 1.0, 2.0, False, np.zeros(n), np.zeros(n), np.inf, 0.0, 1.0, 1, n, 1)
+
+
+# ---- the QP: projection onto a polytope -------------------------------------------------------
+@njit
+def _chol_solve(A, b, q):
+    """Solve ``A x = b`` in place (``b`` becomes ``x``) for the SPD leading q x q block of ``A``
+    (its lower triangle; overwritten by the Cholesky factor)."""
+    for j in range(q):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        s = math.sqrt(max(s, 1e-300))
+        A[j, j] = s
+        for i in range(j + 1, q):
+            t = A[i, j]
+            for k in range(j):
+                t -= A[i, k] * A[j, k]
+            A[i, j] = t / s
+    for i in range(q):
+        t = b[i]
+        for k in range(i):
+            t -= A[i, k] * b[k]
+        b[i] = t / A[i, i]
+    for i in range(q - 1, -1, -1):
+        t = b[i]
+        for k in range(i + 1, q):
+            t -= A[k, i] * b[k]
+        b[i] = t / A[i, i]
+
+
+@njit
+def _slack(G, c, k, d, y):
+    """``c_k - G_k . y`` (> 0: row k violated)."""
+    s = c[k]
+    for a in range(d):
+        s -= G[k, a] * y[a]
+    return s
+
+
+@njit
+def project_polytope(G, c, m, d, y, act, lam, gram, r, z, tol):
+    """Project ``y`` (its first ``d`` entries) onto ``{y : G[k, :d] . y >= c[k], k < m}``, in place.
+
+    Goldfarb-Idnani's dual active-set method for ``min ||y - y0||^2``: start at the unconstrained
+    minimum ``y0``, add the most violated row, step in the primal along its normal projected off the
+    active rows (and in the dual), dropping an active row whose multiplier would turn negative.
+    Finite; exact up to rounding. Rows should have unit normals (``tol`` is then the accepted
+    violation, in the rows' units).
+
+    Parameters
+    ----------
+    G : (M, D) float; c : (M,) float; m, d : int
+        The first ``m`` rows and ``d`` columns are the problem.
+    y : (D,) float
+        The centre ``y0`` on entry, the projection on return.
+    act : (D,) int64; lam, r, z : (D,) float; gram : (D, D) float
+        Scratch (the active rows and their multipliers on return).
+    tol : float
+        Rows violated by at most this count as met.
+
+    Returns
+    -------
+    int
+        ``FEASIBLE``, ``INFEASIBLE`` (a violated row is implied infeasible by the active ones) or
+        ``FALLBACK`` (the iteration cap was hit: a safeguard that the method's finiteness makes dead).
+    """
+    q = 0
+    cap = 8 * (m + d) + 16
+    it = 0
+    while it < cap:
+        it += 1
+        p, worst = -1, tol
+        for k in range(m):
+            s = _slack(G, c, k, d, y)
+            if s > worst:
+                active = False
+                for j in range(q):
+                    if act[j] == k:
+                        active = True
+                if not active:
+                    p, worst = k, s
+        if p < 0:
+            return FEASIBLE
+        lp = 0.0
+        while it < cap:
+            it += 1
+            for j in range(q):
+                aj = act[j]
+                for l in range(j + 1):
+                    al = act[l]
+                    g = 0.0
+                    for a in range(d):
+                        g += G[aj, a] * G[al, a]
+                    gram[j, l] = g
+                g = 0.0
+                for a in range(d):
+                    g += G[aj, a] * G[p, a]
+                r[j] = g
+            _chol_solve(gram, r, q)
+            zz = 0.0
+            gp2 = 0.0
+            for a in range(d):
+                za = G[p, a]
+                gp2 += za * za
+                for j in range(q):
+                    za -= r[j] * G[act[j], a]
+                z[a] = za
+                zz += za * za
+            t1 = np.inf
+            if zz > _DEP * gp2:
+                t1 = max(_slack(G, c, p, d, y), 0.0) / zz
+            t2, jd = np.inf, -1
+            for j in range(q):
+                if r[j] > 1e-12:
+                    ratio = lam[j] / r[j]
+                    if ratio < t2:
+                        t2, jd = ratio, j
+            if t1 == np.inf and t2 == np.inf:
+                return INFEASIBLE
+            if t1 <= t2:
+                for a in range(d):
+                    y[a] += t1 * z[a]
+                for j in range(q):
+                    lam[j] -= t1 * r[j]
+                act[q], lam[q] = p, lp + t1
+                q += 1
+                break
+            if t1 < np.inf:
+                for a in range(d):
+                    y[a] += t2 * z[a]
+            for j in range(q):
+                lam[j] -= t2 * r[j]
+            lp += t2
+            for j in range(jd, q - 1):
+                act[j], lam[j] = act[j + 1], lam[j + 1]
+            q -= 1
+    return FALLBACK
+
+
+# ---- one robot, all robots ---------------------------------------------------------------------
+@njit
+def _rows(i, x, v, f):
+    """Robot i's barrier rows (pairs, then walls) into ``f.G[:, :n]``, ``f.c``, unit normals;
+    returns (rows, pairs); ``f.nbr[:pairs]`` are the neighbours of the pair rows. Tracks the
+    smallest sensed distance."""
+    N, n = x.shape
+    G, c = f.G, f.c
+    m = 0
+    for j in range(N):
+        if j == i:
+            continue
+        d2 = 0.0
+        for a in range(n):
+            t = x[i, a] - x[j, a]
+            d2 += t * t
+        if d2 > f.r2 or d2 == 0.0:
+            continue
+        dist = math.sqrt(d2)
+        if dist < f.stats[_MINDIST]:
+            f.stats[_MINDIST] = dist
+        pv = vv = 0.0
+        for a in range(n):
+            pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
+            pv += pa * va
+            vv += va * va
+        # 2 p.u >= -|v|^2 - k1 p.v - k0 h / 2, divided by |2 p| = 2 dist
+        for a in range(n):
+            G[m, a] = (x[i, a] - x[j, a]) / dist
+        c[m] = (-vv - f.k1 * pv - 0.5 * f.k0 * (d2 - f.d2)) / (2.0 * dist)
+        f.nbr[m] = j
+        m += 1
+    pairs = m
+    if f.walls:
+        for a in range(n):
+            for b in range(n):
+                G[m, b] = 0.0
+                G[m + 1, b] = 0.0
+            G[m, a] = -1.0  # hi - x: -u >= k1 v - k0 (hi - x)
+            c[m] = f.k1 * v[i, a] - f.k0 * (f.hi[a] - x[i, a])
+            G[m + 1, a] = 1.0  # x - lo: u >= -k1 v - k0 (x - lo)
+            c[m + 1] = -f.k1 * v[i, a] - f.k0 * (x[i, a] - f.lo[a])
+            m += 2
+    return m, pairs
+
+
+@njit
+def _box_rows(m, n, f):
+    """The ctrl_limit rows ``+-u_a >= -ulim`` after row ``m``; returns the new row count."""
+    if f.ulim < np.inf:
+        for a in range(n):
+            for b in range(f.G.shape[1]):
+                f.G[m, b] = 0.0
+                f.G[m + 1, b] = 0.0
+            f.G[m, a], f.c[m] = 1.0, -f.ulim
+            f.G[m + 1, a], f.c[m + 1] = -1.0, -f.ulim
+            m += 2
+    return m
+
+
+@njit
+def filter_robot(i, x, v, u, f):
+    """Filter robot i's control ``u[i]`` in place (see the module docstring).
+
+    Parameters
+    ----------
+    i : int
+    x, v : (N, n) float
+        Sensed positions and velocities (strategy units, units / s).
+    u : (N, n) float
+        Controls; row i is the nominal one on entry, the filtered one on return.
+    f : SafetyForm
+
+    Returns
+    -------
+    int
+        0 unchanged, 1 filtered (QP solved), 2 filtered by the infeasibility fallback.
+    """
+    N, n = x.shape
+    m, pairs = _rows(i, x, v, f)
+    m = _box_rows(m, n, f)
+    G, c, y = f.G, f.c, f.y
+    scale = 1.0
+    for a in range(n):
+        y[a] = u[i, a]
+        scale = max(scale, abs(u[i, a]))
+    for k in range(m):
+        scale = max(scale, abs(c[k]))
+    tol = _TOL * scale
+    viol = False
+    for k in range(m):
+        if _slack(G, c, k, n, y) > tol:
+            viol = True
+            break
+    if not viol:
+        return 0
+    if f.swerve > 0.0 and n == 2:  # keep right: see the module docstring
+        bx = by = 0.0
+        for k in range(pairs):
+            if _slack(G, c, k, n, y) > tol:
+                ex, ey = -G[k, 0], -G[k, 1]  # the unit vector towards the neighbour
+                j = f.nbr[k]
+                close = (v[i, 0] - v[j, 0]) * ex + (v[i, 1] - v[j, 1]) * ey
+                if close > 0.0:
+                    bx += f.swerve * close * ey
+                    by -= f.swerve * close * ex
+        y[0] += bx
+        y[1] += by
+    for a in range(n):
+        f.y0[a] = y[a]
+    status = project_polytope(G, c, m, n, y, f.act, f.lam, f.gram, f.r, f.z, tol)
+    out = 1
+    if status != FEASIBLE:
+        out = 2
+        ms = m - (2 * n if f.ulim < np.inf else 0)  # barrier rows get slacks, the box stays hard
+        d = n + ms
+        for k in range(m - 1, -1, -1):  # widen: slack column n + k of barrier row k
+            for b in range(n, d):
+                G[k, b] = 0.0
+            if k < ms:
+                G[k, n + k] = f.soft
+        for a in range(n):
+            y[a] = f.y0[a]
+        for b in range(n, d):
+            y[b] = 0.0
+        status = project_polytope(G, c, m, d, y, f.act, f.lam, f.gram, f.r, f.z, tol)
+    ok = status != FALLBACK
+    for a in range(n):
+        ok = ok and math.isfinite(y[a])
+    for a in range(n):
+        u[i, a] = y[a] if ok else min(max(f.y0[a], -f.ulim), f.ulim)
+    return out
+
+
+@njit
+def filter_controls(x, v, u, f, rec_row):
+    """Filter every robot's control ``u`` (N, n) in place; ``f.u_nom`` keeps the nominal one.
+
+    Updates ``f.acted``, ``f.stats`` and, when ``rec_row >= 0``, the correction record
+    ``f.corr[rec_row]`` (the largest correction since that record). Returns how many robots'
+    controls changed.
+    """
+    N, n = x.shape
+    for i in range(N):
+        for a in range(n):
+            f.u_nom[i, a] = u[i, a]
+    changed, infeasible = 0, 0
+    for i in range(N):
+        res = filter_robot(i, x, v, u, f)
+        if res == 0:
+            continue
+        if res == 2:
+            infeasible += 1
+        e2 = 0.0
+        for a in range(n):
+            t = u[i, a] - f.u_nom[i, a]
+            e2 += t * t
+        if e2 == 0.0:
+            continue
+        e = math.sqrt(e2)
+        changed += 1
+        f.acted[i] += 1
+        if e > f.stats[_MAXCORR]:
+            f.stats[_MAXCORR] = e
+        if rec_row >= 0 and e > f.corr[rec_row, i]:
+            f.corr[rec_row, i] = e
+    f.stats[_INTERV] += changed
+    f.stats[_STEPS] += 1
+    if changed:
+        f.stats[_STEPS_I] += 1
+    if infeasible:
+        f.stats[_INF_STEPS] += 1
+        f.stats[_INF_ROBOTS] += infeasible
+    return changed
+
+
+# ---- from a trajectory ----------------------------------------------------------------------------
+def min_pair_distance(positions: np.ndarray, chunk: int = 256) -> tuple[float, np.ndarray]:
+    """Smallest distance between two robots over a trajectory, and its per-record minimum.
+
+    Parameters
+    ----------
+    positions : (T, N, n) array
+        Recorded positions (any units; the result is in the same units).
+
+    Returns
+    -------
+    (float, (T,) array)
+        The minimum over the run (``inf`` for N < 2) and at each record.
+    """
+    P = np.asarray(positions, dtype=float)
+    T, N = P.shape[:2]
+    if N < 2:
+        return math.inf, np.full(T, np.inf)
+    iu, ju = np.triu_indices(N, 1)
+    per = np.empty(T)
+    for t0 in range(0, T, chunk):
+        block = P[t0:t0 + chunk]
+        d = np.linalg.norm(block[:, iu] - block[:, ju], axis=-1)
+        per[t0:t0 + chunk] = d.min(axis=1)
+    return float(per.min()), per
