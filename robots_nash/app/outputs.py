@@ -35,11 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model.safety import min_pair_distance
 from ..sim.record import RunRecord
 from . import plots, tables
 
 __all__ = ["OutputBatch", "RUN_FILES", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch", "run_summary",
-           "table_md", "versions", "write_npz", "write_run_outputs"]
+           "safety_summary", "table_md", "versions", "write_npz", "write_run_outputs"]
 
 #: The file names ``run`` writes (besides the optional video).
 RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
@@ -249,9 +250,45 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
     }
     if theory_paper_constants is not None:
         out["theory_paper_constants"] = theory_paper_constants
+    if getattr(setup.scenario, "safety", None) is not None:
+        out["safety"] = safety_summary(setup, record)
     out["wall_time_s"] = float(wall_time_s)
     out["versions"] = versions()
     return json_safe(out)
+
+
+def safety_summary(setup, record: RunRecord) -> dict:
+    """The ``safety`` entry of ``summary.json`` (a scenario with a ``[safety]`` table, enabled or not).
+
+    Distances in metres (strategy units times ``plant.scale``), from the recorded trajectory
+    (``record_every`` decimates it); corrections in strategy units / s^2. ``contacts`` is MuJoCo's
+    robot-robot contact count (a MuJoCo plant with ``plant.collisions = true``; else None).
+    """
+    cfg, scale = setup.scenario.safety, float(setup.scenario.plant.scale)
+    dmin, per = min_pair_distance(record.positions)
+    at = int(np.argmin(per)) if per.size else 0
+    D = cfg.min_distance_m
+    out = {"enabled": bool(cfg.enabled), "min_distance_m": D, "min_pair_distance_m": dmin * scale,
+           "min_pair_distance_time_s": float(record.times_s[at]) if per.size else None,
+           "records_closer_than_min_distance": int(np.count_nonzero(per * scale < D))}
+    log = record.safety
+    stats = log.stats if log is not None else {}
+    out["interventions"] = {"robot_steps": stats.get("interventions", 0),
+                            "steps": stats.get("steps_with_interventions", 0),
+                            "per_robot": log.interventions if log is not None else [0] * record.n_agents}
+    out["max_correction"] = stats.get("max_correction", 0.0)
+    out["infeasible_steps"] = stats.get("infeasible_steps", 0)
+    out["infeasible_robot_steps"] = stats.get("infeasible_robot_steps", 0)
+    ne = record.nash_equilibrium
+    if ne is not None:
+        dev = np.linalg.norm(record.final_positions - ne, axis=-1) * scale
+        gaps = np.linalg.norm(ne[:, None] - ne[None], axis=-1) * scale
+        iu, ju = np.triu_indices(len(ne), 1)
+        close = [[int(i), int(j)] for i, j in zip(iu, ju) if gaps[i, j] < D]
+        out.update(final_deviation_from_ne_m=dev, final_deviation_from_ne_max_m=float(dev.max()),
+                   ne_pairs_closer_than_min_distance=close)
+    out["contacts"] = record.meta.get("contacts")
+    return out
 
 
 def _summary_text(summary: dict) -> str:
@@ -276,7 +313,8 @@ def _trajectory_arrays(record: RunRecord) -> dict[str, np.ndarray]:
             "estimate_times": record.estimate_times_s, "event_agents": record.events.agents,
             "event_times": record.events.times_s,
             "nash_equilibrium": np.full(record.positions.shape[1:], np.nan) if ne is None else ne,
-            "dt_s": np.float64(record.dt_s)}
+            "dt_s": np.float64(record.dt_s),
+            **({} if record.safety is None else {"safety_corrections": record.safety.corrections})}
 
 
 def _write_trajectory_to(path: Path, record: RunRecord) -> None:

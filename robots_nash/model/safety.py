@@ -296,12 +296,12 @@ def project_polytope(G, c, m, d, y, act, lam, gram, r, z, tol):
             it += 1
             for j in range(q):
                 aj = act[j]
-                for l in range(j + 1):
-                    al = act[l]
+                for jj in range(j + 1):
+                    al = act[jj]
                     g = 0.0
                     for a in range(d):
                         g += G[aj, a] * G[al, a]
-                    gram[j, l] = g
+                    gram[j, jj] = g
                 g = 0.0
                 for a in range(d):
                     g += G[aj, a] * G[p, a]

@@ -65,6 +65,7 @@ class MuJoCoPlant:
         shape = (self.n_agents, self.dim)
         self._x, self._v, self._a = np.zeros(shape), np.zeros(shape), np.zeros(shape)
         self.hook_reason = ""
+        self._contacts = np.zeros(3, dtype=np.int64)  # substeps with contacts, contacts summed, most at once
         self.reset(self._x, self._v)
 
     @classmethod
@@ -86,6 +87,7 @@ class MuJoCoPlant:
         x0 = check_state_shape("x0", x0, self.n_agents, self.dim)
         v0 = check_state_shape("v0", v0, self.n_agents, self.dim)
         mujoco.mj_resetData(self.model, self.data)
+        self._contacts[:] = 0
         self._qpos[...] = self.scale * x0 + self.offset
         self._qvel[...] = self.scale * v0
         mujoco.mj_forward(self.model, self.data)
@@ -127,7 +129,25 @@ class MuJoCoPlant:
         ParameterError
             If ``dt`` is not a positive integer multiple of ``model.opt.timestep``.
         """
-        mujoco.mj_step(self.model, self.data, self._substeps(dt))
+        n = self._substeps(dt)
+        if self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
+            mujoco.mj_step(self.model, self.data, n)
+            return
+        for _ in range(n):  # one at a time, to count the robot-robot contacts of every substep
+            mujoco.mj_step(self.model, self.data)
+            k = int(self.data.ncon)
+            self._contacts[0] += k > 0
+            self._contacts[1] += k
+            self._contacts[2] = max(self._contacts[2], k)
+
+    def contact_stats(self) -> dict | None:
+        """Robot-robot contacts since the last :meth:`reset` (the floor never collides), or None when
+        the scene has no collisions: ``contact_substeps`` (MuJoCo steps with at least one contact),
+        ``contacts`` (contacts summed over steps), ``max_simultaneous``."""
+        if self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
+            return None
+        c = self._contacts
+        return {"contact_substeps": int(c[0]), "contacts": int(c[1]), "max_simultaneous": int(c[2])}
 
     def _substeps(self, dt: float) -> int:
         h = self.model.opt.timestep

@@ -407,6 +407,7 @@ def cross_check(s: Scenario) -> list[str]:
                    f"coordinate), got {len(off)}")
     if n_game is not None and n_game > MAX_AGENTS:
         out.append(f"game: expected at most {MAX_AGENTS} agents, got {n_game}")
+    out += s.safety.problems(dim) if s.safety is not None else []
     if s.faults is not None and steps <= MAX_STEPS:
         d = s.faults.delay_steps
         longest = max(d) if isinstance(d, list) else d

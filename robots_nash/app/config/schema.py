@@ -18,8 +18,8 @@ __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotCo
            "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN", "MAX_NAME_CHARS", "MAX_PROBLEMS",
            "MAX_STEPS", "MIN_QUANTUM", "Name", "NonNegNumbers", "NumberList", "Numbers", "OutputConfig",
            "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES",
-           "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig", "SECTIONS", "Scenario", "ScenarioError",
-           "SimulationConfig", "StarGraph", "Weight"]
+           "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig", "SECTIONS", "SafetyConfig", "Scenario",
+           "ScenarioError", "SimulationConfig", "StarGraph", "Weight"]
 
 
 #: Largest accepted number of agents. Memory of a run grows as ``estimate_frames * N^2 * n``.
@@ -365,6 +365,35 @@ class OutputConfig(_Section):
     height: int = Field(480, ge=16, le=720)
 
 
+class SafetyConfig(_Section):
+    """``[safety]``: the barrier-certificate safety filter (:mod:`robots_nash.model.safety`); absent = none.
+
+    Distances are in metres (strategy units times ``plant.scale``); the walls are the top camera's
+    visible rectangle (what the video shows) moved ``arena_margin_m`` inwards.
+    """
+
+    enabled: bool = True
+    min_distance_m: float = Field(gt=0, le=1e3, description="smallest allowed distance between robot centres (m)")
+    arena_margin_m: float = Field(0.0, ge=0, le=1e3, description="walls this far inside the visible arena (m)")
+    walls: bool = Field(True, description="keep the robots inside the arena")
+    k0: float = Field(4.0, gt=0, le=MAX_GAIN, description="barrier gain on h (1/s^2)")
+    k1: float = Field(4.0, gt=0, le=MAX_GAIN, description="barrier gain on dh/dt (1/s)")
+    sensing_radius_m: float | None = Field(None, gt=0, le=1e4, description="neighbours within this distance "
+                                           "are considered (m); default 5 min_distance_m")
+    swerve: float = Field(1.0, ge=0, le=MAX_GAIN, description="keep-right gain breaking head-on symmetry (1/s)")
+
+    def problems(self, dim: int) -> list[str]:
+        """Rules spanning several fields (``"path: expected ..., got ..."``), for a game of dimension ``dim``."""
+        out = []
+        if dim != 2:
+            out.append(f"safety: expected a planar game (2-D strategies: the filter keeps robots apart in the "
+                       f"plane; 1-D robots ride rails of their own), got {dim}-D strategies")
+        if self.sensing_radius_m is not None and not self.sensing_radius_m > self.min_distance_m:
+            out.append(f"safety.sensing_radius_m: expected > safety.min_distance_m = {self.min_distance_m:g}, "
+                       f"got {self.sensing_radius_m:g}")
+        return out
+
+
 class Scenario(_Section):
     """A whole scenario file."""
 
@@ -378,6 +407,7 @@ class Scenario(_Section):
     plant: PlantConfig = PlantConfig()
     output: OutputConfig = OutputConfig()
     faults: FaultsConfig | None = None
+    safety: SafetyConfig | None = None
 
     @model_validator(mode="after")
     def _defaults(self) -> Scenario:
@@ -398,6 +428,6 @@ class Scenario(_Section):
 
 SECTIONS = {"simulation": SimulationConfig, "rule": RuleConfig,
             "communication": CommunicationConfig, "plant": PlantConfig, "output": OutputConfig,
-            "faults": FaultsConfig}
+            "faults": FaultsConfig, "safety": SafetyConfig}
 
 

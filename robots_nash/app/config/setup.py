@@ -15,6 +15,7 @@ from ...model.games import CournotGame, CoverageGame, Game
 from ...model.graphs import Graph
 from ...model.nash import NashResult, solve_nash
 from ...model.network import Faults
+from ...model.safety import SafetyFilter
 from ...model.theory import Constants, TheoryReport, estimate_constants, theory_report
 from ...sim.plant import IdealPlant, Plant
 from ...sim.record import RunRecord
@@ -179,7 +180,8 @@ class Setup:
                           duration_s=sim.duration_s if duration_s is None else duration_s,
                           dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
                           nash_equilibrium=self.nash.x, record_every=sim.record_every,
-                          estimate_frames=sim.estimate_frames, kink=rule.kink, faults=self.faults())
+                          estimate_frames=sim.estimate_frames, kink=rule.kink, faults=self.faults(),
+                          safety=self.safety_filter(plant))
 
     def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
             duration_s: float | None = None, progress=None,
@@ -187,6 +189,48 @@ class Setup:
         """Simulate the scenario to the end (optionally with another scheme / plant / horizon)."""
         return finish(self.simulation(scheme=scheme, plant=plant, duration_s=duration_s), progress=progress,
                       raise_on_divergence=raise_on_divergence)
+
+    def safety_filter(self, plant: Plant | None = None) -> SafetyFilter | None:
+        """The ``[safety]`` table as a :class:`~robots_nash.model.safety.SafetyFilter` in strategy units
+        (None when absent or ``enabled = false``).
+
+        Metres become strategy units through ``plant.scale``. The walls are the visible rectangle of
+        camera ``top`` of the scene the MuJoCo plant builds (``plant``'s own scene, or one built from
+        ``[plant]`` for the ideal plant), ``arena_margin_m`` inside it; ``plant.ctrl_limit`` enters the
+        QP for a MuJoCo plant (where the motors saturate). Raises :class:`ScenarioError` when the margin
+        leaves no arena.
+        """
+        cfg = self.scenario.safety
+        if cfg is None or not cfg.enabled:
+            return None
+        scale = self.scenario.plant.scale
+        lo = hi = None
+        if cfg.walls:
+            lo, hi = self.arena(plant, cfg.arena_margin_m)
+        mujoco = plant is not None and hasattr(plant, "scene")
+        limit = self.scenario.plant.ctrl_limit if mujoco else None
+        radius = None if cfg.sensing_radius_m is None else cfg.sensing_radius_m / scale
+        return SafetyFilter(min_distance=cfg.min_distance_m / scale, k0=cfg.k0, k1=cfg.k1, sensing_radius=radius,
+                            arena_lo=lo, arena_hi=hi, ctrl_limit=limit, swerve=cfg.swerve)
+
+    def arena(self, plant: Plant | None = None, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The walls ``(lo, hi)`` (n,) in strategy units: camera ``top``'s visible rectangle (the video's
+        frame, 16:9) of ``plant``'s scene (or of the scene ``[plant]`` describes), ``margin_m`` inside."""
+        scene = getattr(plant, "scene", None)
+        if scene is None:
+            scene = self.make_plant("mujoco").scene
+        from ...physics.scene import TOP_ASPECT  # lazy: MuJoCo only when asked for
+
+        half = np.array([scene.arena_half_size_m * TOP_ASPECT, scene.arena_half_size_m])[:scene.dim]
+        if margin_m >= half.min():
+            raise ScenarioError(self.source, [
+                f"safety.arena_margin_m: expected less than half the arena's smaller side ({half.min():.4g} m; "
+                f"the visible area is {2 * half[0]:.4g} m x {2 * half[-1]:.4g} m, see plant.arena_half_size_m), "
+                f"got {margin_m:g}"])
+        c = np.asarray(scene.arena_center_m, dtype=float)[:scene.dim]
+        lo = (c - half + margin_m - scene.offset) / scene.scale
+        hi = (c + half - margin_m - scene.offset) / scene.scale
+        return lo, hi
 
     def faults(self) -> Faults | None:
         """The ``[faults]`` table as :class:`~robots_nash.model.network.Faults` (None when absent)."""
@@ -388,8 +432,10 @@ def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
     if problems:
         raise ScenarioError(source, problems)
     nash = _solve(game, scenario.simulation.seed, source)
-    return Setup(scenario=scenario, source=source, game=game, graph=graph,
-                 x0=game.default_x0(), nash=nash)
+    setup = Setup(scenario=scenario, source=source, game=game, graph=graph, x0=game.default_x0(), nash=nash)
+    if scenario.safety is not None and scenario.safety.enabled and scenario.safety.walls:
+        setup.arena(None, scenario.safety.arena_margin_m)  # refuses a margin that leaves no arena, up front
+    return setup
 
 
 def load_setup(path: str | Path, overrides: Sequence[str] = ()) -> Setup:
