@@ -1,0 +1,237 @@
+"""The barrier-certificate safety filter (issue 14): the QP against scipy, the barrier along real
+trajectories, bit-identity when nothing binds, the head-on swap, MuJoCo contacts, bad input."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from robots_nash import CoverageGame, Simulation, graphs, solve_nash
+from robots_nash.app.config import ScenarioError, load_setup
+from robots_nash.app.outputs import run_summary, write_run_outputs
+from robots_nash.errors import ParameterError
+from robots_nash.model.communication import make_scheme
+from robots_nash.model.safety import STAT_FIELDS, SafetyFilter, filter_controls, filter_robot, min_pair_distance
+
+ROOT = Path(__file__).parent.parent
+CROWDED = ROOT / "scenarios" / "coverage_crowded.toml"
+
+
+def rows_of(i, x, v, f: SafetyFilter):
+    """Robot i's QP rows ``G u >= c`` written out from the barrier conditions (not the filter's code)."""
+    G, c = [], []
+    for j in range(len(x)):
+        p, w = x[i] - x[j], v[i] - v[j]
+        if j == i or p @ p > f.radius ** 2:
+            continue
+        h, hd = p @ p - f.min_distance ** 2, 2 * p @ w
+        # half of  hdd + k1 hd + k0 h >= 0  with  hdd = 2 |w|^2 + 2 p.(u_i - u_j)
+        G.append(2 * p)
+        c.append(0.5 * (-2 * w @ w - f.k1 * hd - f.k0 * h))
+    if f.arena_lo is not None:
+        for a in range(x.shape[1]):
+            e = np.eye(x.shape[1])[a]
+            G.append(-e)  # h = hi - x: -u - k1 v + k0 (hi - x) >= 0
+            c.append(f.k1 * v[i, a] - f.k0 * (f.arena_hi[a] - x[i, a]))
+            G.append(e)  # h = x - lo: u + k1 v + k0 (x - lo) >= 0
+            c.append(-f.k1 * v[i, a] - f.k0 * (x[i, a] - f.arena_lo[a]))
+    return np.array(G).reshape(-1, x.shape[1]), np.array(c)
+
+
+def scipy_qp(u0, G, c, limit):
+    """min |u - u0|^2 s.t. G u >= c, |u|_inf <= limit, by SLSQP; None when SLSQP ends infeasible.
+
+    SLSQP's "positive directional derivative in linesearch" at an optimum counts as success."""
+    bounds = None if limit is None else [(-limit, limit)] * len(u0)
+    best = None
+    for start in (u0, np.zeros_like(u0)):
+        res = minimize(lambda u: (u - u0) @ (u - u0), start, jac=lambda u: 2 * (u - u0), method="SLSQP",
+                       bounds=bounds, constraints=[{"type": "ineq", "fun": lambda u: G @ u - c, "jac": lambda u: G}],
+                       options={"ftol": 1e-15, "maxiter": 2000})
+        if res.status in (0, 8) and (G @ res.x - c).min(initial=0) > -1e-9 and (best is None or res.fun < best.fun):
+            best = res
+    return None if best is None else best.x
+
+
+def random_state(rng, N=6, spread=0.6):
+    x = rng.uniform(-spread, spread, size=(N, 2))
+    v = rng.normal(scale=0.8, size=(N, 2))
+    u = rng.normal(scale=2.0, size=(N, 2))
+    return x, v, u
+
+
+@pytest.mark.parametrize("limit", [None, 3.0])
+def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit):
+    rng = np.random.default_rng(7)
+    f = SafetyFilter(min_distance=0.35, k0=2.0, k1=3.0, sensing_radius=1.0, arena_lo=(-0.7, -0.7),
+                     arena_hi=(0.7, 0.7), ctrl_limit=limit, swerve=0.0)
+    form = f.compiled_form(6, 2, 1)
+    solved = changed = 0
+    for _ in range(40):
+        x, v, u0 = random_state(rng)
+        for i in range(6):
+            u = u0.copy()
+            status = filter_robot(i, x, v, u, form)
+            assert np.all(np.isfinite(u))
+            G, c = rows_of(i, x, v, f)
+            ref = scipy_qp(u0[i], G, c, limit)
+            if status == 2:  # the filter found it infeasible: SLSQP must not find a feasible point either
+                assert ref is None or (G @ ref - c).min() < -1e-7
+                continue
+            assert ref is not None
+            np.testing.assert_allclose(u[i], ref, atol=1e-6)
+            assert (G @ u[i] - c).min(initial=0) > -1e-9
+            solved += 1
+            changed += status == 1
+    assert solved > 150 and changed > 80  # most problems were feasible, many needed a correction
+
+
+def test_infeasible_qp_falls_back_to_the_least_violating_control_and_is_counted():
+    # robot 1 sits between robots 0 and 2, both rushing at it: no acceleration meets both rows
+    x = np.array([[-0.36, 0.0], [0.0, 0.0], [0.36, 0.0]])
+    v = np.array([[1.0, 0.0], [0.0, 0.0], [-1.0, 0.0]])
+    u = np.zeros((3, 2))
+    f = SafetyFilter(min_distance=0.35, ctrl_limit=1.0, swerve=0.0)
+    form = f.compiled_form(3, 2, 1)
+    assert filter_robot(1, x, v, u.copy(), form) == 2
+    filter_controls(x, v, u, form, 0)
+    stats = dict(zip(STAT_FIELDS, form.stats))
+    assert stats["infeasible_steps"] == 1 and stats["infeasible_robot_steps"] >= 1
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0 + 1e-12)
+    # the fallback: min |u - u0|^2 + w sum_k s_k^2 over the box, rows with unit normals (scipy, L-BFGS-B)
+    G, c = rows_of(1, x, v, f)
+    n = np.linalg.norm(G, axis=1)
+    Gn, cn = G / n[:, None], c / n
+    obj = lambda w: w @ w + f.slack_weight * np.sum(np.maximum(cn - Gn @ w, 0) ** 2)  # noqa: E731
+    res = minimize(obj, np.zeros(2), method="L-BFGS-B", bounds=[(-1, 1)] * 2, options={"ftol": 1e-15, "gtol": 1e-12})
+    np.testing.assert_allclose(u[1], res.x, atol=1e-6)
+
+
+def two_robot_swap(swerve, offset=0.0, duration=15.0):
+    game = CoverageGame(targets=[[1.0, 0.0], [-1.0, 0.0]], beta=0.5, gamma=1.0, kappa=0.0,
+                        x0=[[-1.0, offset], [1.0, 0.0]])
+    sim = Simulation(game, graphs.complete(2), k=3, alpha=3, scheme=make_scheme("continuous"), duration_s=duration,
+                     dt_s=0.01, nash_equilibrium=solve_nash(game).x,
+                     safety=SafetyFilter(min_distance=0.3, swerve=swerve))
+    sim.run()
+    return sim.record()
+
+
+def test_head_on_swap_passes_with_the_keep_right_rule_and_deadlocks_without():
+    rec = two_robot_swap(swerve=1.0)
+    p = rec.positions
+    assert p[0, 0, 0] < p[0, 1, 0] and p[-1, 0, 0] > p[-1, 1, 0]  # past each other
+    assert rec.final_error < 1e-3  # and on their targets
+    assert min_pair_distance(p)[0] >= 0.3 * (1 - 1e-6)
+    # robot 0 (moving +x) went to its right (-y), robot 1 (moving -x) to its right (+y)
+    mid = np.argmax(np.abs(p[:, 0, 1]))
+    assert p[mid, 0, 1] < 0 < p[mid, 1, 1]
+    stuck = two_robot_swap(swerve=0.0).positions[-1]  # exactly symmetric: the barrier alone stops them
+    assert stuck[0, 0] < stuck[1, 0] and abs(stuck[1, 0] - stuck[0, 0] - 0.3) < 1e-6
+
+
+def crossing(safety, N=4, duration=12.0):
+    """N robots on a circle swap to the antipodal points' neighbourhood (all paths cross the centre)."""
+    th = 2 * np.pi * np.arange(N) / N + 0.3
+    x0 = 1.2 * np.c_[np.cos(th), np.sin(th)]
+    game = CoverageGame(targets=-0.25 * x0 / 1.2, beta=0.3, gamma=1.0, kappa=0.3, x0=x0)
+    sim = Simulation(game, graphs.ring(N), k=3, alpha=3, scheme=make_scheme("event"), duration_s=duration,
+                     dt_s=0.01, nash_equilibrium=solve_nash(game).x, safety=safety)
+    sim.run()
+    return sim
+
+
+def test_the_barrier_holds_at_every_recorded_step_from_the_trajectory():
+    f = SafetyFilter(min_distance=0.4, k0=1.0, k1=2.0, arena_lo=(-1.3, -1.3), arena_hi=(1.3, 1.3))
+    sim = crossing(f)
+    rec = sim.record()
+    P = rec.positions  # recomputed from the recorded positions, not the filter's bookkeeping
+    d = np.linalg.norm(P[:, :, None] - P[:, None], axis=-1) + np.eye(P.shape[1]) * 1e9
+    assert d.min() >= 0.4 * (1 - 1e-4)  # stated tolerance: 1e-4 D (the sampled, zero-order-hold loop)
+    assert np.all(P >= -1.3 - 1e-4) and np.all(P <= 1.3 + 1e-4)
+    assert sim.safety_stats["infeasible_steps"] == 0 and sim.safety_stats["interventions"] > 0
+    # without the filter the same robots come far closer
+    assert min_pair_distance(crossing(None).record().positions)[0] < 0.2
+    # the record tells a renderer when the filter acted on which robot
+    corr = rec.safety.corrections
+    assert corr.shape == (len(rec.times_s), 4) and np.all(corr >= 0)
+    assert (corr > 0).any() and corr.max() == pytest.approx(sim.safety_stats["max_correction"])
+
+
+def test_safety_on_with_nothing_binding_is_bit_identical_to_safety_off():
+    runs = []
+    base = ["simulation.plant='ideal'", "simulation.duration_s=10"]
+    for extra in ([], ["safety.min_distance_m=0.01", "safety.sensing_radius_m=0.02"]):
+        sim = load_setup(ROOT / "scenarios" / "coverage.toml", base + extra).simulation()
+        sim.run()
+        runs.append(sim.record())
+    off, on = runs
+    assert min_pair_distance(off.positions)[0] > 0.02  # nothing came near: the filter never acted
+    assert on.safety.stats["interventions"] == 0 and off.safety is None and on.meta["safety"]["walls"]
+    assert np.array_equal(off.positions, on.positions) and np.array_equal(off.velocities, on.velocities)
+    assert np.array_equal(off.events.agents, on.events.agents) and np.array_equal(off.estimates, on.estimates)
+
+
+def test_crowded_scenario_in_mujoco_has_no_contacts_with_the_filter_and_contacts_without():
+    out = {}
+    for enabled in ("true", "false"):
+        setup = load_setup(CROWDED, [f"safety.enabled={enabled}", "simulation.duration_s=8"])
+        sim = setup.simulation()
+        sim.run()
+        out[enabled] = sim.record()
+    on, off = out["true"], out["false"]
+    assert on.meta["contacts"]["contacts"] == 0 and off.meta["contacts"]["contacts"] > 0
+    assert min_pair_distance(on.positions)[0] >= 0.35 * (1 - 1e-2)
+    assert min_pair_distance(off.positions)[0] < 0.16  # two robot radii: they touched
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "robots_nash", *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_summary_reports_safety(tmp_path):
+    setup = load_setup(CROWDED, ["simulation.plant='ideal'", "simulation.duration_s=6"])
+    rec = setup.run()
+    s = json.loads(json.dumps(run_summary(setup, rec, theory={}, wall_time_s=0.0)))["safety"]
+    assert s["min_pair_distance_m"] == pytest.approx(min_pair_distance(rec.positions)[0])
+    assert s["enabled"] is True and s["interventions"]["robot_steps"] > 0 and s["max_correction"] > 0
+    assert len(s["final_deviation_from_ne_m"]) == 6 and s["ne_pairs_closer_than_min_distance"]
+    assert s["contacts"] is None  # the ideal plant has no contacts to count
+    write_run_outputs(tmp_path, setup, rec, {})
+    traj = np.load(tmp_path / "trajectory.npz")
+    assert traj["safety_corrections"].shape == traj["times"].shape + (6,)
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("safety.min_distance_m=-0.3", "safety.min_distance_m: expected"),
+    ("safety.sensing_radius_m=0.2", "safety.sensing_radius_m: expected > safety.min_distance_m"),
+    ("safety.arena_margin_m=2.5", "safety.arena_margin_m: expected less than half"),
+    ("safety.k0=0", "safety.k0: expected"),
+    ("safety.speed=1", "safety.speed"),
+])
+def test_bad_safety_input_names_the_field(override, message):
+    with pytest.raises(ScenarioError, match=message.replace(".", r"\.").replace("(", r"\(")):
+        load_setup(CROWDED, [override])
+
+
+def test_bad_safety_input_exits_2_and_writes_nothing(tmp_path):
+    res = cli("run", CROWDED, "--out", tmp_path / "o", "--no-video", "--set", "safety.min_distance_m=-0.3")
+    assert res.returncode == 2 and "safety.min_distance_m: expected" in res.stderr and not (tmp_path / "o").exists()
+
+
+def test_safety_needs_a_planar_game_and_valid_numbers():
+    with pytest.raises(ScenarioError, match="safety: expected a planar game"):
+        load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["safety.min_distance_m=0.5"])
+    for kwargs in ({"min_distance": 0.0}, {"min_distance": 1.0, "sensing_radius": 0.5},
+                   {"min_distance": 1.0, "k1": -1}, {"min_distance": 1.0, "arena_lo": (0, 0)},
+                   {"min_distance": 1.0, "arena_lo": (1, 0), "arena_hi": (0, 1)}):
+        with pytest.raises(ParameterError):
+            SafetyFilter(**kwargs)
+    game = CoverageGame.demo()
+    with pytest.raises(ParameterError, match="safety"):
+        Simulation(game, graphs.ring(8), k=3, alpha=3, scheme=make_scheme("event"), duration_s=1, dt_s=0.01,
+                   safety={"min_distance": 0.3})
