@@ -59,8 +59,8 @@ __all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "STAT_FIELDS", "SafetyFilter", 
 FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
 #: The entries of ``SafetyForm.stats``.
 STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", "infeasible_robot_steps",
-               "max_correction", "min_sensed_distance", "steps")
-_INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS = range(7)
+               "max_correction", "min_sensed_distance", "steps", "qp_iterations")
+_INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS = range(8)
 _TOL = 1e-12  # violation tolerance of a unit-normal row, relative to the problem's scale
 _DEP = 1e-14  # below this |z|^2 a row is taken as dependent on the active ones (unit normals)
 
@@ -161,8 +161,9 @@ class SafetyForm(NamedTuple):
         Steps at which the filter changed each robot's control.
     stats : (len(STAT_FIELDS),)
         See :data:`STAT_FIELDS` (``min_sensed_distance`` over pairs within the sensing radius).
-    G, c : (M, d) rows and (M,) right-hand sides of one robot's QP; y, y0 : (d,) its unknowns and
-    centre; act : (d,) int64; lam, r, z : (d,); gram : (d, d); nbr : (N,) int64: scratch.
+    G, c : (M, n) rows and (M,) right-hand sides of one robot's QP; y, y0 : (d,) its unknowns (the
+    control, then the fallback's slacks) and centre; act : (d,) int64; lam, r, z, wv : (d,);
+    gram : (d, d) (a Cholesky factor); nbr : (N,) int64: scratch.
     """
 
     on: bool
@@ -189,20 +190,22 @@ class SafetyForm(NamedTuple):
     r: np.ndarray
     z: np.ndarray
     gram: np.ndarray
+    wv: np.ndarray
     nbr: np.ndarray
 
 
 def _form(on, D, k0, k1, radius, walls, lo, hi, ulim, swerve, weight, N, n, n_rec) -> SafetyForm:
     M = (N - 1) + 4 * n if on else 1
-    d = n + (N - 1) + 2 * n if on else 1
+    d = max(n + (N - 1) + 2 * n, M) if on else 1
     stats = np.zeros(len(STAT_FIELDS))
     stats[_MINDIST] = np.inf
     return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(radius) ** 2, bool(walls),
                       np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float), float(ulim),
                       float(swerve), 1.0 / math.sqrt(weight), np.zeros((N, n) if on else (1, 1)),
                       np.zeros((n_rec, N) if on else (1, 1)), np.zeros(N if on else 1, dtype=np.int64), stats,
-                      np.zeros((M, d)), np.zeros(M), np.zeros(d), np.zeros(d), np.zeros(d, dtype=np.int64),
-                      np.zeros(d), np.zeros(d), np.zeros(d), np.zeros((d, d)), np.zeros(N if on else 1, dtype=np.int64))
+                      np.zeros((M, n)), np.zeros(M), np.zeros(d), np.zeros(d), np.zeros(d, dtype=np.int64),
+                      np.zeros(d), np.zeros(d), np.zeros(d), np.zeros((d, d)), np.zeros(d),
+                      np.zeros(N if on else 1, dtype=np.int64))
 
 
 def safety_off(n: int) -> SafetyForm:
@@ -212,59 +215,61 @@ def safety_off(n: int) -> SafetyForm:
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------
 @njit
-def _chol_solve(A, b, q):
-    """Solve ``A x = b`` in place (``b`` becomes ``x``) for the SPD leading q x q block of ``A``
-    (its lower triangle; overwritten by the Cholesky factor)."""
-    for j in range(q):
-        s = A[j, j]
-        for k in range(j):
-            s -= A[j, k] * A[j, k]
-        s = math.sqrt(max(s, 1e-300))
-        A[j, j] = s
-        for i in range(j + 1, q):
-            t = A[i, j]
-            for k in range(j):
-                t -= A[i, k] * A[j, k]
-            A[i, j] = t / s
-    for i in range(q):
-        t = b[i]
-        for k in range(i):
-            t -= A[i, k] * b[k]
-        b[i] = t / A[i, i]
-    for i in range(q - 1, -1, -1):
-        t = b[i]
-        for k in range(i + 1, q):
-            t -= A[k, i] * b[k]
-        b[i] = t / A[i, i]
-
-
-@njit
-def _slack(G, c, k, d, y):
-    """``c_k - G_k . y`` (> 0: row k violated)."""
+def _slack(G, c, k, n, ms, soft, y):
+    """``c_k - row_k . y`` (> 0: row k violated); rows ``k < ms`` carry ``soft`` at column ``n + k``."""
     s = c[k]
-    for a in range(d):
+    for a in range(n):
         s -= G[k, a] * y[a]
+    if k < ms:
+        s -= soft * y[n + k]
     return s
 
 
 @njit
-def project_polytope(G, c, m, d, y, act, lam, gram, r, z, tol):
-    """Project ``y`` (its first ``d`` entries) onto ``{y : G[k, :d] . y >= c[k], k < m}``, in place.
+def _dot(G, j, k, n, ms, soft):
+    """``row_j . row_k`` (with the implicit slack columns)."""
+    g = 0.0
+    for a in range(n):
+        g += G[j, a] * G[k, a]
+    if j == k and j < ms:
+        g += soft * soft
+    return g
 
-    Goldfarb-Idnani's dual active-set method for ``min ||y - y0||^2``: start at the unconstrained
-    minimum ``y0``, add the most violated row, step in the primal along its normal projected off the
-    active rows (and in the dual), dropping an active row whose multiplier would turn negative.
-    Finite; exact up to rounding. Rows should have unit normals (``tol`` is then the accepted
-    violation, in the rows' units).
+
+@njit
+def _refactor(G, n, ms, soft, act, q, L):
+    """``L`` (its leading q x q lower triangle): the Cholesky factor of the active rows' Gram matrix."""
+    for j in range(q):
+        for k in range(j + 1):
+            t = _dot(G, act[j], act[k], n, ms, soft)
+            for i in range(k):
+                t -= L[j, i] * L[k, i]
+            L[j, k] = math.sqrt(max(t, 1e-300)) if k == j else t / L[k, k]
+
+
+@njit
+def project_polytope(G, c, m, n, ms, soft, y, f, tol):
+    """Project ``y`` onto ``{y : row_k . y >= c_k, k < m}`` (Euclidean), in place.
+
+    Row k is ``G[k, :n]`` followed, for ``k < ms``, by ``soft`` at column ``n + k`` (a slack
+    variable of its own): ``y`` has ``n + ms`` entries. Goldfarb-Idnani's dual active-set method for
+    ``min ||y - y0||^2``: start at the unconstrained minimum ``y0``, add the most violated row, step in
+    the primal along its normal projected off the active rows (and in the dual), dropping an active
+    row whose multiplier would turn negative. The active rows' Gram matrix is kept as a Cholesky
+    factor, extended by one row per addition (refactored after a drop). Finite; exact up to
+    rounding. Rows should have (about) unit normals: ``tol`` is then the accepted violation.
 
     Parameters
     ----------
-    G : (M, D) float; c : (M,) float; m, d : int
-        The first ``m`` rows and ``d`` columns are the problem.
-    y : (D,) float
+    G : (M, >= n) float; c : (M,) float
+        Rows and right-hand sides; the first ``m`` are the problem.
+    m, n, ms : int; soft : float
+        Rows, columns of ``G`` used, rows with a slack column, the slack coefficient.
+    y : (>= n + ms,) float
         The centre ``y0`` on entry, the projection on return.
-    act : (D,) int64; lam, r, z : (D,) float; gram : (D, D) float
-        Scratch (the active rows and their multipliers on return).
+    f : SafetyForm
+        Scratch: ``act`` (active rows), ``lam`` (their multipliers), ``gram`` (the factor), ``r``,
+        ``z``, ``wv``.
     tol : float
         Rows violated by at most this count as met.
 
@@ -274,14 +279,15 @@ def project_polytope(G, c, m, d, y, act, lam, gram, r, z, tol):
         ``FEASIBLE``, ``INFEASIBLE`` (a violated row is implied infeasible by the active ones) or
         ``FALLBACK`` (the iteration cap was hit: a safeguard that the method's finiteness makes dead).
     """
+    act, lam, L, r, z, wv = f.act, f.lam, f.gram, f.r, f.z, f.wv
     q = 0
-    cap = 8 * (m + d) + 16
+    cap = 8 * (m + n) + 16
     it = 0
     while it < cap:
         it += 1
         p, worst = -1, tol
         for k in range(m):
-            s = _slack(G, c, k, d, y)
+            s = _slack(G, c, k, n, ms, soft, y)
             if s > worst:
                 active = False
                 for j in range(q):
@@ -290,35 +296,37 @@ def project_polytope(G, c, m, d, y, act, lam, gram, r, z, tol):
                 if not active:
                     p, worst = k, s
         if p < 0:
+            f.stats[_ITERS] += it
             return FEASIBLE
         lp = 0.0
+        gp2 = _dot(G, p, p, n, ms, soft)
         while it < cap:
             it += 1
-            for j in range(q):
-                aj = act[j]
-                for jj in range(j + 1):
-                    al = act[jj]
-                    g = 0.0
-                    for a in range(d):
-                        g += G[aj, a] * G[al, a]
-                    gram[j, jj] = g
-                g = 0.0
-                for a in range(d):
-                    g += G[aj, a] * G[p, a]
-                r[j] = g
-            _chol_solve(gram, r, q)
-            zz = 0.0
-            gp2 = 0.0
-            for a in range(d):
+            for j in range(q):  # wv = L^-1 N^T g_p, r = L^-T wv = (N^T N)^-1 N^T g_p
+                t = _dot(G, act[j], p, n, ms, soft)
+                for i in range(j):
+                    t -= L[j, i] * wv[i]
+                wv[j] = t / L[j, j]
+            for j in range(q - 1, -1, -1):
+                t = wv[j]
+                for i in range(j + 1, q):
+                    t -= L[i, j] * r[i]
+                r[j] = t / L[j, j]
+            zz = 0.0  # z = g_p - N r; its slack part lives on p and the active rows only
+            for a in range(n):
                 za = G[p, a]
-                gp2 += za * za
                 for j in range(q):
                     za -= r[j] * G[act[j], a]
                 z[a] = za
                 zz += za * za
+            if p < ms:
+                zz += soft * soft
+            for j in range(q):
+                if act[j] < ms:
+                    zz += (r[j] * soft) ** 2
             t1 = np.inf
             if zz > _DEP * gp2:
-                t1 = max(_slack(G, c, p, d, y), 0.0) / zz
+                t1 = max(_slack(G, c, p, n, ms, soft, y), 0.0) / zz
             t2, jd = np.inf, -1
             for j in range(q):
                 if r[j] > 1e-12:
@@ -326,24 +334,32 @@ def project_polytope(G, c, m, d, y, act, lam, gram, r, z, tol):
                     if ratio < t2:
                         t2, jd = ratio, j
             if t1 == np.inf and t2 == np.inf:
+                f.stats[_ITERS] += it
                 return INFEASIBLE
-            if t1 <= t2:
-                for a in range(d):
-                    y[a] += t1 * z[a]
+            t = min(t1, t2)
+            if t1 < np.inf:  # the primal step (none along a dependent row)
+                for a in range(n):
+                    y[a] += t * z[a]
+                if p < ms:
+                    y[n + p] += t * soft
                 for j in range(q):
-                    lam[j] -= t1 * r[j]
-                act[q], lam[q] = p, lp + t1
+                    if act[j] < ms:
+                        y[n + act[j]] -= t * r[j] * soft
+            for j in range(q):
+                lam[j] -= t * r[j]
+            lp += t
+            if t1 <= t2:  # p joins the active set; the factor grows by one row
+                for i in range(q):
+                    L[q, i] = wv[i]
+                L[q, q] = math.sqrt(zz)
+                act[q], lam[q] = p, lp
                 q += 1
                 break
-            if t1 < np.inf:
-                for a in range(d):
-                    y[a] += t2 * z[a]
-            for j in range(q):
-                lam[j] -= t2 * r[j]
-            lp += t2
-            for j in range(jd, q - 1):
+            for j in range(jd, q - 1):  # drop the blocking row and refactor
                 act[j], lam[j] = act[j + 1], lam[j + 1]
             q -= 1
+            _refactor(G, n, ms, soft, act, q, L)
+    f.stats[_ITERS] += it
     return FALLBACK
 
 
@@ -398,7 +414,7 @@ def _box_rows(m, n, f):
     """The ctrl_limit rows ``+-u_a >= -ulim`` after row ``m``; returns the new row count."""
     if f.ulim < np.inf:
         for a in range(n):
-            for b in range(f.G.shape[1]):
+            for b in range(n):
                 f.G[m, b] = 0.0
                 f.G[m + 1, b] = 0.0
             f.G[m, a], f.c[m] = 1.0, -f.ulim
@@ -438,7 +454,7 @@ def filter_robot(i, x, v, u, f):
     tol = _TOL * scale
     viol = False
     for k in range(m):
-        if _slack(G, c, k, n, y) > tol:
+        if _slack(G, c, k, n, 0, 0.0, y) > tol:
             viol = True
             break
     if not viol:
@@ -446,7 +462,7 @@ def filter_robot(i, x, v, u, f):
     if f.swerve > 0.0 and n == 2:  # keep right: see the module docstring
         bx = by = 0.0
         for k in range(pairs):
-            if _slack(G, c, k, n, y) > tol:
+            if _slack(G, c, k, n, 0, 0.0, y) > tol:
                 ex, ey = -G[k, 0], -G[k, 1]  # the unit vector towards the neighbour
                 j = f.nbr[k]
                 close = (v[i, 0] - v[j, 0]) * ex + (v[i, 1] - v[j, 1]) * ey
@@ -457,22 +473,16 @@ def filter_robot(i, x, v, u, f):
         y[1] += by
     for a in range(n):
         f.y0[a] = y[a]
-    status = project_polytope(G, c, m, n, y, f.act, f.lam, f.gram, f.r, f.z, tol)
+    status = project_polytope(G, c, m, n, 0, 0.0, y, f, tol)
     out = 1
-    if status != FEASIBLE:
+    if status != FEASIBLE:  # the barrier rows get slacks (columns n + k), the box stays hard
         out = 2
-        ms = m - (2 * n if f.ulim < np.inf else 0)  # barrier rows get slacks, the box stays hard
-        d = n + ms
-        for k in range(m - 1, -1, -1):  # widen: slack column n + k of barrier row k
-            for b in range(n, d):
-                G[k, b] = 0.0
-            if k < ms:
-                G[k, n + k] = f.soft
+        ms = m - (2 * n if f.ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
         for a in range(n):
             y[a] = f.y0[a]
-        for b in range(n, d):
-            y[b] = 0.0
-        status = project_polytope(G, c, m, d, y, f.act, f.lam, f.gram, f.r, f.z, tol)
+        for k in range(ms):
+            y[n + k] = 0.0
+        status = project_polytope(G, c, m, n, ms, f.soft, y, f, tol)
     ok = status != FALLBACK
     for a in range(n):
         ok = ok and math.isfinite(y[a])
