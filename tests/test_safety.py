@@ -56,6 +56,25 @@ def scipy_qp(u0, G, c, limit):
     return None if best is None else best.x
 
 
+def soft_qp(u0, G, c, f):
+    """The fallback's problem, min |u - u0|^2 + w sum_k s_k^2 s.t. g_k u + s_k >= c_k (unit-normal rows),
+    |u|_inf <= ctrl_limit, as a QP in (u, t = sqrt(w) s) by scipy's SLSQP (L-BFGS-B on the equivalent
+    min |u - u0|^2 + w sum_k (c_k - g_k u)_+^2 stalls 1e-2 off: the objective is too stiff for it)."""
+    n = np.linalg.norm(G, axis=1)
+    Gn, cn = G / n[:, None], c / n
+    m, d = len(cn), len(u0)
+    A = np.hstack([Gn, np.eye(m) / np.sqrt(f.slack_weight)])
+    y0 = np.concatenate([u0, np.zeros(m)])
+    lim = f.ctrl_limit
+    start = np.concatenate([np.clip(u0, -lim, lim) if lim else u0, np.sqrt(f.slack_weight) * np.maximum(cn, 0) + 1])
+    res = minimize(lambda y: (y - y0) @ (y - y0), start, jac=lambda y: 2 * (y - y0), method="SLSQP",
+                   bounds=[(-lim, lim) if lim else (None, None)] * d + [(None, None)] * m,
+                   constraints=[{"type": "ineq", "fun": lambda y: A @ y - cn, "jac": lambda y: A}],
+                   options={"ftol": 1e-15, "maxiter": 2000})
+    assert res.status in (0, 8) and (A @ res.x - cn).min() > -1e-8
+    return res.x[:d]
+
+
 def random_state(rng, N=6, spread=0.6):
     x = rng.uniform(-spread, spread, size=(N, 2))
     v = rng.normal(scale=0.8, size=(N, 2))
@@ -69,7 +88,7 @@ def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit):
     f = SafetyFilter(min_distance=0.35, k0=2.0, k1=3.0, sensing_radius=1.0, arena_lo=(-0.7, -0.7),
                      arena_hi=(0.7, 0.7), ctrl_limit=limit, swerve=0.0)
     form = f.compiled_form(6, 2, 1)
-    solved = changed = 0
+    solved = changed = fallbacks = 0
     for _ in range(40):
         x, v, u0 = random_state(rng)
         for i in range(6):
@@ -80,6 +99,8 @@ def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit):
             ref = scipy_qp(u0[i], G, c, limit)
             if status == 2:  # the filter found it infeasible: SLSQP must not find a feasible point either
                 assert ref is None or (G @ ref - c).min() < -1e-7
+                np.testing.assert_allclose(u[i], soft_qp(u0[i], G, c, f), atol=1e-6)
+                fallbacks += 1
                 continue
             assert ref is not None
             np.testing.assert_allclose(u[i], ref, atol=1e-6)
@@ -87,6 +108,7 @@ def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit):
             solved += 1
             changed += status == 1
     assert solved > 150 and changed > 80  # most problems were feasible, many needed a correction
+    assert fallbacks > 3
 
 
 def test_infeasible_qp_falls_back_to_the_least_violating_control_and_is_counted():
@@ -102,12 +124,7 @@ def test_infeasible_qp_falls_back_to_the_least_violating_control_and_is_counted(
     assert stats["infeasible_steps"] == 1 and stats["infeasible_robot_steps"] >= 1
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0 + 1e-12)
     # the fallback: min |u - u0|^2 + w sum_k s_k^2 over the box, rows with unit normals (scipy, L-BFGS-B)
-    G, c = rows_of(1, x, v, f)
-    n = np.linalg.norm(G, axis=1)
-    Gn, cn = G / n[:, None], c / n
-    obj = lambda w: w @ w + f.slack_weight * np.sum(np.maximum(cn - Gn @ w, 0) ** 2)  # noqa: E731
-    res = minimize(obj, np.zeros(2), method="L-BFGS-B", bounds=[(-1, 1)] * 2, options={"ftol": 1e-15, "gtol": 1e-12})
-    np.testing.assert_allclose(u[1], res.x, atol=1e-6)
+    np.testing.assert_allclose(u[1], soft_qp(np.zeros(2), *rows_of(1, x, v, f), f), atol=1e-6)
 
 
 def two_robot_swap(swerve, offset=0.0, duration=15.0):

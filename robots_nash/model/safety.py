@@ -196,7 +196,7 @@ class SafetyForm(NamedTuple):
 
 def _form(on, D, k0, k1, radius, walls, lo, hi, ulim, swerve, weight, N, n, n_rec) -> SafetyForm:
     M = (N - 1) + 4 * n if on else 1
-    d = max(n + (N - 1) + 2 * n, M) if on else 1
+    d = max(n + (N - 1) + 2 * n, M, n * n) if on else 1
     stats = np.zeros(len(STAT_FIELDS))
     stats[_MINDIST] = np.inf
     return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(radius) ** 2, bool(walls),
@@ -424,6 +424,71 @@ def _box_rows(m, n, f):
 
 
 @njit
+def _least_violating(G, c, n, ms, f):
+    """The fallback ``min ||u - y0||^2 + w sum_{k < ms} (c_k - G_k . u)_+^2`` over the box
+    ``|u_a| <= ulim``, into ``f.y[:n]``: a projected semismooth Newton method. Each step minimises the
+    quadratic of the current piece (the rows violated now) over the coordinates the box does not hold;
+    it stops, exactly (the KKT conditions hold), when an unclipped step lands where the violated rows
+    and the held coordinates are those it was computed for. Returns False if that did not happen
+    within its cap (then :func:`project_polytope` solves the same problem with explicit slacks)."""
+    y, y0, H, g, mark, Lf, d, lim = f.y, f.y0, f.gram, f.r, f.act, f.lam, f.wv, f.ulim
+    w = 1.0 / (f.soft * f.soft)
+    for a in range(n):
+        y[a] = min(max(y0[a], -lim), lim)
+    held_used, clipped = -1, True
+    for it in range(60):
+        for a in range(n):  # half the gradient and the Hessian of the current piece
+            g[a] = y[a] - y0[a]
+            for b in range(n):
+                H[a, b] = 1.0 if a == b else 0.0
+        same = it > 0
+        for k in range(ms):
+            s = _slack(G, c, k, n, 0, 0.0, y)
+            on = 1 if s > 0.0 else 0
+            if it > 0 and on != mark[k]:
+                same = False
+            mark[k] = on
+            if on:
+                for a in range(n):
+                    g[a] -= w * s * G[k, a]
+                    for b in range(n):
+                        H[a, b] += w * G[k, a] * G[k, b]
+        held, nfree = 0, 0
+        for a in range(n):  # held by the box: at a bound with the gradient pushing outwards
+            if (y[a] <= -lim and g[a] > 0.0) or (y[a] >= lim and g[a] < 0.0):
+                held |= 1 << a
+            else:
+                mark[ms + nfree] = a
+                nfree += 1
+        if same and held == held_used and not clipped:
+            return True
+        for j in range(nfree):  # Cholesky of H on the free coordinates, then H_FF d = -g_F
+            for k in range(j + 1):
+                t = H[mark[ms + j], mark[ms + k]]
+                for i in range(k):
+                    t -= Lf[j * n + i] * Lf[k * n + i]
+                Lf[j * n + k] = math.sqrt(max(t, 1e-300)) if k == j else t / Lf[k * n + k]
+        for j in range(nfree):
+            t = -g[mark[ms + j]]
+            for i in range(j):
+                t -= Lf[j * n + i] * d[i]
+            d[j] = t / Lf[j * n + j]
+        for j in range(nfree - 1, -1, -1):
+            t = d[j]
+            for i in range(j + 1, nfree):
+                t -= Lf[i * n + j] * d[i]
+            d[j] = t / Lf[j * n + j]
+        clipped = False
+        for j in range(nfree):
+            a = mark[ms + j]
+            t = y[a] + d[j]
+            clipped = clipped or abs(t) > lim
+            y[a] = min(max(t, -lim), lim)
+        held_used = held
+    return False
+
+
+@njit
 def filter_robot(i, x, v, u, f):
     """Filter robot i's control ``u[i]`` in place (see the module docstring).
 
@@ -478,11 +543,14 @@ def filter_robot(i, x, v, u, f):
     if status != FEASIBLE:  # the barrier rows get slacks (columns n + k), the box stays hard
         out = 2
         ms = m - (2 * n if f.ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
-        for a in range(n):
-            y[a] = f.y0[a]
-        for k in range(ms):
-            y[n + k] = 0.0
-        status = project_polytope(G, c, m, n, ms, f.soft, y, f, tol)
+        if _least_violating(G, c, n, ms, f):
+            status = FEASIBLE
+        else:
+            for a in range(n):
+                y[a] = f.y0[a]
+            for k in range(ms):
+                y[n + k] = 0.0
+            status = project_polytope(G, c, m, n, ms, f.soft, y, f, tol)
     ok = status != FALLBACK
     for a in range(n):
         ok = ok and math.isfinite(y[a])
