@@ -52,6 +52,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="8,100")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--only-off", action="store_true")
+    ap.add_argument("--min-distances", default="0.5,0.2", help="D (m) of each filtered variant; sensing radius 5 D")
     args = ap.parse_args()
     print(f"load average at start: {os.getloadavg()}")
     for n in map(int, args.sizes.split(",")):
@@ -60,27 +61,27 @@ def main() -> None:
         if not args.only_off:
             from robots_nash.model.safety import SafetyFilter
             side = max(2.0, np.sqrt(n)) + 1.0
-            variants["on"] = make_run(n, SafetyFilter(min_distance=0.5, arena_lo=(-side, -side),
-                                                      arena_hi=(side, side)))
+            for D in map(float, args.min_distances.split(",")):
+                variants[f"D = {D:g} m"] = make_run(n, SafetyFilter(min_distance=D, arena_lo=(-side, -side),
+                                                                    arena_hi=(side, side)))
         for run in variants.values():
             run(50)  # compile / warm up
         rates: dict[str, list[float]] = {k: [] for k in variants}
-        acted = ""
+        acted: dict[str, str] = {}
         for _ in range(args.repeats):
             for key, run in variants.items():
                 r, sim = rate(run, steps)
                 rates[key].append(r)
-                if key == "on":
-                    st = sim.safety_stats
-                    acted = (f"filter acted on {st['interventions'] / (st['steps'] * n):.1%} of robot-steps, "
-                             f"infeasible on {st['infeasible_robot_steps'] / (st['steps'] * n):.1%}")
+                st = sim.safety_stats
+                if st is not None:
+                    acted[key] = (f"filter acted on {st['interventions'] / (st['steps'] * n):.1%} of robot-steps, "
+                                  f"infeasible on {st['infeasible_robot_steps'] / (st['steps'] * n):.1%}")
         off = rates["off"]
-        line = f"N = {n}: off {np.median(off):,.0f} steps/s ({min(off):,.0f}-{max(off):,.0f})"
-        if "on" in rates:
-            ratio = np.array(rates["off"]) / np.array(rates["on"])
-            line += (f"; on {np.median(rates['on']):,.0f} steps/s; time per step on / off: median "
-                     f"{np.median(ratio):.2f}x ({ratio.min():.2f}-{ratio.max():.2f}x); {acted}")
-        print(line, flush=True)
+        print(f"N = {n}: off {np.median(off):,.0f} steps/s ({min(off):,.0f}-{max(off):,.0f})", flush=True)
+        for key in acted:
+            ratio = np.array(off) / np.array(rates[key])
+            print(f"  {key}: {np.median(rates[key]):,.0f} steps/s; time per step filtered / unfiltered: median "
+                  f"{np.median(ratio):.2f}x ({ratio.min():.2f}-{ratio.max():.2f}x); {acted[key]}", flush=True)
     print(f"load average at end: {os.getloadavg()}")
 
 

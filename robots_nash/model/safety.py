@@ -461,6 +461,7 @@ def _least_violating(G, c, n, ms, f):
                 mark[ms + nfree] = a
                 nfree += 1
         if same and held == held_used and not clipped:
+            f.stats[_ITERS] += it + 1
             return True
         for j in range(nfree):  # Cholesky of H on the free coordinates, then H_FF d = -g_F
             for k in range(j + 1):
@@ -485,6 +486,7 @@ def _least_violating(G, c, n, ms, f):
             clipped = clipped or abs(t) > lim
             y[a] = min(max(t, -lim), lim)
         held_used = held
+    f.stats[_ITERS] += 60
     return False
 
 
