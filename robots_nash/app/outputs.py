@@ -39,12 +39,15 @@ from ..model.safety import min_pair_distance
 from ..sim.record import RunRecord
 from . import plots, tables
 
-__all__ = ["OutputBatch", "RUN_FILES", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch", "run_summary",
-           "safety_summary", "table_md", "versions", "write_npz", "write_run_outputs"]
+__all__ = ["OutputBatch", "RUN_FILES", "SAFETY_TOLERANCE", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch",
+           "run_summary", "safety_summary", "table_md", "versions", "write_npz", "write_run_outputs"]
 
 #: The file names ``run`` writes (besides the optional video).
 RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
              *(f"{stem}.png" for stem in plots.RUN_FIGURES))
+#: Relative slack of ``safety.records_closer_than_min_distance`` (the loop is sampled, the barrier
+#: continuous-time: with feasible QPs distances stay above ``min_distance_m (1 - 1e-4)``).
+SAFETY_TOLERANCE = 1e-4
 #: Timestamp of every member of a written ``.npz`` (the zip format's epoch).
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
@@ -261,8 +264,10 @@ def safety_summary(setup, record: RunRecord) -> dict:
     """The ``safety`` entry of ``summary.json`` (a scenario with a ``[safety]`` table, enabled or not).
 
     Distances in metres (strategy units times ``plant.scale``), from the recorded trajectory
-    (``record_every`` decimates it); corrections in strategy units / s^2. ``contacts`` is MuJoCo's
-    robot-robot contact count (a MuJoCo plant with ``plant.collisions = true``; else None).
+    (``record_every`` decimates it); ``records_closer_than_min_distance`` counts records whose closest
+    pair is nearer than ``min_distance_m`` by more than :data:`SAFETY_TOLERANCE` of it. Corrections in
+    strategy units / s^2. ``contacts`` is MuJoCo's robot-robot contact count (a MuJoCo plant with
+    ``plant.collisions = true``; else None).
     """
     cfg, scale = setup.scenario.safety, float(setup.scenario.plant.scale)
     dmin, per = min_pair_distance(record.positions)
@@ -270,7 +275,8 @@ def safety_summary(setup, record: RunRecord) -> dict:
     D = cfg.min_distance_m
     out = {"enabled": bool(cfg.enabled), "min_distance_m": D, "min_pair_distance_m": dmin * scale,
            "min_pair_distance_time_s": float(record.times_s[at]) if per.size else None,
-           "records_closer_than_min_distance": int(np.count_nonzero(per * scale < D))}
+           "records_closer_than_min_distance": int(np.count_nonzero(per * scale < D * (1 - SAFETY_TOLERANCE))),
+           "tolerance": SAFETY_TOLERANCE}
     log = record.safety
     stats = log.stats if log is not None else {}
     out["interventions"] = {"robot_steps": stats.get("interventions", 0),
