@@ -72,7 +72,7 @@ def main() -> None:
             for key, run in variants.items():
                 r, sim = rate(run, steps)
                 rates[key].append(r)
-                st = sim.safety_stats
+                st = getattr(sim, "safety_stats", None)  # absent in a tree without the filter
                 if st is not None:
                     acted[key] = (f"filter acted on {st['interventions'] / (st['steps'] * n):.1%} of robot-steps, "
                                   f"infeasible on {st['infeasible_robot_steps'] / (st['steps'] * n):.1%}")

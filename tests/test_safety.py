@@ -218,6 +218,7 @@ def test_summary_reports_safety(tmp_path):
     assert s["enabled"] is True and s["interventions"]["robot_steps"] > 0 and s["max_correction"] > 0
     assert len(s["final_deviation_from_ne_m"]) == 6 and s["ne_pairs_closer_than_min_distance"]
     assert s["contacts"] is None  # the ideal plant has no contacts to count
+    assert s["tolerance"] == 1e-4 and 0 <= s["records_closer_than_min_distance"] <= len(rec.times_s)
     write_run_outputs(tmp_path, setup, rec, {})
     traj = np.load(tmp_path / "trajectory.npz")
     assert traj["safety_corrections"].shape == traj["times"].shape + (6,)
