@@ -253,3 +253,36 @@ def test_safety_needs_a_planar_game_and_valid_numbers():
     with pytest.raises(ParameterError, match="safety"):
         Simulation(game, graphs.ring(8), k=3, alpha=3, scheme=make_scheme("event"), duration_s=1, dt_s=0.01,
                    safety={"min_distance": 0.3})
+
+
+def test_video_and_viewer_draw_safety_discs_that_light_up_when_the_filter_acts():
+    from robots_nash.physics.scene import build_scene
+    from robots_nash.render.overlay import SAFETY_IDLE_ALPHA, Plan, top_light_gain
+
+    f = SafetyFilter(min_distance=0.4, k0=1.0, k1=2.0, arena_lo=(-1.3, -1.3), arena_hi=(1.3, 1.3))
+    rec = crossing(f, duration=6.0).record()
+    scene = build_scene(4, 2, ne_positions=None)
+    plan = Plan(scene, rec, rec.times_s, rec.positions, graphs.ring(4), fps=10, speed=1, trail_s=0.5, flash_s=0.2)
+    ov = plan.overlay(line_m=0.01)
+    assert ov.safety_r == pytest.approx(0.4 * scene.scale / 2)  # discs touch exactly at the limit D
+    mixed = [k for k in range(plan.n_frames) if plan.safety[k].any() and not plan.safety[k].all()]
+    assert mixed  # frames where the filter acts on some robots and not on others
+    k_on = mixed[0]
+    sl = ov.slices["safety"]
+    g = ov.geoms(plan.frame(k_on))
+    np.testing.assert_allclose(g.pos[sl, :2], plan.world[k_on][:, :2])  # under each robot
+    np.testing.assert_allclose(g.size[sl, 0], ov.safety_r)
+    on = plan.safety[k_on] > 0
+    gain = top_light_gain(scene.model)
+    assert np.all(g.rgba[sl][~on, 3] == SAFETY_IDLE_ALPHA)  # faint disc while the filter is idle
+    assert np.all(g.rgba[sl][on, 3] > SAFETY_IDLE_ALPHA)  # lit while it changes the control
+    np.testing.assert_allclose(g.rgba[sl][on, 0], min(0.95 / gain, 1.0))
+    # the frame's flags are the record's: the disc is lit exactly where the correction is > 0
+    r = np.searchsorted(rec.times_s, plan.t[k_on] + 1e-12, side="right") - 1
+    np.testing.assert_array_equal(on, rec.safety.corrections[r] > 0)
+    # no filter: no discs
+    rec_off = crossing(None, duration=1.0).record()
+    plan_off = Plan(scene, rec_off, rec_off.times_s, rec_off.positions, None, fps=10, speed=1, trail_s=0.5,
+                    flash_s=0.2)
+    assert plan_off.overlay(line_m=0.01).slices["safety"].stop == plan_off.overlay(line_m=0.01).capacity
+    assert plan_off.overlay(line_m=0.01).safety_r == 0

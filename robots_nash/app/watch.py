@@ -172,8 +172,10 @@ class LiveRun:
         self.kick_size = (float(options.kick_size) if options.kick_size is not None
                           else 0.25 * scene.arena_half_size_m / scene.scale)
         self.trail = LiveTrail(scene.n_agents, trail_sim_s=TRAIL_S * self.speed, flash_sim_s=FLASH_S * self.speed)
+        log = self.sim.options.safety  # safety discs of radius D / 2 (m) when the filter is on
         self.overlay = Overlay(scene, setup.graph.edges, trail_points=self.trail.M, trail_sim_s=TRAIL_S * self.speed,
-                               line_m=2.0 * scene.arena_half_size_m / 480)  # as the video at 640 x 480
+                               line_m=2.0 * scene.arena_half_size_m / 480,  # as the video at 640 x 480
+                               safety_radius_m=0.0 if log is None else log.min_distance * scene.scale / 2)
         self.figures = (_Figure("log10 error max|x_i - x_i*|"), _Figure("broadcasts"))
         self.trace: list[dict] = []
         self._actions: collections.deque = collections.deque()
@@ -279,6 +281,9 @@ class LiveRun:
     def frame(self):
         """This moment's :class:`~robots_nash.render.overlay.OverlayFrame`."""
         frame = self.trail.frame(self.sim.time_s, self.world(), glow=bool(self.sim.scheme.every_step))
+        if self.overlay.safety_r > 0:  # a disc lights up while the filter changes its robot's control
+            frame = frame._replace(safety=(np.abs(self.sim.control - self.sim.nominal_control).max(axis=1) > 0)
+                                   .astype(float))
         return frame._replace(flash=frame.flash * 0) if self.sim.finished else frame  # no flash frozen at the end
 
     def draw(self, scn) -> int:

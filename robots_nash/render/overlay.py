@@ -43,13 +43,17 @@ import numpy as np
 
 from ..sim.record import EventLog
 
-__all__ = ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay",
+__all__ = ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "SAFETY_ACTIVE_RGBA", "SAFETY_IDLE_ALPHA", "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay",
            "OverlayFrame", "OverlayGeoms", "Plan", "TEXT_LABELS", "TRAIL_ALPHA", "TRAIL_SEGMENTS", "TRAIL_WIDTH",
            "top_light_gain", "trail_segments"]
 
 EDGE_RGBA = (0.45, 0.47, 0.50, 1.0)  # opaque: cheaper to render than blended ribbons
 FLASH_RGB = (1.0, 0.85, 0.15)
 GLOW_ALPHA = 0.18  # every_step schemes: steady glow instead of flashes
+#: Safety discs (radius D/2, so two discs touch at the limit): the robot's colour, faint while
+#: the filter leaves its control alone; this colour while the filter changes it.
+SAFETY_IDLE_ALPHA = 0.16
+SAFETY_ACTIVE_RGBA = (0.95, 0.25, 0.15, 0.55)
 TRAIL_ALPHA = 0.85
 TRAIL_SEGMENTS = 16  # segments per robot per trail (fewer for large N, see trail_segments)
 MAX_TRAIL_GEOMS = 600  # many robots: coarser trails (each ribbon is one GL draw call)
@@ -92,6 +96,9 @@ class OverlayFrame(NamedTuple):
         (N,) flash intensity in [0, 1] (1 at the broadcast, 0 when over).
     glow : bool
         Draw the steady glow of an every-step scheme instead of flashes.
+    safety : numpy.ndarray, optional
+        (N,) in [0, 1]: how strongly the safety filter is changing each robot's control now
+        (0: not at all); drawn on the safety discs of an :class:`Overlay` that has them.
     """
 
     t: float
@@ -100,6 +107,7 @@ class OverlayFrame(NamedTuple):
     trail_t: np.ndarray
     flash: np.ndarray
     glow: bool = False
+    safety: np.ndarray | None = None
 
 
 class OverlayGeoms(NamedTuple):
@@ -135,13 +143,17 @@ class Overlay:
         hidden; alpha fades to 0 over it).
     line_m : float
         Metres per line unit: ribbons are ``TRAIL_WIDTH`` / ``EDGE_WIDTH`` units wide.
+    safety_radius_m : float, optional
+        Radius of each robot's safety disc (m; half the safety filter's ``min_distance_m``, so
+        two discs touch at the limit); 0 (default): no discs.
 
     Notes
     -----
-    Capacity ``K = E + N M + N`` geoms; the scene drawn into needs ``K`` free slots.
+    Capacity ``K = E + N M + N (+ N discs)`` geoms; the scene drawn into needs ``K`` free slots.
     """
 
-    def __init__(self, scene, edges=None, *, trail_points: int, trail_sim_s: float, line_m: float):
+    def __init__(self, scene, edges=None, *, trail_points: int, trail_sim_s: float, line_m: float,
+                 safety_radius_m: float = 0.0):
         import mujoco
 
         self.mj, self.scene = mujoco, scene
@@ -150,27 +162,34 @@ class Overlay:
         self.trail_sim_s, self.line_m = float(trail_sim_s), float(line_m)
         self.edges = _unique_edges(edges, N)
         E, M = len(self.edges), self.M
-        self.slices = {"edge": slice(0, E), "trail": slice(E, E + N * M), "flash": slice(E + N * M, E + N * M + N)}
-        self.capacity = E + N * M + N
+        self.safety_r = float(safety_radius_m)
+        S = N if self.safety_r > 0 else 0
+        k = E + N * M + N
+        self.slices = {"edge": slice(0, E), "trail": slice(E, E + N * M), "flash": slice(E + N * M, k),
+                       "safety": slice(k, k + S)}
+        self.capacity = k + S
         gain = top_light_gain(scene.model)
         colors = np.asarray(scene.colors, float)[:, :3]
         self._edge_rgba = np.array([*np.minimum(np.asarray(EDGE_RGBA[:3]) / gain, 1), EDGE_RGBA[3]])
         self._trail_rgb = np.minimum(colors / gain, 1.0)
         self._flash_rgb = np.minimum(np.asarray(FLASH_RGB) / gain, 1.0)
-        self.model = self._build(mujoco, E, N, M)
+        self._safety_rgba = np.array([*np.minimum(np.asarray(SAFETY_ACTIVE_RGBA[:3]) / gain, 1),
+                                      SAFETY_ACTIVE_RGBA[3]])
+        self.model = self._build(mujoco, E, N, M, S)
         self.data = mujoco.MjData(self.model)
         self.opt = mujoco.MjvOption()
         self.pert = mujoco.MjvPerturb()
         self.catmask = int(mujoco.mjtCatBit.mjCAT_ALL)
         self.mode = "mocap geoms + mjv_addGeoms (public API)"
 
-    def _build(self, mujoco, E: int, N: int, M: int):
+    def _build(self, mujoco, E: int, N: int, M: int, S: int):
         spec = mujoco.MjSpec()
         spec.modelname = "robots_nash_overlay"
         box, disc = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER
         names = ([(f"edge_{e}", box) for e in range(E)]
                  + [(f"trail_{i}_{j}", box) for i in range(N) for j in range(M)]
-                 + [(f"flash_{i}", disc) for i in range(N)])
+                 + [(f"flash_{i}", disc) for i in range(N)]
+                 + [(f"safety_{i}", disc) for i in range(S)])
         for name, kind in names:
             body = spec.worldbody.add_body(name=name, mocap=True)
             body.add_geom(name=name, type=kind, size=[self.r, self.r, self.r], rgba=[0, 0, 0, 0],
@@ -223,6 +242,14 @@ class Overlay:
             rad = (1.7 + 1.3 * (1 - a)) * r
             size[s] = np.column_stack([rad, np.full(N, 0.3 * r), np.zeros(N)])
             rgba[s, 3] = 0.9 * a
+        s = self.slices["safety"]
+        if s.stop > s.start:  # under the robots, above the floor: flat discs of radius D/2
+            act = np.zeros(N) if frame.safety is None else np.clip(np.asarray(frame.safety, float), 0.0, 1.0)
+            pos[s] = P
+            pos[s, 2] = P[:, 2] - 0.5 * r
+            size[s] = (self.safety_r, 0.05 * r, 0.0)
+            idle = np.column_stack([self._trail_rgb, np.full(N, SAFETY_IDLE_ALPHA)])
+            rgba[s] = (1 - act)[:, None] * idle + act[:, None] * self._safety_rgba
         return OverlayGeoms(pos, quat, size, rgba)
 
     def draw(self, scn, frame: OverlayFrame) -> int:
@@ -331,6 +358,14 @@ class Plan:
 
         self.edges = _unique_edges(None if graph is None else graph.edges, N)
 
+        # safety discs: the filter's D / 2 in metres; a disc lights up while its robot's control is changed
+        log = getattr(record, "safety", None)
+        self.safety_radius_m = 0.0 if log is None else float(log.min_distance) * float(scene.scale) / 2
+        self.safety = None
+        if log is not None:
+            r = np.clip(np.searchsorted(np.asarray(times, float), self.t + 1e-12, side="right") - 1, 0, len(times) - 1)
+            self.safety = (np.asarray(log.corrections, float)[r] > 0).astype(float)  # (F, N)
+
         # trails on a global time grid (coherent from frame to frame)
         self.trail_sim = trail_s * speed
         self.n_seg = trail_segments(N) if self.trail_sim > 0 and self.duration > 0 else 0
@@ -348,7 +383,7 @@ class Plan:
     def overlay(self, line_m: float) -> Overlay:
         """The :class:`Overlay` these frames are drawn with (``line_m`` metres per line unit)."""
         return Overlay(self.scene, self.edges, trail_points=self.trail_points, trail_sim_s=self.trail_sim,
-                       line_m=line_m)
+                       line_m=line_m, safety_radius_m=self.safety_radius_m)
 
     def frame(self, k: int) -> OverlayFrame:
         """The overlay state of frame ``k``: the last ``M`` grid points at or before its time."""
@@ -362,7 +397,8 @@ class Plan:
             trail_t = np.where(ok, self.grid_t[np.maximum(idx, 0)], np.nan)
         else:
             trail, trail_t = np.zeros((N, 0, 3)), np.zeros(0)
-        return OverlayFrame(t, self.world[k], trail, trail_t, self.flash[k], self.every_step)
+        return OverlayFrame(t, self.world[k], trail, trail_t, self.flash[k], self.every_step,
+                            None if self.safety is None else self.safety[k])
 
     def _world(self, X: np.ndarray) -> np.ndarray:
         s = self.scene
