@@ -44,8 +44,8 @@ import numpy as np
 from ..sim.record import EventLog
 
 __all__ = ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay",
-           "OverlayFrame", "OverlayGeoms", "Plan", "SAFETY_ACTIVE_RGBA", "SAFETY_IDLE_ALPHA", "TEXT_LABELS", "TRAIL_ALPHA", "TRAIL_SEGMENTS", "TRAIL_WIDTH",
-           "top_light_gain", "trail_segments"]
+           "OverlayFrame", "OverlayGeoms", "Plan", "SAFETY_ACTIVE_RGBA", "SAFETY_IDLE_ALPHA", "TEXT_LABELS",
+           "TRAIL_ALPHA", "TRAIL_SEGMENTS", "TRAIL_WIDTH", "top_light_gain", "trail_segments"]
 
 EDGE_RGBA = (0.45, 0.47, 0.50, 1.0)  # opaque: cheaper to render than blended ribbons
 FLASH_RGB = (1.0, 0.85, 0.15)
