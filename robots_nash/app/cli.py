@@ -23,8 +23,19 @@ every failing condition with both sides. The conditions are sufficient, not nece
 
 Interrupts: the first SIGINT / SIGTERM stops the command (further ones are ignored while
 it cleans up). Outputs are written all at once at the end (see
-:func:`robots_nash.app.outputs.output_batch`), so an interrupted run leaves its output
-directory as it was: no partial file, no temporary file, no new empty directory.
+:func:`robots_nash.app.outputs.output_batch`): a ``run`` is one transaction, its video
+included (rendered into a hidden staging directory of DIR, moved into place with the data
+files), so an interrupted run -- during the simulation, the figures or the video
+encoding -- leaves its output directory as it was: no file of the run, no partial file,
+no temporary file, no new empty directory. A rerun never leaves an earlier run's
+``video.mp4`` / ``video.gif`` beside its own files.
+
+Up front (exit 2, before anything is simulated): the scenario, the ``--out`` directory
+(it must take files: a probe file is created and removed there, see
+:func:`robots_nash.app.outputs.probe_directory`), and the video's scene (the camera must
+see it; a game with more than 2-D strategies has no video: with ``--require-video`` that
+is an error, otherwise a warning and the run goes ahead without one). A write that still
+fails (a full disk) is one ``error:`` line and exit 1, the directory as it was.
 """
 from __future__ import annotations
 
@@ -66,13 +77,21 @@ BENCH_SIZES = (3, 2000)
 
 # ---- helpers -------------------------------------------------------------------------------
 def _out_path(out: str | None, default: Path) -> Path:
-    """``--out`` (``default`` when not given): an empty or blank DIR is refused, not defaulted."""
+    """``--out`` (``default`` when not given): an empty or blank DIR is refused, not defaulted;
+    the directory must take files (:func:`~robots_nash.app.outputs.probe_directory`)."""
     if out is not None and not out.strip():
         raise InputError(f"--out: expected a directory name, got {out!r} (leave --out out for the "
                          f"default {default}/)")
     path = default if out is None else Path(out)
     if path.exists() and not path.is_dir():
         raise InputError(f"--out {path}: expected a directory, got an existing file")
+    from .outputs import probe_directory
+    try:
+        probe_directory(path)
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename and Path(exc.filename) != path else ""
+        raise InputError(f"--out {path}: expected a directory where files can be written, got: "
+                         f"{exc.strerror or exc}{where}") from None
     return path
 
 
@@ -168,25 +187,51 @@ def _video_module():
     return video.write_video, unavailable, None
 
 
-def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[list[Path], str]:
-    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``); ``(paths, reason skipped)``.
+def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
+    """``(want_video, reason skipped, scene)``, decided before the run.
 
-    One call of :func:`robots_nash.render.video.write_video` renders the run once and writes both;
-    it raises ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason.
+    A game with more than 2-D strategies has no robot scene: an error with
+    ``--require-video``, otherwise a warning now. The scene the video will draw is built now
+    (:meth:`Setup.video_scene`), so a scene the camera cannot show is an error before the run.
+    """
+    want = not args.no_video and (setup.scenario.output.video or args.require_video)
+    if not want:
+        return False, ("--no-video" if args.no_video else "output.video = false"), None
+    dim = setup.game.dim
+    if dim > 2:
+        why = (f"a video needs 1- or 2-dimensional strategies (the robot scene is a rail or a plane), "
+               f"the game has {dim}-dimensional ones")
+        if args.require_video:
+            raise ScenarioError(setup.source, [f"output.video: expected a game with 1- or 2-dimensional "
+                                               f"strategies for --require-video, got {dim}-dimensional "
+                                               f"strategies (drop --require-video, or use --no-video)"])
+        print(f"warning: {setup.source}: video skipped: {why}; the run goes ahead without one "
+              f"(set output.video = false or pass --no-video to silence this)", file=sys.stderr)
+        return False, why, None
+    return True, "", setup.video_scene()
+
+
+def _write_video(write_video, unavailable, setup: Setup, record, batch, scene) -> tuple[list[Path], str]:
+    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``) into ``batch``;
+    ``(final paths, reason skipped)``.
+
+    One call of :func:`robots_nash.render.video.write_video` renders the run once and writes both
+    into the batch's staging directory (moved into place when the batch commits); it raises
+    ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason.
     """
     o = setup.scenario.output
-    gif = out / "video.gif" if o.gif else None
+    mp4 = batch.reserve("video.mp4")
+    gif = batch.reserve("video.gif") if o.gif else None
+    extra = {} if scene is None else {"scene": scene}
     try:
-        result = write_video(record, out / "video.mp4", graph=setup.graph,
-                             plant_options=setup.scenario.plant, fps=o.fps, speed=o.speed,
-                             width=o.width, height=o.height, camera=o.camera, gif_path=gif,
-                             **setup.scene_extras())
+        write_video(record, mp4, graph=setup.graph, plant_options=setup.scenario.plant, fps=o.fps,
+                    speed=o.speed, width=o.width, height=o.height, camera=o.camera, gif_path=gif,
+                    **setup.scene_extras(), **extra)
     except unavailable as exc:
+        for name in ("video.mp4", "video.gif"):
+            batch.drop(name)
         return [], str(exc)
-    written = [Path(result["path"]) if isinstance(result, dict) else out / "video.mp4"]
-    if gif is not None:
-        written.append(gif)
-    return written, ""
+    return [batch.directory / name for name in ("video.mp4", "video.gif") if name in batch.names], ""
 
 
 # ---- commands ------------------------------------------------------------------------------
@@ -195,9 +240,8 @@ def cmd_run(args) -> int:
         raise InputError("--no-video and --require-video: expected at most one of them, got both")
     setup = _load(args)
     out = _out_dir(args, setup)
-    want_video = not args.no_video and (setup.scenario.output.video or args.require_video)
+    want_video, skip_reason, scene = _video_plan(args, setup)
     write_video = unavailable = None
-    skip_reason = "" if want_video else ("--no-video" if args.no_video else "output.video = false")
     if want_video:
         write_video, unavailable, skip_reason = _video_module()
         if write_video is None and args.require_video:
@@ -214,17 +258,19 @@ def cmd_run(args) -> int:
         record = exc.record
     wall = time.perf_counter() - t0
 
-    from .outputs import run_summary, write_run_outputs
+    from .outputs import VIDEO_FILES, output_batch, run_summary, write_run_files
     summary = run_summary(setup, record, theory=theory, wall_time_s=wall,
                           theory_paper_constants=paper)
-    write_run_outputs(out, setup, record, summary)
     videos: list[Path] = []
-    if write_video is not None and record.diverged:
-        skip_reason = "the run diverged"
-    elif write_video is not None:
-        videos, skip_reason = _write_video(write_video, unavailable, setup, record, out)
+    # one transaction: the data files and the video are committed together, or nothing is
+    with output_batch(out, remove=VIDEO_FILES) as batch:
+        write_run_files(batch, setup, record, summary)
+        if write_video is not None and record.diverged:
+            skip_reason = "the run diverged"
+        elif write_video is not None:
+            videos, skip_reason = _write_video(write_video, unavailable, setup, record, batch, scene)
 
-    _print_run(setup, summary, out, videos, skip_reason)
+    _print_run(setup, summary, out, videos, skip_reason, batch.removed)
     if record.diverged:
         print(f"error: {setup.source}: {record.message}; {_divergence_hint(setup, theory)}",
               file=sys.stderr)
@@ -239,7 +285,8 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
-def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipped: str) -> None:
+def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipped: str,
+               removed: Sequence[str] = ()) -> None:
     s = setup.scenario
     print(f"{s.name or Path(setup.source).stem}: {setup.game.name} game, N = {setup.game.n_agents}, "
           f"graph {setup.graph.name}, scheme {s.communication.scheme}, plant {s.simulation.plant}")
@@ -256,6 +303,8 @@ def _print_run(setup: Setup, summary: dict, out: Path, videos: list[Path], skipp
         print(f"  video: {video}")
     if skipped:
         print(f"  video skipped: {skipped}")
+    if removed:
+        print(f"  removed the earlier run's {', '.join(removed)} (not part of this run)")
 
 
 def cmd_check(args) -> int:
@@ -511,8 +560,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_ERROR
         except KeyboardInterrupt as exc:
             signum = getattr(exc, "signum", signal.SIGINT)
-            print(f"interrupted ({signal.Signals(signum).name}): stopped; no partial or temporary "
-                  f"output file was left", file=sys.stderr)
+            done = getattr(exc, "committed_to", None)
+            if done is not None:  # it came during the final moves, which finish first
+                print(f"interrupted ({signal.Signals(signum).name}) after the outputs were complete: "
+                      f"every file of this run is in {done}/", file=sys.stderr)
+            else:
+                print(f"interrupted ({signal.Signals(signum).name}): stopped; nothing of this run was "
+                      f"written (the output directory is as it was: no new, partial or temporary file)",
+                      file=sys.stderr)
             return 128 + signum
 
 

@@ -6,10 +6,17 @@ Every file is written to a temporary name (``.<name>.<random>.tmp``) in its dest
 directory, flushed to disk, then :func:`os.replace`\\ d over the final name, so a reader
 never sees half a file and an interrupted write leaves the previous file untouched.
 The files of one run go through one :func:`output_batch`: all of them are first written
-under temporary names, then moved into place together with SIGINT / SIGTERM held back
-(``summary.json`` last). An interrupt or error before that leaves the directory exactly
-as it was (temporary files removed, a directory the batch created removed again); an
-interrupt during the moves is delivered after them.
+under temporary names (a writer that needs the final file name, such as the video
+encoder, writes into a hidden staging directory, :meth:`OutputBatch.reserve`), then moved
+into place together with SIGINT / SIGTERM held back (``summary.json`` last); files of an
+earlier run that this run does not write (``remove=``, e.g. an old ``video.mp4`` beside a
+``--no-video`` rerun) are deleted in the same step, so a directory never mixes two runs.
+An interrupt or error before that leaves the directory exactly as it was (temporary files
+and the staging directory removed, a directory the batch created removed again); an
+interrupt during the moves is delivered after them. An :class:`OSError` while writing (a
+full disk, ENOSPC) becomes one :class:`OutputWriteError`, the directory again as it was.
+:func:`probe_directory` checks before a run that files can be created in its output
+directory at all.
 
 Determinism
 -----------
@@ -20,11 +27,13 @@ unlike :func:`numpy.savez_compressed`, which stamps the current time.
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import math
 import os
 import platform
+import shutil
 import signal
 import tempfile
 import threading
@@ -35,15 +44,21 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import RobotsNashError
 from ..sim.record import RunRecord
 from . import plots, tables
 
-__all__ = ["OutputBatch", "RUN_FILES", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch", "run_summary",
-           "table_md", "versions", "write_npz", "write_run_outputs"]
+__all__ = ["OutputBatch", "OutputWriteError", "PROBE_BYTES", "RUN_FILES", "VIDEO_FILES", "ZIP_EPOCH", "events_csv",
+           "json_safe", "output_batch", "probe_directory", "run_summary", "table_md", "versions", "write_npz",
+           "write_run_files", "write_run_outputs"]
 
 #: The file names ``run`` writes (besides the optional video).
 RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
              *(f"{stem}.png" for stem in plots.RUN_FIGURES))
+#: The video files ``run`` may write; a run that writes neither removes an earlier run's.
+VIDEO_FILES = ("video.mp4", "video.gif")
+#: Bytes :func:`probe_directory` writes (and removes) to check that a directory takes files.
+PROBE_BYTES = 4096
 #: Timestamp of every member of a written ``.npz`` (the zip format's epoch).
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
@@ -92,16 +107,85 @@ def _signals_deferred() -> Iterator[None]:
             signal.raise_signal(arrived[0])  # now handled as it would have been
 
 
+class OutputWriteError(RobotsNashError, OSError):
+    """Writing the outputs failed (disk full, permissions...); nothing of the batch was kept.
+
+    An :class:`OSError` too, with the ``errno`` of the original error.
+
+    Attributes
+    ----------
+    directory : pathlib.Path
+        The output directory, left as it was.
+    reason : OSError
+        The error of the operating system.
+    """
+
+    def __init__(self, directory: Path, reason: OSError):
+        self.directory, self.reason = Path(directory), reason
+        what = reason.strerror or str(reason)
+        where = f" ({reason.filename})" if reason.filename else ""
+        code = errno.errorcode.get(reason.errno, reason.errno) if reason.errno else "?"
+        self.message = (f"{directory}: could not write the outputs: {what}{where} [{code}]; the directory "
+                        f"was left as it was (no file of this run, no temporary file)")
+        super().__init__(reason.errno, self.message)
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def probe_directory(directory: str | Path) -> None:
+    """Check that files can be written in ``directory``, changing nothing.
+
+    Missing directories are created for the check and removed again; a probe file of
+    :data:`PROBE_BYTES` bytes is written, flushed and removed.
+
+    Raises
+    ------
+    OSError
+        Why not: a component is a regular file or a dangling symbolic link
+        (``NotADirectoryError``), no permission, read-only or full file system...
+    """
+    d = Path(directory)
+    for q in (d, *d.parents):
+        if q.is_symlink() and not q.exists():
+            raise NotADirectoryError(errno.ENOENT, "a dangling symbolic link", str(q))
+        if q.exists() and not q.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, "an existing file, not a directory", str(q))
+    created = [q for q in (d, *d.parents) if not q.exists()][::-1]  # outermost first
+    made: list[Path] = []
+    try:
+        for q in created:
+            q.mkdir()
+            made.append(q)
+        fd, probe = tempfile.mkstemp(prefix=".robots_nash-probe.", suffix=".tmp", dir=d)
+        try:
+            os.write(fd, b"\0" * PROBE_BYTES)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    finally:
+        for q in reversed(made):
+            with contextlib.suppress(OSError):
+                q.rmdir()
+
+
 class OutputBatch:
     """Files of one run, written under temporary names and moved into place together.
 
     Use through :func:`output_batch`. Each ``write_*`` method writes one file completely
-    under a temporary name; :meth:`commit` moves them all, in the order written.
+    under a temporary name; :meth:`reserve` gives a path under the final name in a hidden
+    staging directory, for writers that need it; :meth:`commit` moves them all, in the
+    order written (``summary.json`` last), and deletes the names of ``remove`` that this
+    batch did not write.
     """
 
-    def __init__(self, directory: Path):
+    def __init__(self, directory: Path, remove: Iterable[str] = ()):
         self.directory = Path(directory)
+        self.remove = tuple(remove)
+        self.removed: list[str] = []
         self._files: list[tuple[Path, Path]] = []
+        self._staging: Path | None = None
 
     def temp(self, name: str) -> Path:
         """A temporary path that :meth:`commit` will move to ``directory / name``."""
@@ -131,39 +215,104 @@ class OutputBatch:
         _write_chunks(self.temp(name), _events_chunks(record))
         return self.directory / name
 
+    def reserve(self, name: str) -> Path:
+        """``staging / name``: a path with the final file name (and suffix) that :meth:`commit`
+        moves to ``directory / name`` if a file was written there, and drops otherwise.
+
+        The staging directory is a hidden directory of ``directory`` (same file system, so
+        the move is atomic) that the batch removes with everything in it.
+        """
+        if self._staging is None:
+            self._staging = Path(tempfile.mkdtemp(prefix=".robots_nash-staging.", suffix=".tmp", dir=self.directory))
+        path = self._staging / name
+        self._files.append((path, self.directory / name))
+        return path
+
+    def drop(self, name: str) -> None:
+        """Forget ``name`` (its temporary file is deleted): :meth:`commit` will not write it."""
+        keep = []
+        for tmp, final in self._files:
+            if final.name == name:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+            else:
+                keep.append((tmp, final))
+        self._files = keep
+
+    @property
+    def names(self) -> list[str]:
+        """The file names the batch will write."""
+        return [final.name for _, final in self._files]
+
     def commit(self) -> None:
-        for tmp, _ in self._files:
+        files = [(tmp, final) for tmp, final in self._files if tmp.exists() or self._staging is None
+                 or tmp.parent != self._staging]  # a reserved name nobody wrote is dropped
+        files.sort(key=lambda f: f[1].name == "summary.json")  # stable: summary.json last
+        for tmp, _ in files:
             _fsync(tmp)
+        written = {final.name for _, final in files}
+        stale = [self.directory / name for name in self.remove if name not in written
+                 and (self.directory / name).exists()]
         with _signals_deferred():
-            for tmp, final in self._files:
+            for path in stale:
+                path.unlink()
+                self.removed.append(path.name)
+            for tmp, final in files:
                 os.replace(tmp, final)
+            self._files = []
+            self._remove_staging()
 
     def discard(self) -> None:
         for tmp, _ in self._files:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
+        self._files = []
+        self._remove_staging()
+
+    def _remove_staging(self) -> None:
+        if self._staging is not None:
+            shutil.rmtree(self._staging, ignore_errors=True)
+            self._staging = None
 
 
 @contextlib.contextmanager
-def output_batch(directory: str | Path) -> Iterator[OutputBatch]:
+def output_batch(directory: str | Path, remove: Iterable[str] = ()) -> Iterator[OutputBatch]:
     """Write a set of files into ``directory`` all at once (see the module docstring).
 
     ``directory`` (and missing parents) are created; if the block fails or is interrupted,
     the temporary files are removed, the final names are untouched, and directories this
-    call created are removed again when empty.
+    call created are removed again when empty. Files named in ``remove`` that the batch
+    does not write are deleted when it commits (stale outputs of an earlier run).
+
+    Raises
+    ------
+    OutputWriteError
+        An :class:`OSError` while writing or committing (the directory is left as it was).
+        An interrupt that arrives during the final moves is re-raised after them with
+        ``committed_to = directory`` set on it.
     """
     d = Path(directory)
     created = [q for q in (d, *d.parents) if not q.exists()]
-    d.mkdir(parents=True, exist_ok=True)
-    batch = OutputBatch(d)
+    batch = None
     try:
+        d.mkdir(parents=True, exist_ok=True)
+        batch = OutputBatch(d, remove)
         yield batch
-        batch.commit()
-    except BaseException:
-        batch.discard()
-        for q in created:  # deepest first
-            with contextlib.suppress(OSError):
-                q.rmdir()
+        try:
+            batch.commit()
+        except BaseException as exc:
+            if not batch._files:  # every file was moved: the interrupt came after the last move
+                exc.committed_to = d
+            raise
+    except BaseException as exc:
+        if getattr(exc, "committed_to", None) is None:
+            if batch is not None:
+                batch.discard()
+            for q in created:  # deepest first
+                with contextlib.suppress(OSError):
+                    q.rmdir()
+        if isinstance(exc, OSError):
+            raise OutputWriteError(d, exc) from exc
         raise
 
 
@@ -320,20 +469,26 @@ def table_md(setup, record: RunRecord) -> str:
     return head + tables.table2(record) + note
 
 
+def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict) -> dict[str, Path]:
+    """Write every data file of a run (:data:`RUN_FILES`) into ``batch``; return name -> final path."""
+    title = setup.scenario.name or Path(setup.source).stem
+    written = {"trajectory.npz": batch.write_trajectory("trajectory.npz", record),
+               "events.csv": batch.write_events_csv("events.csv", record),
+               "table.md": batch.write_text("table.md", table_md(setup, record))}
+    for stem, make in plots.RUN_FIGURES.items():
+        fig = make(record)
+        fig.suptitle(title, fontsize="small")
+        written[f"{stem}.png"] = batch.save_figure(f"{stem}.png", fig)
+    written["summary.json"] = batch.write_summary("summary.json", summary)
+    return written
+
+
 def write_run_outputs(out_dir: str | Path, setup, record: RunRecord, summary: dict) -> dict[str, Path]:
-    """Write every file of a run into ``out_dir`` (created if needed); return name -> path.
+    """Write every data file of a run into ``out_dir`` (created if needed); return name -> path.
 
     All files go through one :func:`output_batch` (``summary.json`` moved into place last):
-    if this is interrupted, ``out_dir`` keeps exactly what it held before.
+    if this is interrupted, ``out_dir`` keeps exactly what it held before. An earlier run's
+    ``video.mp4`` / ``video.gif`` there are removed (they would not belong to this run).
     """
-    title = setup.scenario.name or Path(setup.source).stem
-    with output_batch(out_dir) as batch:
-        written = {"trajectory.npz": batch.write_trajectory("trajectory.npz", record),
-                   "events.csv": batch.write_events_csv("events.csv", record),
-                   "table.md": batch.write_text("table.md", table_md(setup, record))}
-        for stem, make in plots.RUN_FIGURES.items():
-            fig = make(record)
-            fig.suptitle(title, fontsize="small")
-            written[f"{stem}.png"] = batch.save_figure(f"{stem}.png", fig)
-        written["summary.json"] = batch.write_summary("summary.json", summary)
-    return written
+    with output_batch(out_dir, remove=VIDEO_FILES) as batch:
+        return write_run_files(batch, setup, record, summary)

@@ -13,7 +13,7 @@ from pydantic_core import PydanticCustomError
 from ...errors import RobotsNashError
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
-           "Description", "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS",
+           "Description", "DirectedRingGraph", "EvenPixels", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS",
            "GameConfig", "GraphConfig", "GridGraph", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH",
            "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN", "MAX_NAME_CHARS", "MAX_PROBLEMS",
            "MAX_STEPS", "MIN_QUANTUM", "Name", "NonNegNumbers", "NumberList", "Numbers", "OutputConfig",
@@ -151,6 +151,17 @@ def _quantum(v: float) -> float:
         raise PydanticCustomError("quantum", f"0 (no rounding) or a quantum >= {MIN_QUANTUM:g}",
                                   {"got": repr(v)})
     return v
+
+
+def _even(v: int) -> int:
+    if v % 2:
+        raise PydanticCustomError("even", "an even number of pixels (H.264 / yuv420p video needs even frame sizes)",
+                                  {"got": str(v)})
+    return v
+
+
+#: A frame size of ``[output]``: even (the encoder refuses odd sizes, after the whole run).
+EvenPixels = Annotated[int, AfterValidator(_even)]
 
 
 #: The top-level ``name`` (one line, used as figure and table titles) and ``description``.
@@ -361,8 +372,8 @@ class OutputConfig(_Section):
     camera: Literal["top", "persp"] = "top"
     fps: int = Field(30, ge=1, le=240)
     speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
-    width: int = Field(640, ge=16, le=1280)
-    height: int = Field(480, ge=16, le=720)
+    width: EvenPixels = Field(640, ge=16, le=1280, description="pixels, even")
+    height: EvenPixels = Field(480, ge=16, le=720, description="pixels, even")
 
 
 class Scenario(_Section):

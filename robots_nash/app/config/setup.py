@@ -1,6 +1,7 @@
 """Building the core objects of a validated scenario (see :mod:`robots_nash.app.config`)."""
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -146,17 +147,45 @@ class Setup:
             raise ScenarioError(self.source, [
                 f"simulation.plant: expected a MuJoCo that imports (or plant = \"ideal\"), got: "
                 f"import mujoco failed ({why})"]) from None
-        try:
+        with self._scene_problems():
             return make_mujoco_plant(N, n, self.scenario.plant, dt_s=self.scenario.simulation.dt_s,
                                      **self.scene_extras())
+
+    @contextlib.contextmanager
+    def _scene_problems(self, tail: str = ""):
+        """Scene errors (a refused option, MuJoCo's compiler) as a ScenarioError on ``plant``."""
+        try:
+            yield
         except ParameterError as exc:
-            raise ScenarioError(self.source, [_core_problem("plant", exc)]) from None
+            raise ScenarioError(self.source, [_core_problem("plant", exc) + tail]) from None
         except ValueError as exc:  # MuJoCo's compiler refused the scene
             text = " ".join(str(exc).split())
             hint = ("; the scene is too large for camera 'top' (visible height < 180 m): lower "
                     "plant.scale or set plant.arena_half_size_m" if "fovy" in text else "")
             raise ScenarioError(self.source, [f"plant: expected a scene MuJoCo can compile, got: "
-                                              f"{text}{hint}"]) from None
+                                              f"{text}{hint}{tail}"]) from None
+
+    def video_scene(self):
+        """The scene ``run``'s video draws (:func:`robots_nash.physics.scene.build_scene` with the
+        ``[plant]`` options, the NE ghosts and the targets), built before the run so that a scene
+        the camera cannot show is refused up front; None when MuJoCo cannot be imported (then the
+        video is skipped with the reason, as before).
+
+        Raises
+        ------
+        ScenarioError
+            The scene cannot be built (e.g. coordinates beyond what camera ``top`` can show).
+        """
+        try:
+            from ...physics.mujoco_plant import SCENE_OPTIONS
+            from ...physics.scene import build_scene
+        except Exception:  # a broken MUJOCO_GL: write_video says why
+            return None
+        plant = self.scenario.plant
+        kwargs = {k: getattr(plant, k) for k in SCENE_OPTIONS
+                  if k != "integrator" and getattr(plant, k, None) is not None}
+        with self._scene_problems(tail=" (for the video; --no-video or output.video = false runs without one)"):
+            return build_scene(self.game.n_agents, self.game.dim, **kwargs, **self.scene_extras())
 
     def scene_extras(self) -> dict:
         """What the MuJoCo scene draws besides the robots: NE ghosts and coverage targets."""
