@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -199,3 +200,179 @@ def test_bench_sizes_out_of_range_exit_2(tmp_path, sizes):
     assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
     assert res.stderr.startswith(f"error: --sizes: expected comma-separated integers in 3..2000, got '{sizes}'")
     assert list(tmp_path.iterdir()) == []
+
+
+# ---- item 1 (and 13): a run is one transaction, video included ------------------------------------
+def snapshot(d: Path) -> dict:
+    """Every file under ``d`` (hidden ones too), relative name -> bytes."""
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+RUN_NAMES = {"summary.json", "trajectory.npz", "events.csv", "table.md", "strategies.png", "events.png",
+             "error.png", "broadcasts.png"}
+
+
+def older_run_with_video(tmp_path: Path) -> Path:
+    """``out/`` holding a complete earlier run, video included (skips when no video can be made here)."""
+    out = tmp_path / "out"
+    res = cli("run", PAPER, "--out", out, "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.3",
+              "--set", "output.width=64", "--set", "output.height=48", "--set", "output.gif=true", cwd=tmp_path,
+              timeout=120)
+    assert res.returncode == 0, res.stderr
+    if not (out / "video.mp4").exists():
+        pytest.skip(f"no video can be made here: {res.stdout}")
+    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4", "video.gif"}
+    return out
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_while_the_video_is_encoded_leaves_the_directory_as_it_was(tmp_path, sig, code):
+    out = older_run_with_video(tmp_path)
+    before = snapshot(out)
+    # 60 s of simulation at 30 fps: 1800 frames, several seconds of encoding after a quick run
+    proc = subprocess.Popen([sys.executable, "-m", "robots_nash", "run", str(PAPER), "--out", str(out),
+                             "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=60",
+                             "--set", "output.gif=true"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    partial, deadline = [], time.monotonic() + 120
+    while not partial and proc.poll() is None and time.monotonic() < deadline:
+        partial = list(out.rglob("*.partial*"))  # the encoder's file in the batch's staging directory
+        time.sleep(0.01)
+    assert partial, "no .partial video file appeared"
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == code, stderr
+    assert "Traceback" not in stderr
+    assert f"interrupted ({signal.Signals(sig).name}): stopped; nothing of this run was written" in stderr
+    assert snapshot(out) == before  # the older run, byte for byte; no staging directory, no temp file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+class FakeVideo:
+    """Stands in for robots_nash.render.video: writes a file, or fails (like a GL-less machine), or is
+    interrupted while it writes."""
+
+    class VideoUnavailable(RuntimeError):
+        pass
+
+    def __init__(self, mode: str):
+        self.mode, self.paths = mode, []
+
+    def write_video(self, record, path, **kwargs):
+        self.paths.append(Path(path))
+        if self.mode == "fail":
+            raise self.VideoUnavailable("no OpenGL context (set MUJOCO_GL=egl or osmesa)")
+        partial = Path(path).with_name(".video.partial.mp4")
+        partial.write_bytes(b"half a video")
+        if self.mode == "interrupt":
+            raise KeyboardInterrupt
+        os.replace(partial, path)
+        return {"path": str(path), "gif_path": None}
+
+
+@pytest.fixture
+def fake_video(monkeypatch):
+    import robots_nash.render
+
+    def install(mode: str) -> FakeVideo:
+        fake = FakeVideo(mode)
+        monkeypatch.setitem(sys.modules, "robots_nash.render.video", fake)
+        monkeypatch.setattr(robots_nash.render, "video", fake, raising=False)
+        return fake
+    return install
+
+
+SHORT_IDEAL = ["--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.2"]
+
+
+def test_the_video_is_written_beside_the_data_and_moved_with_them(tmp_path, fake_video, capsys):
+    from robots_nash.app.cli import main
+    out = tmp_path / "out"
+    fake = fake_video("ok")
+    assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
+    (staged,) = fake.paths
+    assert staged.name == "video.mp4" and staged.parent.parent == out and staged.parent.name.startswith(".")
+    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4"}  # staging directory gone
+    assert (out / "video.mp4").read_bytes() == b"half a video"
+    assert f"video: {out / 'video.mp4'}" in capsys.readouterr().out
+
+
+def test_an_interrupt_in_the_video_stage_keeps_the_older_run(tmp_path, fake_video, capsys):
+    from robots_nash.app.cli import main
+    out = tmp_path / "out"
+    fake_video("ok")
+    assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
+    before = snapshot(out)
+    fake_video("interrupt")
+    assert main(["run", str(PAPER), "--out", str(out), "--set", "simulation.plant=ideal",
+                 "--set", "simulation.duration_s=0.3"]) == 130
+    assert snapshot(out) == before
+    assert "nothing of this run was written" in capsys.readouterr().err
+    fresh = tmp_path / "new" / "deeper"
+    assert main(["run", str(PAPER), "--out", str(fresh), *SHORT_IDEAL]) == 130
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_rerun_never_leaves_an_earlier_video_beside_its_files(tmp_path, fake_video, capsys):
+    from robots_nash.app.cli import main
+    out = tmp_path / "out"
+    fake_video("ok")
+    assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
+    (out / "video.gif").write_bytes(b"an even older gif")
+    assert main(["run", str(PAPER), "--out", str(out), "--no-video", *SHORT_IDEAL]) == 0
+    assert {p.name for p in out.iterdir()} == RUN_NAMES  # video.mp4 and video.gif of the earlier runs are gone
+    assert "removed the earlier run's video.mp4, video.gif" in capsys.readouterr().out
+    # a video that cannot be made: the data are committed (exit 4 with --require-video), no old video kept
+    fake_video("ok")
+    assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
+    fake_video("fail")
+    assert main(["run", str(PAPER), "--out", str(out), "--require-video", *SHORT_IDEAL]) == 4
+    assert {p.name for p in out.iterdir()} == RUN_NAMES
+
+
+# ---- item 3: what can be checked before the simulation is checked before it ------------------------
+@pytest.mark.parametrize("field, value", [("width", 641), ("height", 479)])
+def test_an_odd_frame_size_is_refused_up_front(tmp_path, field, value):
+    scen = scenario(tmp_path, lambda d: d.setdefault("output", {}).update({field: value}))
+    res = cli("run", scen, "--require-video", "--out", tmp_path / "out", cwd=tmp_path)
+    refused(tmp_path, res, scen, f"output.{field}", "an even number of pixels", str(value))
+    assert res.stdout == ""  # nothing simulated
+
+
+def coverage_3d(doc):
+    doc["game"] = {"kind": "coverage", "targets": [[float(i), 1.0, -1.0] for i in range(5)], "beta": 0.5,
+                   "gamma": 1.0, "kappa": 1.0}
+
+
+def test_a_3d_game_with_require_video_is_refused_up_front(tmp_path):
+    scen = scenario(tmp_path, coverage_3d)
+    res = cli("run", scen, "--require-video", "--out", tmp_path / "out", cwd=tmp_path)
+    refused(tmp_path, res, scen, "output.video", "1- or 2-dimensional strategies", "3-dimensional")
+    assert res.stdout == ""
+
+
+def test_a_3d_game_with_the_default_video_says_so_up_front_and_runs_without_one(tmp_path):
+    scen = scenario(tmp_path, coverage_3d)
+    res = cli("run", scen, "--out", tmp_path / "out", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    warning = f"warning: {scen}: video skipped: a video needs 1- or 2-dimensional strategies"
+    assert res.stderr.count(warning) == 1 and res.stderr.count("video skipped") == 1, res.stderr
+    assert "video skipped: a video needs" in res.stdout
+    assert {p.name for p in (tmp_path / "out").iterdir()} == RUN_NAMES
+    quiet = cli("run", scen, "--no-video", "--out", tmp_path / "out", cwd=tmp_path)
+    assert quiet.returncode == 0 and "video" not in quiet.stderr
+
+
+def far_targets(doc):
+    doc["game"] = {"kind": "coverage", "targets": [[1e5, 0.0], [-1e5, 0.0], [0.0, 1.0], [1.0, 0.0], [0.0, -1.0]],
+                   "beta": 0.5, "gamma": 1.0, "kappa": 1.0}
+
+
+def test_an_ideal_plant_scene_the_camera_cannot_show_is_refused_up_front(tmp_path):
+    scen = scenario(tmp_path, far_targets)
+    res = cli("run", scen, "--out", tmp_path / "out", cwd=tmp_path)
+    line = refused(tmp_path, res, scen, "plant", "a scene MuJoCo can compile", "")
+    assert "fovy too large" in line and "set plant.arena_half_size_m" in line and "--no-video" in line
+    assert res.stdout == ""
+    res = cli("run", scen, "--no-video", "--out", tmp_path / "out", cwd=tmp_path)  # no video: no scene needed
+    assert res.returncode == 0, res.stderr
