@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -376,3 +377,154 @@ def test_an_ideal_plant_scene_the_camera_cannot_show_is_refused_up_front(tmp_pat
     assert res.stdout == ""
     res = cli("run", scen, "--no-video", "--out", tmp_path / "out", cwd=tmp_path)  # no video: no scene needed
     assert res.returncode == 0, res.stderr
+
+
+# ---- item 4: bad --out paths are found before simulating ---------------------------------------------
+def bad_out(tmp_path: Path, out: Path, got: str, prefix=()):
+    res = subprocess.run([*prefix, sys.executable, "-m", "robots_nash", "run", str(PAPER), "--no-video", "--out",
+                          str(out), *SHORT_IDEAL], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and res.stdout == "", res.stderr  # nothing simulated
+    assert res.stderr.startswith(f"error: --out {out}: expected a directory where files can be written, got: "
+                                 f"{got}"), res.stderr
+    return res
+
+
+def test_an_out_below_a_regular_file_is_refused(tmp_path):
+    (tmp_path / "file").write_text("x")
+    bad_out(tmp_path, tmp_path / "file" / "run", f"an existing file, not a directory ({tmp_path / 'file'})")
+    assert (tmp_path / "file").read_text() == "x"
+
+
+@pytest.mark.parametrize("below", [False, True])
+def test_an_out_through_a_dangling_symlink_is_refused(tmp_path, below):
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "nowhere")
+    out = link / "run" if below else link
+    bad_out(tmp_path, out, "a dangling symbolic link")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link"] and not (tmp_path / "nowhere").exists()
+
+
+SETPRIV = shutil.which("setpriv")
+#: Root, but without the capabilities that let it ignore file permissions.
+NO_DAC = [SETPRIV, "--bounding-set=-dac_override,-dac_read_search", "--inh-caps=-all"] if SETPRIV else []
+
+
+def setpriv_works() -> bool:
+    if not SETPRIV:
+        return False
+    return subprocess.run([*NO_DAC, "true"], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not setpriv_works(), reason="setpriv is missing or cannot drop capabilities here")
+@pytest.mark.parametrize("deeper", [False, True])
+def test_a_read_only_out_is_refused_for_a_user_without_permission(tmp_path, deeper):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    (ro / "old.txt").write_text("old")
+    ro.chmod(0o555)
+    try:
+        bad_out(tmp_path, ro / "run" if deeper else ro, "Permission denied", prefix=NO_DAC)
+        assert sorted(p.name for p in ro.iterdir()) == ["old.txt"]
+    finally:
+        ro.chmod(0o755)
+
+
+def can_mount_tmpfs(where: Path) -> bool:
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        return False
+    where.mkdir(exist_ok=True)
+    ok = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(where)],
+                        capture_output=True).returncode == 0
+    if ok:
+        subprocess.run(["umount", str(where)], check=True)
+    return ok
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """``mount(size)``: a tmpfs of ``size`` bytes at tmp_path/disk (root only; skipped otherwise)."""
+    where = tmp_path / "disk"
+    if not can_mount_tmpfs(where):
+        pytest.skip("cannot mount a tmpfs here (needs root and mount)")
+    mounted = []
+
+    def mount(size: int) -> Path:
+        subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)], check=True)
+        mounted.append(where)
+        return where
+    yield mount
+    for w in mounted:
+        subprocess.run(["umount", str(w)], check=False)
+
+
+def test_a_full_disk_is_refused_before_simulating(tmp_path, tiny_disk):
+    disk = tiny_disk(64 * 1024)
+    fd = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)
+    try:  # fill it up
+        with pytest.raises(OSError):
+            while True:
+                os.write(fd, b"\0" * 4096)
+    finally:
+        os.close(fd)
+    bad_out(tmp_path, disk / "out", "No space left on device")
+    assert sorted(p.name for p in disk.iterdir()) == ["filler"]
+
+
+def run_size(tmp_path: Path) -> int:
+    out = tmp_path / "measure"
+    assert cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL, cwd=tmp_path).returncode == 0
+    size = sum(p.stat().st_size for p in out.iterdir())
+    shutil.rmtree(out)
+    return size
+
+
+def assert_one_clean_error(res, out: Path):
+    assert res.returncode == 1, res.stderr
+    assert "Traceback" not in res.stderr
+    lines = [line for line in res.stderr.splitlines() if line.startswith("error: ")]
+    assert lines == [f"error: {out}: could not write the outputs: No space left on device [ENOSPC]; the "
+                     f"directory was left as it was (no file of this run, no temporary file)"], res.stderr
+
+
+def test_a_disk_that_fills_up_while_writing_gives_one_message_and_keeps_the_older_run(tmp_path, tiny_disk):
+    size = run_size(tmp_path)
+    disk = tiny_disk(size + size // 2 + 64 * 1024)  # the older run fits, a second copy does not
+    out = disk / "out"
+    assert cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL, cwd=tmp_path).returncode == 0
+    before = snapshot(out)
+    res = cli("run", PAPER, "--no-video", "--out", out, "--set", "simulation.plant=ideal",
+              "--set", "simulation.duration_s=0.3", cwd=tmp_path)  # other numbers, to see any mix
+    assert_one_clean_error(res, out)
+    assert snapshot(out) == before and sorted(p.name for p in disk.iterdir()) == ["out"]
+
+
+ENOSPC_ON_THIRD_FIGURE = """
+import errno, sys
+from robots_nash.app import cli, outputs
+real, calls = outputs._png, []
+def png(fig, dpi):
+    calls.append(1)
+    if len(calls) == 3:
+        raise OSError(errno.ENOSPC, "No space left on device")
+    return real(fig, dpi)
+outputs._png = png
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_enospc_while_writing_everywhere(tmp_path):
+    """The same promise without a small disk: the third figure's write fails with ENOSPC."""
+    out = tmp_path / "out"
+    assert cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL, cwd=tmp_path).returncode == 0
+    before = snapshot(out)
+    res = subprocess.run([sys.executable, "-c", ENOSPC_ON_THIRD_FIGURE, "run", str(PAPER), "--no-video", "--out",
+                          str(out), "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.3"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert_one_clean_error(res, out)
+    assert snapshot(out) == before
+    fresh = tmp_path / "fresh" / "run"
+    res = subprocess.run([sys.executable, "-c", ENOSPC_ON_THIRD_FIGURE, "run", str(PAPER), "--no-video", "--out",
+                          str(fresh), *SHORT_IDEAL], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert_one_clean_error(res, fresh)
+    assert not (tmp_path / "fresh").exists()

@@ -12,8 +12,8 @@ from pydantic_core import PydanticCustomError
 
 from ...errors import RobotsNashError
 
-__all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
-           "Description", "DirectedRingGraph", "EvenPixels", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS",
+__all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig", "Description",
+           "DirectedRingGraph", "EvenPixels", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS",
            "GameConfig", "GraphConfig", "GridGraph", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH",
            "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN", "MAX_NAME_CHARS", "MAX_PROBLEMS",
            "MAX_STEPS", "MIN_QUANTUM", "Name", "NonNegNumbers", "NumberList", "Numbers", "OutputConfig",
