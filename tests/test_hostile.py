@@ -18,6 +18,7 @@ import pytest
 import tomli_w
 
 from robots_nash.app.config import ScenarioError, load_setup
+from robots_nash.errors import RobotsNashError
 
 ROOT = Path(__file__).parent.parent
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"
@@ -528,3 +529,82 @@ def test_enospc_while_writing_everywhere(tmp_path):
                           str(fresh), *SHORT_IDEAL], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert_one_clean_error(res, fresh)
     assert not (tmp_path / "fresh").exists()
+
+
+# ---- item 10: MuJoCo's warnings go into our reporting, not into MUJOCO_LOG.TXT in the cwd ------------------
+BAD_CONTROL = """
+import sys
+{imports}
+xml = ("<mujoco><worldbody><body><joint name='j' type='slide'/><geom size='.1'/></body></worldbody>"
+       "<actuator><motor joint='j' name='a'/></actuator></mujoco>")
+m = mujoco.MjModel.from_xml_string(xml)
+d = mujoco.MjData(m)
+d.ctrl[0] = 1e11  # MuJoCo: "huge value in CTRL", zeroes it and carries on
+mujoco.mj_step(m, d)
+print(d.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number)
+"""
+
+
+@pytest.mark.parametrize("ours", [False, True])
+def test_mujoco_writes_no_log_file_into_the_cwd(tmp_path, ours):
+    """The premise (bare MuJoCo writes MUJOCO_LOG.TXT and prints a warning), then the promise."""
+    imports = "import robots_nash.physics.mujoco_plant\nimport mujoco" if ours else "import mujoco"
+    res = subprocess.run([sys.executable, "-c", BAD_CONTROL.format(imports=imports)], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.splitlines()[-1] == "1"  # MuJoCo counted the warning either way
+    if ours:
+        assert list(tmp_path.iterdir()) == [] and res.stdout == "1\n" and "WARNING" not in res.stderr, res.stderr
+    else:
+        assert [p.name for p in tmp_path.iterdir()] == ["MUJOCO_LOG.TXT"] and "WARNING" in res.stderr
+
+
+@pytest.mark.parametrize("collisions", [True, False])
+def test_a_huge_control_on_the_mujoco_plant_is_reported(tmp_path, monkeypatch, collisions):
+    """Bindings path (collisions on): divergence at the very step of the bad control, with MuJoCo's words.
+    Compiled path: MuJoCo's warning is listed after the chunk. No log file in the cwd either way."""
+    monkeypatch.chdir(tmp_path)
+    setup = load_setup(ROOT / "scenarios" / "coverage.toml", ["simulation.duration_s=3",
+                                                              f"plant.collisions={str(collisions).lower()}"])
+    sim = setup.simulation()
+    assert ("plant" in sim.hooks) is collisions
+    sim.step(50)
+    sim.set_control_override(0, [1e11, 0.0])  # finite, so accepted; beyond MuJoCo's 1e10
+    sim.step(200)
+    warnings = sim.plant.warnings
+    assert warnings and warnings[0].startswith("Nan, Inf or huge value in CTRL at ACTUATOR 0"), warnings
+    if collisions:
+        assert sim.diverged and sim.step_index == 51  # the override acts from step 51 on
+        assert "diverged at t = 0.51 s (step 51)" in sim.record().message
+    else:
+        assert not sim.diverged and sim.step_index == 250
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---- item 12: hopeless games are refused fast --------------------------------------------------------
+HOPELESS = {
+    "p = a = 1e6": ["game.p=1e6", "game.a=1e6"],
+    "200 agents, complete graph": [
+        "graph={kind='complete', n=200}",
+        "game={{kind='cournot', c=[{}], beta=12.0, gamma=0.4, p=10.0, a=0.001}}".format(", ".join(
+            str(float(i % 50)) for i in range(200)))],
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOPELESS))
+def test_a_hopeless_game_is_refused_with_a_clear_message(tmp_path, case):
+    res = run(tmp_path, PAPER, "--set", "simulation.plant=ideal", *[a for o in HOPELESS[case] for a in ("--set", o)],
+              timeout=60)  # took 29 s and 50 s (a measurement command prints the time now: see README)
+    line = refused(tmp_path, res, PAPER, "game", "a game with a Nash equilibrium", "")
+    assert "the NE solver" in line and ("stalled" in line or "did not converge" in line), line
+
+
+def test_the_solver_gives_up_on_a_stalled_certificate_early():
+    from robots_nash.app.config import build_game, load_scenario, solver_tolerance
+    from robots_nash.model.nash import NashStalled, solve_nash
+    game = build_game(load_scenario(PAPER, HOPELESS["p = a = 1e6"]).game)
+    with pytest.raises(NashStalled, match="no progress in the last 2000 iterations") as info:
+        solve_nash(game, tol=solver_tolerance(game))
+    assert info.value.iterations == 4000 < 200_000  # the budget it used to spend
+    with pytest.raises(RobotsNashError, match="did not converge in 4000"):  # the check off: the same iterates
+        solve_nash(game, tol=solver_tolerance(game), max_iter=4000, stall_window=0)

@@ -259,8 +259,11 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - t0
 
     from .outputs import VIDEO_FILES, output_batch, run_summary, write_run_files
+    engine = list(dict.fromkeys(getattr(plant, "warnings", ())))  # MuJoCo's warnings (no MUJOCO_LOG.TXT)
+    for text in engine:
+        print(f"warning: {setup.source}: MuJoCo: {text}", file=sys.stderr)
     summary = run_summary(setup, record, theory=theory, wall_time_s=wall,
-                          theory_paper_constants=paper)
+                          theory_paper_constants=paper, plant_warnings=engine)
     videos: list[Path] = []
     # one transaction: the data files and the video are committed together, or nothing is
     with output_batch(out, remove=VIDEO_FILES) as batch:
@@ -272,7 +275,8 @@ def cmd_run(args) -> int:
 
     _print_run(setup, summary, out, videos, skip_reason, batch.removed)
     if record.diverged:
-        print(f"error: {setup.source}: {record.message}; {_divergence_hint(setup, theory)}",
+        said = f" (MuJoCo: {engine[0]})" if engine else ""
+        print(f"error: {setup.source}: {record.message}{said}; {_divergence_hint(setup, theory)}",
               file=sys.stderr)
         return EXIT_DIVERGED
     if args.require_video and skip_reason:

@@ -359,7 +359,7 @@ def versions() -> dict:
 
 
 def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
-                theory_paper_constants: dict | None = None) -> dict:
+                theory_paper_constants: dict | None = None, plant_warnings: Iterable[str] = ()) -> dict:
     """The ``summary.json`` content of a run.
 
     Parameters
@@ -374,6 +374,10 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
         Wall-clock duration of the simulation (the only non-deterministic field).
     theory_paper_constants : dict, optional
         The report evaluated with the paper's stated ``w``, ``theta``.
+    plant_warnings : iterable of str
+        What the plant's engine warned about (MuJoCo's warnings, see
+        :attr:`robots_nash.physics.mujoco_plant.MuJoCoPlant.warnings`); ``plant_warnings`` in
+        the summary.
     """
     facts = tables.convergence_facts(record)
     out = {
@@ -393,6 +397,7 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
         "inter_event_s": record.events.intervals(),
         "diverged": bool(record.diverged),
         "message": record.message,
+        "plant_warnings": list(plant_warnings),
         "meta": record.meta,
         "theory": theory,
     }

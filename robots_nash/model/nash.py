@@ -9,9 +9,17 @@ which converges linearly for a strongly monotone, Lipschitz smooth pseudo-gradie
 contract. The prox is block soft-thresholding, so an equilibrium that sits exactly on a
 kink (``x_i* = c_i``) is reached exactly, not approached. The result carries a residual
 certificate: ``dist(0, partial_{x_i} J_i(x*))`` for every agent.
+
+A hopeless game is given up early: the certificate is checked every ``CHECK_EVERY``
+iterations, and once per window of ``stall_window`` iterations the solver compares the best
+certificate so far with the best one a window earlier. If that progress, kept up as a
+linear rate, would not reach ``tol`` within the iterations left (no progress at all, or too
+little), it raises :class:`NashStalled` at once instead of spending the whole budget. The
+iterates are the same with or without the check; it only decides when to stop trying.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +27,31 @@ import numpy as np
 from ..errors import RobotsNashError
 from .games import Game
 
-__all__ = ["NashResult", "solve_nash"]
+__all__ = ["CHECK_EVERY", "NashResult", "NashStalled", "solve_nash", "stall_window_for"]
+
+#: Iterations between two evaluations of the certificate.
+CHECK_EVERY = 20
+
+
+class NashStalled(RobotsNashError):
+    """The NE solver made too little progress to reach its tolerance within its budget.
+
+    Attributes
+    ----------
+    iterations : int
+        Iterations done when it gave up.
+    certificate : float
+        The best certificate ``max_i dist(0, dJ_i)`` reached.
+    """
+
+    def __init__(self, message: str, iterations: int, certificate: float):
+        super().__init__(message)
+        self.iterations, self.certificate = iterations, certificate
+
+
+def stall_window_for(max_iter: int) -> int:
+    """The default ``stall_window``: 1 % of the budget, at least 1000 iterations."""
+    return max(1000, max_iter // 100)
 
 
 @dataclass
@@ -51,7 +83,7 @@ class NashResult:
 
 
 def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = None,
-               tol: float = 1e-12, max_iter: int = 200_000) -> NashResult:
+               tol: float = 1e-12, max_iter: int = 200_000, stall_window: int | None = None) -> NashResult:
     """Find the NE of ``game`` by forward-backward splitting.
 
     Parameters
@@ -65,9 +97,15 @@ def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = No
     tol : float
         Stop when the certificate ``max_i dist(0, dJ_i)`` is below ``tol``.
     max_iter : int
+    stall_window : int, optional
+        Iterations between two progress checks (default :func:`stall_window_for`); 0 turns
+        the stall check off.
 
     Raises
     ------
+    NashStalled
+        The certificate stopped improving fast enough to reach ``tol`` within ``max_iter``
+        (see the module docstring): the game is hopeless for this solver.
     RobotsNashError
         No convergence in ``max_iter`` iterations (e.g. the game is not strongly monotone).
     """
@@ -76,6 +114,8 @@ def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = No
         from .theory import pseudo_gradient_jacobian
         Lip = np.linalg.norm(pseudo_gradient_jacobian(game, x), 2)
         step = 1.0 / max(Lip, 1e-12)
+    window = stall_window_for(max_iter) if stall_window is None else int(stall_window)
+    best, best_before = math.inf, math.inf  # best certificate so far, and one window ago
     prev_move = np.inf
     for it in range(1, max_iter + 1):
         x_new = game.prox(x - step * game.smooth_pseudo_gradient(x), step)
@@ -87,10 +127,16 @@ def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = No
         if move > prev_move * (1 + 1e-12) and move > 1e-13:
             step *= 0.5
         x, prev_move = x_new, move
-        if it % 20 == 0 or move < 1e-14:
+        if it % CHECK_EVERY == 0 or move < 1e-14:
             res = game.residual(x)
-            if np.max(res) < tol:
+            cert = float(np.max(res))
+            if cert < tol:
                 break
+            if cert < best:
+                best = cert
+        if window and it % window == 0:
+            _check_progress(it, max_iter, window, best, best_before, tol)
+            best_before = best
     else:
         raise RobotsNashError(
             f"the NE solver did not converge in {max_iter} iterations (certificate "
@@ -98,3 +144,26 @@ def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = No
     res = game.residual(x)
     on_kink = np.linalg.norm(x - game.centers, axis=-1) == 0.0
     return NashResult(x=x, residual=res, on_kink=on_kink, iterations=it, step=step)
+
+
+def _check_progress(it: int, max_iter: int, window: int, best: float, before: float, tol: float) -> None:
+    """Raise :class:`NashStalled` if the progress of the last window cannot reach ``tol`` in time.
+
+    The best certificate went from ``before`` to ``best`` in ``window`` iterations; at that
+    linear rate reaching ``tol`` takes ``window * log(best / tol) / log(before / best)``
+    more iterations. The first window (``before`` infinite) is never judged.
+    """
+    if not math.isfinite(before):
+        return
+    left = max_iter - it
+    if math.isfinite(best) and best < before:
+        need = window * math.log(best / tol) / math.log(before / best)
+        if need <= left:
+            return
+        why = (f"it improved from {before:.3g} to {best:.3g} in the last {window} iterations; at that rate "
+               f"it needs about {need:.3g} more iterations, {left} are left")
+    else:
+        why = f"no progress in the last {window} iterations (best {best:.3g})"
+    raise NashStalled(f"the NE solver stalled after {it} iterations: the certificate max_i dist(0, dJ_i) "
+                      f"must reach {tol:.3g}, but {why}; is the game strongly monotone (Assumption 2)?",
+                      iterations=it, certificate=best)

@@ -6,6 +6,20 @@ Everything crossing this boundary is in strategy units; MuJoCo works in metres w
 step, this reproduces :class:`robots_nash.sim.plant.IdealPlant` to rounding error.
 
 This module never creates a GL context or renderer.
+
+MuJoCo's own reporting
+----------------------
+By default MuJoCo prints its warnings on stdout and appends them (and its errors) to
+``MUJOCO_LOG.TXT`` in the *current directory*. Importing this module turns both off
+(:func:`quiet_mujoco_log`, process-wide, ``mujoco.MjLogConfig``) and reads MuJoCo's
+warning counters (``data.warning``) instead: :attr:`MuJoCoPlant.warnings` lists every
+warning MuJoCo raised, with its text (``mujoco.mju_warningText``). On the Python-bindings
+path (:meth:`MuJoCoPlant.step`, e.g. ``collisions = true``) an instability warning
+(non-finite or huge control, position, velocity or acceleration: MuJoCo zeroes the control
+or resets the state and carries on) makes the plant report a non-finite state, so the
+simulation stops as diverged at the step where it happened, not when the state later
+drifts out of bounds. On the compiled path the counters are read after every chunk
+(:meth:`MuJoCoPlant.advanced`) and listed in :attr:`MuJoCoPlant.warnings`.
 """
 from __future__ import annotations
 
@@ -22,13 +36,29 @@ from ..model.compiled import overridden
 from ..sim.plant import PLANT_C_STEP, PlantForm, check_state_shape
 from .scene import SceneInfo, build_scene
 
-__all__ = ["DT_RTOL", "MAX_TIMESTEP_S", "MuJoCoPlant", "SCENE_OPTIONS", "c_step_handles", "make_mujoco_plant",
-           "mj_step_address"]
+__all__ = ["DT_RTOL", "MAX_TIMESTEP_S", "MuJoCoPlant", "SCENE_OPTIONS", "UNSTABLE_WARNINGS", "c_step_handles",
+           "make_mujoco_plant", "mj_step_address", "quiet_mujoco_log"]
 
 DT_RTOL = 1e-9  # relative slack when checking that dt is a multiple of the timestep
 MAX_TIMESTEP_S = 0.01  # make_mujoco_plant splits each simulation step into substeps <= this
 SCENE_OPTIONS = ("scale", "offset", "integrator", "ctrl_limit", "damping", "friction",
                  "collisions", "robot_radius_m", "mass_kg", "rail_spacing_m", "arena_half_size_m")
+#: MuJoCo warnings that mean the simulation is unstable (MuJoCo says so in their text).
+UNSTABLE_WARNINGS = tuple(getattr(mujoco.mjtWarning, name) for name in
+                          ("mjWARN_BADCTRL", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")
+                          if hasattr(mujoco.mjtWarning, name))
+
+
+def quiet_mujoco_log() -> None:
+    """Stop MuJoCo from printing warnings on stdout and writing ``MUJOCO_LOG.TXT`` into the
+    current directory (process-wide); the plant reports them from ``data.warning`` instead."""
+    config = mujoco.MjLogConfig.get()
+    config.logto_file = False
+    config.logto_console = False
+    config.set()
+
+
+quiet_mujoco_log()
 
 
 class MuJoCoPlant:
@@ -65,6 +95,9 @@ class MuJoCoPlant:
         shape = (self.n_agents, self.dim)
         self._x, self._v, self._a = np.zeros(shape), np.zeros(shape), np.zeros(shape)
         self.hook_reason = ""
+        self.warnings: list[str] = []
+        self.unstable = False
+        self._seen = np.zeros(len(self.data.warning), dtype=np.int64)
         self.reset(self._x, self._v)
 
     @classmethod
@@ -89,16 +122,40 @@ class MuJoCoPlant:
         self._qpos[...] = self.scale * x0 + self.offset
         self._qvel[...] = self.scale * v0
         mujoco.mj_forward(self.model, self.data)
+        self.warnings, self.unstable = [], False
+        self._seen[:] = 0
 
     def positions(self) -> np.ndarray:
-        """Positions ``(qpos - offset) / scale``, shape (N, n). An internal buffer: copy it."""
+        """Positions ``(qpos - offset) / scale``, shape (N, n). An internal buffer: copy it.
+
+        All nan once MuJoCo reported the simulation unstable on the bindings path (see the
+        module docstring): the loop then stops the run as diverged.
+        """
+        if self.unstable:
+            self._x.fill(np.nan)
+            return self._x
         np.subtract(self._qpos, self.offset, out=self._x)
         self._x /= self.scale
         return self._x
 
     def velocities(self) -> np.ndarray:
-        """Velocities ``qvel / scale``, shape (N, n). An internal buffer: copy it."""
+        """Velocities ``qvel / scale``, shape (N, n). An internal buffer: copy it (nan once unstable)."""
+        if self.unstable:
+            self._v.fill(np.nan)
+            return self._v
         return np.divide(self._qvel, self.scale, out=self._v)
+
+    def _read_warnings(self) -> bool:
+        """Add MuJoCo's new warnings to :attr:`warnings`; True if one says it is unstable."""
+        unstable = False
+        for i in range(self._seen.size):
+            stat = self.data.warning[i]
+            if stat.number > self._seen[i]:
+                self._seen[i] = stat.number
+                text = mujoco.mju_warningText(mujoco.mjtWarning(i), int(stat.lastinfo))
+                self.warnings.append(f"{text} ({stat.number} time(s) by t = {self.data.time:.4g} s)")
+                unstable = unstable or mujoco.mjtWarning(i) in UNSTABLE_WARNINGS
+        return unstable
 
     def qacc(self) -> np.ndarray:
         """Accelerations ``qacc / scale`` of the last step, shape (N, n). Internal buffer.
@@ -128,6 +185,8 @@ class MuJoCoPlant:
             If ``dt`` is not a positive integer multiple of ``model.opt.timestep``.
         """
         mujoco.mj_step(self.model, self.data, self._substeps(dt))
+        if self._read_warnings():
+            self.unstable = True
 
     def _substeps(self, dt: float) -> int:
         h = self.model.opt.timestep
@@ -174,7 +233,9 @@ class MuJoCoPlant:
         return ""
 
     def advanced(self, n_steps: int, dt: float) -> None:
-        """Nothing to do: ``data.time`` was advanced by ``mj_step``."""
+        """After a chunk of the compiled loop (``data.time`` was advanced by ``mj_step``): read
+        MuJoCo's warning counters into :attr:`warnings`."""
+        self._read_warnings()
 
 
 def c_step_handles(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int, int]:

@@ -359,7 +359,9 @@ def _solve(game: Game, seed: int, source: str) -> NashResult:
     """The NE, or a ScenarioError naming ``game`` with the estimated ``w``.
 
     A first attempt gets :data:`QUICK_SOLVER_ITERATIONS`; if it fails, ``w`` is estimated
-    and only a strongly monotone game (``w > 0``) gets the solver's full budget.
+    (16 sample points, 4 when ``N n > 64``) and only a strongly monotone game (``w > 0``) gets
+    the solver's full budget, which it leaves early when the certificate stalls
+    (:class:`~robots_nash.model.nash.NashStalled`).
     """
     flat, why = _flat_agents(game)
     if flat:
@@ -371,7 +373,8 @@ def _solve(game: Game, seed: int, source: str) -> NashResult:
             return solve_nash(game, tol=tol, max_iter=QUICK_SOLVER_ITERATIONS)
         except RobotsNashError as exc:
             first = exc
-        c = estimate_constants(game, samples=16, seed=seed)
+        # every sample point costs a finite-difference Jacobian and an SVD of size N n: fewer for large games
+        c = estimate_constants(game, samples=16 if game.n_agents * game.dim <= 64 else 4, seed=seed)
         cond = c.theta / c.w if c.w > 0 and math.isfinite(c.w) else math.inf
         if cond <= MAX_CONDITION:
             try:
