@@ -14,6 +14,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 import tomli_w
 
@@ -608,3 +609,43 @@ def test_the_solver_gives_up_on_a_stalled_certificate_early():
     assert info.value.iterations == 4000 < 200_000  # the budget it used to spend
     with pytest.raises(RobotsNashError, match="did not converge in 4000"):  # the check off: the same iterates
         solve_nash(game, tol=solver_tolerance(game), max_iter=4000, stall_window=0)
+
+
+# ---- item 11: peak memory of a run is about its record budget ------------------------------------------
+PEAK_RSS = """
+import sys
+from robots_nash.app import cli
+def status(key):
+    return next(int(line.split()[1]) * 1024 for line in open("/proc/self/status") if line.startswith(key))
+scen, out, steps = sys.argv[1], sys.argv[2], int(sys.argv[3])
+common = ["--no-video", "--out"]
+assert cli.main(["run", scen, *common, out + "-warm", "--set", "simulation.duration_s=1"]) == 0  # imports, compiles
+base = status("VmRSS:")
+assert cli.main(["run", scen, *common, out, "--set", f"simulation.duration_s={steps / 100}"]) == 0
+print(base, status("VmHWM:"))
+"""
+
+
+def test_peak_memory_of_a_run_is_at_most_1_5_times_its_records(tmp_path):
+    """A run whose records (positions, velocities, times, estimate snapshots) take ~42 MB: the process's
+    peak RSS (VmHWM) grows by at most 1.5 times that, simulation and every output included. It grew by
+    about 3.8 times before (copies at the end of the run, the error's temporaries, the figures drawing
+    every point, numpy's 16 MiB buffered copies while writing the npz)."""
+    N, n, steps, frames = 20, 2, 64_000, 200
+    rng = np.random.default_rng(0)
+    doc = {"name": "memory", "simulation": {"duration_s": 1.0, "dt_s": 0.01, "plant": "ideal",
+                                            "estimate_frames": frames},
+           "rule": {"k": 3.0, "alpha": 3.0}, "communication": {"scheme": "event"},
+           "graph": {"kind": "ring", "n": N},
+           "game": {"kind": "coverage", "targets": rng.uniform(-3, 3, (N, 2)).round(3).tolist(), "beta": 0.5,
+                    "gamma": 1.0, "kappa": 1.0}}
+    scen = tmp_path / "memory.toml"
+    scen.write_text(tomli_w.dumps(doc))
+    res = subprocess.run([sys.executable, "-c", PEAK_RSS, str(scen), str(tmp_path / "out"), str(steps)],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    base, peak = map(int, res.stdout.split()[-2:])
+    records = 8 * (steps + 1) * (1 + 2 * N * n) + 8 * (frames + 2) * (1 + N * N * n)
+    assert peak - base <= 1.5 * records, ((peak - base) / 2**20, records / 2**20)
+    with np.load(tmp_path / "out" / "trajectory.npz") as traj:  # the run the numbers are about
+        assert traj["positions"].shape == (steps + 1, N, n)

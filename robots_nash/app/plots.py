@@ -3,6 +3,13 @@
 Every function takes a :class:`~robots_nash.sim.record.RunRecord` (or several) and returns a
 :class:`matplotlib.figure.Figure`; :mod:`robots_nash.app.outputs` saves them. Agents are
 labelled 1..N, as in the paper's figures.
+
+Long runs are drawn thinned, so that a figure's memory and time do not grow with the run
+(a figure is about 840 pixels wide): a line of more than :data:`MAX_POINTS` samples is
+drawn as the minimum and maximum of each of ``MAX_POINTS / 2`` consecutive blocks (its
+envelope: no spike is lost), broadcast ticks are kept at most :data:`EVENT_SLOTS` per agent
+(one per ``duration / EVENT_SLOTS`` seconds) and cumulative counts at most :data:`MAX_POINTS`. Shorter runs are
+drawn exactly as recorded.
 """
 from __future__ import annotations
 
@@ -14,10 +21,75 @@ from matplotlib.figure import Figure
 
 from ..sim.record import RunRecord
 
-__all__ = ["RUN_FIGURES", "TOLERANCES", "broadcasts", "compare", "error", "events", "strategies"]
+__all__ = ["EVENT_SLOTS", "MAX_POINTS", "RUN_FIGURES", "TOLERANCES", "broadcasts", "compare", "envelope", "error",
+           "events", "strategies", "thin_times"]
 
 #: Tolerance lines drawn on error plots (strategy units).
 TOLERANCES = (1e-2, 1e-3)
+#: Longest line drawn as recorded (samples); longer ones are drawn as their envelope.
+MAX_POINTS = 4000
+#: Most broadcast ticks drawn per agent in the raster (one per ``duration / EVENT_SLOTS``).
+EVENT_SLOTS = 1000
+
+
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` thinned to at most ``max_points`` (+ 1) samples per column, keeping the envelope.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (T,) times.
+    y : numpy.ndarray
+        (T,) or (T, k) values (k lines sharing ``t``).
+
+    Returns
+    -------
+    t2, y2 : numpy.ndarray
+        Unchanged when ``T <= max_points``. Otherwise, for each of ``B = max_points // 2``
+        blocks of consecutive samples, the block's minimum and maximum of each column in
+        their order of occurrence, at the block's first and last time; then the last sample.
+    """
+    T = len(t)
+    if T <= max_points:
+        return t, y
+    B = max(1, max_points // 2)
+    w = (T - 1) // B  # samples per block; the tail goes to the final sample
+    used = w * B
+    blocks = y[:used].reshape(B, w, *y.shape[1:])  # a view
+    y2 = np.empty((2 * B + 1, *y.shape[1:]))
+    per = max(1, 2**16 // max(1, w * int(np.prod(y.shape[1:], dtype=int))))  # argmin copies: in pieces
+    for b0 in range(0, B, per):
+        part = blocks[b0:b0 + per]
+        lo, hi = part.argmin(axis=1)[:, None], part.argmax(axis=1)[:, None]
+        ymin, ymax = np.take_along_axis(part, lo, 1)[:, 0], np.take_along_axis(part, hi, 1)[:, 0]
+        first = (lo <= hi)[:, 0]
+        y2[2 * b0:2 * (b0 + len(part)):2] = np.where(first, ymin, ymax)
+        y2[2 * b0 + 1:2 * (b0 + len(part)):2] = np.where(first, ymax, ymin)
+    y2[-1] = y[-1]
+    t2 = np.empty(2 * B + 1)
+    t2[0:-1:2], t2[1:-1:2], t2[-1] = t[0:used:w], t[w - 1:used:w], t[-1]
+    return t2, y2
+
+
+def thin_times(times: np.ndarray, span: float, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Sorted event ``times`` with at most one per ``span / max_points`` seconds (the first of
+    each such slot); unchanged when there are at most ``max_points``."""
+    if len(times) <= max_points or not span > 0:
+        return times
+    slot = np.floor(np.asarray(times) * (max_points / span))
+    keep = np.r_[True, slot[1:] != slot[:-1]]
+    return times[keep]
+
+
+def _cumulative(t: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """The (x, y) of the step curve of the cumulative count of the sorted events ``t`` on [0, T],
+    with at most about :data:`MAX_POINTS` steps (the count at the last event of each slot)."""
+    counts = np.arange(1, t.size + 1)
+    if t.size > MAX_POINTS and T > 0:
+        slot = np.floor(t * (MAX_POINTS / T))
+        last = np.r_[slot[1:] != slot[:-1], True]
+        t, counts = t[last], counts[last]
+    return np.r_[0.0, t, T], np.r_[0, counts, counts[-1] if counts.size else 0]
 
 
 def _figure(nrows: int = 1, height: float = 3.6) -> tuple[Figure, list]:
@@ -46,9 +118,9 @@ def strategies(record: RunRecord, title: str = "") -> Figure:
     fig, axes = _figure(n, height=3.6 if n == 1 else 2.8)
     col = _colours(N)
     for c, ax in enumerate(axes):
+        t, y = envelope(record.times_s, record.positions[:, :, c])
         for i in range(N):
-            ax.plot(record.times_s, record.positions[:, i, c], color=col[i], lw=1.4,
-                    label=f"agent {i + 1}")
+            ax.plot(t, y[:, i], color=col[i], lw=1.4, label=f"agent {i + 1}")
             if record.nash_equilibrium is not None:
                 ax.axhline(record.nash_equilibrium[i, c], color=col[i], ls="--", lw=0.9)
         ax.set_ylabel("$x_i(t)$" if n == 1 else f"$x_{{i,{c + 1}}}(t)$")
@@ -64,12 +136,13 @@ def events(record: RunRecord, title: str = "") -> Figure:
     N = record.n_agents
     fig, (ax,) = _figure(1, height=max(2.4, 0.45 * N + 1.2) if N <= 20 else 6.0)
     col = _colours(N)
-    ax.eventplot([record.events.agent_times(i) for i in range(N)],
+    T = float(record.times_s[-1])
+    ax.eventplot([thin_times(record.events.agent_times(i), T, EVENT_SLOTS) for i in range(N)],
                  lineoffsets=np.arange(1, N + 1), linelengths=0.7, linewidths=0.8, colors=col)
     if N <= 20:
         ax.set_yticks(np.arange(1, N + 1))
     ax.set_ylim(0.4, N + 0.6)
-    ax.set_xlim(0.0, float(record.times_s[-1]))
+    ax.set_xlim(0.0, T)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("agent")
     ax.set_title(title or "Broadcast (triggering) times")
@@ -79,7 +152,7 @@ def events(record: RunRecord, title: str = "") -> Figure:
 def error(record: RunRecord, title: str = "") -> Figure:
     """``max_i ||x_i(t) - x_i*||`` vs time, log scale, with the tolerance lines."""
     fig, (ax,) = _figure(1)
-    ax.semilogy(record.times_s, _positive(record.errors), color="k", lw=1.4)
+    ax.semilogy(*envelope(record.times_s, _positive(record.errors)), color="k", lw=1.4)
     _tolerance_lines(ax)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(r"$\max_i \|x_i - x_i^*\|$")
@@ -94,8 +167,7 @@ def broadcasts(record: RunRecord, title: str = "") -> Figure:
     col = _colours(N)
     T = float(record.times_s[-1])
     for i in range(N):
-        t = record.events.agent_times(i)
-        ax.step(np.r_[0.0, t, T], np.r_[0, np.arange(1, t.size + 1), t.size], where="post",
+        ax.step(*_cumulative(record.events.agent_times(i), T), where="post",
                 color=col[i], lw=1.2, label=f"agent {i + 1}")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("broadcasts")
@@ -111,11 +183,10 @@ def compare(records: Mapping[str, RunRecord], title: str = "") -> Figure:
     col = _colours(len(records))
     for (name, rec), c in zip(records.items(), col):
         label = name + (" (diverged)" if rec.diverged else "")
-        ax_e.semilogy(rec.times_s, _positive(rec.errors), color=c, lw=1.3, label=label)
+        ax_e.semilogy(*envelope(rec.times_s, _positive(rec.errors)), color=c, lw=1.3, label=label)
         t = np.sort(np.concatenate([rec.events.agent_times(i) for i in range(rec.n_agents)]))
         T = float(rec.times_s[-1])
-        ax_b.step(np.r_[0.0, t, T], np.r_[0, np.arange(1, t.size + 1), t.size], where="post",
-                  color=c, lw=1.3, label=label)
+        ax_b.step(*_cumulative(t, T), where="post", color=c, lw=1.3, label=label)
     _tolerance_lines(ax_e)
     ax_e.set_ylabel(r"$\max_i \|x_i - x_i^*\|$")
     ax_e.legend(fontsize="small")

@@ -545,17 +545,28 @@ class Simulation:
                 "messages_delivered": int(net.delivered.sum())}
 
     # ---- the record ----------------------------------------------------------------------------
-    def record(self) -> RunRecord:
-        """The :class:`~robots_nash.sim.record.RunRecord` of everything so far (copies)."""
+    def record(self, copy: bool = True) -> RunRecord:
+        """The :class:`~robots_nash.sim.record.RunRecord` of everything so far.
+
+        ``copy=False`` gives views of the simulation's record buffers instead of copies (no
+        second copy of the positions, velocities and estimate snapshots in memory; what
+        :func:`finish` does): valid until the simulation is stepped again or reset.
+        """
         ctr, rec, par = self._ctr, self._rec, self._par
         s, r, e_r = int(ctr[Counter.STEP]), int(ctr[Counter.REC]), int(ctr[Counter.EST])
-        times, pos, vel = rec.times[:r].copy(), rec.pos[:r].copy(), rec.vel[:r].copy()
-        if self.diverged and r and times[-1] < (s - 1) * self.dt_s:  # keep the last finite state
-            times = np.append(times, (s - 1) * self.dt_s)
-            pos, vel = np.concatenate([pos, rec.last_x[None]]), np.concatenate([vel, rec.last_v[None]])
+        take = (lambda a: a.copy()) if copy else (lambda a: a)  # noqa: E731
+        if self.diverged and r and rec.times[r - 1] < (s - 1) * self.dt_s:  # keep the last finite state
+            if not copy and r < len(rec.times):  # the buffers have a spare row: no copy of the rest
+                rec.times[r], rec.pos[r], rec.vel[r] = (s - 1) * self.dt_s, rec.last_x, rec.last_v
+                times, pos, vel = rec.times[:r + 1], rec.pos[:r + 1], rec.vel[:r + 1]
+            else:
+                times = np.append(rec.times[:r], (s - 1) * self.dt_s)
+                pos = np.concatenate([rec.pos[:r], rec.last_x[None]])
+                vel = np.concatenate([rec.vel[:r], rec.last_v[None]])
+        else:
+            times, pos, vel = take(rec.times[:r]), take(rec.pos[:r]), take(rec.vel[:r])
         ne = self.nash_equilibrium
-        errors = (np.max(np.linalg.norm(pos - ne, axis=-1), axis=-1) if ne is not None
-                  else np.full(len(times), np.nan))
+        errors = _errors(pos, ne) if ne is not None else np.full(len(times), np.nan)
         n_ev = int(ctr[Counter.EVENTS])
         every = bool(par.every_step)
         if self.status == L.FINISHED or (self.diverged and not every):
@@ -564,7 +575,7 @@ class Simulation:
             evaluated = max(s - 1, 0)
         events = EventLog(n_agents=self.n_agents, agents=rec.ev_a[:n_ev].copy(),
                           times_s=rec.ev_s[:n_ev] * self.dt_s, dt_s=self.dt_s, every_step=every, n_steps=evaluated)
-        est = rec.est_buf[:e_r].reshape(e_r, self.n_agents, self.n_agents, self.dim).copy()
+        est = take(rec.est_buf[:e_r].reshape(e_r, self.n_agents, self.n_agents, self.dim))
         return RunRecord(times_s=times, positions=pos, velocities=vel, errors=errors, estimates=est,
                          estimate_times_s=rec.est_t[:e_r].copy(),
                          final_estimates=est[-1].copy() if e_r else self._X0.copy(), events=events,
@@ -586,6 +597,15 @@ class Simulation:
                 "kink": self.options.kink, "engine": "compiled" if not hooks else "compiled+python hooks",
                 "python_hooks": hooks, "estimates": self.store_kind, "network": self.network_stats(),
                 "graph": self.graph.name, "game": self.game.name}
+
+
+def _errors(pos: np.ndarray, ne: np.ndarray, rows: int = 4096) -> np.ndarray:
+    """``max_i ||pos[t, i] - ne[i]||`` per row t of (T, N, n) ``pos``, in blocks of ``rows`` rows
+    (temporaries of ``rows`` records, not of the whole run)."""
+    out = np.empty(len(pos))
+    for a in range(0, len(pos), rows):
+        out[a:a + rows] = np.max(np.linalg.norm(pos[a:a + rows] - ne, axis=-1), axis=-1)
+    return out
 
 
 def _check_types(game, graph, scheme) -> None:
@@ -620,7 +640,7 @@ def finish(sim: Simulation, *, progress: Callable[[int, int], None] | None = Non
            raise_on_divergence: bool = True) -> RunRecord:
     """Run ``sim`` to its end and return its record (see :func:`simulate` for the parameters)."""
     sim.run(progress)
-    record = sim.record()
+    record = sim.record(copy=False)  # the simulation ends here: its buffers become the record
     if sim.diverged and raise_on_divergence:
         rec = sim._rec
         last = {"x": rec.last_x.copy(), "v": rec.last_v.copy(), "estimates": record.final_estimates}
