@@ -265,8 +265,8 @@ FIELDS = {
     ("paper", "output.camera"): bad_enum("top", "persp"),
     ("paper", "output.fps"): bad_int(1, 240),
     ("paper", "output.speed"): bad_float(0.0, 1000.0, lo_open=True),
-    ("paper", "output.width"): bad_int(16, 1280),
-    ("paper", "output.height"): bad_int(16, 720),
+    ("paper", "output.width"): st.one_of(bad_int(16, 1280), st.integers(8, 639).map(lambda k: 2 * k + 1)),  # odd
+    ("paper", "output.height"): st.one_of(bad_int(16, 720), st.integers(8, 359).map(lambda k: 2 * k + 1)),
     ("paper", "faults.loss"): st.one_of(bad_float(0.0, None), finite(1.0, 1e300)),
     ("paper", "faults.delay_steps"): st.one_of(
         not_an_int, st.integers(-2**63, -1), st.lists(st.integers(0, 5), min_size=3, max_size=4),
