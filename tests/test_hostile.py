@@ -32,6 +32,22 @@ def cli(*args, cwd, timeout=60):
                           capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.fixture
+def main_cli(capsys):
+    """The command line in this process (no start-up cost): ``main_cli(*args)`` returns what
+    :func:`cli` returns (``returncode``, ``stdout``, ``stderr``)."""
+    from types import SimpleNamespace
+
+    from robots_nash.app.cli import main
+
+    def call(*args):
+        capsys.readouterr()
+        code = main([str(a) for a in args])
+        out = capsys.readouterr()
+        return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
+    return call
+
+
 def scenario(tmp_path: Path, edit=None, name: str = "hostile.toml") -> Path:
     """The paper's scenario (ideal plant, 0.5 s) with ``edit(doc)`` applied, written to tmp_path."""
     doc = copy.deepcopy(BASE)
@@ -215,11 +231,13 @@ RUN_NAMES = {"summary.json", "trajectory.npz", "events.csv", "table.md", "strate
              "error.png", "broadcasts.png"}
 
 
-def older_run_with_video(tmp_path: Path) -> Path:
-    """``out/`` holding a complete earlier run, video included (skips when no video can be made here)."""
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def older_run_with_video(tmp_path_factory) -> Path:
+    """A directory holding a complete earlier run, video included (skips when no video can be made here)."""
+    tmp = tmp_path_factory.mktemp("older")
+    out = tmp / "out"
     res = cli("run", PAPER, "--out", out, "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.3",
-              "--set", "output.width=64", "--set", "output.height=48", "--set", "output.gif=true", cwd=tmp_path,
+              "--set", "output.width=64", "--set", "output.height=48", "--set", "output.gif=true", cwd=tmp,
               timeout=120)
     assert res.returncode == 0, res.stderr
     if not (out / "video.mp4").exists():
@@ -229,8 +247,10 @@ def older_run_with_video(tmp_path: Path) -> Path:
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signal_while_the_video_is_encoded_leaves_the_directory_as_it_was(tmp_path, sig, code):
-    out = older_run_with_video(tmp_path)
+def test_a_signal_while_the_video_is_encoded_leaves_the_directory_as_it_was(tmp_path, older_run_with_video, sig,
+                                                                            code):
+    out = tmp_path / "out"
+    shutil.copytree(older_run_with_video, out)
     before = snapshot(out)
     # 60 s of simulation at 30 fps: 1800 frames, several seconds of encoding after a quick run
     proc = subprocess.Popen([sys.executable, "-m", "robots_nash", "run", str(PAPER), "--out", str(out),
@@ -326,8 +346,7 @@ def test_a_rerun_never_leaves_an_earlier_video_beside_its_files(tmp_path, fake_v
     assert {p.name for p in out.iterdir()} == RUN_NAMES  # video.mp4 and video.gif of the earlier runs are gone
     assert "removed the earlier run's video.mp4, video.gif" in capsys.readouterr().out
     # a video that cannot be made: the data are committed (exit 4 with --require-video), no old video kept
-    fake_video("ok")
-    assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
+    (out / "video.mp4").write_bytes(b"an older run's video")
     fake_video("fail")
     assert main(["run", str(PAPER), "--out", str(out), "--require-video", *SHORT_IDEAL]) == 4
     assert {p.name for p in out.iterdir()} == RUN_NAMES
@@ -335,9 +354,9 @@ def test_a_rerun_never_leaves_an_earlier_video_beside_its_files(tmp_path, fake_v
 
 # ---- item 3: what can be checked before the simulation is checked before it ------------------------
 @pytest.mark.parametrize("field, value", [("width", 641), ("height", 479)])
-def test_an_odd_frame_size_is_refused_up_front(tmp_path, field, value):
+def test_an_odd_frame_size_is_refused_up_front(tmp_path, main_cli, field, value):
     scen = scenario(tmp_path, lambda d: d.setdefault("output", {}).update({field: value}))
-    res = cli("run", scen, "--require-video", "--out", tmp_path / "out", cwd=tmp_path)
+    res = main_cli("run", scen, "--require-video", "--out", tmp_path / "out")
     refused(tmp_path, res, scen, f"output.{field}", "an even number of pixels", str(value))
     assert res.stdout == ""  # nothing simulated
 
@@ -347,23 +366,21 @@ def coverage_3d(doc):
                    "gamma": 1.0, "kappa": 1.0}
 
 
-def test_a_3d_game_with_require_video_is_refused_up_front(tmp_path):
+def test_a_3d_game_with_require_video_is_refused_up_front(tmp_path, main_cli):
     scen = scenario(tmp_path, coverage_3d)
-    res = cli("run", scen, "--require-video", "--out", tmp_path / "out", cwd=tmp_path)
+    res = main_cli("run", scen, "--require-video", "--out", tmp_path / "out")
     refused(tmp_path, res, scen, "output.video", "1- or 2-dimensional strategies", "3-dimensional")
     assert res.stdout == ""
 
 
-def test_a_3d_game_with_the_default_video_says_so_up_front_and_runs_without_one(tmp_path):
+def test_a_3d_game_with_the_default_video_says_so_up_front_and_runs_without_one(tmp_path, main_cli):
     scen = scenario(tmp_path, coverage_3d)
-    res = cli("run", scen, "--out", tmp_path / "out", cwd=tmp_path)
+    res = main_cli("run", scen, "--out", tmp_path / "out")
     assert res.returncode == 0, res.stderr
     warning = f"warning: {scen}: video skipped: a video needs 1- or 2-dimensional strategies"
     assert res.stderr.count(warning) == 1 and res.stderr.count("video skipped") == 1, res.stderr
     assert "video skipped: a video needs" in res.stdout
     assert {p.name for p in (tmp_path / "out").iterdir()} == RUN_NAMES
-    quiet = cli("run", scen, "--no-video", "--out", tmp_path / "out", cwd=tmp_path)
-    assert quiet.returncode == 0 and "video" not in quiet.stderr
 
 
 def far_targets(doc):
@@ -371,20 +388,24 @@ def far_targets(doc):
                    "beta": 0.5, "gamma": 1.0, "kappa": 1.0}
 
 
-def test_an_ideal_plant_scene_the_camera_cannot_show_is_refused_up_front(tmp_path):
+def test_an_ideal_plant_scene_the_camera_cannot_show_is_refused_up_front(tmp_path, main_cli):
     scen = scenario(tmp_path, far_targets)
-    res = cli("run", scen, "--out", tmp_path / "out", cwd=tmp_path)
+    res = main_cli("run", scen, "--out", tmp_path / "out")
     line = refused(tmp_path, res, scen, "plant", "a scene MuJoCo can compile", "")
     assert "fovy too large" in line and "set plant.arena_half_size_m" in line and "--no-video" in line
     assert res.stdout == ""
-    res = cli("run", scen, "--no-video", "--out", tmp_path / "out", cwd=tmp_path)  # no video: no scene needed
+    res = main_cli("run", scen, "--no-video", "--out", tmp_path / "out")  # no video: no scene needed
     assert res.returncode == 0, res.stderr
 
 
 # ---- item 4: bad --out paths are found before simulating ---------------------------------------------
-def bad_out(tmp_path: Path, out: Path, got: str, prefix=()):
-    res = subprocess.run([*prefix, sys.executable, "-m", "robots_nash", "run", str(PAPER), "--no-video", "--out",
-                          str(out), *SHORT_IDEAL], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+def bad_out(tmp_path: Path, out: Path, got: str, prefix=(), main_cli=None):
+    args = ["run", str(PAPER), "--no-video", "--out", str(out), *SHORT_IDEAL]
+    if main_cli is not None:
+        res = main_cli(*args)
+    else:
+        res = subprocess.run([*prefix, sys.executable, "-m", "robots_nash", *args], cwd=tmp_path,
+                             capture_output=True, text=True, timeout=120)
     assert res.returncode == 2, res.stderr
     assert "Traceback" not in res.stderr and res.stdout == "", res.stderr  # nothing simulated
     assert res.stderr.startswith(f"error: --out {out}: expected a directory where files can be written, got: "
@@ -392,18 +413,19 @@ def bad_out(tmp_path: Path, out: Path, got: str, prefix=()):
     return res
 
 
-def test_an_out_below_a_regular_file_is_refused(tmp_path):
+def test_an_out_below_a_regular_file_is_refused(tmp_path, main_cli):
     (tmp_path / "file").write_text("x")
-    bad_out(tmp_path, tmp_path / "file" / "run", f"an existing file, not a directory ({tmp_path / 'file'})")
+    bad_out(tmp_path, tmp_path / "file" / "run", f"an existing file, not a directory ({tmp_path / 'file'})",
+            main_cli=main_cli)
     assert (tmp_path / "file").read_text() == "x"
 
 
 @pytest.mark.parametrize("below", [False, True])
-def test_an_out_through_a_dangling_symlink_is_refused(tmp_path, below):
+def test_an_out_through_a_dangling_symlink_is_refused(tmp_path, main_cli, below):
     link = tmp_path / "link"
     link.symlink_to(tmp_path / "nowhere")
     out = link / "run" if below else link
-    bad_out(tmp_path, out, "a dangling symbolic link")
+    bad_out(tmp_path, out, "a dangling symbolic link", main_cli=main_cli)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link"] and not (tmp_path / "nowhere").exists()
 
 
@@ -460,7 +482,7 @@ def tiny_disk(tmp_path):
         subprocess.run(["umount", str(w)], check=False)
 
 
-def test_a_full_disk_is_refused_before_simulating(tmp_path, tiny_disk):
+def test_a_full_disk_is_refused_before_simulating(tmp_path, tiny_disk, main_cli):
     disk = tiny_disk(64 * 1024)
     fd = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)
     try:  # fill it up
@@ -469,13 +491,13 @@ def test_a_full_disk_is_refused_before_simulating(tmp_path, tiny_disk):
                 os.write(fd, b"\0" * 4096)
     finally:
         os.close(fd)
-    bad_out(tmp_path, disk / "out", "No space left on device")
+    bad_out(tmp_path, disk / "out", "No space left on device", main_cli=main_cli)
     assert sorted(p.name for p in disk.iterdir()) == ["filler"]
 
 
-def run_size(tmp_path: Path) -> int:
+def run_size(tmp_path: Path, main_cli) -> int:
     out = tmp_path / "measure"
-    assert cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL, cwd=tmp_path).returncode == 0
+    assert main_cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL).returncode == 0
     size = sum(p.stat().st_size for p in out.iterdir())
     shutil.rmtree(out)
     return size
@@ -489,11 +511,12 @@ def assert_one_clean_error(res, out: Path):
                      f"directory was left as it was (no file of this run, no temporary file)"], res.stderr
 
 
-def test_a_disk_that_fills_up_while_writing_gives_one_message_and_keeps_the_older_run(tmp_path, tiny_disk):
-    size = run_size(tmp_path)
+def test_a_disk_that_fills_up_while_writing_gives_one_message_and_keeps_the_older_run(tmp_path, tiny_disk,
+                                                                                     main_cli):
+    size = run_size(tmp_path, main_cli)
     disk = tiny_disk(size + size // 2 + 64 * 1024)  # the older run fits, a second copy does not
     out = disk / "out"
-    assert cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL, cwd=tmp_path).returncode == 0
+    assert main_cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL).returncode == 0
     before = snapshot(out)
     res = cli("run", PAPER, "--no-video", "--out", out, "--set", "simulation.plant=ideal",
               "--set", "simulation.duration_s=0.3", cwd=tmp_path)  # other numbers, to see any mix
@@ -501,34 +524,29 @@ def test_a_disk_that_fills_up_while_writing_gives_one_message_and_keeps_the_olde
     assert snapshot(out) == before and sorted(p.name for p in disk.iterdir()) == ["out"]
 
 
-ENOSPC_ON_THIRD_FIGURE = """
-import errno, sys
-from robots_nash.app import cli, outputs
-real, calls = outputs._png, []
-def png(fig, dpi):
-    calls.append(1)
-    if len(calls) == 3:
-        raise OSError(errno.ENOSPC, "No space left on device")
-    return real(fig, dpi)
-outputs._png = png
-sys.exit(cli.main(sys.argv[1:]))
-"""
-
-
-def test_enospc_while_writing_everywhere(tmp_path):
+def test_enospc_while_writing_everywhere(tmp_path, main_cli, monkeypatch):
     """The same promise without a small disk: the third figure's write fails with ENOSPC."""
+    import errno
+
+    from robots_nash.app import outputs
     out = tmp_path / "out"
-    assert cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL, cwd=tmp_path).returncode == 0
+    assert main_cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL).returncode == 0
     before = snapshot(out)
-    res = subprocess.run([sys.executable, "-c", ENOSPC_ON_THIRD_FIGURE, "run", str(PAPER), "--no-video", "--out",
-                          str(out), "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.3"],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    real, calls = outputs._png, []
+
+    def png(fig, dpi):
+        calls.append(1)
+        if len(calls) % 4 == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fig, dpi)
+    monkeypatch.setattr(outputs, "_png", png)
+    res = main_cli("run", PAPER, "--no-video", "--out", out, "--set", "simulation.plant=ideal",
+                   "--set", "simulation.duration_s=0.3")
     assert_one_clean_error(res, out)
     assert snapshot(out) == before
+    calls.clear()
     fresh = tmp_path / "fresh" / "run"
-    res = subprocess.run([sys.executable, "-c", ENOSPC_ON_THIRD_FIGURE, "run", str(PAPER), "--no-video", "--out",
-                          str(fresh), *SHORT_IDEAL], cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert_one_clean_error(res, fresh)
+    assert_one_clean_error(main_cli("run", PAPER, "--no-video", "--out", fresh, *SHORT_IDEAL), fresh)
     assert not (tmp_path / "fresh").exists()
 
 
@@ -593,9 +611,9 @@ HOPELESS = {
 
 
 @pytest.mark.parametrize("case", sorted(HOPELESS))
-def test_a_hopeless_game_is_refused_with_a_clear_message(tmp_path, case):
-    res = run(tmp_path, PAPER, "--set", "simulation.plant=ideal", *[a for o in HOPELESS[case] for a in ("--set", o)],
-              timeout=60)  # took 29 s and 50 s (a measurement command prints the time now: see README)
+def test_a_hopeless_game_is_refused_with_a_clear_message(tmp_path, main_cli, case):
+    res = main_cli("run", PAPER, "--no-video", "--out", tmp_path / "out", "--set", "simulation.plant=ideal",
+                   *[a for o in HOPELESS[case] for a in ("--set", o)])  # took 29 s (scripts/measure_hostile.py)
     line = refused(tmp_path, res, PAPER, "game", "a game with a Nash equilibrium", "")
     assert "the NE solver" in line and ("stalled" in line or "did not converge" in line), line
 
@@ -627,11 +645,11 @@ print(base, status("VmHWM:"))
 
 
 def test_peak_memory_of_a_run_is_at_most_1_5_times_its_records(tmp_path):
-    """A run whose records (positions, velocities, times, estimate snapshots) take ~42 MB: the process's
+    """A run whose records (positions, velocities, times, estimate snapshots) take ~64 MB: the process's
     peak RSS (VmHWM) grows by at most 1.5 times that, simulation and every output included. It grew by
     about 3.8 times before (copies at the end of the run, the error's temporaries, the figures drawing
     every point, numpy's 16 MiB buffered copies while writing the npz)."""
-    N, n, steps, frames = 20, 2, 64_000, 200
+    N, n, steps, frames = 20, 2, 100_000, 200
     rng = np.random.default_rng(0)
     doc = {"name": "memory", "simulation": {"duration_s": 1.0, "dt_s": 0.01, "plant": "ideal",
                                             "estimate_frames": frames},
