@@ -24,8 +24,19 @@ every failing condition with both sides. The conditions are sufficient, not nece
 
 Interrupts: the first SIGINT / SIGTERM stops the command (further ones are ignored while
 it cleans up). Outputs are written all at once at the end (see
-:func:`robots_nash.app.outputs.output_batch`), so an interrupted run leaves its output
-directory as it was: no partial file, no temporary file, no new empty directory.
+:func:`robots_nash.app.outputs.output_batch`): a ``run`` is one transaction, its video
+included (rendered into a hidden staging directory of DIR, moved into place with the data
+files), so an interrupted run -- during the simulation, the figures or the video
+encoding -- leaves its output directory as it was: no file of the run, no partial file,
+no temporary file, no new empty directory. A rerun never leaves an earlier run's
+``video.mp4`` / ``video.gif`` beside its own files.
+
+Up front (exit 2, before anything is simulated): the scenario, the ``--out`` directory
+(it must take files: a probe file is created and removed there, see
+:func:`robots_nash.app.outputs.probe_directory`), and the video's scene (the camera must
+see it; a game with more than 2-D strategies has no video: with ``--require-video`` that
+is an error, otherwise a warning and the run goes ahead without one). A write that still
+fails (a full disk) is one ``error:`` line and exit 1, the directory as it was.
 """
 from __future__ import annotations
 
@@ -67,13 +78,21 @@ BENCH_SIZES = (3, 2000)
 
 # ---- helpers -------------------------------------------------------------------------------
 def _out_path(out: str | None, default: Path) -> Path:
-    """``--out`` (``default`` when not given): an empty or blank DIR is refused, not defaulted."""
+    """``--out`` (``default`` when not given): an empty or blank DIR is refused, not defaulted;
+    the directory must take files (:func:`~robots_nash.app.outputs.probe_directory`)."""
     if out is not None and not out.strip():
         raise InputError(f"--out: expected a directory name, got {out!r} (leave --out out for the "
                          f"default {default}/)")
     path = default if out is None else Path(out)
     if path.exists() and not path.is_dir():
         raise InputError(f"--out {path}: expected a directory, got an existing file")
+    from .outputs import probe_directory
+    try:
+        probe_directory(path)
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename and Path(exc.filename) != path else ""
+        raise InputError(f"--out {path}: expected a directory where files can be written, got: "
+                         f"{exc.strerror or exc}{where}") from None
     return path
 
 
@@ -195,23 +214,62 @@ def _video_module():
     return video.write_video, unavailable, None
 
 
-def _write_video(write_video, unavailable, setup: Setup, record, out: Path) -> tuple[list[Path], str]:
-    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``), ``final.png`` and ``poster.png``;
-    ``(paths, reason skipped)``.
+def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
+    """``(want_video, reason skipped, scene)``, decided before the run.
 
-    :func:`robots_nash.app.outputs.write_run_video` renders the run once and writes all of them;
-    it raises ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason. On a terminal a
+    A game with more than 2-D strategies has no robot scene: an error with
+    ``--require-video``, otherwise a warning now. The scene the video will draw is built now
+    (:meth:`Setup.video_scene`), so a scene the camera cannot show is an error before the run.
+    """
+    want = not args.no_video and (setup.scenario.output.video or args.require_video)
+    if not want:
+        return False, ("--no-video" if args.no_video else "output.video = false"), None
+    dim = setup.game.dim
+    if dim > 2:
+        why = (f"a video needs 1- or 2-dimensional strategies (the robot scene is a rail or a plane), "
+               f"the game has {dim}-dimensional ones")
+        if args.require_video:
+            raise ScenarioError(setup.source, [f"output.video: expected a game with 1- or 2-dimensional "
+                                               f"strategies for --require-video, got {dim}-dimensional "
+                                               f"strategies (drop --require-video, or use --no-video)"])
+        print(f"warning: {setup.source}: video skipped: {why}; the run goes ahead without one "
+              f"(set output.video = false or pass --no-video to silence this)", file=sys.stderr)
+        return False, why, None
+    return True, "", setup.video_scene()
+
+
+def _write_video(write_video, unavailable, setup: Setup, record, batch, scene) -> tuple[list[Path], str]:
+    """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``), ``final.png`` and ``poster.png``
+    into ``batch``; ``(final paths, reason skipped)``.
+
+    One call of :func:`robots_nash.render.video.write_video` renders the run once (the scenario's
+    layout and caption) into the batch's staging directory, returning the last frame and the
+    poster, which go into the batch as PNGs; all of it is moved into place when the batch commits.
+    It raises ``VideoUnavailable`` (no GL context, ffmpeg failure) with the reason. On a terminal a
     progress bar shows the frames.
     """
-    from .outputs import write_run_video
+    from .outputs import STILL_FILES, png_bytes, video_caption
 
+    o = setup.scenario.output
+    mp4 = batch.reserve("video.mp4")
+    gif = batch.reserve("video.gif") if o.gif else None
+    extra = {} if scene is None else {"scene": scene}
     callback, bar = _video_progress()
     try:
         with bar:
-            written = write_run_video(out, setup, record, progress=callback, write_video=write_video)
+            result = write_video(record, mp4, graph=setup.graph, plant_options=setup.scenario.plant, fps=o.fps,
+                                 speed=o.speed, width=o.width, height=o.height, camera=o.camera, layout=o.layout,
+                                 caption=video_caption(setup), stills=True, gif_path=gif, progress=callback,
+                                 **setup.scene_extras(), **extra)
     except unavailable as exc:
+        for name in ("video.mp4", "video.gif"):
+            batch.drop(name)
         return [], str(exc)
-    return list(written.values()), ""
+    for name, key in zip(STILL_FILES, ("final_frame", "poster_frame")):
+        image = result.get(key) if hasattr(result, "get") else None
+        if image is not None:
+            batch.write_bytes(name, png_bytes(image))
+    return [batch.directory / name for name in ("video.mp4", "video.gif", *STILL_FILES) if name in batch.names], ""
 
 
 # ---- commands ------------------------------------------------------------------------------
@@ -220,9 +278,8 @@ def cmd_run(args) -> int:
         raise InputError("--no-video and --require-video: expected at most one of them, got both")
     setup = _load(args)
     out = _out_dir(args, setup)
-    want_video = not args.no_video and (setup.scenario.output.video or args.require_video)
+    want_video, skip_reason, scene = _video_plan(args, setup)
     write_video = unavailable = None
-    skip_reason = "" if want_video else ("--no-video" if args.no_video else "output.video = false")
     if want_video:
         write_video, unavailable, skip_reason = _video_module()
         if write_video is None and args.require_video:
@@ -239,22 +296,25 @@ def cmd_run(args) -> int:
         record = exc.record
     wall = time.perf_counter() - t0
 
-    from .outputs import run_summary, write_run_outputs
+    from .outputs import STILL_FILES, VIDEO_FILES, output_batch, run_summary, write_run_files
+    engine = list(dict.fromkeys(getattr(plant, "warnings", ())))  # MuJoCo's warnings (no MUJOCO_LOG.TXT)
+    for text in engine:
+        print(f"warning: {setup.source}: MuJoCo: {text}", file=sys.stderr)
     summary = run_summary(setup, record, theory=theory, wall_time_s=wall,
-                          theory_paper_constants=paper)
-    write_run_outputs(out, setup, record, summary)
+                          theory_paper_constants=paper, plant_warnings=engine)
     _print_run(setup, summary, out)  # the results now, before the (long) video export
     videos: list[Path] = []
-    if write_video is not None and record.diverged:
-        skip_reason = "the run diverged"
-    elif write_video is not None:
-        videos, skip_reason = _write_video(write_video, unavailable, setup, record, out)
-    for video in videos:
-        print(f"  {'still' if video.suffix == '.png' else 'video'}: {video}")
-    if skip_reason:
-        print(f"  video skipped: {skip_reason}")
+    # one transaction: the data files, the video and its stills are committed together, or nothing is
+    with output_batch(out, remove=VIDEO_FILES + STILL_FILES) as batch:
+        write_run_files(batch, setup, record, summary)
+        if write_video is not None and record.diverged:
+            skip_reason = "the run diverged"
+        elif write_video is not None:
+            videos, skip_reason = _write_video(write_video, unavailable, setup, record, batch, scene)
+    _print_videos(videos, skip_reason, batch.removed)
     if record.diverged:
-        print(f"error: {setup.source}: {record.message}; {_divergence_hint(setup, theory)}",
+        said = f" (MuJoCo: {engine[0]})" if engine else ""
+        print(f"error: {setup.source}: {record.message}{said}; {_divergence_hint(setup, theory)}",
               file=sys.stderr)
         return EXIT_DIVERGED
     if args.require_video and skip_reason:
@@ -280,6 +340,16 @@ def _print_run(setup: Setup, summary: dict, out: Path) -> None:
         print(f"  time to {tol}: " + ("not reached" if t is None else f"{t:g} s"))
     print(f"  broadcasts per agent (after t = 0): {summary['broadcasts']}")
     print(f"  outputs: {out}/", flush=True)
+
+
+def _print_videos(videos: list[Path], skipped: str, removed: Sequence[str] = ()) -> None:
+    """The video lines of ``run``'s summary, once the outputs are committed."""
+    for video in videos:
+        print(f"  {'still' if video.suffix == '.png' else 'video'}: {video}")
+    if skipped:
+        print(f"  video skipped: {skipped}")
+    if removed:
+        print(f"  removed the earlier run's {', '.join(removed)} (not part of this run)")
 
 
 def cmd_check(args) -> int:
@@ -589,8 +659,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_ERROR
         except KeyboardInterrupt as exc:
             signum = getattr(exc, "signum", signal.SIGINT)
-            print(f"interrupted ({signal.Signals(signum).name}): stopped; no partial or temporary "
-                  f"output file was left", file=sys.stderr)
+            done = getattr(exc, "committed_to", None)
+            if done is not None:  # it came during the final moves, which finish first
+                print(f"interrupted ({signal.Signals(signum).name}) after the outputs were complete: "
+                      f"every file of this run is in {done}/", file=sys.stderr)
+            else:
+                print(f"interrupted ({signal.Signals(signum).name}): stopped; nothing of this run was "
+                      f"written (the output directory is as it was: no new, partial or temporary file)",
+                      file=sys.stderr)
             return 128 + signum
 
 
