@@ -237,12 +237,12 @@ def older_run_with_video(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("older")
     out = tmp / "out"
     res = cli("run", PAPER, "--out", out, "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.3",
-              "--set", "output.width=64", "--set", "output.height=48", "--set", "output.gif=true", cwd=tmp,
+              "--set", "output.width=96", "--set", "output.height=48", "--set", "output.gif=true", cwd=tmp,
               timeout=120)
     assert res.returncode == 0, res.stderr
     if not (out / "video.mp4").exists():
         pytest.skip(f"no video can be made here: {res.stdout}")
-    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4", "video.gif"}
+    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4", "video.gif", "final.png", "poster.png"}
     return out
 
 

@@ -115,7 +115,7 @@ def test_scenario_checks_the_frame_before_running(tmp_path):
     assert load_setup(ROOT / "scenarios" / "cournot_paper.toml").scenario.output.layout == "panel"
     with pytest.raises(ScenarioError, match="output.width >= 1080 for layout 'panel'"):
         load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.width=960"])
-    with pytest.raises(ScenarioError, match="an even output.height"):
+    with pytest.raises(ScenarioError, match="output.height: expected an even number of pixels"):
         load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.height=721"])
     ok = load_setup(ROOT / "scenarios" / "cournot_paper.toml",
                     ["output.layout='scene'", "output.width=640", "output.height=480"])

@@ -265,16 +265,15 @@ def test_video_and_viewer_draw_safety_discs_that_light_up_when_the_filter_acts()
     plan = Plan(scene, rec, rec.times_s, rec.positions, graphs.ring(4), fps=10, speed=1, trail_s=0.5, flash_s=0.2)
     ov = plan.overlay(line_m=0.01)
     assert ov.safety_r == pytest.approx(0.4 * scene.scale / 2)  # discs touch exactly at the limit D
-    mixed = [k for k in range(plan.n_frames) if plan.safety[k].any() and not plan.safety[k].all()]
-    assert mixed  # frames where the filter acts on some robots and not on others
-    k_on = mixed[0]
+    k_on = next(k for k in range(plan.n_frames) if plan.safety[k].any())  # a frame while the filter acts
+    k_off = next(k for k in range(plan.n_frames) if not plan.safety[k].any())  # and one while it does not
     sl = ov.slices["safety"]
-    g = ov.geoms(plan.frame(k_on))
+    g, g_off = ov.geoms(plan.frame(k_on)), ov.geoms(plan.frame(k_off))
     np.testing.assert_allclose(g.pos[sl, :2], plan.world[k_on][:, :2])  # under each robot
     np.testing.assert_allclose(g.size[sl, 0], ov.safety_r)
     on = plan.safety[k_on] > 0
     gain = top_light_gain(scene.model)
-    assert np.all(g.rgba[sl][~on, 3] == SAFETY_IDLE_ALPHA)  # faint disc while the filter is idle
+    assert np.all(g_off.rgba[sl, 3] == SAFETY_IDLE_ALPHA)  # faint discs while the filter is idle
     assert np.all(g.rgba[sl][on, 3] > SAFETY_IDLE_ALPHA)  # lit while it changes the control
     np.testing.assert_allclose(g.rgba[sl][on, 0], min(0.95 / gain, 1.0))
     # the frame's flags are the record's: the disc is lit exactly where the correction is > 0

@@ -324,7 +324,8 @@ class Compositor:
                 region[py0:py1, max(px0, c - lw // 2):min(px1 + 1, c - lw // 2 + lw)] = CURSOR_RGB
         for x, y, kind in self.fields:
             img = self.glyphs.render(self._value(kind, k))
-            region[y:y + img.shape[0], x:x + img.shape[1]] = img
+            part = region[y:y + img.shape[0], x:x + img.shape[1]]  # clipped at the panel's edge (tiny frames)
+            part[:] = img[:part.shape[0], :part.shape[1]]
         if self.labels is not None:
             self._paint_labels(top, k)
 

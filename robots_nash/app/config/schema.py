@@ -376,15 +376,11 @@ class OutputConfig(_Section):
         "panel", description="panel: view + legend and live plots; scene: view under a HUD strip; view: bare")
     fps: int = Field(30, ge=1, le=240)
     speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
-    width: int = Field(1280, ge=16, le=1920)
-    height: int = Field(720, ge=16, le=1080)
+    width: EvenPixels = Field(1280, ge=16, le=1920, description="pixels, even")
+    height: EvenPixels = Field(720, ge=16, le=1080, description="pixels, even")
 
     @model_validator(mode="after")
     def _frame(self) -> OutputConfig:
-        for name in ("width", "height"):
-            if getattr(self, name) % 2:
-                raise PydanticCustomError("frame", f"an even output.{name} (H.264 needs even frame sizes)",
-                                          {"got": f"output.{name} = {getattr(self, name)}"})
         need = 2 * math.ceil(PANEL_MIN_ASPECT * self.height / 2)
         if self.layout == "panel" and self.width < need:
             raise PydanticCustomError(
