@@ -154,7 +154,7 @@ def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults |
         Xh = np.rint(Xh / quantum) * quantum
     net = Net(indptr=_ints(Lr.indptr), indices=_ints(Lr.indices), ldata=_floats(Lr.data),
               colptr=_ints(rule.col_ptr), colrows=_ints(rule.col_rows), colvals=_floats(rule.col_vals),
-              ei=ei, ej=ej, aij=_floats(graph.A[ei, ej]),
+              ei=ei, ej=ej, aij=_floats(graph.edge_weights),
               inc_ptr=_ints(np.searchsorted(inc[order], np.arange(N + 1))),
               inc_edges=_ints(np.concatenate([np.arange(E)] * 2)[order]),
               out_ptr=_ints(np.searchsorted(ej[out], np.arange(N + 1))), out_edges=_ints(out),
