@@ -39,12 +39,13 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..errors import ParameterError
-from .games import Game
+from .games import GAME_AGGREGATIVE, Game
 from .graphs import Graph
 from .nash import solve_nash
 
-__all__ = ["Condition", "Constants", "LINEARISATION_MAX_STATES", "LoopLinearisation", "PeriodicLimit",
-           "TheoremCheck", "TheoryReport", "augmented_jacobian_norm", "consensus_period_limit",
+__all__ = ["AUGMENTED_MAX_SIZE", "Condition", "Constants", "LINEARISATION_MAX_STATES", "LoopLinearisation",
+           "PeriodicLimit", "STRUCTURED_MIN_COORDS", "TheoremCheck", "TheoryReport", "aggregative_constants_at",
+           "aggregative_jacobian", "augmented_jacobian_norm", "consensus_period_limit",
            "default_max_period", "default_region", "estimate_constants", "estimate_gradient_jacobian",
            "event_betas", "grounded_consensus_period_limit", "linearise_sampled_loop",
            "periodic_linearisation_summary", "periodic_spectral_radius", "periodic_stability_limit",
@@ -109,6 +110,15 @@ def default_region(game: Game, extra: list[np.ndarray] = ()) -> tuple[np.ndarray
     return lo - pad, hi + pad
 
 
+#: From this many strategy coordinates N n on, an aggregative game's ``w`` and ``theta`` come from
+#: its analytic Jacobian (diagonal plus rank <= n + 2) through sparse eigensolvers instead of a
+#: dense (N n) x (N n) central-difference Jacobian; below it the dense path of earlier releases.
+STRUCTURED_MIN_COORDS = 400
+#: The central-difference augmented Lipschitz constant is skipped above this N^2 n (O(N^3 n^2));
+#: aggregative games get the analytic one at any size.
+AUGMENTED_MAX_SIZE = 2500
+
+
 def estimate_constants(game: Game, region: tuple[np.ndarray, np.ndarray] | None = None,
                        samples: int = 64, seed: int = 0,
                        nash_equilibrium: np.ndarray | None = None) -> Constants:
@@ -119,25 +129,123 @@ def estimate_constants(game: Game, region: tuple[np.ndarray, np.ndarray] | None 
     region : (low, high), each (N, n), optional
     samples : int
         Uniform samples in the box (seeded), in addition to the box centre and the NE.
+
+    Notes
+    -----
+    Aggregative games (Cournot, coverage) with ``N n >= STRUCTURED_MIN_COORDS`` use the exact
+    Jacobian of their compiled form (:func:`aggregative_constants_at`): ``w`` and ``||J||`` from
+    ``eigsh`` / ``svds`` on it as an operator (exact to 1e-8 relative), or, where ARPACK does not
+    converge, Weyl's bounds (``w`` from below, ``||J||`` from above: the conditions stay
+    sufficient); the augmented constant exactly from n x n Gram matrices. ``method`` says which.
     """
     extra = [] if nash_equilibrium is None else [np.asarray(nash_equilibrium)]
     lo, hi = default_region(game, extra) if region is None else (np.asarray(region[0]), np.asarray(region[1]))
     rng = np.random.default_rng(seed)
     pts = [0.5 * (lo + hi)] + extra + [lo + (hi - lo) * rng.random(lo.shape) for _ in range(samples)]
     w, tF, tA = np.inf, 0.0, 0.0
-    aug = game.n_agents**2 * game.dim <= 2500
+    form = game.compiled_form()
+    structured = form.kind == GAME_AGGREGATIVE and game.n_agents * game.dim >= STRUCTURED_MIN_COORDS
+    aug = structured or game.n_agents**2 * game.dim <= AUGMENTED_MAX_SIZE
+    bounds: set[str] = set()
+    constant = structured and not np.any(form.quad) and form.wq == 0.0  # J does not depend on x
+    if constant:
+        pts = pts[:1]
     for p in pts:
+        if structured:
+            wp, tFp, tAp, how = aggregative_constants_at(form, p)
+            w, tF, tA = min(w, wp), max(tF, tFp), max(tA, tAp)
+            bounds.update(how)
+            continue
         J = pseudo_gradient_jacobian(game, p)
         w = min(w, float(np.linalg.eigvalsh(0.5 * (J + J.T))[0]))
         tF = max(tF, float(np.linalg.norm(J, 2)))
         if aug:
             tA = max(tA, augmented_jacobian_norm(game, p))
-    method = (f"central differences at {len(pts)} points (box centre, "
-              f"{'NE, ' if extra else ''}{samples} seeded uniform samples, seed {seed})")
-    if not aug:
-        method += "; augmented Lipschitz constant skipped (N^2 n > 2500)"
+    if structured:
+        where = ("the box centre (the Jacobian is constant: a linear gradient)" if constant else
+                 f"{len(pts)} points (box centre, {'NE, ' if extra else ''}{samples} seeded uniform samples, "
+                 f"seed {seed})")
+        method = (f"analytic Jacobian of the aggregative form at {where}; w and ||J|| by "
+                  f"eigsh / svds (N n = {game.n_agents * game.dim} >= {STRUCTURED_MIN_COORDS})")
+        if bounds:
+            method += "; " + ", ".join(sorted(bounds)) + " (ARPACK did not converge at some points)"
+        method += "; augmented Lipschitz constant exact (n x n Gram matrices)"
+    else:
+        method = (f"central differences at {len(pts)} points (box centre, "
+                  f"{'NE, ' if extra else ''}{samples} seeded uniform samples, seed {seed})")
+        if not aug:
+            method += f"; augmented Lipschitz constant skipped (N^2 n > {AUGMENTED_MAX_SIZE})"
     return Constants(w=w, theta=max(tF, tA), theta_F=tF, theta_augmented=tA,
                      region_low=lo.tolist(), region_high=hi.tolist(), samples=len(pts), method=method)
+
+
+def _aggregative_parts(form, x: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray]:
+    """``(d, ws, wq, x)`` of ``J = diag(d) + ws (1 1^T kron I_n) + 2 wq 1 x^T`` at the profile ``x``
+    (N, n): the Jacobian of ``F_i = lin_i x_i + quad_i x_i^2 + ws sum_j x_j + wq sum_j ||x_j||^2 + c_i``."""
+    x = np.asarray(x, dtype=float)
+    d = (form.lin[:, None] + 2.0 * form.quad[:, None] * x).ravel()
+    return d, float(form.ws), float(form.wq), x.ravel()
+
+
+def aggregative_jacobian(form, x: np.ndarray) -> np.ndarray:
+    """The dense Jacobian (N n, N n) of an aggregative form at ``x`` (for tests and small N)."""
+    d, ws, wq, xf = _aggregative_parts(form, x)
+    N, n = np.asarray(x).shape
+    return np.diag(d) + ws * np.kron(np.ones((N, N)), np.eye(n)) + 2.0 * wq * np.outer(np.ones(N * n), xf)
+
+
+def aggregative_constants_at(form, x: np.ndarray) -> tuple[float, float, float, set[str]]:
+    """``(lambda_min((J + J^T)/2), ||J||, max_i ||d g_i / d x^i||, bounds used)`` at ``x`` (N, n) for an
+    aggregative :class:`~robots_nash.model.games.GameForm`, in O(N n) memory.
+
+    ``J`` is applied as an operator (``diag + rank <= n + 2``); ``eigsh`` gives the smallest
+    eigenvalue of its symmetric part and ``svds`` its norm. When ARPACK fails, Weyl's bounds
+    replace them (``min d + min(0, ws N) + wq 1.x - |wq| sqrt(N n) ||x||`` from below,
+    ``max |d| + |ws| N + 2 |wq| sqrt(N n) ||x||`` from above) and the returned set names them.
+    The augmented block of agent i is ``B_i = B0 + P_i`` (``B0[a, (j, b)] = ws delta_ab + 2 wq
+    x_j[b]``, ``P_i`` the own block ``diag(d_i)``); its norm is exact from the n x n Gram matrix.
+    """
+    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigsh, svds
+
+    d, ws, wq, xf = _aggregative_parts(form, x)
+    N, n = np.asarray(x).shape
+    m = N * n
+    ones = np.ones(m)
+
+    def tile_sum(v):
+        return np.tile(v.reshape(N, n).sum(axis=0), N)
+
+    def J(v):
+        v = np.ravel(v)
+        return d * v + ws * tile_sum(v) + 2.0 * wq * (xf @ v) * ones
+
+    def JT(v):
+        v = np.ravel(v)
+        return d * v + ws * tile_sum(v) + 2.0 * wq * v.sum() * xf
+
+    bounds: set[str] = set()
+    xnorm = float(np.linalg.norm(xf))
+    S = LinearOperator((m, m), matvec=lambda v: 0.5 * (J(v) + JT(v)), dtype=float)
+    v0 = np.random.default_rng(0).standard_normal(m)
+    try:
+        w = float(eigsh(S, k=1, which="SA", tol=1e-10, maxiter=5000, v0=v0, return_eigenvectors=False)[0])
+    except (ArpackNoConvergence, ArpackError):
+        w = float(d.min() + min(0.0, ws * N) + wq * xf.sum() - abs(wq) * math.sqrt(m) * xnorm)
+        bounds.add("w a lower bound (Weyl)")
+    Jop = LinearOperator((m, m), matvec=J, rmatvec=JT, dtype=float)
+    try:
+        tF = float(svds(Jop, k=1, tol=1e-10, maxiter=5000, v0=v0, return_singular_vectors=False)[0])
+    except (ArpackNoConvergence, ArpackError):
+        tF = float(np.abs(d).max() + abs(ws) * N + 2.0 * abs(wq) * math.sqrt(m) * xnorm)
+        bounds.add("||J|| an upper bound (Weyl)")
+    X = np.asarray(x, dtype=float)
+    s, Q, eye = X.sum(axis=0), float(np.sum(X * X)), np.eye(n)
+    G0 = N * ws * ws * eye + 2.0 * ws * wq * (s[:, None] + s[None, :]) + 4.0 * wq * wq * Q
+    Di = d.reshape(N, n)
+    cross = (ws * eye[None] + 2.0 * wq * X[:, None, :]) * Di[:, None, :]  # (B0 P_i^T)[a, c]
+    G = G0[None] + cross + np.swapaxes(cross, 1, 2) + Di[:, :, None] * eye[None] * Di[:, None, :]
+    tA = float(np.sqrt(max(0.0, float(np.linalg.eigvalsh(G)[:, -1].max()))))
+    return w, tF, tA, bounds
 
 
 # ---- conditions ------------------------------------------------------------------------
@@ -314,6 +422,8 @@ def consensus_period_limit(alpha: float, graph: Graph) -> float:
     float
         The bound (s); ``inf`` for a graph with no nonzero Laplacian eigenvalue.
     """
+    if graph.spectral_method == "sparse" and not graph.directed:
+        return 2.0 / (alpha * graph.lambda_max) if graph.lambda_max > 0 else math.inf
     return _euler_limit(alpha, graph.laplacian)
 
 
