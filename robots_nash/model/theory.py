@@ -940,6 +940,8 @@ class TheoryReport:
         lines = [f"graph {g['name']}: N = {g['n_agents']}, lambda2 = {g['lambda2']:.4f}, "
                  f"||L|| = {g['norm_L']:.4f}, ||RL|| = {g['norm_RL']:.4f}, "
                  f"||S^T S L|| = {g['norm_STSL']:.4f}",
+                 *([f"graph numbers: lambda2, lambda_max, ||L|| {g['methods']['lambda2']}; ||RL|| "
+                    f"{g['methods']['norm_RL']}; ||S^T S L|| {g['methods']['norm_STSL']}"] if "methods" in g else []),
                  f"w = {c.w:.4f}, theta = {c.theta:.4f} (||J|| max {c.theta_F:.4f}, augmented "
                  f"{c.theta_augmented:.4f}); {c.method}",
                  f"k = {self.k:g}, alpha = {self.alpha:g}"]

@@ -675,7 +675,7 @@ def check_and_record(s, par, store, rec, work, ctr):
     x, v = work_x, work_v
     N, n = x.shape
     final = s == par_n_steps
-    snap = s % par_est_every == 0 or final
+    snap = (s % par_est_every == 0 or final) and rec_est_buf.shape[0] > 0  # estimate_frames = 0: none
     for i in range(N):
         for a in range(n):
             if not (abs(x[i, a]) <= par_bound and abs(v[i, a]) <= par_bound):

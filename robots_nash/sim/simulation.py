@@ -8,6 +8,7 @@ of the state, control overrides, pushes and the :class:`~robots_nash.sim.record.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -26,8 +27,9 @@ from .forms import Counter, Net, Params, Records, Store, Work
 from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
 from .record import EventLog, RunRecord
 
-__all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "RECORD_LIMIT_BYTES", "RunOptions", "Simulation", "finish",
-           "initial_estimates", "simulate"]
+__all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "MEMORY_LIMIT_BYTES", "RECORD_LIMIT_BYTES", "RunOptions",
+           "Simulation", "eager_limit_agents", "estimate_schedule", "finish", "initial_estimates", "memory_advice",
+           "run_footprint", "simulate"]
 
 #: From this many agents on, aggregative games use the O(N n)-per-step lazy estimate store.
 LAZY_MIN_AGENTS = 32
@@ -35,6 +37,8 @@ LAZY_MIN_AGENTS = 32
 MAX_CHUNK_STEPS = 2000
 #: The most memory the record buffers of one run may take (positions, velocities, snapshots).
 RECORD_LIMIT_BYTES = 8 * 2**30
+#: Default memory a run may allocate (estimate arrays, network, records, event log); see run_footprint.
+MEMORY_LIMIT_BYTES = 8 * 2**30
 #: Below this N a full recomputation of the consensus terms is cheaper than incremental updates.
 INCREMENTAL_MIN_AGENTS = 32
 
@@ -55,7 +59,8 @@ class RunOptions:
     record_every : int
         Record positions / velocities every this many steps (and at the end).
     estimate_frames : int
-        Approximate number of estimate snapshots kept (memory: frames * N^2 n floats).
+        Approximate number of estimate snapshots kept (memory: frames * N^2 n floats); 0 keeps
+        none (the record's final estimates are materialised when it is made).
     estimate_budget_bytes : int
         Upper bound on the memory of those snapshots (fewer frames for large N).
     divergence_bound : float
@@ -68,6 +73,9 @@ class RunOptions:
     estimates : {"lazy", "eager"}
         Estimate store; default lazy for aggregative games with at least ``LAZY_MIN_AGENTS``
         agents, eager otherwise. Both give the same trajectory up to rounding.
+    memory_limit_bytes : int
+        The run is refused before anything is allocated when :func:`run_footprint` exceeds it
+        (the error names the option that makes it fit, or the largest N that would).
     """
 
     x0: np.ndarray | None = None
@@ -81,11 +89,111 @@ class RunOptions:
     kink: str = "implicit"
     faults: Faults | None = None
     estimates: str | None = None
+    memory_limit_bytes: int = MEMORY_LIMIT_BYTES
 
     @classmethod
     def of(cls, options: RunOptions | None, extra: dict) -> RunOptions:
         """``options`` with the fields in ``extra`` replaced (unknown names: ParameterError)."""
         return with_fields(cls, options, extra, "run")
+
+
+def estimate_schedule(n_steps: int, N: int, n: int, estimate_frames: int,
+                      estimate_budget_bytes: int) -> tuple[int, int]:
+    """``(est_every, buffer frames)`` of the estimate snapshots of a run.
+
+    ``estimate_frames = 0``: no snapshots at all (the record's final estimates are then
+    materialised when it is made); otherwise ``frames = max(2, min(estimate_frames, budget //
+    (8 N^2 n)))`` snapshots are aimed at, one every ``est_every = max(1, n_steps // frames)`` steps.
+    """
+    if estimate_frames == 0:
+        return n_steps + 1, 0
+    frames = int(max(2, min(estimate_frames, estimate_budget_bytes // max(1, 8 * N * N * n))))
+    est_every = max(1, n_steps // frames)
+    return est_every, n_steps // est_every + 2
+
+
+def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, record_every: int = 1,
+                  estimate_frames: int = 200, estimate_budget_bytes: int = 64 * 2**20, faulty: bool = False,
+                  delay_hi: int = 0, events: int = 0) -> dict[str, int]:
+    """Bytes a run allocates, by item (what :class:`Simulation` checks before allocating).
+
+    Parameters
+    ----------
+    N, n, n_steps : int
+        Agents, strategy dimension, steps.
+    n_edges : int
+        Directed edges E (2 per undirected edge).
+    lazy : bool
+        Lazy estimate store (aggregative games): anchors and drifts, two (N, N n) arrays;
+        eager: one materialised (N, N n) array.
+    record_every, estimate_frames, estimate_budget_bytes : int
+        As in :class:`RunOptions`.
+    faulty, delay_hi : bool, int
+        Per-link received values (E, N n) and the message pool of a ``[faults]`` run.
+    events : int
+        Broadcasts the event log is sized for (16 bytes each).
+
+    Returns
+    -------
+    dict
+        ``estimates`` (the store, the initial estimates, the last broadcasts ``xh`` and the
+        consensus terms ``C``: 4 (eager) or 4 + 1 (lazy) arrays of 8 N^2 n bytes while the run
+        is set up), ``snapshots`` (estimate snapshots; twice, since the record copies them),
+        ``records`` (times, positions, velocities; twice, ditto), ``network`` (edge arrays,
+        and for faults the per-link values and messages in flight), ``event_log``, ``total``.
+    """
+    W = N * n
+    row = 8 * N * W
+    est_every, n_est = estimate_schedule(n_steps, N, n, estimate_frames, estimate_budget_bytes)
+    n_rec = n_steps // max(1, min(record_every, n_steps + 1)) + 2
+    out = {"estimates": row * (4 if lazy else 3),
+           "snapshots": 2 * 8 * n_est * (1 + N * W) + (row if n_est == 0 else 0),
+           "records": 2 * 8 * n_rec * (1 + 2 * W),
+           "network": 8 * n_edges * 12 + (8 * n_edges * W * (2 + min(max(delay_hi, 1), 8)) if faulty else 0),
+           "event_log": 16 * max(events, 4 * N, 1024)}
+    out["total"] = sum(out.values())
+    return out
+
+
+def memory_advice(fp: dict[str, int], limit: int, N: int, n: int, n_steps: int, lazy: bool,
+                  aggregative: bool) -> tuple[str, str, object]:
+    """``(field, expected, got)`` for a run whose :func:`run_footprint` ``fp`` exceeds ``limit`` bytes:
+    the option that makes it fit (``estimate_frames``, ``record_every``) or, when the estimate
+    arrays alone do not fit, the number of agents at which they stop fitting."""
+    gib = limit / 2**30
+    head = f"a run that fits in {gib:.3g} GiB (it would need {fp['total'] / 2**30:.3g} GiB"
+    rest = fp["total"] - fp["snapshots"] - fp["records"]
+    W = N * n
+    min_snap, per_frame = 8 * N * W, 16 * (1 + N * W)  # estimate_frames = 0: the final estimates only
+    min_rec, per_rec = 16 * 3 * (1 + 2 * W), 16 * (1 + 2 * W)  # record_every = n_steps: 3 records
+    if rest + min_snap + min_rec <= limit:
+        snaps = fp["snapshots"] / 2**30
+        if rest + fp["snapshots"] + min_rec <= limit:
+            every = -(-n_steps // max(1, (limit - rest - fp["snapshots"]) // per_rec - 2))
+            return "record_every", f"{head}, {fp['records'] / 2**30:.3g} GiB of it recorded positions and " \
+                f"velocities; record_every >= {every} makes it fit)", "too many records"
+        if rest + min_snap + fp["records"] <= limit:
+            frames = (limit - rest - fp["records"]) // per_frame - 2
+            fit = f"estimate_frames <= {frames}" if frames >= 2 else "estimate_frames = 0 (no snapshots)"
+            return "estimate_frames", f"{head}, {snaps:.3g} GiB of it estimate snapshots; {fit} makes it fit)", \
+                "too many snapshots"
+        every = -(-n_steps // max(1, (limit - rest - min_snap) // per_rec - 2))
+        return "estimate_frames", (f"{head}, {snaps:.3g} GiB of it estimate snapshots and "
+                                   f"{fp['records'] / 2**30:.3g} GiB records; estimate_frames = 0 with "
+                                   f"record_every >= {every} makes it fit)"), "too many snapshots and records"
+    arrays = 4 if lazy else 3
+    n_max = int(math.isqrt(max(0, limit) // (arrays * 8 * max(1, n))))
+    store = "lazy" if lazy else "eager"
+    why = ("" if aggregative or lazy else
+           "; the game is not aggregative, so its estimates must be materialised (the eager store)")
+    return "n_agents", (f"{head}; the {store} estimate store and the network keep {arrays} arrays of N^2 n = "
+                        f"{N * W} floats, {fp['estimates'] / 2**30:.3g} GiB, which exceed the budget above N = "
+                        f"{n_max}{why})"), N
+
+
+def eager_limit_agents(n: int, budget_bytes: int) -> int:
+    """The largest N whose eager estimate arrays (3 of 8 N^2 n bytes) fit in ``budget_bytes``."""
+    return int(math.isqrt(max(0, budget_bytes) // (3 * 8 * max(1, n))))
 
 
 def initial_estimates(mode, x0: np.ndarray) -> np.ndarray:
@@ -186,14 +294,15 @@ def _delay_range(d) -> tuple[int, int]:
 
 
 def _store(X0: np.ndarray, lazy: bool, n: int) -> Store:
+    """The estimate store at t = 0; it takes ``X0`` (N, N, n) over (no copy: pass a fresh array)."""
     N = X0.shape[0]
     W = N * n
     one = np.zeros((1, 1))
     if not lazy:
-        return Store(X=X0.reshape(N, W).copy(), B=one, D=one, s0=np.zeros(N, dtype=np.int64), SB=one, SD=one,
+        return Store(X=X0.reshape(N, W), B=one, D=one, s0=np.zeros(N, dtype=np.int64), SB=one, SD=one,
                      GB=one, GD=one, mom=np.zeros((1, 5)))
     z = lambda: np.zeros((N, n))  # noqa: E731
-    return Store(X=one, B=X0.reshape(N, W).copy(), D=np.zeros((N, W)), s0=np.zeros(N, dtype=np.int64), SB=z(),
+    return Store(X=one, B=X0.reshape(N, W), D=np.zeros((N, W)), s0=np.zeros(N, dtype=np.int64), SB=z(),
                  SD=z(), GB=z(), GD=z(), mom=np.zeros((N, 5)))
 
 
@@ -242,7 +351,6 @@ class Simulation:
         self.v0 = check_state_shape("v0", np.zeros((N, n)) if opt.v0 is None else opt.v0, N, n).copy()
         ne = opt.nash_equilibrium
         self.nash_equilibrium = None if ne is None else check_state_shape("nash_equilibrium", ne, N, n).copy()
-        self._X0 = initial_estimates(opt.estimates0, self.x0)
         self._game_form = game.compiled_form()
         self.store_kind = self._choose_store(opt.estimates)
         self._par = self._params(opt)
@@ -262,7 +370,7 @@ class Simulation:
 
     def _params(self, opt: RunOptions) -> Params:
         re = check_int("record_every", opt.record_every, 1)
-        check_int("estimate_frames", opt.estimate_frames, 1)
+        check_int("estimate_frames", opt.estimate_frames, 0)
         check_int("estimate_budget_bytes", opt.estimate_budget_bytes, 1)
         bound = opt.divergence_bound
         if bound is None:
@@ -271,17 +379,18 @@ class Simulation:
                         0.0 if ne is None else float(np.abs(ne).max()))
             bound = 1e6 * scale
         self.divergence_bound = float(bound)
-        frames = int(max(2, min(opt.estimate_frames, opt.estimate_budget_bytes // self._X0.nbytes)))
+        est_every, _ = estimate_schedule(self.n_steps, self.n_agents, self.dim, opt.estimate_frames,
+                                         opt.estimate_budget_bytes)
         return Params(k=self.rule.k, alpha=self.rule.alpha, dt=self.dt_s, gain=-self.rule.alpha * self.dt_s,
                       bound=self.divergence_bound, n_steps=self.n_steps, record_every=int(min(re, self.n_steps + 1)),
-                      est_every=max(1, self.n_steps // frames), explicit=opt.kink == "explicit",
+                      est_every=est_every, explicit=opt.kink == "explicit",
                       lazy=self.store_kind == "lazy", incremental_min=INCREMENTAL_MIN_AGENTS,
                       every_step=bool(self.scheme.every_step))
 
     def _alloc_records(self, opt: RunOptions) -> None:
         N, n, par = self.n_agents, self.dim, self._par
         n_rec = self.n_steps // par.record_every + 2
-        n_est = self.n_steps // par.est_every + 2
+        _, n_est = estimate_schedule(self.n_steps, N, n, opt.estimate_frames, opt.estimate_budget_bytes)
         need = 8 * (n_rec * (1 + 2 * N * n) + n_est * (1 + N * N * n))
         if need > RECORD_LIMIT_BYTES:  # refuse before allocating, naming what makes it fit
             per = 8 * (1 + 2 * N * n)
@@ -289,6 +398,15 @@ class Simulation:
             raise ParameterError("record_every", f"a run whose records fit in {RECORD_LIMIT_BYTES / 2**30:.0f} GiB "
                                  f"(it would need {need / 2**30:.3g} GiB for {self.n_steps} steps; record_every >= "
                                  f"{fit} makes it fit)", opt.record_every)
+        self.footprint = run_footprint(N, n, self.n_steps, n_edges=int(self.graph.edges.shape[0]), lazy=par.lazy,
+                                       record_every=par.record_every, estimate_frames=opt.estimate_frames,
+                                       estimate_budget_bytes=opt.estimate_budget_bytes,
+                                       faulty=opt.faults is not None and opt.faults.active,
+                                       delay_hi=_delay_range(opt.faults.delay_steps)[1] if opt.faults else 0)
+        check_int("memory_limit_bytes", opt.memory_limit_bytes, 1)
+        if self.footprint["total"] > opt.memory_limit_bytes:
+            raise ParameterError(*memory_advice(self.footprint, opt.memory_limit_bytes, N, n, self.n_steps,
+                                                par.lazy, self._game_form.kind == GAME_AGGREGATIVE))
         cap = 1 if par.every_step else max(4 * N, 1024)
         self._rec = Records(times=np.empty(n_rec), pos=np.empty((n_rec, N, n)), vel=np.empty((n_rec, N, n)),
                             est_t=np.empty(n_est), est_buf=np.empty((n_est, N, N * n)),
@@ -301,15 +419,16 @@ class Simulation:
         N, n = self.n_agents, self.dim
         if x0 is not None:
             self.x0 = check_state_shape("x0", x0, N, n).copy()
-            self._X0 = initial_estimates(self.options.estimates0, self.x0)
+            initial_estimates(self.options.estimates0, self.x0)  # refuse a bad x0 before changing anything
         if v0 is not None:
             self.v0 = check_state_shape("v0", v0, N, n).copy()
         self.plant.reset(self.x0, self.v0)
         self.scheme.reset(self.graph, self.rule.k, self.rule.alpha, self.dt_s, N)
         self._scheme_form = self.scheme.compiled_form()
         self._plant_form = self._plant_form_of(self.plant)
-        self._net = build_net(self.rule, self.graph, self._X0, self.options.faults)
-        self._store = _store(self._X0, self._par.lazy, n)
+        X0 = initial_estimates(self.options.estimates0, self.x0)  # fresh: the store takes it over
+        self._net = build_net(self.rule, self.graph, X0, self.options.faults)
+        self._store = _store(X0, self._par.lazy, n)
         old = getattr(self, "_work", None)
         self._work = Work(x=self.x0.copy(), v=self.v0.copy(), grad=np.zeros((N, n)), u=np.zeros((N, n)),
                           err2=np.zeros(N), who=np.zeros(N, dtype=np.int64), counts=np.zeros(N, dtype=np.int64),
@@ -567,7 +686,7 @@ class Simulation:
         est = rec.est_buf[:e_r].reshape(e_r, self.n_agents, self.n_agents, self.dim).copy()
         return RunRecord(times_s=times, positions=pos, velocities=vel, errors=errors, estimates=est,
                          estimate_times_s=rec.est_t[:e_r].copy(),
-                         final_estimates=est[-1].copy() if e_r else self._X0.copy(), events=events,
+                         final_estimates=est[-1].copy() if e_r else self.estimates, events=events,
                          nash_equilibrium=ne, dt_s=self.dt_s, diverged=self.diverged, message=self.message,
                          meta=self._meta())
 

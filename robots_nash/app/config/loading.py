@@ -35,9 +35,9 @@ from .schema import (
     _BuiltGraph,
 )
 
-__all__ = ["apply_overrides", "cross_check", "describe_value", "game_size", "graph_size", "load_scenario",
-           "overridden_paths", "parse_override", "read_toml", "recorded_bytes", "strategy_dim", "tag_overrides",
-           "validate_scenario"]
+__all__ = ["apply_overrides", "cross_check", "describe_value", "edges_estimate", "game_size", "graph_size",
+           "load_scenario", "memory_problems", "overridden_paths", "parse_override", "read_toml", "recorded_bytes",
+           "strategy_dim", "tag_overrides", "validate_scenario"]
 
 # ---- overrides ---------------------------------------------------------------------------
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
@@ -374,6 +374,73 @@ def recorded_bytes(s: Scenario) -> int:
     return 2 * 8 * (n_steps // sim.record_every + 2) * N * max(1, strategy_dim(s.game))
 
 
+def edges_estimate(graph, N: int) -> int:
+    """Directed edges E (2 per undirected edge) the ``[graph]`` table will give, for the memory
+    estimate: exact for ring, path, star, complete, grid, directed ring and explicit graphs,
+    the expectation for random (p N (N - 1)) and geometric graphs (``pi r^2 N (N - 1)``, for
+    uniform points; x0 / targets: the same formula), ``2 k N`` at most for knn."""
+    if isinstance(graph, GridGraph):
+        r, c = graph.rows, graph.cols
+        return 2 * (r * (c - 1) + c * (r - 1))
+    if isinstance(graph, ExplicitGraph):
+        if graph.edges is not None:
+            return len(graph.edges) * (1 if graph.directed else 2)
+        return sum(1 for row in graph.adjacency or [] for a in row if a > 0)
+    kind = graph.kind
+    if kind == "ring":
+        return 2 * N
+    if kind in ("path", "star"):
+        return 2 * (N - 1)
+    if kind == "directed_ring":
+        return N
+    if kind == "complete":
+        return N * (N - 1)
+    if kind == "random":
+        return int(math.ceil(graph.p * N * (N - 1)))
+    if kind == "geometric":
+        return int(math.ceil(min(1.0, math.pi * graph.radius**2) * N * (N - 1)))
+    if kind == "knn":
+        return 2 * min(graph.k, N - 1) * N
+    return N * (N - 1)
+
+
+def memory_problems(s: Scenario) -> list[str]:
+    """The run must fit in ``simulation.memory_gib``: estimate arrays, records, snapshots, network and
+    event log as :func:`robots_nash.sim.simulation.run_footprint` counts them (built-in games are
+    aggregative: the lazy store from ``LAZY_MIN_AGENTS`` agents on). The problem names the field
+    that makes it fit, or the number of agents above which the estimate arrays cannot."""
+    from ...sim.simulation import LAZY_MIN_AGENTS, memory_advice, run_footprint
+
+    sim = s.simulation
+    N, n = game_size(s.game), max(1, strategy_dim(s.game))
+    if N is None:
+        return []
+    n_steps = int(round(sim.duration_s / sim.dt_s))
+    lazy = N >= LAZY_MIN_AGENTS
+    E = edges_estimate(s.graph, N)
+    faults = s.faults
+    faulty = faults is not None and (faults.loss > 0 or faults.delay_steps != 0 or faults.quantum > 0)
+    d = faults.delay_steps if faults is not None else 0
+    fp = run_footprint(N, n, n_steps, n_edges=E, lazy=lazy, record_every=sim.record_every,
+                       estimate_frames=sim.estimate_frames, faulty=faulty,
+                       delay_hi=max(d) if isinstance(d, list) else int(d))
+    limit = int(sim.memory_gib * 2**30)
+    if N <= 2000:  # a dense adjacency and Laplacian (robots_nash.model.graphs.DENSE_MAX_AGENTS)
+        fp["network"] += 16 * N * N
+        fp["total"] += 16 * N * N
+    if fp["total"] <= limit:
+        return []
+    field, expected, _ = memory_advice(fp, limit, N, n, n_steps, lazy, True)
+    where = {"estimate_frames": ("simulation.estimate_frames", sim.estimate_frames),
+             "record_every": ("simulation.record_every", sim.record_every),
+             "n_agents": ("game", f"{N} agents")}[field]
+    expected = expected.replace("record_every", "simulation.record_every").replace(
+        "estimate_frames", "simulation.estimate_frames")
+    more = ("" if field != "n_agents" else
+            f"; or raise simulation.memory_gib = {sim.memory_gib:g} (needs {fp['total'] / 2**30:.3g})")
+    return [f"{where[0]}: expected {expected}{more}, got {where[1]}"]
+
+
 def cross_check(s: Scenario) -> list[str]:
     """Rules spanning several fields; each problem as ``"path: expected ..., got ..."``."""
     out: list[str] = []
@@ -413,6 +480,8 @@ def cross_check(s: Scenario) -> list[str]:
         if longest > round(steps):
             out.append(f"faults.delay_steps: expected at most the number of steps "
                        f"(duration_s / dt_s = {round(steps)}; a longer delay is a loss), got {d}")
+    if not out:
+        out += memory_problems(s)
     if not out and recorded_bytes(s) > RECORD_BUDGET_BYTES:
         per = recorded_bytes(s) / (round(steps) // sim.record_every + 2)
         need = math.ceil(round(steps) / max(1.0, RECORD_BUDGET_BYTES / per - 2))

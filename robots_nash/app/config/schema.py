@@ -13,17 +13,20 @@ from pydantic_core import PydanticCustomError
 from ...errors import RobotsNashError
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
-           "Description", "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS",
-           "GameConfig", "GraphConfig", "GridGraph", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH",
-           "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN", "MAX_NAME_CHARS", "MAX_PROBLEMS",
-           "MAX_STEPS", "MIN_QUANTUM", "Name", "NonNegNumbers", "NumberList", "Numbers", "OutputConfig",
-           "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES",
-           "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig", "SECTIONS", "Scenario", "ScenarioError",
-           "SimulationConfig", "StarGraph", "Weight"]
+           "DEFAULT_MEMORY_GIB", "Description", "DirectedRingGraph", "ExplicitGraph", "FaultsConfig", "GAME_KINDS",
+           "GRAPH_KINDS", "GameConfig", "GeometricGraph", "GraphConfig", "GridGraph", "KnnGraph", "MAX_ABS",
+           "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH", "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES",
+           "MAX_GAIN", "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_STEPS", "MIN_QUANTUM", "Name",
+           "NonNegNumbers", "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig",
+           "Points", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights", "RingGraph",
+           "RuleConfig", "SECTIONS", "Scenario", "ScenarioError", "SimulationConfig", "StarGraph", "Weight"]
 
 
-#: Largest accepted number of agents. Memory of a run grows as ``estimate_frames * N^2 * n``.
-MAX_AGENTS = 200
+#: Largest N a scenario may declare: a bound on the integer only. Whether a run fits is decided
+#: from what it would allocate (``simulation.memory_gib``, see ``robots_nash.sim.simulation.run_footprint``).
+MAX_AGENTS = 1_000_000
+#: Default and largest memory budget of a run (GiB), ``simulation.memory_gib``.
+DEFAULT_MEMORY_GIB, MAX_MEMORY_GIB = 8.0, 4096.0
 #: Largest strategy dimension n (the theory's Jacobian is (N n) x (N n)).
 MAX_DIM = 3
 #: Bound on the magnitude of game numbers, coordinates and offsets (strategy units).
@@ -180,7 +183,10 @@ class SimulationConfig(_Section):
     estimates0: Literal["zeros", "true"] = "zeros"
     record_every: int = Field(1, ge=1, le=MAX_STEPS, description="record positions / velocities every this "
                               "many steps (memory and trajectory.npz size: 16 N n bytes per record)")
-    estimate_frames: int = Field(200, ge=1, le=100_000, description="estimate snapshots kept")
+    estimate_frames: int = Field(200, ge=0, le=100_000, description="estimate snapshots kept (0: none, "
+                                 "only the final estimates)")
+    memory_gib: float = Field(DEFAULT_MEMORY_GIB, gt=0, le=MAX_MEMORY_GIB, description="memory the run may "
+                              "allocate (GiB): estimate arrays, records, network, event log")
 
 
 class RuleConfig(_Section):
@@ -247,6 +253,27 @@ class RandomGraph(_BuiltGraph):
     p: float = Field(ge=1e-3, le=1, description="edge probability (resampled until connected)")
 
 
+class GeometricGraph(_BuiltGraph):
+    """``kind = "geometric"``: agents within ``radius`` of each other are neighbours (KD-tree)."""
+
+    kind: Literal["geometric"]
+    n: Annotated[Agents, Field(ge=2)]
+    radius: float = Field(gt=0, le=MAX_ABS, description="neighbour radius: unit-square units for points = "
+                          "'uniform', strategy units for 'x0' / 'targets'")
+    points: Literal["uniform", "x0", "targets"] = Field(
+        "uniform", description="where the agents sit for the graph: seeded uniform points of the unit square "
+                               "(redrawn until connected), the game's x0, or its targets / centres")
+
+
+class KnnGraph(_BuiltGraph):
+    """``kind = "knn"``: symmetrised k-nearest-neighbour graph (KD-tree)."""
+
+    kind: Literal["knn"]
+    n: Annotated[Agents, Field(ge=2)]
+    k: int = Field(ge=1, le=1000, description="neighbours per agent before symmetrising")
+    points: Literal["uniform", "x0", "targets"] = "uniform"
+
+
 class DirectedRingGraph(_Section):
     kind: Literal["directed_ring"]
     n: Annotated[Agents, Field(ge=2)]
@@ -263,11 +290,11 @@ class ExplicitGraph(_Section):
 
 
 GraphConfig = Annotated[RingGraph | PathGraph | StarGraph | CompleteGraph | GridGraph
-                        | RandomGraph | DirectedRingGraph | ExplicitGraph,
+                        | RandomGraph | GeometricGraph | KnnGraph | DirectedRingGraph | ExplicitGraph,
                         Field(discriminator="kind")]
 GRAPH_KINDS = {m.model_fields["kind"].annotation.__args__[0]: m
                for m in (RingGraph, PathGraph, StarGraph, CompleteGraph, GridGraph, RandomGraph,
-                         DirectedRingGraph, ExplicitGraph)}
+                         GeometricGraph, KnnGraph, DirectedRingGraph, ExplicitGraph)}
 
 
 # ---- [game] -------------------------------------------------------------------------------

@@ -27,7 +27,9 @@ from .schema import (
     CournotConfig,
     DirectedRingGraph,
     ExplicitGraph,
+    GeometricGraph,
     GridGraph,
+    KnnGraph,
     RandomGraph,
     Scenario,
     ScenarioError,
@@ -53,9 +55,22 @@ def _core_problem(section: str, exc: Exception, renames: dict[str, str] | None =
     return f"{section}: expected a valid {section}, got: {text}"
 
 
-def build_graph(g) -> Graph:
-    """The :class:`~robots_nash.model.graphs.Graph` of a validated ``[graph]`` table."""
+def build_graph(g, game: Game | None = None) -> Graph:
+    """The :class:`~robots_nash.model.graphs.Graph` of a validated ``[graph]`` table.
+
+    ``game`` gives the points of ``geometric`` / ``knn`` graphs with ``points = "x0"`` or
+    ``"targets"`` (its ``default_x0()`` or ``centers``).
+    """
     weights = g.weights
+    if isinstance(g, (GeometricGraph, KnnGraph)):
+        points = None
+        if g.points != "uniform":
+            if game is None:
+                raise ParameterError("points", "a game to take the points from", g.points)
+            points = game.default_x0() if g.points == "x0" else game.centers
+        if isinstance(g, GeometricGraph):
+            return graphs.random_geometric(g.n, g.radius, seed=g.seed, points=points, weights=weights)
+        return graphs.knn(g.n, g.k, seed=g.seed, points=points, weights=weights)
     if isinstance(g, ExplicitGraph):
         n = graph_size(g)
         if g.adjacency is not None:
@@ -179,7 +194,8 @@ class Setup:
                           duration_s=sim.duration_s if duration_s is None else duration_s,
                           dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
                           nash_equilibrium=self.nash.x, record_every=sim.record_every,
-                          estimate_frames=sim.estimate_frames, kink=rule.kink, faults=self.faults())
+                          estimate_frames=sim.estimate_frames, kink=rule.kink, faults=self.faults(),
+                          memory_limit_bytes=int(sim.memory_gib * 2**30))
 
     def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
             duration_s: float | None = None, progress=None,
@@ -376,15 +392,18 @@ def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
     problems: list[str] = []
     graph = game = None
     try:
-        graph = build_graph(scenario.graph)
-        problems += _graph_problems(graph)
-    except (ParameterError, AssumptionError) as exc:
-        problems.append(_core_problem("graph", exc, {"n_agents": "n"}))
-    try:
         game = build_game(scenario.game)
     except (ParameterError, AssumptionError) as exc:
         problems.append(_core_problem("game", exc, {"centers": "c" if scenario.game.kind == "cournot"
                                                     else "targets", "n_agents": "c"}))
+    needs_game = getattr(scenario.graph, "points", "uniform") != "uniform"
+    if game is not None or not needs_game:
+        try:
+            graph = build_graph(scenario.graph, game)
+            problems += _graph_problems(graph)
+        except (ParameterError, AssumptionError) as exc:
+            problems.append(_core_problem("graph", exc, {"n_agents": "n"}))
+    problems = sorted(problems, key=lambda p: not p.startswith("graph"))  # graph problems first, as before
     if problems:
         raise ScenarioError(source, problems)
     nash = _solve(game, scenario.simulation.seed, source)
