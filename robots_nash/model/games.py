@@ -36,8 +36,8 @@ import numpy as np
 from ..errors import ParameterError
 from .compiled import overridden
 
-__all__ = ["CournotGame", "CoverageGame", "GAME_AGGREGATIVE", "GAME_LINEAR", "GAME_PYTHON", "Game", "GameForm",
-           "QuadraticGame", "own_entries"]
+__all__ = ["CournotGame", "CoverageGame", "FAST_PSEUDO_GRADIENT_MIN_COORDS", "GAME_AGGREGATIVE", "GAME_LINEAR",
+           "GAME_PYTHON", "Game", "GameForm", "QuadraticGame", "aggregative_pseudo_gradient", "own_entries"]
 
 #: Kinds of :class:`GameForm`: the loop's compiled gradient, or the game's Python hook.
 GAME_AGGREGATIVE, GAME_LINEAR, GAME_PYTHON = 0, 1, 2
@@ -69,6 +69,17 @@ class GameForm(NamedTuple):
     wq: float
     beta: np.ndarray
     centers: np.ndarray
+
+
+#: From this many coordinates N n on, aggregative games evaluate the pseudo-gradient from their form.
+FAST_PSEUDO_GRADIENT_MIN_COORDS = 400
+
+
+def aggregative_pseudo_gradient(form: GameForm, x: np.ndarray) -> np.ndarray:
+    """``F_i = lin_i x_i + quad_i x_i^2 + ws sum_j x_j + wq sum_j ||x_j||^2 + const_i`` at the true
+    profile ``x`` (N, n): the aggregative form's gradient with every estimate exact, O(N n)."""
+    return (form.lin[:, None] * x + form.quad[:, None] * x * x + form.ws * x.sum(axis=0)[None, :]
+            + form.wq * float(np.sum(x * x)) + form.const)
 
 
 def _form(game: Game, kind: int, lin=None, quad=None, const=None, M=None, ws: float = 0.0,
@@ -206,7 +217,16 @@ class Game(ABC):
         return np.broadcast_to(x, (self.n_agents,) + x.shape)
 
     def smooth_pseudo_gradient(self, x: np.ndarray) -> np.ndarray:
-        """``grad_{x_i} f_i(x)`` at the true profile, shape (N, n)."""
+        """``grad_{x_i} f_i(x)`` at the true profile, shape (N, n).
+
+        From :data:`FAST_PSEUDO_GRADIENT_MIN_COORDS` coordinates N n on, an aggregative game
+        evaluates its compiled form in O(N n) (:func:`aggregative_pseudo_gradient`) instead of
+        the gradient of the (N, N, n) broadcast estimates, O(N^2 n).
+        """
+        if self.n_agents * self.dim >= FAST_PSEUDO_GRADIENT_MIN_COORDS:
+            form = self.compiled_form()
+            if form.kind == GAME_AGGREGATIVE:
+                return aggregative_pseudo_gradient(form, np.asarray(x, dtype=float))
         return self.smooth_gradient(self.broadcast(x))
 
     def cost(self, x: np.ndarray) -> np.ndarray:

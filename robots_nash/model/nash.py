@@ -73,8 +73,8 @@ def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = No
     """
     x = np.array(game.default_x0() if x0 is None else x0, dtype=float).reshape(game.n_agents, game.dim)
     if step is None:
-        from .theory import pseudo_gradient_jacobian
-        Lip = np.linalg.norm(pseudo_gradient_jacobian(game, x), 2)
+        from .theory import pseudo_gradient_lipschitz
+        Lip = pseudo_gradient_lipschitz(game, x)
         step = 1.0 / max(Lip, 1e-12)
     prev_move = np.inf
     for it in range(1, max_iter + 1):

@@ -47,7 +47,7 @@ __all__ = ["AUGMENTED_MAX_SIZE", "Condition", "Constants", "LINEARISATION_MAX_ST
            "PeriodicLimit", "STRUCTURED_MIN_COORDS", "TheoremCheck", "TheoryReport", "aggregative_constants_at",
            "aggregative_jacobian", "augmented_jacobian_norm", "consensus_period_limit",
            "default_max_period", "default_region", "estimate_constants", "estimate_gradient_jacobian",
-           "event_betas", "grounded_consensus_period_limit", "linearise_sampled_loop",
+           "event_betas", "grounded_consensus_period_limit", "linearise_sampled_loop", "pseudo_gradient_lipschitz",
            "periodic_linearisation_summary", "periodic_spectral_radius", "periodic_stability_limit",
            "periodic_text", "propose_gains", "pseudo_gradient_jacobian", "pull_derivative", "tau_bound", "theorem1",
            "theorem2", "theorem4", "theory_report"]
@@ -194,6 +194,44 @@ def aggregative_jacobian(form, x: np.ndarray) -> np.ndarray:
     return np.diag(d) + ws * np.kron(np.ones((N, N)), np.eye(n)) + 2.0 * wq * np.outer(np.ones(N * n), xf)
 
 
+def pseudo_gradient_lipschitz(game: Game, x: np.ndarray) -> float:
+    """``||J(x)||``, the local Lipschitz constant of the smooth pseudo-gradient: the dense
+    central-difference Jacobian's 2-norm, or for an aggregative game with ``N n >=
+    STRUCTURED_MIN_COORDS`` ``svds`` of its analytic Jacobian (Weyl's upper bound if ARPACK fails)."""
+    form = game.compiled_form()
+    if form.kind == GAME_AGGREGATIVE and game.n_agents * game.dim >= STRUCTURED_MIN_COORDS:
+        return _structured_norm(form, x)[0]
+    return float(np.linalg.norm(pseudo_gradient_jacobian(game, x), 2))
+
+
+def _structured_norm(form, x: np.ndarray) -> tuple[float, bool]:
+    """``(||J||, exact)`` for an aggregative form at ``x`` (see :func:`aggregative_constants_at`)."""
+    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, svds
+
+    d, ws, wq, xf = _aggregative_parts(form, x)
+    N, n = np.asarray(x).shape
+    m = N * n
+    ones = np.ones(m)
+
+    def tile_sum(v):
+        return np.tile(v.reshape(N, n).sum(axis=0), N)
+
+    def J(v):
+        v = np.ravel(v)
+        return d * v + ws * tile_sum(v) + 2.0 * wq * (xf @ v) * ones
+
+    def JT(v):
+        v = np.ravel(v)
+        return d * v + ws * tile_sum(v) + 2.0 * wq * v.sum() * xf
+
+    v0 = np.random.default_rng(0).standard_normal(m)
+    try:
+        op = LinearOperator((m, m), matvec=J, rmatvec=JT, dtype=float)
+        return float(svds(op, k=1, tol=1e-10, maxiter=5000, v0=v0, return_singular_vectors=False)[0]), True
+    except (ArpackNoConvergence, ArpackError):
+        return float(np.abs(d).max() + abs(ws) * N + 2.0 * abs(wq) * math.sqrt(m) * np.linalg.norm(xf)), False
+
+
 def aggregative_constants_at(form, x: np.ndarray) -> tuple[float, float, float, set[str]]:
     """``(lambda_min((J + J^T)/2), ||J||, max_i ||d g_i / d x^i||, bounds used)`` at ``x`` (N, n) for an
     aggregative :class:`~robots_nash.model.games.GameForm`, in O(N n) memory.
@@ -205,7 +243,7 @@ def aggregative_constants_at(form, x: np.ndarray) -> tuple[float, float, float, 
     The augmented block of agent i is ``B_i = B0 + P_i`` (``B0[a, (j, b)] = ws delta_ab + 2 wq
     x_j[b]``, ``P_i`` the own block ``diag(d_i)``); its norm is exact from the n x n Gram matrix.
     """
-    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigsh, svds
+    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigsh
 
     d, ws, wq, xf = _aggregative_parts(form, x)
     N, n = np.asarray(x).shape
@@ -232,11 +270,8 @@ def aggregative_constants_at(form, x: np.ndarray) -> tuple[float, float, float, 
     except (ArpackNoConvergence, ArpackError):
         w = float(d.min() + min(0.0, ws * N) + wq * xf.sum() - abs(wq) * math.sqrt(m) * xnorm)
         bounds.add("w a lower bound (Weyl)")
-    Jop = LinearOperator((m, m), matvec=J, rmatvec=JT, dtype=float)
-    try:
-        tF = float(svds(Jop, k=1, tol=1e-10, maxiter=5000, v0=v0, return_singular_vectors=False)[0])
-    except (ArpackNoConvergence, ArpackError):
-        tF = float(np.abs(d).max() + abs(ws) * N + 2.0 * abs(wq) * math.sqrt(m) * xnorm)
+    tF, exact = _structured_norm(form, x)
+    if not exact:
         bounds.add("||J|| an upper bound (Weyl)")
     X = np.asarray(x, dtype=float)
     s, Q, eye = X.sum(axis=0), float(np.sum(X * X)), np.eye(n)
