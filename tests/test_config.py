@@ -206,7 +206,7 @@ def test_override_is_validated_like_the_file():
     ("communication.period_s=0.015", "communication.period_s", "multiple of simulation.dt_s"),
     ("graph.kind='hypercube'", "graph.kind", "'ring'"),
     ("graph.n=4", "graph.n", "expected 5 agents"),
-    ("graph.n=1000", "graph.n", "<= 200"),
+    ("graph.n=2000000", "graph.n", "<= 1000000"),
     ("graph.weights=0", "graph.weights", "> 0"),
     ("game.beta=[1, 2]", "game.beta", "5 numbers"),
     ("game.beta=-1", "game.beta", ">= 0"),

@@ -524,6 +524,7 @@ def game_documents(draw):
         g.pop("x0")
         g["beta"] = g["gamma"] = 1.0
         doc["graph"] = {"kind": draw(st.sampled_from(["ring", "path", "complete"])), "n": N}
+        doc["simulation"]["memory_gib"] = 1e-4  # sizes are limited by memory, not by a fixed N
     elif kind == "one-agent":
         g["targets"], g["beta"] = [[1.0, 2.0]], 1.0
         g.pop("x0")

@@ -329,7 +329,8 @@ class Graph:
     def norm_STSL_lower(self) -> float:
         """A lower bound of ``||S^T S bold L||``: ``sigma_2(L)``, the second largest singular value
         (deleting a row moves each singular value down at most to the next one); equal to
-        :attr:`norm_STSL` when that is exact."""
+        :attr:`norm_STSL` when that is exact. On the sparse path Lanczos may miss the second copy
+        of a repeated top singular value (rings): the bound is then smaller, still valid."""
         if self.norm_STSL_exact:
             return self.norm_STSL
         if self.spectral_method == "dense":
