@@ -9,6 +9,8 @@ graph of seeded uniform points (k = 5: bounded degree), ``estimates0 = "true"``,
 * ``event``: the dynamic event trigger (Theorem 4): wall time per simulated second, broadcasts
   per agent per second, time to error 1e-3 (``max_i |x_i - x_i*|``);
 * ``periodic``: broadcasts every ``Delta = 0.1`` s, the same numbers;
+* (each size simulates ``min(--duration, --budget / N)`` seconds, so the largest sizes run short
+  windows and may not reach 1e-3);
 * ``idle``: the cost of a step in which nobody broadcasts (periodic with a period longer than
   the window): the algorithm's O(N n) part; ``per broadcast``: (periodic - idle) / broadcasts,
   the O(deg N n) part.
@@ -134,13 +136,14 @@ def _t(v) -> str:
 
 def to_markdown(res: dict) -> str:
     """The README table: one row per N, then the fitted exponents."""
-    lines = ["| N | graph (max degree) | wall s / sim s, event | wall s / sim s, periodic | idle step (µs) "
-             "| per broadcast (µs) | broadcasts / agent / s, event | periodic | time to 1e-3 (s), event "
-             "| periodic | peak memory (MiB) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| N | graph (max degree) | simulated s | wall s / sim s, event | wall s / sim s, periodic "
+             "| idle step (µs) | per broadcast (µs) | broadcasts / agent / s, event | periodic "
+             "| time to 1e-3 (s), event | periodic | peak memory (MiB) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["rows"]:
         e, p = r["event"], r["periodic"]
-        lines.append(f"| {r['N']:,} | knn(k=5) ({r['max_degree']:.0f}) | {e['wall_per_sim_s']:.3g} | "
+        lines.append(f"| {r['N']:,} | knn(k=5) ({r['max_degree']:.0f}) | {r['duration_s']:g} | "
+                     f"{e['wall_per_sim_s']:.3g} | "
                      f"{p['wall_per_sim_s']:.3g} | {1e6 * r['idle']['per_step_s']:.1f} | "
                      f"{1e6 * r['per_broadcast_s']:.1f} | {e['broadcasts_per_agent_per_s']:.2f} | "
                      f"{p['broadcasts_per_agent_per_s']:.2f} | {_t(e['time_to_1e-3_s'])} | "
@@ -177,7 +180,8 @@ def _plot(res: dict, path: Path) -> None:
     ax.loglog(N, 4 * 8 * N**2 / 2**20, ":", color="gray", label="4 x 8 N^2 n bytes (n = 1)")
     ax.axhline(4096, color="red", lw=0.8, label="4 GiB")
     ax.set_xlabel("N"), ax.set_ylabel("MiB"), ax.legend(fontsize=8), ax.set_title("peak memory")
-    fig.suptitle(f"robots_nash scaling: ideal plant, 1-D coverage, knn(k=5), {res['duration_s']:g} s simulated")
+    fig.suptitle(f"robots_nash scaling: ideal plant, 1-D coverage, knn(k=5), min({res['duration_s']:g} s, "
+                 f"{res['budget']:g} / N) simulated")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -186,7 +190,9 @@ def _plot(res: dict, path: Path) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default=",".join(map(str, DEFAULT_SIZES)), help="robot counts, comma-separated")
-    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (at most)")
+    ap.add_argument("--budget", type=float, default=20000.0,
+                    help="robot-seconds per run: N robots simulate min(duration, budget / N) s")
     ap.add_argument("--out", default=str(ROOT / "docs"), help="directory for scaling.md / .json / .png")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: measure one size, print JSON
     args = ap.parse_args(argv)
@@ -200,7 +206,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     load0, t0, rows = os.getloadavg(), time.perf_counter(), []
     for N in sizes:
-        proc = subprocess.run([sys.executable, __file__, "--one", str(N), "--duration", str(args.duration)],
+        dur = round(min(args.duration, args.budget / N), 2)
+        proc = subprocess.run([sys.executable, __file__, "--one", str(N), "--duration", str(dur)],
                               capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             print(proc.stderr, file=sys.stderr)
@@ -210,7 +217,7 @@ def main(argv=None) -> int:
         print(f"N = {N}: event {r['event']['wall_per_sim_s']:.3g} s/sim s, periodic "
               f"{r['periodic']['wall_per_sim_s']:.3g}, idle step {1e6 * r['idle']['per_step_s']:.1f} us, "
               f"peak {r['peak_rss_bytes'] / 2**20:.0f} MiB", flush=True)
-    res = {"sizes": sizes, "duration_s": args.duration, "rows": rows, "fits": _fits(rows),
+    res = {"sizes": sizes, "duration_s": args.duration, "budget": args.budget, "rows": rows, "fits": _fits(rows),
            "load_average": {"start": list(load0), "end": list(os.getloadavg())},
            "wall_s": time.perf_counter() - t0}
     (out / "scaling.json").write_text(json.dumps(res, indent=1))

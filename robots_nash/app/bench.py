@@ -32,11 +32,14 @@ from ..model.network import Faults
 from ..sim.plant import IdealPlant
 from ..sim.simulation import simulate
 
-__all__ = ["DT", "MEASURE_ORDER", "MEASURE_S", "RATES", "RATIOS", "REPEATS", "TARGETS", "LoopRow", "coverage_game",
-           "fit_exponent", "loop_row", "make_graph", "ratio_flag", "run_bench", "to_markdown"]
+__all__ = ["DT", "FAULTS_MAX_AGENTS", "LoopRow", "MEASURE_ORDER", "MEASURE_S", "RATES", "RATIOS", "REPEATS",
+           "TARGETS", "coverage_game", "fit_exponent", "loop_row", "make_graph", "ratio_flag", "run_bench",
+           "to_markdown"]
 
 DT = 0.01
 REPEATS = 5
+#: Above this many robots the faulty loop (per-link values, O(E N n) per broadcast) is not measured.
+FAULTS_MAX_AGENTS = 500
 #: seconds of work in the differenced part of one measurement (the 3 s-step run minus the s-step run)
 MEASURE_S = 0.2
 #: the rates of one cell
@@ -158,9 +161,11 @@ def coverage_game(n: int, seed: int = 0) -> CoverageGame:
 
 
 def make_graph(kind: str, n: int, seed: int = 0) -> graphs.Graph:
+    """``ring(n)``, or Erdos-Renyi with mean degree 4 (up to 500 agents, as in earlier tables) and
+    ``2 ln n`` above (mean degree 4 is almost never connected there: P ~ exp(-n e^-4))."""
     if kind == "ring":
         return graphs.ring(n)
-    return graphs.random_connected(n, min(1.0, 4.0 / n), seed=seed)
+    return graphs.random_connected(n, min(1.0, (4.0 if n <= 500 else 2.0 * math.log(n)) / n), seed=seed)
 
 
 def _pair(fn, s: int) -> tuple[float, float]:
@@ -253,6 +258,8 @@ def loop_row(n: int, graph_kind: str, steps: int | None = None, repeats: int = R
 
     fns = {"raw_mj_step": raw, "baseline": baseline, "full_loop": full, "ideal_loop": ideal,
            "full_loop_substeps": full_sub, "faulty_loop": full_faulty}
+    if n > FAULTS_MAX_AGENTS:  # O(E N n) per broadcast: minutes per measurement at this size
+        del fns["faulty_loop"]
     scale = {"full_loop_substeps": sub}  # physics steps per controller step
     if steps is None:
         s = {k: _calibrate(f, 200 if k == "raw_mj_step" else 20, measure_s) for k, f in fns.items()}
@@ -263,7 +270,7 @@ def loop_row(n: int, graph_kind: str, steps: int | None = None, repeats: int = R
     samples: dict[str, list[float]] = {k: [] for k in RATES}
     for i in range(repeats):
         for k in (MEASURE_ORDER if i % 2 == 0 else MEASURE_ORDER[::-1]):
-            samples[k].append(scale.get(k, 1) * _rate(fns[k], s[k]))
+            samples[k].append(scale.get(k, 1) * _rate(fns[k], s[k]) if k in fns else float("nan"))
     return LoopRow.from_samples(n, graph_kind, samples, sub, s)
 
 
