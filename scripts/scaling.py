@@ -1,10 +1,12 @@
 """Scaling study: how the loop's cost, the communication and the convergence time grow with N.
 
+Costs are CPU seconds of the process (``time.process_time``; the loop is single-threaded), so
+other jobs on a shared machine do not stretch them; elapsed times are kept in the JSON.
 Each size runs in its own subprocess (so its peak resident memory, ``VmHWM`` of
 ``/proc/self/status``, is its own) on the ideal plant: a 1-D coverage game (aggregative,
 ``n = 1``; robots on a line with targets drawn uniformly) on a symmetrised k-nearest-neighbour
 graph of seeded uniform points (k = 5: bounded degree), ``estimates0 = "true"``,
-``estimate_frames = 0``. Per size it measures, over ``--duration`` simulated seconds:
+``estimate_frames = None``. Per size it measures, over ``--duration`` simulated seconds:
 
 * ``event``: the dynamic event trigger (Theorem 4): wall time per simulated second, broadcasts
   per agent per second, time to error 1e-3 (``max_i |x_i - x_i*|``);
@@ -12,8 +14,8 @@ graph of seeded uniform points (k = 5: bounded degree), ``estimates0 = "true"``,
 * (each size simulates ``min(--duration, --budget / N)`` seconds, so the largest sizes run short
   windows and may not reach 1e-3);
 * ``idle``: the cost of a step in which nobody broadcasts (periodic with a period longer than
-  the window): the algorithm's O(N n) part; ``per broadcast``: (periodic - idle) / broadcasts,
-  the O(deg N n) part.
+  the window; the fastest of 3 windows of 200 steps): the algorithm's O(N n) part;
+  ``per broadcast``: (periodic - idle) / broadcasts, the O(deg N n) part.
 
 Then it fits log-log exponents (cost against N) and writes a markdown table
 (``--table``, default ``docs/scaling.md``), a JSON file and a log-log plot (``docs/scaling.png``).
@@ -70,17 +72,17 @@ def _run(game, graph, ne, scheme, duration_s: float, dt_s: float, chunk: int = 1
 
     t0 = time.perf_counter()
     sim = Simulation(game, graph, k=3.0, alpha=2.0, scheme=scheme, duration_s=duration_s, dt_s=dt_s,
-                     nash_equilibrium=ne, estimates0="true", estimate_frames=0, record_every=10**8)
+                     nash_equilibrium=ne, estimates0="true", estimate_frames=None, record_every=10**8)
     setup = time.perf_counter() - t0
     hit = None
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     while not sim.finished:
         sim.step(chunk)
         if hit is None and sim.error < 1e-3:
             hit = sim.time_s
-    wall = time.perf_counter() - t0
-    return {"wall_s": wall, "setup_s": setup, "steps": sim.n_steps, "broadcasts": int(sim.broadcasts.sum()),
-            "time_to_1e-3_s": hit, "final_error": sim.error}
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    return {"wall_s": cpu, "elapsed_s": wall, "setup_s": setup, "steps": sim.n_steps,
+            "broadcasts": int(sim.broadcasts.sum()), "time_to_1e-3_s": hit, "final_error": sim.error}
 
 
 def measure(N: int, duration_s: float, dt_s: float = 0.01, seed: int = 0) -> dict:
@@ -90,12 +92,14 @@ def measure(N: int, duration_s: float, dt_s: float = 0.01, seed: int = 0) -> dic
     t0 = time.perf_counter()
     game, graph, ne = _problem(N, seed)
     build = time.perf_counter() - t0
-    idle_s = min(duration_s, 1.0)
+    idle_s = 2.0
     out = {"N": N, "n": 1, "graph": graph.name, "max_degree": float(graph.degrees.max()),
            "edges": int(graph.edges.shape[0] // 2), "build_s": build, "duration_s": duration_s, "dt_s": dt_s}
     out["event"] = _run(game, graph, ne, DynamicEvent(b=0.05), duration_s, dt_s)
     out["periodic"] = _run(game, graph, ne, Periodic(period_s=0.1), duration_s, dt_s)
-    out["idle"] = _run(game, graph, ne, Periodic(period_s=round(10 * idle_s, 2)), idle_s, dt_s, chunk=1000)
+    idle = [_run(game, graph, ne, Periodic(period_s=round(10 * idle_s, 2)), idle_s, dt_s, chunk=1000)
+            for _ in range(3)]
+    out["idle"] = min(idle, key=lambda r: r["wall_s"])  # the least disturbed of 3 (a shared machine)
     for key in ("event", "periodic", "idle"):
         r = out[key]
         r["wall_per_sim_s"] = r["wall_s"] / (r["steps"] * dt_s)

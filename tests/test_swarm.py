@@ -171,7 +171,7 @@ def test_eager_store_names_the_largest_n():
     q = QuadraticGame(np.eye(2 * N) * 2.0, np.zeros((N, 2)))
     with pytest.raises(ParameterError, match=r"eager estimate store .* above N = 36; the game is not aggregative"):
         Simulation(q, graphs.ring(N), k=3, alpha=3, scheme=DynamicEvent(), dt_s=0.01, duration_s=1,
-                   memory_limit_bytes=3 * 8 * 36 * 36 * 2 + 1000, estimate_frames=0)
+                   memory_limit_bytes=3 * 8 * 36 * 36 * 2 + 1000, estimate_frames=None)
 
 
 def test_no_estimate_frames_same_trajectory():
@@ -179,7 +179,7 @@ def test_no_estimate_frames_same_trajectory():
     N = 40
     g = CoverageGame(targets=rng.uniform(-3, 3, (N, 2)), beta=0.5, gamma=1.0, kappa=1.0, x0=rng.uniform(-3, 3, (N, 2)))
     runs = []
-    for frames in (0, 7):
+    for frames in (None, 7):
         sim = Simulation(g, graphs.knn(N, 3, seed=1), k=3, alpha=3, scheme=DynamicEvent(), duration_s=1.0, dt_s=0.01,
                          estimate_frames=frames)
         sim.run()

@@ -13,7 +13,7 @@ Time is discretised with step ``dt``. At each step boundary ``t_s = s dt``:
 
 The last boundary ``t = duration_s`` is evaluated too (steps 1-3), so a periodic scheme
 broadcasts exactly ``floor(duration_s / period_s)`` times after t = 0.
-With ``estimate_frames = 0`` the record step keeps no estimate snapshots (an empty buffer).
+With ``estimate_frames = None`` the record step keeps no estimate snapshots (an empty buffer).
 
 :func:`advance` runs steps until ``s_end`` with no Python in between. Where an object has no
 compiled form (a game, scheme or plant of your own), :func:`advance` stops at that object's

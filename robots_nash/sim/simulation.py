@@ -59,7 +59,7 @@ class RunOptions:
     record_every : int
         Record positions / velocities every this many steps (and at the end).
     estimate_frames : int
-        Approximate number of estimate snapshots kept (memory: frames * N^2 n floats); 0 keeps
+        Approximate number of estimate snapshots kept (memory: frames * N^2 n floats); None keeps
         none (the record's final estimates are materialised when it is made).
     estimate_budget_bytes : int
         Upper bound on the memory of those snapshots (fewer frames for large N).
@@ -83,7 +83,7 @@ class RunOptions:
     estimates0: object = "zeros"
     nash_equilibrium: np.ndarray | None = None
     record_every: int = 1
-    estimate_frames: int = 200
+    estimate_frames: int | None = 200
     estimate_budget_bytes: int = 64 * 2**20
     divergence_bound: float | None = None
     kink: str = "implicit"
@@ -97,15 +97,16 @@ class RunOptions:
         return with_fields(cls, options, extra, "run")
 
 
-def estimate_schedule(n_steps: int, N: int, n: int, estimate_frames: int,
+def estimate_schedule(n_steps: int, N: int, n: int, estimate_frames: int | None,
                       estimate_budget_bytes: int) -> tuple[int, int]:
     """``(est_every, buffer frames)`` of the estimate snapshots of a run.
 
-    ``estimate_frames = 0``: no snapshots at all (the record's final estimates are then
-    materialised when it is made); otherwise ``frames = max(2, min(estimate_frames, budget //
-    (8 N^2 n)))`` snapshots are aimed at, one every ``est_every = max(1, n_steps // frames)`` steps.
+    ``estimate_frames = None`` (or 0, as scenario files write it): no snapshots at all (the
+    record's final estimates are then materialised when it is made); otherwise ``frames = max(2,
+    min(estimate_frames, budget // (8 N^2 n)))`` snapshots are aimed at, one every
+    ``est_every = max(1, n_steps // frames)`` steps.
     """
-    if estimate_frames == 0:
+    if not estimate_frames:
         return n_steps + 1, 0
     frames = int(max(2, min(estimate_frames, estimate_budget_bytes // max(1, 8 * N * N * n))))
     est_every = max(1, n_steps // frames)
@@ -113,7 +114,7 @@ def estimate_schedule(n_steps: int, N: int, n: int, estimate_frames: int,
 
 
 def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, record_every: int = 1,
-                  estimate_frames: int = 200, estimate_budget_bytes: int = 64 * 2**20, faulty: bool = False,
+                  estimate_frames: int | None = 200, estimate_budget_bytes: int = 64 * 2**20, faulty: bool = False,
                   delay_hi: int = 0, events: int = 0) -> dict[str, int]:
     """Bytes a run allocates, by item (what :class:`Simulation` checks before allocating).
 
@@ -174,13 +175,15 @@ def memory_advice(fp: dict[str, int], limit: int, N: int, n: int, n_steps: int, 
                 f"velocities; record_every >= {every} makes it fit)", "too many records"
         if rest + min_snap + fp["records"] <= limit:
             frames = (limit - rest - fp["records"]) // per_frame - 2
-            fit = f"estimate_frames <= {frames}" if frames >= 2 else "estimate_frames = 0 (no snapshots)"
+            fit = (f"estimate_frames <= {frames}" if frames >= 2 else
+                   "estimate_frames = 0 (None in the Python API: no snapshots)")
             return "estimate_frames", f"{head}, {snaps:.3g} GiB of it estimate snapshots; {fit} makes it fit)", \
                 "too many snapshots"
         every = -(-n_steps // max(1, (limit - rest - min_snap) // per_rec - 2))
         return "estimate_frames", (f"{head}, {snaps:.3g} GiB of it estimate snapshots and "
-                                   f"{fp['records'] / 2**30:.3g} GiB records; estimate_frames = 0 with "
-                                   f"record_every >= {every} makes it fit)"), "too many snapshots and records"
+                                   f"{fp['records'] / 2**30:.3g} GiB records; estimate_frames = 0 (None in the "
+                                   f"Python API) with record_every >= {every} makes it fit)"), \
+            "too many snapshots and records"
     arrays = 4 if lazy else 3
     n_max = int(math.isqrt(max(0, limit) // (arrays * 8 * max(1, n))))
     store = "lazy" if lazy else "eager"
@@ -370,7 +373,8 @@ class Simulation:
 
     def _params(self, opt: RunOptions) -> Params:
         re = check_int("record_every", opt.record_every, 1)
-        check_int("estimate_frames", opt.estimate_frames, 0)
+        if opt.estimate_frames is not None:
+            check_int("estimate_frames", opt.estimate_frames, 1)
         check_int("estimate_budget_bytes", opt.estimate_budget_bytes, 1)
         bound = opt.divergence_bound
         if bound is None:

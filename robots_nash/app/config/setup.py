@@ -194,7 +194,7 @@ class Setup:
                           duration_s=sim.duration_s if duration_s is None else duration_s,
                           dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
                           nash_equilibrium=self.nash.x, record_every=sim.record_every,
-                          estimate_frames=sim.estimate_frames, kink=rule.kink, faults=self.faults(),
+                          estimate_frames=sim.estimate_frames or None, kink=rule.kink, faults=self.faults(),
                           memory_limit_bytes=int(sim.memory_gib * 2**30))
 
     def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
