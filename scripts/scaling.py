@@ -5,12 +5,14 @@ other jobs on a shared machine do not stretch them; elapsed times are kept in th
 Each size runs in its own subprocess (so its peak resident memory, ``VmHWM`` of
 ``/proc/self/status``, is its own) on the ideal plant: a 1-D coverage game (aggregative,
 ``n = 1``; robots on a line with targets drawn uniformly) on a symmetrised k-nearest-neighbour
-graph of seeded uniform points (k = 5: bounded degree), ``estimates0 = "true"``,
+graph of seeded uniform points (k = 5: bounded degree), targets uniform on [0, N] m and every
+robot starting within 1 m of its target, kappa = 1 / N (every NE is the robot's target), k = 3,
+alpha = 1, ``estimates0 = "true"``,
 ``estimate_frames = None``. Per size it measures, over ``--duration`` simulated seconds:
 
 * ``event``: the dynamic event trigger (Theorem 4): wall time per simulated second, broadcasts
   per agent per second, time to error 1e-3 (``max_i |x_i - x_i*|``);
-* ``periodic``: broadcasts every ``Delta = 0.1`` s, the same numbers;
+* ``periodic``: broadcasts every ``Delta = 0.05`` s (:data:`PERIOD_S`), the same numbers;
 * (each size simulates ``min(--duration, --budget / N)`` seconds, so the largest sizes run short
   windows and may not reach 1e-3);
 * ``idle``: the cost of a step in which nobody broadcasts (periodic with a period longer than
@@ -35,9 +37,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEFAULT_SIZES", "fit", "main", "measure", "peak_rss_bytes", "to_markdown"]
+__all__ = ["DEFAULT_SIZES", "PERIOD_S", "fit", "main", "measure", "peak_rss_bytes", "to_markdown"]
 
 DEFAULT_SIZES = (100, 300, 1000, 3000, 10000)
+#: The periodic scheme's Delta (s): below 2 / (alpha lambda_max) = 0.08 s for alpha = 1 on knn(k = 5)
+#: (lambda_max <= 2 max degree ~ 24); at 0.1 s with alpha = 2 the held broadcasts diverge.
+PERIOD_S = 0.05
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -59,8 +64,10 @@ def _problem(N: int, seed: int = 0):
 
     rng = np.random.default_rng(seed)
     side = float(N)  # 1 m per robot on the line
-    game = CoverageGame(targets=rng.uniform(0, side, (N, 1)), beta=rng.uniform(0.5, 1.0, N), gamma=1.0,
-                        kappa=0.05, x0=rng.uniform(0, side, (N, 1)))
+    targets = rng.uniform(0, side, (N, 1))
+    # kappa = 1 / N: kappa |q_i - xbar| <= 1/2 < beta_i, so every robot's NE is its target (it parks there)
+    game = CoverageGame(targets=targets, beta=rng.uniform(1.0, 2.0, N), gamma=1.0, kappa=1.0 / N,
+                        x0=targets + rng.uniform(-1.0, 1.0, (N, 1)))  # each robot starts within 1 m of its target
     graph = graphs.knn(N, 5, seed=seed)
     ne = solve_nash(game, tol=1e-10)
     return game, graph, ne.x
@@ -71,7 +78,7 @@ def _run(game, graph, ne, scheme, duration_s: float, dt_s: float, chunk: int = 1
     from robots_nash.sim.simulation import Simulation
 
     t0 = time.perf_counter()
-    sim = Simulation(game, graph, k=3.0, alpha=2.0, scheme=scheme, duration_s=duration_s, dt_s=dt_s,
+    sim = Simulation(game, graph, k=3.0, alpha=1.0, scheme=scheme, duration_s=duration_s, dt_s=dt_s,
                      nash_equilibrium=ne, estimates0="true", estimate_frames=None, record_every=10**8)
     setup = time.perf_counter() - t0
     hit = None
@@ -82,7 +89,8 @@ def _run(game, graph, ne, scheme, duration_s: float, dt_s: float, chunk: int = 1
             hit = sim.time_s
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     return {"wall_s": cpu, "elapsed_s": wall, "setup_s": setup, "steps": sim.n_steps,
-            "broadcasts": int(sim.broadcasts.sum()), "time_to_1e-3_s": hit, "final_error": sim.error}
+            "broadcasts": int(sim.broadcasts.sum()), "time_to_1e-3_s": hit, "final_error": sim.error,
+            "diverged": bool(sim.diverged)}
 
 
 def measure(N: int, duration_s: float, dt_s: float = 0.01, seed: int = 0) -> dict:
@@ -96,7 +104,7 @@ def measure(N: int, duration_s: float, dt_s: float = 0.01, seed: int = 0) -> dic
     out = {"N": N, "n": 1, "graph": graph.name, "max_degree": float(graph.degrees.max()),
            "edges": int(graph.edges.shape[0] // 2), "build_s": build, "duration_s": duration_s, "dt_s": dt_s}
     out["event"] = _run(game, graph, ne, DynamicEvent(b=0.05), duration_s, dt_s)
-    out["periodic"] = _run(game, graph, ne, Periodic(period_s=0.1), duration_s, dt_s)
+    out["periodic"] = _run(game, graph, ne, Periodic(period_s=PERIOD_S), duration_s, dt_s)
     idle = [_run(game, graph, ne, Periodic(period_s=round(10 * idle_s, 2)), idle_s, dt_s, chunk=1000)
             for _ in range(3)]
     out["idle"] = min(idle, key=lambda r: r["wall_s"])  # the least disturbed of 3 (a shared machine)
@@ -124,8 +132,8 @@ def _fits(rows: list[dict]) -> dict:
     N = [r["N"] for r in rows]
     get = lambda f: [f(r) for r in rows]  # noqa: E731
     out = {}
-    for name, f in (("event wall / sim s", lambda r: r["event"]["wall_per_sim_s"]),
-                    ("periodic wall / sim s", lambda r: r["periodic"]["wall_per_sim_s"]),
+    for name, f in (("event CPU / sim s", lambda r: r["event"]["wall_per_sim_s"]),
+                    ("periodic CPU / sim s", lambda r: r["periodic"]["wall_per_sim_s"]),
                     ("idle step", lambda r: r["idle"]["per_step_s"]),
                     ("per broadcast", lambda r: r["per_broadcast_s"]),
                     ("peak memory", lambda r: r["peak_rss_bytes"])):
@@ -140,7 +148,7 @@ def _t(v) -> str:
 
 def to_markdown(res: dict) -> str:
     """The README table: one row per N, then the fitted exponents."""
-    lines = ["| N | graph (max degree) | simulated s | wall s / sim s, event | wall s / sim s, periodic "
+    lines = ["| N | graph (max degree) | simulated s | CPU s / sim s, event | CPU s / sim s, periodic "
              "| idle step (µs) | per broadcast (µs) | broadcasts / agent / s, event | periodic "
              "| time to 1e-3 (s), event | periodic | peak memory (MiB) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -167,16 +175,17 @@ def _plot(res: dict, path: Path) -> None:
     N = np.array([r["N"] for r in rows], dtype=float)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     ax = axes[0]
-    for key, label in (("event", "event trigger"), ("periodic", "periodic 0.1 s")):
-        ax.loglog(N, [r[key]["wall_per_sim_s"] for r in rows], "o-", label=f"wall s / sim s, {label}")
+    for key, label in (("event", "event trigger"), ("periodic", f"periodic {PERIOD_S:g} s")):
+        ax.loglog(N, [r[key]["wall_per_sim_s"] for r in rows], "o-", label=f"CPU s / sim s, {label}")
     ax.loglog(N, [r["idle"]["per_step_s"] * 100 for r in rows], "s--", label="idle steps (no broadcast) x 100")
     ref = [r["idle"]["per_step_s"] * 100 for r in rows][-1]
     ax.loglog(N, ref * (N / N[-1]), ":", color="gray", label="~ N")
     ax.loglog(N, ref * (N / N[-1]) ** 2, "-.", color="gray", label="~ N^2")
-    ax.set_xlabel("N (robots)"), ax.set_ylabel("seconds"), ax.legend(fontsize=7), ax.set_title("cost")
+    ax.set_xlabel("N (robots)"), ax.set_ylabel("CPU seconds"), ax.legend(fontsize=7), ax.set_title("cost")
     ax = axes[1]
     ax.semilogx(N, [r["event"]["broadcasts_per_agent_per_s"] for r in rows], "o-", label="event trigger")
-    ax.semilogx(N, [r["periodic"]["broadcasts_per_agent_per_s"] for r in rows], "s-", label="periodic 0.1 s")
+    ax.semilogx(N, [r["periodic"]["broadcasts_per_agent_per_s"] for r in rows], "s-",
+                label=f"periodic {PERIOD_S:g} s")
     ax.set_xlabel("N"), ax.set_ylabel("broadcasts / agent / s"), ax.legend(fontsize=8)
     ax.set_title("communication")
     ax = axes[2]
@@ -195,7 +204,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default=",".join(map(str, DEFAULT_SIZES)), help="robot counts, comma-separated")
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (at most)")
-    ap.add_argument("--budget", type=float, default=20000.0,
+    ap.add_argument("--budget", type=float, default=10000.0,
                     help="robot-seconds per run: N robots simulate min(duration, budget / N) s")
     ap.add_argument("--out", default=str(ROOT / "docs"), help="directory for scaling.md / .json / .png")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: measure one size, print JSON

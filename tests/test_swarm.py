@@ -219,7 +219,8 @@ def test_tiny_scaling_study(tmp_path):
     data = json.loads((tmp_path / "scaling.json").read_text())
     assert [r["N"] for r in data["rows"]] == [20, 40]
     for r in data["rows"]:
-        assert r["periodic"]["broadcasts_per_agent_per_s"] == pytest.approx(10.0, rel=0.05)  # Delta = 0.1 s
+        assert r["periodic"]["broadcasts_per_agent_per_s"] == pytest.approx(20.0, rel=0.05)  # Delta = 0.05 s
+        assert not r["periodic"]["diverged"] and not r["event"]["diverged"]
         assert r["idle"]["broadcasts"] == 0 and r["peak_rss_bytes"] > 0
     assert (tmp_path / "scaling.png").stat().st_size > 10_000
     assert "| fitted exponent" in (tmp_path / "scaling.md").read_text()
