@@ -271,3 +271,24 @@ def test_a_run_too_large_to_record_is_refused_before_allocating(paper_game, ring
     fit = Simulation(paper_game, ring5, k=4, alpha=5, scheme=DynamicEvent(), duration_s=1e6, dt_s=DT,
                      record_every=1000, estimate_frames=10)  # 1e8 steps, decimated: fits
     assert fit.n_steps == 10**8
+
+
+def test_cached_machine_code_is_dropped_when_any_compiled_source_changes(tmp_path):
+    """numba checks a cache against its own file only; the loop's driver carries the phases' code."""
+    from robots_nash.model.compiled import COMPILED_PACKAGES, clear_stale_caches
+
+    for sub in COMPILED_PACKAGES:
+        (tmp_path / sub / "__pycache__").mkdir(parents=True)
+        (tmp_path / sub / "code.py").write_text(f"# {sub}\n")
+    cached = [tmp_path / "sim" / "__pycache__" / "loop.advance-1.py311.nbi",
+              tmp_path / "sim" / "__pycache__" / "loop.advance-1.py311.1.nbc"]
+    for f in cached:
+        f.write_bytes(b"machine code")
+    assert clear_stale_caches(tmp_path)  # no digest yet: the caches may be stale
+    assert not any(f.exists() for f in cached)
+    for f in cached:
+        f.write_bytes(b"machine code")
+    assert not clear_stale_caches(tmp_path) and all(f.exists() for f in cached)  # nothing changed: kept
+    (tmp_path / "sim" / "code.py").write_text("# sim, edited: the phases changed, loop.py did not\n")
+    assert clear_stale_caches(tmp_path) and not any(f.exists() for f in cached)
+    assert (tmp_path / "sim" / "code.py").exists()  # only the caches go

@@ -8,7 +8,9 @@ calls the Python method through its hook instead.
 """
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
 try:  # numba is a dependency; without it nothing compiled can run (the error says why)
     import numba
@@ -17,7 +19,53 @@ except Exception as exc:  # pragma: no cover - exercised only without numba
     numba = None
     NUMBA_ERROR = f"{type(exc).__name__}: {exc}"
 
-__all__ = ["NUMBA_ERROR", "njit", "njit_inline", "overridden"]
+__all__ = ["COMPILED_PACKAGES", "NUMBA_ERROR", "clear_stale_caches", "njit", "njit_inline", "overridden",
+           "sources_digest"]
+
+
+#: The subpackages whose sources are compiled (njit functions, and what they inline or call).
+COMPILED_PACKAGES = ("model", "sim", "env")
+_STAMP = "robots_nash_sources.sha256"
+
+
+def sources_digest(root: Path | None = None) -> str:
+    """SHA-256 of every source file of :data:`COMPILED_PACKAGES` (names and bytes, sorted)."""
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    h = hashlib.sha256()
+    for sub in COMPILED_PACKAGES:
+        for path in sorted((root / sub).glob("*.py")):
+            h.update(f"{sub}/{path.name}\0".encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def clear_stale_caches(root: Path | None = None) -> bool:
+    """Delete numba's cached machine code when any compiled source changed; True if it did.
+
+    numba checks a cached function against its own file only, but the loop's driver
+    (``sim/loop.py``) carries the machine code of every phase it calls (``sim/phases.py``) and of
+    the forms they read, so an edit or an upgrade of those would leave a stale ``advance`` in
+    ``__pycache__`` (seen: wrong code, and a segfault). A digest of all compiled sources is kept
+    beside the caches; when it differs, every ``*.nbi`` / ``*.nbc`` of :data:`COMPILED_PACKAGES`
+    is removed and compiled anew. A read-only installation is left alone.
+    """
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    stamp = root / "sim" / "__pycache__" / _STAMP
+    digest = sources_digest(root)
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        for sub in COMPILED_PACKAGES:
+            for path in (root / sub / "__pycache__").glob("*.nb[ic]"):
+                path.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # pragma: no cover - a read-only installation
+        return False
+    return True
 
 
 def njit(f: Callable) -> Callable:
@@ -64,3 +112,6 @@ def overridden(obj: object, owner: type, names: Iterable[str]) -> str | None:
         if here is not None and here is not owner and issubclass(here, owner):
             return name
     return None
+
+
+clear_stale_caches()
