@@ -309,8 +309,8 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
         try:
             from ..render.video import benchmark_render
             out["render"] = [benchmark_render(n_agents=5, width=w, height=h, frames=20 if quick else 150,
-                                              repeats=1 if quick else 3)  # best of 3 alternating runs
-                             for w, h in ((640, 480), (1280, 720))]
+                                              repeats=1 if quick else 3, layout=layout)  # best of 3 alternating
+                             for w, h, layout in ((640, 480, "view"), (1280, 720, "view"), (1280, 720, "panel"))]
         except Exception as exc:  # no GL backend: say so, keep the loop numbers
             out["render"] = {"skipped": f"{type(exc).__name__}: {exc}"}
     out["load_average"]["end"] = _load()
@@ -389,14 +389,15 @@ def to_markdown(res: dict) -> str:
               ", ".join(f"p = {v:.2f} ({k})" for k, v in res["exponent"].items())]
     rend = res.get("render")
     if isinstance(rend, list):
-        lines += ["", "| frame | bare renderer fps | export fps (all overlays + h264) | export / bare |",
-                  "|---|---|---|---|"]
+        lines += ["", "| frame | layout | bare renderer fps | export fps (all overlays + h264) | export / bare |",
+                  "|---|---|---|---|---|"]
         for r in rend:
-            lines.append(f"| {r['width']}x{r['height']} | {r['bare_fps']:.1f} | {r['export_fps']:.1f} | "
-                         f"{r['ratio']:.0%} |")
+            lines.append(f"| {r['width']}x{r['height']} | {r.get('layout', 'view')} | {r['bare_fps']:.1f} | "
+                         f"{r['export_fps']:.1f} | {r['ratio']:.0%} |")
         lines += ["", "N = 5 robots, event trigger; bare: update_scene + render + readback, fast visual "
                   "settings; export: write_video with trails, edges, flashes and text to H.264; each the "
-                  "best of 3 alternating runs."]
+                  "best of 3 alternating runs; bare renders the whole frame, the panel layout's MuJoCo view is "
+                  "the left square of it."]
     elif isinstance(rend, dict):
         lines += ["", f"Rendering skipped: {rend['skipped']}"]
     return "\n".join(lines)

@@ -133,9 +133,9 @@ class SafetyFilter:
         walls = self.arena_lo is not None
         lo = np.asarray(self.arena_lo, dtype=float) if walls else np.full(dim, -np.inf)
         hi = np.asarray(self.arena_hi, dtype=float) if walls else np.full(dim, np.inf)
-        return _form(True, self.min_distance, self.k0, self.k1, self.radius, walls, lo, hi,
-                     np.inf if self.ctrl_limit is None else float(self.ctrl_limit), self.swerve,
-                     self.slack_weight, n_agents, dim, n_records)
+        ulim = np.inf if self.ctrl_limit is None else float(self.ctrl_limit)
+        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight),
+                     walls, lo, hi, (n_agents, dim, n_records))
 
 
 class SafetyForm(NamedTuple):
@@ -194,7 +194,11 @@ class SafetyForm(NamedTuple):
     nbr: np.ndarray
 
 
-def _form(on, D, k0, k1, radius, walls, lo, hi, ulim, swerve, weight, N, n, n_rec) -> SafetyForm:
+def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, int]) -> SafetyForm:
+    """The form from ``gains = (D, k0, k1, sensing radius, ctrl limit, swerve, slack weight)`` and
+    ``shape = (N, n, recorded rows)``, with its work arrays."""
+    D, k0, k1, radius, ulim, swerve, weight = gains
+    N, n, n_rec = shape
     M = (N - 1) + 4 * n if on else 1
     d = max(n + (N - 1) + 2 * n, M, n * n) if on else 1
     stats = np.zeros(len(STAT_FIELDS))
@@ -210,7 +214,7 @@ def _form(on, D, k0, k1, radius, walls, lo, hi, ulim, swerve, weight, N, n, n_re
 
 def safety_off(n: int) -> SafetyForm:
     """The form of a run without the filter (the loop skips it)."""
-    return _form(False, 1.0, 1.0, 1.0, 2.0, False, np.zeros(n), np.zeros(n), np.inf, 0.0, 1.0, 1, n, 1)
+    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0), False, np.zeros(n), np.zeros(n), (1, n, 1))
 
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------

@@ -252,7 +252,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     off = _make_offscreen(mujoco, model, lay.view_w, lay.view_h,
                           max_geom=model.ngeom + overlay.capacity + 64)
     try:
-        result = _export(mujoco, off, scene, plan, overlay, cam_id, mp4_path, gif_path,
+        result = _export(mujoco, off, scene, (plan, overlay), cam_id, (mp4_path, gif_path),
                          width, height, fps, (progress, comp), t_setup)
     finally:
         off.close()
@@ -812,8 +812,9 @@ def _render_frames(mujoco, off, plan, overlay, data, cam, writer, hooks) -> np.n
     return final
 
 
-def _export(mujoco, off, scene, plan, overlay, cam_id, mp4_path, gif_path, width, height, fps,
-            hooks, t_setup) -> VideoResult:
+def _export(mujoco, off, scene, drawing, cam_id, paths, width, height, fps, hooks, t_setup) -> VideoResult:
+    """Render and encode every frame; ``drawing = (plan, overlay)``, ``paths = (mp4 or None, gif or None)``."""
+    (plan, overlay), (mp4_path, gif_path) = drawing, paths
     from .glbackend import imported_backend
 
     model = scene.model
