@@ -100,7 +100,7 @@ arena_half_size_m = 7.0
 [output]
 fps = 10
 speed = 2.0
-width = 960
+width = 1280
 height = 720
 '''
     Path(path).write_text(text)

@@ -363,7 +363,7 @@ def test_npz_members_carry_a_fixed_timestamp(tmp_path):
 # ---- hostile input through the command line -----------------------------------------------------
 @pytest.mark.parametrize("name, make, field", [
     ("huge ring", lambda p: p.write_text(PAPER.read_text().replace("n = 5", "n = 1000000000")),
-     "graph.n: expected <= 200, got 1000000000"),
+     "graph.n: expected <= 1000000, got 1000000000"),
     ("not utf-8", lambda p: p.write_bytes(b"name = \"caf\xe9\"\n"), "<file>: expected UTF-8 text"),
     ("a directory", lambda p: p.mkdir(), "<file>: expected a readable TOML file"),
     ("MuJoCo refuses the scene", lambda p: p.write_text(PAPER.read_text().replace("scale = 0.1", "scale = 1000")),
@@ -382,8 +382,9 @@ def test_hostile_inputs_exit_2_fast_and_write_nothing(tmp_path, name, make, fiel
 
 def test_huge_sizes_are_refused_before_anything_is_allocated():
     import tracemalloc
-    for override, field in [("graph.n=1000000000", "graph.n: expected <= 200"),
-                            ("graph={kind = 'grid', rows = 100000, cols = 100000}", "graph.rows: expected <= 200"),
+    for override, field in [("graph.n=1000000000", "graph.n: expected <= 1000000"),
+                            ("graph={kind = 'grid', rows = 100000, cols = 100000}",
+                             "graph.rows * graph.cols: expected <= 1000000"),
                             ("simulation.duration_s=1e12", "simulation.duration_s: expected at most 1e+08 steps"),
                             ("faults.delay_steps=1000000000000", "faults.delay_steps: expected at most")]:
         tracemalloc.start()

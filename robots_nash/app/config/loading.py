@@ -441,6 +441,23 @@ def memory_problems(s: Scenario) -> list[str]:
     return [f"{where[0]}: expected {expected}{more}, got {where[1]}"]
 
 
+def _size_problems(s: Scenario, steps: float, n_game: int | None, dim: int) -> list[str]:
+    """The record budget (positions and velocities within :data:`RECORD_BUDGET_BYTES`) and the memory
+    limit (:func:`memory_problems`), as one advice: when both ask for a larger ``record_every``, the
+    problem shown is the one whose value satisfies both."""
+    sim = s.simulation
+    if recorded_bytes(s) <= RECORD_BUDGET_BYTES:
+        return memory_problems(s)
+    per = recorded_bytes(s) / (round(steps) // sim.record_every + 2)
+    need = math.ceil(round(steps) / max(1.0, RECORD_BUDGET_BYTES / per - 2))
+    budget = (f"simulation.record_every: expected >= {need} so that the recorded positions "
+              f"and velocities fit in {RECORD_BUDGET_BYTES / 2**30:g} GiB ({round(steps)} "
+              f"steps of duration_s / dt_s, N = {n_game}, n = {dim}), got {sim.record_every} "
+              f"({recorded_bytes(s) / 2**30:.3g} GiB)")
+    fixed = s.model_copy(update={"simulation": sim.model_copy(update={"record_every": need})})
+    return memory_problems(s) if memory_problems(fixed) else [budget]
+
+
 def cross_check(s: Scenario) -> list[str]:
     """Rules spanning several fields; each problem as ``"path: expected ..., got ..."``."""
     out: list[str] = []
@@ -482,14 +499,7 @@ def cross_check(s: Scenario) -> list[str]:
             out.append(f"faults.delay_steps: expected at most the number of steps "
                        f"(duration_s / dt_s = {round(steps)}; a longer delay is a loss), got {d}")
     if not out:
-        out += memory_problems(s)
-    if not out and recorded_bytes(s) > RECORD_BUDGET_BYTES:
-        per = recorded_bytes(s) / (round(steps) // sim.record_every + 2)
-        need = math.ceil(round(steps) / max(1.0, RECORD_BUDGET_BYTES / per - 2))
-        out.append(f"simulation.record_every: expected >= {need} so that the recorded positions "
-                   f"and velocities fit in {RECORD_BUDGET_BYTES / 2**30:g} GiB ({round(steps)} "
-                   f"steps of duration_s / dt_s, N = {n_game}, n = {dim}), got {sim.record_every} "
-                   f"({recorded_bytes(s) / 2**30:.3g} GiB)")
+        out += _size_problems(s, steps, n_game, dim)
     return out
 
 
