@@ -204,14 +204,12 @@ def pseudo_gradient_lipschitz(game: Game, x: np.ndarray) -> float:
     return float(np.linalg.norm(pseudo_gradient_jacobian(game, x), 2))
 
 
-def _structured_norm(form, x: np.ndarray) -> tuple[float, bool]:
-    """``(||J||, exact)`` for an aggregative form at ``x`` (see :func:`aggregative_constants_at`)."""
-    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, svds
-
+def _jacobian_operator(form, x: np.ndarray):
+    """``(d, ws, wq, xf, J, JT)``: the aggregative Jacobian at ``x`` (N, n) as matrix-free products
+    ``v -> J v`` and ``v -> J^T v`` (``diag(d) + ws (1 1^T kron I_n) + 2 wq 1 xf^T``), O(N n) each."""
     d, ws, wq, xf = _aggregative_parts(form, x)
     N, n = np.asarray(x).shape
-    m = N * n
-    ones = np.ones(m)
+    ones = np.ones(N * n)
 
     def tile_sum(v):
         return np.tile(v.reshape(N, n).sum(axis=0), N)
@@ -223,6 +221,17 @@ def _structured_norm(form, x: np.ndarray) -> tuple[float, bool]:
     def JT(v):
         v = np.ravel(v)
         return d * v + ws * tile_sum(v) + 2.0 * wq * v.sum() * xf
+
+    return d, ws, wq, xf, J, JT
+
+
+def _structured_norm(form, x: np.ndarray) -> tuple[float, bool]:
+    """``(||J||, exact)`` for an aggregative form at ``x`` (see :func:`aggregative_constants_at`)."""
+    from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, svds
+
+    d, ws, wq, xf, J, JT = _jacobian_operator(form, x)
+    N, n = np.asarray(x).shape
+    m = N * n
 
     v0 = np.random.default_rng(0).standard_normal(m)
     try:
@@ -245,21 +254,9 @@ def aggregative_constants_at(form, x: np.ndarray) -> tuple[float, float, float, 
     """
     from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigsh
 
-    d, ws, wq, xf = _aggregative_parts(form, x)
+    d, ws, wq, xf, J, JT = _jacobian_operator(form, x)
     N, n = np.asarray(x).shape
     m = N * n
-    ones = np.ones(m)
-
-    def tile_sum(v):
-        return np.tile(v.reshape(N, n).sum(axis=0), N)
-
-    def J(v):
-        v = np.ravel(v)
-        return d * v + ws * tile_sum(v) + 2.0 * wq * (xf @ v) * ones
-
-    def JT(v):
-        v = np.ravel(v)
-        return d * v + ws * tile_sum(v) + 2.0 * wq * v.sum() * xf
 
     bounds: set[str] = set()
     xnorm = float(np.linalg.norm(xf))
