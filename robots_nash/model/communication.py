@@ -170,7 +170,7 @@ class _EventBase(Scheme):
         self.forcing_gain = (1.0 - self.decay) / self.b
 
     def compiled_form(self) -> SchemeForm:
-        m2 = np.ascontiguousarray(np.broadcast_to(self.m2, (self.n_agents,)), dtype=float)
+        m2 = np.array(np.broadcast_to(self.m2, (self.n_agents,)), dtype=float)  # writable: a changing graph sets it
         return self._own_form(type(self)._owner(), SchemeForm(self.kind, 1, m2, self.rho, self.decay,
                                                               self.forcing_gain, self.eta))
 

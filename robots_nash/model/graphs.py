@@ -74,6 +74,10 @@ class Graph:
     spectral : {"auto", "dense", "sparse"}
         How lambda_2, lambda_max and ||L|| are computed; "auto": dense up to
         :data:`SPARSE_EIG_MIN_AGENTS` agents, sparse (eigsh) above.
+    connected : bool
+        True (default): an undirected graph must be connected (Assumption 3). False: one snapshot
+        of a graph that changes during a run (:mod:`robots_nash.model.topology`), which may be
+        disconnected (``lambda2 = 0`` then).
 
     Raises
     ------
@@ -82,7 +86,9 @@ class Graph:
         Corollary 1's weight balance / strong connectivity.
     """
 
-    def __init__(self, adjacency, directed: bool = False, name: str = "graph", spectral: str = "auto"):
+    def __init__(self, adjacency, directed: bool = False, name: str = "graph", spectral: str = "auto",
+                 connected: bool = True):
+        self.require_connected = bool(connected)
         if spectral not in ("auto", "dense", "sparse"):
             raise ParameterError("spectral", "'auto', 'dense' or 'sparse'", spectral)
         self.directed, self.name = bool(directed), name
@@ -129,7 +135,7 @@ class Graph:
                 raise AssumptionError(
                     "Assumption 3 violated: an undirected graph needs a symmetric adjacency "
                     "(a_ij == a_ji); use directed=True for a digraph (Corollary 1)")
-            if self.n_agents > 1 and not nx.is_connected(G):
+            if self.require_connected and self.n_agents > 1 and not nx.is_connected(G):
                 comps = [sorted(c) for c in nx.connected_components(G)]
                 raise AssumptionError(
                     f"Assumption 3 violated: the communication graph '{name}' is not connected; "
@@ -149,7 +155,7 @@ class Graph:
                     "Assumption 3 violated: an undirected graph needs a symmetric adjacency "
                     "(a_ij == a_ji); use directed=True for a digraph (Corollary 1)")
             n_comp, labels = connected_components(A, directed=False)
-            if n_comp > 1:
+            if n_comp > 1 and self.require_connected:
                 order = np.argsort(labels, kind="stable")
                 cuts = np.flatnonzero(np.diff(labels[order])) + 1
                 comps = sorted((sorted(c.tolist()) for c in np.split(order, cuts)), key=lambda c: c[0])
@@ -406,12 +412,13 @@ def _edge_weights(m: int, weights, seed: int | None) -> np.ndarray:
     return np.array([float(rng.uniform(lo, hi)) for _ in range(m)])
 
 
-def from_edges(n: int, edges, name: str, weights=None, seed: int | None = None) -> Graph:
+def from_edges(n: int, edges, name: str, weights=None, seed: int | None = None, connected: bool = True) -> Graph:
     """An undirected :class:`Graph` from an edge list (E, 2), in O(E) memory.
 
     Each edge is taken once as ``(min, max)``; duplicates are merged. ``weights`` as for the
     builders: None (all 1), one number, or ``(low, high)`` drawn per edge in sorted edge order
     (the order networkx's ``sorted(G.edges)`` gives, so weights equal earlier releases').
+    ``connected=False`` accepts a disconnected graph (a snapshot of a changing one).
     """
     e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     if e.size and (e.min() < 0 or e.max() >= n):
@@ -421,7 +428,7 @@ def from_edges(n: int, edges, name: str, weights=None, seed: int | None = None) 
     w = _edge_weights(len(e), weights, seed)
     A = sp.coo_array((np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]),
                                                np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n)).tocsr()
-    return Graph(A, name=name)
+    return Graph(A, name=name, connected=connected)
 
 
 def ring(n: int, weights=None, seed: int | None = None) -> Graph:

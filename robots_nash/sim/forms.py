@@ -62,6 +62,9 @@ class Net(NamedTuple):
     indptr, indices, ldata : CSR of the Laplacian L (N, N)
     colptr, colrows, colvals : CSC of L: the rows a broadcast of agent j touches
     ei, ej, aij : (E,) directed edges ``(i, j)`` with ``a_ij > 0`` (i receives from j), weights
+    ne : (1,) int64
+        The number E of edges in use: a graph that changes keeps arrays of a larger capacity
+        (:func:`robots_nash.sim.phases.set_edges`); loops over edges stop at ``ne[0]``
     inc_ptr, inc_edges : the edges incident to each agent (as ``i`` or ``j``), CSR-style
     out_ptr, out_edges : the edges ``(i, j)`` carrying agent j's broadcast, CSR-style by j
     degree : (N,) weighted degrees ``d_i = sum_j a_ij``
@@ -89,6 +92,7 @@ class Net(NamedTuple):
     ei: np.ndarray
     ej: np.ndarray
     aij: np.ndarray
+    ne: np.ndarray
     inc_ptr: np.ndarray
     inc_edges: np.ndarray
     out_ptr: np.ndarray

@@ -3,9 +3,11 @@
 Time is discretised with step ``dt``. At each step boundary ``t_s = s dt``:
 
 1. read ``x, v`` from the plant; own estimates are the true strategies (``x^i_i = x_i``);
-2. communication (after t = 0): messages due now arrive (faults), the scheme decides who
-   broadcasts (eq. ``der`` for the event rules), broadcasters set ``xh^i = x^i`` and the
-   consensus terms and the disagreement are updated;
+2. communication (after t = 0): a graph that changes takes this step's edge set
+   (:mod:`robots_nash.model.topology`), messages due now arrive (faults), the scheme decides who
+   broadcasts (eq. ``der`` for the event rules; the ends of links that formed broadcast too: the
+   handshake), broadcasters set ``xh^i = x^i`` and the consensus terms and the disagreement are
+   updated;
 3. check for divergence and record;
 4. eq. ``dsur`` gives ``u`` (with the kink selection, and any control override), the safety
    filter (when on) minimally changes it to keep robots apart and inside the arena, the
@@ -27,18 +29,21 @@ from __future__ import annotations
 from ..model.communication import SCHEME_EVENT, SCHEME_PYTHON
 from ..model.compiled import njit
 from ..model.games import GAME_PYTHON
+from ..model.topology import TOPO_FIXED
 from . import phases as ph
 from .forms import Counter
 from .plant import PLANT_PYTHON
 
-__all__ = ["AT_CONTROL", "DIVERGED", "EVENTS_FULL", "FINISHED", "NEED_DECISION", "NEED_GRADIENT", "NEED_PLANT_STEP",
-           "NEED_SCHEME_ADVANCE", "QUEUE_FULL", "RUNNING", "advance"]
+__all__ = ["AT_CONTROL", "DIVERGED", "EVENTS_FULL", "FINISHED", "GRAPH_FULL", "NEED_DECISION", "NEED_GRADIENT",
+           "NEED_PLANT_STEP", "NEED_SCHEME_ADVANCE", "QUEUE_FULL", "RUNNING", "advance"]
 
 #: What :func:`advance` returns.
 RUNNING, FINISHED, DIVERGED, EVENTS_FULL, QUEUE_FULL = 0, 1, 2, 3, 8
 NEED_DECISION, NEED_GRADIENT, NEED_SCHEME_ADVANCE, NEED_PLANT_STEP = 4, 5, 6, 7
 #: Paused where eq. ``dsur`` is about to compute the control (``ctr[Counter.PAUSE]``).
 AT_CONTROL = 9
+#: A changing graph needs more room (edges or its log): grow them and call again.
+GRAPH_FULL = 10
 #: Where a step resumes (``ctr[Counter.PHASE]``).
 PH_START, PH_DECIDED, PH_GRADIENT, PH_SCHEME, PH_PLANT = 0, 1, 2, 3, 4
 
@@ -59,7 +64,7 @@ def _broadcast(s, nw, par, game, net, store, work):
 
 
 @njit
-def advance(s_end, par, game, scheme, net, store, plant, rec, work, safety, ctr):
+def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety, ctr):
     """Advance the run from step ``ctr[STEP]`` (and phase ``ctr[PHASE]``) towards ``s_end``.
 
     Parameters
@@ -69,6 +74,9 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, safety, ctr)
     par : Params; game : GameForm; scheme : SchemeForm; net : Net; store : Store;
     plant : PlantForm; rec : Records; work : Work
         The typed state (:mod:`robots_nash.sim.forms`); updated in place.
+    topo : TopologyForm
+        The graph's changes (:class:`~robots_nash.model.topology.TopologyForm`; skipped for a
+        fixed graph).
     safety : SafetyForm
         The safety filter (:class:`~robots_nash.model.safety.SafetyForm`; skipped when ``safety.on``
         is False).
@@ -83,7 +91,8 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, safety, ctr)
         ``RUNNING``, ``FINISHED`` (the last step was recorded), ``DIVERGED`` (the state at
         ``ctr[STEP]`` was not finite or beyond ``par.bound``; nothing of it was recorded),
         ``EVENTS_FULL`` / ``QUEUE_FULL`` (grow the event buffers / the message pool and call
-        again), ``AT_CONTROL`` (the pause asked for; calling again resumes), or ``NEED_*``: call the
+        again), ``GRAPH_FULL`` (grow the changing graph's arrays and call again),
+        ``AT_CONTROL`` (the pause asked for; calling again resumes), or ``NEED_*``: call the
         Python hook of that object, then call again.
     """
     s, phase = ctr[_STEP], ctr[_PHASE]
@@ -98,6 +107,10 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, safety, ctr)
                 if not par.every_step and ctr[_EVENTS] + work.who.size > rec.ev_s.size:
                     ctr[_STEP] = s
                     return EVENTS_FULL
+                if topo.kind != TOPO_FIXED and s % topo.every == 0:
+                    if ph.update_topology(s, par, topo, net, plant, scheme, store, game, work) < 0:
+                        ctr[_STEP] = s
+                        return GRAPH_FULL
                 if net.faulty and ph.deliver(s, net):
                     work.mark[:] = 1
                     ph.rebase_marked(s, par, store, net, game, work.mark)
@@ -110,6 +123,8 @@ def advance(s_end, par, game, scheme, net, store, plant, rec, work, safety, ctr)
                 ctr[_NWHO] = ph.decide(s, scheme, net, work)
             phase = PH_DECIDED
         if phase == PH_DECIDED:
+            if topo.hs_pending[0]:
+                ctr[_NWHO] = ph.merge_handshakes(topo, work, ctr[_NWHO])
             nw = ctr[_NWHO]
             if net.faulty and nw > 0 and net.q_nfree[0] < net.ei.size:
                 ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED

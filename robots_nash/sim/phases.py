@@ -20,7 +20,9 @@ Where each equation lives:
 * faults (loss, delay, quantisation; seeded, counter-based): :func:`fault_uniform`,
   :func:`send_faulty`, :func:`deliver`;
 * the plants (ideal zero-order hold, a C step function): :func:`read_plant`, :func:`plant_step`;
-* recording and the divergence check: :func:`check_and_record`.
+* recording and the divergence check: :func:`check_and_record`;
+* graphs that change (radio range, switching, failing links; :mod:`robots_nash.model.topology`):
+  :func:`update_topology` (with :func:`set_edges`), the handshakes :func:`merge_handshakes`.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from ..model.communication import SCHEME_CONTINUOUS, SCHEME_EVENT, SCHEME_PERIOD
 from ..model.compiled import njit, njit_inline
 from ..model.games import GAME_LINEAR
 from ..model.safety import filter_controls
+from ..model.topology import TOPO_FAILURE, TOPO_PROXIMITY, TOPO_SWITCHING, proximity_pairs
 from .forms import Counter
 from .plant import PLANT_C_STEP, PLANT_IDEAL
 
@@ -102,7 +105,7 @@ def disagreement(net):
     net_edge_sq = net.edge_sq
     net_ei = net.ei
     net_dis[:] = 0.0
-    for e in range(net_ei.size):
+    for e in range(net.ne[0]):
         net_dis[net_ei[e]] += net_aij[e] * net_edge_sq[e]
     for i in range(net_dis.size):
         net_dis[i] *= 0.5
@@ -122,7 +125,7 @@ def faulty_terms(net):
     for i in range(N):
         for c in range(W):
             net_C[i, c] = net_degree[i] * net_Xh[i, c]
-    for e in range(net_ei.size):
+    for e in range(net.ne[0]):
         i, a = net_ei[e], net_aij[e]
         for c in range(W):
             net_C[i, c] -= a * net_R[e, c]
@@ -134,7 +137,7 @@ def faulty_terms(net):
 def reset_network(net):
     """Every agent has broadcast ``Xh`` at t = 0 and every link holds it."""
     if net.faulty:
-        for e in range(net.ei.size):
+        for e in range(net.ne[0]):
             for c in range(net.Xh.shape[1]):
                 net.R[e, c] = net.Xh[net.ej[e], c]
         faulty_terms(net)
@@ -149,7 +152,7 @@ def edge_terms(net, emark, every):
     """``edge_sq[e] = ||xh^i - xh^j||^2`` (perfect network) for every edge (``every``), or for
     those with ``emark[e] != 0``."""
     Xh, ei, ej, edge_sq = net.Xh, net.ei, net.ej, net.edge_sq
-    for e in range(ei.size):
+    for e in range(net.ne[0]):
         if every or emark[e]:
             edge_sq[e] = row_sqdist(Xh, ei[e], Xh, ej[e])
 
@@ -759,3 +762,206 @@ def log_events(s, nw, par, rec, work, ctr):
             rec_ev_s[ctr[_EVENTS]] = s
             rec_ev_a[ctr[_EVENTS]] = work_who[q]
             ctr[_EVENTS] += 1
+
+
+# ---- graphs that change (robots_nash.model.topology) ------------------------------------------------
+@njit
+def candidate_edges(s, topo, net, plant):
+    """This step's edge set into ``topo.qi/qj/qw`` (sorted pairs ``i < j``); its size, -1 when the
+    capacity is short, -2 when it is certainly unchanged (nothing to compare)."""
+    if topo.kind == TOPO_PROXIMITY:
+        return proximity_pairs(plant.P, topo.r2, topo.drop2, net.indptr, net.indices, topo)
+    if topo.kind == TOPO_SWITCHING:
+        phase = s % topo.sw_until[topo.sw_until.size - 1]
+        k = 0
+        while topo.sw_until[k] <= phase:
+            k += 1
+        if k == topo.cur[0]:
+            return -2
+        a, b = topo.sw_ptr[k], topo.sw_ptr[k + 1]
+        if b - a > topo.qi.size:
+            return -1
+        for p in range(a, b):
+            topo.qi[p - a], topo.qj[p - a], topo.qw[p - a] = topo.sw_i[p], topo.sw_j[p], topo.sw_w[p]
+        return b - a
+    # failing links: each base pair's two-state chain, drawn from (seed, s, pair)
+    m, flips = 0, 0
+    for p in range(topo.sw_ptr[1]):
+        u = fault_uniform(topo.seed, s, p, 0)
+        up = topo.fl_up[p]
+        new = (u >= topo.p_down) if up else (u < topo.p_up)
+        topo.fl_new[p] = new
+        flips += new != up
+        if new:
+            topo.qi[m], topo.qj[m], topo.qw[m] = topo.sw_i[p], topo.sw_j[p], topo.sw_w[p]
+            m += 1
+    return m if flips else -2
+
+
+@njit
+def count_changes(topo, m):
+    """How many pairs differ between the current edge set and the candidate one (size ``m``)."""
+    a, b, n_old, changes = 0, 0, topo.npairs[0], 0
+    while a < n_old or b < m:
+        if b >= m or (a < n_old and (topo.pi[a] < topo.qi[b] or (topo.pi[a] == topo.qi[b] and topo.pj[a] < topo.qj[b]))):
+            changes += 1
+            a += 1
+        elif a >= n_old or topo.pi[a] != topo.qi[b] or topo.pj[a] != topo.qj[b]:
+            changes += 1
+            b += 1
+        else:
+            changes += topo.pw[a] != topo.qw[b]
+            a += 1
+            b += 1
+    return changes
+
+
+@njit
+def log_changes(s, topo, m):
+    """Append the differences to the log (weight 0: the link went down) and mark both ends of
+    every link that formed for a handshake broadcast."""
+    a, b, n_old, g = 0, 0, topo.npairs[0], topo.lg_n[0]
+    while a < n_old or b < m:
+        if b >= m or (a < n_old and (topo.pi[a] < topo.qi[b] or (topo.pi[a] == topo.qi[b] and topo.pj[a] < topo.qj[b]))):
+            topo.lg_s[g], topo.lg_i[g], topo.lg_j[g], topo.lg_w[g] = s, topo.pi[a], topo.pj[a], 0.0
+            g += 1
+            a += 1
+        elif a >= n_old or topo.pi[a] != topo.qi[b] or topo.pj[a] != topo.qj[b]:
+            topo.lg_s[g], topo.lg_i[g], topo.lg_j[g], topo.lg_w[g] = s, topo.qi[b], topo.qj[b], topo.qw[b]
+            topo.hs[topo.qi[b]] = 1
+            topo.hs[topo.qj[b]] = 1
+            topo.hs_pending[0] = 1
+            g += 1
+            b += 1
+        else:
+            if topo.pw[a] != topo.qw[b]:
+                topo.lg_s[g], topo.lg_i[g], topo.lg_j[g], topo.lg_w[g] = s, topo.qi[b], topo.qj[b], topo.qw[b]
+                g += 1
+            a += 1
+            b += 1
+    topo.lg_n[0] = g
+
+
+@njit
+def set_edges(topo, net):
+    """Rebuild the network's graph arrays (L's CSR and CSC, directed edges, incidences, degrees)
+    from the undirected pairs ``topo.pi/pj/pw``, in the layout of the fixed-graph builder:
+    directed edges ``(i, j)`` row-major, L's columns sorted with the diagonal in place."""
+    N, P = net.degree.size, topo.npairs[0]
+    low, up = topo.cell, topo.order  # scratch (N,): counts, then fill positions
+    for r in range(N):
+        low[r] = 0
+        up[r] = 0
+        net.degree[r] = 0.0
+    for p in range(P):
+        low[topo.pj[p]] += 1
+        up[topo.pi[p]] += 1
+    net.indptr[0] = 0
+    for r in range(N):
+        net.indptr[r + 1] = net.indptr[r] + low[r] + up[r] + 1
+    for r in range(N):
+        d = net.indptr[r] + low[r]
+        net.indices[d] = r
+        low[r], up[r] = net.indptr[r], d + 1
+    for p in range(P):
+        a, b, w = topo.pi[p], topo.pj[p], topo.pw[p]
+        net.indices[low[b]], net.ldata[low[b]] = a, -w
+        low[b] += 1
+        net.indices[up[a]], net.ldata[up[a]] = b, -w
+        up[a] += 1
+    e = 0
+    for r in range(N):  # low[r] now points at the diagonal of row r
+        for q in range(net.indptr[r], net.indptr[r + 1]):
+            c = net.indices[q]
+            if c != r:
+                net.ei[e], net.ej[e], net.aij[e] = r, c, -net.ldata[q]
+                net.degree[r] += -net.ldata[q]
+                e += 1
+        net.ldata[low[r]] = net.degree[r]
+    net.ne[0] = e
+    for q in range(net.indptr[N]):
+        net.colrows[q], net.colvals[q] = net.indices[q], net.ldata[q]
+    for r in range(N + 1):
+        net.colptr[r] = net.indptr[r]
+        net.inc_ptr[r] = 2 * (net.indptr[r] - r)
+        net.out_ptr[r] = net.indptr[r] - r
+    for r in range(N):
+        low[r], up[r] = net.inc_ptr[r], net.out_ptr[r]
+    for q in range(e):
+        net.inc_edges[low[net.ei[q]]] = q
+        low[net.ei[q]] += 1
+    for q in range(e):
+        net.inc_edges[low[net.ej[q]]] = q
+        low[net.ej[q]] += 1
+        net.out_edges[up[net.ej[q]]] = q
+        up[net.ej[q]] += 1
+
+
+@njit
+def update_topology(s, par, topo, net, plant, scheme, store, game, work):
+    """Apply this step's edge set: 0 unchanged, 1 changed, -1 capacity short (nothing changed).
+
+    On a change: log it, rebuild the graph arrays (:func:`set_edges`), set eq. ``der``'s
+    ``m_i^2 = beta_1 + beta_2 + 2 d_i(s)``, recompute the consensus terms, the edge terms and the
+    disagreement over the current neighbours, and re-anchor every lazy row (its drift changed).
+    """
+    m = candidate_edges(s, topo, net, plant)
+    if m == -1:
+        return -1
+    if m == -2:
+        topo.counts[2] += 1
+        return 0
+    changes = count_changes(topo, m)
+    if changes and (topo.lg_n[0] + changes > topo.lg_s.size or 2 * m > net.ei.size):
+        return -1
+    topo.counts[2] += 1
+    if changes == 0:
+        _commit_chain(topo)
+        return 0
+    log_changes(s, topo, m)
+    _commit_chain(topo)
+    for p in range(m):
+        topo.pi[p], topo.pj[p], topo.pw[p] = topo.qi[p], topo.qj[p], topo.qw[p]
+    topo.npairs[0] = m
+    if topo.kind == TOPO_SWITCHING:
+        phase = s % topo.sw_until[topo.sw_until.size - 1]
+        k = 0
+        while topo.sw_until[k] <= phase:
+            k += 1
+        topo.cur[0] = k
+    topo.counts[0] += 1
+    set_edges(topo, net)
+    if scheme.kind == SCHEME_EVENT or scheme.kind == SCHEME_STATIC:
+        for i in range(net.degree.size):
+            scheme.m2[i] = topo.m2_base + 2.0 * net.degree[i]
+    consensus_full(net)
+    edge_terms(net, work.emark, True)
+    disagreement(net)
+    work.mark[:] = 1
+    rebase_marked(s, par, store, net, game, work.mark)
+    return 1
+
+
+@njit_inline
+def _commit_chain(topo):
+    if topo.kind == TOPO_FAILURE:
+        for p in range(topo.fl_up.size):
+            topo.fl_up[p] = topo.fl_new[p]
+
+
+@njit
+def merge_handshakes(topo, work, nw):
+    """This step's broadcasters: the decided ones ``work.who[:nw]`` and the ends of links that formed,
+    ascending; returns how many (the handshakes not decided anyway are counted)."""
+    hs = topo.hs
+    for q in range(nw):
+        hs[work.who[q]] += 2
+    k = 0
+    for i in range(hs.size):
+        if hs[i]:
+            work.who[k] = i
+            k += 1
+            topo.counts[1] += hs[i] == 1
+            hs[i] = 0
+    topo.hs_pending[0] = 0
+    return k

@@ -13,10 +13,16 @@ from __future__ import annotations
 import html
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-__all__ = ["EventLog", "RunRecord", "SafetyLog", "set_viewer", "summary_html"]
+from ..model.topology import algebraic_connectivity, n_components
+
+__all__ = ["EventLog", "RunRecord", "SafetyLog", "TopologyLog", "set_viewer", "summary_html"]
+
+#: At most this many distinct edge sets get an eigen-solve for lambda_2 (evenly spaced beyond it).
+LAMBDA2_MAX_EVALS = 400
 
 _viewer: Callable[[], object] | None = None
 
@@ -131,6 +137,143 @@ class SafetyLog:
 
 
 @dataclass
+class TopologyLog:
+    """How a graph that changes (:mod:`robots_nash.model.topology`) changed during a run.
+
+    The edge set at step s is ``pairs0`` with every change of a step ``<= s`` applied; between two
+    changes it is constant (a *segment*). Everything the theory does not cover is derived from it:
+    :meth:`segments`, :meth:`series`, :meth:`summary`.
+
+    Attributes
+    ----------
+    n_agents : int
+    dt_s : float
+    n_steps : int
+        Steps the run covered (the horizon; segments end there).
+    pairs0 : tuple of (M0,) arrays
+        The edge set at t = 0: ``(i, j, weight)`` with ``i < j``.
+    steps, i, j : (G,) int arrays; weights : (G,) float
+        The changes, in step order: pair ``(i, j)`` got ``weights`` (0: the link went down).
+    handshakes : int
+        Broadcasts made only because a link formed (the handshake).
+    params : dict
+        The topology's settings (``kind``, radii, ...).
+    """
+
+    n_agents: int
+    dt_s: float
+    n_steps: int
+    pairs0: tuple
+    steps: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    weights: np.ndarray
+    handshakes: int = 0
+    params: dict = field(default_factory=dict)
+
+    @cached_property
+    def _segments(self) -> list:
+        edges = {(int(a), int(b)): float(w) for a, b, w in zip(*self.pairs0)}
+        starts, sets = [0], [dict(edges)]
+        k, G = 0, self.steps.size
+        while k < G:
+            s = int(self.steps[k])
+            while k < G and self.steps[k] == s:
+                key, w = (int(self.i[k]), int(self.j[k])), float(self.weights[k])
+                if w == 0.0:
+                    edges.pop(key, None)
+                else:
+                    edges[key] = w
+                k += 1
+            if s == starts[-1]:
+                sets[-1] = dict(edges)
+            else:
+                starts.append(s)
+                sets.append(dict(edges))
+        return list(zip(starts, [*starts[1:], max(self.n_steps, starts[-1])], sets))
+
+    def segments(self) -> list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]]:
+        """``(first_step, end_step, i, j, weights)`` of every constant stretch (end exclusive)."""
+        out = []
+        for a, b, edges in self._segments:
+            keys = sorted(edges)
+            ij = np.array(keys, dtype=np.int64).reshape(-1, 2)
+            out.append((a, b, ij[:, 0], ij[:, 1], np.array([edges[k] for k in keys], dtype=float)))
+        return out
+
+    @property
+    def graph_changes(self) -> int:
+        """Steps at which the edge set changed."""
+        return len(self._segments) - 1
+
+    def edges_at(self, time_s: float) -> np.ndarray:
+        """The undirected edges ``(i, j)``, ``i < j`` (M, 2), current at ``time_s``."""
+        s = int(np.floor(time_s / self.dt_s + 1e-9))
+        starts = [a for a, _, _ in self._segments]
+        k = int(np.searchsorted(starts, s, side="right")) - 1
+        return np.array(sorted(self._segments[max(k, 0)][2]), dtype=np.int64).reshape(-1, 2)
+
+    @cached_property
+    def _stats(self) -> list:
+        """Per segment: edges, components, lambda_2 (nan where not evaluated; see LAMBDA2_MAX_EVALS)."""
+        segs, N = self.segments(), self.n_agents
+        comps = [n_components(N, i, j) for _, _, i, j, _ in segs]
+        connected = [k for k, c in enumerate(comps) if c == 1]
+        pick = connected if len(connected) <= LAMBDA2_MAX_EVALS else \
+            [connected[int(q)] for q in np.linspace(0, len(connected) - 1, LAMBDA2_MAX_EVALS)]
+        lam = [0.0 if c > 1 else float("nan") for c in comps]
+        for k in pick:
+            _, _, i, j, w = segs[k]
+            lam[k] = algebraic_connectivity(N, i, j, w)
+        return [(a, b, int(i.size), c, l) for (a, b, i, _, _), c, l in zip(segs, comps, lam)]
+
+    def series(self, times_s: np.ndarray) -> dict[str, np.ndarray]:
+        """``n_edges``, ``components`` and ``lambda2`` at ``times_s`` (s): each value of the segment
+        current at that time (``lambda2`` nan where the segment was not evaluated)."""
+        starts = np.array([a for a, _, _, _, _ in self._stats])
+        k = np.clip(np.searchsorted(starts, np.floor(np.asarray(times_s) / self.dt_s + 1e-9), side="right") - 1,
+                    0, None)
+        st = self._stats
+        return {"n_edges": np.array([st[q][2] for q in k]), "components": np.array([st[q][3] for q in k]),
+                "lambda2": np.array([st[q][4] for q in k], dtype=float)}
+
+    def union_windows(self, window_s: float) -> list[tuple[float, bool]]:
+        """For each window ``[k T, (k + 1) T)`` of the run, ``(start_s, union connected)``: whether the
+        union of every edge set current in the window is connected."""
+        T = max(1, int(round(window_s / self.dt_s)))
+        segs, out = self._segments, []
+        for w0 in range(0, max(self.n_steps, 1), T):
+            keys = set()
+            for a, b, edges in segs:
+                if a < w0 + T and b > w0:
+                    keys.update(edges)
+            ij = np.array(sorted(keys), dtype=np.int64).reshape(-1, 2)
+            out.append((w0 * self.dt_s, n_components(self.n_agents, ij[:, 0], ij[:, 1]) == 1))
+        return out
+
+    def summary(self, union_window_s: float | None = None) -> dict:
+        """``graph_changes``, ``disconnected_s``, ``min_lambda2``, ``max_components``, ``handshake_broadcasts``,
+        ``lambda2_evaluated`` (segments with an eigen-solve, of ``segments``) and, with a window,
+        ``union_window_s``, ``union_windows``, ``union_windows_disconnected``, ``union_always_connected``."""
+        st = self._stats
+        lam = [x[4] for x in st if np.isfinite(x[4])]
+        out = {**self.params, "graph_changes": self.graph_changes,
+               "disconnected_s": float(sum((b - a) for a, b, _, c, _ in st if c > 1) * self.dt_s),
+               "ever_disconnected": any(c > 1 for _, _, _, c, _ in st),
+               "min_lambda2": float(min(lam)) if lam else None, "max_components": int(max(x[3] for x in st)),
+               "min_edges": int(min(x[2] for x in st)), "max_edges": int(max(x[2] for x in st)),
+               "handshake_broadcasts": int(self.handshakes), "segments": len(st),
+               "lambda2_evaluated": int(sum(1 for x in st if np.isfinite(x[4]) and x[3] == 1))}
+        if union_window_s is not None:
+            wins = self.union_windows(union_window_s)
+            bad = [t for t, ok in wins if not ok]
+            out.update({"union_window_s": float(union_window_s), "union_windows": len(wins),
+                        "union_windows_disconnected": len(bad), "union_always_connected": not bad,
+                        "first_disconnected_union_s": bad[0] if bad else None})
+        return out
+
+
+@dataclass
 class RunRecord:
     """Everything a run produced.
 
@@ -165,6 +308,8 @@ class RunRecord:
         Free-form facts about the run (scheme, parameters, plant) for summaries.
     safety : SafetyLog or None
         The safety filter's log (None when the run had no filter).
+    topology : TopologyLog or None
+        How the graph changed (None for a fixed graph).
     """
 
     times_s: np.ndarray
@@ -181,6 +326,7 @@ class RunRecord:
     message: str = ""
     meta: dict = field(default_factory=dict)
     safety: SafetyLog | None = None
+    topology: TopologyLog | None = None
 
     @property
     def n_agents(self) -> int:

@@ -21,12 +21,13 @@ from ..model.graphs import Graph
 from ..model.network import Faults
 from ..model.rule import StrategyRule
 from ..model.safety import STAT_FIELDS, SafetyFilter, SafetyForm, safety_off
+from ..model.topology import Topology, TopologyForm, fixed_topology, grow
 from ..options import with_fields
 from . import loop as L
 from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
 from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
-from .record import EventLog, RunRecord, SafetyLog
+from .record import EventLog, RunRecord, SafetyLog, TopologyLog
 
 __all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "MEMORY_LIMIT_BYTES", "RECORD_LIMIT_BYTES", "RunOptions",
            "Simulation", "eager_limit_agents", "estimate_schedule", "finish", "initial_estimates", "memory_advice",
@@ -251,8 +252,19 @@ def _floats(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=float)
 
 
-def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults | None) -> Net:
-    """The network state at t = 0 (everyone has broadcast ``X0`` (N, N, n))."""
+def _pad(a: np.ndarray, size: int) -> np.ndarray:
+    out = np.zeros(max(size, a.size, 1), dtype=a.dtype)
+    out[:a.size] = a
+    return out
+
+
+def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults | None,
+              edge_capacity: int = 0) -> Net:
+    """The network state at t = 0 (everyone has broadcast ``X0`` (N, N, n)).
+
+    ``edge_capacity`` (directed edges) leaves room for a graph that changes
+    (:func:`robots_nash.sim.phases.set_edges`); the arrays of the graph are padded to it.
+    """
     N = graph.n_agents
     W = X0[0].size
     e = graph.edges
@@ -269,13 +281,16 @@ def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults |
     Xh = X0.reshape(N, W).copy()
     if quantum:
         Xh = np.rint(Xh / quantum) * quantum
-    net = Net(indptr=_ints(Lr.indptr), indices=_ints(Lr.indices), ldata=_floats(Lr.data),
-              colptr=_ints(rule.col_ptr), colrows=_ints(rule.col_rows), colvals=_floats(rule.col_vals),
-              ei=ei, ej=ej, aij=_floats(graph.edge_weights),
+    cap = max(E, int(edge_capacity))
+    net = Net(indptr=_ints(Lr.indptr), indices=_pad(_ints(Lr.indices), cap + N), ldata=_pad(_floats(Lr.data), cap + N),
+              colptr=_ints(rule.col_ptr), colrows=_pad(_ints(rule.col_rows), cap + N),
+              colvals=_pad(_floats(rule.col_vals), cap + N), ei=_pad(ei, cap), ej=_pad(ej, cap),
+              aij=_pad(_floats(graph.edge_weights), cap), ne=np.array([E], dtype=np.int64),
               inc_ptr=_ints(np.searchsorted(inc[order], np.arange(N + 1))),
-              inc_edges=_ints(np.concatenate([np.arange(E)] * 2)[order]),
-              out_ptr=_ints(np.searchsorted(ej[out], np.arange(N + 1))), out_edges=_ints(out),
-              degree=_floats(graph.degrees), Xh=Xh, C=np.zeros((N, W)), edge_sq=np.zeros(E), dis=np.zeros(N),
+              inc_edges=_pad(_ints(np.concatenate([np.arange(E)] * 2)[order]), 2 * cap),
+              out_ptr=_ints(np.searchsorted(ej[out], np.arange(N + 1))), out_edges=_pad(_ints(out), cap),
+              degree=_floats(graph.degrees), Xh=Xh, C=np.zeros((N, W)), edge_sq=np.zeros(max(cap, 1)),
+              dis=np.zeros(N),
               faulty=faulty, loss=float(faults.loss) if faulty else 0.0, quantum=quantum, lo=int(lo), hi=int(hi),
               seed=np.uint64(faults.seed if faulty else 0), R=np.zeros((E, W) if faulty else (1, 1)),
               q_edge=np.zeros(Q, dtype=np.int64), q_next=np.zeros(Q, dtype=np.int64), q_val=np.zeros((Q, W)),
@@ -285,6 +300,16 @@ def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults |
               delivered=np.zeros(E, dtype=np.int64))
     ph.reset_network(net)
     return net
+
+
+def grow_edges(net: Net, cap: int) -> Net:
+    """``net`` with room for ``cap`` directed edges (a changing graph; the contents are kept)."""
+    N = net.degree.size
+    return net._replace(indices=_pad(net.indices, cap + N), ldata=_pad(net.ldata, cap + N),
+                        colrows=_pad(net.colrows, cap + N), colvals=_pad(net.colvals, cap + N),
+                        ei=_pad(net.ei, cap), ej=_pad(net.ej, cap), aij=_pad(net.aij, cap),
+                        inc_edges=_pad(net.inc_edges, 2 * cap), out_edges=_pad(net.out_edges, cap),
+                        edge_sq=_pad(net.edge_sq, cap))
 
 
 def grow_queue(net: Net) -> Net:
@@ -348,17 +373,21 @@ class Simulation:
                  dt_s: float, plant: Plant | None = None, options: RunOptions | None = None, **option_fields):
         _check_types(game, graph, scheme)
         opt = RunOptions.of(options, option_fields)
-        self.game, self.graph, self.scheme, self.options = game, graph, scheme, opt
+        self.game, self.scheme, self.options = game, scheme, opt
+        #: The graph that changes during the run (None: ``graph`` is fixed).
+        self.topology = graph if isinstance(graph, Topology) else None
         N, n = self.n_agents, self.dim = game.n_agents, game.dim
         self.duration_s = check_positive("duration_s", duration_s)
         self.dt_s = dt_s = check_positive("dt_s", dt_s)
         self.n_steps = int(round(self.duration_s / dt_s))
         if self.n_steps < 1:
             raise ParameterError("duration_s", f">= dt_s = {dt_s:g}", duration_s)
-        self.rule = StrategyRule(game, graph, k, alpha, kink=opt.kink, dt_s=dt_s)
         self.plant = plant if plant is not None else IdealPlant(N, n)
         self.x0 = check_state_shape("x0", game.default_x0() if opt.x0 is None else opt.x0, N, n).copy()
         self.v0 = check_state_shape("v0", np.zeros((N, n)) if opt.v0 is None else opt.v0, N, n).copy()
+        #: The graph at t = 0 (a changing graph's first edge set).
+        self.graph = graph if self.topology is None else self._start_graph()
+        self.rule = StrategyRule(game, self.graph, k, alpha, kink=opt.kink, dt_s=dt_s)
         ne = opt.nash_equilibrium
         self.nash_equilibrium = None if ne is None else check_state_shape("nash_equilibrium", ne, N, n).copy()
         self._game_form = game.compiled_form()
@@ -370,6 +399,21 @@ class Simulation:
         self.reset()
 
     # ---- set-up ---------------------------------------------------------------------------------
+    def _start_graph(self) -> Graph:
+        """A changing graph's edge set at t = 0, from the plant's positions after its reset (m)."""
+        t, N = self.topology, self.n_agents
+        if getattr(t, "n_agents", N) != N:
+            raise ParameterError("graph", f"a topology on {N} agents (the game's N)", f"{t.n_agents} agents")
+        if t.name == "proximity" and self.dim != 2:
+            raise ParameterError("graph.kind", "a planar game (dim 2: positions in the plane) for a proximity graph",
+                                 f"a game of dimension {self.dim}")
+        if self.options.faults is not None and self.options.faults.active:
+            raise ParameterError("faults", f"no faults with a graph that changes ({t.name}): only the perfect "
+                                 "network is modelled there", self.options.faults)
+        self.plant.reset(self.x0, self.v0)
+        P = np.asarray(self._plant_form_of(self.plant).P, dtype=float)
+        return t.initial_graph(P.copy())
+
     def _choose_store(self, estimates: str | None) -> str:
         if estimates is None:
             estimates = ("lazy" if self.n_agents >= LAZY_MIN_AGENTS and self._game_form.kind == GAME_AGGREGATIVE
@@ -435,12 +479,18 @@ class Simulation:
             initial_estimates(self.options.estimates0, self.x0)  # refuse a bad x0 before changing anything
         if v0 is not None:
             self.v0 = check_state_shape("v0", v0, N, n).copy()
+        if self.topology is not None and x0 is not None:
+            self.graph = self._start_graph()
+            self.rule = StrategyRule(self.game, self.graph, self.rule.k, self.rule.alpha, kink=self.options.kink,
+                                     dt_s=self.dt_s)
         self.plant.reset(self.x0, self.v0)
         self.scheme.reset(self.graph, self.rule.k, self.rule.alpha, self.dt_s, N)
         self._scheme_form = self.scheme.compiled_form()
         self._plant_form = self._plant_form_of(self.plant)
+        self._topo = self._topology_form()
         X0 = initial_estimates(self.options.estimates0, self.x0)  # fresh: the store takes it over
-        self._net = build_net(self.rule, self.graph, X0, self.options.faults)
+        self._net = build_net(self.rule, self.graph, X0, self.options.faults,
+                              edge_capacity=2 * self._topo.pi.size if self.topology is not None else 0)
         self._store = _store(X0, self._par.lazy, n)
         old = getattr(self, "_work", None)
         self._work = Work(x=self.x0.copy(), v=self.v0.copy(), grad=np.zeros((N, n)), u=np.zeros((N, n)),
@@ -449,11 +499,20 @@ class Simulation:
                           ov_u=np.zeros((N, n)) if old is None else old.ov_u, wbuf=np.zeros(n),
                           row=np.zeros(N * n), mark=np.ones(N, dtype=np.int64),
                           emark=np.zeros(max(1, self._net.ei.size), dtype=np.int64))
+        self._pairs0 = self._topo.pi[:self._topo.npairs[0]].copy(), self._topo.pj[:self._topo.npairs[0]].copy(), \
+            self._topo.pw[:self._topo.npairs[0]].copy()
         ph.rebase_marked(0, self._par, self._store, self._net, self._game_form, self._work.mark)
         self._ctr = np.zeros(Counter.SIZE, dtype=np.int64)
         self._safety = self._safety_form()
         self.status = L.RUNNING
         self._netview = NetworkView(self._net, N, n)
+
+    def _topology_form(self) -> TopologyForm:
+        if self.topology is None:
+            return fixed_topology(self.graph)
+        sch = self.scheme
+        m2_base = getattr(sch, "beta1", 0.0) + getattr(sch, "beta2", 0.0)
+        return self.topology.compiled_form(self.graph, self.dt_s, m2_base)
 
     def _safety_form(self) -> SafetyForm:
         f = self.options.safety
@@ -547,10 +606,12 @@ class Simulation:
     def _advance(self, s_end: int) -> None:
         start = self.step_index
         while True:
-            status = L.advance(s_end, self._par, self._game_form, self._scheme_form, self._net, self._store,
-                               self._plant_form, self._rec, self._work, self._safety, self._ctr)
+            status = L.advance(s_end, self._par, self._game_form, self._scheme_form, self._net, self._topo,
+                               self._store, self._plant_form, self._rec, self._work, self._safety, self._ctr)
             if status == L.EVENTS_FULL:
                 self._grow_events()
+            elif status == L.GRAPH_FULL:
+                self._grow_graph()
             elif status == L.QUEUE_FULL:
                 self._net = grow_queue(self._net)
                 self._netview = NetworkView(self._net, self.n_agents, self.dim)
@@ -565,6 +626,13 @@ class Simulation:
         advanced = getattr(self.plant, "advanced", None)
         if self._plant_form.kind != PLANT_PYTHON and callable(advanced):
             advanced(self.step_index - start, self.dt_s)
+
+    def _grow_graph(self) -> None:
+        self._topo = grow(self._topo)
+        cap = 2 * self._topo.pi.size
+        self._net = grow_edges(self._net, cap)
+        self._work = self._work._replace(emark=np.zeros(cap, dtype=np.int64))
+        self._netview = NetworkView(self._net, self.n_agents, self.dim)
 
     def _grow_events(self) -> None:
         r = self._rec
@@ -654,6 +722,8 @@ class Simulation:
         the scheme in use when it is made; :attr:`broadcasts` counts every broadcast of the run.
         """
         _check_types(self.game, self.graph, scheme)
+        if self.topology is not None:
+            raise ParameterError("scheme", "no change of scheme during a run on a graph that changes", scheme)
         scheme.reset(self.graph, self.rule.k, self.rule.alpha, self.dt_s, self.n_agents)
         self.scheme = scheme
         self._scheme_form = scheme.compiled_form()
@@ -812,7 +882,26 @@ class Simulation:
                          estimate_times_s=rec.est_t[:e_r].copy(),
                          final_estimates=est[-1].copy() if e_r else self.estimates, events=events,
                          nash_equilibrium=ne, dt_s=self.dt_s, diverged=self.diverged, message=self.message,
-                         meta=self._meta(), safety=self._safety_log(len(times)))
+                         meta=self._meta(), safety=self._safety_log(len(times)), topology=self._topology_log(s))
+
+    def _topology_log(self, s: int) -> TopologyLog | None:
+        t = self._topo
+        if self.topology is None:
+            return None
+        g = int(t.lg_n[0])
+        return TopologyLog(n_agents=self.n_agents, dt_s=self.dt_s, n_steps=max(s, 1), pairs0=self._pairs0,
+                           steps=t.lg_s[:g].copy(), i=t.lg_i[:g].copy(), j=t.lg_j[:g].copy(), weights=t.lg_w[:g].copy(),
+                           handshakes=int(t.counts[1]), params=self.topology.params())
+
+    @property
+    def current_edges(self) -> np.ndarray:
+        """The undirected edges ``(i, j)``, ``i < j`` (M, 2), of the graph at this step (a changing
+        graph's current edge set; the fixed graph's edges otherwise)."""
+        if self.topology is None:
+            e = self.graph.edges
+            return np.asarray(e[e[:, 0] < e[:, 1]], dtype=np.int64)
+        m = int(self._topo.npairs[0])
+        return np.stack([self._topo.pi[:m], self._topo.pj[:m]], axis=1).copy()
 
     def _safety_log(self, rows: int) -> SafetyLog | None:
         f = self._safety
@@ -838,7 +927,8 @@ class Simulation:
                 "dt_s": self.dt_s, "n_steps": self.n_steps, "plant": type(self.plant).__name__,
                 "kink": self.options.kink, "engine": "compiled" if not hooks else "compiled+python hooks",
                 "python_hooks": hooks, "estimates": self.store_kind, "network": self.network_stats(),
-                "graph": self.graph.name, "game": self.game.name, **self._safety_meta()}
+                "graph": self.graph.name if self.topology is None else self.topology.name, "game": self.game.name,
+                **self._safety_meta()}
 
     def _safety_meta(self) -> dict:
         out = {}
@@ -864,7 +954,12 @@ def _errors(pos: np.ndarray, ne: np.ndarray, rows: int = 4096) -> np.ndarray:
 
 
 def _check_types(game, graph, scheme) -> None:
-    for name, obj, cls in (("game", game, Game), ("graph", graph, Graph), ("scheme", scheme, Scheme)):
+    for name, obj, cls in (("game", game, Game), ("graph", graph, (Graph, Topology)), ("scheme", scheme, Scheme)):
+        if isinstance(cls, tuple):
+            if not isinstance(obj, cls):
+                raise ParameterError(name, "a robots_nash.model.graphs.Graph or a robots_nash.model.topology.Topology",
+                                     obj)
+            continue
         if not isinstance(obj, cls):
             raise ParameterError(name, f"a {cls.__module__}.{cls.__name__}", obj)
 

@@ -1,0 +1,432 @@
+"""Communication graphs that change during a run: radio range, switching schedules, failing links.
+
+The paper assumes one fixed connected graph (Assumption 3). Here the edge set ``E(s)`` may
+change at a step boundary ``s``; everything else follows the protocol below, which the paper
+does not state (README, "Choices where the paper is silent"):
+
+* **Proximity** (:class:`Proximity`): robots i, j are linked (``a_ij = 1``) when their physical
+  positions (the plant's, metres) are within ``radius_m``; with hysteresis a link, once formed,
+  breaks only beyond ``drop_radius_m >= radius_m``. Squared distances are compared
+  (``dx^2 + dy^2 <= r^2``). The edge set is re-evaluated every ``update_every`` steps, with a
+  cell list of cell size ``drop_radius_m`` (O(N + pairs), :func:`proximity_pairs`).
+* **Switching** (:class:`Switching`): graphs ``G_0 .. G_{K-1}`` with dwell times ``T_k``
+  (rounded to whole steps, >= 1), cycled from ``G_0`` at t = 0.
+* **Failing links** (:class:`LinkFailure`): each edge of a fixed base graph is a two-state
+  Markov chain, up at t = 0; at each step ``s >= 1`` an up link goes down with probability
+  ``1 - exp(-dt / mean_up_s)`` and a down link comes up with ``1 - exp(-dt / mean_down_s)``,
+  decided by the counter-based draw ``u(seed, s, e)`` (:func:`robots_nash.sim.phases.fault_uniform`,
+  stream 0) of undirected edge ``e`` (the base graph's edges ``i < j`` in row-major order).
+* **Who hears a broadcast**: only the current neighbours (``a_ij(s) > 0``).
+* **Handshake**: when a link forms (it is in ``E(s)`` and not in ``E(s-1)``), both ends broadcast
+  at step ``s`` (to all their current neighbours), so that what a robot holds of a neighbour is
+  always that neighbour's last broadcast; these broadcasts are counted and logged as events.
+* **Eq. ``der``**: ``m_i^2 = beta_1 + beta_2 + 2 d_i(s)`` with the current degree ``d_i(s)``;
+  ``beta_1 = alpha ||R L|| / k`` and ``beta_2 = (alpha - 1) k ||L|| / 2`` are computed once from the
+  graph at t = 0 and held (the theorems give no rule for a changing ``L``). The disagreement
+  ``(1/2) sum_j a_ij(s) ||xh^i - xh^j||^2`` is over the current neighbours.
+
+Only the perfect network: faults (loss, delay, quantisation) and a changing graph together are
+refused. What the theory does not cover is reported from the run's log of link changes
+(:class:`robots_nash.sim.record.TopologyLog`): edges, connected components and ``lambda_2(L(t))``
+(evaluated at changes only), disconnected time, and whether the union graph over windows is
+connected. The per-step work is in the one loop (:func:`robots_nash.sim.phases.update_topology`).
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from ..errors import ParameterError, check_int, check_positive
+from .compiled import njit
+from .graphs import Graph, from_edges
+
+__all__ = ["LinkFailure", "Proximity", "Switching", "TOPO_FAILURE", "TOPO_FIXED", "TOPO_PROXIMITY",
+           "TOPO_SWITCHING", "Topology", "TopologyForm", "algebraic_connectivity", "fixed_topology",
+           "n_components", "proximity_pairs", "undirected_pairs"]
+
+TOPO_FIXED, TOPO_PROXIMITY, TOPO_SWITCHING, TOPO_FAILURE = 0, 1, 2, 3
+
+
+class TopologyForm(NamedTuple):
+    """A changing graph's compiled form (read and updated by the one loop).
+
+    P undirected pairs ``i < j`` (capacity ``cap``), K listed graphs (switching), M base edges
+    (failing links), G toggle-log capacity. Integer arrays are int64.
+
+    Attributes
+    ----------
+    kind : int
+        ``TOPO_*``.
+    every : int
+        Steps between updates (proximity; 1 otherwise).
+    r2, drop2 : float
+        Squared link-forming and link-breaking radii (m^2, proximity).
+    pi, pj : (cap,) int64; pw : (cap,) float; npairs : (1,) int64
+        The current edge set: pairs ``(pi, pj)`` with ``pi < pj``, sorted, weights ``pw``.
+    qi, qj : (cap,) int64; qw : (cap,) float
+        Scratch: the candidate edge set of this step.
+    cell, order, stamp : (N,) int64; cstart : (C + 1,) int64
+        Scratch of the cell list (cell of each robot, robots sorted by cell, neighbour stamps).
+    sw_ptr : (K + 1,) int64; sw_i, sw_j : int64, sw_w : float
+        The listed graphs' pairs, graph k at ``sw_ptr[k] .. sw_ptr[k + 1]``.
+    sw_until : (K,) int64
+        Cumulative dwell steps: graph k is active for cycle phases ``< sw_until[k]``.
+    cur : (1,) int64
+        The active graph (switching).
+    fl_up, fl_new : (M,) bool
+        Link states of the base graph's pairs ``(sw_i, sw_j)`` (failing links; K = 1), and scratch.
+    p_down, p_up : float
+        Per-step probabilities that an up link fails and that a down link recovers.
+    seed : uint64
+    m2_base : float
+        ``beta_1 + beta_2``: eq. ``der``'s ``m_i^2 = m2_base + 2 d_i``.
+    hs : (N,) int64; hs_pending : (1,) int64
+        Agents owed a handshake broadcast at this step.
+    lg_s, lg_i, lg_j : (G,) int64; lg_w : (G,) float; lg_n : (1,) int64
+        The log of link changes: at step ``lg_s`` pair ``(lg_i, lg_j)`` got weight ``lg_w`` (0: down).
+    counts : (3,) int64
+        Steps at which the edge set changed, handshake broadcasts, updates evaluated.
+    """
+
+    kind: int
+    every: int
+    r2: float
+    drop2: float
+    pi: np.ndarray
+    pj: np.ndarray
+    pw: np.ndarray
+    npairs: np.ndarray
+    qi: np.ndarray
+    qj: np.ndarray
+    qw: np.ndarray
+    cell: np.ndarray
+    order: np.ndarray
+    stamp: np.ndarray
+    cstart: np.ndarray
+    sw_ptr: np.ndarray
+    sw_i: np.ndarray
+    sw_j: np.ndarray
+    sw_w: np.ndarray
+    sw_until: np.ndarray
+    cur: np.ndarray
+    fl_up: np.ndarray
+    fl_new: np.ndarray
+    p_down: float
+    p_up: float
+    seed: np.uint64
+    m2_base: float
+    hs: np.ndarray
+    hs_pending: np.ndarray
+    lg_s: np.ndarray
+    lg_i: np.ndarray
+    lg_j: np.ndarray
+    lg_w: np.ndarray
+    lg_n: np.ndarray
+    counts: np.ndarray
+
+
+def undirected_pairs(graph: Graph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A graph's undirected edges ``i < j`` in row-major order: ``(i, j, weights)``."""
+    e, w = graph.edges, graph.edge_weights
+    keep = e[:, 0] < e[:, 1]
+    return (np.ascontiguousarray(e[keep, 0], dtype=np.int64), np.ascontiguousarray(e[keep, 1], dtype=np.int64),
+            np.ascontiguousarray(w[keep], dtype=float))
+
+
+def _ints(n: int) -> np.ndarray:
+    return np.zeros(max(int(n), 1), dtype=np.int64)
+
+
+def _form(kind: int, N: int, pairs, *, cap: int | None = None, log_cap: int = 1024, **fields) -> TopologyForm:
+    """A form with the current edge set ``pairs`` and room for ``cap`` pairs (at least twice them)."""
+    i, j, w = pairs
+    cap = max(2 * i.size, 4 * N, 16) if cap is None else max(cap, i.size, 1)
+    pi, pj, pw = _ints(cap), _ints(cap), np.zeros(cap)
+    pi[:i.size], pj[:i.size], pw[:i.size] = i, j, w
+    one_i, one_f, one_b = _ints(1), np.zeros(1), np.zeros(1, dtype=np.bool_)
+    base = dict(kind=kind, every=1, r2=0.0, drop2=0.0, pi=pi, pj=pj, pw=pw,
+                npairs=np.array([i.size], dtype=np.int64), qi=_ints(cap), qj=_ints(cap), qw=np.zeros(cap),
+                cell=_ints(N), order=_ints(N), stamp=_ints(N), cstart=_ints(1), sw_ptr=np.zeros(2, dtype=np.int64),
+                sw_i=one_i, sw_j=one_i, sw_w=one_f, sw_until=_ints(1), cur=_ints(1), fl_up=one_b,
+                fl_new=one_b, p_down=0.0, p_up=0.0, seed=np.uint64(0), m2_base=0.0, hs=_ints(N),
+                hs_pending=_ints(1), lg_s=_ints(log_cap), lg_i=_ints(log_cap), lg_j=_ints(log_cap),
+                lg_w=np.zeros(log_cap), lg_n=_ints(1), counts=_ints(3))
+    base.update(fields)
+    return TopologyForm(**base)
+
+
+def fixed_topology(graph: Graph) -> TopologyForm:
+    """The form of a graph that does not change (the loop skips it; nothing is allocated per pair)."""
+    N = graph.n_agents
+    z = np.zeros(0, dtype=np.int64)
+    return _form(TOPO_FIXED, N, (z, z, np.zeros(0)), cap=1, log_cap=1)
+
+
+def grow(form: TopologyForm) -> TopologyForm:
+    """``form`` with twice the pair capacity and twice the log capacity (contents kept)."""
+    def twice(a):
+        return np.concatenate([a, np.zeros_like(a)])
+
+    return form._replace(pi=twice(form.pi), pj=twice(form.pj), pw=twice(form.pw), qi=twice(form.qi),
+                         qj=twice(form.qj), qw=twice(form.qw), lg_s=twice(form.lg_s), lg_i=twice(form.lg_i),
+                         lg_j=twice(form.lg_j), lg_w=twice(form.lg_w))
+
+
+class Topology:
+    """A communication graph that changes during a run (base class; see the module docstring).
+
+    Subclasses give the graph at t = 0 (:meth:`initial_graph`) and their compiled form
+    (:meth:`compiled_form`); the one loop applies the changes.
+    """
+
+    kind: int = TOPO_FIXED
+    #: Shown in reports.
+    name: str = "topology"
+
+    def initial_graph(self, positions_m: np.ndarray) -> Graph:
+        """The graph at t = 0, from the robots' physical positions (N, 2) in metres."""
+        raise NotImplementedError
+
+    def compiled_form(self, graph0: Graph, dt_s: float, m2_base: float) -> TopologyForm:
+        """The loop's form, starting from ``graph0`` (:meth:`initial_graph`) with step ``dt_s`` (s)
+        and eq. ``der``'s ``beta_1 + beta_2`` = ``m2_base``."""
+        raise NotImplementedError
+
+    def params(self) -> dict:
+        """The settings, for ``summary.json`` / ``meta``."""
+        return {"kind": self.name}
+
+
+class Proximity(Topology):
+    """Robots linked by radio range: ``a_ij = 1`` within ``radius_m`` (metres, physical positions).
+
+    Parameters
+    ----------
+    n_agents : int
+    radius_m : float
+        A link forms at distance ``<= radius_m`` (m), > 0.
+    drop_radius_m : float, optional
+        An existing link breaks at distance ``> drop_radius_m`` (m); default ``radius_m`` (no
+        hysteresis). Must be ``>= radius_m``.
+    update_every : int
+        Re-evaluate the edge set every this many steps (>= 1).
+    """
+
+    kind = TOPO_PROXIMITY
+    name = "proximity"
+
+    def __init__(self, n_agents: int, radius_m: float, drop_radius_m: float | None = None, update_every: int = 1):
+        self.n_agents = check_int("n_agents", n_agents, 2)
+        self.radius_m = check_positive("radius_m", radius_m)
+        self.drop_radius_m = self.radius_m if drop_radius_m is None else check_positive("drop_radius_m",
+                                                                                         drop_radius_m)
+        if not math.isfinite(self.radius_m) or not math.isfinite(self.drop_radius_m):
+            raise ParameterError("radius_m", "a finite distance in metres", self.radius_m)
+        if self.drop_radius_m < self.radius_m:
+            raise ParameterError("drop_radius_m", f">= radius_m = {self.radius_m:g}", drop_radius_m)
+        self.update_every = check_int("update_every", update_every, 1)
+
+    def initial_graph(self, positions_m):
+        P = _planar(positions_m, self.n_agents)
+        i, j = np.triu_indices(self.n_agents, 1)
+        d2 = (P[i, 0] - P[j, 0]) ** 2 + (P[i, 1] - P[j, 1]) ** 2
+        keep = d2 <= self.radius_m * self.radius_m
+        return from_edges(self.n_agents, np.stack([i[keep], j[keep]], axis=1), f"proximity({self.radius_m:g} m)",
+                          connected=False)
+
+    def compiled_form(self, graph0, dt_s, m2_base):
+        N = self.n_agents
+        return _form(TOPO_PROXIMITY, N, undirected_pairs(graph0), every=self.update_every,
+                     r2=self.radius_m ** 2, drop2=self.drop_radius_m ** 2, cstart=_ints(2 * N + 17),
+                     m2_base=float(m2_base))
+
+    def params(self):
+        return {"kind": self.name, "radius_m": self.radius_m, "drop_radius_m": self.drop_radius_m,
+                "update_every": self.update_every}
+
+
+class Switching(Topology):
+    """A cycled schedule of graphs: ``graphs[k]`` for ``dwell_s[k]`` seconds each, from ``graphs[0]``.
+
+    Parameters
+    ----------
+    graphs : sequence of Graph
+        Undirected graphs on the same agents (each may be disconnected: build them with
+        ``connected=False``).
+    dwell_s : sequence of float
+        Dwell time of each graph (s), > 0; rounded to whole steps (at least one).
+    """
+
+    kind = TOPO_SWITCHING
+    name = "switching"
+
+    def __init__(self, graphs, dwell_s):
+        self.graphs = list(graphs)
+        if not self.graphs:
+            raise ParameterError("graphs", "a non-empty list of graphs", graphs)
+        self.dwell_s = [check_positive(f"dwell_s[{k}]", d) for k, d in enumerate(dwell_s)]
+        if len(self.dwell_s) != len(self.graphs):
+            raise ParameterError("dwell_s", f"one dwell time per graph ({len(self.graphs)})", len(self.dwell_s))
+        N = self.graphs[0].n_agents
+        for k, g in enumerate(self.graphs):
+            if not isinstance(g, Graph) or g.directed or g.n_agents != N:
+                raise ParameterError(f"graphs[{k}]", f"an undirected Graph on {N} agents", g)
+        self.n_agents = N
+
+    def dwell_steps(self, dt_s: float) -> np.ndarray:
+        """Dwell of each graph in steps, ``max(1, round(T_k / dt))``."""
+        return np.array([max(1, int(round(d / dt_s))) for d in self.dwell_s], dtype=np.int64)
+
+    def initial_graph(self, positions_m):
+        return self.graphs[0]
+
+    def compiled_form(self, graph0, dt_s, m2_base):
+        parts = [undirected_pairs(g) for g in self.graphs]
+        ptr = np.concatenate([[0], np.cumsum([p[0].size for p in parts])]).astype(np.int64)
+        return _form(TOPO_SWITCHING, self.n_agents, parts[0],
+                     cap=max(2 * max(p[0].size for p in parts), 16), sw_ptr=ptr,
+                     sw_i=np.concatenate([p[0] for p in parts]), sw_j=np.concatenate([p[1] for p in parts]),
+                     sw_w=np.concatenate([p[2] for p in parts]), sw_until=np.cumsum(self.dwell_steps(dt_s)),
+                     m2_base=float(m2_base))
+
+    def params(self):
+        return {"kind": self.name, "graphs": [g.name for g in self.graphs], "dwell_s": self.dwell_s}
+
+
+class LinkFailure(Topology):
+    """Each link of ``base`` fails and recovers as a seeded two-state Markov chain (up at t = 0).
+
+    Parameters
+    ----------
+    base : Graph
+        The graph when every link is up (undirected).
+    mean_up_s, mean_down_s : float
+        Mean time (s) a link stays up, and down, > 0.
+    seed : int
+        Seed of the per-link draws.
+    """
+
+    kind = TOPO_FAILURE
+    name = "link_failure"
+
+    def __init__(self, base: Graph, mean_up_s: float, mean_down_s: float, seed: int = 0):
+        if not isinstance(base, Graph) or base.directed:
+            raise ParameterError("base", "an undirected Graph", base)
+        self.base, self.n_agents = base, base.n_agents
+        self.mean_up_s = check_positive("mean_up_s", mean_up_s)
+        self.mean_down_s = check_positive("mean_down_s", mean_down_s)
+        self.seed = check_int("seed", seed, 0)
+
+    def initial_graph(self, positions_m):
+        return self.base
+
+    def compiled_form(self, graph0, dt_s, m2_base):
+        i, j, w = undirected_pairs(self.base)
+        return _form(TOPO_FAILURE, self.n_agents, (i, j, w), sw_ptr=np.array([0, i.size], dtype=np.int64),
+                     sw_i=i, sw_j=j, sw_w=w, fl_up=np.ones(max(i.size, 1), dtype=np.bool_),
+                     fl_new=np.ones(max(i.size, 1), dtype=np.bool_),
+                     p_down=-math.expm1(-dt_s / self.mean_up_s), p_up=-math.expm1(-dt_s / self.mean_down_s),
+                     seed=np.uint64(self.seed), m2_base=float(m2_base))
+
+    def params(self):
+        return {"kind": self.name, "base": self.base.name, "mean_up_s": self.mean_up_s,
+                "mean_down_s": self.mean_down_s, "seed": self.seed}
+
+
+def _planar(P, N: int) -> np.ndarray:
+    P = np.asarray(P, dtype=float)
+    if P.ndim != 2 or P.shape[0] != N or P.shape[1] < 2:
+        raise ParameterError("positions_m", f"shape ({N}, 2) (planar positions in metres)", f"shape {P.shape}")
+    return P[:, :2]
+
+
+# ---- the proximity search (compiled) --------------------------------------------------------------
+@njit
+def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
+    """The proximity edge set of positions ``P`` (N, >= 2) (m) into ``form.qi/qj/qw``; its size, or -1
+    when it exceeds the capacity.
+
+    A pair ``i < j`` is kept when it is linked now (``linked_idx[linked_ptr[i]:linked_ptr[i + 1]]``
+    lists i's neighbours; the Laplacian's CSR, diagonal included, will do) and
+    ``d^2 <= drop2``, or formed when it is not and ``d^2 <= r2``. A cell list of cell size
+    ``sqrt(drop2)`` (coarsened to at most ``form.cstart.size - 1`` cells) finds the candidates:
+    O(N + pairs within the cell neighbourhoods).
+    """
+    N = P.shape[0]
+    cell_of, order, stamp, start = form.cell, form.order, form.stamp, form.cstart
+    lo_x, hi_x, lo_y, hi_y = P[0, 0], P[0, 0], P[0, 1], P[0, 1]
+    for i in range(N):
+        lo_x, hi_x = min(lo_x, P[i, 0]), max(hi_x, P[i, 0])
+        lo_y, hi_y = min(lo_y, P[i, 1]), max(hi_y, P[i, 1])
+    h = math.sqrt(drop2) * (1.0 + 1e-9) + 1e-300
+    ncap = start.size - 1
+    while ((hi_x - lo_x) / h + 1.0) * ((hi_y - lo_y) / h + 1.0) > ncap:
+        h *= 2.0
+    nx, ny = int((hi_x - lo_x) / h) + 1, int((hi_y - lo_y) / h) + 1
+    for c in range(nx * ny + 1):
+        start[c] = 0
+    for i in range(N):
+        c = int((P[i, 0] - lo_x) / h) * ny + int((P[i, 1] - lo_y) / h)
+        cell_of[i] = c
+        start[c + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    for i in range(N):  # counting sort; start[c] ends at the end of cell c, so shift back below
+        c = cell_of[i]
+        order[start[c]] = i
+        start[c] += 1
+    for c in range(nx * ny, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
+    m = 0
+    for i in range(N):
+        for p in range(linked_ptr[i], linked_ptr[i + 1]):
+            stamp[linked_idx[p]] = i + 1
+        first = m
+        cx, cy = cell_of[i] // ny, cell_of[i] % ny
+        for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+            for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+                c = gx * ny + gy
+                for q in range(start[c], start[c + 1]):
+                    j = order[q]
+                    if j <= i:
+                        continue
+                    dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
+                    d2 = dx * dx + dy * dy
+                    if d2 <= (drop2 if stamp[j] == i + 1 else r2):
+                        if m >= form.qi.size:
+                            return -1
+                        form.qi[m], form.qj[m], form.qw[m] = i, j, 1.0
+                        m += 1
+        for p in range(linked_ptr[i], linked_ptr[i + 1]):
+            stamp[linked_idx[p]] = 0
+        for a in range(first + 1, m):  # insertion sort of i's new neighbours
+            v, b = form.qj[a], a - 1
+            while b >= first and form.qj[b] > v:
+                form.qj[b + 1] = form.qj[b]
+                b -= 1
+            form.qj[b + 1] = v
+    return m
+
+
+# ---- what the theory does not cover: reports ------------------------------------------------------
+def _adjacency(N: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> sp.csr_array:
+    return sp.coo_array((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                        shape=(N, N)).tocsr()
+
+
+def n_components(N: int, i: np.ndarray, j: np.ndarray) -> int:
+    """Connected components of the undirected graph with edges ``(i, j)`` on N agents."""
+    return int(connected_components(_adjacency(N, i, j, np.ones(i.size)), directed=False)[0])
+
+
+def algebraic_connectivity(N: int, i: np.ndarray, j: np.ndarray, w: np.ndarray) -> float:
+    """``lambda_2(L)`` of the undirected graph with edges ``(i, j)`` and weights ``w``; exactly 0 when
+    it is disconnected (the spectra of :class:`~robots_nash.model.graphs.Graph`)."""
+    if N < 2 or n_components(N, i, j) > 1:
+        return 0.0
+    return float(Graph(_adjacency(N, i, j, w), name="snapshot").lambda2)
