@@ -798,12 +798,18 @@ def candidate_edges(s, topo, net, plant):
     return m if flips else -2
 
 
+@njit_inline
+def _before(i, j, k, m):
+    """``(i, j) < (k, m)`` lexicographically."""
+    return i < k or (i == k and j < m)
+
+
 @njit
 def count_changes(topo, m):
     """How many pairs differ between the current edge set and the candidate one (size ``m``)."""
     a, b, n_old, changes = 0, 0, topo.npairs[0], 0
     while a < n_old or b < m:
-        if b >= m or (a < n_old and (topo.pi[a] < topo.qi[b] or (topo.pi[a] == topo.qi[b] and topo.pj[a] < topo.qj[b]))):
+        if b >= m or (a < n_old and _before(topo.pi[a], topo.pj[a], topo.qi[b], topo.qj[b])):
             changes += 1
             a += 1
         elif a >= n_old or topo.pi[a] != topo.qi[b] or topo.pj[a] != topo.qj[b]:
@@ -822,7 +828,7 @@ def log_changes(s, topo, m):
     every link that formed for a handshake broadcast."""
     a, b, n_old, g = 0, 0, topo.npairs[0], topo.lg_n[0]
     while a < n_old or b < m:
-        if b >= m or (a < n_old and (topo.pi[a] < topo.qi[b] or (topo.pi[a] == topo.qi[b] and topo.pj[a] < topo.qj[b]))):
+        if b >= m or (a < n_old and _before(topo.pi[a], topo.pj[a], topo.qi[b], topo.qj[b])):
             topo.lg_s[g], topo.lg_i[g], topo.lg_j[g], topo.lg_w[g] = s, topo.pi[a], topo.pj[a], 0.0
             g += 1
             a += 1

@@ -225,7 +225,7 @@ class TopologyLog:
         for k in pick:
             _, _, i, j, w = segs[k]
             lam[k] = algebraic_connectivity(N, i, j, w)
-        return [(a, b, int(i.size), c, l) for (a, b, i, _, _), c, l in zip(segs, comps, lam)]
+        return [(a, b, int(i.size), c, lam_k) for (a, b, i, _, _), c, lam_k in zip(segs, comps, lam)]
 
     def series(self, times_s: np.ndarray) -> dict[str, np.ndarray]:
         """``n_edges``, ``components`` and ``lambda2`` at ``times_s`` (s): each value of the segment
