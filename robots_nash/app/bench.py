@@ -29,12 +29,13 @@ from ..model import graphs
 from ..model.communication import DynamicEvent
 from ..model.games import CoverageGame
 from ..model.network import Faults
+from ..model.topology import Proximity
 from ..sim.plant import IdealPlant
 from ..sim.simulation import simulate
 
-__all__ = ["DT", "FAULTS_MAX_AGENTS", "LoopRow", "MEASURE_ORDER", "MEASURE_S", "RATES", "RATIOS", "REPEATS",
-           "TARGETS", "coverage_game", "fit_exponent", "loop_row", "make_graph", "ratio_flag", "run_bench",
-           "to_markdown"]
+__all__ = ["DT", "FAULTS_MAX_AGENTS", "LoopRow", "MEASURE_ORDER", "MEASURE_S", "PROXIMITY_RADIUS_M", "RATES",
+           "RATIOS", "REPEATS", "TARGETS", "coverage_game", "fit_exponent", "loop_row", "make_graph", "proximity_row",
+           "ratio_flag", "run_bench", "to_markdown"]
 
 DT = 0.01
 REPEATS = 5
@@ -274,6 +275,66 @@ def loop_row(n: int, graph_kind: str, steps: int | None = None, repeats: int = R
     return LoopRow.from_samples(n, graph_kind, samples, sub, s)
 
 
+#: The bench's radio range (m): mean degree about 4-5 at t = 0 in :func:`coverage_game`'s box (density 1/4 per m^2).
+PROXIMITY_RADIUS_M = 2.5
+
+
+def proximity_row(n: int, steps: int | None = None, repeats: int = REPEATS, measure_s: float = MEASURE_S) -> dict:
+    """The full loop on a proximity graph (radius :data:`PROXIMITY_RADIUS_M`, break at 1.1 x) against
+    the same loop on that graph's t = 0 edge set held fixed, interleaved as :func:`loop_row`.
+
+    The robots start near their targets (0.5 m normal noise) with true estimates, so that both
+    graphs start alike; the proximity graph then follows the robots. Also reported: the edges at
+    t = 0, at most and at the end, changes per simulated second, broadcasts of both runs and the
+    handshakes (of one run of the calibrated length), since the loop's cost per broadcast grows
+    with the edges.
+    """
+    from ..physics.mujoco_plant import MuJoCoPlant
+
+    game = coverage_game(n)
+    x0 = game.targets + np.random.default_rng(9).normal(0.0, 0.5, game.targets.shape)
+    topo = Proximity(n, PROXIMITY_RADIUS_M, 1.1 * PROXIMITY_RADIUS_M)
+    plant = MuJoCoPlant.build(n, 2, timestep_s=DT, targets=game.targets)
+    plant.reset(x0, np.zeros((n, 2)))
+    G0 = topo.initial_graph(np.asarray(plant.compiled_form(DT).P))
+    G0.summary()
+    last = {}
+
+    def loop(graph, key):
+        def f(k):
+            last[key] = simulate(game, graph, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT,
+                                 plant=plant, raise_on_divergence=False, estimate_frames=max(2, k // 100), x0=x0,
+                                 estimates0="true")
+        return f
+
+    fns = {"fixed_loop": loop(G0, "fixed"), "proximity_loop": loop(topo, "proximity")}
+    if steps is None:
+        s = {k: _calibrate(f, 20, measure_s) for k, f in fns.items()}
+    else:
+        s = {k: steps for k in fns}
+        for f in fns.values():
+            f(max(1, steps // 10))
+    samples: dict[str, list[float]] = {k: [] for k in fns}
+    order = list(fns)
+    for i in range(repeats):
+        for k in (order if i % 2 == 0 else order[::-1]):
+            samples[k].append(_rate(fns[k], s[k]))
+    k_end = s["proximity_loop"]
+    fns["proximity_loop"](k_end)
+    fns["fixed_loop"](k_end)
+    log = last["proximity"].topology
+    sizes = [seg[2].size for seg in log.segments()]
+    ratio = [b / a for a, b in zip(samples["fixed_loop"], samples["proximity_loop"])]
+    return {"n_agents": n, "radius_m": PROXIMITY_RADIUS_M, "edges_t0": sizes[0], "edges_max": max(sizes),
+            "edges_end": sizes[-1], "changes_per_s": log.graph_changes / (k_end * DT),
+            "broadcasts_fixed": int(last["fixed"].events.agents.size),
+            "broadcasts_proximity": int(last["proximity"].events.agents.size), "handshakes": log.handshakes,
+            "steps": s, "repeats": repeats, **{k: _median(v) for k, v in samples.items()},
+            **{k + "_range": [min(v), max(v)] for k, v in samples.items()},
+            "cost_vs_fixed": 1.0 / _median(ratio), "cost_vs_fixed_range": [1.0 / max(ratio), 1.0 / min(ratio)],
+            "samples": samples}
+
+
 def fit_exponent(rows: list[LoopRow], graph_kind: str) -> float:
     """Slope of log(seconds per full-loop step) against log(N^2 n)."""
     r = [x for x in rows if x.graph == graph_kind]
@@ -292,8 +353,10 @@ def _load() -> list[float]:
 
 
 def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bool = False,
-              render: bool = True, repeats: int | None = None, measure_s: float = MEASURE_S) -> dict:
-    """Measure everything; ``quick`` uses tiny fixed step counts and 3 repeats (for the test suite)."""
+              render: bool = True, repeats: int | None = None, measure_s: float = MEASURE_S,
+              proximity: tuple = ()) -> dict:
+    """Measure everything; ``quick`` uses tiny fixed step counts and 3 repeats (for the test suite).
+    ``proximity``: robot counts of :func:`proximity_row` rows (a changing graph against a fixed one)."""
     t_start = time.perf_counter()
     load_start = _load()
     reps = repeats or (3 if quick else REPEATS)
@@ -305,6 +368,8 @@ def run_bench(sizes=(5, 20, 100, 500), graph_kinds=("ring", "random"), quick: bo
            "load_average": {"start": load_start},
            "loop": [r.to_json() for r in rows],
            "exponent": {k: fit_exponent(rows, k) for k in graph_kinds}}
+    if proximity:
+        out["proximity"] = [proximity_row(n, 20 if quick else None, reps, measure_s) for n in proximity]
     if render:
         try:
             from ..render.video import benchmark_render
@@ -387,6 +452,21 @@ def to_markdown(res: dict) -> str:
               "controller rate (timestep 2 ms, control every 10 ms), in physics steps/s.",
               "", "Per-step cost of the full loop ~ (N^2 n)^p (medians): " +
               ", ".join(f"p = {v:.2f} ({k})" for k, v in res["exponent"].items())]
+    if res.get("proximity"):
+        lines += ["", "| N | proximity edges: t = 0 / max / end | changes / s | broadcasts: fixed / proximity "
+                  "(handshakes) | full loop, fixed t = 0 graph /s | full loop, proximity /s | proximity cost / fixed |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in res["proximity"]:
+            lo, hi = r["cost_vs_fixed_range"]
+            lines.append(f"| {r['n_agents']} | {r['edges_t0']} / {r['edges_max']} / {r['edges_end']} | "
+                         f"{r['changes_per_s']:.1f} | {r['broadcasts_fixed']} / {r['broadcasts_proximity']} "
+                         f"({r['handshakes']}) | {_rate_cell(r, 'fixed_loop')} | {_rate_cell(r, 'proximity_loop')} | "
+                         f"{r['cost_vs_fixed']:.2f}x ({lo:.2f}–{hi:.2f}x) |")
+        lines += ["", f"Proximity: radius {PROXIMITY_RADIUS_M:g} m (links break beyond 1.1 x), the bench's coverage "
+                  "game on MuJoCo, robots starting near their targets with true estimates, the graph updated every "
+                  "step (cell list); the reference is the same run on the t = 0 edge set held fixed. The cost "
+                  "includes what the changing graph does to the algorithm: more edges (the cost of a broadcast "
+                  "grows with them), more event-triggered broadcasts and the handshakes. Target: <= 1.3x at N = 100."]
     rend = res.get("render")
     if isinstance(rend, list):
         lines += ["", "| frame | layout | bare renderer fps | export fps (all overlays + h264) | export / bare |",

@@ -463,7 +463,8 @@ def cmd_bench(args) -> int:
     from . import bench
     sizes = _int_list("--sizes", args.sizes, BENCH_SIZES) or ([5, 20] if args.quick else [5, 20, 100, 500])
     out = _out_path(args.out, Path("runs") / "bench")
-    res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render)
+    prox = _int_list("--proximity", args.proximity, BENCH_SIZES) if args.proximity else []
+    res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render, proximity=tuple(prox))
     from .outputs import output_batch
     with output_batch(out) as batch:
         batch.write_text("bench.md", bench.to_markdown(res) + "\n")
@@ -577,6 +578,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--sizes", metavar="N1,N2", help=f"robot counts in {BENCH_SIZES[0]}..{BENCH_SIZES[1]} "
                    "(default 5,20,100,500)")
     q.add_argument("--no-render", action="store_true", help="skip the rendering benchmark")
+    q.add_argument("--proximity", metavar="N1,N2", help="also time a proximity (radio range) graph against the "
+                   "fixed t = 0 graph at these robot counts")
     q.add_argument("--out", metavar="DIR", help="output directory (default runs/bench)")
     q.set_defaults(func=cmd_bench)
     q = sub.add_parser("watch", help="watch the scenario live in MuJoCo's viewer (needs a display)",

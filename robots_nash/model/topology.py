@@ -86,10 +86,15 @@ class TopologyForm(NamedTuple):
         ``beta_1 + beta_2``: eq. ``der``'s ``m_i^2 = m2_base + 2 d_i``.
     hs : (N,) int64; hs_pending : (1,) int64
         Agents owed a handshake broadcast at this step.
+    stale : (N,) int64; stale_pending : (1,) int64
+        Lazy rows whose drift the change altered, re-anchored after this step's broadcasts (which
+        re-anchor many of them anyway).
     lg_s, lg_i, lg_j : (G,) int64; lg_w : (G,) float; lg_n : (1,) int64
         The log of link changes: at step ``lg_s`` pair ``(lg_i, lg_j)`` got weight ``lg_w`` (0: down).
     counts : (3,) int64
         Steps at which the edge set changed, handshake broadcasts, updates evaluated.
+    oi, oj : (2 cap,) int64; osq : (2 cap,) float
+        Scratch: the directed edges and edge terms before a change (carried over to the new layout).
     """
 
     kind: int
@@ -121,12 +126,17 @@ class TopologyForm(NamedTuple):
     m2_base: float
     hs: np.ndarray
     hs_pending: np.ndarray
+    stale: np.ndarray
+    stale_pending: np.ndarray
     lg_s: np.ndarray
     lg_i: np.ndarray
     lg_j: np.ndarray
     lg_w: np.ndarray
     lg_n: np.ndarray
     counts: np.ndarray
+    oi: np.ndarray
+    oj: np.ndarray
+    osq: np.ndarray
 
 
 def undirected_pairs(graph: Graph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -153,8 +163,9 @@ def _form(kind: int, N: int, pairs, *, cap: int | None = None, log_cap: int = 10
                 cell=_ints(N), order=_ints(N), stamp=_ints(N), cstart=_ints(1), sw_ptr=np.zeros(2, dtype=np.int64),
                 sw_i=one_i, sw_j=one_i, sw_w=one_f, sw_until=_ints(1), cur=_ints(1), fl_up=one_b,
                 fl_new=one_b, p_down=0.0, p_up=0.0, seed=np.uint64(0), m2_base=0.0, hs=_ints(N),
-                hs_pending=_ints(1), lg_s=_ints(log_cap), lg_i=_ints(log_cap), lg_j=_ints(log_cap),
-                lg_w=np.zeros(log_cap), lg_n=_ints(1), counts=_ints(3))
+                hs_pending=_ints(1), stale=_ints(N), stale_pending=_ints(1), lg_s=_ints(log_cap), lg_i=_ints(log_cap), lg_j=_ints(log_cap),
+                lg_w=np.zeros(log_cap), lg_n=_ints(1), counts=_ints(3), oi=_ints(2 * cap + 1),
+                oj=_ints(2 * cap + 1), osq=np.zeros(2 * cap + 1))
     base.update(fields)
     return TopologyForm(**base)
 
@@ -173,7 +184,8 @@ def grow(form: TopologyForm) -> TopologyForm:
 
     return form._replace(pi=twice(form.pi), pj=twice(form.pj), pw=twice(form.pw), qi=twice(form.qi),
                          qj=twice(form.qj), qw=twice(form.qw), lg_s=twice(form.lg_s), lg_i=twice(form.lg_i),
-                         lg_j=twice(form.lg_j), lg_w=twice(form.lg_w))
+                         lg_j=twice(form.lg_j), lg_w=twice(form.lg_w), oi=twice(form.oi), oj=twice(form.oj),
+                         osq=twice(form.osq))
 
 
 class Topology:

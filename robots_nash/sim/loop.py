@@ -132,6 +132,8 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
             if nw > 0:
                 _broadcast(s, nw, par, game, net, store, work)
                 ph.log_events(s, nw, par, rec, work, ctr)
+            if topo.stale_pending[0]:
+                ph.rebase_stale(s, par, store, net, game, topo, work, nw)
             if not ph.check_and_record(s, par, store, rec, work, ctr):
                 ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED
                 return DIVERGED

@@ -908,8 +908,11 @@ def update_topology(s, par, topo, net, plant, scheme, store, game, work):
     """Apply this step's edge set: 0 unchanged, 1 changed, -1 capacity short (nothing changed).
 
     On a change: log it, rebuild the graph arrays (:func:`set_edges`), set eq. ``der``'s
-    ``m_i^2 = beta_1 + beta_2 + 2 d_i(s)``, recompute the consensus terms, the edge terms and the
-    disagreement over the current neighbours, and re-anchor every lazy row (its drift changed).
+    ``m_i^2 = beta_1 + beta_2 + 2 d_i(s)``, bring the consensus terms, the edge terms and the
+    disagreement to the current neighbours, and mark the lazy rows whose drift changed (re-anchored by
+    :func:`rebase_stale` after this step's broadcasts: the estimates' values at s do not depend on it). Few
+    changes in a large network (N >= ``par.incremental_min``; not for a switching schedule, whose
+    weights may change) update the touched terms only; otherwise everything is recomputed.
     """
     m = candidate_edges(s, topo, net, plant)
     if m == -1:
@@ -924,8 +927,12 @@ def update_topology(s, par, topo, net, plant, scheme, store, game, work):
     if changes == 0:
         _commit_chain(topo)
         return 0
+    g0 = topo.lg_n[0]
     log_changes(s, topo, m)
     _commit_chain(topo)
+    few = net.degree.size >= par.incremental_min and topo.kind != TOPO_SWITCHING
+    if few:  # O(changes W + E): the touched consensus terms, the old edge terms kept
+        _consensus_deltas(topo, net, work.mark, g0)
     for p in range(m):
         topo.pi[p], topo.pj[p], topo.pw[p] = topo.qi[p], topo.qj[p], topo.qw[p]
     topo.npairs[0] = m
@@ -940,12 +947,69 @@ def update_topology(s, par, topo, net, plant, scheme, store, game, work):
     if scheme.kind == SCHEME_EVENT or scheme.kind == SCHEME_STATIC:
         for i in range(net.degree.size):
             scheme.m2[i] = topo.m2_base + 2.0 * net.degree[i]
-    consensus_full(net)
-    edge_terms(net, work.emark, True)
+    if few:
+        _carry_edge_terms(topo, net)
+    else:
+        consensus_full(net)
+        edge_terms(net, work.emark, True)
+        work.mark[:] = 1
     disagreement(net)
-    work.mark[:] = 1
-    rebase_marked(s, par, store, net, game, work.mark)
+    if par.lazy:  # re-anchored after this step's broadcasts (rebase_stale): the values at s do not move
+        for i in range(work.mark.size):
+            topo.stale[i] = work.mark[i]
+        topo.stale_pending[0] = 1
     return 1
+
+
+@njit
+def rebase_stale(s, par, store, net, game, topo, work, nw):
+    """Re-anchor the lazy rows a change of the graph left with an old drift, except those this
+    step's ``nw`` broadcasts re-anchored already (``work.mark``)."""
+    for i in range(topo.stale.size):
+        if topo.stale[i] and not (nw > 0 and work.mark[i]):
+            lazy_rebase(i, s, par, store, net, game)
+        topo.stale[i] = 0
+    topo.stale_pending[0] = 0
+
+
+@njit
+def _consensus_deltas(topo, net, mark, g0):
+    """Before the graph arrays change: ``C_a += dw (xh^a - xh^b)``, ``C_b -= dw (xh^a - xh^b)`` for
+    every logged change ``(a, b)`` from ``g0`` on (``dw`` = new weight - old), marking a and b;
+    and keep the old directed edges with their edge terms in ``topo.oi/oj/osq``."""
+    Xh, C = net.Xh, net.C
+    mark[:] = 0
+    for g in range(g0, topo.lg_n[0]):
+        a, b = topo.lg_i[g], topo.lg_j[g]
+        old = 0.0
+        for q in range(net.indptr[a], net.indptr[a + 1]):
+            if net.indices[q] == b:
+                old = -net.ldata[q]
+        dw = topo.lg_w[g] - old
+        for c in range(Xh.shape[1]):
+            d = dw * (Xh[a, c] - Xh[b, c])
+            C[a, c] += d
+            C[b, c] -= d
+        mark[a] = 1
+        mark[b] = 1
+    for e in range(net.ne[0]):
+        topo.oi[e], topo.oj[e], topo.osq[e] = net.ei[e], net.ej[e], net.edge_sq[e]
+    topo.oi[net.ne[0]] = -1  # sentinel
+
+
+@njit
+def _carry_edge_terms(topo, net):
+    """After the graph arrays changed: each edge term kept from before where its edge was there
+    (both lists are sorted row-major), computed for the edges that formed."""
+    q = 0
+    for e in range(net.ne[0]):
+        i, j = net.ei[e], net.ej[e]
+        while topo.oi[q] >= 0 and _before(topo.oi[q], topo.oj[q], i, j):
+            q += 1
+        if topo.oi[q] == i and topo.oj[q] == j:
+            net.edge_sq[e] = topo.osq[q]
+        else:
+            net.edge_sq[e] = row_sqdist(net.Xh, i, net.Xh, j)
 
 
 @njit_inline
