@@ -163,7 +163,8 @@ def _form(kind: int, N: int, pairs, *, cap: int | None = None, log_cap: int = 10
                 cell=_ints(N), order=_ints(N), stamp=_ints(N), cstart=_ints(1), sw_ptr=np.zeros(2, dtype=np.int64),
                 sw_i=one_i, sw_j=one_i, sw_w=one_f, sw_until=_ints(1), cur=_ints(1), fl_up=one_b,
                 fl_new=one_b, p_down=0.0, p_up=0.0, seed=np.uint64(0), m2_base=0.0, hs=_ints(N),
-                hs_pending=_ints(1), stale=_ints(N), stale_pending=_ints(1), lg_s=_ints(log_cap), lg_i=_ints(log_cap), lg_j=_ints(log_cap),
+                hs_pending=_ints(1), stale=_ints(N), stale_pending=_ints(1), lg_s=_ints(log_cap),
+                lg_i=_ints(log_cap), lg_j=_ints(log_cap),
                 lg_w=np.zeros(log_cap), lg_n=_ints(1), counts=_ints(3), oi=_ints(2 * cap + 1),
                 oj=_ints(2 * cap + 1), osq=np.zeros(2 * cap + 1))
     base.update(fields)
