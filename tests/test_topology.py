@@ -261,3 +261,27 @@ def test_bad_topologies_are_refused_with_the_field_named():
     with pytest.raises(ParameterError, match="faults"):
         Simulation(coverage(4, 1), Proximity(4, 1.0), k=4.0, alpha=5.0, scheme=make_scheme("event"),
                    duration_s=1.0, dt_s=DT, faults=Faults(loss=0.1))
+
+
+def test_proximity_measures_metres_on_the_mujoco_plant():
+    """Scale 2 m per strategy unit: links follow the robots' qpos distances in metres (<= 2.0 m here,
+    i.e. 1 strategy unit), replayed independently from the recorded strategies."""
+    from robots_nash.physics.mujoco_plant import MuJoCoPlant
+
+    N = 8
+    game = coverage(N, 1)
+    plant = MuJoCoPlant.build(N, 2, timestep_s=DT, targets=game.targets, scale=2.0, offset=(0.5, -0.25))
+    sim, rec = run(game, Proximity(N, 2.0, 2.4), T=2.0, plant=plant)
+    P = rec.positions * 2.0 + np.array([0.5, -0.25])
+    linked = set()
+    for s, x in enumerate(P):
+        now = set()
+        for i in range(N):
+            for j in range(i + 1, N):
+                d2 = ((x[i] - x[j]) ** 2).sum()
+                if d2 <= (2.4 ** 2 if (i, j) in linked and s > 0 else 2.0 ** 2):
+                    now.add((i, j))
+        linked = now
+        if s % 10 == 0:
+            assert {tuple(e) for e in rec.topology.edges_at(s * DT).tolist()} == now
+    assert rec.topology.graph_changes > 0
