@@ -62,6 +62,8 @@ class Net(NamedTuple):
     indptr, indices, ldata : CSR of the Laplacian L (N, N)
     colptr, colrows, colvals : CSC of L: the rows a broadcast of agent j touches
     ei, ej, aij : (E,) directed edges ``(i, j)`` with ``a_ij > 0`` (i receives from j), weights
+    rev : (E,) int64
+        The reverse edge ``(j, i)`` of each edge, or -1 (``||xh^i - xh^j||^2`` is computed once per pair)
     ne : (1,) int64
         The number E of edges in use: a graph that changes keeps arrays of a larger capacity
         (:func:`robots_nash.sim.phases.set_edges`); loops over edges stop at ``ne[0]``
@@ -92,6 +94,7 @@ class Net(NamedTuple):
     ei: np.ndarray
     ej: np.ndarray
     aij: np.ndarray
+    rev: np.ndarray
     ne: np.ndarray
     inc_ptr: np.ndarray
     inc_edges: np.ndarray

@@ -150,11 +150,17 @@ def reset_network(net):
 @njit
 def edge_terms(net, emark, every):
     """``edge_sq[e] = ||xh^i - xh^j||^2`` (perfect network) for every edge (``every``), or for
-    those with ``emark[e] != 0``."""
-    Xh, ei, ej, edge_sq = net.Xh, net.ei, net.ej, net.edge_sq
+    those with ``emark[e] != 0``; once per pair: an edge whose reverse came first copies it
+    (``(a - b)^2 = (b - a)^2`` exactly; a marked edge's reverse is marked too, both touch the
+    same broadcaster)."""
+    Xh, ei, ej, edge_sq, rev = net.Xh, net.ei, net.ej, net.edge_sq, net.rev
     for e in range(net.ne[0]):
         if every or emark[e]:
-            edge_sq[e] = row_sqdist(Xh, ei[e], Xh, ej[e])
+            r = rev[e]
+            if 0 <= r < e:
+                edge_sq[e] = edge_sq[r]
+            else:
+                edge_sq[e] = row_sqdist(Xh, ei[e], Xh, ej[e])
 
 
 # ---- estimate stores -----------------------------------------------------------------------------
@@ -885,6 +891,14 @@ def set_edges(topo, net):
                 e += 1
         net.ldata[low[r]] = net.degree[r]
     net.ne[0] = e
+    for r in range(N):  # reverse edges: row c's lower neighbours come in ascending r
+        low[r] = net.indptr[r] - r
+    for q in range(e):
+        i, j = net.ei[q], net.ej[q]
+        if j > i:
+            net.rev[q] = low[j]
+            net.rev[low[j]] = q
+            low[j] += 1
     for q in range(net.indptr[N]):
         net.colrows[q], net.colvals[q] = net.indices[q], net.ldata[q]
     for r in range(N + 1):

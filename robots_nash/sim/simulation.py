@@ -285,7 +285,8 @@ def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults |
     net = Net(indptr=_ints(Lr.indptr), indices=_pad(_ints(Lr.indices), cap + N), ldata=_pad(_floats(Lr.data), cap + N),
               colptr=_ints(rule.col_ptr), colrows=_pad(_ints(rule.col_rows), cap + N),
               colvals=_pad(_floats(rule.col_vals), cap + N), ei=_pad(ei, cap), ej=_pad(ej, cap),
-              aij=_pad(_floats(graph.edge_weights), cap), ne=np.array([E], dtype=np.int64),
+              aij=_pad(_floats(graph.edge_weights), cap), rev=_pad(_reverse_edges(ei, ej, N), cap),
+              ne=np.array([E], dtype=np.int64),
               inc_ptr=_ints(np.searchsorted(inc[order], np.arange(N + 1))),
               inc_edges=_pad(_ints(np.concatenate([np.arange(E)] * 2)[order]), 2 * cap),
               out_ptr=_ints(np.searchsorted(ej[out], np.arange(N + 1))), out_edges=_pad(_ints(out), cap),
@@ -302,12 +303,21 @@ def build_net(rule: StrategyRule, graph: Graph, X0: np.ndarray, faults: Faults |
     return net
 
 
+def _reverse_edges(ei: np.ndarray, ej: np.ndarray, N: int) -> np.ndarray:
+    """Index of edge ``(j, i)`` for each edge ``(i, j)`` (row-major sorted), -1 where there is none."""
+    key = ei * N + ej
+    pos = np.searchsorted(key, ej * N + ei)
+    pos = np.minimum(pos, max(key.size - 1, 0))
+    found = key.size > 0 and key[pos] == ej * N + ei
+    return np.where(found, pos, -1).astype(np.int64) if key.size else np.zeros(0, dtype=np.int64)
+
+
 def grow_edges(net: Net, cap: int) -> Net:
     """``net`` with room for ``cap`` directed edges (a changing graph; the contents are kept)."""
     N = net.degree.size
     return net._replace(indices=_pad(net.indices, cap + N), ldata=_pad(net.ldata, cap + N),
                         colrows=_pad(net.colrows, cap + N), colvals=_pad(net.colvals, cap + N),
-                        ei=_pad(net.ei, cap), ej=_pad(net.ej, cap), aij=_pad(net.aij, cap),
+                        ei=_pad(net.ei, cap), ej=_pad(net.ej, cap), aij=_pad(net.aij, cap), rev=_pad(net.rev, cap),
                         inc_edges=_pad(net.inc_edges, 2 * cap), out_edges=_pad(net.out_edges, cap),
                         edge_sq=_pad(net.edge_sq, cap))
 
