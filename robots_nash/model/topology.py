@@ -39,6 +39,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, check_int, check_positive
 from .compiled import njit
@@ -245,8 +246,9 @@ class Proximity(Topology):
 
     def initial_graph(self, positions_m):
         P = _planar(positions_m, self.n_agents)
-        i, j = np.triu_indices(self.n_agents, 1)
-        d2 = (P[i, 0] - P[j, 0]) ** 2 + (P[i, 1] - P[j, 1]) ** 2
+        pairs = cKDTree(P).query_pairs(self.radius_m * (1.0 + 1e-9) + 1e-300, output_type="ndarray")
+        i, j = np.sort(pairs, axis=1).T if pairs.size else (np.zeros(0, dtype=np.int64),) * 2
+        d2 = (P[i, 0] - P[j, 0]) ** 2 + (P[i, 1] - P[j, 1]) ** 2  # the loop's test, exactly
         keep = d2 <= self.radius_m * self.radius_m
         return from_edges(self.n_agents, np.stack([i[keep], j[keep]], axis=1), f"proximity({self.radius_m:g} m)",
                           connected=False)

@@ -184,26 +184,27 @@ def lazy_rebase(i, s, par, store, net, game):
     B, D, n = store_B, store_D, store_SB.shape[1]
     N = B.shape[0]
     m = float(s - store_s0[i])
+    Bi, Di, Ci, Xi, SBi, SDi = B[i], D[i], net_C[i], net_Xh[i], store_SB[i], store_SD[i]  # O(W) work per view
     BB = BD = DD = P = Q = 0.0
     for a in range(n):
-        store_SB[i, a] = 0.0
-        store_SD[i, a] = 0.0
+        SBi[a] = 0.0
+        SDi[a] = 0.0
     for j in range(N):
         base = j * n
         if j == i:
             for a in range(n):
-                B[i, base + a] = 0.0
-                D[i, base + a] = 0.0
+                Bi[base + a] = 0.0
+                Di[base + a] = 0.0
             continue
         for a in range(n):
             c = base + a
-            b = B[i, c] + m * D[i, c]
-            d = par_gain * net_C[i, c]
-            e = net_Xh[i, c] - b
-            B[i, c] = b
-            D[i, c] = d
-            store_SB[i, a] += b
-            store_SD[i, a] += d
+            b = Bi[c] + m * Di[c]
+            d = par_gain * Ci[c]
+            e = Xi[c] - b
+            Bi[c] = b
+            Di[c] = d
+            SBi[a] += b
+            SDi[a] += d
             BB += b * b
             BD += b * d
             DD += d * d
