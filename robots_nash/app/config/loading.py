@@ -25,19 +25,23 @@ from .schema import (
     MIN_WEIGHT,
     RECORD_BUDGET_BYTES,
     SECTIONS,
+    SWITCHING_KINDS,
     CournotConfig,
     CoverageConfig,
     ExplicitGraph,
     GridGraph,
+    LinkFailureConfig,
+    ProximityGraph,
     Scenario,
     ScenarioError,
     SimulationConfig,
+    SwitchingGraph,
     _BuiltGraph,
 )
 
-__all__ = ["apply_overrides", "cross_check", "describe_value", "edges_estimate", "game_size", "graph_size",
-           "load_scenario", "memory_problems", "overridden_paths", "parse_override", "read_toml", "recorded_bytes",
-           "strategy_dim", "tag_overrides", "validate_scenario"]
+__all__ = ["apply_overrides", "changing_kind", "cross_check", "describe_value", "edges_estimate", "game_size",
+           "graph_size", "load_scenario", "memory_problems", "overridden_paths", "parse_override", "read_toml",
+           "recorded_bytes", "strategy_dim", "tag_overrides", "validate_scenario"]
 
 # ---- overrides ---------------------------------------------------------------------------
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
@@ -198,6 +202,12 @@ def _model_at(loc: tuple, raw: dict) -> type[BaseModel] | None:
     """The model whose keys are allowed at ``loc`` (a section path), for 'unknown key' hints."""
     if len(loc) == 0:
         return Scenario
+    if loc == ("graph", "link_failure"):
+        return LinkFailureConfig
+    if len(loc) == 3 and loc[:2] == ("graph", "graphs") and isinstance(loc[2], int):
+        entries = raw.get("graph", {}).get("graphs") if isinstance(raw.get("graph"), dict) else None
+        entry = entries[loc[2]] if isinstance(entries, list) and loc[2] < len(entries) else None
+        return SWITCHING_KINDS.get(entry.get("kind")) if isinstance(entry, dict) else None
     if len(loc) == 1:
         sec = loc[0]
         if sec in SECTIONS:
@@ -209,10 +219,14 @@ def _model_at(loc: tuple, raw: dict) -> type[BaseModel] | None:
 
 
 def _clean_loc(loc: tuple) -> tuple:
-    """Drop the union tag pydantic inserts (``graph.ring.n`` -> ``graph.n``)."""
+    """Drop the union tags pydantic inserts (``graph.ring.n`` -> ``graph.n``; in a switching schedule
+    ``graph.switching.graphs.0.ring.n`` -> ``graph.graphs.0.n``)."""
+    loc = tuple(loc)
     if len(loc) >= 2 and loc[0] in ("graph", "game") and loc[1] in {**GRAPH_KINDS, **GAME_KINDS}:
-        return (loc[0],) + tuple(loc[2:])
-    return tuple(loc)
+        loc = (loc[0],) + loc[2:]
+    if len(loc) >= 4 and loc[:2] == ("graph", "graphs") and isinstance(loc[2], int) and loc[3] in SWITCHING_KINDS:
+        loc = loc[:3] + loc[4:]
+    return loc
 
 
 def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
@@ -227,10 +241,13 @@ def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
         allowed = f" (allowed: {', '.join(keys)})" if model else ""
         text = f"{path}: expected no such key{allowed}, got {describe_value(value)}"
     elif kind in ("union_tag_invalid", "union_tag_not_found"):
-        tags = GRAPH_KINDS if loc and loc[0] == "graph" else GAME_KINDS
+        tags = (SWITCHING_KINDS if loc[:2] == ("graph", "graphs") else GRAPH_KINDS if loc and loc[0] == "graph"
+                else GAME_KINDS)
         got = describe_value(value.get("kind")) if isinstance(value, dict) and "kind" in value else "nothing"
         path += ".kind"
         text = f"{path}: expected one of {', '.join(map(repr, tags))}, got {got}"
+    elif kind == "too_short" and isinstance(value, list) and not value:
+        text = f"{path}: expected a non-empty list, got an empty list"
     elif kind in ("model_type", "model_attributes_type", "dict_type"):
         text = f"{path}: expected a table, got {describe_value(value)}"
     else:
@@ -345,7 +362,11 @@ def game_size(game: CournotConfig | CoverageConfig) -> int | None:
 
 
 def graph_size(graph) -> int | None:
-    """N declared by the ``[graph]`` table (None for an explicit graph without n / matrix)."""
+    """N declared by the ``[graph]`` table (None for an explicit graph without n / matrix, a proximity
+    graph without n, or a switching schedule whose entries do not agree)."""
+    if isinstance(graph, SwitchingGraph):
+        sizes = {graph_size(g) for g in graph.graphs} - {None}
+        return sizes.pop() if len(sizes) == 1 else None
     if isinstance(graph, GridGraph):
         return graph.rows * graph.cols
     if isinstance(graph, ExplicitGraph):
@@ -378,7 +399,13 @@ def edges_estimate(graph, N: int) -> int:
     """Directed edges E (2 per undirected edge) the ``[graph]`` table will give, for the memory
     estimate: exact for ring, path, star, complete, grid, directed ring and explicit graphs,
     the expectation for random (p N (N - 1)) and geometric graphs (``pi r^2 N (N - 1)``, for
-    uniform points; x0 / targets: the same formula), ``2 k N`` at most for knn."""
+    uniform points; x0 / targets: the same formula), ``2 k N`` at most for knn; for a proximity graph
+    the loop's first edge capacity (``8 N``: it grows when needed), for a switching schedule its largest
+    entry."""
+    if isinstance(graph, SwitchingGraph):
+        return max(edges_estimate(g, N) for g in graph.graphs)
+    if isinstance(graph, ProximityGraph):
+        return min(8 * N, N * (N - 1))
     if isinstance(graph, GridGraph):
         r, c = graph.rows, graph.cols
         return 2 * (r * (c - 1) + c * (r - 1))
@@ -480,8 +507,11 @@ def cross_check(s: Scenario) -> list[str]:
     n_game, n_graph = game_size(s.game), graph_size(s.graph)
     if n_game is not None and n_graph is not None and n_game != n_graph:
         field = "graph.rows * graph.cols" if isinstance(s.graph, GridGraph) else "graph.n"
+        if isinstance(s.graph, SwitchingGraph):
+            field = "graph.graphs.0." + ("rows * cols" if isinstance(s.graph.graphs[0], GridGraph) else "n")
         out.append(f"{field}: expected {n_game} agents (the number of agents of [game]), got {n_graph}")
     dim = strategy_dim(s.game)
+    out += _check_changing(s, dim)
     if sim.plant == "mujoco" and dim > 2:
         out.append(f"simulation.plant: expected 'ideal' for {dim}-dimensional strategies (the "
                    f"MuJoCo scene is 1-D or planar), got 'mujoco'")
@@ -542,8 +572,61 @@ def _check_game(g) -> list[str]:
     return out
 
 
+def changing_kind(graph) -> str | None:
+    """``"proximity"``, ``"switching"`` or ``"link_failure"`` for a ``[graph]`` table whose edges change
+    during the run; None for a fixed graph."""
+    if isinstance(graph, (ProximityGraph, SwitchingGraph)):
+        return graph.kind
+    return "link_failure" if getattr(graph, "link_failure", None) is not None else None
+
+
+def _directed(g) -> bool:
+    return g.kind == "directed_ring" or bool(getattr(g, "directed", False))
+
+
+def _check_changing(s: Scenario, dim: int) -> list[str]:
+    """Rules of a graph that changes: planar games for proximity, undirected graphs, the perfect network."""
+    g, out = s.graph, []
+    kind = changing_kind(g)
+    if kind is None:
+        return out
+    if isinstance(g, ProximityGraph) and dim != 2:
+        what = "1-D strategies (a Cournot game: robots on rails of their own)" if dim == 1 else f"{dim}-D strategies"
+        out.append(f"graph.kind: expected a planar game (2-D strategies: radio range is a distance in the plane) "
+                   f"for kind = 'proximity', got {what}")
+    if kind == "link_failure" and _directed(g):
+        out.append(f"graph.link_failure: expected an undirected graph (a link fails in both directions at once), "
+                   f"got kind = '{g.kind}'" + (" with directed = true" if g.kind == "explicit" else ""))
+    f = s.faults
+    if f is not None and (f.loss > 0 or f.delay_steps != 0 or f.quantum > 0):
+        out.append(f"faults: expected no faults (loss = 0, delay_steps = 0, quantum = 0) with a graph that changes "
+                   f"(graph: {kind}; only the perfect network is modelled there), got loss = {f.loss:g}, "
+                   f"delay_steps = {f.delay_steps}, quantum = {f.quantum:g}")
+    return out
+
+
 def _check_graph(g) -> list[str]:
     out: list[str] = []
+    if isinstance(g, ProximityGraph):
+        if g.drop_radius_m is not None and g.drop_radius_m < g.radius_m:
+            out.append(f"graph.drop_radius_m: expected >= graph.radius_m = {g.radius_m:g} (links break beyond "
+                       f"it: hysteresis), got {g.drop_radius_m:g}")
+        return out
+    if isinstance(g, SwitchingGraph):
+        sizes = []
+        for k, entry in enumerate(g.graphs):
+            here = f"graph.graphs.{k}"
+            out += [p.replace("graph.", here + ".").replace("graph:", here + ":") for p in _check_graph(entry)]
+            if _directed(entry):
+                out.append(f"{here}.kind: expected an undirected graph in a switching schedule, got "
+                           f"'{entry.kind}'" + (" with directed = true" if entry.kind == "explicit" else ""))
+            sizes.append(graph_size(entry))
+        known = [(k, n) for k, n in enumerate(sizes) if n is not None]
+        for k, n in known[1:]:
+            if n != known[0][1]:
+                out.append(f"graph.graphs.{k}: expected {known[0][1]} agents (as graph.graphs.{known[0][0]}), "
+                           f"got {n}")
+        return out
     if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) != 2:
         out.append(f"graph.weights: expected one number or a range [low, high], got {describe_value(g.weights)}")
     if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) == 2 \

@@ -4,7 +4,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Sequence
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 import tomli_w
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
@@ -14,14 +14,15 @@ from ...errors import RobotsNashError
 from ...render.panel import PANEL_MIN_ASPECT
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
-           "DEFAULT_MEMORY_GIB", "Description", "DirectedRingGraph", "EvenPixels", "ExplicitGraph", "FaultsConfig",
-           "GAME_KINDS", "GRAPH_KINDS", "GameConfig", "GeometricGraph", "GraphConfig", "GridGraph", "KnnGraph",
-           "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH", "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES",
-           "MAX_GAIN", "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_STEPS", "MIN_QUANTUM", "Name",
-           "NonNegNumbers", "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig",
-           "Points", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights", "RingGraph",
-           "RuleConfig", "SECTIONS", "SafetyConfig", "Scenario", "ScenarioError", "SimulationConfig", "StarGraph",
-           "Weight"]
+           "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "DirectedRingGraph", "EvenPixels",
+           "ExplicitGraph", "FIXED_GRAPHS", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
+           "GeometricGraph", "GraphConfig", "GridGraph", "KnnGraph", "LinkFailureConfig", "MAX_ABS", "MAX_AGENTS",
+           "MAX_CONDITION", "MAX_DEPTH", "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN",
+           "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_STEPS", "MIN_QUANTUM", "Name", "NonNegNumbers",
+           "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points",
+           "ProximityGraph", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights",
+           "RingGraph", "RuleConfig", "SECTIONS", "SWITCHING_ENTRIES", "SWITCHING_KINDS", "SafetyConfig", "Scenario",
+           "ScenarioError", "SimulationConfig", "StarGraph", "SwitchingEntry", "SwitchingGraph", "Weight"]
 
 
 #: Largest N a scenario may declare: a bound on the integer only. Whether a run fits is decided
@@ -228,7 +229,28 @@ RangeWeights = _numbers(gt=0.0, ge=MIN_WEIGHT, le=MAX_WEIGHT,
 Weight = Annotated[float, Field(ge=0, le=MAX_WEIGHT)]
 
 
-class _BuiltGraph(_Section):
+#: Default ``graph.union_window_s`` (s): the window of the union-connectivity report of a changing graph.
+DEFAULT_UNION_WINDOW_S = 1.0
+
+
+class LinkFailureConfig(_Section):
+    """``[graph.link_failure]``: each edge of a fixed undirected graph fails and recovers as a seeded
+    two-state Markov chain (:class:`robots_nash.model.topology.LinkFailure`); absent = links never fail."""
+
+    mean_up_s: float = Field(gt=0, le=MAX_STEPS, description="mean time a link stays up (s)")
+    mean_down_s: float = Field(gt=0, le=MAX_STEPS, description="mean time a link stays down (s)")
+    seed: int | None = Field(None, ge=0, description="default: simulation.seed")
+
+
+class _FixedGraph(_Section):
+    """Fields every fixed kind has: optional failing links and the union window of their report."""
+
+    link_failure: LinkFailureConfig | None = None
+    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description="window (s) of the union-"
+                                         f"connectivity report, failing links (default {DEFAULT_UNION_WINDOW_S:g})")
+
+
+class _BuiltGraph(_FixedGraph):
     weights: RangeWeights | None = Field(
         None, description="all edges this weight, or [low, high]: uniform per edge (seeded)")
     seed: int | None = Field(None, ge=0, description="default: simulation.seed")
@@ -287,13 +309,13 @@ class KnnGraph(_BuiltGraph):
     points: Literal["uniform", "x0", "targets"] = "uniform"
 
 
-class DirectedRingGraph(_Section):
+class DirectedRingGraph(_FixedGraph):
     kind: Literal["directed_ring"]
     n: Annotated[Agents, Field(ge=2)]
     weights: float | None = Field(None, ge=MIN_WEIGHT, le=MAX_WEIGHT)
 
 
-class ExplicitGraph(_Section):
+class ExplicitGraph(_FixedGraph):
     kind: Literal["explicit"]
     n: Annotated[Agents, Field(ge=2)] | None = None
     edges: list[list[int]] | None = None
@@ -302,12 +324,65 @@ class ExplicitGraph(_Section):
     directed: bool = False
 
 
+class ProximityGraph(_Section):
+    """``kind = "proximity"``: robots linked by radio range (:class:`robots_nash.model.topology.Proximity`).
+
+    Distances are between the plant's positions in metres (MuJoCo's qpos; the ideal plant's strategies).
+    """
+
+    kind: Literal["proximity"]
+    n: Annotated[Agents, Field(ge=2)] | None = Field(None, description="default: the game's N")
+    radius_m: float = Field(gt=0, le=MAX_ABS, description="a link forms at distance <= radius_m (m)")
+    drop_radius_m: float | None = Field(None, gt=0, le=MAX_ABS, description="an existing link breaks beyond "
+                                        "this distance (m), >= radius_m (hysteresis); default radius_m")
+    update_every: int = Field(1, ge=1, le=MAX_STEPS, description="re-evaluate the links every this many steps")
+    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description="window (s) of the union-"
+                                         f"connectivity report (default {DEFAULT_UNION_WINDOW_S:g})")
+
+
+def _dwell(model: type[BaseModel]) -> type[BaseModel]:
+    """``model`` with a ``dwell_s`` field: one entry of ``graph.graphs`` (a switching schedule)."""
+
+    def _no_extras(self):
+        for key in ("link_failure", "union_window_s"):
+            if getattr(self, key) is not None:
+                raise PydanticCustomError("switching_entry", f"no {key} in an entry of graph.graphs (set "
+                                          f"graph.union_window_s on the switching graph itself)",
+                                          {"got": f"{key} set in the entry"})
+        return self
+
+    return type(f"Switching{model.__name__}", (model,), {
+        "__annotations__": {"dwell_s": float},
+        "dwell_s": Field(gt=0, le=MAX_STEPS, description="time (s) this graph is used before the next one"),
+        "__doc__": f"An entry of ``graph.graphs``: {model.__name__} with its dwell time.",
+        "_no_extras": model_validator(mode="after")(_no_extras)})
+
+
+#: The fixed kinds a switching schedule may list (directed graphs are refused by the cross-field rules).
+FIXED_GRAPHS = (RingGraph, PathGraph, StarGraph, CompleteGraph, GridGraph, RandomGraph, GeometricGraph, KnnGraph,
+                DirectedRingGraph, ExplicitGraph)
+SWITCHING_ENTRIES = tuple(_dwell(m) for m in FIXED_GRAPHS)
+SwitchingEntry = Annotated[Union[SWITCHING_ENTRIES], Field(discriminator="kind")]  # noqa: UP007
+
+
+class SwitchingGraph(_Section):
+    """``kind = "switching"``: ``graphs`` cycled, each for its ``dwell_s``
+    (:class:`robots_nash.model.topology.Switching`); each may be disconnected."""
+
+    kind: Literal["switching"]
+    graphs: list[SwitchingEntry] = Field(min_length=1, description="the schedule: fixed graphs with dwell_s each")
+    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description="window (s) of the union-"
+                                         f"connectivity report (default {DEFAULT_UNION_WINDOW_S:g})")
+
+
 GraphConfig = Annotated[RingGraph | PathGraph | StarGraph | CompleteGraph | GridGraph
-                        | RandomGraph | GeometricGraph | KnnGraph | DirectedRingGraph | ExplicitGraph,
+                        | RandomGraph | GeometricGraph | KnnGraph | DirectedRingGraph | ExplicitGraph
+                        | ProximityGraph | SwitchingGraph,
                         Field(discriminator="kind")]
 GRAPH_KINDS = {m.model_fields["kind"].annotation.__args__[0]: m
-               for m in (RingGraph, PathGraph, StarGraph, CompleteGraph, GridGraph, RandomGraph,
-                         GeometricGraph, KnnGraph, DirectedRingGraph, ExplicitGraph)}
+               for m in (*FIXED_GRAPHS, ProximityGraph, SwitchingGraph)}
+#: The kinds of an entry of ``graph.graphs``.
+SWITCHING_KINDS = {m.model_fields["kind"].annotation.__args__[0]: m for m in SWITCHING_ENTRIES}
 
 
 # ---- [game] -------------------------------------------------------------------------------
@@ -464,8 +539,13 @@ class Scenario(_Section):
 
     @model_validator(mode="after")
     def _defaults(self) -> Scenario:
-        if isinstance(self.graph, _BuiltGraph) and self.graph.seed is None:
-            self.graph.seed = self.simulation.seed
+        entries = self.graph.graphs if isinstance(self.graph, SwitchingGraph) else [self.graph]
+        for g in entries:
+            if isinstance(g, _BuiltGraph) and g.seed is None:
+                g.seed = self.simulation.seed
+        failure = getattr(self.graph, "link_failure", None)
+        if failure is not None and failure.seed is None:
+            failure.seed = self.simulation.seed
         if self.faults is not None and self.faults.seed is None:
             self.faults.seed = self.simulation.seed
         return self

@@ -17,12 +17,14 @@ from ...model.graphs import Graph
 from ...model.nash import NashResult, solve_nash
 from ...model.network import Faults
 from ...model.safety import SafetyFilter
-from ...model.theory import Constants, TheoryReport, estimate_constants, theory_report
+from ...model.theory import Condition, Constants, TheoremCheck, TheoryReport, estimate_constants, theory_report
+from ...model.topology import LinkFailure, Proximity, Switching, Topology
 from ...sim.plant import IdealPlant, Plant
 from ...sim.record import RunRecord
 from ...sim.simulation import Simulation, finish
-from .loading import describe_value, graph_size, load_scenario
+from .loading import changing_kind, describe_value, graph_size, load_scenario
 from .schema import (
+    DEFAULT_UNION_WINDOW_S,
     MAX_CONDITION,
     PAPER_COURNOT,
     QUICK_SOLVER_ITERATIONS,
@@ -32,12 +34,15 @@ from .schema import (
     GeometricGraph,
     GridGraph,
     KnnGraph,
+    ProximityGraph,
     RandomGraph,
     Scenario,
     ScenarioError,
+    SwitchingGraph,
 )
 
-__all__ = ["PAPER_CONSTANTS", "Setup", "build_game", "build_graph", "build_setup", "load_setup", "solver_tolerance"]
+__all__ = ["PAPER_CONSTANTS", "Setup", "build_game", "build_graph", "build_setup", "build_topology", "load_setup",
+           "solver_tolerance", "start_positions_m"]
 
 # ---- building the core objects -------------------------------------------------------------
 def _param_path(section: str, name: str, renames: dict[str, str]) -> str:
@@ -57,11 +62,12 @@ def _core_problem(section: str, exc: Exception, renames: dict[str, str] | None =
     return f"{section}: expected a valid {section}, got: {text}"
 
 
-def build_graph(g, game: Game | None = None) -> Graph:
-    """The :class:`~robots_nash.model.graphs.Graph` of a validated ``[graph]`` table.
+def build_graph(g, game: Game | None = None, connected: bool = True) -> Graph:
+    """The :class:`~robots_nash.model.graphs.Graph` of a validated ``[graph]`` table of a fixed kind.
 
     ``game`` gives the points of ``geometric`` / ``knn`` graphs with ``points = "x0"`` or
-    ``"targets"`` (its ``default_x0()`` or ``centers``).
+    ``"targets"`` (its ``default_x0()`` or ``centers``). ``connected=False`` accepts a disconnected
+    explicit graph (an entry of a switching schedule; the built kinds are connected by construction).
     """
     weights = g.weights
     if isinstance(g, (GeometricGraph, KnnGraph)):
@@ -76,14 +82,15 @@ def build_graph(g, game: Game | None = None) -> Graph:
     if isinstance(g, ExplicitGraph):
         n = graph_size(g)
         if g.adjacency is not None:
-            return Graph(np.array(g.adjacency, dtype=float), directed=g.directed, name=f"explicit({n})")
+            return Graph(np.array(g.adjacency, dtype=float), directed=g.directed, name=f"explicit({n})",
+                         connected=connected)
         A = np.zeros((n, n))
         w = np.broadcast_to(np.asarray(1.0 if weights is None else weights, dtype=float), (len(g.edges),))
         for (i, j), wij in zip(g.edges, w):
             A[i, j] = wij
             if not g.directed:
                 A[j, i] = wij
-        return Graph(A, directed=g.directed, name=f"explicit({n})")
+        return Graph(A, directed=g.directed, name=f"explicit({n})", connected=connected)
     if isinstance(g, DirectedRingGraph):
         return graphs.directed_ring(g.n, weights=weights)
     if isinstance(g, GridGraph):
@@ -93,6 +100,31 @@ def build_graph(g, game: Game | None = None) -> Graph:
     builder = {"ring": graphs.ring, "path": graphs.path, "star": graphs.star,
                "complete": graphs.complete}[g.kind]
     return builder(g.n, weights=weights, seed=g.seed)
+
+
+def build_topology(g, game: Game, positions_m: np.ndarray) -> tuple[Topology | None, Graph]:
+    """The :class:`~robots_nash.model.topology.Topology` of a validated ``[graph]`` table whose edges
+    change (None for a fixed graph) and the graph at t = 0.
+
+    ``positions_m`` (N, n) are the robots' physical positions at t = 0 (metres: the plant's), from
+    which a proximity graph starts. A switching schedule's graphs and a failing graph's base are
+    built like fixed graphs, but may be disconnected (``connected=False``) except a failing graph's
+    base (it is the graph with every link up).
+    """
+    N = game.n_agents
+    if isinstance(g, ProximityGraph):
+        topo = Proximity(N if g.n is None else g.n, g.radius_m, g.drop_radius_m, g.update_every)
+        return topo, topo.initial_graph(positions_m)
+    if isinstance(g, SwitchingGraph):
+        parts = [build_graph(entry, game, connected=False) for entry in g.graphs]
+        topo = Switching(parts, [entry.dwell_s for entry in g.graphs])
+        return topo, topo.initial_graph(positions_m)
+    base = build_graph(g, game)
+    if g.link_failure is None:
+        return None, base
+    f = g.link_failure
+    topo = LinkFailure(base, f.mean_up_s, f.mean_down_s, seed=f.seed)
+    return topo, topo.initial_graph(positions_m)
 
 
 def build_game(g) -> Game:
@@ -122,6 +154,10 @@ class Setup:
         Initial strategies.
     nash : NashResult
         The NE and its residual certificate.
+    topology : Topology or None
+        The graph that changes during the run (proximity, switching, failing links); None for a
+        fixed graph. ``graph`` is then its graph at t = 0 (what the theory report and the video's
+        first frame use).
     """
 
     scenario: Scenario
@@ -130,7 +166,24 @@ class Setup:
     graph: Graph
     x0: np.ndarray
     nash: NashResult
+    topology: Topology | None = None
     _estimated: Constants | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def union_window_s(self) -> float:
+        """``graph.union_window_s`` (s), or its default."""
+        w = getattr(self.scenario.graph, "union_window_s", None)
+        return DEFAULT_UNION_WINDOW_S if w is None else float(w)
+
+    @property
+    def theory_note(self) -> str | None:
+        """For a changing graph, what graph the theory report is on (None for a fixed graph)."""
+        if self.topology is None:
+            return None
+        state = ("connected" if self.graph.lambda2 > 0 else
+                 "disconnected: Assumption 3 fails and no theorem applies")
+        return (f"the graph changes during the run ({self.topology.name}); the theory report is on the graph "
+                f"at t = 0 ({self.graph.name}, {state}); no theorem covers a changing graph")
 
     @property
     def is_paper_game(self) -> bool:
@@ -220,7 +273,8 @@ class Setup:
         sim, rule = self.scenario.simulation, self.scenario.rule
         scheme = scheme if isinstance(scheme, Scheme) else self.make_scheme(scheme)
         plant = plant if plant is not None and not isinstance(plant, str) else self.make_plant(plant)
-        return Simulation(self.game, self.graph, k=rule.k, alpha=rule.alpha, scheme=scheme,
+        graph = self.graph if self.topology is None else self.topology
+        return Simulation(self.game, graph, k=rule.k, alpha=rule.alpha, scheme=scheme,
                           duration_s=sim.duration_s if duration_s is None else duration_s,
                           dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
                           nash_equilibrium=self.nash.x, record_every=sim.record_every,
@@ -296,6 +350,8 @@ class Setup:
                 self._estimated = estimate_constants(self.game, nash_equilibrium=self.nash.x,
                                                      seed=self.scenario.simulation.seed)
             constants = self._estimated
+        if not self.graph.lambda2 > 0:  # a changing graph, disconnected at t = 0
+            return _disconnected_report(self.graph, constants, rule.k, rule.alpha)
         return theory_report(self.game, self.graph, rule.k, rule.alpha,
                              period_s=self.scenario.communication.period_s,
                              nash_equilibrium=self.nash.x, constants=constants,
@@ -352,6 +408,22 @@ class Setup:
             fails.append("(2e) tau > Delta: not checked (no communication.period_s)")
         out.append(f"{name} (sufficient) fails for scheme '{scheme}': " + "; ".join(fails))
         return out
+
+
+def _disconnected_report(graph: Graph, constants: Constants, k: float, alpha: float) -> TheoryReport:
+    """The theory report on a disconnected graph (a changing graph at t = 0): every theorem fails
+    Assumption 3 (lambda2 > 0), no gains are proposed."""
+    def cond():
+        return [Condition("A3", "lambda2(L(0)) > 0 (graph at t = 0 connected, Assumption 3)", graph.lambda2, 0.0)]
+
+    nan = math.nan
+    checks = [TheoremCheck("Theorem 1", cond()),
+              TheoremCheck("Theorem 2", cond(), {"tau": {"tau_s": None, "xi_squared": nan, "a": nan, "b": nan}}),
+              TheoremCheck("Theorem 4", cond())]
+    why = "the graph at t = 0 is disconnected (Assumption 3 fails)"
+    proposals = {th: {"k": None, "alpha": None, "reason": why} for th in ("1", "2", "4")}
+    return TheoryReport(graph=graph.summary(), constants=constants, k=k, alpha=alpha, checks=checks,
+                        proposals=proposals)
 
 
 def _side(v) -> str:
@@ -453,6 +525,16 @@ def _solve(game: Game, seed: int, source: str) -> NashResult:
                                  f"unique), got {mono} for which {first}{_no_ne_hint(game)}"])
 
 
+def start_positions_m(scenario: Scenario, game: Game) -> np.ndarray:
+    """The robots' physical positions at t = 0 (N, n), metres: ``plant.scale * x0 + plant.offset`` on the
+    MuJoCo plant, the strategies ``x0`` on the ideal plant (what a proximity graph starts from)."""
+    x0 = np.asarray(game.default_x0(), dtype=float)
+    if scenario.simulation.plant != "mujoco":
+        return x0
+    off = 0.0 if scenario.plant.offset is None else np.asarray(scenario.plant.offset, dtype=float)
+    return scenario.plant.scale * x0 + off
+
+
 def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
     """Build the game, the graph and the NE of a validated scenario.
 
@@ -471,18 +553,24 @@ def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
     except (ParameterError, AssumptionError) as exc:
         problems.append(_core_problem("game", exc, {"centers": "c" if scenario.game.kind == "cournot"
                                                     else "targets", "n_agents": "c"}))
-    needs_game = getattr(scenario.graph, "points", "uniform") != "uniform"
+    needs_game = getattr(scenario.graph, "points", "uniform") != "uniform" or changing_kind(scenario.graph)
+    topology = None
     if game is not None or not needs_game:
         try:
-            graph = build_graph(scenario.graph, game)
-            problems += _graph_problems(graph)
+            if changing_kind(scenario.graph) is None:
+                graph = build_graph(scenario.graph, game)
+            else:
+                topology, graph = build_topology(scenario.graph, game, start_positions_m(scenario, game))
+            if topology is None or graph.lambda2 > 0:
+                problems += _graph_problems(graph)
         except (ParameterError, AssumptionError) as exc:
             problems.append(_core_problem("graph", exc, {"n_agents": "n"}))
     problems = sorted(problems, key=lambda p: not p.startswith("graph"))  # graph problems first, as before
     if problems:
         raise ScenarioError(source, problems)
     nash = _solve(game, scenario.simulation.seed, source)
-    setup = Setup(scenario=scenario, source=source, game=game, graph=graph, x0=game.default_x0(), nash=nash)
+    setup = Setup(scenario=scenario, source=source, game=game, graph=graph, x0=game.default_x0(), nash=nash,
+                  topology=topology)
     if scenario.safety is not None and scenario.safety.enabled and scenario.safety.walls:
         setup.arena(None, scenario.safety.arena_margin_m)  # refuses a margin that leaves no arena, up front
     return setup
