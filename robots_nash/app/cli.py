@@ -296,16 +296,18 @@ def cmd_run(args) -> int:
         record = exc.record
     wall = time.perf_counter() - t0
 
-    from .outputs import STILL_FILES, VIDEO_FILES, output_batch, run_summary, write_run_files
+    from .outputs import OPTIONAL_FILES, STILL_FILES, VIDEO_FILES, output_batch, run_summary, write_run_files
     engine = list(dict.fromkeys(getattr(plant, "warnings", ())))  # MuJoCo's warnings (no MUJOCO_LOG.TXT)
     for text in engine:
         print(f"warning: {setup.source}: MuJoCo: {text}", file=sys.stderr)
     summary = run_summary(setup, record, theory=theory, wall_time_s=wall,
                           theory_paper_constants=paper, plant_warnings=engine)
+    for text in summary.get("warnings", []):
+        print(f"warning: {setup.source}: {text}", file=sys.stderr)
     _print_run(setup, summary, out)  # the results now, before the (long) video export
     videos: list[Path] = []
     # one transaction: the data files, the video and its stills are committed together, or nothing is
-    with output_batch(out, remove=VIDEO_FILES + STILL_FILES) as batch:
+    with output_batch(out, remove=VIDEO_FILES + STILL_FILES + OPTIONAL_FILES) as batch:
         write_run_files(batch, setup, record, summary)
         if write_video is not None and record.diverged:
             skip_reason = "the run diverged"
@@ -339,6 +341,14 @@ def _print_run(setup: Setup, summary: dict, out: Path) -> None:
         t = summary[f"time_to_{tol}"]
         print(f"  time to {tol}: " + ("not reached" if t is None else f"{t:g} s"))
     print(f"  broadcasts per agent (after t = 0): {summary['broadcasts']}")
+    g = summary.get("graph")
+    if g is not None:
+        lam = "-" if g["min_lambda2"] is None else format(g["min_lambda2"], ".4g")
+        print(f"  graph {g['kind']}: {g['graph_changes']} changes, disconnected {g['disconnected_s']:g} s "
+              f"(up to {g['max_components']} components), min lambda2 {lam}, handshake broadcasts "
+              f"{g['handshake_broadcasts']}")
+    if setup.theory_note:
+        print(f"  note: {setup.theory_note}")
     print(f"  outputs: {out}/", flush=True)
 
 
@@ -365,6 +375,8 @@ def cmd_check(args) -> int:
           f"n = {setup.game.dim}; scheme {s.communication.scheme} (theorem: {relevant}); "
           f"period_s = {s.communication.period_s}")
     print("== theory with estimated constants ==")
+    if setup.theory_note:
+        print(f"note: {setup.theory_note}")
     report = setup.theory()
     print(report.to_text())
     _warn(setup, report)

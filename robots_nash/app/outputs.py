@@ -51,10 +51,11 @@ from ..model.safety import min_pair_distance
 from ..sim.record import RunRecord
 from . import plots, tables
 
-__all__ = ["NPY_BLOCK_BYTES", "NPZ_COMPRESS_LEVEL", "OutputBatch", "OutputWriteError", "PROBE_BYTES", "RUN_FILES",
-           "SAFETY_TOLERANCE", "STILL_FILES", "VIDEO_FILES", "ZIP_EPOCH", "events_csv", "json_safe", "output_batch",
-           "png_bytes", "probe_directory", "run_summary", "safety_summary", "table_md", "versions", "video_caption",
-           "write_npz", "write_run_files", "write_run_outputs", "write_run_video"]
+__all__ = ["NPY_BLOCK_BYTES", "NPZ_COMPRESS_LEVEL", "OPTIONAL_FILES", "OutputBatch", "OutputWriteError",
+           "PROBE_BYTES", "RUN_FILES", "SAFETY_TOLERANCE", "STILL_FILES", "VIDEO_FILES", "ZIP_EPOCH", "events_csv",
+           "graph_warnings", "json_safe", "output_batch", "png_bytes", "probe_directory", "run_summary",
+           "safety_summary", "table_md", "topology_arrays", "versions", "video_caption", "write_npz",
+           "write_run_files", "write_run_outputs", "write_run_video"]
 
 #: The file names ``run`` writes (besides the optional video).
 RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
@@ -64,6 +65,9 @@ STILL_FILES = ("final.png", "poster.png")
 #: Relative slack of ``safety.records_closer_than_min_distance`` (the loop is sampled, the barrier
 #: continuous-time: with feasible QPs distances stay above ``min_distance_m (1 - 1e-4)``).
 SAFETY_TOLERANCE = 1e-4
+#: Files ``run`` writes only for some scenarios (``graph.png``: a graph that changes); a run that does not
+#: write them removes an earlier run's.
+OPTIONAL_FILES = ("graph.png",)
 #: The video files ``run`` may write; a run that writes neither removes an earlier run's.
 VIDEO_FILES = ("video.mp4", "video.gif")
 #: Bytes :func:`probe_directory` writes (and removes) to check that a directory takes files.
@@ -414,9 +418,51 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
         out["theory_paper_constants"] = theory_paper_constants
     if getattr(setup.scenario, "safety", None) is not None:
         out["safety"] = safety_summary(setup, record)
+    if record.topology is not None:
+        window = getattr(setup, "union_window_s", None)
+        out["graph"] = record.topology.summary(window)
+        note = getattr(setup, "theory_note", None)
+        if note:
+            out["theory_graph"] = note
+        out["warnings"] = graph_warnings(record)
     out["wall_time_s"] = float(wall_time_s)
     out["versions"] = versions()
     return json_safe(out)
+
+
+def graph_warnings(record: RunRecord) -> list[str]:
+    """What a changing graph did that the theory does not cover: one line when it was ever
+    disconnected (the time, and the most components); [] otherwise (or for a fixed graph)."""
+    log = record.topology
+    if log is None:
+        return []
+    sm = log.summary()
+    if not sm["ever_disconnected"]:
+        return []
+    total = log.n_steps * log.dt_s
+    return [f"the communication graph ({sm['kind']}) was disconnected for {sm['disconnected_s']:.4g} s of "
+            f"{total:.4g} s (up to {sm['max_components']} components): Assumption 3 fails there, and the groups "
+            f"need not reach the NE"]
+
+
+def topology_arrays(record: RunRecord) -> dict[str, np.ndarray]:
+    """The ``trajectory.npz`` members of a changing graph ({} for a fixed one): the link log
+    (``topology_steps``, ``topology_i``, ``topology_j``, ``topology_weights``: at step s pair (i, j), i < j,
+    got that weight, 0 = the link went down), the pairs at t = 0 (``topology_pairs0_i`` / ``_j`` /
+    ``_weights``) and, at every recorded time ``times``, ``n_edges``, ``components`` and ``lambda2``
+    (nan where not evaluated)."""
+    log = record.topology
+    if log is None:
+        return {}
+    i0, j0, w0 = log.pairs0
+    series = log.series(record.times_s)
+    return {"topology_steps": np.asarray(log.steps, dtype=np.int64), "topology_i": np.asarray(log.i, dtype=np.int64),
+            "topology_j": np.asarray(log.j, dtype=np.int64), "topology_weights": np.asarray(log.weights, dtype=float),
+            "topology_pairs0_i": np.asarray(i0, dtype=np.int64), "topology_pairs0_j": np.asarray(j0, dtype=np.int64),
+            "topology_pairs0_weights": np.asarray(w0, dtype=float),
+            "n_edges": np.asarray(series["n_edges"], dtype=np.int64),
+            "components": np.asarray(series["components"], dtype=np.int64),
+            "lambda2": np.asarray(series["lambda2"], dtype=float)}
 
 
 def safety_summary(setup, record: RunRecord) -> dict:
@@ -503,7 +549,8 @@ def _trajectory_arrays(record: RunRecord) -> dict[str, np.ndarray]:
             "event_times": record.events.times_s,
             "nash_equilibrium": np.full(record.positions.shape[1:], np.nan) if ne is None else ne,
             "dt_s": np.float64(record.dt_s),
-            **({} if record.safety is None else {"safety_corrections": record.safety.corrections})}
+            **({} if record.safety is None else {"safety_corrections": record.safety.corrections}),
+            **topology_arrays(record)}
 
 
 def _write_trajectory_to(path: Path, record: RunRecord) -> None:
@@ -560,6 +607,13 @@ def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict)
         fig.clear()  # a figure is a web of reference cycles: free it now, not at some later gc
         del fig
         gc.collect()
+    if record.topology is not None:
+        fig = plots.graph(record)
+        fig.suptitle(title, fontsize="small")
+        written["graph.png"] = batch.save_figure("graph.png", fig)
+        fig.clear()
+        del fig
+        gc.collect()
     written["summary.json"] = batch.write_summary("summary.json", summary)
     return written
 
@@ -569,9 +623,9 @@ def write_run_outputs(out_dir: str | Path, setup, record: RunRecord, summary: di
 
     All files go through one :func:`output_batch` (``summary.json`` moved into place last):
     if this is interrupted, ``out_dir`` keeps exactly what it held before. An earlier run's
-    ``video.mp4`` / ``video.gif`` there are removed (they would not belong to this run).
+    ``video.mp4`` / ``video.gif`` / ``graph.png`` there are removed (they would not belong to this run).
     """
-    with output_batch(out_dir, remove=VIDEO_FILES + STILL_FILES) as batch:
+    with output_batch(out_dir, remove=VIDEO_FILES + STILL_FILES + OPTIONAL_FILES) as batch:
         return write_run_files(batch, setup, record, summary)
 
 

@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 from ..sim.record import RunRecord
 
 __all__ = ["EVENT_SLOTS", "MAX_POINTS", "RUN_FIGURES", "TOLERANCES", "broadcasts", "compare", "envelope", "error",
-           "events", "strategies", "thin_times"]
+           "events", "graph", "strategies", "thin_times"]
 
 #: Tolerance lines drawn on error plots (strategy units).
 TOLERANCES = (1e-2, 1e-3)
@@ -197,6 +197,49 @@ def compare(records: Mapping[str, RunRecord], title: str = "") -> Figure:
     return fig
 
 
+def graph(record: RunRecord, title: str = "") -> Figure:
+    """A graph that changes (``record.topology``): ``lambda_2(L(t))`` (top), connected components and
+    edges (bottom) vs time, as step curves over the segments between link changes (exact, not sampled).
+
+    ``lambda_2`` is 0 while the graph is disconnected (shaded on both axes); segments whose
+    ``lambda_2`` was not evaluated (more than ``LAMBDA2_MAX_EVALS`` connected ones) are left out.
+    """
+    log = record.topology
+    if log is None:
+        raise ValueError("graph(): the run's graph is fixed (record.topology is None)")
+    fig, (ax_l, ax_c) = _figure(2, height=2.8)
+    segs = log.series(np.array([a * log.dt_s for a, _, _, _, _ in log.segments()]))
+    starts = np.array([a for a, _, _, _, _ in log.segments()], dtype=float) * log.dt_s
+    end = float(log.n_steps * log.dt_s)
+    t = np.r_[starts, end]
+
+    def steps(y):  # a step curve: each segment's value from its start to the next
+        return t, np.r_[y, y[-1]]
+
+    lam, comp, edges = segs["lambda2"], segs["components"], segs["n_edges"]
+    ax_l.step(*steps(lam), where="post", color="tab:blue", lw=1.4)
+    ax_l.set_ylabel(r"$\lambda_2(L(t))$")
+    ax_l.set_ylim(bottom=0.0)
+    ax_c.step(*steps(comp), where="post", color="tab:red", lw=1.4, label="connected components")
+    ax_c.set_ylabel("components", color="tab:red")
+    ax_c.set_ylim(0.0, max(2.0, float(comp.max()) + 0.5))
+    ax_e = ax_c.twinx()
+    ax_e.step(*steps(edges), where="post", color="0.35", lw=1.1, ls="--", label="edges")
+    ax_e.set_ylabel("edges (dashed)")
+    ax_e.set_ylim(bottom=0.0)
+    for ax in (ax_l, ax_c):
+        for a, b, c in zip(t[:-1], t[1:], comp):
+            if c > 1:
+                ax.axvspan(a, b, color="tab:red", alpha=0.12, lw=0)
+        ax.set_xlim(0.0, end)
+        ax.grid(alpha=0.3)
+    ax_c.set_xlabel("time (s)")
+    sm = log.summary()
+    ax_l.set_title(title or f"Communication graph ({sm['kind']}): {sm['graph_changes']} changes, disconnected "
+                            f"{sm['disconnected_s']:.3g} s (shaded)", fontsize="medium")
+    return fig
+
+
 def _positive(err: np.ndarray) -> np.ndarray:
     """Errors with exact zeros lifted to the smallest positive double (log axes)."""
     err = np.asarray(err, dtype=float)
@@ -209,5 +252,5 @@ def _tolerance_lines(ax) -> None:
     ax.grid(alpha=0.3, which="both")
 
 
-#: The figures ``run`` writes: file stem -> function.
+#: The figures ``run`` writes: file stem -> function (plus ``graph.png``, :func:`graph`, for a graph that changes).
 RUN_FIGURES = {"strategies": strategies, "events": events, "error": error, "broadcasts": broadcasts}
