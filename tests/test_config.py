@@ -246,7 +246,7 @@ def test_every_problem_is_listed():
                    "game.kappa=-1")
     lines = msg.splitlines()
     assert len(lines) == 4 and all(line.startswith("t.toml: ") for line in lines)
-    assert "graph.foo: expected no such key (allowed: kind, weights, seed, n)" in msg
+    assert "graph.foo: expected no such key (allowed: kind, weights, seed, n, link_failure, union_window_s)" in msg
     assert "game.kappa: expected >= 0, got -1" in msg
 
 

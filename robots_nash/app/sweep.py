@@ -79,10 +79,16 @@ def run_point(scenario: str, overrides: list[str], tol: float = 1e-3) -> dict:
     setup = load_setup(scenario, overrides)
     rec = setup.run(raise_on_divergence=False)
     facts = convergence_facts(rec, (1e-2, tol))
-    return {"overrides": list(overrides), "scheme": setup.scenario.communication.scheme,
-            "time_to_tol": facts[f"time_to_{tol:g}"], "broadcasts_to_tol": facts[f"broadcasts_to_{tol:g}"],
-            "broadcasts_total": facts["broadcasts_total"], "final_error": facts["final_error"],
-            "diverged": facts["diverged"], "tol": tol}
+    row = {"overrides": list(overrides), "scheme": setup.scenario.communication.scheme,
+           "time_to_tol": facts[f"time_to_{tol:g}"], "broadcasts_to_tol": facts[f"broadcasts_to_{tol:g}"],
+           "broadcasts_total": facts["broadcasts_total"], "final_error": facts["final_error"],
+           "diverged": facts["diverged"], "tol": tol}
+    if rec.topology is not None:  # a graph that changes: what the theory does not cover
+        g = rec.topology.summary(setup.union_window_s)
+        row["graph"] = {k: g[k] for k in ("kind", "graph_changes", "disconnected_s", "ever_disconnected",
+                                          "min_lambda2", "max_components", "handshake_broadcasts",
+                                          "union_always_connected")}
+    return row
 
 
 def _map_local(fn, args, workers):
@@ -219,13 +225,16 @@ def to_markdown(res: dict) -> str:
     """The sweep table (markdown), the periodic references first."""
     tol = res["tol"]
     front = set(pareto(res["rows"]))
+    changing = any("graph" in r for r in res["rows"] + res["periodic"])
     lines = [f"| run | time to {tol:g} (s) | broadcasts to {tol:g} | vs periodic broadcasts | vs periodic time "
              f"| final error | diverged | Pareto |", "|---|---|---|---|---|---|---|---|"]
+    if changing:  # a graph that changes: its disconnected time and smallest lambda2 too
+        lines = [lines[0] + " graph changes | disconnected (s) | min lambda2 |", lines[1] + "---|---|---|"]
     ref = next((r for r in res["periodic"] if r["time_to_tol"] is not None), None)
     for r in res["periodic"]:
         lines.append(f"| {' '.join(r['overrides'][-2:] if not res['seeds'] else r['overrides'][-3:-1])} | "
                      f"{_fmt(r['time_to_tol'])} | {_fmt(r['broadcasts_to_tol'], 'd')} | | | "
-                     f"{_fmt(r['final_error'], '.2e')} | {r['diverged']} | |")
+                     f"{_fmt(r['final_error'], '.2e')} | {r['diverged']} | |" + _graph_cells(r, changing))
     for i, r in enumerate(res["rows"]):
         rb = rt = None
         if ref and r["time_to_tol"] is not None:
@@ -235,8 +244,18 @@ def to_markdown(res: dict) -> str:
         lines.append(f"| {' '.join(grid_part)} | {_fmt(r['time_to_tol'])} | {_fmt(r['broadcasts_to_tol'], 'd')} | "
                      f"{_fmt(rb, '.0%')} | {_fmt(rt, '.3f') + ('x' if rt is not None else '')} | "
                      f"{_fmt(r['final_error'], '.2e')} | {r['diverged']} | "
-                     f"{'*' if i in front else ''} |")
+                     f"{'*' if i in front else ''} |" + _graph_cells(r, changing))
     return "\n".join(lines) + "\n"
+
+
+def _graph_cells(row: dict, changing: bool) -> str:
+    """The changing-graph columns of a row ("" when no row of the sweep has a changing graph)."""
+    if not changing:
+        return ""
+    g = row.get("graph")
+    if g is None:
+        return " | | |"
+    return f" {g['graph_changes']} | {_fmt(g['disconnected_s'], '.4g')} | {_fmt(g['min_lambda2'], '.4g')} |"
 
 
 def plot(res: dict):

@@ -229,6 +229,10 @@ def _clean_loc(loc: tuple) -> tuple:
     return loc
 
 
+#: Optional keys every fixed graph kind has, listed after the kind's own in 'no such key' hints.
+_LATE_KEYS = ("link_failure", "union_window_s")
+
+
 def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
     loc = _clean_loc(err["loc"])
     path = ".".join(_key(p) for p in loc) or "<top level>"
@@ -237,7 +241,7 @@ def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
         text = f"{path}: expected a value (this key is required), got nothing"
     elif kind == "extra_forbidden":
         model = _model_at(loc[:-1], raw)
-        keys = sorted(model.model_fields, key=lambda f: f != "kind") if model else []
+        keys = sorted(model.model_fields, key=lambda f: (f != "kind", f in _LATE_KEYS)) if model else []
         allowed = f" (allowed: {', '.join(keys)})" if model else ""
         text = f"{path}: expected no such key{allowed}, got {describe_value(value)}"
     elif kind in ("union_tag_invalid", "union_tag_not_found"):
