@@ -332,7 +332,7 @@ def cmd_run(args) -> int:
 def _print_run(setup: Setup, summary: dict, out: Path) -> None:
     s = setup.scenario
     print(f"{s.name or Path(setup.source).stem}: {setup.game.name} game, N = {setup.game.n_agents}, "
-          f"graph {setup.graph.name}, scheme {s.communication.scheme}, plant {s.simulation.plant}")
+          f"graph {setup.graph_label}, scheme {s.communication.scheme}, plant {s.simulation.plant}")
     print(f"  NE x* = {_fmt_vec(setup.nash.x)} (certificate {setup.nash.max_residual:.1e})")
     err = summary["final_error"]
     print(f"  final error max_i ||x_i - x_i*|| = {'-' if err is None else format(err, '.3e')} "

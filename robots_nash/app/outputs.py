@@ -586,7 +586,7 @@ def table_md(setup, record: RunRecord) -> str:
     """``table.md``: the Table 2 analogue with a short header."""
     s = setup.scenario
     head = (f"# {s.name or Path(setup.source).stem}: broadcasts per agent (Table 2 analogue)\n\n"
-            f"Scheme `{s.communication.scheme}`, graph {setup.graph.name}, step dt = "
+            f"Scheme `{s.communication.scheme}`, graph {getattr(setup, 'graph_label', setup.graph.name)}, step dt = "
             f"{s.simulation.dt_s:g} s, horizon {float(record.times_s[-1]):g} s. Events are "
             f"broadcasts after t = 0 (the initial broadcast at t = 0 is not counted); intervals "
             f"in seconds, measured from t = 0. Agents numbered 1..N as in the paper.\n\n")
@@ -649,7 +649,8 @@ def video_caption(setup) -> str:
     elif scheme == "event":
         scheme += f" (b = {com.b:g}, rho = {com.rho:g})"
     return (f"{s.name or Path(setup.source).stem}\n{setup.game.name} game, N = {setup.game.n_agents}, "
-            f"graph {setup.graph.name}, scheme {scheme}, k = {s.rule.k:g}, alpha = {s.rule.alpha:g}, "
+            f"graph {getattr(setup, 'graph_label', setup.graph.name)}, scheme {scheme}, k = {s.rule.k:g}, "
+            f"alpha = {s.rule.alpha:g}, "
             f"{s.simulation.plant} plant")
 
 

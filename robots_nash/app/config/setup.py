@@ -176,6 +176,21 @@ class Setup:
         return DEFAULT_UNION_WINDOW_S if w is None else float(w)
 
     @property
+    def graph_label(self) -> str:
+        """The graph as reports name it: the fixed graph's name, or what changes (e.g. ``"ring(8) with
+        failing links"``, ``"switching over ring(8), explicit(8)"``, ``"proximity(0.8 m, drop 0.85 m)"``)."""
+        t = self.topology
+        if t is None:
+            return self.graph.name
+        if isinstance(t, Proximity):
+            drop = "" if t.drop_radius_m == t.radius_m else f", drop {t.drop_radius_m:g} m"
+            every = "" if t.update_every == 1 else f", every {t.update_every} steps"
+            return f"proximity({t.radius_m:g} m{drop}{every})"
+        if isinstance(t, Switching):
+            return "switching over " + ", ".join(g.name for g in t.graphs)
+        return f"{self.graph.name} with failing links"
+
+    @property
     def theory_note(self) -> str | None:
         """For a changing graph, what graph the theory report is on (None for a fixed graph)."""
         if self.topology is None:
