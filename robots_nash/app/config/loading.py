@@ -602,7 +602,8 @@ def _check_changing(s: Scenario, dim: int) -> list[str]:
         out.append(f"graph.link_failure: expected an undirected graph (a link fails in both directions at once), "
                    f"got kind = '{g.kind}'" + (" with directed = true" if g.kind == "explicit" else ""))
     f = s.faults
-    if f is not None and (f.loss > 0 or f.delay_steps != 0 or f.quantum > 0):
+    delayed = f is not None and (max(f.delay_steps) if isinstance(f.delay_steps, list) else f.delay_steps) > 0
+    if f is not None and (f.loss > 0 or delayed or f.quantum > 0):
         out.append(f"faults: expected no faults (loss = 0, delay_steps = 0, quantum = 0) with a graph that changes "
                    f"(graph: {kind}; only the perfect network is modelled there), got loss = {f.loss:g}, "
                    f"delay_steps = {f.delay_steps}, quantum = {f.quantum:g}")
