@@ -180,3 +180,19 @@ def test_a_fixed_graph_writes_no_graph_report(tmp_path):
     assert "graph" not in summary and "warnings" not in summary
     assert not (out / "graph.png").exists()
     assert "n_edges" not in np.load(out / "trajectory.npz").files
+
+
+def test_sweep_rows_report_the_changing_graph():
+    from robots_nash.app import sweep
+
+    sets = ["simulation.plant='ideal'", "simulation.duration_s=3.0"]
+    rows = [sweep.run_point(str(PROX), [*sets, f"graph.radius_m={r}"]) for r in (0.5, 3.0)]
+    small, big = (r["graph"] for r in rows)
+    assert small["ever_disconnected"] and small["disconnected_s"] > 0 and small["min_lambda2"] == 0.0
+    assert not big["ever_disconnected"] and big["min_lambda2"] > 0
+    md = sweep.to_markdown({"tol": 1e-3, "rows": rows, "periodic": [], "seeds": [], "sets": sets})
+    assert "| graph changes | disconnected (s) | min lambda2 |" in md.splitlines()[0]
+    assert md.splitlines()[2].endswith(f" {small['graph_changes']} | {small['disconnected_s']:.4g} | 0 |")
+    ring = sweep.run_point(str(COVERAGE), sets)  # a fixed graph: no such columns, no 'graph' entry
+    assert "graph" not in ring and "disconnected" not in sweep.to_markdown(
+        {"tol": 1e-3, "rows": [ring], "periodic": [], "seeds": [], "sets": sets})
