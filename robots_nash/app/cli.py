@@ -420,7 +420,8 @@ def cmd_compare(args) -> int:
         batch.save_figure("compare.png", plots.compare(records, title))
         batch.write_summary("compare.json", json_safe(
             {"scenario": setup.scenario.to_dict(), "nash_equilibrium": setup.nash.x,
-             "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts()}
+             "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts(),
+                             **({} if r.topology is None else {"graph": r.topology.summary(setup.union_window_s)})}
                          for n, r in records.items()}}))
     print(table, end="")
     print(f"outputs: {out}/compare.md, compare.png, compare.json")
