@@ -285,3 +285,15 @@ def test_proximity_measures_metres_on_the_mujoco_plant():
         if s % 10 == 0:
             assert {tuple(e) for e in rec.topology.edges_at(s * DT).tolist()} == now
     assert rec.topology.graph_changes > 0
+
+
+def test_a_disconnected_snapshot_has_lambda2_zero_and_no_theorem():
+    from robots_nash.errors import AssumptionError
+    from robots_nash.model.theory import theory_report
+
+    g = graphs.from_edges(6, [[0, 1], [1, 2], [3, 4], [4, 5]], "two paths", connected=False)
+    assert g.lambda2 == 0.0 and g.n_components == 2
+    with pytest.raises(AssumptionError, match="disconnected"):
+        theory_report(coverage(6, 1), g, 3.0, 3.0)
+    with pytest.raises(Exception, match="not connected"):
+        graphs.from_edges(6, [[0, 1], [1, 2], [3, 4], [4, 5]], "two paths")

@@ -275,9 +275,14 @@ class Graph:
     @cached_property
     def lambda2(self) -> float:
         """Algebraic connectivity: ``lambda_2(L)`` (``hat lambda_2`` of (L+L^T)/2 for digraphs)."""
-        if self.n_agents < 2:
-            return 0.0
+        if self.n_agents < 2 or (not self.require_connected and self.n_components > 1):
+            return 0.0  # exactly: a disconnected snapshot (eigensolvers give +-1e-16)
         return float(self._sym_eigs[1]) if self.spectral_method == "dense" else float(self._bottom[1])
+
+    @cached_property
+    def n_components(self) -> int:
+        """Connected components (weakly connected for a digraph)."""
+        return int(connected_components(self.adjacency_sparse, directed=self.directed, connection="weak")[0])
 
     @cached_property
     def lambda_max(self) -> float:

@@ -38,7 +38,7 @@ from functools import cached_property
 import numpy as np
 from scipy.optimize import brentq
 
-from ..errors import ParameterError
+from ..errors import AssumptionError, ParameterError
 from .games import GAME_AGGREGATIVE, Game
 from .graphs import Graph
 from .nash import solve_nash
@@ -1067,7 +1067,16 @@ def theory_report(game: Game, graph: Graph, k: float, alpha: float, period_s: fl
     With ``period_s`` and the loop step ``dt_s`` (s) the report also carries the
     linearised one-period map (:func:`periodic_linearisation_summary`, with the rule's
     ``kink`` selection): ``rho(Delta)`` and the stability limit ``Delta*``.
+
+    Raises
+    ------
+    AssumptionError
+        The graph is disconnected (``lambda2 = 0``: a snapshot of a changing graph), where no
+        theorem applies.
     """
+    if not graph.lambda2 > 0:
+        raise AssumptionError(f"Assumption 3 violated: the graph '{graph.name}' is disconnected (lambda2 = 0), "
+                              "so no theorem applies and no gains can be checked")
     c = constants or estimate_constants(game, nash_equilibrium=nash_equilibrium, seed=seed)
     checks = [theorem1(k, alpha, c.theta, c.w, graph)]
     if not graph.directed:
