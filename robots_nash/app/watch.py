@@ -9,7 +9,9 @@ real time x ``speed`` from this (the main) thread; the viewer renders in its own
   the trace shows it), under the viewer's lock. Then the overlays of
   :class:`robots_nash.render.overlay.Overlay`, the module the video draws with, go into the
   viewer's ``user_scn`` (trails from a ring buffer of recent positions, flashes from the newest
-  broadcasts: :class:`~robots_nash.render.overlay.LiveTrail`), the HUD into ``set_texts`` and
+  broadcasts: :class:`~robots_nash.render.overlay.LiveTrail`; the communication edges current
+  now, ``sim.current_edges`` read once per frame, so a changing graph's links appear and
+  disappear, a new one highlighted: :class:`~robots_nash.render.overlay.LinkAges`), the HUD into ``set_texts`` and
   two live plots (log10 of the error, cumulative broadcasts) into ``set_figures``, and
   ``sync()`` hands it all to the viewer, which also writes the mouse perturbation (Ctrl+drag)
   into the plant's ``data.xfrc_applied``; the next ``mj_step`` applies it.
@@ -40,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotsNashError
-from ..render.overlay import TEXT_LABELS, LiveTrail, Overlay
+from ..render.overlay import LINK_NEW_S, TEXT_LABELS, LinkAges, LiveTrail, Overlay
 
 __all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "KEYS_S", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE", "TRAIL_S",
            "WatchOptions", "display_problem", "run_watch"]
@@ -172,15 +174,23 @@ class LiveRun:
         self.kick_size = (float(options.kick_size) if options.kick_size is not None
                           else 0.25 * scene.arena_half_size_m / scene.scale)
         self.trail = LiveTrail(scene.n_agents, trail_sim_s=TRAIL_S * self.speed, flash_sim_s=FLASH_S * self.speed)
-        log = self.sim.options.safety  # safety discs of radius D / 2 (m) when the filter is on
-        self.overlay = Overlay(scene, setup.graph.edges, trail_points=self.trail.M, trail_sim_s=TRAIL_S * self.speed,
-                               line_m=2.0 * scene.arena_half_size_m / 480,  # as the video at 640 x 480
-                               safety_radius_m=0.0 if log is None else log.min_distance * scene.scale / 2)
+        # a changing graph: its links are dated for the highlight, and the overlay grows when a frame has more
+        self.links = (LinkAges(scene.n_agents, new_sim_s=LINK_NEW_S * self.speed)
+                      if self.sim.topology is not None else None)
+        self.overlay = self._make_overlay(2 * len(self.sim.current_edges) if self.links is not None else 0)
         self.figures = (_Figure("log10 error max|x_i - x_i*|"), _Figure("broadcasts"))
         self.trace: list[dict] = []
         self._actions: collections.deque = collections.deque()
         self.kicks: list[dict] = []
         self.restart()
+
+    def _make_overlay(self, edge_slots: int) -> Overlay:
+        """The overlay of the fixed graph's edges (t = 0 graph), with at least ``edge_slots`` edge slots."""
+        scene, log = self.scene, self.sim.options.safety  # safety discs of radius D / 2 (m) when the filter is on
+        return Overlay(scene, self.sim.graph.edges, trail_points=self.trail.M, trail_sim_s=TRAIL_S * self.speed,
+                       line_m=2.0 * scene.arena_half_size_m / 480,  # as the video at 640 x 480
+                       safety_radius_m=0.0 if log is None else log.min_distance * scene.scale / 2,
+                       edge_slots=edge_slots)
 
     # -- keys (called from the viewer's thread: only queued here)
     def on_key(self, key: int) -> None:
@@ -199,6 +209,8 @@ class LiveRun:
                 factor = 2.0 if action == "faster" else 0.5
                 self.speed = float(np.clip(self.speed * factor, *SPEED_RANGE))
                 self.trail.flash_sim_s = FLASH_S * self.speed
+                if self.links is not None:
+                    self.links.new_sim_s = LINK_NEW_S * self.speed
             elif action == "restart":
                 self.restart()
             elif action == "kick":
@@ -212,6 +224,8 @@ class LiveRun:
         self.sim.reset()
         self.clock = 0.0
         self.trail.reset(0.0, self.world(), self.sim.broadcasts)
+        if self.links is not None:
+            self.links.reset(self.sim.current_edges)
         for f in self.figures:
             f.points.clear()
         self.pending_kicks = sorted(float(t) for t in self.options.kick_at)
@@ -279,8 +293,12 @@ class LiveRun:
 
     # -- what the viewer shows
     def frame(self):
-        """This moment's :class:`~robots_nash.render.overlay.OverlayFrame`."""
+        """This moment's :class:`~robots_nash.render.overlay.OverlayFrame` (a changing graph: with
+        the edges current now, ``sim.current_edges`` read once, and how new each link is)."""
         frame = self.trail.frame(self.sim.time_s, self.world(), glow=bool(self.sim.scheme.every_step))
+        if self.links is not None:
+            edges = self.sim.current_edges
+            frame = frame._replace(edges=edges, edge_new=self.links.observe(self.sim.time_s, edges))
         if self.overlay.safety_r > 0:  # a disc lights up while the filter changes its robot's control
             frame = frame._replace(safety=(np.abs(self.sim.control - self.sim.nominal_control).max(axis=1) > 0)
                                    .astype(float))
@@ -289,7 +307,10 @@ class LiveRun:
     def draw(self, scn) -> int:
         """Replace the geoms of ``scn`` (the viewer's ``user_scn``) by this moment's overlays."""
         scn.ngeom = 0
-        return self.overlay.draw(scn, self.frame())
+        frame = self.frame()
+        if frame.edges is not None and len(frame.edges) > self.overlay.edge_slots:  # more links than ever before
+            self.overlay = self._make_overlay(max(2 * self.overlay.edge_slots, len(frame.edges)))
+        return self.overlay.draw(scn, frame)
 
     def texts(self, keys: bool = True) -> tuple[tuple[str, str], tuple[str, str] | None]:
         """(HUD labels, values) and (key names, what they do), the latter None unless ``keys``."""

@@ -103,7 +103,11 @@ class RobotsNashParallelEnv(ParallelEnv):
         ``xh^i``, what it last broadcast;
     ``received`` (d_i, N, n)
         ``r_ij``, the last value of each in-neighbour j that reached it (``neighbours(agent)``
-        lists the j, in this order; ``xh^j`` on a perfect network);
+        lists the j, in this order; ``xh^j`` on a perfect network). A graph that changes during
+        the run (``Simulation.topology``): (N - 1, N, n), a row for every other robot j in index
+        order, ``xh^j`` where j is a neighbour *now* (``sim.current_edges``), zeros elsewhere;
+    ``links`` (N - 1,), changing graphs only
+        1 where that row's robot is a current neighbour, else 0 (``neighbours(agent)`` lists them);
     ``consensus`` (N, n)
         ``C_i = sum_j a_ij (xh^i - r_ij)``, computed from the two above (the loop's own numbers);
     ``eta`` (1,)
@@ -127,7 +131,8 @@ class RobotsNashParallelEnv(ParallelEnv):
 
     **Infos** (per agent): ``broadcasts`` (its broadcasts after t = 0), ``broadcast`` (it
     broadcast at this instant), ``broadcasts_total`` (all agents), ``time_s``, ``error``
-    (``max_i ||x_i - x_i*||``).
+    (``max_i ||x_i - x_i*||``); with a changing graph also ``neighbours`` (its current
+    neighbours, int array) and ``n_edges`` (the current graph's undirected edges).
 
     **reset(seed, options)** is deterministic for a seed. ``options`` may hold ``x0`` ((N, n)
     initial strategies), ``x0_spread`` (each coordinate of the scenario's ``x0`` moved by a
@@ -156,6 +161,9 @@ class RobotsNashParallelEnv(ParallelEnv):
         self.possible_agents = [f"robot_{i}" for i in range(N)]
         self.agent_index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
+        # a changing graph: a row per other robot, masked by the current edges (read at each observation)
+        self._changing = self.sim.topology is not None
+        self._others = np.array([[j for j in range(N) if j != i] for i in range(N)], dtype=np.intp).reshape(N, N - 1)
         edges = np.asarray(self.sim.graph.edges, dtype=np.int64).reshape(-1, 2)
         self._in_edges = [np.flatnonzero(edges[:, 0] == i) for i in range(N)]
         self._neighbours = [edges[e, 1].copy() for e in self._in_edges]
@@ -163,10 +171,12 @@ class RobotsNashParallelEnv(ParallelEnv):
         self._sources = edges[self._gather, 1].astype(np.intp)
         self._cut = np.concatenate([[0], np.cumsum([e.size for e in self._in_edges])])
         box = lambda *shape: spaces.Box(-np.inf, np.inf, shape, np.float64)  # noqa: E731
+        rows = [N - 1 if self._changing else len(e) for e in self._in_edges]
+        extra = {"links": spaces.Box(0.0, 1.0, (N - 1,), np.float64)} if self._changing else {}
         self._dict_spaces = {
             a: spaces.Dict({"position": box(n), "velocity": box(n), "estimates": box(N, n), "broadcast": box(N, n),
-                            "received": box(len(self._in_edges[i]), N, n), "consensus": box(N, n), "eta": box(1),
-                            "cost": box(self._cost.shape[1]), "time_s": box(1)})
+                            "received": box(rows[i], N, n), "consensus": box(N, n), "eta": box(1),
+                            "cost": box(self._cost.shape[1]), "time_s": box(1), **extra})
             for i, a in enumerate(self.possible_agents)}
         self.observation_spaces = ({a: spaces.flatten_space(s) for a, s in self._dict_spaces.items()} if self.flatten
                                    else dict(self._dict_spaces))
@@ -203,8 +213,19 @@ class RobotsNashParallelEnv(ParallelEnv):
         return self._dict_spaces[agent]
 
     def neighbours(self, agent: str) -> np.ndarray:
-        """Indices j of ``agent``'s in-neighbours, in the order of its ``received`` rows."""
-        return self._neighbours[self.agent_index[agent]].copy()
+        """Indices j of ``agent``'s in-neighbours, in the order of its ``received`` rows (a changing
+        graph: its neighbours now, from ``sim.current_edges``, ascending; the rows with ``links = 1``)."""
+        i = self.agent_index[agent]
+        if self._changing:
+            return np.flatnonzero(self._adjacency()[i]).astype(np.int64)
+        return self._neighbours[i].copy()
+
+    def _adjacency(self) -> np.ndarray:
+        """(N, N) bool: the current undirected edges (``sim.current_edges``, read once)."""
+        e, N = self.sim.current_edges, self.n_agents
+        A = np.zeros((N, N), dtype=bool)
+        A[e[:, 0], e[:, 1]] = A[e[:, 1], e[:, 0]] = True
+        return A
 
     # ---- episodes ------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: Mapping | None = None):
@@ -284,16 +305,23 @@ class RobotsNashParallelEnv(ParallelEnv):
         """Every agent's observation, from one read of each view (rows of fresh copies)."""
         sim = self.sim
         x, v, X, Xh, C = sim.positions, sim.velocities, sim.estimates, sim.last_broadcasts, sim.consensus
-        # every agent's in-edges, agent after agent (a perfect network delivers xh^j itself)
-        R = Xh[self._sources] if self._perfect else sim.received[self._gather]
         eta = sim.eta.reshape(-1, 1)
         self._pos = x
         t = np.full((self.n_agents, 1), sim.time_s)
         cost, cut = self._cost.copy(), self._cut
+        if self._changing:  # a row per other robot, xh^j where linked now (changing graphs run a perfect network)
+            links = self._adjacency()[np.arange(self.n_agents)[:, None], self._others]  # (N, N - 1)
+            R = Xh[self._others] * links[:, :, None, None]
+            links = links.astype(np.float64)
+        else:  # every agent's in-edges, agent after agent (a perfect network delivers xh^j itself)
+            R = Xh[self._sources] if self._perfect else sim.received[self._gather]
         obs = {}
         for i, a in enumerate(self.possible_agents):
             o = {"position": x[i], "velocity": v[i], "estimates": X[i], "broadcast": Xh[i],
-                 "received": R[cut[i]:cut[i + 1]], "consensus": C[i], "eta": eta[i], "cost": cost[i], "time_s": t[i]}
+                 "received": R[i] if self._changing else R[cut[i]:cut[i + 1]], "consensus": C[i], "eta": eta[i],
+                 "cost": cost[i], "time_s": t[i]}
+            if self._changing:
+                o["links"] = links[i]
             obs[a] = spaces.flatten(self._dict_spaces[a], o) if self.flatten else o
         return obs
 
@@ -305,9 +333,15 @@ class RobotsNashParallelEnv(ParallelEnv):
         d = x - self._ne
         err = float(np.sqrt(np.add.reduce(d * d, axis=-1)).max())
         total, t = int(counts.sum()), sim.time_s
-        return {a: {"broadcasts": int(counts[i]), "broadcast": bool(broadcast_now[i]), "broadcasts_total": total,
-                    "time_s": t, "error": err}
-                for i, a in enumerate(self.possible_agents)}
+        infos = {a: {"broadcasts": int(counts[i]), "broadcast": bool(broadcast_now[i]), "broadcasts_total": total,
+                     "time_s": t, "error": err}
+                 for i, a in enumerate(self.possible_agents)}
+        if self._changing:  # who is linked now
+            A = self._adjacency()
+            n_edges = int(A.sum()) // 2
+            for i, a in enumerate(self.possible_agents):
+                infos[a].update(neighbours=np.flatnonzero(A[i]).astype(np.int64), n_edges=n_edges)
+        return infos
 
     def state(self) -> np.ndarray:
         """The true state ``[x.ravel(), v.ravel()]`` (2 N n,), for centralised critics only."""

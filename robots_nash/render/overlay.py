@@ -3,7 +3,9 @@
 What is drawn over the robot scene, per frame:
 
 * a fading trail behind each robot (flat ribbons whose alpha decays with age);
-* the graph's communication edges (thin grey ribbons between robots);
+* the graph's communication edges (thin grey ribbons between robots): a fixed graph's edges,
+  or, for a graph that changes during the run, the edges current at the frame (a link that
+  has just formed is drawn in ``LINK_NEW_RGB``, fading to grey over ``LINK_NEW_S`` s of video);
 * a flash on each robot when it broadcasts (a flat disc around it that grows and fades), or, for
   schemes that broadcast at every step (the continuous scheme), a steady subtle glow.
 
@@ -13,7 +15,9 @@ video and the viewer draw them with the robots; :class:`Overlay` draws everythin
 
 How it is drawn (public API only, no address arithmetic on MuJoCo structs): :class:`Overlay`
 builds a small MuJoCo model of its own with :class:`mujoco.MjSpec`, one mocap body with one
-named geom per overlay element (``edge_e``, ``trail_i_j``, ``flash_i``), never stepped. Each
+named geom per overlay element (``edge_e``, ``trail_i_j``, ``flash_i``), never stepped. The
+``edge_e`` geoms are *slots*: each frame may name its own edges (:attr:`OverlayFrame.edges`),
+drawn in the first slots, the other slots hidden. Each
 frame, :meth:`Overlay.geoms` turns an :class:`OverlayFrame` (a small per-frame state: time,
 robot positions, recent trail points, flash intensities) into poses, sizes and colours for all
 of them at once (numpy); :meth:`Overlay.draw` stores those in ``data.mocap_pos`` /
@@ -25,9 +29,13 @@ one ``mujoco.mjv_addGeoms`` call: the off-screen renderer's scene after ``mjv_up
 Where the per-frame state comes from:
 
 * a finished :class:`~robots_nash.sim.record.RunRecord`: :class:`Plan` precomputes every frame
-  of a video (poses, trail grid, flash intensities, counts, errors) before the first frame;
+  of a video (poses, trail grid, flash intensities, counts, errors, and for a changing graph the
+  record's :class:`~robots_nash.sim.record.TopologyLog` segment current at each frame) before
+  the first frame;
 * a live :class:`~robots_nash.sim.simulation.Simulation`: :class:`LiveTrail` keeps a ring buffer
-  of recent positions on the same time grid and the start time of each robot's newest broadcast.
+  of recent positions on the same time grid and the start time of each robot's newest broadcast;
+  the viewer reads ``sim.current_edges`` once per frame and :class:`LinkAges` dates the links
+  that formed since the frame before.
 
 Geoms are lit like the robots (the scene's headlight and sun); their colours are divided by
 the light an upward face receives (:func:`top_light_gain`), so a ribbon seen from above shows
@@ -43,11 +51,15 @@ import numpy as np
 
 from ..sim.record import EventLog
 
-__all__ = ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay",
+__all__ = ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "LINK_NEW_RGB", "LINK_NEW_S", "LinkAges",
+           "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay",
            "OverlayFrame", "OverlayGeoms", "Plan", "SAFETY_ACTIVE_RGBA", "SAFETY_IDLE_ALPHA", "TEXT_LABELS",
            "TRAIL_ALPHA", "TRAIL_SEGMENTS", "TRAIL_WIDTH", "top_light_gain", "trail_segments"]
 
 EDGE_RGBA = (0.45, 0.47, 0.50, 1.0)  # opaque: cheaper to render than blended ribbons
+#: A link of a changing graph that has just formed: this colour, fading to ``EDGE_RGBA`` over
+#: ``LINK_NEW_S`` seconds of video (of wall time in the viewer at its start speed).
+LINK_NEW_RGB, LINK_NEW_S = (0.10, 0.75, 0.95), 0.3
 FLASH_RGB = (1.0, 0.85, 0.15)
 GLOW_ALPHA = 0.18  # every_step schemes: steady glow instead of flashes
 #: Safety discs (radius D/2, so two discs touch at the limit): the robot's colour, faint while
@@ -99,6 +111,12 @@ class OverlayFrame(NamedTuple):
     safety : numpy.ndarray, optional
         (N,) in [0, 1]: how strongly the safety filter is changing each robot's control now
         (0: not at all); drawn on the safety discs of an :class:`Overlay` that has them.
+    edges : numpy.ndarray, optional
+        (M, 2) the edges ``(i, j)`` to draw in this frame (a changing graph's current edges);
+        None: the :class:`Overlay`'s own fixed edges.
+    edge_new : numpy.ndarray, optional
+        (M,) in [0, 1], per row of ``edges``: how new the link is (1: it has just formed, 0: drawn
+        in the plain edge colour); None: all 0.
     """
 
     t: float
@@ -108,6 +126,8 @@ class OverlayFrame(NamedTuple):
     flash: np.ndarray
     glow: bool = False
     safety: np.ndarray | None = None
+    edges: np.ndarray | None = None
+    edge_new: np.ndarray | None = None
 
 
 class OverlayGeoms(NamedTuple):
@@ -134,7 +154,10 @@ class Overlay:
         lighting.
     edges : array_like, optional
         (E, 2) robot index pairs to connect (duplicates, both directions and self-loops are
-        dropped); none by default.
+        dropped); none by default. Drawn in every frame that names no edges of its own.
+    edge_slots : int
+        Edge geoms to allocate at least (a changing graph: the most edges any frame names;
+        a frame naming more draws its first ``edge_slots`` only). Default: ``E``.
     trail_points : int
         M, earlier trail points per robot (the trail has M ribbons: M - 1 between them and one
         to the robot). 0: no trails.
@@ -149,11 +172,12 @@ class Overlay:
 
     Notes
     -----
-    Capacity ``K = E + N M + N (+ N discs)`` geoms; the scene drawn into needs ``K`` free slots.
+    Capacity ``K = S_e + N M + N (+ N discs)`` geoms with ``S_e = max(E, edge_slots)``; the scene
+    drawn into needs ``K`` free slots.
     """
 
     def __init__(self, scene, edges=None, *, trail_points: int, trail_sim_s: float, line_m: float,
-                 safety_radius_m: float = 0.0):
+                 safety_radius_m: float = 0.0, edge_slots: int = 0):
         import mujoco
 
         self.mj, self.scene = mujoco, scene
@@ -161,7 +185,8 @@ class Overlay:
         self.N, self.r, self.M = N, r, int(trail_points)
         self.trail_sim_s, self.line_m = float(trail_sim_s), float(line_m)
         self.edges = _unique_edges(edges, N)
-        E, M = len(self.edges), self.M
+        E, M = max(len(self.edges), int(edge_slots)), self.M
+        self.edge_slots = E
         self.safety_r = float(safety_radius_m)
         S = N if self.safety_r > 0 else 0
         k = E + N * M + N
@@ -171,6 +196,7 @@ class Overlay:
         gain = top_light_gain(scene.model)
         colors = np.asarray(scene.colors, float)[:, :3]
         self._edge_rgba = np.array([*np.minimum(np.asarray(EDGE_RGBA[:3]) / gain, 1), EDGE_RGBA[3]])
+        self._new_rgba = np.array([*np.minimum(np.asarray(LINK_NEW_RGB) / gain, 1), EDGE_RGBA[3]])
         self._trail_rgb = np.minimum(colors / gain, 1.0)
         self._flash_rgb = np.minimum(np.asarray(FLASH_RGB) / gain, 1.0)
         self._safety_rgba = np.array([*np.minimum(np.asarray(SAFETY_ACTIVE_RGBA[:3]) / gain, 1),
@@ -207,11 +233,17 @@ class Overlay:
         size, rgba = np.full((K, 3), 1e-6), np.zeros((K, 4))
         P = np.asarray(frame.robots, float)
         half_h = _THICKNESS * r
-        if len(self.edges):
-            s = self.slices["edge"]
-            a, b = P[self.edges[:, 0]], P[self.edges[:, 1]]
+        edges = self.edges if frame.edges is None else np.asarray(frame.edges, dtype=np.intp).reshape(-1, 2)
+        ne = min(len(edges), self.edge_slots)
+        if ne:  # the first ne slots; the others stay hidden
+            s = slice(0, ne)
+            a, b = P[edges[:ne, 0]], P[edges[:ne, 1]]
             pos[s], quat[s], size[s], L = _ribbons(a, b, EDGE_WIDTH * self.line_m / 2, half_h)
-            rgba[s] = self._edge_rgba
+            if frame.edge_new is None:
+                rgba[s] = self._edge_rgba
+            else:
+                w = np.clip(np.asarray(frame.edge_new, float)[:ne], 0.0, 1.0)[:, None]
+                rgba[s] = (1 - w) * self._edge_rgba + w * self._new_rgba
             rgba[s, 3] *= L > 0
         if self.M:
             s = self.slices["trail"]
@@ -312,11 +344,16 @@ class Plan:
     times, positions : numpy.ndarray
         (T,) s and (T, N, n) strategy units.
     graph : Graph, optional
-        Its edges are drawn.
+        Its edges are drawn, unless the record has a changing graph (``record.topology``, a
+        :class:`~robots_nash.sim.record.TopologyLog`): then each frame draws the edges current
+        at its time (``graph`` is ignored).
     fps, speed : float
         Frames per second of video; simulated seconds per second of video.
     trail_s, flash_s : float
         Trail length and flash duration in seconds of *video* (0 disables).
+    link_s : float
+        A link of a changing graph that formed less than this many seconds of video ago is
+        highlighted (:data:`LINK_NEW_RGB`, fading); 0 disables.
 
     Attributes
     ----------
@@ -324,9 +361,14 @@ class Plan:
         Frame count; frame times (F,) s; robot qpos (F, N n); world positions (F, N, 3);
         errors (F,); cumulative broadcasts (F,); flash intensities (F, N); edges (E, 2);
         whether the scheme broadcast at every step.
+    edge_seg, edge_sets, edge_slots
+        A changing graph: the log segment of each frame (F,) int (``searchsorted`` of the frame
+        steps in the segment starts, once), the edges (M_q, 2) of each segment some frame shows,
+        and the most edges of any frame. None, None, ``E`` for a fixed graph.
     """
 
-    def __init__(self, scene, record, times, positions, graph, *, fps, speed, trail_s, flash_s):
+    def __init__(self, scene, record, times, positions, graph, *, fps, speed, trail_s, flash_s,
+                 link_s: float = LINK_NEW_S):
         N = scene.n_agents
         self.N, self.scene = N, scene
         self.duration = float(times[-1])
@@ -356,7 +398,13 @@ class Plan:
                 age = self.t - ti[np.maximum(j, 0)]
                 self.flash[:, i] = np.where(j >= 0, np.clip(1 - age / dur, 0, 1), 0.0)
 
-        self.edges = _unique_edges(None if graph is None else graph.edges, N)
+        topo = getattr(record, "topology", None)
+        self.edges = _unique_edges(None if graph is None or topo is not None else graph.edges, N)
+        self.edge_seg, self.edge_sets, self.edge_slots = None, None, len(self.edges)
+        self.link_sim = max(float(link_s), 0.0) * speed
+        self._born = (np.zeros(0, np.int64), np.zeros(0, np.int64))  # (steps, keys i N + j) of links formed
+        if topo is not None:
+            self._topology_frames(topo)
 
         # safety discs: the filter's D / 2 in metres; a disc lights up while its robot's control is changed
         log = getattr(record, "safety", None)
@@ -375,6 +423,54 @@ class Plan:
             self.grid_t = np.arange(J + 1) * self.delta
             self.grid = self._world(_interp(times, positions, self.grid_t))  # (J+1, N, 3)
 
+    def _topology_frames(self, topo) -> None:
+        """Per frame the segment of ``topo`` current at its time, the edges of those segments, and
+        when each link formed (a change to a nonzero weight of a pair absent just before)."""
+        N, dt = self.N, float(topo.dt_s)
+        segs = topo.segments()
+        starts = np.array([a for a, *_ in segs], dtype=np.int64)
+        self._frame_step = np.floor(self.t / dt + 1e-9).astype(np.int64)
+        self.edge_seg = np.clip(np.searchsorted(starts, self._frame_step, side="right") - 1, 0, len(segs) - 1)
+        self.edge_sets = {int(q): np.column_stack([segs[q][2], segs[q][3]]).astype(np.intp)
+                          for q in np.unique(self.edge_seg)}
+        self.edge_slots = max(len(e) for e in self.edge_sets.values())
+        if self.link_sim <= 0 or not np.asarray(topo.steps).size:
+            return
+        live = {(int(a), int(b)) for a, b in zip(topo.pairs0[0], topo.pairs0[1])}
+        born_s, born_k = [], []
+        for s, a, b, w in zip(np.asarray(topo.steps).tolist(), np.asarray(topo.i).tolist(),
+                              np.asarray(topo.j).tolist(), np.asarray(topo.weights).tolist()):
+            if w == 0.0:
+                live.discard((a, b))
+            elif (a, b) not in live:
+                live.add((a, b))
+                born_s.append(s)
+                born_k.append(a * N + b)
+        self._born = (np.array(born_s, dtype=np.int64), np.array(born_k, dtype=np.int64))
+        self._dt = dt
+
+    def frame_edges(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``(edges (M, 2), newness (M,) in [0, 1] or None)`` of frame ``k`` of a changing graph;
+        ``(None, None)`` for a fixed graph (the overlay's own edges)."""
+        if self.edge_seg is None:
+            return None, None
+        e = self.edge_sets[int(self.edge_seg[k])]
+        born_s, born_k = self._born
+        if not born_s.size or not len(e):
+            return e, None
+        t, step = float(self.t[k]), int(self._frame_step[k])
+        lo = int(np.searchsorted(born_s, (t - self.link_sim) / self._dt - 1e-9, side="left"))
+        hi = int(np.searchsorted(born_s, step, side="right"))
+        if hi <= lo:
+            return e, None
+        keys = e[:, 0].astype(np.int64) * self.N + e[:, 1]  # sorted: segments list their edges in (i, j) order
+        new = np.zeros(len(e))
+        for s, key in zip(born_s[lo:hi].tolist(), born_k[lo:hi].tolist()):
+            q = int(np.searchsorted(keys, key))
+            if q < len(keys) and keys[q] == key:
+                new[q] = max(new[q], 1.0 - (t - s * self._dt) / self.link_sim)
+        return e, np.clip(new, 0.0, 1.0)
+
     @property
     def trail_points(self) -> int:
         """M, earlier trail points per robot in each frame (0 without trails)."""
@@ -383,7 +479,7 @@ class Plan:
     def overlay(self, line_m: float) -> Overlay:
         """The :class:`Overlay` these frames are drawn with (``line_m`` metres per line unit)."""
         return Overlay(self.scene, self.edges, trail_points=self.trail_points, trail_sim_s=self.trail_sim,
-                       line_m=line_m, safety_radius_m=self.safety_radius_m)
+                       line_m=line_m, safety_radius_m=self.safety_radius_m, edge_slots=self.edge_slots)
 
     def frame(self, k: int) -> OverlayFrame:
         """The overlay state of frame ``k``: the last ``M`` grid points at or before its time."""
@@ -397,8 +493,9 @@ class Plan:
             trail_t = np.where(ok, self.grid_t[np.maximum(idx, 0)], np.nan)
         else:
             trail, trail_t = np.zeros((N, 0, 3)), np.zeros(0)
+        edges, new = self.frame_edges(k)
         return OverlayFrame(t, self.world[k], trail, trail_t, self.flash[k], self.every_step,
-                            None if self.safety is None else self.safety[k])
+                            None if self.safety is None else self.safety[k], edges, new)
 
     def _world(self, X: np.ndarray) -> np.ndarray:
         s = self.scene
@@ -500,3 +597,45 @@ class LiveTrail:
         flash = np.clip(1 - (t - self.flash_t) / dur, 0.0, 1.0) if not glow else np.zeros(self.N)
         return OverlayFrame(float(t), np.asarray(robots, float), self.points.copy(), self.times.copy(), flash,
                             bool(glow))
+
+
+class LinkAges:
+    """When each link of a live simulation's changing graph formed, for the viewer's highlight.
+
+    Each displayed frame passes the edges current now (``sim.current_edges``, read once); a link
+    not present at the previous call is dated now. Links that form and break between two calls
+    are not seen (the viewer shows what is current at its frames).
+
+    Parameters
+    ----------
+    n_agents : int
+    new_sim_s : float
+        A link is highlighted for this many simulated seconds after it formed (0: never; may be
+        changed later, e.g. with the speed).
+    """
+
+    def __init__(self, n_agents: int, *, new_sim_s: float):
+        self.N, self.new_sim_s = int(n_agents), float(new_sim_s)
+        self._keys = np.zeros(0, dtype=np.int64)
+        self._born = np.zeros(0)
+
+    def reset(self, edges: np.ndarray | None = None) -> None:
+        """Forget every date; ``edges`` (M, 2), the links present at the start, count as old."""
+        self._keys, self._born = np.zeros(0, dtype=np.int64), np.zeros(0)
+        if edges is not None:
+            self.observe(-np.inf, edges)
+
+    def observe(self, t: float, edges: np.ndarray) -> np.ndarray:
+        """The newness (M,) in [0, 1] of each row of ``edges`` (M, 2) at simulated time ``t``:
+        1 for a link that formed now, falling to 0 over ``new_sim_s``."""
+        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        keys = np.minimum(e[:, 0], e[:, 1]) * self.N + np.maximum(e[:, 0], e[:, 1])
+        q = np.minimum(np.searchsorted(self._keys, keys), max(len(self._keys) - 1, 0))
+        known = (self._keys[q] == keys) if len(self._keys) else np.zeros(len(keys), dtype=bool)
+        born = np.where(known, self._born[q] if len(self._keys) else 0.0, t)
+        order = np.argsort(keys, kind="stable")
+        self._keys, self._born = keys[order], born[order]
+        if self.new_sim_s <= 0 or not np.isfinite(t):
+            return np.zeros(len(keys))
+        with np.errstate(invalid="ignore"):
+            return np.nan_to_num(np.clip(1.0 - (t - born) / self.new_sim_s, 0.0, 1.0))
