@@ -64,6 +64,18 @@ def test_plan_picks_the_segment_of_each_frame_and_dates_new_links():
     np.testing.assert_array_equal(frame.edges, rec.topology.edges_at(plan.t[3]))
 
 
+def test_plan_edges_match_the_log_of_a_proximity_run(proximity_setup):
+    rec = proximity_setup.run(plant="ideal")
+    assert rec.topology.graph_changes > 5
+    from robots_nash.physics.scene import build_scene
+
+    plan = Plan(build_scene(rec.n_agents, 2), rec, rec.times_s, rec.positions, None, fps=30, speed=0.5,
+                trail_s=0.0, flash_s=0.0)
+    for k, t in enumerate(plan.t):
+        np.testing.assert_array_equal(plan.frame_edges(k)[0], rec.topology.edges_at(t))
+    assert plan.edge_slots == max(len(rec.topology.edges_at(t)) for t in plan.t)
+
+
 def _chord(frame, project, world, i, j):
     """Pixels (K, 3) on the middle half of the segment between robots i and j (3 x 3 darkest)."""
     uv = project(world[[i, j]])

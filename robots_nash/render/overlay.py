@@ -362,9 +362,9 @@ class Plan:
         errors (F,); cumulative broadcasts (F,); flash intensities (F, N); edges (E, 2);
         whether the scheme broadcast at every step.
     edge_seg, edge_sets, edge_slots
-        A changing graph: the log segment of each frame (F,) int (``searchsorted`` of the frame
-        steps in the segment starts, once), the edges (M_q, 2) of each segment some frame shows,
-        and the most edges of any frame. None, None, ``E`` for a fixed graph.
+        A changing graph: which edge set each frame shows (F,) int (frames between the same two
+        changes of the log share one), those edge sets (M_q, 2) ``i < j`` sorted, and the most
+        edges of any frame. None, None, ``E`` for a fixed graph.
     """
 
     def __init__(self, scene, record, times, positions, graph, *, fps, speed, trail_s, flash_s,
@@ -424,28 +424,35 @@ class Plan:
             self.grid = self._world(_interp(times, positions, self.grid_t))  # (J+1, N, 3)
 
     def _topology_frames(self, topo) -> None:
-        """Per frame the segment of ``topo`` current at its time, the edges of those segments, and
-        when each link formed (a change to a nonzero weight of a pair absent just before)."""
+        """Per frame the edge set of ``topo`` current at its time, and when each link formed (a change
+        to a nonzero weight of a pair absent just before).
+
+        One pass over the log's changes (``searchsorted`` of the frame steps in the change steps:
+        the frames between two changes share one edge array), not an edge set per frame or per
+        segment of the log."""
         N, dt = self.N, float(topo.dt_s)
-        segs = topo.segments()
-        starts = np.array([a for a, *_ in segs], dtype=np.int64)
+        steps = np.asarray(topo.steps, dtype=np.int64)
+        keys = np.asarray(topo.i, dtype=np.int64) * N + np.asarray(topo.j, dtype=np.int64)
+        gone = np.asarray(topo.weights, dtype=float) == 0.0
         self._frame_step = np.floor(self.t / dt + 1e-9).astype(np.int64)
-        self.edge_seg = np.clip(np.searchsorted(starts, self._frame_step, side="right") - 1, 0, len(segs) - 1)
-        self.edge_sets = {int(q): np.column_stack([segs[q][2], segs[q][3]]).astype(np.intp)
-                          for q in np.unique(self.edge_seg)}
-        self.edge_slots = max(len(e) for e in self.edge_sets.values())
-        if self.link_sim <= 0 or not np.asarray(topo.steps).size:
-            return
-        live = {(int(a), int(b)) for a, b in zip(topo.pairs0[0], topo.pairs0[1])}
-        born_s, born_k = [], []
-        for s, a, b, w in zip(np.asarray(topo.steps).tolist(), np.asarray(topo.i).tolist(),
-                              np.asarray(topo.j).tolist(), np.asarray(topo.weights).tolist()):
-            if w == 0.0:
-                live.discard((a, b))
-            elif (a, b) not in live:
-                live.add((a, b))
-                born_s.append(s)
-                born_k.append(a * N + b)
+        upto = np.searchsorted(steps, self._frame_step, side="right")  # changes applied at each frame
+        cuts, self.edge_seg = np.unique(upto, return_inverse=True)
+        live = set((np.asarray(topo.pairs0[0], dtype=np.int64) * N + np.asarray(topo.pairs0[1], dtype=np.int64))
+                   .tolist())
+        born_s, born_k, sets, done = [], [], {}, 0
+        for q, cut in enumerate(cuts.tolist()):
+            for s, key, off in zip(steps[done:cut].tolist(), keys[done:cut].tolist(), gone[done:cut].tolist()):
+                if off:
+                    live.discard(key)
+                elif key not in live:
+                    live.add(key)
+                    born_s.append(s)
+                    born_k.append(key)
+            done = cut
+            k = np.sort(np.fromiter(live, dtype=np.int64, count=len(live)))
+            sets[q] = np.column_stack([k // N, k % N]).astype(np.intp)
+        self.edge_sets = sets
+        self.edge_slots = max(len(e) for e in sets.values())
         self._born = (np.array(born_s, dtype=np.int64), np.array(born_k, dtype=np.int64))
         self._dt = dt
 
@@ -456,19 +463,18 @@ class Plan:
             return None, None
         e = self.edge_sets[int(self.edge_seg[k])]
         born_s, born_k = self._born
-        if not born_s.size or not len(e):
+        if self.link_sim <= 0 or not born_s.size or not len(e):
             return e, None
         t, step = float(self.t[k]), int(self._frame_step[k])
         lo = int(np.searchsorted(born_s, (t - self.link_sim) / self._dt - 1e-9, side="left"))
         hi = int(np.searchsorted(born_s, step, side="right"))
         if hi <= lo:
             return e, None
-        keys = e[:, 0].astype(np.int64) * self.N + e[:, 1]  # sorted: segments list their edges in (i, j) order
+        keys = e[:, 0].astype(np.int64) * self.N + e[:, 1]  # sorted: the edge sets are in (i, j) order
+        q = np.minimum(np.searchsorted(keys, born_k[lo:hi]), len(keys) - 1)
+        hit = keys[q] == born_k[lo:hi]  # formed in the window and still current
         new = np.zeros(len(e))
-        for s, key in zip(born_s[lo:hi].tolist(), born_k[lo:hi].tolist()):
-            q = int(np.searchsorted(keys, key))
-            if q < len(keys) and keys[q] == key:
-                new[q] = max(new[q], 1.0 - (t - s * self._dt) / self.link_sim)
+        np.maximum.at(new, q[hit], 1.0 - (t - born_s[lo:hi][hit] * self._dt) / self.link_sim)
         return e, np.clip(new, 0.0, 1.0)
 
     @property

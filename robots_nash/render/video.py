@@ -250,7 +250,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
             if lay.kind != "view" else None)
     overlay = plan.overlay(line_m=line_m(scene, lay.view_w, lay.view_h))
     off = _make_offscreen(mujoco, model, lay.view_w, lay.view_h,
-                          max_geom=model.ngeom + overlay.capacity + 64)
+                          max_geom=model.ngeom + model.nsite + overlay.capacity + 64)  # sites are drawn too
     try:
         result = _export(mujoco, off, scene, (plan, overlay), cam_id, (mp4_path, gif_path),
                          width, height, fps, (progress, comp), t_setup)
