@@ -57,6 +57,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -246,7 +247,8 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
 
     plan = Plan(scene, record, times, positions, graph, fps=fps, speed=speed,
                  trail_s=trail_s, flash_s=flash_s)
-    comp = (Compositor(lay, record, plan.t, scene, cam_id, graph=graph, caption=o.caption, labels=o.labels)
+    comp = (Compositor(lay, record, plan.t, scene, cam_id, graph=_legend_graph(plan, graph), caption=o.caption,
+                       labels=o.labels)
             if lay.kind != "view" else None)
     overlay = plan.overlay(line_m=line_m(scene, lay.view_w, lay.view_h))
     off = _make_offscreen(mujoco, model, lay.view_w, lay.view_h,
@@ -266,6 +268,14 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     if mp4_path is not None and isinstance(getattr(record, "meta", None), dict):
         record.meta["video_path"] = str(mp4_path)  # what RunRecord.show() plays
     return result
+
+
+def _legend_graph(plan: Plan, graph):
+    """What the panel's legend reads (its ``edges``): the fixed ``graph``, or for a graph that changes
+    during the run the busiest frame's edges (the legend lists the link if any frame draws one)."""
+    if plan.edge_sets is None:
+        return graph
+    return SimpleNamespace(edges=max(plan.edge_sets.values(), key=len))
 
 
 def benchmark_render(n_agents: int = 5, width: int = 640, height: int = 480,
