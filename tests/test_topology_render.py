@@ -151,16 +151,20 @@ def test_viewer_edge_geoms_are_the_current_edges(proximity_setup):
     assert max(seen) > slots0 and run.overlay.edge_slots >= max(seen)  # the overlay grew when a frame had more links
 
 
-def test_env_neighbours_and_received_follow_the_current_edges():
+def test_env_neighbours_and_received_follow_the_current_edges(monkeypatch):
     pytest.importorskip("pettingzoo")
     from robots_nash.env.parallel import RobotsNashParallelEnv
+    from robots_nash.render import overlay as ov
 
-    s = load_setup(COVERAGE, ["simulation.duration_s=1", "simulation.plant=ideal"])
+    s = load_setup(COVERAGE, ["simulation.duration_s=1", "simulation.plant=ideal", "output.layout=view",
+                              "output.width=160", "output.height=120"])
     Nc = s.game.n_agents
     s = dataclasses.replace(s, graph=Switching([graphs.ring(Nc), graphs.path(Nc)], [0.1, 0.1]))
-    env = RobotsNashParallelEnv(s)
+    env = RobotsNashParallelEnv(s, render_mode="rgb_array" if GL_OK else None)
+    drawn, real = [], ov.Overlay.geoms
+    monkeypatch.setattr(ov.Overlay, "geoms", lambda self, frame: drawn.append(frame) or real(self, frame))
     obs, infos = env.reset(seed=0)
-    seen = set()
+    seen, rendered = set(), set()
     for _ in range(40):
         obs, _, _, _, infos = env.step({a: np.zeros(2) for a in env.agents})
         e = env.sim.current_edges
@@ -178,4 +182,9 @@ def test_env_neighbours_and_received_follow_the_current_edges():
             # consensus = sum over the neighbours now of (xh^i - r_ij): the loop's own numbers
             C = ((o["broadcast"] - o["received"]) * o["links"][:, None, None]).sum(axis=0)
             np.testing.assert_allclose(o["consensus"], C, atol=1e-12)
+        if GL_OK and bool(A[0, Nc - 1]) not in rendered:  # render() draws the edges current now (ring, path)
+            rendered.add(bool(A[0, Nc - 1]))
+            env.render()
+            np.testing.assert_array_equal(drawn[-1].edges, e)
     assert seen == {True, False}  # link 0-(N-1) came and went
+    assert len(drawn) == (2 if GL_OK else 0)
