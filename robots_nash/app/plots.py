@@ -18,6 +18,7 @@ from collections.abc import Mapping
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from ..sim.record import RunRecord
 
@@ -223,10 +224,12 @@ def graph(record: RunRecord, title: str = "") -> Figure:
     ax_c.step(*steps(comp), where="post", color="tab:red", lw=1.4, label="connected components")
     ax_c.set_ylabel("components", color="tab:red")
     ax_c.set_ylim(0.0, max(2.0, float(comp.max()) + 0.5))
+    ax_c.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax_e = ax_c.twinx()
     ax_e.step(*steps(edges), where="post", color="0.35", lw=1.1, ls="--", label="edges")
     ax_e.set_ylabel("edges (dashed)")
     ax_e.set_ylim(bottom=0.0)
+    ax_e.yaxis.set_major_locator(MaxNLocator(integer=True))
     for ax in (ax_l, ax_c):
         for a, b, c in zip(t[:-1], t[1:], comp):
             if c > 1:
