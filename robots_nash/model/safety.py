@@ -50,7 +50,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ParameterError, check_positive
-from .compiled import njit
+from .compiled import njit, njit_inline
 
 __all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "STAT_FIELDS", "SafetyFilter", "SafetyForm", "filter_controls",
            "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
@@ -163,7 +163,13 @@ class SafetyForm(NamedTuple):
         See :data:`STAT_FIELDS` (``min_sensed_distance`` over pairs within the sensing radius).
     G, c : (M, n) rows and (M,) right-hand sides of one robot's QP; y, y0 : (d,) its unknowns (the
     control, then the fallback's slacks) and centre; act : (d,) int64; lam, r, z, wv : (d,);
-    gram : (d, d) (a Cholesky factor); nbr : (N,) int64: scratch.
+    gram : (d, d) (a Cholesky factor); nbr : (N,) int64: scratch. cell, order : (N,) int64 and
+    start : (C + 2,) int64: the cell list (each robot's cell, the robots sorted by cell, where each
+    cell's robots start in ``order``). warm : (N, n): each robot's last fallback solution (the
+    fallback's start at its next infeasible step); cert : (N, 4) int64: each robot's last infeasibility
+    certificate (how many rows, then their identities: the neighbour for a pair row, ``-1 - k`` for
+    the k-th wall or box row); qcert : (1,) int64: how many rows :func:`project_polytope`'s last
+    INFEASIBLE left in ``act`` (the violated row last).
     """
 
     on: bool
@@ -192,6 +198,12 @@ class SafetyForm(NamedTuple):
     gram: np.ndarray
     wv: np.ndarray
     nbr: np.ndarray
+    cell: np.ndarray
+    order: np.ndarray
+    start: np.ndarray
+    warm: np.ndarray
+    cert: np.ndarray
+    qcert: np.ndarray
 
 
 def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, int]) -> SafetyForm:
@@ -209,7 +221,15 @@ def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, in
                       np.zeros((n_rec, N) if on else (1, 1)), np.zeros(N if on else 1, dtype=np.int64), stats,
                       np.zeros((M, n)), np.zeros(M), np.zeros(d), np.zeros(d), np.zeros(d, dtype=np.int64),
                       np.zeros(d), np.zeros(d), np.zeros(d), np.zeros((d, d)), np.zeros(d),
-                      np.zeros(N if on else 1, dtype=np.int64))
+                      np.zeros(N if on else 1, dtype=np.int64), np.zeros(N if on else 1, dtype=np.int64),
+                      np.zeros(N if on else 1, dtype=np.int64), np.zeros(_cells(N) + 2 if on else 1, dtype=np.int64),
+                      np.full((N, n) if on else (1, 1), np.nan), np.zeros((N if on else 1, 4), dtype=np.int64),
+                      np.zeros(1, dtype=np.int64))
+
+
+def _cells(N: int) -> int:
+    """The most cells the cell list may use for ``N`` robots."""
+    return 4 * N + 16
 
 
 def safety_off(n: int) -> SafetyForm:
@@ -218,7 +238,7 @@ def safety_off(n: int) -> SafetyForm:
 
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------
-@njit
+@njit_inline
 def _slack(G, c, k, n, ms, soft, y):
     """``c_k - row_k . y`` (> 0: row k violated); rows ``k < ms`` carry ``soft`` at column ``n + k``."""
     s = c[k]
@@ -229,7 +249,7 @@ def _slack(G, c, k, n, ms, soft, y):
     return s
 
 
-@njit
+@njit_inline
 def _dot(G, j, k, n, ms, soft):
     """``row_j . row_k`` (with the implicit slack columns)."""
     g = 0.0
@@ -240,7 +260,7 @@ def _dot(G, j, k, n, ms, soft):
     return g
 
 
-@njit
+@njit_inline
 def _refactor(G, n, ms, soft, act, q, L):
     """``L`` (its leading q x q lower triangle): the Cholesky factor of the active rows' Gram matrix."""
     for j in range(q):
@@ -337,8 +357,10 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
                     ratio = lam[j] / r[j]
                     if ratio < t2:
                         t2, jd = ratio, j
-            if t1 == np.inf and t2 == np.inf:
+            if t1 == np.inf and t2 == np.inf:  # g_p = sum_j r_j g_act[j] with every r_j <= 0: a certificate
                 f.stats[_ITERS] += it
+                act[q] = p
+                f.qcert[0] = q + 1
                 return INFEASIBLE
             t = min(t1, t2)
             if t1 < np.inf:  # the primal step (none along a dependent row)
@@ -368,37 +390,111 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
 
 
 # ---- one robot, all robots ---------------------------------------------------------------------
-@njit
-def _rows(i, x, v, f):
+#: Below this many robots the neighbour scan tests every pair (the cell list would not pay).
+GRID_MIN_ROBOTS = 32
+
+
+@njit_inline
+def _grid(x, f):
+    """Sort the robots into a cell list for this step: square cells of side ``h >= sensing radius``
+    on the first (up to) two coordinates, by a stable counting sort into ``f.cell``, ``f.start``,
+    ``f.order`` (O(N + cells)). Returns ``(ny, h)``; ``ny = 0`` when the grid is not used (fewer than
+    :data:`GRID_MIN_ROBOTS` robots, or a non-finite coordinate): then every pair is tested.
+
+    Robots within the sensing radius ``R <= h`` of each other lie in the same or adjacent cells
+    (their cell indices ``floor((x - lo) / h)`` differ by at most 1 along each axis), so scanning the
+    3 x 3 cells around a robot finds every neighbour the all-pairs scan finds. ``h`` starts at ``R``
+    and doubles until the cells fit in ``f.start`` (at most ``4 N + 16``).
+    """
+    N, n = x.shape
+    if N < GRID_MIN_ROBOTS:
+        return 0, 0.0
+    d2 = min(n, 2)
+    lo0 = hi0 = x[0, 0]
+    lo1 = hi1 = x[0, 1] if d2 == 2 else 0.0
+    for i in range(N):
+        a = x[i, 0]
+        b = x[i, 1] if d2 == 2 else 0.0
+        if not (math.isfinite(a) and math.isfinite(b)):
+            return 0, 0.0
+        lo0, hi0, lo1, hi1 = min(lo0, a), max(hi0, a), min(lo1, b), max(hi1, b)
+    h = math.sqrt(f.r2)
+    cap = f.start.size - 2
+    nx = int((hi0 - lo0) / h) + 1
+    ny = int((hi1 - lo1) / h) + 1
+    while nx * ny > cap:
+        h *= 2.0
+        nx = int((hi0 - lo0) / h) + 1
+        ny = int((hi1 - lo1) / h) + 1
+    cell, start, order = f.cell, f.start, f.order
+    for k in range(nx * ny + 1):
+        start[k] = 0
+    for i in range(N):
+        b = (x[i, 1] - lo1) if d2 == 2 else 0.0
+        k = int((x[i, 0] - lo0) / h) * ny + int(b / h)
+        cell[i] = k
+        start[k + 1] += 1
+    for k in range(nx * ny):
+        start[k + 1] += start[k]
+    for i in range(N):  # start[k] runs to the end of cell k, then shifts back
+        order[start[cell[i]]] = i
+        start[cell[i]] += 1
+    for k in range(nx * ny, 0, -1):
+        start[k] = start[k - 1]
+    start[0] = 0
+    f.start[cap + 1] = nx  # the last slot keeps the grid's width
+    return ny, h
+
+
+@njit_inline
+def _rows(i, x, v, f, ny):
     """Robot i's barrier rows (pairs, then walls) into ``f.G[:, :n]``, ``f.c``, unit normals;
     returns (rows, pairs); ``f.nbr[:pairs]`` are the neighbours of the pair rows. Tracks the
-    smallest sensed distance."""
+    smallest sensed distance. ``ny``: from :func:`_grid` (0: test every pair, in index order)."""
     N, n = x.shape
-    G, c = f.G, f.c
-    m = 0
-    for j in range(N):
-        if j == i:
-            continue
-        d2 = 0.0
-        for a in range(n):
-            t = x[i, a] - x[j, a]
-            d2 += t * t
-        if d2 > f.r2 or d2 == 0.0:
-            continue
-        dist = math.sqrt(d2)
-        if dist < f.stats[_MINDIST]:
-            f.stats[_MINDIST] = dist
-        pv = vv = 0.0
+    G, c, nbr, start, order = f.G, f.c, f.nbr, f.start, f.order
+    r2 = f.r2
+    m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
+    if ny == 0:
+        for j in range(N):
+            d2 = 0.0
+            for a in range(n):
+                t = x[i, a] - x[j, a]
+                d2 += t * t
+            nbr[m] = j  # kept (m advances) only when within the radius: no branch to mispredict
+            m += (j != i) & (d2 <= r2) & (d2 != 0.0)
+    else:
+        nx = start[start.size - 1]
+        cx, cy = f.cell[i] // ny, f.cell[i] % ny
+        for ax in range(max(cx - 1, 0), min(cx + 2, nx)):
+            for ay in range(max(cy - 1, 0), min(cy + 2, ny)):
+                k = ax * ny + ay
+                for t in range(start[k], start[k + 1]):
+                    j = order[t]
+                    d2 = 0.0
+                    for a in range(n):
+                        e = x[i, a] - x[j, a]
+                        d2 += e * e
+                    nbr[m] = j
+                    m += (j != i) & (d2 <= r2) & (d2 != 0.0)
+    k0, k1, dd = f.k0, f.k1, f.d2
+    mind = f.stats[_MINDIST]
+    for k in range(m):
+        j = nbr[k]
+        d2 = pv = vv = 0.0
         for a in range(n):
             pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
+            d2 += pa * pa
             pv += pa * va
             vv += va * va
+        dist = math.sqrt(d2)
+        mind = min(mind, dist)
+        inv = 1.0 / dist  # one division per row (not n + 1)
         # 2 p.u >= -|v|^2 - k1 p.v - k0 h / 2, divided by |2 p| = 2 dist
         for a in range(n):
-            G[m, a] = (x[i, a] - x[j, a]) / dist
-        c[m] = (-vv - f.k1 * pv - 0.5 * f.k0 * (d2 - f.d2)) / (2.0 * dist)
-        f.nbr[m] = j
-        m += 1
+            G[k, a] = (x[i, a] - x[j, a]) * inv
+        c[k] = (-vv - k1 * pv - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+    f.stats[_MINDIST] = mind
     pairs = m
     if f.walls:
         for a in range(n):
@@ -413,7 +509,7 @@ def _rows(i, x, v, f):
     return m, pairs
 
 
-@njit
+@njit_inline
 def _box_rows(m, n, f):
     """The ctrl_limit rows ``+-u_a >= -ulim`` after row ``m``; returns the new row count."""
     if f.ulim < np.inf:
@@ -428,17 +524,19 @@ def _box_rows(m, n, f):
 
 
 @njit
-def _least_violating(G, c, n, ms, f):
+def _least_violating(G, c, n, ms, f, start):
     """The fallback ``min ||u - y0||^2 + w sum_{k < ms} (c_k - G_k . u)_+^2`` over the box
     ``|u_a| <= ulim``, into ``f.y[:n]``: a projected semismooth Newton method. Each step minimises the
     quadratic of the current piece (the rows violated now) over the coordinates the box does not hold;
     it stops, exactly (the KKT conditions hold), when an unclipped step lands where the violated rows
     and the held coordinates are those it was computed for. Returns False if that did not happen
-    within its cap (then :func:`project_polytope` solves the same problem with explicit slacks)."""
+    within its cap (then :func:`project_polytope` solves the same problem with explicit slacks).
+    ``start`` (n,): where the iteration starts (``nan``: at ``y0``); the minimum is unique, so the start
+    changes only how many steps it takes."""
     y, y0, H, g, mark, Lf, d, lim = f.y, f.y0, f.gram, f.r, f.act, f.lam, f.wv, f.ulim
     w = 1.0 / (f.soft * f.soft)
-    for a in range(n):
-        y[a] = min(max(y0[a], -lim), lim)
+    for a in range(n):  # start: the robot's last fallback solution when it has one, else y0 (any start ends
+        y[a] = min(max(start[a] if math.isfinite(start[0]) else y0[a], -lim), lim)  # at the same minimum)
     held_used, clipped = -1, True
     for it in range(60):
         for a in range(n):  # half the gradient and the Hessian of the current piece
@@ -494,6 +592,46 @@ def _least_violating(G, c, n, ms, f):
     return False
 
 
+@njit_inline
+def _certified(i, G, c, m, pairs, f, tol):
+    """True if robot i's last infeasibility certificate still proves this step's QP infeasible.
+
+    The certificate (planar strategies) is three rows ``a, b, p`` by identity (``f.cert[i]``, from
+    :func:`project_polytope`'s last INFEASIBLE for this robot). With this step's rows, solve
+    ``g_p = mu_a g_a + mu_b g_b``; if ``mu_a, mu_b <= 0`` and
+    ``c_p - mu_a c_a - mu_b c_b > 1000 tol (1 - mu_a - mu_b)``, then ``lambda = (-mu_a, -mu_b, 1) >= 0``
+    has ``sum lambda_k g_k = 0`` and ``sum lambda_k c_k > 0``: by Farkas' lemma no ``u`` meets the three
+    rows, so the QP is infeasible (GI would end INFEASIBLE too, by more than its tolerance). Otherwise
+    (no certificate, a row gone, or the test fails) GI decides as always. The outcome is the same
+    either way; only the work differs.
+    """
+    if f.cert[i, 0] != 3 or G.shape[1] != 2:
+        return False
+    ra = _row_of(f.cert[i, 1], m, pairs, f.nbr)
+    rb = _row_of(f.cert[i, 2], m, pairs, f.nbr)
+    rp = _row_of(f.cert[i, 3], m, pairs, f.nbr)
+    if ra < 0 or rb < 0 or rp < 0:
+        return False
+    det = G[ra, 0] * G[rb, 1] - G[ra, 1] * G[rb, 0]
+    if abs(det) < 1e-9:
+        return False
+    mua = (G[rp, 0] * G[rb, 1] - G[rp, 1] * G[rb, 0]) / det
+    mub = (G[ra, 0] * G[rp, 1] - G[ra, 1] * G[rp, 0]) / det
+    return mua <= 0.0 and mub <= 0.0 and c[rp] - mua * c[ra] - mub * c[rb] > 1000.0 * tol * (1.0 - mua - mub)
+
+
+@njit_inline
+def _row_of(ident, m, pairs, nbr):
+    """The row of this step with identity ``ident`` (see ``SafetyForm.cert``), or -1."""
+    if ident >= 0:
+        for k in range(pairs):
+            if nbr[k] == ident:
+                return k
+        return -1
+    k = pairs - 1 - ident
+    return k if k < m else -1
+
+
 @njit
 def filter_robot(i, x, v, u, f):
     """Filter robot i's control ``u[i]`` in place (see the module docstring).
@@ -512,8 +650,14 @@ def filter_robot(i, x, v, u, f):
     int
         0 unchanged, 1 filtered (QP solved), 2 filtered by the infeasibility fallback.
     """
+    return _filter_one(i, x, v, u, f, 0)
+
+
+@njit_inline
+def _filter_one(i, x, v, u, f, ny):
+    """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`."""
     N, n = x.shape
-    m, pairs = _rows(i, x, v, f)
+    m, pairs = _rows(i, x, v, f, ny)
     m = _box_rows(m, n, f)
     G, c, y = f.G, f.c, f.y
     scale = 1.0
@@ -544,13 +688,22 @@ def filter_robot(i, x, v, u, f):
         y[1] += by
     for a in range(n):
         f.y0[a] = y[a]
-    status = project_polytope(G, c, m, n, 0, 0.0, y, f, tol)
+    status = INFEASIBLE if _certified(i, G, c, m, pairs, f, tol) else project_polytope(G, c, m, n, 0, 0.0, y, f, tol)
     out = 1
+    if status == INFEASIBLE and f.qcert[0] > 0:  # remember GI's certificate for the next step
+        q = min(f.qcert[0], 3)
+        f.cert[i, 0] = q
+        for k in range(q):
+            r = f.act[k]
+            f.cert[i, 1 + k] = f.nbr[r] if r < pairs else -1 - (r - pairs)
+    f.qcert[0] = 0
     if status != FEASIBLE:  # the barrier rows get slacks (columns n + k), the box stays hard
         out = 2
         ms = m - (2 * n if f.ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
-        if _least_violating(G, c, n, ms, f):
+        if _least_violating(G, c, n, ms, f, f.warm[i]):
             status = FEASIBLE
+            for a in range(n):
+                f.warm[i, a] = y[a]
         else:
             for a in range(n):
                 y[a] = f.y0[a]
@@ -578,8 +731,9 @@ def filter_controls(x, v, u, f, rec_row):
         for a in range(n):
             f.u_nom[i, a] = u[i, a]
     changed, infeasible = 0, 0
+    ny, _ = _grid(x, f)
     for i in range(N):
-        res = filter_robot(i, x, v, u, f)
+        res = _filter_one(i, x, v, u, f, ny)
         if res == 0:
             continue
         if res == 2:
