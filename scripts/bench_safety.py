@@ -1,6 +1,6 @@
 """The safety filter's cost: the full loop (MuJoCo plant, coverage game, event trigger) with and without it.
 
-    python scripts/bench_safety.py [--sizes 8,100] [--repeats 5] [--only-off]
+    python scripts/bench_safety.py [--sizes 8,100] [--repeats 5] [--only-off] [--against OTHER_TREE]
 
 For each N, repeats interleave the unfiltered and the filtered loop (so a load change hits both
 alike); one measurement is the time of 3 s steps minus that of s steps (setup cancels). The ratio
@@ -9,12 +9,19 @@ printed. The game is ``robots_nash.app.bench.coverage_game(N)`` (robots in a box
 the filter keeps 0.5 m with the default sensing radius (2.5 m) and walls 1 m outside the box.
 ``--only-off`` measures the unfiltered loop alone, with no safety import (to compare against a
 checkout without the filter: ``PYTHONPATH=<other tree> python scripts/bench_safety.py --only-off``).
+``--against OTHER_TREE`` compares two versions of the filter in one run: each repeat runs this
+script once with ``PYTHONPATH`` = this tree and once with the other tree (alternating, in fresh
+processes, after a warm-up of each), and the medians and min-max of both are printed side by side.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -53,7 +60,11 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--only-off", action="store_true")
     ap.add_argument("--min-distances", default="0.5,0.2", help="D (m) of each filtered variant; sensing radius 5 D")
+    ap.add_argument("--against", help="another tree's root: compare its filter with this tree's, alternating")
+    ap.add_argument("--json", action="store_true", help="print one JSON line of the ratios (for --against)")
     args = ap.parse_args()
+    if args.against:
+        return compare(args)
     print(f"load average at start: {os.getloadavg()}")
     for n in map(int, args.sizes.split(",")):
         steps = 3000 if n <= 20 else 600
@@ -77,11 +88,40 @@ def main() -> None:
                     acted[key] = (f"filter acted on {st['interventions'] / (st['steps'] * n):.1%} of robot-steps, "
                                   f"infeasible on {st['infeasible_robot_steps'] / (st['steps'] * n):.1%}")
         off = rates["off"]
+        if args.json:
+            print(json.dumps({"n": n, "off": off, **{k: list(np.array(off) / np.array(rates[k])) for k in acted},
+                              "acted": acted}), flush=True)
+            continue
         print(f"N = {n}: off {np.median(off):,.0f} steps/s ({min(off):,.0f}-{max(off):,.0f})", flush=True)
         for key in acted:
             ratio = np.array(off) / np.array(rates[key])
             print(f"  {key}: {np.median(rates[key]):,.0f} steps/s; time per step filtered / unfiltered: median "
                   f"{np.median(ratio):.2f}x ({ratio.min():.2f}-{ratio.max():.2f}x); {acted[key]}", flush=True)
+    print(f"load average at end: {os.getloadavg()}")
+
+
+def compare(args) -> None:
+    """Alternate this tree and ``args.against`` (fresh processes, one repeat each), print both."""
+    here = Path(__file__).resolve().parents[1]
+    trees = {"this tree": here, "other tree": Path(args.against).resolve()}
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--sizes", args.sizes, "--repeats", "1",
+           "--min-distances", args.min_distances, "--json"]
+    runs: dict[str, list[dict]] = {k: [] for k in trees}
+    print(f"load average at start: {os.getloadavg()}")
+    for rep in range(args.repeats + 1):  # the first round warms (compiles) both and is not counted
+        for key, root in trees.items():
+            env = {**os.environ, "PYTHONPATH": str(root)}
+            out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+            if rep:
+                runs[key].extend(json.loads(line) for line in out.splitlines() if line.startswith("{"))
+    for n in map(int, args.sizes.split(",")):
+        print(f"N = {n}: time per step filtered / unfiltered (median, min-max over {args.repeats} repeats)")
+        for key in trees:
+            rows = [r for r in runs[key] if r["n"] == n]
+            for var in (k for k in rows[0] if k.startswith("D =")):
+                ratio = np.array([r[var][0] for r in rows])
+                print(f"  {key:10s} {var}: {np.median(ratio):.2f}x ({ratio.min():.2f}-{ratio.max():.2f}x); "
+                      f"{rows[-1]['acted'][var]}")
     print(f"load average at end: {os.getloadavg()}")
 
 

@@ -447,10 +447,11 @@ def _grid(x, f):
 
 
 @njit_inline
-def _rows(i, x, v, f, ny):
+def _rows(i, x, v, u, f, ny):
     """Robot i's barrier rows (pairs, then walls) into ``f.G[:, :n]``, ``f.c``, unit normals;
     returns (rows, pairs); ``f.nbr[:pairs]`` are the neighbours of the pair rows. Tracks the
-    smallest sensed distance. ``ny``: from :func:`_grid` (0: test every pair, in index order)."""
+    smallest sensed distance. ``ny``: from :func:`_grid` (0: test every pair, in index order); ``u[i]``:
+    the nominal control (for the pruning rule below)."""
     N, n = x.shape
     G, c, nbr, start, order = f.G, f.c, f.nbr, f.start, f.order
     r2 = f.r2
@@ -477,10 +478,11 @@ def _rows(i, x, v, f, ny):
                         d2 += e * e
                     nbr[m] = j
                     m += (j != i) & (d2 <= r2) & (d2 != 0.0)
-    k0, k1, dd = f.k0, f.k1, f.d2
+    k0, k1, dd, lim = f.k0, f.k1, f.d2, f.ulim
     mind = f.stats[_MINDIST]
-    for k in range(m):
-        j = nbr[k]
+    cand, m = m, 0
+    for kk in range(cand):
+        j = nbr[kk]
         d2 = pv = vv = 0.0
         for a in range(n):
             pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
@@ -491,9 +493,19 @@ def _rows(i, x, v, f, ny):
         mind = min(mind, dist)
         inv = 1.0 / dist  # one division per row (not n + 1)
         # 2 p.u >= -|v|^2 - k1 p.v - k0 h / 2, divided by |2 p| = 2 dist
+        g1 = gu = 0.0
         for a in range(n):
-            G[k, a] = (x[i, a] - x[j, a]) * inv
-        c[k] = (-vv - k1 * pv - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+            G[m, a] = (x[i, a] - x[j, a]) * inv
+            g1 += abs(G[m, a])
+            gu += G[m, a] * u[i, a]
+        c[m] = (-vv - k1 * pv - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        nbr[m] = j
+        # Dropped (row m is overwritten) when every u in the ctrl_limit box meets the row,
+        # g.u >= -ulim |g|_1 >= c, and so does the nominal control. Such a row cannot be active: the
+        # box is hard in the QP and in the fallback, so the row removes nothing from the QP's feasible
+        # set and its slack (c - g.u)_+ is 0 wherever the fallback may go; the nominal meets it, so
+        # the unchanged test and keep-right see the same violated rows. (Without ctrl_limit: kept.)
+        m += not (c[m] <= -lim * g1 and gu >= c[m])
     f.stats[_MINDIST] = mind
     pairs = m
     if f.walls:
@@ -657,7 +669,7 @@ def filter_robot(i, x, v, u, f):
 def _filter_one(i, x, v, u, f, ny):
     """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`."""
     N, n = x.shape
-    m, pairs = _rows(i, x, v, f, ny)
+    m, pairs = _rows(i, x, v, u, f, ny)
     m = _box_rows(m, n, f)
     G, c, y = f.G, f.c, f.y
     scale = 1.0
