@@ -1,5 +1,6 @@
 """The barrier-certificate safety filter (issue 14): the QP against scipy, the barrier along real
 trajectories, bit-identity when nothing binds, the head-on swap, MuJoCo contacts, bad input."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -28,9 +29,11 @@ def rows_of(i, x, v, f: SafetyFilter):
         if j == i or p @ p > f.radius ** 2:
             continue
         h, hd = p @ p - f.min_distance ** 2, 2 * p @ w
-        # half of  hdd + k1 hd + k0 h >= 0  with  hdd = 2 |w|^2 + 2 p.(u_i - u_j)
+        # i's share of  hdd + k1 hd + k0 h >= 0  with  hdd = 2 |w|^2 + 2 p.(u_i - u_j): half of each term
+        # ("half"), or half of |w|^2 and k0 h and the own velocity's part 2 p.v_i of hd ("own")
+        damp = 0.5 * f.k1 * hd if f.split == "half" else f.k1 * 2 * p @ v[i]
         G.append(2 * p)
-        c.append(0.5 * (-2 * w @ w - f.k1 * hd - f.k0 * h))
+        c.append(-w @ w - damp - 0.5 * f.k0 * h)
     if f.arena_lo is not None:
         for a in range(x.shape[1]):
             e = np.eye(x.shape[1])[a]
@@ -109,6 +112,37 @@ def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit):
             changed += status == 1
     assert solved > 150 and changed > 80  # most problems were feasible, many needed a correction
     assert fallbacks > 3
+
+
+def test_own_split_qp_is_feasible_while_the_constraints_hold_and_equals_scipys_solution():
+    # "own": braking, u_i = -k1 v_i, meets every row of robot i when every sensed pair has h >= 0 and the
+    # robot is inside the walls, so the QP is never infeasible there (under "half" a caged robot is)
+    rng = np.random.default_rng(3)
+    f = SafetyFilter(min_distance=0.3, k0=2.0, k1=3.0, sensing_radius=1.0, arena_lo=(-0.9, -0.9),
+                     arena_hi=(0.9, 0.9), swerve=0.0, split="own")
+    form = f.compiled_form(7, 2, 1)
+    checked = corrected = 0
+    while checked < 60:
+        x = rng.uniform(-0.8, 0.8, size=(7, 2))
+        if min_pair_distance(x[None])[0] < 0.3:
+            continue  # a violated pair: no such guarantee
+        v, u0 = rng.normal(scale=1.0, size=(7, 2)), rng.normal(scale=3.0, size=(7, 2))
+        for i in range(7):
+            G, c = rows_of(i, x, v, f)
+            assert np.all(G @ (-f.k1 * v[i]) - c >= -1e-12)  # the certificate, from the rows written out here
+            u = u0.copy()
+            assert filter_robot(i, x, v, u, form) != 2
+            np.testing.assert_allclose(u[i], scipy_qp(u0[i], G, c, None), atol=1e-6)
+            corrected += not np.array_equal(u[i], u0[i])
+        checked += 1
+    assert corrected > 50
+    # a cage: robot 0 at rest, three neighbours (just outside D, 120 degrees apart) closing in on it. Under
+    # "half" it must accelerate away from all three at once: infeasible; under "own" staying put is fine
+    x = np.array([[0.0, 0.0], [0.31, 0.0], [-0.16, 0.27], [-0.16, -0.27]])
+    v = np.vstack([[0.0, 0.0], -0.5 * x[1:] / np.linalg.norm(x[1:], axis=1)[:, None]])
+    half, own = (dataclasses.replace(f, split=split).compiled_form(4, 2, 1) for split in ("half", "own"))
+    assert filter_robot(0, x, v, np.zeros((4, 2)), half) == 2
+    assert filter_robot(0, x, v, np.zeros((4, 2)), own) == 0
 
 
 def test_infeasible_qp_falls_back_to_the_least_violating_control_and_is_counted():
@@ -203,6 +237,25 @@ def test_crowded_scenario_in_mujoco_has_no_contacts_with_the_filter_and_contacts
     assert on.meta["contacts"]["contacts"] == 0 and off.meta["contacts"]["contacts"] > 0
     assert min_pair_distance(on.positions)[0] >= 0.35 * (1 - 1e-2)
     assert min_pair_distance(off.positions)[0] < 0.16  # two robot radii: they touched
+
+
+def test_crowded_scenario_distance_from_the_recorded_trajectory_under_both_splits():
+    # the whole 30 s crowded crossing in MuJoCo. "half" (the default): robots caged in the final crowd
+    # have infeasible QPs and the least-violating fallback lets a pair dip below D (measured 0.92 %; the
+    # bound asserted is 2 %); "own": no infeasible QP, and every recorded pair keeps D to 1e-4 D
+    D = 0.35
+    for split in ("half", "own"):
+        sim = load_setup(CROWDED, []).simulation()
+        sim.options = dataclasses.replace(sim.options, safety=dataclasses.replace(sim.options.safety, split=split))
+        sim.reset()
+        sim.run()
+        rec = sim.record()
+        d = min_pair_distance(rec.positions)[0]  # from the recorded positions, not the filter's counters
+        assert rec.meta["contacts"]["contacts"] == 0
+        if split == "own":
+            assert sim.safety_stats["infeasible_steps"] == 0 and d >= D * (1 - 1e-4)
+        else:
+            assert sim.safety_stats["infeasible_steps"] > 0 and D * (1 - 2e-2) <= d < D * (1 - 1e-4)
 
 
 def cli(*args):

@@ -8,12 +8,27 @@ The robots are double integrators (``p_i'' = u_i``), so distances are kept with 
 
 (``p_ij = p_i - p_j``, ``v_ij = v_i - v_j``). With ``s^2 + k1 s + k0`` Hurwitz (``k0, k1 > 0``) and
 ``h(0) >= 0``, ``h' (0) + r h(0) >= 0`` (``r`` its slower root; robots at rest satisfy it), ``h``
-stays non-negative in continuous time. Each robot takes half of each pair's condition
-(Robotarium's decentralised certificates, Wang, Ames & Egerstedt 2017):
+stays non-negative in continuous time. Each robot takes a share of each pair's condition
+(decentralised certificates, Wang, Ames & Egerstedt 2017). With ``split = "half"`` (the default,
+Robotarium's symmetric split) it takes half of every term,
 
-    2 p_ij . u_i >= -||v_ij||^2 - k1 p_ij . v_ij - k0 h_ij / 2,
+    2 p_ij . u_i >= -||v_ij||^2 - k1 p_ij . v_ij - k0 h_ij / 2;
 
-so the two halves add up to the pair's condition whenever both robots are filtered. The arena
+with ``split = "own"`` it takes half of the ``||v_ij||^2`` and ``k0 h`` terms and answers for its
+*own* velocity's part of ``k1 h'`` (``h' = 2 p_ij . v_i - 2 p_ij . v_j``):
+
+    2 p_ij . u_i >= -||v_ij||^2 - 2 k1 p_ij . v_i - k0 h_ij / 2.
+
+Either way the two robots' rows add up to the pair's condition whenever both are filtered. The
+"own" split has a feasibility certificate: braking, ``u_i = -k1 v_i``, meets every pair row with
+``h_ij >= 0`` (the row reduces to ``0 >= -||v_ij||^2 - k0 h_ij / 2``) and every wall row of a robot
+inside the walls, so robot i's QP is feasible whenever no sensed pair or wall is already violated and
+(with ``ctrl_limit``) ``k1 |v_i|_inf <= ctrl_limit``. Under the "half" split a robot at rest that
+neighbours press on from all sides (caged) must accelerate away from each of them at once: infeasible
+(``coverage_crowded``: 547 of 3000 steps, all of them such cages, none caused by the walls). The price
+of "own": a robot at rest never yields to one approaching it (its rows ask nothing of it), so crowds
+jam further from their targets (``coverage_crowded``: the largest final distance from the NE is 0.60 m
+against 0.40 m with "half"), which is why "half" stays the default. The arena
 walls ``lo_a <= p_{i,a} <= hi_a`` get the same condition on ``h = hi_a - p_{i,a}`` and
 ``h = p_{i,a} - lo_a`` (``h'' = -u_{i,a}``, ``u_{i,a}``), fully the robot's own. Robot i then solves
 
@@ -52,8 +67,8 @@ import numpy as np
 from ..errors import ParameterError, check_positive
 from .compiled import njit, njit_inline
 
-__all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "STAT_FIELDS", "SafetyFilter", "SafetyForm", "filter_controls",
-           "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
+__all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "SPLITS", "STAT_FIELDS", "SafetyFilter", "SafetyForm",
+           "filter_controls", "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
 
 #: What :func:`project_polytope` returns.
 FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
@@ -61,6 +76,8 @@ FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
 STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", "infeasible_robot_steps",
                "max_correction", "min_sensed_distance", "steps", "qp_iterations")
 _INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS = range(8)
+#: How a pair's condition is shared between its two robots (see the module docstring).
+SPLITS = ("half", "own")
 _TOL = 1e-12  # violation tolerance of a unit-normal row, relative to the problem's scale
 _DEP = 1e-14  # below this |z|^2 a row is taken as dependent on the active ones (unit normals)
 
@@ -86,6 +103,10 @@ class SafetyFilter:
         Gain (1/s) of the keep-right symmetry breaking (0: off); see the module docstring.
     slack_weight : float
         ``w`` of the fallback for infeasible QPs (> 0).
+    split : {"half", "own"}
+        How a pair's condition is shared (see the module docstring): "half" (Robotarium's symmetric
+        halves) or "own" (each robot answers for its own velocity's damping term; its QP is then
+        feasible while the constraints hold and braking, ``-k1 v_i``, fits ``ctrl_limit``).
     """
 
     min_distance: float
@@ -97,6 +118,7 @@ class SafetyFilter:
     ctrl_limit: float | None = None
     swerve: float = 1.0
     slack_weight: float = 1e4
+    split: str = "half"
 
     def __post_init__(self):
         check_positive("min_distance", self.min_distance)
@@ -111,6 +133,8 @@ class SafetyFilter:
             check_positive("ctrl_limit", self.ctrl_limit)
         if not (isinstance(self.swerve, (int, float)) and math.isfinite(self.swerve) and self.swerve >= 0):
             raise ParameterError("swerve", "a finite number >= 0", self.swerve)
+        if self.split not in SPLITS:
+            raise ParameterError("split", f"one of {SPLITS}", self.split)
         if (self.arena_lo is None) != (self.arena_hi is None):
             raise ParameterError("arena_lo, arena_hi", "both or neither", (self.arena_lo, self.arena_hi))
         if self.arena_lo is not None:
@@ -134,7 +158,8 @@ class SafetyFilter:
         lo = np.asarray(self.arena_lo, dtype=float) if walls else np.full(dim, -np.inf)
         hi = np.asarray(self.arena_hi, dtype=float) if walls else np.full(dim, np.inf)
         ulim = np.inf if self.ctrl_limit is None else float(self.ctrl_limit)
-        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight),
+        kv = (2.0 * self.k1, 0.0) if self.split == "own" else (self.k1, self.k1)
+        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight, kv),
                      walls, lo, hi, (n_agents, dim, n_records))
 
 
@@ -147,6 +172,9 @@ class SafetyForm(NamedTuple):
         False: the loop skips the filter (every array below is (1,)-sized).
     d2, k0, k1, r2 : float
         ``D^2``, the gains, the squared sensing radius.
+    kvi, kvj : float
+        The pair row's damping term is ``kvi p_ij . v_i - kvj p_ij . v_j`` (``split``: "own" 2 k1, 0;
+        "half" k1, k1).
     walls : bool; lo, hi : (n,)
         Arena walls (``-inf`` / ``inf`` without).
     ulim : float
@@ -176,6 +204,8 @@ class SafetyForm(NamedTuple):
     d2: float
     k0: float
     k1: float
+    kvi: float
+    kvj: float
     r2: float
     walls: bool
     lo: np.ndarray
@@ -207,15 +237,16 @@ class SafetyForm(NamedTuple):
 
 
 def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, int]) -> SafetyForm:
-    """The form from ``gains = (D, k0, k1, sensing radius, ctrl limit, swerve, slack weight)`` and
+    """The form from ``gains = (D, k0, k1, sensing radius, ctrl limit, swerve, slack weight, (kvi, kvj))`` and
     ``shape = (N, n, recorded rows)``, with its work arrays."""
-    D, k0, k1, radius, ulim, swerve, weight = gains
+    D, k0, k1, radius, ulim, swerve, weight, (kvi, kvj) = gains
     N, n, n_rec = shape
     M = (N - 1) + 4 * n if on else 1
     d = max(n + (N - 1) + 2 * n, M, n * n) if on else 1
     stats = np.zeros(len(STAT_FIELDS))
     stats[_MINDIST] = np.inf
-    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(radius) ** 2, bool(walls),
+    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(kvi), float(kvj), float(radius) ** 2,
+                      bool(walls),
                       np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float), float(ulim),
                       float(swerve), 1.0 / math.sqrt(weight), np.zeros((N, n) if on else (1, 1)),
                       np.zeros((n_rec, N) if on else (1, 1)), np.zeros(N if on else 1, dtype=np.int64), stats,
@@ -234,7 +265,7 @@ def _cells(N: int) -> int:
 
 def safety_off(n: int) -> SafetyForm:
     """The form of a run without the filter (the loop skips it)."""
-    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0), False, np.zeros(n), np.zeros(n), (1, n, 1))
+    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0)), False, np.zeros(n), np.zeros(n), (1, n, 1))
 
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------
@@ -478,27 +509,28 @@ def _rows(i, x, v, u, f, ny):
                         d2 += e * e
                     nbr[m] = j
                     m += (j != i) & (d2 <= r2) & (d2 != 0.0)
-    k0, k1, dd, lim = f.k0, f.k1, f.d2, f.ulim
+    k0, kvi, kvj, dd, lim = f.k0, f.kvi, f.kvj, f.d2, f.ulim
     mind = f.stats[_MINDIST]
     cand, m = m, 0
     for kk in range(cand):
         j = nbr[kk]
-        d2 = pv = vv = 0.0
+        d2 = pvi = pvj = vv = 0.0
         for a in range(n):
             pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
             d2 += pa * pa
-            pv += pa * va
+            pvi += pa * v[i, a]
+            pvj += pa * v[j, a]
             vv += va * va
         dist = math.sqrt(d2)
         mind = min(mind, dist)
         inv = 1.0 / dist  # one division per row (not n + 1)
-        # 2 p.u >= -|v|^2 - k1 p.v - k0 h / 2, divided by |2 p| = 2 dist
+        # 2 p.u >= -|v|^2 - (kvi p.v_i - kvj p.v_j) - k0 h / 2, divided by |2 p| = 2 dist
         g1 = gu = 0.0
         for a in range(n):
             G[m, a] = (x[i, a] - x[j, a]) * inv
             g1 += abs(G[m, a])
             gu += G[m, a] * u[i, a]
-        c[m] = (-vv - k1 * pv - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        c[m] = (-vv - (kvi * pvi - kvj * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
         nbr[m] = j
         # Dropped (row m is overwritten) when every u in the ctrl_limit box meets the row,
         # g.u >= -ulim |g|_1 >= c, and so does the nominal control. Such a row cannot be active: the
