@@ -338,3 +338,25 @@ def test_video_and_viewer_draw_safety_discs_that_light_up_when_the_filter_acts()
                     flash_s=0.2)
     assert plan_off.overlay(line_m=0.01).slices["safety"].stop == plan_off.overlay(line_m=0.01).capacity
     assert plan_off.overlay(line_m=0.01).safety_r == 0
+
+
+def test_panel_legend_lists_the_safety_disc_and_filter_acting_only_when_the_filter_ran():
+    import mujoco
+
+    from robots_nash.physics.scene import build_scene
+    from robots_nash.render.overlay import SAFETY_ACTIVE_RGBA
+    from robots_nash.render.panel import Compositor, frame_layout
+
+    f = SafetyFilter(min_distance=0.4, k0=1.0, k1=2.0, arena_lo=(-1.3, -1.3), arena_hi=(1.3, 1.3))
+    scene = build_scene(4, 2, ne_positions=None)
+    cam = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_CAMERA, "top")
+    # the lit disc's colour as matplotlib paints it on the white panel (alpha blend)
+    lit = 255 * (1 - SAFETY_ACTIVE_RGBA[3]) + 255 * np.asarray(SAFETY_ACTIVE_RGBA[:3]) * SAFETY_ACTIVE_RGBA[3]
+    for safety in (f, None):
+        rec = crossing(safety, duration=2.0).record()
+        comp = Compositor(frame_layout("panel", 1280, 720), rec, rec.times_s[::20], scene, cam, graph=graphs.ring(4))
+        entries = {"safety disc D/2", "filter acting"}
+        assert entries <= set(comp.legend) if safety else not entries & set(comp.legend)
+        assert "communication link" in comp.legend  # the other entries stay
+        near = np.abs(comp.empty[..., :3].astype(float) - lit).max(axis=-1) < 8  # pixels of the panel image
+        assert (near.sum() > 200) if safety else near.sum() == 0

@@ -5,7 +5,8 @@ Three layouts (``VideoOptions.layout``):
 ``"panel"``
     A square MuJoCo view on the left (side = frame height, the arena filling it) and a side
     panel on the right: the scenario line, a legend (robot colours and numbers, target, NE
-    ghost, broadcast flash, communication edge), the live readout (time, error, broadcasts)
+    ghost, broadcast flash, communication edge; the safety disc D/2 and "filter acting" when the
+    safety filter ran), the live readout (time, error, broadcasts)
     and two live plots with a cursor at the current time: the error ``max_i ||x_i - x_i*||``
     on a log axis (the paper's convergence figures) and a broadcast raster (agent against
     time, the paper's Fig. 5), both drawn up to the current frame. 1280 x 720 by default;
@@ -63,6 +64,8 @@ ERROR_RGB = (30, 30, 30)
 # module is being rewritten; these are its documented colours).
 FLASH_RGB = tuple(getattr(overlay, "FLASH_RGB", (1.0, 0.85, 0.15)))
 EDGE_RGBA = tuple(getattr(overlay, "EDGE_RGBA", (0.45, 0.47, 0.50, 1.0)))
+SAFETY_IDLE_ALPHA = float(getattr(overlay, "SAFETY_IDLE_ALPHA", 0.16))
+SAFETY_ACTIVE_RGBA = tuple(getattr(overlay, "SAFETY_ACTIVE_RGBA", (0.95, 0.25, 0.15, 0.55)))
 
 
 # ---- geometry ---------------------------------------------------------------------------------
@@ -258,6 +261,11 @@ class Compositor:
         The scenario line; a first line ending in ``"\\n"`` is the title.
     labels : bool
         Robot numbers beside the robots (up to :data:`MAX_LABELS` robots).
+
+    Attributes
+    ----------
+    legend : list of str
+        The legend's entries below the robots, in order (empty for the ``"scene"`` strip).
     """
 
     def __init__(self, layout: FrameLayout, record, frame_times: np.ndarray, scene, cam_id: int, *,
@@ -289,6 +297,7 @@ class Compositor:
             self.label_gap = self.project.metres_to_px(scene.robot_radius_m, world) * 0.75 + 2 * u  # (F, N)
         self.fields: list[tuple[int, int, str]] = []  # (x, y, format) of the readout values
         self.plots: list[tuple[int, int, int, int]] = []  # plot areas (x0, y0, x1, y1) in the painted image
+        self.legend: list[str] = []
         if layout.kind == "panel":
             self.x_paint, self.y_paint = layout.view_w, 0
             self.empty, self.full = self._draw_panel(record, graph, caption)
@@ -464,6 +473,10 @@ class Compositor:
             items.append(("broadcasting every step", ("glow", FLASH_RGB)))
         if graph is not None and len(getattr(graph, "edges", ())):
             items.append(("communication link", ("edge", EDGE_RGBA[:3])))
+        if getattr(record, "safety", None) is not None:  # the safety filter ran: its discs are drawn
+            items.append(("safety disc D/2", ("safety", (*c0, SAFETY_IDLE_ALPHA))))
+            items.append(("filter acting", ("safety", SAFETY_ACTIVE_RGBA)))
+        self.legend = [label for label, _ in items]
         col_w = (W - 2 * pad) / 2
         for j, (label, (kind, rgba)) in enumerate(items):
             cx = pad + (j % 2) * col_w + 14 * u
@@ -472,6 +485,11 @@ class Compositor:
                 leg.add_patch(Circle((cx, cy), 13 * u, color=rgba[:3], alpha=rgba[3], lw=0))
             elif kind == "ghost":
                 leg.add_patch(Circle((cx, cy), 10 * u, color=rgba[:3], alpha=rgba[3], lw=0))
+            elif kind == "safety":  # as in the view: a disc round the robot, faint or lit, with a rim to read on white
+                leg.add_patch(Circle((cx, cy), 14 * u, color=rgba[:3], alpha=rgba[3], lw=0))
+                leg.add_patch(Circle((cx, cy), 14 * u, fill=False, ec=rgba[:3], alpha=min(1.0, 2.5 * rgba[3]),
+                                     lw=1.0 * u * pt))
+                leg.add_patch(Circle((cx, cy), 6 * u, color=c0))
             elif kind in ("flash", "glow"):
                 leg.add_patch(Circle((cx, cy), 13 * u, color=rgba, alpha=0.9 if kind == "flash" else 0.4, lw=0))
                 leg.add_patch(Circle((cx, cy), 7 * u, color=c0))
