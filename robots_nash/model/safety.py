@@ -303,7 +303,7 @@ def _refactor(G, n, ms, soft, act, q, L):
 
 
 @njit
-def project_polytope(G, c, m, n, ms, soft, y, f, tol):
+def project_polytope(G, c, m, n, ms, soft, y, ws, tol):
     """Project ``y`` onto ``{y : row_k . y >= c_k, k < m}`` (Euclidean), in place.
 
     Row k is ``G[k, :n]`` followed, for ``k < ms``, by ``soft`` at column ``n + k`` (a slack
@@ -322,9 +322,11 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
         Rows, columns of ``G`` used, rows with a slack column, the slack coefficient.
     y : (>= n + ms,) float
         The centre ``y0`` on entry, the projection on return.
-    f : SafetyForm
-        Scratch: ``act`` (active rows), ``lam`` (their multipliers), ``gram`` (the factor), ``r``,
-        ``z``, ``wv``.
+    ws : tuple
+        ``(act, lam, gram, r, z, wv, stats, qcert)`` of a :class:`SafetyForm` (:func:`_parts`): scratch
+        (active rows, their multipliers, the factor, three vectors), the statistics (the iteration
+        count) and where an INFEASIBLE leaves its certificate's size (``act[:qcert[0]]``: the active
+        rows, then the violated row they imply infeasible).
     tol : float
         Rows violated by at most this count as met.
 
@@ -334,7 +336,7 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
         ``FEASIBLE``, ``INFEASIBLE`` (a violated row is implied infeasible by the active ones) or
         ``FALLBACK`` (the iteration cap was hit: a safeguard that the method's finiteness makes dead).
     """
-    act, lam, L, r, z, wv = f.act, f.lam, f.gram, f.r, f.z, f.wv
+    act, lam, L, r, z, wv, stats, qcert = ws
     q = 0
     cap = 8 * (m + n) + 16
     it = 0
@@ -351,7 +353,7 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
                 if not active:
                     p, worst = k, s
         if p < 0:
-            f.stats[_ITERS] += it
+            stats[_ITERS] += it
             return FEASIBLE
         lp = 0.0
         gp2 = _dot(G, p, p, n, ms, soft)
@@ -389,9 +391,9 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
                     if ratio < t2:
                         t2, jd = ratio, j
             if t1 == np.inf and t2 == np.inf:  # g_p = sum_j r_j g_act[j] with every r_j <= 0: a certificate
-                f.stats[_ITERS] += it
+                stats[_ITERS] += it
                 act[q] = p
-                f.qcert[0] = q + 1
+                qcert[0] = q + 1
                 return INFEASIBLE
             t = min(t1, t2)
             if t1 < np.inf:  # the primal step (none along a dependent row)
@@ -416,7 +418,7 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
                 act[j], lam[j] = act[j + 1], lam[j + 1]
             q -= 1
             _refactor(G, n, ms, soft, act, q, L)
-    f.stats[_ITERS] += it
+    stats[_ITERS] += it
     return FALLBACK
 
 
@@ -426,7 +428,7 @@ GRID_MIN_ROBOTS = 32
 
 
 @njit_inline
-def _grid(x, f):
+def _grid(x, grid, r2):
     """Sort the robots into a cell list for this step: square cells of side ``h >= sensing radius``
     on the first (up to) two coordinates, by a stable counting sort into ``f.cell``, ``f.start``,
     ``f.order`` (O(N + cells)). Returns ``(ny, h)``; ``ny = 0`` when the grid is not used (fewer than
@@ -435,7 +437,8 @@ def _grid(x, f):
     Robots within the sensing radius ``R <= h`` of each other lie in the same or adjacent cells
     (their cell indices ``floor((x - lo) / h)`` differ by at most 1 along each axis), so scanning the
     3 x 3 cells around a robot finds every neighbour the all-pairs scan finds. ``h`` starts at ``R``
-    and doubles until the cells fit in ``f.start`` (at most ``4 N + 16``).
+    and doubles until the cells fit in ``f.start`` (at most ``4 N + 16``). ``grid = (f.cell, f.start,
+    f.order)``, ``r2 = R^2``.
     """
     N, n = x.shape
     if N < GRID_MIN_ROBOTS:
@@ -449,15 +452,15 @@ def _grid(x, f):
         if not (math.isfinite(a) and math.isfinite(b)):
             return 0, 0.0
         lo0, hi0, lo1, hi1 = min(lo0, a), max(hi0, a), min(lo1, b), max(hi1, b)
-    h = math.sqrt(f.r2)
-    cap = f.start.size - 2
+    cell, start, order = grid
+    h = math.sqrt(r2)
+    cap = start.size - 2
     nx = int((hi0 - lo0) / h) + 1
     ny = int((hi1 - lo1) / h) + 1
     while nx * ny > cap:
         h *= 2.0
         nx = int((hi0 - lo0) / h) + 1
         ny = int((hi1 - lo1) / h) + 1
-    cell, start, order = f.cell, f.start, f.order
     for k in range(nx * ny + 1):
         start[k] = 0
     for i in range(N):
@@ -473,19 +476,22 @@ def _grid(x, f):
     for k in range(nx * ny, 0, -1):
         start[k] = start[k - 1]
     start[0] = 0
-    f.start[cap + 1] = nx  # the last slot keeps the grid's width
+    start[cap + 1] = nx  # the last slot keeps the grid's width
     return ny, h
 
 
 @njit_inline
-def _rows(i, x, v, u, f, ny):
+def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     """Robot i's barrier rows (pairs, then walls) into ``f.G[:, :n]``, ``f.c``, unit normals;
     returns (rows, pairs); ``f.nbr[:pairs]`` are the neighbours of the pair rows. Tracks the
     smallest sensed distance. ``ny``: from :func:`_grid` (0: test every pair, in index order); ``u[i]``:
-    the nominal control (for the pruning rule below)."""
+    the nominal control (for the pruning rule below). ``rows, grid, walls, gains``: from :func:`_parts`;
+    ``stats``: the form's statistics."""
     N, n = x.shape
-    G, c, nbr, start, order = f.G, f.c, f.nbr, f.start, f.order
-    r2 = f.r2
+    G, c, nbr = rows
+    cell, start, order = grid
+    lo, hi = walls
+    k0, k1, kvi, kvj, dd, r2, lim = gains[:7]
     m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
     if ny == 0:
         for j in range(N):
@@ -497,7 +503,7 @@ def _rows(i, x, v, u, f, ny):
             m += (j != i) & (d2 <= r2) & (d2 != 0.0)
     else:
         nx = start[start.size - 1]
-        cx, cy = f.cell[i] // ny, f.cell[i] % ny
+        cx, cy = cell[i] // ny, cell[i] % ny
         for ax in range(max(cx - 1, 0), min(cx + 2, nx)):
             for ay in range(max(cy - 1, 0), min(cy + 2, ny)):
                 k = ax * ny + ay
@@ -509,8 +515,7 @@ def _rows(i, x, v, u, f, ny):
                         d2 += e * e
                     nbr[m] = j
                     m += (j != i) & (d2 <= r2) & (d2 != 0.0)
-    k0, kvi, kvj, dd, lim = f.k0, f.kvi, f.kvj, f.d2, f.ulim
-    mind = f.stats[_MINDIST]
+    mind = stats[_MINDIST]
     cand, m = m, 0
     for kk in range(cand):
         j = nbr[kk]
@@ -538,47 +543,48 @@ def _rows(i, x, v, u, f, ny):
         # set and its slack (c - g.u)_+ is 0 wherever the fallback may go; the nominal meets it, so
         # the unchanged test and keep-right see the same violated rows. (Without ctrl_limit: kept.)
         m += not (c[m] <= -lim * g1 and gu >= c[m])
-    f.stats[_MINDIST] = mind
+    stats[_MINDIST] = mind
     pairs = m
-    if f.walls:
+    if gains[9] != 0.0:  # walls
         for a in range(n):
             for b in range(n):
                 G[m, b] = 0.0
                 G[m + 1, b] = 0.0
             G[m, a] = -1.0  # hi - x: -u >= k1 v - k0 (hi - x)
-            c[m] = f.k1 * v[i, a] - f.k0 * (f.hi[a] - x[i, a])
+            c[m] = k1 * v[i, a] - k0 * (hi[a] - x[i, a])
             G[m + 1, a] = 1.0  # x - lo: u >= -k1 v - k0 (x - lo)
-            c[m + 1] = -f.k1 * v[i, a] - f.k0 * (x[i, a] - f.lo[a])
+            c[m + 1] = -k1 * v[i, a] - k0 * (x[i, a] - lo[a])
             m += 2
     return m, pairs
 
 
 @njit_inline
-def _box_rows(m, n, f):
+def _box_rows(m, n, G, c, ulim):
     """The ctrl_limit rows ``+-u_a >= -ulim`` after row ``m``; returns the new row count."""
-    if f.ulim < np.inf:
+    if ulim < np.inf:
         for a in range(n):
             for b in range(n):
-                f.G[m, b] = 0.0
-                f.G[m + 1, b] = 0.0
-            f.G[m, a], f.c[m] = 1.0, -f.ulim
-            f.G[m + 1, a], f.c[m + 1] = -1.0, -f.ulim
+                G[m, b] = 0.0
+                G[m + 1, b] = 0.0
+            G[m, a], c[m] = 1.0, -ulim
+            G[m + 1, a], c[m + 1] = -1.0, -ulim
             m += 2
     return m
 
 
 @njit
-def _least_violating(G, c, n, ms, f, start):
+def _least_violating(G, c, n, ms, y, y0, start, ws, lim, soft):
     """The fallback ``min ||u - y0||^2 + w sum_{k < ms} (c_k - G_k . u)_+^2`` over the box
-    ``|u_a| <= ulim``, into ``f.y[:n]``: a projected semismooth Newton method. Each step minimises the
+    ``|u_a| <= lim``, into ``y[:n]`` (``y0``: the centre, ``soft = 1 / sqrt(w)``, ``ws`` as in
+    :func:`project_polytope`): a projected semismooth Newton method. Each step minimises the
     quadratic of the current piece (the rows violated now) over the coordinates the box does not hold;
     it stops, exactly (the KKT conditions hold), when an unclipped step lands where the violated rows
     and the held coordinates are those it was computed for. Returns False if that did not happen
     within its cap (then :func:`project_polytope` solves the same problem with explicit slacks).
     ``start`` (n,): where the iteration starts (``nan``: at ``y0``); the minimum is unique, so the start
     changes only how many steps it takes."""
-    y, y0, H, g, mark, Lf, d, lim = f.y, f.y0, f.gram, f.r, f.act, f.lam, f.wv, f.ulim
-    w = 1.0 / (f.soft * f.soft)
+    mark, Lf, H, g, _, d, stats, _ = ws
+    w = 1.0 / (soft * soft)
     for a in range(n):  # start: the robot's last fallback solution when it has one, else y0 (any start ends
         y[a] = min(max(start[a] if math.isfinite(start[0]) else y0[a], -lim), lim)  # at the same minimum)
     held_used, clipped = -1, True
@@ -607,7 +613,7 @@ def _least_violating(G, c, n, ms, f, start):
                 mark[ms + nfree] = a
                 nfree += 1
         if same and held == held_used and not clipped:
-            f.stats[_ITERS] += it + 1
+            stats[_ITERS] += it + 1
             return True
         for j in range(nfree):  # Cholesky of H on the free coordinates, then H_FF d = -g_F
             for k in range(j + 1):
@@ -632,15 +638,15 @@ def _least_violating(G, c, n, ms, f, start):
             clipped = clipped or abs(t) > lim
             y[a] = min(max(t, -lim), lim)
         held_used = held
-    f.stats[_ITERS] += 60
+    stats[_ITERS] += 60
     return False
 
 
 @njit_inline
-def _certified(i, G, c, m, pairs, f, tol):
+def _certified(i, G, c, m, pairs, nbr, cert, tol):
     """True if robot i's last infeasibility certificate still proves this step's QP infeasible.
 
-    The certificate (planar strategies) is three rows ``a, b, p`` by identity (``f.cert[i]``, from
+    The certificate (planar strategies) is three rows ``a, b, p`` by identity (``cert[i]``, from
     :func:`project_polytope`'s last INFEASIBLE for this robot). With this step's rows, solve
     ``g_p = mu_a g_a + mu_b g_b``; if ``mu_a, mu_b <= 0`` and
     ``c_p - mu_a c_a - mu_b c_b > 1000 tol (1 - mu_a - mu_b)``, then ``lambda = (-mu_a, -mu_b, 1) >= 0``
@@ -649,11 +655,11 @@ def _certified(i, G, c, m, pairs, f, tol):
     (no certificate, a row gone, or the test fails) GI decides as always. The outcome is the same
     either way; only the work differs.
     """
-    if f.cert[i, 0] != 3 or G.shape[1] != 2:
+    if cert[i, 0] != 3 or G.shape[1] != 2:
         return False
-    ra = _row_of(f.cert[i, 1], m, pairs, f.nbr)
-    rb = _row_of(f.cert[i, 2], m, pairs, f.nbr)
-    rp = _row_of(f.cert[i, 3], m, pairs, f.nbr)
+    ra = _row_of(cert[i, 1], m, pairs, nbr)
+    rb = _row_of(cert[i, 2], m, pairs, nbr)
+    rp = _row_of(cert[i, 3], m, pairs, nbr)
     if ra < 0 or rb < 0 or rp < 0:
         return False
     det = G[ra, 0] * G[rb, 1] - G[ra, 1] * G[rb, 0]
@@ -694,16 +700,33 @@ def filter_robot(i, x, v, u, f):
     int
         0 unchanged, 1 filtered (QP solved), 2 filtered by the infeasibility fallback.
     """
-    return _filter_one(i, x, v, u, f, 0)
+    rows, grid, walls, gains, ws, mem = _parts(f)
+    return _filter_one(i, x, v, u, 0, rows, grid, walls, gains, ws, mem)
 
 
 @njit_inline
-def _filter_one(i, x, v, u, f, ny):
-    """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`."""
+def _parts(f):
+    """The form's arrays and numbers grouped as the per-robot code takes them: ``rows = (G, c, nbr)``,
+    ``grid = (cell, start, order)``, ``walls = (lo, hi)``, ``gains = (k0, k1, kvi, kvj, d2, r2, ulim,
+    swerve, soft, walls)`` (floats), ``ws = (act, lam, gram, r, z, wv, stats, qcert)`` and ``mem = (y, y0,
+    warm, cert)``. Taken once per step, outside the loop over robots: every access to a form's array
+    inside that loop costs a reference count (measured: 0.5 us per robot at N = 100)."""
+    gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0)
+    return ((f.G, f.c, f.nbr), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
+            (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert))
+
+
+@njit_inline
+def _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem):
+    """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`, the rest
+    from :func:`_parts`."""
     N, n = x.shape
-    m, pairs = _rows(i, x, v, u, f, ny)
-    m = _box_rows(m, n, f)
-    G, c, y = f.G, f.c, f.y
+    stats, qcert, act = ws[6], ws[7], ws[0]
+    y, y0, warm, cert = mem
+    G, c, nbr = rows
+    ulim, swerve, soft = gains[6], gains[7], gains[8]
+    m, pairs = _rows(i, x, v, u, ny, rows, grid, walls, gains, stats)
+    m = _box_rows(m, n, G, c, ulim)
     scale = 1.0
     for a in range(n):
         y[a] = u[i, a]
@@ -718,47 +741,48 @@ def _filter_one(i, x, v, u, f, ny):
             break
     if not viol:
         return 0
-    if f.swerve > 0.0 and n == 2:  # keep right: see the module docstring
+    if swerve > 0.0 and n == 2:  # keep right: see the module docstring
         bx = by = 0.0
         for k in range(pairs):
             if _slack(G, c, k, n, 0, 0.0, y) > tol:
                 ex, ey = -G[k, 0], -G[k, 1]  # the unit vector towards the neighbour
-                j = f.nbr[k]
+                j = nbr[k]
                 close = (v[i, 0] - v[j, 0]) * ex + (v[i, 1] - v[j, 1]) * ey
                 if close > 0.0:
-                    bx += f.swerve * close * ey
-                    by -= f.swerve * close * ex
+                    bx += swerve * close * ey
+                    by -= swerve * close * ex
         y[0] += bx
         y[1] += by
     for a in range(n):
-        f.y0[a] = y[a]
-    status = INFEASIBLE if _certified(i, G, c, m, pairs, f, tol) else project_polytope(G, c, m, n, 0, 0.0, y, f, tol)
+        y0[a] = y[a]
+    certified = _certified(i, G, c, m, pairs, nbr, cert, tol)
+    status = INFEASIBLE if certified else project_polytope(G, c, m, n, 0, 0.0, y, ws, tol)
     out = 1
-    if status == INFEASIBLE and f.qcert[0] > 0:  # remember GI's certificate for the next step
-        q = min(f.qcert[0], 3)
-        f.cert[i, 0] = q
+    if status == INFEASIBLE and qcert[0] > 0:  # remember GI's certificate for the next step
+        q = min(qcert[0], 3)
+        cert[i, 0] = q
         for k in range(q):
-            r = f.act[k]
-            f.cert[i, 1 + k] = f.nbr[r] if r < pairs else -1 - (r - pairs)
-    f.qcert[0] = 0
+            r = act[k]
+            cert[i, 1 + k] = nbr[r] if r < pairs else -1 - (r - pairs)
+    qcert[0] = 0
     if status != FEASIBLE:  # the barrier rows get slacks (columns n + k), the box stays hard
         out = 2
-        ms = m - (2 * n if f.ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
-        if _least_violating(G, c, n, ms, f, f.warm[i]):
+        ms = m - (2 * n if ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
+        if _least_violating(G, c, n, ms, y, y0, warm[i], ws, ulim, soft):
             status = FEASIBLE
             for a in range(n):
-                f.warm[i, a] = y[a]
+                warm[i, a] = y[a]
         else:
             for a in range(n):
-                y[a] = f.y0[a]
+                y[a] = y0[a]
             for k in range(ms):
                 y[n + k] = 0.0
-            status = project_polytope(G, c, m, n, ms, f.soft, y, f, tol)
+            status = project_polytope(G, c, m, n, ms, soft, y, ws, tol)
     ok = status != FALLBACK
     for a in range(n):
         ok = ok and math.isfinite(y[a])
     for a in range(n):
-        u[i, a] = y[a] if ok else min(max(f.y0[a], -f.ulim), f.ulim)
+        u[i, a] = y[a] if ok else min(max(y0[a], -ulim), ulim)
     return out
 
 
@@ -771,37 +795,39 @@ def filter_controls(x, v, u, f, rec_row):
     controls changed.
     """
     N, n = x.shape
+    u_nom, acted, corr, stats = f.u_nom, f.acted, f.corr, f.stats
+    rows, grid, walls, gains, ws, mem = _parts(f)
     for i in range(N):
         for a in range(n):
-            f.u_nom[i, a] = u[i, a]
+            u_nom[i, a] = u[i, a]
     changed, infeasible = 0, 0
-    ny, _ = _grid(x, f)
+    ny, _ = _grid(x, grid, f.r2)
     for i in range(N):
-        res = _filter_one(i, x, v, u, f, ny)
+        res = _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem)
         if res == 0:
             continue
         if res == 2:
             infeasible += 1
         e2 = 0.0
         for a in range(n):
-            t = u[i, a] - f.u_nom[i, a]
+            t = u[i, a] - u_nom[i, a]
             e2 += t * t
         if e2 == 0.0:
             continue
         e = math.sqrt(e2)
         changed += 1
-        f.acted[i] += 1
-        if e > f.stats[_MAXCORR]:
-            f.stats[_MAXCORR] = e
-        if rec_row >= 0 and e > f.corr[rec_row, i]:
-            f.corr[rec_row, i] = e
-    f.stats[_INTERV] += changed
-    f.stats[_STEPS] += 1
+        acted[i] += 1
+        if e > stats[_MAXCORR]:
+            stats[_MAXCORR] = e
+        if rec_row >= 0 and e > corr[rec_row, i]:
+            corr[rec_row, i] = e
+    stats[_INTERV] += changed
+    stats[_STEPS] += 1
     if changed:
-        f.stats[_STEPS_I] += 1
+        stats[_STEPS_I] += 1
     if infeasible:
-        f.stats[_INF_STEPS] += 1
-        f.stats[_INF_ROBOTS] += infeasible
+        stats[_INF_STEPS] += 1
+        stats[_INF_ROBOTS] += infeasible
     return changed
 
 
