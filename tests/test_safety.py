@@ -161,6 +161,32 @@ def test_infeasible_qp_falls_back_to_the_least_violating_control_and_is_counted(
     np.testing.assert_allclose(u[1], soft_qp(np.zeros(2), *rows_of(1, x, v, f), f), atol=1e-6)
 
 
+def test_cell_list_finds_the_same_neighbours_as_the_all_pairs_scan():
+    # filter_controls sorts >= 32 robots into a cell list; filter_robot (one robot) tests every pair.
+    # Clusters, a far outlier (the cells grow to fit their cap) and coincident robots; with and without
+    # ctrl_limit (which prunes rows). Same QP, rows in another order: equal to rounding.
+    rng = np.random.default_rng(11)
+    for limit in (None, 2.0):
+        f = SafetyFilter(min_distance=0.3, k0=2.0, k1=3.0, sensing_radius=0.9, arena_lo=(-60.0, -60.0),
+                         arena_hi=(60.0, 60.0), ctrl_limit=limit, swerve=0.5)
+        for _ in range(5):
+            x = np.concatenate([rng.normal(scale=0.6, size=(30, 2)), rng.normal(scale=0.6, size=(30, 2)) + 2.0,
+                                [[50.0, -40.0]]])
+            x[7] = x[3]  # two robots at one spot: no row between them
+            v, u0 = rng.normal(size=x.shape), rng.normal(scale=2.0, size=x.shape)
+            u = u0.copy()
+            form = f.compiled_form(len(x), 2, 1)
+            filter_controls(x, v, u, form, 0)
+            one = f.compiled_form(len(x), 2, 1)
+            for i in range(len(x)):
+                ui = u0.copy()
+                filter_robot(i, x, v, ui, one)
+                np.testing.assert_allclose(u[i], ui[i], rtol=0, atol=1e-9)
+            assert dict(zip(STAT_FIELDS, form.stats))["interventions"] > 10
+    x[0, 0] = np.nan  # a non-finite position: the all-pairs scan, no crash
+    filter_controls(x, v, u0.copy(), f.compiled_form(len(x), 2, 1), 0)
+
+
 def two_robot_swap(swerve, offset=0.0, duration=15.0):
     game = CoverageGame(targets=[[1.0, 0.0], [-1.0, 0.0]], beta=0.5, gamma=1.0, kappa=0.0,
                         x0=[[-1.0, offset], [1.0, 0.0]])
