@@ -493,12 +493,18 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     lo, hi = walls
     k0, k1, kvi, kvj, dd, r2, lim = gains[:7]
     m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
+    planar = n == 2  # the same sum unrolled (0 + a^2 + b^2 is a^2 + b^2 exactly)
+    xi0, xi1 = x[i, 0], x[i, n - 1]
     if ny == 0:
         for j in range(N):
-            d2 = 0.0
-            for a in range(n):
-                t = x[i, a] - x[j, a]
-                d2 += t * t
+            if planar:
+                e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
+                d2 = e0 * e0 + e1 * e1
+            else:
+                d2 = 0.0
+                for a in range(n):
+                    t = x[i, a] - x[j, a]
+                    d2 += t * t
             nbr[m] = j  # kept (m advances) only when within the radius: no branch to mispredict
             m += (j != i) & (d2 <= r2) & (d2 != 0.0)
     else:
@@ -509,10 +515,14 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
                 k = ax * ny + ay
                 for t in range(start[k], start[k + 1]):
                     j = order[t]
-                    d2 = 0.0
-                    for a in range(n):
-                        e = x[i, a] - x[j, a]
-                        d2 += e * e
+                    if planar:
+                        e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
+                        d2 = e0 * e0 + e1 * e1
+                    else:
+                        d2 = 0.0
+                        for a in range(n):
+                            e = x[i, a] - x[j, a]
+                            d2 += e * e
                     nbr[m] = j
                     m += (j != i) & (d2 <= r2) & (d2 != 0.0)
     mind = stats[_MINDIST]
