@@ -1,5 +1,6 @@
 """The barrier-certificate safety filter (issue 14): the QP against scipy, the barrier along real
 trajectories, bit-identity when nothing binds, the head-on swap, MuJoCo contacts, bad input."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -28,9 +29,11 @@ def rows_of(i, x, v, f: SafetyFilter):
         if j == i or p @ p > f.radius ** 2:
             continue
         h, hd = p @ p - f.min_distance ** 2, 2 * p @ w
-        # half of  hdd + k1 hd + k0 h >= 0  with  hdd = 2 |w|^2 + 2 p.(u_i - u_j)
+        # i's share of  hdd + k1 hd + k0 h >= 0  with  hdd = 2 |w|^2 + 2 p.(u_i - u_j): half of each term
+        # ("half"), or half of |w|^2 and k0 h and the own velocity's part 2 p.v_i of hd ("own")
+        damp = 0.5 * f.k1 * hd if f.split == "half" else f.k1 * 2 * p @ v[i]
         G.append(2 * p)
-        c.append(0.5 * (-2 * w @ w - f.k1 * hd - f.k0 * h))
+        c.append(-w @ w - damp - 0.5 * f.k0 * h)
     if f.arena_lo is not None:
         for a in range(x.shape[1]):
             e = np.eye(x.shape[1])[a]
@@ -111,6 +114,37 @@ def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit):
     assert fallbacks > 3
 
 
+def test_own_split_qp_is_feasible_while_the_constraints_hold_and_equals_scipys_solution():
+    # "own": braking, u_i = -k1 v_i, meets every row of robot i when every sensed pair has h >= 0 and the
+    # robot is inside the walls, so the QP is never infeasible there (under "half" a caged robot is)
+    rng = np.random.default_rng(3)
+    f = SafetyFilter(min_distance=0.3, k0=2.0, k1=3.0, sensing_radius=1.0, arena_lo=(-0.9, -0.9),
+                     arena_hi=(0.9, 0.9), swerve=0.0, split="own")
+    form = f.compiled_form(7, 2, 1)
+    checked = corrected = 0
+    while checked < 60:
+        x = rng.uniform(-0.8, 0.8, size=(7, 2))
+        if min_pair_distance(x[None])[0] < 0.3:
+            continue  # a violated pair: no such guarantee
+        v, u0 = rng.normal(scale=1.0, size=(7, 2)), rng.normal(scale=3.0, size=(7, 2))
+        for i in range(7):
+            G, c = rows_of(i, x, v, f)
+            assert np.all(G @ (-f.k1 * v[i]) - c >= -1e-12)  # the certificate, from the rows written out here
+            u = u0.copy()
+            assert filter_robot(i, x, v, u, form) != 2
+            np.testing.assert_allclose(u[i], scipy_qp(u0[i], G, c, None), atol=1e-6)
+            corrected += not np.array_equal(u[i], u0[i])
+        checked += 1
+    assert corrected > 50
+    # a cage: robot 0 at rest, three neighbours (just outside D, 120 degrees apart) closing in on it. Under
+    # "half" it must accelerate away from all three at once: infeasible; under "own" staying put is fine
+    x = np.array([[0.0, 0.0], [0.31, 0.0], [-0.16, 0.27], [-0.16, -0.27]])
+    v = np.vstack([[0.0, 0.0], -0.5 * x[1:] / np.linalg.norm(x[1:], axis=1)[:, None]])
+    half, own = (dataclasses.replace(f, split=split).compiled_form(4, 2, 1) for split in ("half", "own"))
+    assert filter_robot(0, x, v, np.zeros((4, 2)), half) == 2
+    assert filter_robot(0, x, v, np.zeros((4, 2)), own) == 0
+
+
 def test_infeasible_qp_falls_back_to_the_least_violating_control_and_is_counted():
     # robot 1 sits between robots 0 and 2, both rushing at it: no acceleration meets both rows
     x = np.array([[-0.36, 0.0], [0.0, 0.0], [0.36, 0.0]])
@@ -125,6 +159,32 @@ def test_infeasible_qp_falls_back_to_the_least_violating_control_and_is_counted(
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0 + 1e-12)
     # the fallback: min |u - u0|^2 + w sum_k s_k^2 over the box, rows with unit normals (scipy, L-BFGS-B)
     np.testing.assert_allclose(u[1], soft_qp(np.zeros(2), *rows_of(1, x, v, f), f), atol=1e-6)
+
+
+def test_cell_list_finds_the_same_neighbours_as_the_all_pairs_scan():
+    # filter_controls sorts >= 32 robots into a cell list; filter_robot (one robot) tests every pair.
+    # Clusters, a far outlier (the cells grow to fit their cap) and coincident robots; with and without
+    # ctrl_limit (which prunes rows). Same QP, rows in another order: equal to rounding.
+    rng = np.random.default_rng(11)
+    for limit in (None, 2.0):
+        f = SafetyFilter(min_distance=0.3, k0=2.0, k1=3.0, sensing_radius=0.9, arena_lo=(-60.0, -60.0),
+                         arena_hi=(60.0, 60.0), ctrl_limit=limit, swerve=0.5)
+        for _ in range(5):
+            x = np.concatenate([rng.normal(scale=0.6, size=(30, 2)), rng.normal(scale=0.6, size=(30, 2)) + 2.0,
+                                [[50.0, -40.0]]])
+            x[7] = x[3]  # two robots at one spot: no row between them
+            v, u0 = rng.normal(size=x.shape), rng.normal(scale=2.0, size=x.shape)
+            u = u0.copy()
+            form = f.compiled_form(len(x), 2, 1)
+            filter_controls(x, v, u, form, 0)
+            one = f.compiled_form(len(x), 2, 1)
+            for i in range(len(x)):
+                ui = u0.copy()
+                filter_robot(i, x, v, ui, one)
+                np.testing.assert_allclose(u[i], ui[i], rtol=0, atol=1e-9)
+            assert dict(zip(STAT_FIELDS, form.stats))["interventions"] > 10
+    x[0, 0] = np.nan  # a non-finite position: the all-pairs scan, no crash
+    filter_controls(x, v, u0.copy(), f.compiled_form(len(x), 2, 1), 0)
 
 
 def two_robot_swap(swerve, offset=0.0, duration=15.0):
@@ -203,6 +263,25 @@ def test_crowded_scenario_in_mujoco_has_no_contacts_with_the_filter_and_contacts
     assert on.meta["contacts"]["contacts"] == 0 and off.meta["contacts"]["contacts"] > 0
     assert min_pair_distance(on.positions)[0] >= 0.35 * (1 - 1e-2)
     assert min_pair_distance(off.positions)[0] < 0.16  # two robot radii: they touched
+
+
+def test_crowded_scenario_distance_from_the_recorded_trajectory_under_both_splits():
+    # the whole 30 s crowded crossing in MuJoCo. "half" (the default): robots caged in the final crowd
+    # have infeasible QPs and the least-violating fallback lets a pair dip below D (measured 0.92 %; the
+    # bound asserted is 2 %); "own": no infeasible QP, and every recorded pair keeps D to 1e-4 D
+    D = 0.35
+    for split in ("half", "own"):
+        sim = load_setup(CROWDED, []).simulation()
+        sim.options = dataclasses.replace(sim.options, safety=dataclasses.replace(sim.options.safety, split=split))
+        sim.reset()
+        sim.run()
+        rec = sim.record()
+        d = min_pair_distance(rec.positions)[0]  # from the recorded positions, not the filter's counters
+        assert rec.meta["contacts"]["contacts"] == 0
+        if split == "own":
+            assert sim.safety_stats["infeasible_steps"] == 0 and d >= D * (1 - 1e-4)
+        else:
+            assert sim.safety_stats["infeasible_steps"] > 0 and D * (1 - 2e-2) <= d < D * (1 - 1e-4)
 
 
 def cli(*args):
@@ -285,3 +364,25 @@ def test_video_and_viewer_draw_safety_discs_that_light_up_when_the_filter_acts()
                     flash_s=0.2)
     assert plan_off.overlay(line_m=0.01).slices["safety"].stop == plan_off.overlay(line_m=0.01).capacity
     assert plan_off.overlay(line_m=0.01).safety_r == 0
+
+
+def test_panel_legend_lists_the_safety_disc_and_filter_acting_only_when_the_filter_ran():
+    import mujoco
+
+    from robots_nash.physics.scene import build_scene
+    from robots_nash.render.overlay import SAFETY_ACTIVE_RGBA
+    from robots_nash.render.panel import Compositor, frame_layout
+
+    f = SafetyFilter(min_distance=0.4, k0=1.0, k1=2.0, arena_lo=(-1.3, -1.3), arena_hi=(1.3, 1.3))
+    scene = build_scene(4, 2, ne_positions=None)
+    cam = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_CAMERA, "top")
+    # the lit disc's colour as matplotlib paints it on the white panel (alpha blend)
+    lit = 255 * (1 - SAFETY_ACTIVE_RGBA[3]) + 255 * np.asarray(SAFETY_ACTIVE_RGBA[:3]) * SAFETY_ACTIVE_RGBA[3]
+    for safety in (f, None):
+        rec = crossing(safety, duration=2.0).record()
+        comp = Compositor(frame_layout("panel", 1280, 720), rec, rec.times_s[::20], scene, cam, graph=graphs.ring(4))
+        entries = {"safety disc D/2", "filter acting"}
+        assert entries <= set(comp.legend) if safety else not entries & set(comp.legend)
+        assert "communication link" in comp.legend  # the other entries stay
+        near = np.abs(comp.empty[..., :3].astype(float) - lit).max(axis=-1) < 8  # pixels of the panel image
+        assert (near.sum() > 200) if safety else near.sum() == 0

@@ -8,12 +8,27 @@ The robots are double integrators (``p_i'' = u_i``), so distances are kept with 
 
 (``p_ij = p_i - p_j``, ``v_ij = v_i - v_j``). With ``s^2 + k1 s + k0`` Hurwitz (``k0, k1 > 0``) and
 ``h(0) >= 0``, ``h' (0) + r h(0) >= 0`` (``r`` its slower root; robots at rest satisfy it), ``h``
-stays non-negative in continuous time. Each robot takes half of each pair's condition
-(Robotarium's decentralised certificates, Wang, Ames & Egerstedt 2017):
+stays non-negative in continuous time. Each robot takes a share of each pair's condition
+(decentralised certificates, Wang, Ames & Egerstedt 2017). With ``split = "half"`` (the default,
+Robotarium's symmetric split) it takes half of every term,
 
-    2 p_ij . u_i >= -||v_ij||^2 - k1 p_ij . v_ij - k0 h_ij / 2,
+    2 p_ij . u_i >= -||v_ij||^2 - k1 p_ij . v_ij - k0 h_ij / 2;
 
-so the two halves add up to the pair's condition whenever both robots are filtered. The arena
+with ``split = "own"`` it takes half of the ``||v_ij||^2`` and ``k0 h`` terms and answers for its
+*own* velocity's part of ``k1 h'`` (``h' = 2 p_ij . v_i - 2 p_ij . v_j``):
+
+    2 p_ij . u_i >= -||v_ij||^2 - 2 k1 p_ij . v_i - k0 h_ij / 2.
+
+Either way the two robots' rows add up to the pair's condition whenever both are filtered. The
+"own" split has a feasibility certificate: braking, ``u_i = -k1 v_i``, meets every pair row with
+``h_ij >= 0`` (the row reduces to ``0 >= -||v_ij||^2 - k0 h_ij / 2``) and every wall row of a robot
+inside the walls, so robot i's QP is feasible whenever no sensed pair or wall is already violated and
+(with ``ctrl_limit``) ``k1 |v_i|_inf <= ctrl_limit``. Under the "half" split a robot at rest that
+neighbours press on from all sides (caged) must accelerate away from each of them at once: infeasible
+(``coverage_crowded``: 547 of 3000 steps, all of them such cages, none caused by the walls). The price
+of "own": a robot at rest never yields to one approaching it (its rows ask nothing of it), so crowds
+jam further from their targets (``coverage_crowded``: the largest final distance from the NE is 0.60 m
+against 0.40 m with "half"), which is why "half" stays the default. The arena
 walls ``lo_a <= p_{i,a} <= hi_a`` get the same condition on ``h = hi_a - p_{i,a}`` and
 ``h = p_{i,a} - lo_a`` (``h'' = -u_{i,a}``, ``u_{i,a}``), fully the robot's own. Robot i then solves
 
@@ -50,10 +65,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ParameterError, check_positive
-from .compiled import njit
+from .compiled import njit, njit_inline
 
-__all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "STAT_FIELDS", "SafetyFilter", "SafetyForm", "filter_controls",
-           "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
+__all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "SPLITS", "STAT_FIELDS", "SafetyFilter", "SafetyForm",
+           "filter_controls", "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
 
 #: What :func:`project_polytope` returns.
 FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
@@ -61,6 +76,8 @@ FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
 STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", "infeasible_robot_steps",
                "max_correction", "min_sensed_distance", "steps", "qp_iterations")
 _INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS = range(8)
+#: How a pair's condition is shared between its two robots (see the module docstring).
+SPLITS = ("half", "own")
 _TOL = 1e-12  # violation tolerance of a unit-normal row, relative to the problem's scale
 _DEP = 1e-14  # below this |z|^2 a row is taken as dependent on the active ones (unit normals)
 
@@ -86,6 +103,10 @@ class SafetyFilter:
         Gain (1/s) of the keep-right symmetry breaking (0: off); see the module docstring.
     slack_weight : float
         ``w`` of the fallback for infeasible QPs (> 0).
+    split : {"half", "own"}
+        How a pair's condition is shared (see the module docstring): "half" (Robotarium's symmetric
+        halves) or "own" (each robot answers for its own velocity's damping term; its QP is then
+        feasible while the constraints hold and braking, ``-k1 v_i``, fits ``ctrl_limit``).
     """
 
     min_distance: float
@@ -97,6 +118,7 @@ class SafetyFilter:
     ctrl_limit: float | None = None
     swerve: float = 1.0
     slack_weight: float = 1e4
+    split: str = "half"
 
     def __post_init__(self):
         check_positive("min_distance", self.min_distance)
@@ -111,6 +133,8 @@ class SafetyFilter:
             check_positive("ctrl_limit", self.ctrl_limit)
         if not (isinstance(self.swerve, (int, float)) and math.isfinite(self.swerve) and self.swerve >= 0):
             raise ParameterError("swerve", "a finite number >= 0", self.swerve)
+        if self.split not in SPLITS:
+            raise ParameterError("split", f"one of {SPLITS}", self.split)
         if (self.arena_lo is None) != (self.arena_hi is None):
             raise ParameterError("arena_lo, arena_hi", "both or neither", (self.arena_lo, self.arena_hi))
         if self.arena_lo is not None:
@@ -134,7 +158,8 @@ class SafetyFilter:
         lo = np.asarray(self.arena_lo, dtype=float) if walls else np.full(dim, -np.inf)
         hi = np.asarray(self.arena_hi, dtype=float) if walls else np.full(dim, np.inf)
         ulim = np.inf if self.ctrl_limit is None else float(self.ctrl_limit)
-        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight),
+        kv = (2.0 * self.k1, 0.0) if self.split == "own" else (self.k1, self.k1)
+        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight, kv),
                      walls, lo, hi, (n_agents, dim, n_records))
 
 
@@ -147,6 +172,9 @@ class SafetyForm(NamedTuple):
         False: the loop skips the filter (every array below is (1,)-sized).
     d2, k0, k1, r2 : float
         ``D^2``, the gains, the squared sensing radius.
+    kvi, kvj : float
+        The pair row's damping term is ``kvi p_ij . v_i - kvj p_ij . v_j`` (``split``: "own" 2 k1, 0;
+        "half" k1, k1).
     walls : bool; lo, hi : (n,)
         Arena walls (``-inf`` / ``inf`` without).
     ulim : float
@@ -163,13 +191,21 @@ class SafetyForm(NamedTuple):
         See :data:`STAT_FIELDS` (``min_sensed_distance`` over pairs within the sensing radius).
     G, c : (M, n) rows and (M,) right-hand sides of one robot's QP; y, y0 : (d,) its unknowns (the
     control, then the fallback's slacks) and centre; act : (d,) int64; lam, r, z, wv : (d,);
-    gram : (d, d) (a Cholesky factor); nbr : (N,) int64: scratch.
+    gram : (d, d) (a Cholesky factor); nbr : (N,) int64: scratch. cell, order : (N,) int64 and
+    start : (C + 2,) int64: the cell list (each robot's cell, the robots sorted by cell, where each
+    cell's robots start in ``order``). warm : (N, n): each robot's last fallback solution (the
+    fallback's start at its next infeasible step); cert : (N, 4) int64: each robot's last infeasibility
+    certificate (how many rows, then their identities: the neighbour for a pair row, ``-1 - k`` for
+    the k-th wall or box row); qcert : (1,) int64: how many rows :func:`project_polytope`'s last
+    INFEASIBLE left in ``act`` (the violated row last).
     """
 
     on: bool
     d2: float
     k0: float
     k1: float
+    kvi: float
+    kvj: float
     r2: float
     walls: bool
     lo: np.ndarray
@@ -192,33 +228,48 @@ class SafetyForm(NamedTuple):
     gram: np.ndarray
     wv: np.ndarray
     nbr: np.ndarray
+    cell: np.ndarray
+    order: np.ndarray
+    start: np.ndarray
+    warm: np.ndarray
+    cert: np.ndarray
+    qcert: np.ndarray
 
 
 def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, int]) -> SafetyForm:
-    """The form from ``gains = (D, k0, k1, sensing radius, ctrl limit, swerve, slack weight)`` and
+    """The form from ``gains = (D, k0, k1, sensing radius, ctrl limit, swerve, slack weight, (kvi, kvj))`` and
     ``shape = (N, n, recorded rows)``, with its work arrays."""
-    D, k0, k1, radius, ulim, swerve, weight = gains
+    D, k0, k1, radius, ulim, swerve, weight, (kvi, kvj) = gains
     N, n, n_rec = shape
     M = (N - 1) + 4 * n if on else 1
     d = max(n + (N - 1) + 2 * n, M, n * n) if on else 1
     stats = np.zeros(len(STAT_FIELDS))
     stats[_MINDIST] = np.inf
-    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(radius) ** 2, bool(walls),
+    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(kvi), float(kvj), float(radius) ** 2,
+                      bool(walls),
                       np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float), float(ulim),
                       float(swerve), 1.0 / math.sqrt(weight), np.zeros((N, n) if on else (1, 1)),
                       np.zeros((n_rec, N) if on else (1, 1)), np.zeros(N if on else 1, dtype=np.int64), stats,
                       np.zeros((M, n)), np.zeros(M), np.zeros(d), np.zeros(d), np.zeros(d, dtype=np.int64),
                       np.zeros(d), np.zeros(d), np.zeros(d), np.zeros((d, d)), np.zeros(d),
-                      np.zeros(N if on else 1, dtype=np.int64))
+                      np.zeros(N if on else 1, dtype=np.int64), np.zeros(N if on else 1, dtype=np.int64),
+                      np.zeros(N if on else 1, dtype=np.int64), np.zeros(_cells(N) + 2 if on else 1, dtype=np.int64),
+                      np.full((N, n) if on else (1, 1), np.nan), np.zeros((N if on else 1, 4), dtype=np.int64),
+                      np.zeros(1, dtype=np.int64))
+
+
+def _cells(N: int) -> int:
+    """The most cells the cell list may use for ``N`` robots."""
+    return 4 * N + 16
 
 
 def safety_off(n: int) -> SafetyForm:
     """The form of a run without the filter (the loop skips it)."""
-    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0), False, np.zeros(n), np.zeros(n), (1, n, 1))
+    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0)), False, np.zeros(n), np.zeros(n), (1, n, 1))
 
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------
-@njit
+@njit_inline
 def _slack(G, c, k, n, ms, soft, y):
     """``c_k - row_k . y`` (> 0: row k violated); rows ``k < ms`` carry ``soft`` at column ``n + k``."""
     s = c[k]
@@ -229,7 +280,7 @@ def _slack(G, c, k, n, ms, soft, y):
     return s
 
 
-@njit
+@njit_inline
 def _dot(G, j, k, n, ms, soft):
     """``row_j . row_k`` (with the implicit slack columns)."""
     g = 0.0
@@ -240,7 +291,7 @@ def _dot(G, j, k, n, ms, soft):
     return g
 
 
-@njit
+@njit_inline
 def _refactor(G, n, ms, soft, act, q, L):
     """``L`` (its leading q x q lower triangle): the Cholesky factor of the active rows' Gram matrix."""
     for j in range(q):
@@ -252,7 +303,7 @@ def _refactor(G, n, ms, soft, act, q, L):
 
 
 @njit
-def project_polytope(G, c, m, n, ms, soft, y, f, tol):
+def project_polytope(G, c, m, n, ms, soft, y, ws, tol):
     """Project ``y`` onto ``{y : row_k . y >= c_k, k < m}`` (Euclidean), in place.
 
     Row k is ``G[k, :n]`` followed, for ``k < ms``, by ``soft`` at column ``n + k`` (a slack
@@ -271,9 +322,11 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
         Rows, columns of ``G`` used, rows with a slack column, the slack coefficient.
     y : (>= n + ms,) float
         The centre ``y0`` on entry, the projection on return.
-    f : SafetyForm
-        Scratch: ``act`` (active rows), ``lam`` (their multipliers), ``gram`` (the factor), ``r``,
-        ``z``, ``wv``.
+    ws : tuple
+        ``(act, lam, gram, r, z, wv, stats, qcert)`` of a :class:`SafetyForm` (:func:`_parts`): scratch
+        (active rows, their multipliers, the factor, three vectors), the statistics (the iteration
+        count) and where an INFEASIBLE leaves its certificate's size (``act[:qcert[0]]``: the active
+        rows, then the violated row they imply infeasible).
     tol : float
         Rows violated by at most this count as met.
 
@@ -283,7 +336,7 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
         ``FEASIBLE``, ``INFEASIBLE`` (a violated row is implied infeasible by the active ones) or
         ``FALLBACK`` (the iteration cap was hit: a safeguard that the method's finiteness makes dead).
     """
-    act, lam, L, r, z, wv = f.act, f.lam, f.gram, f.r, f.z, f.wv
+    act, lam, L, r, z, wv, stats, qcert = ws
     q = 0
     cap = 8 * (m + n) + 16
     it = 0
@@ -300,7 +353,7 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
                 if not active:
                     p, worst = k, s
         if p < 0:
-            f.stats[_ITERS] += it
+            stats[_ITERS] += it
             return FEASIBLE
         lp = 0.0
         gp2 = _dot(G, p, p, n, ms, soft)
@@ -337,8 +390,10 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
                     ratio = lam[j] / r[j]
                     if ratio < t2:
                         t2, jd = ratio, j
-            if t1 == np.inf and t2 == np.inf:
-                f.stats[_ITERS] += it
+            if t1 == np.inf and t2 == np.inf:  # g_p = sum_j r_j g_act[j] with every r_j <= 0: a certificate
+                stats[_ITERS] += it
+                act[q] = p
+                qcert[0] = q + 1
                 return INFEASIBLE
             t = min(t1, t2)
             if t1 < np.inf:  # the primal step (none along a dependent row)
@@ -363,82 +418,185 @@ def project_polytope(G, c, m, n, ms, soft, y, f, tol):
                 act[j], lam[j] = act[j + 1], lam[j + 1]
             q -= 1
             _refactor(G, n, ms, soft, act, q, L)
-    f.stats[_ITERS] += it
+    stats[_ITERS] += it
     return FALLBACK
 
 
 # ---- one robot, all robots ---------------------------------------------------------------------
-@njit
-def _rows(i, x, v, f):
+#: Below this many robots the neighbour scan tests every pair (the cell list would not pay).
+GRID_MIN_ROBOTS = 32
+
+
+@njit_inline
+def _grid(x, grid, r2):
+    """Sort the robots into a cell list for this step: square cells of side ``h >= sensing radius``
+    on the first (up to) two coordinates, by a stable counting sort into ``f.cell``, ``f.start``,
+    ``f.order`` (O(N + cells)). Returns ``(ny, h)``; ``ny = 0`` when the grid is not used (fewer than
+    :data:`GRID_MIN_ROBOTS` robots, or a non-finite coordinate): then every pair is tested.
+
+    Robots within the sensing radius ``R <= h`` of each other lie in the same or adjacent cells
+    (their cell indices ``floor((x - lo) / h)`` differ by at most 1 along each axis), so scanning the
+    3 x 3 cells around a robot finds every neighbour the all-pairs scan finds. ``h`` starts at ``R``
+    and doubles until the cells fit in ``f.start`` (at most ``4 N + 16``). ``grid = (f.cell, f.start,
+    f.order)``, ``r2 = R^2``.
+    """
+    N, n = x.shape
+    if N < GRID_MIN_ROBOTS:
+        return 0, 0.0
+    d2 = min(n, 2)
+    lo0 = hi0 = x[0, 0]
+    lo1 = hi1 = x[0, 1] if d2 == 2 else 0.0
+    for i in range(N):
+        a = x[i, 0]
+        b = x[i, 1] if d2 == 2 else 0.0
+        if not (math.isfinite(a) and math.isfinite(b)):
+            return 0, 0.0
+        lo0, hi0, lo1, hi1 = min(lo0, a), max(hi0, a), min(lo1, b), max(hi1, b)
+    cell, start, order = grid
+    h = math.sqrt(r2)
+    cap = start.size - 2
+    nx = int((hi0 - lo0) / h) + 1
+    ny = int((hi1 - lo1) / h) + 1
+    while nx * ny > cap:
+        h *= 2.0
+        nx = int((hi0 - lo0) / h) + 1
+        ny = int((hi1 - lo1) / h) + 1
+    for k in range(nx * ny + 1):
+        start[k] = 0
+    for i in range(N):
+        b = (x[i, 1] - lo1) if d2 == 2 else 0.0
+        k = int((x[i, 0] - lo0) / h) * ny + int(b / h)
+        cell[i] = k
+        start[k + 1] += 1
+    for k in range(nx * ny):
+        start[k + 1] += start[k]
+    for i in range(N):  # start[k] runs to the end of cell k, then shifts back
+        order[start[cell[i]]] = i
+        start[cell[i]] += 1
+    for k in range(nx * ny, 0, -1):
+        start[k] = start[k - 1]
+    start[0] = 0
+    start[cap + 1] = nx  # the last slot keeps the grid's width
+    return ny, h
+
+
+@njit_inline
+def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     """Robot i's barrier rows (pairs, then walls) into ``f.G[:, :n]``, ``f.c``, unit normals;
     returns (rows, pairs); ``f.nbr[:pairs]`` are the neighbours of the pair rows. Tracks the
-    smallest sensed distance."""
+    smallest sensed distance. ``ny``: from :func:`_grid` (0: test every pair, in index order); ``u[i]``:
+    the nominal control (for the pruning rule below). ``rows, grid, walls, gains``: from :func:`_parts`;
+    ``stats``: the form's statistics."""
     N, n = x.shape
-    G, c = f.G, f.c
-    m = 0
-    for j in range(N):
-        if j == i:
-            continue
-        d2 = 0.0
-        for a in range(n):
-            t = x[i, a] - x[j, a]
-            d2 += t * t
-        if d2 > f.r2 or d2 == 0.0:
-            continue
-        dist = math.sqrt(d2)
-        if dist < f.stats[_MINDIST]:
-            f.stats[_MINDIST] = dist
-        pv = vv = 0.0
+    G, c, nbr = rows
+    cell, start, order = grid
+    lo, hi = walls
+    k0, k1, kvi, kvj, dd, r2, lim = gains[:7]
+    m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
+    planar = n == 2  # the same sum unrolled (0 + a^2 + b^2 is a^2 + b^2 exactly)
+    xi0, xi1 = x[i, 0], x[i, n - 1]
+    if ny == 0:
+        for j in range(N):
+            if planar:
+                e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
+                d2 = e0 * e0 + e1 * e1
+            else:
+                d2 = 0.0
+                for a in range(n):
+                    t = x[i, a] - x[j, a]
+                    d2 += t * t
+            nbr[m] = j  # kept (m advances) only when within the radius: no branch to mispredict
+            m += (j != i) & (d2 <= r2) & (d2 != 0.0)
+    else:
+        nx = start[start.size - 1]
+        cx, cy = cell[i] // ny, cell[i] % ny
+        for ax in range(max(cx - 1, 0), min(cx + 2, nx)):
+            for ay in range(max(cy - 1, 0), min(cy + 2, ny)):
+                k = ax * ny + ay
+                for t in range(start[k], start[k + 1]):
+                    j = order[t]
+                    if planar:
+                        e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
+                        d2 = e0 * e0 + e1 * e1
+                    else:
+                        d2 = 0.0
+                        for a in range(n):
+                            e = x[i, a] - x[j, a]
+                            d2 += e * e
+                    nbr[m] = j
+                    m += (j != i) & (d2 <= r2) & (d2 != 0.0)
+    mind = stats[_MINDIST]
+    cand, m = m, 0
+    for kk in range(cand):
+        j = nbr[kk]
+        d2 = pvi = pvj = vv = 0.0
         for a in range(n):
             pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
-            pv += pa * va
+            d2 += pa * pa
+            pvi += pa * v[i, a]
+            pvj += pa * v[j, a]
             vv += va * va
-        # 2 p.u >= -|v|^2 - k1 p.v - k0 h / 2, divided by |2 p| = 2 dist
+        dist = math.sqrt(d2)
+        mind = min(mind, dist)
+        inv = 1.0 / dist  # one division per row (not n + 1)
+        # 2 p.u >= -|v|^2 - (kvi p.v_i - kvj p.v_j) - k0 h / 2, divided by |2 p| = 2 dist
+        g1 = gu = 0.0
         for a in range(n):
-            G[m, a] = (x[i, a] - x[j, a]) / dist
-        c[m] = (-vv - f.k1 * pv - 0.5 * f.k0 * (d2 - f.d2)) / (2.0 * dist)
-        f.nbr[m] = j
-        m += 1
+            G[m, a] = (x[i, a] - x[j, a]) * inv
+            g1 += abs(G[m, a])
+            gu += G[m, a] * u[i, a]
+        c[m] = (-vv - (kvi * pvi - kvj * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        nbr[m] = j
+        # Dropped (row m is overwritten) when every u in the ctrl_limit box meets the row,
+        # g.u >= -ulim |g|_1 >= c, and so does the nominal control. Such a row cannot be active: the
+        # box is hard in the QP and in the fallback, so the row removes nothing from the QP's feasible
+        # set and its slack (c - g.u)_+ is 0 wherever the fallback may go; the nominal meets it, so
+        # the unchanged test and keep-right see the same violated rows. (Without ctrl_limit: kept.)
+        m += not (c[m] <= -lim * g1 and gu >= c[m])
+    stats[_MINDIST] = mind
     pairs = m
-    if f.walls:
+    if gains[9] != 0.0:  # walls
         for a in range(n):
             for b in range(n):
                 G[m, b] = 0.0
                 G[m + 1, b] = 0.0
             G[m, a] = -1.0  # hi - x: -u >= k1 v - k0 (hi - x)
-            c[m] = f.k1 * v[i, a] - f.k0 * (f.hi[a] - x[i, a])
+            c[m] = k1 * v[i, a] - k0 * (hi[a] - x[i, a])
             G[m + 1, a] = 1.0  # x - lo: u >= -k1 v - k0 (x - lo)
-            c[m + 1] = -f.k1 * v[i, a] - f.k0 * (x[i, a] - f.lo[a])
+            c[m + 1] = -k1 * v[i, a] - k0 * (x[i, a] - lo[a])
             m += 2
     return m, pairs
 
 
-@njit
-def _box_rows(m, n, f):
+@njit_inline
+def _box_rows(m, n, G, c, ulim):
     """The ctrl_limit rows ``+-u_a >= -ulim`` after row ``m``; returns the new row count."""
-    if f.ulim < np.inf:
+    if ulim < np.inf:
         for a in range(n):
             for b in range(n):
-                f.G[m, b] = 0.0
-                f.G[m + 1, b] = 0.0
-            f.G[m, a], f.c[m] = 1.0, -f.ulim
-            f.G[m + 1, a], f.c[m + 1] = -1.0, -f.ulim
+                G[m, b] = 0.0
+                G[m + 1, b] = 0.0
+            G[m, a], c[m] = 1.0, -ulim
+            G[m + 1, a], c[m + 1] = -1.0, -ulim
             m += 2
     return m
 
 
 @njit
-def _least_violating(G, c, n, ms, f):
+def _least_violating(G, c, n, ms, y, y0, start, ws, lim, soft):
     """The fallback ``min ||u - y0||^2 + w sum_{k < ms} (c_k - G_k . u)_+^2`` over the box
-    ``|u_a| <= ulim``, into ``f.y[:n]``: a projected semismooth Newton method. Each step minimises the
+    ``|u_a| <= lim``, into ``y[:n]`` (``y0``: the centre, ``soft = 1 / sqrt(w)``, ``ws`` as in
+    :func:`project_polytope`): a projected semismooth Newton method. Each step minimises the
     quadratic of the current piece (the rows violated now) over the coordinates the box does not hold;
     it stops, exactly (the KKT conditions hold), when an unclipped step lands where the violated rows
     and the held coordinates are those it was computed for. Returns False if that did not happen
-    within its cap (then :func:`project_polytope` solves the same problem with explicit slacks)."""
-    y, y0, H, g, mark, Lf, d, lim = f.y, f.y0, f.gram, f.r, f.act, f.lam, f.wv, f.ulim
-    w = 1.0 / (f.soft * f.soft)
-    for a in range(n):
-        y[a] = min(max(y0[a], -lim), lim)
+    within its cap (then :func:`project_polytope` solves the same problem with explicit slacks).
+    ``start`` (n,): where the iteration starts (``nan``: at ``y0``); the minimum is unique, so the start
+    changes only how many steps it takes."""
+    mark, Lf, H, g, _, d, stats, _ = ws
+    w = 1.0 / (soft * soft)
+    for a in range(n):  # start: the robot's last fallback solution when it has one, else y0 (any start ends
+        y[a] = min(max(start[a] if math.isfinite(start[0]) else y0[a], -lim), lim)  # at the same minimum)
     held_used, clipped = -1, True
     for it in range(60):
         for a in range(n):  # half the gradient and the Hessian of the current piece
@@ -465,7 +623,7 @@ def _least_violating(G, c, n, ms, f):
                 mark[ms + nfree] = a
                 nfree += 1
         if same and held == held_used and not clipped:
-            f.stats[_ITERS] += it + 1
+            stats[_ITERS] += it + 1
             return True
         for j in range(nfree):  # Cholesky of H on the free coordinates, then H_FF d = -g_F
             for k in range(j + 1):
@@ -490,8 +648,48 @@ def _least_violating(G, c, n, ms, f):
             clipped = clipped or abs(t) > lim
             y[a] = min(max(t, -lim), lim)
         held_used = held
-    f.stats[_ITERS] += 60
+    stats[_ITERS] += 60
     return False
+
+
+@njit_inline
+def _certified(i, G, c, m, pairs, nbr, cert, tol):
+    """True if robot i's last infeasibility certificate still proves this step's QP infeasible.
+
+    The certificate (planar strategies) is three rows ``a, b, p`` by identity (``cert[i]``, from
+    :func:`project_polytope`'s last INFEASIBLE for this robot). With this step's rows, solve
+    ``g_p = mu_a g_a + mu_b g_b``; if ``mu_a, mu_b <= 0`` and
+    ``c_p - mu_a c_a - mu_b c_b > 1000 tol (1 - mu_a - mu_b)``, then ``lambda = (-mu_a, -mu_b, 1) >= 0``
+    has ``sum lambda_k g_k = 0`` and ``sum lambda_k c_k > 0``: by Farkas' lemma no ``u`` meets the three
+    rows, so the QP is infeasible (GI would end INFEASIBLE too, by more than its tolerance). Otherwise
+    (no certificate, a row gone, or the test fails) GI decides as always. The outcome is the same
+    either way; only the work differs.
+    """
+    if cert[i, 0] != 3 or G.shape[1] != 2:
+        return False
+    ra = _row_of(cert[i, 1], m, pairs, nbr)
+    rb = _row_of(cert[i, 2], m, pairs, nbr)
+    rp = _row_of(cert[i, 3], m, pairs, nbr)
+    if ra < 0 or rb < 0 or rp < 0:
+        return False
+    det = G[ra, 0] * G[rb, 1] - G[ra, 1] * G[rb, 0]
+    if abs(det) < 1e-9:
+        return False
+    mua = (G[rp, 0] * G[rb, 1] - G[rp, 1] * G[rb, 0]) / det
+    mub = (G[ra, 0] * G[rp, 1] - G[ra, 1] * G[rp, 0]) / det
+    return mua <= 0.0 and mub <= 0.0 and c[rp] - mua * c[ra] - mub * c[rb] > 1000.0 * tol * (1.0 - mua - mub)
+
+
+@njit_inline
+def _row_of(ident, m, pairs, nbr):
+    """The row of this step with identity ``ident`` (see ``SafetyForm.cert``), or -1."""
+    if ident >= 0:
+        for k in range(pairs):
+            if nbr[k] == ident:
+                return k
+        return -1
+    k = pairs - 1 - ident
+    return k if k < m else -1
 
 
 @njit
@@ -512,10 +710,33 @@ def filter_robot(i, x, v, u, f):
     int
         0 unchanged, 1 filtered (QP solved), 2 filtered by the infeasibility fallback.
     """
+    rows, grid, walls, gains, ws, mem = _parts(f)
+    return _filter_one(i, x, v, u, 0, rows, grid, walls, gains, ws, mem)
+
+
+@njit_inline
+def _parts(f):
+    """The form's arrays and numbers grouped as the per-robot code takes them: ``rows = (G, c, nbr)``,
+    ``grid = (cell, start, order)``, ``walls = (lo, hi)``, ``gains = (k0, k1, kvi, kvj, d2, r2, ulim,
+    swerve, soft, walls)`` (floats), ``ws = (act, lam, gram, r, z, wv, stats, qcert)`` and ``mem = (y, y0,
+    warm, cert)``. Taken once per step, outside the loop over robots: every access to a form's array
+    inside that loop costs a reference count (measured: 0.5 us per robot at N = 100)."""
+    gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0)
+    return ((f.G, f.c, f.nbr), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
+            (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert))
+
+
+@njit_inline
+def _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem):
+    """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`, the rest
+    from :func:`_parts`."""
     N, n = x.shape
-    m, pairs = _rows(i, x, v, f)
-    m = _box_rows(m, n, f)
-    G, c, y = f.G, f.c, f.y
+    stats, qcert, act = ws[6], ws[7], ws[0]
+    y, y0, warm, cert = mem
+    G, c, nbr = rows
+    ulim, swerve, soft = gains[6], gains[7], gains[8]
+    m, pairs = _rows(i, x, v, u, ny, rows, grid, walls, gains, stats)
+    m = _box_rows(m, n, G, c, ulim)
     scale = 1.0
     for a in range(n):
         y[a] = u[i, a]
@@ -530,38 +751,48 @@ def filter_robot(i, x, v, u, f):
             break
     if not viol:
         return 0
-    if f.swerve > 0.0 and n == 2:  # keep right: see the module docstring
+    if swerve > 0.0 and n == 2:  # keep right: see the module docstring
         bx = by = 0.0
         for k in range(pairs):
             if _slack(G, c, k, n, 0, 0.0, y) > tol:
                 ex, ey = -G[k, 0], -G[k, 1]  # the unit vector towards the neighbour
-                j = f.nbr[k]
+                j = nbr[k]
                 close = (v[i, 0] - v[j, 0]) * ex + (v[i, 1] - v[j, 1]) * ey
                 if close > 0.0:
-                    bx += f.swerve * close * ey
-                    by -= f.swerve * close * ex
+                    bx += swerve * close * ey
+                    by -= swerve * close * ex
         y[0] += bx
         y[1] += by
     for a in range(n):
-        f.y0[a] = y[a]
-    status = project_polytope(G, c, m, n, 0, 0.0, y, f, tol)
+        y0[a] = y[a]
+    certified = _certified(i, G, c, m, pairs, nbr, cert, tol)
+    status = INFEASIBLE if certified else project_polytope(G, c, m, n, 0, 0.0, y, ws, tol)
     out = 1
+    if status == INFEASIBLE and qcert[0] > 0:  # remember GI's certificate for the next step
+        q = min(qcert[0], 3)
+        cert[i, 0] = q
+        for k in range(q):
+            r = act[k]
+            cert[i, 1 + k] = nbr[r] if r < pairs else -1 - (r - pairs)
+    qcert[0] = 0
     if status != FEASIBLE:  # the barrier rows get slacks (columns n + k), the box stays hard
         out = 2
-        ms = m - (2 * n if f.ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
-        if _least_violating(G, c, n, ms, f):
+        ms = m - (2 * n if ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
+        if _least_violating(G, c, n, ms, y, y0, warm[i], ws, ulim, soft):
             status = FEASIBLE
+            for a in range(n):
+                warm[i, a] = y[a]
         else:
             for a in range(n):
-                y[a] = f.y0[a]
+                y[a] = y0[a]
             for k in range(ms):
                 y[n + k] = 0.0
-            status = project_polytope(G, c, m, n, ms, f.soft, y, f, tol)
+            status = project_polytope(G, c, m, n, ms, soft, y, ws, tol)
     ok = status != FALLBACK
     for a in range(n):
         ok = ok and math.isfinite(y[a])
     for a in range(n):
-        u[i, a] = y[a] if ok else min(max(f.y0[a], -f.ulim), f.ulim)
+        u[i, a] = y[a] if ok else min(max(y0[a], -ulim), ulim)
     return out
 
 
@@ -574,36 +805,39 @@ def filter_controls(x, v, u, f, rec_row):
     controls changed.
     """
     N, n = x.shape
+    u_nom, acted, corr, stats = f.u_nom, f.acted, f.corr, f.stats
+    rows, grid, walls, gains, ws, mem = _parts(f)
     for i in range(N):
         for a in range(n):
-            f.u_nom[i, a] = u[i, a]
+            u_nom[i, a] = u[i, a]
     changed, infeasible = 0, 0
+    ny, _ = _grid(x, grid, f.r2)
     for i in range(N):
-        res = filter_robot(i, x, v, u, f)
+        res = _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem)
         if res == 0:
             continue
         if res == 2:
             infeasible += 1
         e2 = 0.0
         for a in range(n):
-            t = u[i, a] - f.u_nom[i, a]
+            t = u[i, a] - u_nom[i, a]
             e2 += t * t
         if e2 == 0.0:
             continue
         e = math.sqrt(e2)
         changed += 1
-        f.acted[i] += 1
-        if e > f.stats[_MAXCORR]:
-            f.stats[_MAXCORR] = e
-        if rec_row >= 0 and e > f.corr[rec_row, i]:
-            f.corr[rec_row, i] = e
-    f.stats[_INTERV] += changed
-    f.stats[_STEPS] += 1
+        acted[i] += 1
+        if e > stats[_MAXCORR]:
+            stats[_MAXCORR] = e
+        if rec_row >= 0 and e > corr[rec_row, i]:
+            corr[rec_row, i] = e
+    stats[_INTERV] += changed
+    stats[_STEPS] += 1
     if changed:
-        f.stats[_STEPS_I] += 1
+        stats[_STEPS_I] += 1
     if infeasible:
-        f.stats[_INF_STEPS] += 1
-        f.stats[_INF_ROBOTS] += infeasible
+        stats[_INF_STEPS] += 1
+        stats[_INF_ROBOTS] += infeasible
     return changed
 
 
