@@ -386,3 +386,15 @@ def test_panel_legend_lists_the_safety_disc_and_filter_acting_only_when_the_filt
         assert "communication link" in comp.legend  # the other entries stay
         near = np.abs(comp.empty[..., :3].astype(float) - lit).max(axis=-1) < 8  # pixels of the panel image
         assert (near.sum() > 200) if safety else near.sum() == 0
+
+
+def test_the_split_is_a_scenario_field():
+    """``safety.split`` reaches the filter ("own": the crowded scenario has no infeasible QP), and a bad
+    value is a field error."""
+    setup = load_setup(CROWDED, ["safety.split='own'", "simulation.plant='ideal'", "simulation.duration_s=20"])
+    assert setup.safety_filter().split == "own"
+    sim = setup.simulation()
+    sim.run()
+    assert sim.safety_stats["infeasible_steps"] == 0 and sim.record().meta["safety"]["split"] == "own"
+    with pytest.raises(ScenarioError, match="safety.split"):
+        load_setup(CROWDED, ["safety.split='sideways'"])

@@ -947,7 +947,8 @@ class Simulation:
             out["safety"] = {"min_distance": f.min_distance, "k0": f.k0, "k1": f.k1, "sensing_radius": f.radius,
                              "walls": None if f.arena_lo is None else [list(map(float, f.arena_lo)),
                                                                       list(map(float, f.arena_hi))],
-                             "ctrl_limit": f.ctrl_limit, "swerve": f.swerve, "slack_weight": f.slack_weight}
+                             "ctrl_limit": f.ctrl_limit, "swerve": f.swerve, "slack_weight": f.slack_weight,
+                             "split": f.split}
         contacts = getattr(self.plant, "contact_stats", None)
         if callable(contacts) and contacts() is not None:
             out["contacts"] = contacts()
