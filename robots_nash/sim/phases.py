@@ -302,6 +302,9 @@ def advance_estimates(par, store, net):
 
 
 # ---- games and eq. dsur --------------------------------------------------------------------------
+# The phases take a form's arrays out once (``game.lin``...), outside their loops over agents, and
+# hand them to the per-agent helpers: each access of an array inside a form costs a reference count
+# (an atomic increment and decrement), which at N = 5 made the gradient phase 1.0 us instead of 0.12.
 @njit
 def game_gradient(s, par, game, store, work):
     """``grad_i = grad_{x_i} f_i(x_i, x^i_-i)`` of a compiled game, into ``work.grad``.
@@ -310,9 +313,7 @@ def game_gradient(s, par, game, store, work):
     linear: ``sum_j M_ij x^i_j + const_i`` (:class:`~robots_nash.model.games.GameForm`).
     The eager store's rows go through :func:`row_gradient` (what an outside policy calls too).
     """
-    game_M = game.M
-    game_const = game.const
-    game_kind = game.kind
+    kind, M, const, lin, quad, ws, wq = game.kind, game.M, game.const, game.lin, game.quad, game.ws, game.wq
     store_GB = store.GB
     store_GD = store.GD
     store_SB = store.SB
@@ -320,64 +321,87 @@ def game_gradient(s, par, game, store, work):
     store_X = store.X
     store_mom = store.mom
     store_s0 = store.s0
-    work_grad = work.grad
-    work_wbuf = work.wbuf
-    work_x = work.x
-    x, grad, wbuf = work_x, work_grad, work_wbuf
+    x, grad, wbuf = work.x, work.grad, work.wbuf
     N, n = x.shape
-    for i in range(N):
-        if not par.lazy:
-            row_gradient(i, game, store_X, x, grad, wbuf)
-            continue
-        m = float(s - store_s0[i])
-        if game_kind == GAME_LINEAR:
+    if not par.lazy:  # branches outside the loops over agents: a branch that leaves an iteration early
+        if kind == GAME_LINEAR:  # costs more than 5 agents' arithmetic
+            for i in range(N):
+                _linear_row(i, M, const, store_X, grad)
+        else:
+            for i in range(N):
+                sq = _row_sums(i, store_X, wbuf)
+                _aggregative(i, lin, quad, ws, wq, const, x, wbuf, sq, grad)
+        return
+    if kind == GAME_LINEAR:
+        for i in range(N):
+            m = float(s - store_s0[i])
             for a in range(n):
-                acc = game_const[i, a]
+                acc = const[i, a]
                 acc += store_GB[i, a] + m * store_GD[i, a]
                 for b in range(n):
-                    acc += game_M[i, a, i * n + b] * x[i, b]
+                    acc += M[i, a, i * n + b] * x[i, b]
                 grad[i, a] = acc
-            continue
+        return
+    for i in range(N):
+        m = float(s - store_s0[i])
         own2 = 0.0
         for a in range(n):
             wbuf[a] = store_SB[i, a] + m * store_SD[i, a] + x[i, a]
             own2 += x[i, a] * x[i, a]
         mom = store_mom
         sq = mom[i, 0] + 2.0 * m * mom[i, 1] + m * m * mom[i, 2] + own2
-        _aggregative(i, game, x, wbuf, sq, grad)
+        _aggregative(i, lin, quad, ws, wq, const, x, wbuf, sq, grad)
 
 
 @njit_inline
 def row_gradient(i, game, X, x, grad, wbuf):
     """Agent i's smooth gradient from its materialised estimate vector ``X[i]`` (W,) and its
-    strategy ``x[i]`` (n,), into ``grad[i]`` (``wbuf`` (n,) is scratch)."""
-    game_M = game.M
-    game_const = game.const
-    n = x.shape[1]
-    if game.kind == GAME_LINEAR:
-        for a in range(n):
-            acc = game_const[i, a]
-            for c in range(X.shape[1]):
-                acc += game_M[i, a, c] * X[i, c]
-            grad[i, a] = acc
-        return
-    sq = 0.0
-    for a in range(n):
-        wbuf[a] = 0.0
-    for j in range(X.shape[1] // n):
-        for a in range(n):
-            xe = X[i, j * n + a]
-            wbuf[a] += xe
-            sq += xe * xe
-    _aggregative(i, game, x, wbuf, sq, grad)
+    strategy ``x[i]`` (n,), into ``grad[i]`` (``wbuf`` (n,) is scratch); see :func:`_row_gradient`."""
+    _row_gradient(i, game.kind, game.M, game.const, game.lin, game.quad, game.ws, game.wq, X, x, grad, wbuf)
 
 
 @njit_inline
-def _aggregative(i, game, x, agg, sq, grad):
+def _row_gradient(i, kind, M, const, lin, quad, ws, wq, X, x, grad, wbuf):
+    """:func:`row_gradient` on the game form's arrays (``M`` (N, n, W), ``const`` (N, n), ``lin``,
+    ``quad`` (N,), ``ws``, ``wq``: :class:`~robots_nash.model.games.GameForm`)."""
+    if kind == GAME_LINEAR:
+        _linear_row(i, M, const, X, grad)
+    else:
+        sq = _row_sums(i, X, wbuf)
+        _aggregative(i, lin, quad, ws, wq, const, x, wbuf, sq, grad)
+
+
+@njit_inline
+def _linear_row(i, M, const, X, grad):
+    """A linear game's gradient ``sum_j M_ij x^i_j + const_i`` from the estimate vector ``X[i]``."""
+    for a in range(grad.shape[1]):
+        acc = const[i, a]
+        for c in range(X.shape[1]):
+            acc += M[i, a, c] * X[i, c]
+        grad[i, a] = acc
+
+
+@njit_inline
+def _row_sums(i, X, agg):
+    """``agg = sum_j x^i_j`` (n,) of the estimate vector ``X[i]``; returns ``sum_j ||x^i_j||^2``."""
+    n = agg.size
+    sq = 0.0
+    for a in range(n):
+        agg[a] = 0.0
+    for j in range(X.shape[1] // n):
+        for a in range(n):
+            xe = X[i, j * n + a]
+            agg[a] += xe
+            sq += xe * xe
+    return sq
+
+
+@njit_inline
+def _aggregative(i, lin, quad, ws, wq, const, x, agg, sq, grad):
     """An aggregative game's gradient from the sum ``agg`` (n,) and the sum of squares ``sq``."""
     for a in range(x.shape[1]):
-        grad[i, a] = (game.lin[i] * x[i, a] + game.quad[i] * x[i, a] * x[i, a] + game.ws * agg[a]
-                      + game.wq * sq + game.const[i, a])
+        grad[i, a] = (lin[i] * x[i, a] + quad[i] * x[i, a] * x[i, a] + ws * agg[a]
+                      + wq * sq + const[i, a])
 
 
 @njit_inline
@@ -430,12 +454,13 @@ def control(par, game, net, work):
     """Eq. ``dsur`` for every agent (:func:`agent_control`), then the overrides: an agent with
     ``work.ov_mask[i]`` gets ``work.ov_u[i]`` instead."""
     x, v, w, u, grad, C, ov_mask, ov_u = work.x, work.v, work.wbuf, work.u, work.grad, net.C, work.ov_mask, work.ov_u
+    centers, beta = game.centers, game.beta
+    for i in range(x.shape[0]):  # every agent, then the overrides: no branch leaving the loop early
+        _agent_control(i, par, centers, beta, x, v, grad, C, w, u)
     for i in range(x.shape[0]):
         if ov_mask[i]:
             for a in range(x.shape[1]):
                 u[i, a] = ov_u[i, a]
-            continue
-        agent_control(i, par, game, x, v, grad, C, w, u)
 
 
 @njit_inline
@@ -447,12 +472,19 @@ def agent_control(i, par, game, x, v, grad, C, w, u):
     Reads row i of ``x``, ``v``, ``grad``, ``C`` only: an outside policy calls it with one
     robot's observation (:class:`robots_nash.env.NashSeekingPolicy`).
     """
+    _agent_control(i, par, game.centers, game.beta, x, v, grad, C, w, u)
+
+
+@njit_inline
+def _agent_control(i, par, centers, beta, x, v, grad, C, w, u):
+    """:func:`agent_control` on the game form's pulls ``centers`` (N, n), ``beta`` (N,) (``par``
+    holds scalars only)."""
     n = x.shape[1]
     k = par.k
     kc = par.alpha / k
     for a in range(n):
         w[a] = -k * v[i, a] - grad[i, a] - kc * C[i, i * n + a]
-    _pull(i, w, x, v, game.centers, game.beta, par.dt, par.explicit, grad, u)
+    _pull(i, w, x, v, centers, beta, par.dt, par.explicit, grad, u)
 
 
 @njit
@@ -730,29 +762,40 @@ def check_and_record(s, par, store, rec, work, ctr):
     N, n = x.shape
     final = s == par_n_steps
     snap = (s % par_est_every == 0 or final) and rec_est_buf.shape[0] > 0  # estimate_frames = 0: none
+    sane = True  # no return from inside the loop (cheaper, as in control)
     for i in range(N):
         for a in range(n):
-            if not (abs(x[i, a]) <= par_bound and abs(v[i, a]) <= par_bound):
-                return False
+            sane &= abs(x[i, a]) <= par_bound and abs(v[i, a]) <= par_bound
+    if not sane:
+        return False
     if snap:
         e_r = ctr[_EST]
         for i in range(N):
             materialise_row(i, s, par, store, x, work_row)
             for c in range(work_row.size):
                 rec_est_buf[e_r, i, c] = work_row[c]
-                if not (abs(work_row[c]) <= par_bound):
-                    return False
+                sane &= abs(work_row[c]) <= par_bound
+        if not sane:
+            return False
         rec_est_t[e_r] = s * par_dt
         ctr[_EST] = e_r + 1
     if s % par_record_every == 0 or final:
         r = ctr[_REC]
+        _copy_state(x, v, rec_pos[r], rec_vel[r])
         rec_times[r] = s * par_dt
-        rec_pos[r] = x
-        rec_vel[r] = v
         ctr[_REC] = r + 1
-    rec_last_x[:] = x
-    rec_last_v[:] = v
+    _copy_state(x, v, rec_last_x, rec_last_v)
     return True
+
+
+@njit_inline
+def _copy_state(x, v, x_out, v_out):
+    """``x_out[:] = x``, ``v_out[:] = v`` (N, n) as element loops (a slice assignment costs more than
+    5 robots' copy)."""
+    for i in range(x.shape[0]):
+        for a in range(x.shape[1]):
+            x_out[i, a] = x[i, a]
+            v_out[i, a] = v[i, a]
 
 
 @njit
