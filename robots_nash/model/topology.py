@@ -398,6 +398,7 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
         start[c] = start[c - 1]
     start[0] = 0
     m = 0
+    qi, qj, qw = form.qi, form.qj, form.qw  # taken once (an access inside the loops costs a reference count)
     for i in range(N):
         for p in range(linked_ptr[i], linked_ptr[i + 1]):
             stamp[linked_idx[p]] = i + 1
@@ -408,23 +409,21 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
                 c = gx * ny + gy
                 for q in range(start[c], start[c + 1]):
                     j = order[q]
-                    if j <= i:
-                        continue
                     dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
                     d2 = dx * dx + dy * dy
-                    if d2 <= (drop2 if stamp[j] == i + 1 else r2):
-                        if m >= form.qi.size:
+                    if j > i and d2 <= (drop2 if stamp[j] == i + 1 else r2):
+                        if m >= qi.size:
                             return -1
-                        form.qi[m], form.qj[m], form.qw[m] = i, j, 1.0
+                        qi[m], qj[m], qw[m] = i, j, 1.0
                         m += 1
         for p in range(linked_ptr[i], linked_ptr[i + 1]):
             stamp[linked_idx[p]] = 0
         for a in range(first + 1, m):  # insertion sort of i's new neighbours
-            v, b = form.qj[a], a - 1
-            while b >= first and form.qj[b] > v:
-                form.qj[b + 1] = form.qj[b]
+            v, b = qj[a], a - 1
+            while b >= first and qj[b] > v:
+                qj[b + 1] = qj[b]
                 b -= 1
-            form.qj[b + 1] = v
+            qj[b + 1] = v
     return m
 
 

@@ -836,14 +836,17 @@ def candidate_edges(s, topo, net, plant):
         return b - a
     # failing links: each base pair's two-state chain, drawn from (seed, s, pair)
     m, flips = 0, 0
+    fl_up, fl_new, qi, qj, qw, bi, bj, bw = topo.fl_up, topo.fl_new, topo.qi, topo.qj, topo.qw, topo.sw_i, topo.sw_j, \
+        topo.sw_w
+    seed, p_down, p_up = topo.seed, topo.p_down, topo.p_up
     for p in range(topo.sw_ptr[1]):
-        u = fault_uniform(topo.seed, s, p, 0)
-        up = topo.fl_up[p]
-        new = (u >= topo.p_down) if up else (u < topo.p_up)
-        topo.fl_new[p] = new
+        u = fault_uniform(seed, s, p, 0)
+        up = fl_up[p]
+        new = (u >= p_down) if up else (u < p_up)
+        fl_new[p] = new
         flips += new != up
         if new:
-            topo.qi[m], topo.qj[m], topo.qw[m] = topo.sw_i[p], topo.sw_j[p], topo.sw_w[p]
+            qi[m], qj[m], qw[m] = bi[p], bj[p], bw[p]
             m += 1
     return m if flips else -2
 
@@ -857,16 +860,17 @@ def _before(i, j, k, m):
 @njit
 def count_changes(topo, m):
     """How many pairs differ between the current edge set and the candidate one (size ``m``)."""
+    pi, pj, pw, qi, qj, qw = topo.pi, topo.pj, topo.pw, topo.qi, topo.qj, topo.qw  # once: see game_gradient
     a, b, n_old, changes = 0, 0, topo.npairs[0], 0
     while a < n_old or b < m:
-        if b >= m or (a < n_old and _before(topo.pi[a], topo.pj[a], topo.qi[b], topo.qj[b])):
+        if b >= m or (a < n_old and _before(pi[a], pj[a], qi[b], qj[b])):
             changes += 1
             a += 1
-        elif a >= n_old or topo.pi[a] != topo.qi[b] or topo.pj[a] != topo.qj[b]:
+        elif a >= n_old or pi[a] != qi[b] or pj[a] != qj[b]:
             changes += 1
             b += 1
         else:
-            changes += topo.pw[a] != topo.qw[b]
+            changes += pw[a] != qw[b]
             a += 1
             b += 1
     return changes
