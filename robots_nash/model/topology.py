@@ -7,8 +7,8 @@ does not state (README, "Choices where the paper is silent"):
 * **Proximity** (:class:`Proximity`): robots i, j are linked (``a_ij = 1``) when their physical
   positions (the plant's, metres) are within ``radius_m``; with hysteresis a link, once formed,
   breaks only beyond ``drop_radius_m >= radius_m``. Squared distances are compared
-  (``dx^2 + dy^2 <= r^2``). The edge set is re-evaluated every ``update_every`` steps, with a
-  cell list of cell size ``drop_radius_m`` (O(N + pairs), :func:`proximity_pairs`).
+  (``dx^2 + dy^2 <= r^2``). The edge set is re-evaluated every ``update_every`` steps, exactly, on a
+  Verlet list of candidate pairs built with a cell list (O(N + pairs), :func:`proximity_pairs`).
 * **Switching** (:class:`Switching`): graphs ``G_0 .. G_{K-1}`` with dwell times ``T_k``
   (rounded to whole steps, >= 1), cycled from ``G_0`` at t = 0.
 * **Failing links** (:class:`LinkFailure`): each edge of a fixed base graph is a two-state
@@ -45,11 +45,14 @@ from ..errors import ParameterError, check_int, check_positive
 from .compiled import njit
 from .graphs import Graph, from_edges
 
-__all__ = ["LinkFailure", "Proximity", "Switching", "TOPO_FAILURE", "TOPO_FIXED", "TOPO_PROXIMITY",
+__all__ = ["LinkFailure", "Proximity", "Switching", "TOPO_FAILURE", "VERLET_SKIN", "TOPO_FIXED", "TOPO_PROXIMITY",
            "TOPO_SWITCHING", "Topology", "TopologyForm", "algebraic_connectivity", "fixed_topology",
            "n_components", "proximity_pairs", "undirected_pairs"]
 
 TOPO_FIXED, TOPO_PROXIMITY, TOPO_SWITCHING, TOPO_FAILURE = 0, 1, 2, 3
+#: Proximity's Verlet skin as a fraction of the break radius: the candidate pairs are those within
+#: ``(1 + 2 VERLET_SKIN) drop_radius_m``, rebuilt once a robot has moved ``VERLET_SKIN drop_radius_m``.
+VERLET_SKIN = 0.1
 
 
 class TopologyForm(NamedTuple):
@@ -96,6 +99,9 @@ class TopologyForm(NamedTuple):
         Steps at which the edge set changed, handshake broadcasts, updates evaluated.
     oi, oj : (2 cap,) int64; osq : (2 cap,) float
         Scratch: the directed edges and edge terms before a change (carried over to the new layout).
+    vi, vj : (V,) int64; vl_n : (1,) int64; vl_P : (N, 2) float; skin : float
+        Proximity's Verlet list: the pairs within ``drop + 2 skin`` (m) of the positions ``vl_P`` where it
+        was built (``vl_n = -1``: not built yet).
     """
 
     kind: int
@@ -138,6 +144,11 @@ class TopologyForm(NamedTuple):
     oi: np.ndarray
     oj: np.ndarray
     osq: np.ndarray
+    vi: np.ndarray
+    vj: np.ndarray
+    vl_n: np.ndarray
+    vl_P: np.ndarray
+    skin: float
 
 
 def undirected_pairs(graph: Graph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -167,7 +178,8 @@ def _form(kind: int, N: int, pairs, *, cap: int | None = None, log_cap: int = 10
                 hs_pending=_ints(1), stale=_ints(N), stale_pending=_ints(1), lg_s=_ints(log_cap),
                 lg_i=_ints(log_cap), lg_j=_ints(log_cap),
                 lg_w=np.zeros(log_cap), lg_n=_ints(1), counts=_ints(3), oi=_ints(2 * cap + 1),
-                oj=_ints(2 * cap + 1), osq=np.zeros(2 * cap + 1))
+                oj=_ints(2 * cap + 1), osq=np.zeros(2 * cap + 1), vi=_ints(2 * cap), vj=_ints(2 * cap),
+                vl_n=np.array([-1], dtype=np.int64), vl_P=np.zeros((N, 2)), skin=0.0)
     base.update(fields)
     return TopologyForm(**base)
 
@@ -187,7 +199,7 @@ def grow(form: TopologyForm) -> TopologyForm:
     return form._replace(pi=twice(form.pi), pj=twice(form.pj), pw=twice(form.pw), qi=twice(form.qi),
                          qj=twice(form.qj), qw=twice(form.qw), lg_s=twice(form.lg_s), lg_i=twice(form.lg_i),
                          lg_j=twice(form.lg_j), lg_w=twice(form.lg_w), oi=twice(form.oi), oj=twice(form.oj),
-                         osq=twice(form.osq))
+                         osq=twice(form.osq), vi=twice(form.vi), vj=twice(form.vj))
 
 
 class Topology:
@@ -257,6 +269,7 @@ class Proximity(Topology):
         N = self.n_agents
         return _form(TOPO_PROXIMITY, N, undirected_pairs(graph0), every=self.update_every,
                      r2=self.radius_m ** 2, drop2=self.drop_radius_m ** 2, cstart=_ints(2 * N + 17),
+                     skin=VERLET_SKIN * self.drop_radius_m,
                      m2_base=float(m2_base))
 
     def params(self):
@@ -367,17 +380,63 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
 
     A pair ``i < j`` is kept when it is linked now (``linked_idx[linked_ptr[i]:linked_ptr[i + 1]]``
     lists i's neighbours; the Laplacian's CSR, diagonal included, will do) and
-    ``d^2 <= drop2``, or formed when it is not and ``d^2 <= r2``. A cell list of cell size
-    ``sqrt(drop2)`` (coarsened to at most ``form.cstart.size - 1`` cells) finds the candidates:
-    O(N + pairs within the cell neighbourhoods).
+    ``d^2 <= drop2``, or formed when it is not and ``d^2 <= r2``. Only the pairs of a Verlet list are
+    tested: the pairs within ``drop + 2 skin`` when the list was built (:func:`_cell_pairs`), rebuilt
+    once a robot has moved more than ``skin = form.skin`` from where it was then. Exact: a pair not on
+    the list was farther than ``drop + 2 skin`` and each end has moved at most ``skin``, so it is
+    farther than ``drop >= radius`` now (neither formed nor kept).
     """
     N = P.shape[0]
-    cell_of, order, stamp, start = form.cell, form.order, form.stamp, form.cstart
+    skin, vl_P, vi, vj, stamp = form.skin, form.vl_P, form.vi, form.vj, form.stamp
+    stale = form.vl_n[0] < 0
+    lim = (0.999 * skin) ** 2
+    for i in range(N):
+        dx, dy = P[i, 0] - vl_P[i, 0], P[i, 1] - vl_P[i, 1]
+        stale |= dx * dx + dy * dy > lim
+    if stale:
+        reach = (math.sqrt(drop2) + 2.0 * skin) * (1.0 + 1e-9)
+        n = _cell_pairs(P, reach * reach, form)
+        if n < 0:
+            return -1
+        form.vl_n[0] = n
+        for i in range(N):
+            vl_P[i, 0], vl_P[i, 1] = P[i, 0], P[i, 1]
+    qi, qj, qw = form.qi, form.qj, form.qw  # taken once (an access inside the loops costs a reference count)
+    m, row = 0, -1
+    for p in range(form.vl_n[0]):
+        i, j = vi[p], vj[p]
+        if i != row:  # the list is sorted by i: stamp i's current neighbours
+            if row >= 0:
+                for q in range(linked_ptr[row], linked_ptr[row + 1]):
+                    stamp[linked_idx[q]] = 0
+            for q in range(linked_ptr[i], linked_ptr[i + 1]):
+                stamp[linked_idx[q]] = i + 1
+            row = i
+        dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
+        if dx * dx + dy * dy <= (drop2 if stamp[j] == i + 1 else r2):
+            if m >= qi.size:
+                m = -1
+                break
+            qi[m], qj[m], qw[m] = i, j, 1.0
+            m += 1
+    if row >= 0:
+        for q in range(linked_ptr[row], linked_ptr[row + 1]):
+            stamp[linked_idx[q]] = 0
+    return m
+
+
+@njit
+def _cell_pairs(P, reach2, form):
+    """Every pair ``i < j`` with ``d^2 <= reach2`` into ``form.vi/vj``, sorted by ``(i, j)``; their
+    number, or -1 when they exceed the capacity. A cell list of cell size ``sqrt(reach2)`` (coarsened to
+    at most ``form.cstart.size - 1`` cells): O(N + pairs within the cell neighbourhoods)."""
+    N = P.shape[0]
+    cell_of, order, start, vi, vj = form.cell, form.order, form.cstart, form.vi, form.vj
     lo_x, hi_x, lo_y, hi_y = P[0, 0], P[0, 0], P[0, 1], P[0, 1]
     for i in range(N):
         lo_x, hi_x = min(lo_x, P[i, 0]), max(hi_x, P[i, 0])
         lo_y, hi_y = min(lo_y, P[i, 1]), max(hi_y, P[i, 1])
-    h = math.sqrt(drop2) * (1.0 + 1e-9) + 1e-300
+    h = math.sqrt(reach2) * (1.0 + 1e-9) + 1e-300
     ncap = start.size - 1
     while ((hi_x - lo_x) / h + 1.0) * ((hi_y - lo_y) / h + 1.0) > ncap:
         h *= 2.0
@@ -398,10 +457,7 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
         start[c] = start[c - 1]
     start[0] = 0
     m = 0
-    qi, qj, qw = form.qi, form.qj, form.qw  # taken once (an access inside the loops costs a reference count)
     for i in range(N):
-        for p in range(linked_ptr[i], linked_ptr[i + 1]):
-            stamp[linked_idx[p]] = i + 1
         first = m
         cx, cy = cell_of[i] // ny, cell_of[i] % ny
         for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
@@ -409,21 +465,19 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
                 c = gx * ny + gy
                 for q in range(start[c], start[c + 1]):
                     j = order[q]
-                    dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
-                    d2 = dx * dx + dy * dy
-                    if j > i and d2 <= (drop2 if stamp[j] == i + 1 else r2):
-                        if m >= qi.size:
-                            return -1
-                        qi[m], qj[m], qw[m] = i, j, 1.0
-                        m += 1
-        for p in range(linked_ptr[i], linked_ptr[i + 1]):
-            stamp[linked_idx[p]] = 0
-        for a in range(first + 1, m):  # insertion sort of i's new neighbours
-            v, b = qj[a], a - 1
-            while b >= first and qj[b] > v:
-                qj[b + 1] = qj[b]
+                    if j > i:
+                        dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
+                        if dx * dx + dy * dy <= reach2:
+                            if m >= vi.size:
+                                return -1
+                            vi[m], vj[m] = i, j
+                            m += 1
+        for a in range(first + 1, m):  # insertion sort of i's pairs
+            v, b = vj[a], a - 1
+            while b >= first and vj[b] > v:
+                vj[b + 1] = vj[b]
                 b -= 1
-            qj[b + 1] = v
+            vj[b + 1] = v
     return m
 
 
