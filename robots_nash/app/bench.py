@@ -473,7 +473,7 @@ def to_markdown(res: dict) -> str:
                          f"({r['handshakes']}) | {_rate_cell(r, 'fixed_loop')} | {_rate_cell(r, 'proximity_loop')} | "
                          f"{r['cost_vs_fixed']:.2f}x ({lo:.2f}–{hi:.2f}x) |")
         lines += ["", f"Proximity: radius {PROXIMITY_RADIUS_M:g} m (links break beyond 1.1 x), the bench's coverage "
-                  "game on MuJoCo with true estimates, the graph updated every step (cell list); the reference is "
+                  "game on MuJoCo with true estimates, the graph updated every step (Verlet list); the reference is "
                   "the same run on the t = 0 edge set held fixed. *At rest on the NE*: the graph is evaluated every "
                   "step and never changes, so the ratio is the update's own cost (target <= 1.3x at N = 100). "
                   "*Moving* (starting 0.5 m from the targets): the ratio also holds what the changes do to the "
