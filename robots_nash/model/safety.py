@@ -65,6 +65,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ParameterError, check_positive
+from .cells import cell_list
 from .compiled import njit, njit_inline
 
 __all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "SPLITS", "STAT_FIELDS", "SafetyFilter", "SafetyForm",
@@ -434,50 +435,32 @@ def _grid(x, grid, r2):
     ``f.order`` (O(N + cells)). Returns ``(ny, h)``; ``ny = 0`` when the grid is not used (fewer than
     :data:`GRID_MIN_ROBOTS` robots, or a non-finite coordinate): then every pair is tested.
 
-    Robots within the sensing radius ``R <= h`` of each other lie in the same or adjacent cells
-    (their cell indices ``floor((x - lo) / h)`` differ by at most 1 along each axis), so scanning the
-    3 x 3 cells around a robot finds every neighbour the all-pairs scan finds. ``h`` starts at ``R``
-    and doubles until the cells fit in ``f.start`` (at most ``4 N + 16``). ``grid = (f.cell, f.start,
-    f.order)``, ``r2 = R^2``.
+    The grid is :func:`robots_nash.model.cells.cell_list` (scanning the 3 x 3 cells around a robot
+    finds every neighbour the all-pairs scan finds); ``h`` starts at ``R`` and doubles until the
+    cells fit in ``f.start`` (at most ``4 N + 16``). ``grid = (f.cell, f.start, f.order)``, ``r2 = R^2``.
     """
-    N, n = x.shape
-    if N < GRID_MIN_ROBOTS:
+    if x.shape[0] < GRID_MIN_ROBOTS:
         return 0, 0.0
-    d2 = min(n, 2)
-    lo0 = hi0 = x[0, 0]
-    lo1 = hi1 = x[0, 1] if d2 == 2 else 0.0
-    for i in range(N):
-        a = x[i, 0]
-        b = x[i, 1] if d2 == 2 else 0.0
-        if not (math.isfinite(a) and math.isfinite(b)):
-            return 0, 0.0
-        lo0, hi0, lo1, hi1 = min(lo0, a), max(hi0, a), min(lo1, b), max(hi1, b)
     cell, start, order = grid
-    h = math.sqrt(r2)
     cap = start.size - 2
-    nx = int((hi0 - lo0) / h) + 1
-    ny = int((hi1 - lo1) / h) + 1
-    while nx * ny > cap:
-        h *= 2.0
-        nx = int((hi0 - lo0) / h) + 1
-        ny = int((hi1 - lo1) / h) + 1
-    for k in range(nx * ny + 1):
-        start[k] = 0
-    for i in range(N):
-        b = (x[i, 1] - lo1) if d2 == 2 else 0.0
-        k = int((x[i, 0] - lo0) / h) * ny + int(b / h)
-        cell[i] = k
-        start[k + 1] += 1
-    for k in range(nx * ny):
-        start[k + 1] += start[k]
-    for i in range(N):  # start[k] runs to the end of cell k, then shifts back
-        order[start[cell[i]]] = i
-        start[cell[i]] += 1
-    for k in range(nx * ny, 0, -1):
-        start[k] = start[k - 1]
-    start[0] = 0
+    nx, ny, h = cell_list(x, math.sqrt(r2), cap, cell, start, order)
+    if nx == 0:
+        return 0, 0.0
     start[cap + 1] = nx  # the last slot keeps the grid's width
     return ny, h
+
+
+@njit_inline
+def _sqdist(x, i, j, xi0, xi1, planar):
+    """``||x_i - x_j||^2``; planar: unrolled on ``x_i = (xi0, xi1)`` (0 + a^2 + b^2 is a^2 + b^2 exactly)."""
+    if planar:
+        e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
+        return e0 * e0 + e1 * e1
+    d2 = 0.0
+    for a in range(x.shape[1]):
+        e = x[i, a] - x[j, a]
+        d2 += e * e
+    return d2
 
 
 @njit_inline
@@ -497,14 +480,7 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     xi0, xi1 = x[i, 0], x[i, n - 1]
     if ny == 0:
         for j in range(N):
-            if planar:
-                e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
-                d2 = e0 * e0 + e1 * e1
-            else:
-                d2 = 0.0
-                for a in range(n):
-                    t = x[i, a] - x[j, a]
-                    d2 += t * t
+            d2 = _sqdist(x, i, j, xi0, xi1, planar)
             nbr[m] = j  # kept (m advances) only when within the radius: no branch to mispredict
             m += (j != i) & (d2 <= r2) & (d2 != 0.0)
     else:
@@ -515,14 +491,7 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
                 k = ax * ny + ay
                 for t in range(start[k], start[k + 1]):
                     j = order[t]
-                    if planar:
-                        e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
-                        d2 = e0 * e0 + e1 * e1
-                    else:
-                        d2 = 0.0
-                        for a in range(n):
-                            e = x[i, a] - x[j, a]
-                            d2 += e * e
+                    d2 = _sqdist(x, i, j, xi0, xi1, planar)
                     nbr[m] = j
                     m += (j != i) & (d2 <= r2) & (d2 != 0.0)
     mind = stats[_MINDIST]

@@ -42,6 +42,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, check_int, check_positive
+from .cells import cell_list
 from .compiled import njit
 from .graphs import Graph, from_edges
 
@@ -428,34 +429,14 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
 @njit
 def _cell_pairs(P, reach2, form):
     """Every pair ``i < j`` with ``d^2 <= reach2`` into ``form.vi/vj``, sorted by ``(i, j)``; their
-    number, or -1 when they exceed the capacity. A cell list of cell size ``sqrt(reach2)`` (coarsened to
-    at most ``form.cstart.size - 1`` cells): O(N + pairs within the cell neighbourhoods)."""
+    number, or -1 when they exceed the capacity. A cell list (:func:`~robots_nash.model.cells.cell_list`)
+    of cell size ``>= sqrt(reach2)``, at most ``form.cstart.size - 1`` cells: O(N + pairs within the
+    cell neighbourhoods)."""
     N = P.shape[0]
     cell_of, order, start, vi, vj = form.cell, form.order, form.cstart, form.vi, form.vj
-    lo_x, hi_x, lo_y, hi_y = P[0, 0], P[0, 0], P[0, 1], P[0, 1]
-    for i in range(N):
-        lo_x, hi_x = min(lo_x, P[i, 0]), max(hi_x, P[i, 0])
-        lo_y, hi_y = min(lo_y, P[i, 1]), max(hi_y, P[i, 1])
-    h = math.sqrt(reach2) * (1.0 + 1e-9) + 1e-300
-    ncap = start.size - 1
-    while ((hi_x - lo_x) / h + 1.0) * ((hi_y - lo_y) / h + 1.0) > ncap:
-        h *= 2.0
-    nx, ny = int((hi_x - lo_x) / h) + 1, int((hi_y - lo_y) / h) + 1
-    for c in range(nx * ny + 1):
-        start[c] = 0
-    for i in range(N):
-        c = int((P[i, 0] - lo_x) / h) * ny + int((P[i, 1] - lo_y) / h)
-        cell_of[i] = c
-        start[c + 1] += 1
-    for c in range(nx * ny):
-        start[c + 1] += start[c]
-    for i in range(N):  # counting sort; start[c] ends at the end of cell c, so shift back below
-        c = cell_of[i]
-        order[start[c]] = i
-        start[c] += 1
-    for c in range(nx * ny, 0, -1):
-        start[c] = start[c - 1]
-    start[0] = 0
+    nx, ny, _ = cell_list(P, math.sqrt(reach2) * (1.0 + 1e-9) + 1e-300, start.size - 1, cell_of, start, order)
+    if nx == 0:  # a non-finite position: no links (the run stops as diverged at this step)
+        return 0
     m = 0
     for i in range(N):
         first = m

@@ -815,6 +815,17 @@ def log_events(s, nw, par, rec, work, ctr):
 
 
 # ---- graphs that change (robots_nash.model.topology) ------------------------------------------------
+@njit_inline
+def _active_graph(s, until):
+    """The graph of a switching schedule active at step ``s``: cycle phase ``s mod until[-1]``, graph
+    k while the phase is below the cumulative dwell ``until[k]``."""
+    phase = s % until[until.size - 1]
+    k = 0
+    while until[k] <= phase:
+        k += 1
+    return k
+
+
 @njit
 def candidate_edges(s, topo, net, plant):
     """This step's edge set into ``topo.qi/qj/qw`` (sorted pairs ``i < j``); its size, -1 when the
@@ -822,10 +833,7 @@ def candidate_edges(s, topo, net, plant):
     if topo.kind == TOPO_PROXIMITY:
         return proximity_pairs(plant.P, topo.r2, topo.drop2, net.indptr, net.indices, topo)
     if topo.kind == TOPO_SWITCHING:
-        phase = s % topo.sw_until[topo.sw_until.size - 1]
-        k = 0
-        while topo.sw_until[k] <= phase:
-            k += 1
+        k = _active_graph(s, topo.sw_until)
         if k == topo.cur[0]:
             return -2
         a, b = topo.sw_ptr[k], topo.sw_ptr[k + 1]
@@ -999,11 +1007,7 @@ def update_topology(s, par, topo, net, plant, scheme, store, game, work):
         topo.pi[p], topo.pj[p], topo.pw[p] = topo.qi[p], topo.qj[p], topo.qw[p]
     topo.npairs[0] = m
     if topo.kind == TOPO_SWITCHING:
-        phase = s % topo.sw_until[topo.sw_until.size - 1]
-        k = 0
-        while topo.sw_until[k] <= phase:
-            k += 1
-        topo.cur[0] = k
+        topo.cur[0] = _active_graph(s, topo.sw_until)
     topo.counts[0] += 1
     set_edges(topo, net)
     if scheme.kind == SCHEME_EVENT or scheme.kind == SCHEME_STATIC:
