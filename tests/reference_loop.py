@@ -51,12 +51,14 @@ def explicit_subgradient(game, x, grad):
 
 
 def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3.0, eta0=1.0,
-                  duration_s, dt_s, x0=None, kink="implicit", faults=None, info=None):
+                  duration_s, dt_s, x0=None, kink="implicit", faults=None, info=None, estimate_deadzone=0.0):
     """Trajectory (steps + 1, N, n) and events [(step, agent)] of the paper's loop.
 
     ``scheme`` is a name, or a callable ``step -> name`` for a run whose scheme changes: from a
     step whose name differs from the previous step's, that scheme decides, and a trigger that
     starts there starts with ``eta = eta0`` (as ``Simulation.set_scheme``).
+
+    ``estimate_deadzone`` (epsilon): row i's estimates stand still while ``||S_i C_i|| < epsilon``.
 
     ``info`` (a dict), if given, receives ``first_tie``: the first step at which a quantised
     broadcast value lay within 1e-9 of half-way between two grid points (where any rounding
@@ -158,6 +160,8 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
         else:
             u = w - (explicit_subgradient(game, x, grad) - grad)
         for i in range(N):
+            if np.sqrt(sum(np.sum(C[i, j] ** 2) for j in range(N) if j != i)) < estimate_deadzone:
+                continue  # the estimate deadzone: S_i C_i too small to move on
             for j in range(N):
                 if j != i:
                     X[i, j] = X[i, j] - dt_s * alpha * C[i, j]

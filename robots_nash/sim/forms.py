@@ -26,6 +26,9 @@ class Params(NamedTuple):
         Step (s).
     gain : float
         ``-alpha dt``: the estimates' step along ``S_i C_i``.
+    deadzone2 : float
+        ``epsilon^2`` of the estimate deadzone: row i's estimates stand still while
+        ``||S_i C_i||^2 < epsilon^2`` (0: the paper's eq. ``dsur``, always moving).
     bound : float
         A state with ``|value| > bound`` (or non-finite) counts as diverged.
     n_steps, record_every, est_every : int
@@ -52,6 +55,7 @@ class Params(NamedTuple):
     lazy: bool
     incremental_min: int
     every_step: bool
+    deadzone2: float = 0.0
 
 
 class Net(NamedTuple):

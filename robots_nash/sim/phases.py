@@ -167,12 +167,13 @@ def edge_terms(net, emark, every):
 @njit
 def lazy_rebase(i, s, par, store, net, game):
     """Re-anchor row ``i`` of the lazy store at step ``s`` with drift ``-alpha dt C_i`` (own
-    block 0), and refresh its moments (and ``M_i B_i``, ``M_i D_i`` for linear games)."""
+    block 0; 0 inside the estimate deadzone, :func:`drift_gain`), and refresh its moments (and
+    ``M_i B_i``, ``M_i D_i`` for linear games)."""
     game_M = game.M
     game_kind = game.kind
     net_C = net.C
     net_Xh = net.Xh
-    par_gain = par.gain
+    par_gain = drift_gain(i, par, net.C)
     store_B = store.B
     store_D = store.D
     store_GB = store.GB
@@ -285,20 +286,37 @@ def all_errors(s, par, store, net, work):
         err2[i] = _error2(i, s, lazy, X, s0, mom, Xh, x)
 
 
+@njit_inline
+def drift_gain(i, par, C):
+    """``-alpha dt``, the step of row i's estimates along ``S_i C_i`` (eq. ``dsur``), or 0 inside
+    the estimate deadzone: ``||S_i C_i||^2 < par.deadzone2`` (``C`` (N, N n); own block skipped)."""
+    dz2 = par.deadzone2
+    if dz2 > 0.0:
+        n = (C.shape[1] // C.shape[0])
+        q = 0.0
+        for c in range(C.shape[1]):
+            if c // n != i:
+                q += C[i, c] * C[i, c]
+        if q < dz2:
+            return 0.0
+    return par.gain
+
+
 @njit
 def advance_estimates(par, store, net):
-    """One step of ``x^i_-i += -alpha dt S_i C_i`` (eager; the lazy store moves by ``s - s0``).
+    """One step of ``x^i_-i += -alpha dt S_i C_i`` (eager; the lazy store moves by ``s - s0``);
+    rows inside the estimate deadzone (:func:`drift_gain`) stand still.
 
     Own blocks move too and are overwritten by the plant's strategies at the next read."""
     net_C = net.C
-    par_gain = par.gain
     par_lazy = par.lazy
     store_X = store.X
     if not par_lazy:
         X = store_X
         for i in range(X.shape[0]):
+            g = drift_gain(i, par, net_C)
             for c in range(X.shape[1]):
-                X[i, c] += par_gain * net_C[i, c]
+                X[i, c] += g * net_C[i, c]
 
 
 # ---- games and eq. dsur --------------------------------------------------------------------------

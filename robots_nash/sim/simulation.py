@@ -82,6 +82,11 @@ class RunOptions:
     memory_limit_bytes : int
         The run is refused before anything is allocated when :func:`run_footprint` exceeds it
         (the error names the option that makes it fit, or the largest N that would).
+    estimate_deadzone : float
+        ``epsilon >= 0`` (strategy units; not in the paper, default 0 = eq. ``dsur``): agent i's
+        estimates of the others stand still while ``||S_i C_i|| < epsilon``, i.e. while what it
+        and its neighbours last broadcast agree that closely. Broadcasts then stop once the team
+        settles, and the strategies end near, not at, the NE (README, "Estimate deadzone").
     """
 
     x0: np.ndarray | None = None
@@ -97,6 +102,7 @@ class RunOptions:
     estimates: str | None = None
     safety: SafetyFilter | None = None
     memory_limit_bytes: int = MEMORY_LIMIT_BYTES
+    estimate_deadzone: float = 0.0
 
     @classmethod
     def of(cls, options: RunOptions | None, extra: dict) -> RunOptions:
@@ -434,6 +440,14 @@ class Simulation:
             estimates = "eager"  # a Python gradient reads the materialised (N, N, n) estimates
         return estimates
 
+    @staticmethod
+    def _deadzone(opt: RunOptions) -> float:
+        """``opt.estimate_deadzone`` checked: finite and ``>= 0`` (ParameterError otherwise)."""
+        dz = opt.estimate_deadzone
+        if isinstance(dz, bool) or not isinstance(dz, (int, float)) or not (math.isfinite(dz) and dz >= 0):
+            raise ParameterError("estimate_deadzone", "a finite number >= 0 (strategy units)", dz)
+        return float(dz)
+
     def _params(self, opt: RunOptions) -> Params:
         re = check_int("record_every", opt.record_every, 1)
         if opt.estimate_frames is not None:
@@ -452,7 +466,7 @@ class Simulation:
                       bound=self.divergence_bound, n_steps=self.n_steps, record_every=int(min(re, self.n_steps + 1)),
                       est_every=est_every, explicit=opt.kink == "explicit",
                       lazy=self.store_kind == "lazy", incremental_min=INCREMENTAL_MIN_AGENTS,
-                      every_step=bool(self.scheme.every_step))
+                      every_step=bool(self.scheme.every_step), deadzone2=self._deadzone(opt) ** 2)
 
     def _alloc_records(self, opt: RunOptions) -> None:
         N, n, par = self.n_agents, self.dim, self._par
@@ -938,6 +952,7 @@ class Simulation:
                 "kink": self.options.kink, "engine": "compiled" if not hooks else "compiled+python hooks",
                 "python_hooks": hooks, "estimates": self.store_kind, "network": self.network_stats(),
                 "graph": self.graph.name if self.topology is None else self.topology.name, "game": self.game.name,
+                **({"estimate_deadzone": self.options.estimate_deadzone} if self.options.estimate_deadzone else {}),
                 **self._safety_meta()}
 
     def _safety_meta(self) -> dict:

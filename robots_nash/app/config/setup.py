@@ -294,6 +294,7 @@ class Setup:
                           dt_s=sim.dt_s, plant=plant, x0=self.x0, estimates0=sim.estimates0,
                           nash_equilibrium=self.nash.x, record_every=sim.record_every,
                           estimate_frames=sim.estimate_frames or None, kink=rule.kink, faults=self.faults(),
+                          estimate_deadzone=rule.estimate_deadzone,
                           safety=self.safety_filter(plant), memory_limit_bytes=int(sim.memory_gib * 2**30))
 
     def run(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
@@ -408,6 +409,10 @@ class Setup:
             out.append(f"Assumption 2 (strongly monotone pseudo-gradient) fails: w > 0: w = "
                        f"{c['w']:.4g} (estimated: {c['method']}); the NE found (certificate "
                        f"{self.nash.max_residual:.1e}) may not be unique and no theorem applies")
+        if self.scenario.rule.estimate_deadzone > 0:
+            out.append(f"rule.estimate_deadzone = {self.scenario.rule.estimate_deadzone:g} > 0 is not the paper's "
+                       f"eq. dsur: no theorem gives convergence to the NE; broadcasts stop once the team settles "
+                       f"and the strategies end near it (README, Estimate deadzone)")
         name = self.theorem_for(scheme)
         if name is None:
             if self.graph.directed and scheme != "static":
