@@ -58,7 +58,7 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
     step whose name differs from the previous step's, that scheme decides, and a trigger that
     starts there starts with ``eta = eta0`` (as ``Simulation.set_scheme``).
 
-    ``estimate_deadzone`` (epsilon): row i's estimates stand still while ``||S_i C_i|| < epsilon``.
+    ``estimate_deadzone`` (epsilon): row i's estimates stand still while ``||S_i C_i||_inf < epsilon``.
 
     ``info`` (a dict), if given, receives ``first_tie``: the first step at which a quantised
     broadcast value lay within 1e-9 of half-way between two grid points (where any rounding
@@ -160,7 +160,7 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
         else:
             u = w - (explicit_subgradient(game, x, grad) - grad)
         for i in range(N):
-            if np.sqrt(sum(np.sum(C[i, j] ** 2) for j in range(N) if j != i)) < estimate_deadzone:
+            if max(np.abs(C[i, j]).max() for j in range(N) if j != i) < estimate_deadzone:
                 continue  # the estimate deadzone: S_i C_i too small to move on
             for j in range(N):
                 if j != i:

@@ -28,7 +28,7 @@ class Params(NamedTuple):
         ``-alpha dt``: the estimates' step along ``S_i C_i``.
     deadzone2 : float
         ``epsilon^2`` of the estimate deadzone: row i's estimates stand still while
-        ``||S_i C_i||^2 < epsilon^2`` (0: the paper's eq. ``dsur``, always moving).
+        ``max_c (S_i C_i)_c^2 < epsilon^2`` (0: the paper's eq. ``dsur``, always moving).
     bound : float
         A state with ``|value| > bound`` (or non-finite) counts as diverged.
     n_steps, record_every, est_every : int

@@ -289,14 +289,15 @@ def all_errors(s, par, store, net, work):
 @njit_inline
 def drift_gain(i, par, C):
     """``-alpha dt``, the step of row i's estimates along ``S_i C_i`` (eq. ``dsur``), or 0 inside
-    the estimate deadzone: ``||S_i C_i||^2 < par.deadzone2`` (``C`` (N, N n); own block skipped)."""
+    the estimate deadzone: every entry of ``S_i C_i`` below epsilon in magnitude,
+    ``max_c (S_i C_i)_c^2 < par.deadzone2`` (``C`` (N, N n); own block skipped)."""
     dz2 = par.deadzone2
     if dz2 > 0.0:
         n = (C.shape[1] // C.shape[0])
         q = 0.0
         for c in range(C.shape[1]):
             if c // n != i:
-                q += C[i, c] * C[i, c]
+                q = max(q, C[i, c] * C[i, c])
         if q < dz2:
             return 0.0
     return par.gain

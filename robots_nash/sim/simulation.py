@@ -84,7 +84,8 @@ class RunOptions:
         (the error names the option that makes it fit, or the largest N that would).
     estimate_deadzone : float
         ``epsilon >= 0`` (strategy units; not in the paper, default 0 = eq. ``dsur``): agent i's
-        estimates of the others stand still while ``||S_i C_i|| < epsilon``, i.e. while what it
+        estimates of the others stand still while every entry of ``S_i C_i`` is below epsilon in
+        magnitude, i.e. while what it
         and its neighbours last broadcast agree that closely. Broadcasts then stop once the team
         settles, and the strategies end near, not at, the NE (README, "Estimate deadzone").
     """

@@ -211,7 +211,8 @@ class RuleConfig(_Section):
     kink: Literal["implicit", "explicit"] = Field(
         "implicit", description="subgradient selection at kinks (see robots_nash.model.rule)")
     estimate_deadzone: float = Field(0.0, ge=0, le=MAX_GAIN, description="epsilon (strategy units): "
-                                     "agent i's estimates stand still while ||S_i C_i|| < epsilon (0: eq. dsur)")
+                                     "agent i's estimates stand still while every entry of S_i C_i is "
+                                     "below epsilon (0: eq. dsur)")
 
 
 class CommunicationConfig(_Section):
