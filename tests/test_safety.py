@@ -19,6 +19,7 @@ from robots_nash.model.safety import STAT_FIELDS, SafetyFilter, filter_controls,
 
 ROOT = Path(__file__).parent.parent
 CROWDED = ROOT / "scenarios" / "coverage_crowded.toml"
+ROW = ROOT / "scenarios" / "coverage_crowded_row.toml"  # the 6-in-a-row crowd (half: infeasible cages)
 
 
 def rows_of(i, x, v, f: SafetyFilter):
@@ -266,12 +267,12 @@ def test_crowded_scenario_in_mujoco_has_no_contacts_with_the_filter_and_contacts
 
 
 def test_crowded_scenario_distance_from_the_recorded_trajectory_under_both_splits():
-    # the whole 30 s crowded crossing in MuJoCo. "half" (the default): robots caged in the final crowd
+    # the whole 30 s crowded row crossing in MuJoCo. "half" (the default): robots caged in the final crowd
     # have infeasible QPs and the least-violating fallback lets a pair dip below D (measured 0.92 %; the
     # bound asserted is 2 %); "own": no infeasible QP, and every recorded pair keeps D to 1e-4 D
     D = 0.35
     for split in ("half", "own"):
-        sim = load_setup(CROWDED, []).simulation()
+        sim = load_setup(ROW, []).simulation()
         sim.options = dataclasses.replace(sim.options, safety=dataclasses.replace(sim.options.safety, split=split))
         sim.reset()
         sim.run()
@@ -290,7 +291,7 @@ def cli(*args):
 
 
 def test_summary_reports_safety(tmp_path):
-    setup = load_setup(CROWDED, ["simulation.plant='ideal'", "simulation.duration_s=6"])
+    setup = load_setup(ROW, ["simulation.plant='ideal'", "simulation.duration_s=6"])
     rec = setup.run()
     s = json.loads(json.dumps(run_summary(setup, rec, theory={}, wall_time_s=0.0)))["safety"]
     assert s["min_pair_distance_m"] == pytest.approx(min_pair_distance(rec.positions)[0])
@@ -391,7 +392,7 @@ def test_panel_legend_lists_the_safety_disc_and_filter_acting_only_when_the_filt
 def test_the_split_is_a_scenario_field():
     """``safety.split`` reaches the filter ("own": the crowded scenario has no infeasible QP), and a bad
     value is a field error."""
-    setup = load_setup(CROWDED, ["safety.split='own'", "simulation.plant='ideal'", "simulation.duration_s=20"])
+    setup = load_setup(ROW, ["safety.split='own'", "simulation.plant='ideal'", "simulation.duration_s=20"])
     assert setup.safety_filter().split == "own"
     sim = setup.simulation()
     sim.run()

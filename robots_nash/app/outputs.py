@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotsNashError
-from ..model.safety import min_pair_distance
+from ..model.safety import kkt_residual, min_pair_distance
 from ..sim.record import RunRecord
 from . import plots, tables
 
@@ -472,7 +472,10 @@ def safety_summary(setup, record: RunRecord) -> dict:
     (``record_every`` decimates it); ``records_closer_than_min_distance`` counts records whose closest
     pair is nearer than ``min_distance_m`` by more than :data:`SAFETY_TOLERANCE` of it. Corrections in
     strategy units / s^2. ``contacts`` is MuJoCo's robot-robot contact count (a MuJoCo plant with
-    ``plant.collisions = true``; else None).
+    ``plant.collisions = true``; else None). ``kkt_residual`` (per robot, and ``kkt_residual_max``): at
+    the final positions, the part of each robot's ``-partial J_i`` that its active distance and wall
+    constraints do not explain (:func:`~robots_nash.model.safety.kkt_residual`; ~0 at a local GNE), with
+    ``final_speed_max`` (strategy units / s; a KKT point only means something at rest).
     """
     cfg, scale = setup.scenario.safety, float(setup.scenario.plant.scale)
     dmin, per = min_pair_distance(record.positions)
@@ -498,6 +501,12 @@ def safety_summary(setup, record: RunRecord) -> dict:
         close = [[int(i), int(j)] for i, j in zip(iu, ju) if gaps[i, j] < D]
         out.update(final_deviation_from_ne_m=dev, final_deviation_from_ne_max_m=float(dev.max()),
                    ne_pairs_closer_than_min_distance=close)
+    game = getattr(setup, "game", None)
+    if game is not None and record.positions.shape[0] and record.n_agents > 1:
+        walls = (record.meta.get("safety") or {}).get("walls")
+        kkt = kkt_residual(game, record.final_positions, D / scale, walls)
+        out.update(kkt_residual=kkt, kkt_residual_max=float(kkt.max()),
+                   final_speed_max=float(np.linalg.norm(record.velocities[-1], axis=-1).max()))
     out["contacts"] = record.meta.get("contacts")
     return out
 

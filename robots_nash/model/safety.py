@@ -69,7 +69,7 @@ from .cells import cell_list
 from .compiled import njit, njit_inline
 
 __all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "SPLITS", "STAT_FIELDS", "SafetyFilter", "SafetyForm",
-           "filter_controls", "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
+           "filter_controls", "filter_robot", "kkt_residual", "min_pair_distance", "project_polytope", "safety_off"]
 
 #: What :func:`project_polytope` returns.
 FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
@@ -78,7 +78,7 @@ STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", 
                "max_correction", "min_sensed_distance", "steps", "qp_iterations")
 _INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS = range(8)
 #: How a pair's condition is shared between its two robots (see the module docstring).
-SPLITS = ("half", "own")
+SPLITS = ("half", "own", "blend")
 _TOL = 1e-12  # violation tolerance of a unit-normal row, relative to the problem's scale
 _DEP = 1e-14  # below this |z|^2 a row is taken as dependent on the active ones (unit normals)
 
@@ -120,6 +120,7 @@ class SafetyFilter:
     swerve: float = 1.0
     slack_weight: float = 1e4
     split: str = "half"
+    blend_speed: float = 0.05
 
     def __post_init__(self):
         check_positive("min_distance", self.min_distance)
@@ -160,7 +161,9 @@ class SafetyFilter:
         hi = np.asarray(self.arena_hi, dtype=float) if walls else np.full(dim, np.inf)
         ulim = np.inf if self.ctrl_limit is None else float(self.ctrl_limit)
         kv = (2.0 * self.k1, 0.0) if self.split == "own" else (self.k1, self.k1)
-        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight, kv),
+        blend = self.blend_speed if self.split == "blend" else 0.0
+        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight, kv,
+                            blend),
                      walls, lo, hi, (n_agents, dim, n_records))
 
 
@@ -207,6 +210,7 @@ class SafetyForm(NamedTuple):
     k1: float
     kvi: float
     kvj: float
+    blend: float
     r2: float
     walls: bool
     lo: np.ndarray
@@ -240,13 +244,14 @@ class SafetyForm(NamedTuple):
 def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, int]) -> SafetyForm:
     """The form from ``gains = (D, k0, k1, sensing radius, ctrl limit, swerve, slack weight, (kvi, kvj))`` and
     ``shape = (N, n, recorded rows)``, with its work arrays."""
-    D, k0, k1, radius, ulim, swerve, weight, (kvi, kvj) = gains
+    D, k0, k1, radius, ulim, swerve, weight, (kvi, kvj), blend = gains
     N, n, n_rec = shape
     M = (N - 1) + 4 * n if on else 1
     d = max(n + (N - 1) + 2 * n, M, n * n) if on else 1
     stats = np.zeros(len(STAT_FIELDS))
     stats[_MINDIST] = np.inf
-    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(kvi), float(kvj), float(radius) ** 2,
+    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(kvi), float(kvj), float(blend),
+                      float(radius) ** 2,
                       bool(walls),
                       np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float), float(ulim),
                       float(swerve), 1.0 / math.sqrt(weight), np.zeros((N, n) if on else (1, 1)),
@@ -266,7 +271,7 @@ def _cells(N: int) -> int:
 
 def safety_off(n: int) -> SafetyForm:
     """The form of a run without the filter (the loop skips it)."""
-    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0)), False, np.zeros(n), np.zeros(n), (1, n, 1))
+    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0), 0.0), False, np.zeros(n), np.zeros(n), (1, n, 1))
 
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------
@@ -514,7 +519,11 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
             G[m, a] = (x[i, a] - x[j, a]) * inv
             g1 += abs(G[m, a])
             gu += G[m, a] * u[i, a]
-        c[m] = (-vv - (kvi * pvi - kvj * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        if gains[10] > 0.0:  # "blend": own (2 k1, 0) unless closing, half (k1, k1) when closing at >= blend
+            th = min(max(1.0 + (pvi - pvj) * inv / gains[10], 0.0), 1.0)
+            c[m] = (-vv - k1 * ((1.0 + th) * pvi - (1.0 - th) * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        else:
+            c[m] = (-vv - (kvi * pvi - kvj * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
         nbr[m] = j
         # Dropped (row m is overwritten) when every u in the ctrl_limit box meets the row,
         # g.u >= -ulim |g|_1 >= c, and so does the nominal control. Such a row cannot be active: the
@@ -690,7 +699,7 @@ def _parts(f):
     swerve, soft, walls)`` (floats), ``ws = (act, lam, gram, r, z, wv, stats, qcert)`` and ``mem = (y, y0,
     warm, cert)``. Taken once per step, outside the loop over robots: every access to a form's array
     inside that loop costs a reference count (measured: 0.5 us per robot at N = 100)."""
-    gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0)
+    gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0, f.blend)
     return ((f.G, f.c, f.nbr), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
             (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert))
 
@@ -835,3 +844,63 @@ def min_pair_distance(positions: np.ndarray, chunk: int = 256) -> tuple[float, n
         d = np.linalg.norm(block[:, iu] - block[:, ju], axis=-1)
         per[t0:t0 + chunk] = d.min(axis=1)
     return float(per.min()), per
+
+
+def kkt_residual(game, x: np.ndarray, min_distance: float, walls=None, active_tol: float = 1e-3) -> np.ndarray:
+    """How far each robot is from a KKT point of its own constrained problem, at the profile ``x``.
+
+    Robot i's problem, the others fixed: ``min J_i(x_i)`` s.t. ``||x_i - x_j|| >= D`` for every j and
+    (with ``walls = (lo, hi)``) ``lo <= x_i <= hi``. Its KKT condition is ``0 in partial J_i(x_i) -
+    sum_k lambda_k n_k`` with ``lambda >= 0`` over the *active* constraints (``n_k`` their unit inward
+    normals: ``(x_i - x_j) / ||x_i - x_j||`` for a pair within ``(1 + active_tol) D``, ``-e_a`` / ``+e_a``
+    for a wall within ``active_tol D``). The residual is the distance from 0 of that set: the part of
+    ``-partial J_i`` the active constraints do not explain (0 at a local GNE, positive while a robot is
+    pulled along or off its constraints). ``partial J_i`` is :meth:`Game.smooth_pseudo_gradient` plus
+    ``beta_i (x_i - c_i) / ||x_i - c_i||`` (at the kink, the ball of radius ``beta_i``: the residual
+    shrinks by ``beta_i``, floored at 0). A local check: a robot that could gain by going round the
+    others (a crowd deadlock) has residual 0 too; the global check is a multi-start search
+    (``tests/test_crowded.py``).
+
+    Parameters
+    ----------
+    game : Game
+    x : (N, n) array
+        The profile (strategy units).
+    min_distance : float
+        ``D`` (strategy units).
+    walls : (lo, hi) of (n,) arrays, optional
+    active_tol : float
+        Relative slack within which a constraint counts as active.
+
+    Returns
+    -------
+    (N,) array
+        The residuals, in the units of the cost gradient.
+    """
+    from scipy.optimize import nnls
+
+    x = np.asarray(x, dtype=float)
+    N, n = x.shape
+    grad = np.asarray(game.smooth_pseudo_gradient(x), dtype=float)
+    d = x - game.centers
+    r = np.linalg.norm(d, axis=-1)
+    beta = np.asarray(game.beta, dtype=float)
+    out = np.empty(N)
+    for i in range(N):
+        g = grad[i] + (beta[i] * d[i] / r[i] if r[i] > 0 else 0.0)
+        normals = []
+        for j in range(N):
+            e = x[i] - x[j]
+            dist = float(np.linalg.norm(e))
+            if j != i and 0 < dist <= (1 + active_tol) * min_distance:
+                normals.append(e / dist)
+        if walls is not None:
+            lo, hi = (np.asarray(w, dtype=float) for w in walls)
+            for a in range(n):
+                if hi[a] - x[i, a] <= active_tol * min_distance:
+                    normals.append(-np.eye(n)[a])
+                if x[i, a] - lo[a] <= active_tol * min_distance:
+                    normals.append(np.eye(n)[a])
+        res = float(np.linalg.norm(g)) if not normals else float(nnls(np.array(normals).T, g)[1])
+        out[i] = max(res - beta[i], 0.0) if r[i] == 0 else res
+    return out

@@ -509,9 +509,10 @@ class SafetyConfig(_Section):
     sensing_radius_m: float | None = Field(None, gt=0, le=1e4, description="neighbours within this distance "
                                            "are considered (m); default 5 min_distance_m")
     swerve: float = Field(1.0, ge=0, le=MAX_GAIN, description="keep-right gain breaking head-on symmetry (1/s)")
-    split: Literal["half", "own"] = Field("half", description="how a pair's barrier is shared: 'half' (Robotarium) "
-                                          "or 'own' (each robot answers for its own velocity: never infeasible "
-                                          "while braking fits ctrl_limit)")
+    split: Literal["half", "own", "blend"] = Field("half", description="how a pair's barrier is shared: 'half' "
+                                                   "(Robotarium), 'own' (each robot answers for its own velocity: "
+                                                   "never infeasible while braking fits ctrl_limit) or 'blend' (own "
+                                                   "unless the pair closes: settles crowds)")
 
     def problems(self, dim: int) -> list[str]:
         """Rules spanning several fields (``"path: expected ..., got ..."``), for a game of dimension ``dim``."""
