@@ -46,7 +46,7 @@ def unilateral_gains(x, game, D, starts=40, seed=0):
         rng = np.random.default_rng(seed + i)
         for s in range(starts):
             p0 = x[i] + (rng.normal(0, 0.5, 2) if s else 0.0)
-            res = minimize(lambda p: J(i, p), p0, constraints=cons, method="SLSQP")
+            res = minimize(lambda p, i=i: J(i, p), p0, constraints=cons, method="SLSQP")
             if res.success and min(np.linalg.norm(res.x - x[j]) for j in others) >= D * (1 - 1e-9) \
                     and res.fun < best:
                 best, move = res.fun, float(np.linalg.norm(res.x - x[i]))

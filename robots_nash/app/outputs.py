@@ -502,7 +502,7 @@ def safety_summary(setup, record: RunRecord) -> dict:
         out.update(final_deviation_from_ne_m=dev, final_deviation_from_ne_max_m=float(dev.max()),
                    ne_pairs_closer_than_min_distance=close)
     game = getattr(setup, "game", None)
-    if game is not None and record.positions.shape[0] and record.n_agents > 1:
+    if cfg.enabled and game is not None and record.positions.shape[0] and record.n_agents > 1:
         walls = (record.meta.get("safety") or {}).get("walls")
         kkt = kkt_residual(game, record.final_positions, D / scale, walls)
         out.update(kkt_residual=kkt, kkt_residual_max=float(kkt.max()),

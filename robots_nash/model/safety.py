@@ -271,7 +271,8 @@ def _cells(N: int) -> int:
 
 def safety_off(n: int) -> SafetyForm:
     """The form of a run without the filter (the loop skips it)."""
-    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0), 0.0), False, np.zeros(n), np.zeros(n), (1, n, 1))
+    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0), 0.0), False, np.zeros(n), np.zeros(n),
+                 (1, n, 1))
 
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------
