@@ -79,6 +79,10 @@ STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", 
 _INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS = range(8)
 #: How a pair's condition is shared between its two robots (see the module docstring).
 SPLITS = ("half", "own", "blend")
+#: Below this many robots the neighbour scan tests every pair (the cell list would not pay).
+GRID_MIN_ROBOTS = 32
+#: Most pair rows per robot in the one-pass pair list (see :func:`pair_capacity`).
+PAIR_CAP = 64
 _TOL = 1e-12  # violation tolerance of a unit-normal row, relative to the problem's scale
 _DEP = 1e-14  # below this |z|^2 a row is taken as dependent on the active ones (unit normals)
 
@@ -201,7 +205,9 @@ class SafetyForm(NamedTuple):
     fallback's start at its next infeasible step); cert : (N, 4) int64: each robot's last infeasibility
     certificate (how many rows, then their identities: the neighbour for a pair row, ``-1 - k`` for
     the k-th wall or box row); qcert : (1,) int64: how many rows :func:`project_polytope`'s last
-    INFEASIBLE left in ``act`` (the violated row last).
+    INFEASIBLE left in ``act`` (the violated row last). pg (N (C + 4 n), n), pc and pn (N (C + 4 n),), deg (N,)
+    int64: the pair rows of one step (:func:`_pair_rows`; robot i's ``deg[i]`` rows at
+    ``i (C + 4 n)``, ``C = pair_capacity(N)``, followed by room for its wall and box rows).
     """
 
     on: bool
@@ -239,6 +245,10 @@ class SafetyForm(NamedTuple):
     warm: np.ndarray
     cert: np.ndarray
     qcert: np.ndarray
+    pg: np.ndarray
+    pc: np.ndarray
+    pn: np.ndarray
+    deg: np.ndarray
 
 
 def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, int]) -> SafetyForm:
@@ -248,6 +258,7 @@ def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, in
     N, n, n_rec = shape
     M = (N - 1) + 4 * n if on else 1
     d = max(n + (N - 1) + 2 * n, M, n * n) if on else 1
+    NC = N * (pair_capacity(N) + 4 * n) if on and n == 2 and N >= GRID_MIN_ROBOTS else 1
     stats = np.zeros(len(STAT_FIELDS))
     stats[_MINDIST] = np.inf
     return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(kvi), float(kvj), float(blend),
@@ -261,7 +272,14 @@ def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, in
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(N if on else 1, dtype=np.int64),
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(_cells(N) + 2 if on else 1, dtype=np.int64),
                       np.full((N, n) if on else (1, 1), np.nan), np.zeros((N if on else 1, 4), dtype=np.int64),
-                      np.zeros(1, dtype=np.int64))
+                      np.zeros(1, dtype=np.int64), np.zeros((NC, n)), np.zeros(NC), np.zeros(NC, dtype=np.int64),
+                      np.zeros(N if on else 1, dtype=np.int64))
+
+
+def pair_capacity(N: int) -> int:
+    """How many pair rows per robot the one-pass pair list (:func:`_pair_rows`) has room for; a step
+    where a robot has more falls back to the per-robot scan (same rows, same order)."""
+    return min(N - 1, PAIR_CAP)
 
 
 def _cells(N: int) -> int:
@@ -430,8 +448,6 @@ def project_polytope(G, c, m, n, ms, soft, y, ws, tol):
 
 
 # ---- one robot, all robots ---------------------------------------------------------------------
-#: Below this many robots the neighbour scan tests every pair (the cell list would not pay).
-GRID_MIN_ROBOTS = 32
 
 
 @njit_inline
@@ -477,9 +493,8 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     the nominal control (for the pruning rule below). ``rows, grid, walls, gains``: from :func:`_parts`;
     ``stats``: the form's statistics."""
     N, n = x.shape
-    G, c, nbr = rows
+    G, c, nbr = rows[0], rows[1], rows[2]
     cell, start, order = grid
-    lo, hi = walls
     k0, k1, kvi, kvj, dd, r2, lim = gains[:7]
     m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
     planar = n == 2  # the same sum unrolled (0 + a^2 + b^2 is a^2 + b^2 exactly)
@@ -533,7 +548,15 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
         # the unchanged test and keep-right see the same violated rows. (Without ctrl_limit: kept.)
         m += not (c[m] <= -lim * g1 and gu >= c[m])
     stats[_MINDIST] = mind
-    pairs = m
+    return _wall_rows(i, m, x, v, G, c, walls, gains), m
+
+
+@njit_inline
+def _wall_rows(i, m, x, v, G, c, walls, gains):
+    """Robot i's wall rows after row ``m`` (with walls); returns the new row count."""
+    n = x.shape[1]
+    lo, hi = walls
+    k0, k1 = gains[0], gains[1]
     if gains[9] != 0.0:  # walls
         for a in range(n):
             for b in range(n):
@@ -544,7 +567,111 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
             G[m + 1, a] = 1.0  # x - lo: u >= -k1 v - k0 (x - lo)
             c[m + 1] = -k1 * v[i, a] - k0 * (x[i, a] - lo[a])
             m += 2
-    return m, pairs
+    return m
+
+
+@njit_inline
+def _pair_rows(x, v, ny, rows, grid, gains, stats):
+    """Every robot's pair rows of this step, each pair's geometry computed once (planar, cell list).
+
+    The robots are visited in cell order (``t``-th robot ``order[t]``); robot ``i = order[t]`` tests only
+    the robots after it in that order among its 3 x 3 cells (the rest of its own cell, then the cells
+    ``(cx, cy + 1)``, ``(cx + 1, cy - 1 .. cy + 1)``, whose indices are larger), and writes the row of a
+    pair within the sensing radius for both robots. Robot i's rows then come in the order the
+    per-robot scan of :func:`_rows` finds them (increasing position in ``order``: the earlier robots
+    appended theirs before i's turn, i appends the later ones in cell order), and each row's numbers are
+    the same floating-point operations on the same operands (``x_j - x_i = -(x_i - x_j)`` exactly, so
+    robot j's ``p . v`` terms are robot i's negated), so the filter's result is bit-identical to the
+    per-robot scan's, at half the distance tests and half the row arithmetic. Returns False (then the
+    per-robot scan runs) when a robot has more than :func:`pair_capacity` rows.
+    """
+    N, n = x.shape
+    pg, pc, pn, deg = rows[3], rows[4], rows[5], rows[6]
+    cell, start, order = grid
+    k0, k1, kvi, kvj, dd, r2 = gains[:6]
+    blend = gains[10]
+    Ct = pc.size // N  # each robot's slots: C pair rows, then its 2 n wall and 2 n box rows
+    C = Ct - 4 * n
+    nx = start[start.size - 1]
+    for i in range(N):
+        deg[i] = 0
+    mind = stats[_MINDIST]
+    for t in range(N):
+        i = order[t]
+        ci = cell[i]
+        cx, cy = ci // ny, ci % ny
+        xi0, xi1 = x[i, 0], x[i, 1]
+        for blk in range(5):  # the rest of i's cell, then the 4 later cells of its 3 x 3
+            if blk == 0:
+                s0, s1 = t + 1, start[ci + 1]
+            elif blk == 1:
+                if cy + 1 >= ny:
+                    continue
+                s0, s1 = start[ci + 1], start[ci + 2]
+            else:
+                ay = cy + blk - 3
+                if cx + 1 >= nx or ay < 0 or ay >= ny:
+                    continue
+                k = (cx + 1) * ny + ay
+                s0, s1 = start[k], start[k + 1]
+            for s in range(s0, s1):
+                j = order[s]
+                e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
+                d2 = e0 * e0 + e1 * e1
+                if not (d2 <= r2 and d2 != 0.0):
+                    continue
+                if deg[i] >= C or deg[j] >= C:
+                    stats[_MINDIST] = mind
+                    return False
+                d2 = pvi = pvj = vv = 0.0  # as _rows computes them, for robot i
+                for a in range(n):
+                    pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
+                    d2 += pa * pa
+                    pvi += pa * v[i, a]
+                    pvj += pa * v[j, a]
+                    vv += va * va
+                dist = math.sqrt(d2)
+                mind = min(mind, dist)
+                inv = 1.0 / dist
+                si, sj = i * Ct + deg[i], j * Ct + deg[j]
+                for a in range(n):
+                    pg[si, a] = (x[i, a] - x[j, a]) * inv
+                    pg[sj, a] = (x[j, a] - x[i, a]) * inv
+                # robot j's terms: p_ji . v_j = -pvj, p_ji . v_i = -pvi (exact negations)
+                h0 = 0.5 * k0 * (d2 - dd)
+                if blend > 0.0:
+                    th = min(max(1.0 + (pvi - pvj) * inv / blend, 0.0), 1.0)
+                    thj = min(max(1.0 + (-pvj - -pvi) * inv / blend, 0.0), 1.0)
+                    pc[si] = (-vv - k1 * ((1.0 + th) * pvi - (1.0 - th) * pvj) - h0) * (0.5 * inv)
+                    pc[sj] = (-vv - k1 * ((1.0 + thj) * -pvj - (1.0 - thj) * -pvi) - h0) * (0.5 * inv)
+                else:
+                    pc[si] = (-vv - (kvi * pvi - kvj * pvj) - h0) * (0.5 * inv)
+                    pc[sj] = (-vv - (kvi * -pvj - kvj * -pvi) - h0) * (0.5 * inv)
+                pn[si], pn[sj] = j, i
+                deg[i] += 1
+                deg[j] += 1
+    stats[_MINDIST] = mind
+    return True
+
+
+@njit_inline
+def _pair_prune(i, u, G, c, nbr, deg, lim):
+    """Robot i's ``deg`` pair rows from :func:`_pair_rows` (in place), pruned as in :func:`_rows` (with
+    ``ctrl_limit``: nothing is dropped without); returns how many are kept."""
+    if not lim < np.inf:
+        return deg
+    n = G.shape[1]
+    m = 0
+    for s in range(deg):
+        g1 = gu = 0.0
+        for a in range(n):
+            G[m, a] = G[s, a]
+            g1 += abs(G[m, a])
+            gu += G[m, a] * u[i, a]
+        c[m] = c[s]
+        nbr[m] = nbr[s]
+        m += not (c[m] <= -lim * g1 and gu >= c[m])
+    return m
 
 
 @njit_inline
@@ -701,7 +828,7 @@ def _parts(f):
     warm, cert)``. Taken once per step, outside the loop over robots: every access to a form's array
     inside that loop costs a reference count (measured: 0.5 us per robot at N = 100)."""
     gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0, f.blend)
-    return ((f.G, f.c, f.nbr), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
+    return ((f.G, f.c, f.nbr, f.pg, f.pc, f.pn, f.deg), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
             (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert))
 
 
@@ -709,12 +836,25 @@ def _parts(f):
 def _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem):
     """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`, the rest
     from :func:`_parts`."""
+    if ny < 0:  # this step's pair list (filter_controls: _pair_rows): robot i's rows in place
+        Ct = rows[4].size // x.shape[0]
+        b0, b1 = i * Ct, (i + 1) * Ct
+        G, c, nbr = rows[3][b0:b1], rows[4][b0:b1], rows[5][b0:b1]
+        pairs = _pair_prune(i, u, G, c, nbr, rows[6][i], gains[6])
+        m = _wall_rows(i, pairs, x, v, G, c, walls, gains)
+        return _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem)
+    m, pairs = _rows(i, x, v, u, ny, rows, grid, walls, gains, ws[6])
+    return _solve(i, x, v, u, rows[0], rows[1], rows[2], m, pairs, gains, ws, mem)
+
+
+@njit_inline
+def _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem):
+    """The rest of :func:`_filter_one` once robot i's pair and wall rows are in ``G[:m], c[:m]``
+    (``nbr[:pairs]`` the pair rows' neighbours)."""
     N, n = x.shape
-    stats, qcert, act = ws[6], ws[7], ws[0]
+    qcert, act = ws[7], ws[0]
     y, y0, warm, cert = mem
-    G, c, nbr = rows
     ulim, swerve, soft = gains[6], gains[7], gains[8]
-    m, pairs = _rows(i, x, v, u, ny, rows, grid, walls, gains, stats)
     m = _box_rows(m, n, G, c, ulim)
     scale = 1.0
     for a in range(n):
@@ -791,6 +931,8 @@ def filter_controls(x, v, u, f, rec_row):
             u_nom[i, a] = u[i, a]
     changed, infeasible = 0, 0
     ny, _ = _grid(x, grid, f.r2)
+    if ny > 0 and n == 2 and f.pc.size > 1 and _pair_rows(x, v, ny, rows, grid, gains, stats):
+        ny = -1  # the rows are in the pair list
     for i in range(N):
         res = _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem)
         if res == 0:
