@@ -16,9 +16,10 @@ processes, after a warm-up of each), and the medians and min-max of both are pri
 
 ``--filter-only`` times the filter alone, which a loaded machine disturbs far less than the
 whole loop: one filtered run records each step's sensed state and nominal control (600 steps),
-then ``filter_controls`` filters all of them again, ``repeats`` passes, the fastest kept; the
-unfiltered loop's time per step (median of ``repeats``) gives the estimate
-``1 + filter / unfiltered`` of the ratio.
+then ``filter_controls`` filters all of them again, ``repeats`` passes, the fastest kept, called
+from a compiled loop as the one loop calls it ("D = ... m"; "from Python": one Python call per
+step, which adds the call's own overhead); the unfiltered loop's time per step (median of
+``repeats``) gives the estimate ``1 + filter / unfiltered`` of the ratio.
 """
 from __future__ import annotations
 
@@ -110,6 +111,20 @@ def main() -> None:
     print(f"load average at end: {os.getloadavg()}")
 
 
+def _compiled_replay(filter_controls):
+    """A compiled loop calling ``filter_controls`` on each recorded step, as the one loop does (no Python
+    call per step: that costs ~15 us at N = 100, mostly typing the form's ~45 fields). Not cached: it
+    must link the filter of the tree on ``PYTHONPATH``."""
+    import numba
+
+    @numba.njit(cache=False)
+    def loop(X, V, U, form):
+        for k in range(X.shape[0]):
+            u = U[k].copy()
+            filter_controls(X[k], V[k], u, form, 0)
+    return loop
+
+
 def filter_only(args) -> None:
     """Time ``filter_controls`` on 600 recorded steps of each variant against the unfiltered step."""
     from robots_nash.model.safety import SafetyFilter, filter_controls
@@ -136,6 +151,16 @@ def filter_only(args) -> None:
                 t0 = time.perf_counter()
                 for x, v, u in states:
                     filter_controls(x, v, u.copy(), form, 0)
+                best = min(best, time.perf_counter() - t0)
+            res[f"D = {D:g} m, from Python"] = best / len(states) * 1e6
+            X, V, U = (np.array([st[k] for st in states]) for k in range(3))
+            loop = _compiled_replay(filter_controls)
+            loop(X[:2], V[:2], U[:2], f.compiled_form(n, 2, 1))  # compile
+            best = np.inf
+            for _ in range(args.repeats):
+                form = f.compiled_form(n, 2, 1)
+                t0 = time.perf_counter()
+                loop(X, V, U, form)
                 best = min(best, time.perf_counter() - t0)
             res[f"D = {D:g} m"] = best / len(states) * 1e6
         out[n] = res
