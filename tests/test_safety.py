@@ -32,7 +32,12 @@ def rows_of(i, x, v, f: SafetyFilter):
         h, hd = p @ p - f.min_distance ** 2, 2 * p @ w
         # i's share of  hdd + k1 hd + k0 h >= 0  with  hdd = 2 |w|^2 + 2 p.(u_i - u_j): half of each term
         # ("half"), or half of |w|^2 and k0 h and the own velocity's part 2 p.v_i of hd ("own")
-        damp = 0.5 * f.k1 * hd if f.split == "half" else f.k1 * 2 * p @ v[i]
+        if f.split == "blend":  # "own" when not closing, "half" when closing at blend_speed or faster
+            closing = -(p @ w) / np.sqrt(p @ p)
+            th = np.clip(1 - closing / f.blend_speed, 0, 1)
+            damp = f.k1 * ((1 + th) * p @ v[i] - (1 - th) * p @ v[j])
+        else:
+            damp = 0.5 * f.k1 * hd if f.split == "half" else f.k1 * 2 * p @ v[i]
         G.append(2 * p)
         c.append(-w @ w - damp - 0.5 * f.k0 * h)
     if f.arena_lo is not None:
@@ -86,11 +91,11 @@ def random_state(rng, N=6, spread=0.6):
     return x, v, u
 
 
-@pytest.mark.parametrize("limit", [None, 3.0])
-def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit):
+@pytest.mark.parametrize("limit, split", [(None, "half"), (3.0, "half"), (None, "blend")])
+def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit, split):
     rng = np.random.default_rng(7)
     f = SafetyFilter(min_distance=0.35, k0=2.0, k1=3.0, sensing_radius=1.0, arena_lo=(-0.7, -0.7),
-                     arena_hi=(0.7, 0.7), ctrl_limit=limit, swerve=0.0)
+                     arena_hi=(0.7, 0.7), ctrl_limit=limit, swerve=0.0, split=split, blend_speed=0.5)
     form = f.compiled_form(6, 2, 1)
     solved = changed = fallbacks = 0
     for _ in range(40):
@@ -399,3 +404,29 @@ def test_the_split_is_a_scenario_field():
     assert sim.safety_stats["infeasible_steps"] == 0 and sim.record().meta["safety"]["split"] == "own"
     with pytest.raises(ScenarioError, match="safety.split"):
         load_setup(CROWDED, ["safety.split='sideways'"])
+
+
+@pytest.mark.parametrize("split, limit", [("half", None), ("blend", None), ("own", 2.0)])
+def test_pair_list_gives_the_per_robot_scans_rows_bit_for_bit(split, limit):
+    """From 32 robots on, filter_controls builds each pair's rows once (one pass over the cell list) and
+    the QP reads them in place. A form without the pair list (pc of size 1) makes it scan robot by robot
+    over the same cell list, as before the pair list. Same controls and counters, bit for bit, on crowded
+    random states (with ctrl_limit: the pruning too), including robots with more pair rows than the
+    pair list holds (then the step falls back to the scan)."""
+    from robots_nash.model.safety import PAIR_CAP
+    rng = np.random.default_rng(11)
+    f = SafetyFilter(min_distance=0.5, sensing_radius=2.5, arena_lo=(-6.0, -6.0), arena_hi=(6.0, 6.0),
+                     split=split, ctrl_limit=limit, blend_speed=0.3)
+    for N, spread in ((40, 4.0), (PAIR_CAP + 20, 0.8)):  # the second: every robot senses all the others
+        form = f.compiled_form(N, 2, 1)
+        ref = form._replace(pc=np.zeros(1), pn=np.zeros(1, dtype=np.int64), pg=np.zeros((1, 2)))
+        ref = ref._replace(**{k: getattr(ref, k).copy() for k in ("stats", "warm", "cert", "acted", "u_nom")})
+        assert form.pc.size > 1 and ref.pc.size == 1
+        for _ in range(8):
+            x = rng.uniform(-spread, spread, size=(N, 2))
+            v, u0 = rng.normal(size=(N, 2)), rng.normal(scale=3.0, size=(N, 2))
+            u, w = u0.copy(), u0.copy()
+            filter_controls(x, v, u, form, 0)
+            filter_controls(x, v, w, ref, 0)
+            assert np.array_equal(u, w) and not np.array_equal(u, u0)
+        assert np.array_equal(form.stats, ref.stats) and np.array_equal(form.acted, ref.acted)

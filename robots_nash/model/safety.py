@@ -25,10 +25,20 @@ Either way the two robots' rows add up to the pair's condition whenever both are
 inside the walls, so robot i's QP is feasible whenever no sensed pair or wall is already violated and
 (with ``ctrl_limit``) ``k1 |v_i|_inf <= ctrl_limit``. Under the "half" split a robot at rest that
 neighbours press on from all sides (caged) must accelerate away from each of them at once: infeasible
-(``coverage_crowded``: 547 of 3000 steps, all of them such cages, none caused by the walls). The price
+(``coverage_crowded_row``: 547 of 3000 steps, all of them such cages, none caused by the walls). The price
 of "own": a robot at rest never yields to one approaching it (its rows ask nothing of it), so crowds
-jam further from their targets (``coverage_crowded``: the largest final distance from the NE is 0.60 m
-against 0.40 m with "half"), which is why "half" stays the default. The arena
+jam further from their targets (``coverage_crowded_row``: the largest final distance from the NE is 0.60 m
+against 0.40 m with "half"), which is why "half" stays the default. ``split = "blend"`` shares pair
+by pair, by the pair's closing speed ``c = -p_ij . v_ij / ||p_ij||`` (the same for both robots):
+``theta = clip(1 - c / blend_speed, 0, 1)`` and the damping term ``k1 ((1 + theta) p_ij . v_i -
+(1 - theta) p_ij . v_j)``: "own" (theta = 1) unless the pair closes, "half" (theta = 0) once it
+closes at ``blend_speed`` or faster (the rows still add up to the pair's condition). Why: under
+"half" a robot's row counts its own braking as closing in on the neighbour behind it (the split
+assumes nothing of the neighbour's control), so a settled crowd that turns as a rigid body cannot
+brake and keeps circulating (``coverage_crowded``: still at 0.046 m/s after 40 s); under "blend" the
+non-closing pairs of the turning crowd are "own", braking is allowed, and it comes to rest, while an
+approached robot still yields as under "half". It has no feasibility certificate ("own"'s is lost
+once a pair closes): on ``coverage_crowded_row`` it has more infeasible steps than "half". The arena
 walls ``lo_a <= p_{i,a} <= hi_a`` get the same condition on ``h = hi_a - p_{i,a}`` and
 ``h = p_{i,a} - lo_a`` (``h'' = -u_{i,a}``, ``u_{i,a}``), fully the robot's own. Robot i then solves
 
@@ -108,10 +118,13 @@ class SafetyFilter:
         Gain (1/s) of the keep-right symmetry breaking (0: off); see the module docstring.
     slack_weight : float
         ``w`` of the fallback for infeasible QPs (> 0).
-    split : {"half", "own"}
+    split : {"half", "own", "blend"}
         How a pair's condition is shared (see the module docstring): "half" (Robotarium's symmetric
-        halves) or "own" (each robot answers for its own velocity's damping term; its QP is then
-        feasible while the constraints hold and braking, ``-k1 v_i``, fits ``ctrl_limit``).
+        halves), "own" (each robot answers for its own velocity's damping term; its QP is then
+        feasible while the constraints hold and braking, ``-k1 v_i``, fits ``ctrl_limit``) or "blend"
+        ("own" unless the pair closes, "half" once it closes at ``blend_speed``).
+    blend_speed : float
+        Closing speed (units / s, > 0) at which "blend" is all "half".
     """
 
     min_distance: float
@@ -139,6 +152,7 @@ class SafetyFilter:
             check_positive("ctrl_limit", self.ctrl_limit)
         if not (isinstance(self.swerve, (int, float)) and math.isfinite(self.swerve) and self.swerve >= 0):
             raise ParameterError("swerve", "a finite number >= 0", self.swerve)
+        check_positive("blend_speed", self.blend_speed)
         if self.split not in SPLITS:
             raise ParameterError("split", f"one of {SPLITS}", self.split)
         if (self.arena_lo is None) != (self.arena_hi is None):
@@ -183,6 +197,9 @@ class SafetyForm(NamedTuple):
     kvi, kvj : float
         The pair row's damping term is ``kvi p_ij . v_i - kvj p_ij . v_j`` (``split``: "own" 2 k1, 0;
         "half" k1, k1).
+    blend : float
+        ``blend_speed`` with ``split = "blend"`` (then ``kvi, kvj = k1 (1 + theta), k1 (1 - theta)`` pair
+        by pair), else 0.
     walls : bool; lo, hi : (n,)
         Arena walls (``-inf`` / ``inf`` without).
     ulim : float
