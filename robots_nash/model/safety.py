@@ -510,7 +510,7 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     the nominal control (for the pruning rule below). ``rows, grid, walls, gains``: from :func:`_parts`;
     ``stats``: the form's statistics."""
     N, n = x.shape
-    G, c, nbr = rows[0], rows[1], rows[2]
+    G, c, nbr = rows
     cell, start, order = grid
     k0, k1, kvi, kvj, dd, r2, lim = gains[:7]
     m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
@@ -588,7 +588,7 @@ def _wall_rows(i, m, x, v, G, c, walls, gains):
 
 
 @njit_inline
-def _pair_rows(x, v, ny, rows, grid, gains, stats):
+def _pair_rows(x, v, ny, prs, grid, gains, stats):
     """Every robot's pair rows of this step, each pair's geometry computed once (planar, cell list).
 
     The robots are visited in cell order (``t``-th robot ``order[t]``); robot ``i = order[t]`` tests only
@@ -603,7 +603,7 @@ def _pair_rows(x, v, ny, rows, grid, gains, stats):
     per-robot scan runs) when a robot has more than :func:`pair_capacity` rows.
     """
     N, n = x.shape
-    pg, pc, pn, deg = rows[3], rows[4], rows[5], rows[6]
+    pg, pc, pn, deg = prs
     cell, start, order = grid
     k0, k1, kvi, kvj, dd, r2 = gains[:6]
     blend = gains[10]
@@ -845,7 +845,7 @@ def _parts(f):
     warm, cert)``. Taken once per step, outside the loop over robots: every access to a form's array
     inside that loop costs a reference count (measured: 0.5 us per robot at N = 100)."""
     gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0, f.blend)
-    return ((f.G, f.c, f.nbr, f.pg, f.pc, f.pn, f.deg), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
+    return ((f.G, f.c, f.nbr), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
             (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert))
 
 
@@ -853,15 +853,62 @@ def _parts(f):
 def _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem):
     """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`, the rest
     from :func:`_parts`."""
-    if ny < 0:  # this step's pair list (filter_controls: _pair_rows): robot i's rows in place
-        Ct = rows[4].size // x.shape[0]
-        b0, b1 = i * Ct, (i + 1) * Ct
-        G, c, nbr = rows[3][b0:b1], rows[4][b0:b1], rows[5][b0:b1]
-        pairs = _pair_prune(i, u, G, c, nbr, rows[6][i], gains[6])
-        m = _wall_rows(i, pairs, x, v, G, c, walls, gains)
-        return _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem)
     m, pairs = _rows(i, x, v, u, ny, rows, grid, walls, gains, ws[6])
-    return _solve(i, x, v, u, rows[0], rows[1], rows[2], m, pairs, gains, ws, mem)
+    G, c, nbr = rows
+    return _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem)
+
+
+@njit_inline
+def _filter_paired(i, x, v, u, prs, walls, gains, ws, mem):
+    """:func:`_filter_one` on this step's pair list (:func:`_pair_rows`; ``prs = (f.pg, f.pc, f.pn, f.deg)``):
+    robot i's rows where they lie."""
+    Ct = prs[1].size // x.shape[0]
+    b0, b1 = i * Ct, (i + 1) * Ct
+    G, c, nbr = prs[0][b0:b1], prs[1][b0:b1], prs[2][b0:b1]
+    pairs = _pair_prune(i, u, G, c, nbr, prs[3][i], gains[6])
+    m = _wall_rows(i, pairs, x, v, G, c, walls, gains)
+    return _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem)
+
+
+@njit_inline
+def _account(i, res, u, u_nom, acted, corr, stats, rec_row):
+    """Count robot i's outcome ``res`` of :func:`_solve`; returns (changed, infeasible) as 0 / 1."""
+    if res == 0:
+        return 0, 0
+    n = u.shape[1]
+    e2 = 0.0
+    for a in range(n):
+        t = u[i, a] - u_nom[i, a]
+        e2 += t * t
+    bad = 1 if res == 2 else 0
+    if e2 == 0.0:
+        return 0, bad
+    e = math.sqrt(e2)
+    acted[i] += 1
+    if e > stats[_MAXCORR]:
+        stats[_MAXCORR] = e
+    if rec_row >= 0 and e > corr[rec_row, i]:
+        corr[rec_row, i] = e
+    return 1, bad
+
+
+@njit
+def _filter_all_paired(x, v, u, ny, f, rec_row):
+    """Every robot on the pair list (:func:`_pair_rows`); returns (changed, infeasible), or (-1, 0) when
+    the pair list overflowed (nothing filtered then). Not inlined: it keeps the small-N loop of
+    :func:`filter_controls` as lean as without it (measured: 10 % slower at N = 8 otherwise)."""
+    _, grid, walls, gains, ws, mem = _parts(f)
+    prs = (f.pg, f.pc, f.pn, f.deg)
+    u_nom, acted, corr = f.u_nom, f.acted, f.corr
+    if not _pair_rows(x, v, ny, prs, grid, gains, ws[6]):
+        return -1, 0
+    changed, infeasible = 0, 0
+    for i in range(x.shape[0]):
+        res = _filter_paired(i, x, v, u, prs, walls, gains, ws, mem)
+        a, b = _account(i, res, u, u_nom, acted, corr, ws[6], rec_row)
+        changed += a
+        infeasible += b
+    return changed, infeasible
 
 
 @njit_inline
@@ -946,29 +993,31 @@ def filter_controls(x, v, u, f, rec_row):
     for i in range(N):
         for a in range(n):
             u_nom[i, a] = u[i, a]
-    changed, infeasible = 0, 0
+    changed, infeasible = -1, 0
     ny, _ = _grid(x, grid, f.r2)
-    if ny > 0 and n == 2 and f.pc.size > 1 and _pair_rows(x, v, ny, rows, grid, gains, stats):
-        ny = -1  # the rows are in the pair list
-    for i in range(N):
-        res = _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem)
-        if res == 0:
-            continue
-        if res == 2:
-            infeasible += 1
-        e2 = 0.0
-        for a in range(n):
-            t = u[i, a] - u_nom[i, a]
-            e2 += t * t
-        if e2 == 0.0:
-            continue
-        e = math.sqrt(e2)
-        changed += 1
-        acted[i] += 1
-        if e > stats[_MAXCORR]:
-            stats[_MAXCORR] = e
-        if rec_row >= 0 and e > corr[rec_row, i]:
-            corr[rec_row, i] = e
+    if ny > 0 and n == 2 and f.pc.size > 1:  # each pair once (falls through on an overflow)
+        changed, infeasible = _filter_all_paired(x, v, u, ny, f, rec_row)
+    if changed < 0:
+        changed = 0
+        for i in range(N):
+            res = _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem)
+            if res == 0:
+                continue
+            if res == 2:
+                infeasible += 1
+            e2 = 0.0
+            for a in range(n):
+                t = u[i, a] - u_nom[i, a]
+                e2 += t * t
+            if e2 == 0.0:
+                continue
+            e = math.sqrt(e2)
+            changed += 1
+            acted[i] += 1
+            if e > stats[_MAXCORR]:
+                stats[_MAXCORR] = e
+            if rec_row >= 0 and e > corr[rec_row, i]:
+                corr[rec_row, i] = e
     stats[_INTERV] += changed
     stats[_STEPS] += 1
     if changed:
