@@ -112,3 +112,26 @@ def test_kkt_residual_is_large_off_equilibrium():
     setup, _, rec = run("coverage_crowded", ["simulation.duration_s=6"])
     s = run_summary(setup, rec, theory={}, wall_time_s=0.0)["safety"]
     assert s["kkt_residual_max"] > 0.1 and s["final_speed_max"] > 0.01
+
+
+def test_kkt_residual_of_a_worked_example():
+    # gamma = 1, beta = kappa = 0: grad J_i = x_i - q_i. Robot 0 touches robot 1's disc (normal (-1, 0));
+    # its descent direction -g_0 = (0.5, 0.2) pushes into robot 1: the constraint explains the 0.5, not
+    # the 0.2. Robot 1's -g_1 = (0.3, 0) points away from robot 0: unexplained (multipliers are >= 0).
+    # Robot 2 is alone at the top wall (y <= 1) and pulled straight into it: explained by the wall.
+    from robots_nash import CoverageGame
+    from robots_nash.model.safety import kkt_residual
+    D = 0.35
+    x = np.array([[0.0, 0.0], [D, 0.0], [2.0, 1.0]])
+    q = np.array([[0.5, 0.2], [D + 0.3, 0.0], [2.0, 1.4]])
+    game = CoverageGame(q, beta=0.0, gamma=1.0, kappa=0.0)
+    r = kkt_residual(game, x, D, walls=(np.array([-3.0, -3.0]), np.array([3.0, 1.0])))
+    np.testing.assert_allclose(r, [0.2, 0.3, 0.0], atol=1e-12)
+    # at the kink (every robot on its target) the subdifferential is the ball of radius beta round the
+    # smooth gradient: with the cohesion pulling robot 2 by |kappa (1 - 1/N)(x_2 - xbar)|, beta larger
+    # than that explains it, a smaller beta leaves the difference
+    far = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 3.0]])
+    pull = np.linalg.norm(0.5 * (1 - 1 / 3) * (far[2] - far.mean(0)))
+    for beta, want in ((pull + 0.1, 0.0), (pull - 0.1, 0.1)):
+        game = CoverageGame(far, beta=beta, gamma=1.0, kappa=0.5)
+        np.testing.assert_allclose(kkt_residual(game, far, D)[2], want, atol=1e-12)

@@ -1087,6 +1087,7 @@ def kkt_residual(game, x: np.ndarray, min_distance: float, walls=None, active_to
         The residuals, in the units of the cost gradient.
     """
     from scipy.optimize import nnls
+    from scipy.spatial import cKDTree
 
     x = np.asarray(x, dtype=float)
     N, n = x.shape
@@ -1094,22 +1095,25 @@ def kkt_residual(game, x: np.ndarray, min_distance: float, walls=None, active_to
     d = x - game.centers
     r = np.linalg.norm(d, axis=-1)
     beta = np.asarray(game.beta, dtype=float)
-    out = np.empty(N)
-    for i in range(N):
-        g = grad[i] + (beta[i] * d[i] / r[i] if r[i] > 0 else 0.0)
-        normals = []
-        for j in range(N):
+    g = grad + np.where(r[:, None] > 0, beta[:, None] * d / np.where(r > 0, r, 1.0)[:, None], 0.0)
+    normals: list[list[np.ndarray]] = [[] for _ in range(N)]
+    if N > 1:  # the pairs within (1 + active_tol) D: a KD-tree, O(N log N)
+        pairs = cKDTree(x).query_pairs((1 + active_tol) * min_distance, output_type="ndarray")
+        for i, j in pairs:
             e = x[i] - x[j]
             dist = float(np.linalg.norm(e))
-            if j != i and 0 < dist <= (1 + active_tol) * min_distance:
-                normals.append(e / dist)
-        if walls is not None:
-            lo, hi = (np.asarray(w, dtype=float) for w in walls)
-            for a in range(n):
-                if hi[a] - x[i, a] <= active_tol * min_distance:
-                    normals.append(-np.eye(n)[a])
-                if x[i, a] - lo[a] <= active_tol * min_distance:
-                    normals.append(np.eye(n)[a])
-        res = float(np.linalg.norm(g)) if not normals else float(nnls(np.array(normals).T, g)[1])
-        out[i] = max(res - beta[i], 0.0) if r[i] == 0 else res
-    return out
+            if dist > 0:
+                normals[i].append(e / dist)
+                normals[j].append(-e / dist)
+    if walls is not None:
+        lo, hi = (np.asarray(w, dtype=float) for w in walls)
+        eye = np.eye(n)
+        for i, a in zip(*np.nonzero(hi - x <= active_tol * min_distance)):
+            normals[i].append(-eye[a])
+        for i, a in zip(*np.nonzero(x - lo <= active_tol * min_distance)):
+            normals[i].append(eye[a])
+    out = np.linalg.norm(g, axis=-1)
+    for i in range(N):
+        if normals[i]:
+            out[i] = float(nnls(np.array(normals[i]).T, g[i])[1])
+    return np.where(r == 0, np.maximum(out - beta, 0.0), out)
