@@ -25,10 +25,20 @@ Either way the two robots' rows add up to the pair's condition whenever both are
 inside the walls, so robot i's QP is feasible whenever no sensed pair or wall is already violated and
 (with ``ctrl_limit``) ``k1 |v_i|_inf <= ctrl_limit``. Under the "half" split a robot at rest that
 neighbours press on from all sides (caged) must accelerate away from each of them at once: infeasible
-(``coverage_crowded``: 547 of 3000 steps, all of them such cages, none caused by the walls). The price
+(``coverage_crowded_row``: 547 of 3000 steps, all of them such cages, none caused by the walls). The price
 of "own": a robot at rest never yields to one approaching it (its rows ask nothing of it), so crowds
-jam further from their targets (``coverage_crowded``: the largest final distance from the NE is 0.60 m
-against 0.40 m with "half"), which is why "half" stays the default. The arena
+jam further from their targets (``coverage_crowded_row``: the largest final distance from the NE is 0.60 m
+against 0.40 m with "half"), which is why "half" stays the default. ``split = "blend"`` shares pair
+by pair, by the pair's closing speed ``c = -p_ij . v_ij / ||p_ij||`` (the same for both robots):
+``theta = clip(1 - c / blend_speed, 0, 1)`` and the damping term ``k1 ((1 + theta) p_ij . v_i -
+(1 - theta) p_ij . v_j)``: "own" (theta = 1) unless the pair closes, "half" (theta = 0) once it
+closes at ``blend_speed`` or faster (the rows still add up to the pair's condition). Why: under
+"half" a robot's row counts its own braking as closing in on the neighbour behind it (the split
+assumes nothing of the neighbour's control), so a settled crowd that turns as a rigid body cannot
+brake and keeps circulating (``coverage_crowded``: still at 0.046 m/s after 40 s); under "blend" the
+non-closing pairs of the turning crowd are "own", braking is allowed, and it comes to rest, while an
+approached robot still yields as under "half". It has no feasibility certificate ("own"'s is lost
+once a pair closes): on ``coverage_crowded_row`` it has more infeasible steps than "half". The arena
 walls ``lo_a <= p_{i,a} <= hi_a`` get the same condition on ``h = hi_a - p_{i,a}`` and
 ``h = p_{i,a} - lo_a`` (``h'' = -u_{i,a}``, ``u_{i,a}``), fully the robot's own. Robot i then solves
 
@@ -69,7 +79,7 @@ from .cells import cell_list
 from .compiled import njit, njit_inline
 
 __all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "SPLITS", "STAT_FIELDS", "SafetyFilter", "SafetyForm",
-           "filter_controls", "filter_robot", "min_pair_distance", "project_polytope", "safety_off"]
+           "filter_controls", "filter_robot", "kkt_residual", "min_pair_distance", "project_polytope", "safety_off"]
 
 #: What :func:`project_polytope` returns.
 FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
@@ -78,7 +88,11 @@ STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", 
                "max_correction", "min_sensed_distance", "steps", "qp_iterations")
 _INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS = range(8)
 #: How a pair's condition is shared between its two robots (see the module docstring).
-SPLITS = ("half", "own")
+SPLITS = ("half", "own", "blend")
+#: Below this many robots the neighbour scan tests every pair (the cell list would not pay).
+GRID_MIN_ROBOTS = 32
+#: Most pair rows per robot in the one-pass pair list (see :func:`pair_capacity`).
+PAIR_CAP = 64
 _TOL = 1e-12  # violation tolerance of a unit-normal row, relative to the problem's scale
 _DEP = 1e-14  # below this |z|^2 a row is taken as dependent on the active ones (unit normals)
 
@@ -104,10 +118,13 @@ class SafetyFilter:
         Gain (1/s) of the keep-right symmetry breaking (0: off); see the module docstring.
     slack_weight : float
         ``w`` of the fallback for infeasible QPs (> 0).
-    split : {"half", "own"}
+    split : {"half", "own", "blend"}
         How a pair's condition is shared (see the module docstring): "half" (Robotarium's symmetric
-        halves) or "own" (each robot answers for its own velocity's damping term; its QP is then
-        feasible while the constraints hold and braking, ``-k1 v_i``, fits ``ctrl_limit``).
+        halves), "own" (each robot answers for its own velocity's damping term; its QP is then
+        feasible while the constraints hold and braking, ``-k1 v_i``, fits ``ctrl_limit``) or "blend"
+        ("own" unless the pair closes, "half" once it closes at ``blend_speed``).
+    blend_speed : float
+        Closing speed (units / s, > 0) at which "blend" is all "half".
     """
 
     min_distance: float
@@ -120,6 +137,7 @@ class SafetyFilter:
     swerve: float = 1.0
     slack_weight: float = 1e4
     split: str = "half"
+    blend_speed: float = 0.05
 
     def __post_init__(self):
         check_positive("min_distance", self.min_distance)
@@ -134,6 +152,7 @@ class SafetyFilter:
             check_positive("ctrl_limit", self.ctrl_limit)
         if not (isinstance(self.swerve, (int, float)) and math.isfinite(self.swerve) and self.swerve >= 0):
             raise ParameterError("swerve", "a finite number >= 0", self.swerve)
+        check_positive("blend_speed", self.blend_speed)
         if self.split not in SPLITS:
             raise ParameterError("split", f"one of {SPLITS}", self.split)
         if (self.arena_lo is None) != (self.arena_hi is None):
@@ -160,7 +179,9 @@ class SafetyFilter:
         hi = np.asarray(self.arena_hi, dtype=float) if walls else np.full(dim, np.inf)
         ulim = np.inf if self.ctrl_limit is None else float(self.ctrl_limit)
         kv = (2.0 * self.k1, 0.0) if self.split == "own" else (self.k1, self.k1)
-        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight, kv),
+        blend = self.blend_speed if self.split == "blend" else 0.0
+        return _form(True, (self.min_distance, self.k0, self.k1, self.radius, ulim, self.swerve, self.slack_weight, kv,
+                            blend),
                      walls, lo, hi, (n_agents, dim, n_records))
 
 
@@ -176,6 +197,9 @@ class SafetyForm(NamedTuple):
     kvi, kvj : float
         The pair row's damping term is ``kvi p_ij . v_i - kvj p_ij . v_j`` (``split``: "own" 2 k1, 0;
         "half" k1, k1).
+    blend : float
+        ``blend_speed`` with ``split = "blend"`` (then ``kvi, kvj = k1 (1 + theta), k1 (1 - theta)`` pair
+        by pair), else 0.
     walls : bool; lo, hi : (n,)
         Arena walls (``-inf`` / ``inf`` without).
     ulim : float
@@ -198,7 +222,9 @@ class SafetyForm(NamedTuple):
     fallback's start at its next infeasible step); cert : (N, 4) int64: each robot's last infeasibility
     certificate (how many rows, then their identities: the neighbour for a pair row, ``-1 - k`` for
     the k-th wall or box row); qcert : (1,) int64: how many rows :func:`project_polytope`'s last
-    INFEASIBLE left in ``act`` (the violated row last).
+    INFEASIBLE left in ``act`` (the violated row last). pg (N (C + 4 n), n), pc and pn (N (C + 4 n),), deg (N,)
+    int64: the pair rows of one step (:func:`_pair_rows`; robot i's ``deg[i]`` rows at
+    ``i (C + 4 n)``, ``C = pair_capacity(N)``, followed by room for its wall and box rows).
     """
 
     on: bool
@@ -207,6 +233,7 @@ class SafetyForm(NamedTuple):
     k1: float
     kvi: float
     kvj: float
+    blend: float
     r2: float
     walls: bool
     lo: np.ndarray
@@ -235,18 +262,24 @@ class SafetyForm(NamedTuple):
     warm: np.ndarray
     cert: np.ndarray
     qcert: np.ndarray
+    pg: np.ndarray
+    pc: np.ndarray
+    pn: np.ndarray
+    deg: np.ndarray
 
 
 def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, int]) -> SafetyForm:
     """The form from ``gains = (D, k0, k1, sensing radius, ctrl limit, swerve, slack weight, (kvi, kvj))`` and
     ``shape = (N, n, recorded rows)``, with its work arrays."""
-    D, k0, k1, radius, ulim, swerve, weight, (kvi, kvj) = gains
+    D, k0, k1, radius, ulim, swerve, weight, (kvi, kvj), blend = gains
     N, n, n_rec = shape
     M = (N - 1) + 4 * n if on else 1
     d = max(n + (N - 1) + 2 * n, M, n * n) if on else 1
+    NC = N * (pair_capacity(N) + 4 * n) if on and n == 2 and N >= GRID_MIN_ROBOTS else 1
     stats = np.zeros(len(STAT_FIELDS))
     stats[_MINDIST] = np.inf
-    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(kvi), float(kvj), float(radius) ** 2,
+    return SafetyForm(bool(on), float(D) ** 2, float(k0), float(k1), float(kvi), float(kvj), float(blend),
+                      float(radius) ** 2,
                       bool(walls),
                       np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float), float(ulim),
                       float(swerve), 1.0 / math.sqrt(weight), np.zeros((N, n) if on else (1, 1)),
@@ -256,7 +289,14 @@ def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, in
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(N if on else 1, dtype=np.int64),
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(_cells(N) + 2 if on else 1, dtype=np.int64),
                       np.full((N, n) if on else (1, 1), np.nan), np.zeros((N if on else 1, 4), dtype=np.int64),
-                      np.zeros(1, dtype=np.int64))
+                      np.zeros(1, dtype=np.int64), np.zeros((NC, n)), np.zeros(NC), np.zeros(NC, dtype=np.int64),
+                      np.zeros(N if on else 1, dtype=np.int64))
+
+
+def pair_capacity(N: int) -> int:
+    """How many pair rows per robot the one-pass pair list (:func:`_pair_rows`) has room for; a step
+    where a robot has more falls back to the per-robot scan (same rows, same order)."""
+    return min(N - 1, PAIR_CAP)
 
 
 def _cells(N: int) -> int:
@@ -266,7 +306,8 @@ def _cells(N: int) -> int:
 
 def safety_off(n: int) -> SafetyForm:
     """The form of a run without the filter (the loop skips it)."""
-    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0)), False, np.zeros(n), np.zeros(n), (1, n, 1))
+    return _form(False, (1.0, 1.0, 1.0, 2.0, np.inf, 0.0, 1.0, (1.0, 1.0), 0.0), False, np.zeros(n), np.zeros(n),
+                 (1, n, 1))
 
 
 # ---- the QP: projection onto a polytope -------------------------------------------------------
@@ -424,8 +465,6 @@ def project_polytope(G, c, m, n, ms, soft, y, ws, tol):
 
 
 # ---- one robot, all robots ---------------------------------------------------------------------
-#: Below this many robots the neighbour scan tests every pair (the cell list would not pay).
-GRID_MIN_ROBOTS = 32
 
 
 @njit_inline
@@ -473,7 +512,6 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     N, n = x.shape
     G, c, nbr = rows
     cell, start, order = grid
-    lo, hi = walls
     k0, k1, kvi, kvj, dd, r2, lim = gains[:7]
     m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
     planar = n == 2  # the same sum unrolled (0 + a^2 + b^2 is a^2 + b^2 exactly)
@@ -514,7 +552,11 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
             G[m, a] = (x[i, a] - x[j, a]) * inv
             g1 += abs(G[m, a])
             gu += G[m, a] * u[i, a]
-        c[m] = (-vv - (kvi * pvi - kvj * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        if gains[10] > 0.0:  # "blend": own (2 k1, 0) unless closing, half (k1, k1) when closing at >= blend
+            th = min(max(1.0 + (pvi - pvj) * inv / gains[10], 0.0), 1.0)
+            c[m] = (-vv - k1 * ((1.0 + th) * pvi - (1.0 - th) * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        else:
+            c[m] = (-vv - (kvi * pvi - kvj * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
         nbr[m] = j
         # Dropped (row m is overwritten) when every u in the ctrl_limit box meets the row,
         # g.u >= -ulim |g|_1 >= c, and so does the nominal control. Such a row cannot be active: the
@@ -523,7 +565,15 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
         # the unchanged test and keep-right see the same violated rows. (Without ctrl_limit: kept.)
         m += not (c[m] <= -lim * g1 and gu >= c[m])
     stats[_MINDIST] = mind
-    pairs = m
+    return _wall_rows(i, m, x, v, G, c, walls, gains), m
+
+
+@njit_inline
+def _wall_rows(i, m, x, v, G, c, walls, gains):
+    """Robot i's wall rows after row ``m`` (with walls); returns the new row count."""
+    n = x.shape[1]
+    lo, hi = walls
+    k0, k1 = gains[0], gains[1]
     if gains[9] != 0.0:  # walls
         for a in range(n):
             for b in range(n):
@@ -534,7 +584,111 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
             G[m + 1, a] = 1.0  # x - lo: u >= -k1 v - k0 (x - lo)
             c[m + 1] = -k1 * v[i, a] - k0 * (x[i, a] - lo[a])
             m += 2
-    return m, pairs
+    return m
+
+
+@njit_inline
+def _pair_rows(x, v, ny, prs, grid, gains, stats):
+    """Every robot's pair rows of this step, each pair's geometry computed once (planar, cell list).
+
+    The robots are visited in cell order (``t``-th robot ``order[t]``); robot ``i = order[t]`` tests only
+    the robots after it in that order among its 3 x 3 cells (the rest of its own cell, then the cells
+    ``(cx, cy + 1)``, ``(cx + 1, cy - 1 .. cy + 1)``, whose indices are larger), and writes the row of a
+    pair within the sensing radius for both robots. Robot i's rows then come in the order the
+    per-robot scan of :func:`_rows` finds them (increasing position in ``order``: the earlier robots
+    appended theirs before i's turn, i appends the later ones in cell order), and each row's numbers are
+    the same floating-point operations on the same operands (``x_j - x_i = -(x_i - x_j)`` exactly, so
+    robot j's ``p . v`` terms are robot i's negated), so the filter's result is bit-identical to the
+    per-robot scan's, at half the distance tests and half the row arithmetic. Returns False (then the
+    per-robot scan runs) when a robot has more than :func:`pair_capacity` rows.
+    """
+    N, n = x.shape
+    pg, pc, pn, deg = prs
+    cell, start, order = grid
+    k0, k1, kvi, kvj, dd, r2 = gains[:6]
+    blend = gains[10]
+    Ct = pc.size // N  # each robot's slots: C pair rows, then its 2 n wall and 2 n box rows
+    C = Ct - 4 * n
+    nx = start[start.size - 1]
+    for i in range(N):
+        deg[i] = 0
+    mind = stats[_MINDIST]
+    for t in range(N):
+        i = order[t]
+        ci = cell[i]
+        cx, cy = ci // ny, ci % ny
+        xi0, xi1 = x[i, 0], x[i, 1]
+        for blk in range(5):  # the rest of i's cell, then the 4 later cells of its 3 x 3
+            if blk == 0:
+                s0, s1 = t + 1, start[ci + 1]
+            elif blk == 1:
+                if cy + 1 >= ny:
+                    continue
+                s0, s1 = start[ci + 1], start[ci + 2]
+            else:
+                ay = cy + blk - 3
+                if cx + 1 >= nx or ay < 0 or ay >= ny:
+                    continue
+                k = (cx + 1) * ny + ay
+                s0, s1 = start[k], start[k + 1]
+            for s in range(s0, s1):
+                j = order[s]
+                e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
+                d2 = e0 * e0 + e1 * e1
+                if not (d2 <= r2 and d2 != 0.0):
+                    continue
+                if deg[i] >= C or deg[j] >= C:
+                    stats[_MINDIST] = mind
+                    return False
+                d2 = pvi = pvj = vv = 0.0  # as _rows computes them, for robot i
+                for a in range(n):
+                    pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
+                    d2 += pa * pa
+                    pvi += pa * v[i, a]
+                    pvj += pa * v[j, a]
+                    vv += va * va
+                dist = math.sqrt(d2)
+                mind = min(mind, dist)
+                inv = 1.0 / dist
+                si, sj = i * Ct + deg[i], j * Ct + deg[j]
+                for a in range(n):
+                    pg[si, a] = (x[i, a] - x[j, a]) * inv
+                    pg[sj, a] = (x[j, a] - x[i, a]) * inv
+                # robot j's terms: p_ji . v_j = -pvj, p_ji . v_i = -pvi (exact negations)
+                h0 = 0.5 * k0 * (d2 - dd)
+                if blend > 0.0:
+                    th = min(max(1.0 + (pvi - pvj) * inv / blend, 0.0), 1.0)
+                    thj = min(max(1.0 + (-pvj - -pvi) * inv / blend, 0.0), 1.0)
+                    pc[si] = (-vv - k1 * ((1.0 + th) * pvi - (1.0 - th) * pvj) - h0) * (0.5 * inv)
+                    pc[sj] = (-vv - k1 * ((1.0 + thj) * -pvj - (1.0 - thj) * -pvi) - h0) * (0.5 * inv)
+                else:
+                    pc[si] = (-vv - (kvi * pvi - kvj * pvj) - h0) * (0.5 * inv)
+                    pc[sj] = (-vv - (kvi * -pvj - kvj * -pvi) - h0) * (0.5 * inv)
+                pn[si], pn[sj] = j, i
+                deg[i] += 1
+                deg[j] += 1
+    stats[_MINDIST] = mind
+    return True
+
+
+@njit_inline
+def _pair_prune(i, u, G, c, nbr, deg, lim):
+    """Robot i's ``deg`` pair rows from :func:`_pair_rows` (in place), pruned as in :func:`_rows` (with
+    ``ctrl_limit``: nothing is dropped without); returns how many are kept."""
+    if not lim < np.inf:
+        return deg
+    n = G.shape[1]
+    m = 0
+    for s in range(deg):
+        g1 = gu = 0.0
+        for a in range(n):
+            G[m, a] = G[s, a]
+            g1 += abs(G[m, a])
+            gu += G[m, a] * u[i, a]
+        c[m] = c[s]
+        nbr[m] = nbr[s]
+        m += not (c[m] <= -lim * g1 and gu >= c[m])
+    return m
 
 
 @njit_inline
@@ -690,7 +844,7 @@ def _parts(f):
     swerve, soft, walls)`` (floats), ``ws = (act, lam, gram, r, z, wv, stats, qcert)`` and ``mem = (y, y0,
     warm, cert)``. Taken once per step, outside the loop over robots: every access to a form's array
     inside that loop costs a reference count (measured: 0.5 us per robot at N = 100)."""
-    gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0)
+    gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0, f.blend)
     return ((f.G, f.c, f.nbr), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
             (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert))
 
@@ -699,12 +853,72 @@ def _parts(f):
 def _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem):
     """:func:`filter_robot`, inlined into :func:`filter_controls`; ``ny`` from :func:`_grid`, the rest
     from :func:`_parts`."""
-    N, n = x.shape
-    stats, qcert, act = ws[6], ws[7], ws[0]
-    y, y0, warm, cert = mem
+    m, pairs = _rows(i, x, v, u, ny, rows, grid, walls, gains, ws[6])
     G, c, nbr = rows
+    return _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem)
+
+
+@njit_inline
+def _filter_paired(i, x, v, u, prs, walls, gains, ws, mem):
+    """:func:`_filter_one` on this step's pair list (:func:`_pair_rows`; ``prs = (f.pg, f.pc, f.pn, f.deg)``):
+    robot i's rows where they lie."""
+    Ct = prs[1].size // x.shape[0]
+    b0, b1 = i * Ct, (i + 1) * Ct
+    G, c, nbr = prs[0][b0:b1], prs[1][b0:b1], prs[2][b0:b1]
+    pairs = _pair_prune(i, u, G, c, nbr, prs[3][i], gains[6])
+    m = _wall_rows(i, pairs, x, v, G, c, walls, gains)
+    return _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem)
+
+
+@njit_inline
+def _account(i, res, u, u_nom, acted, corr, stats, rec_row):
+    """Count robot i's outcome ``res`` of :func:`_solve`; returns (changed, infeasible) as 0 / 1."""
+    if res == 0:
+        return 0, 0
+    n = u.shape[1]
+    e2 = 0.0
+    for a in range(n):
+        t = u[i, a] - u_nom[i, a]
+        e2 += t * t
+    bad = 1 if res == 2 else 0
+    if e2 == 0.0:
+        return 0, bad
+    e = math.sqrt(e2)
+    acted[i] += 1
+    if e > stats[_MAXCORR]:
+        stats[_MAXCORR] = e
+    if rec_row >= 0 and e > corr[rec_row, i]:
+        corr[rec_row, i] = e
+    return 1, bad
+
+
+@njit
+def _filter_all_paired(x, v, u, ny, f, rec_row):
+    """Every robot on the pair list (:func:`_pair_rows`); returns (changed, infeasible), or (-1, 0) when
+    the pair list overflowed (nothing filtered then). Not inlined: it keeps the small-N loop of
+    :func:`filter_controls` as lean as without it (measured: 10 % slower at N = 8 otherwise)."""
+    _, grid, walls, gains, ws, mem = _parts(f)
+    prs = (f.pg, f.pc, f.pn, f.deg)
+    u_nom, acted, corr = f.u_nom, f.acted, f.corr
+    if not _pair_rows(x, v, ny, prs, grid, gains, ws[6]):
+        return -1, 0
+    changed, infeasible = 0, 0
+    for i in range(x.shape[0]):
+        res = _filter_paired(i, x, v, u, prs, walls, gains, ws, mem)
+        a, b = _account(i, res, u, u_nom, acted, corr, ws[6], rec_row)
+        changed += a
+        infeasible += b
+    return changed, infeasible
+
+
+@njit_inline
+def _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem):
+    """The rest of :func:`_filter_one` once robot i's pair and wall rows are in ``G[:m], c[:m]``
+    (``nbr[:pairs]`` the pair rows' neighbours)."""
+    N, n = x.shape
+    qcert, act = ws[7], ws[0]
+    y, y0, warm, cert = mem
     ulim, swerve, soft = gains[6], gains[7], gains[8]
-    m, pairs = _rows(i, x, v, u, ny, rows, grid, walls, gains, stats)
     m = _box_rows(m, n, G, c, ulim)
     scale = 1.0
     for a in range(n):
@@ -779,27 +993,31 @@ def filter_controls(x, v, u, f, rec_row):
     for i in range(N):
         for a in range(n):
             u_nom[i, a] = u[i, a]
-    changed, infeasible = 0, 0
+    changed, infeasible = -1, 0
     ny, _ = _grid(x, grid, f.r2)
-    for i in range(N):
-        res = _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem)
-        if res == 0:
-            continue
-        if res == 2:
-            infeasible += 1
-        e2 = 0.0
-        for a in range(n):
-            t = u[i, a] - u_nom[i, a]
-            e2 += t * t
-        if e2 == 0.0:
-            continue
-        e = math.sqrt(e2)
-        changed += 1
-        acted[i] += 1
-        if e > stats[_MAXCORR]:
-            stats[_MAXCORR] = e
-        if rec_row >= 0 and e > corr[rec_row, i]:
-            corr[rec_row, i] = e
+    if ny > 0 and n == 2 and f.pc.size > 1:  # each pair once (falls through on an overflow)
+        changed, infeasible = _filter_all_paired(x, v, u, ny, f, rec_row)
+    if changed < 0:
+        changed = 0
+        for i in range(N):
+            res = _filter_one(i, x, v, u, ny, rows, grid, walls, gains, ws, mem)
+            if res == 0:
+                continue
+            if res == 2:
+                infeasible += 1
+            e2 = 0.0
+            for a in range(n):
+                t = u[i, a] - u_nom[i, a]
+                e2 += t * t
+            if e2 == 0.0:
+                continue
+            e = math.sqrt(e2)
+            changed += 1
+            acted[i] += 1
+            if e > stats[_MAXCORR]:
+                stats[_MAXCORR] = e
+            if rec_row >= 0 and e > corr[rec_row, i]:
+                corr[rec_row, i] = e
     stats[_INTERV] += changed
     stats[_STEPS] += 1
     if changed:
@@ -835,3 +1053,67 @@ def min_pair_distance(positions: np.ndarray, chunk: int = 256) -> tuple[float, n
         d = np.linalg.norm(block[:, iu] - block[:, ju], axis=-1)
         per[t0:t0 + chunk] = d.min(axis=1)
     return float(per.min()), per
+
+
+def kkt_residual(game, x: np.ndarray, min_distance: float, walls=None, active_tol: float = 1e-3) -> np.ndarray:
+    """How far each robot is from a KKT point of its own constrained problem, at the profile ``x``.
+
+    Robot i's problem, the others fixed: ``min J_i(x_i)`` s.t. ``||x_i - x_j|| >= D`` for every j and
+    (with ``walls = (lo, hi)``) ``lo <= x_i <= hi``. Its KKT condition is ``0 in partial J_i(x_i) -
+    sum_k lambda_k n_k`` with ``lambda >= 0`` over the *active* constraints (``n_k`` their unit inward
+    normals: ``(x_i - x_j) / ||x_i - x_j||`` for a pair within ``(1 + active_tol) D``, ``-e_a`` / ``+e_a``
+    for a wall within ``active_tol D``). The residual is the distance from 0 of that set: the part of
+    ``-partial J_i`` the active constraints do not explain (0 at a local GNE, positive while a robot is
+    pulled along or off its constraints). ``partial J_i`` is :meth:`Game.smooth_pseudo_gradient` plus
+    ``beta_i (x_i - c_i) / ||x_i - c_i||`` (at the kink, the ball of radius ``beta_i``: the residual
+    shrinks by ``beta_i``, floored at 0). A local check: a robot that could gain by going round the
+    others (a crowd deadlock) has residual 0 too; the global check is a multi-start search
+    (``tests/test_crowded.py``).
+
+    Parameters
+    ----------
+    game : Game
+    x : (N, n) array
+        The profile (strategy units).
+    min_distance : float
+        ``D`` (strategy units).
+    walls : (lo, hi) of (n,) arrays, optional
+    active_tol : float
+        Relative slack within which a constraint counts as active.
+
+    Returns
+    -------
+    (N,) array
+        The residuals, in the units of the cost gradient.
+    """
+    from scipy.optimize import nnls
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(x, dtype=float)
+    N, n = x.shape
+    grad = np.asarray(game.smooth_pseudo_gradient(x), dtype=float)
+    d = x - game.centers
+    r = np.linalg.norm(d, axis=-1)
+    beta = np.asarray(game.beta, dtype=float)
+    g = grad + np.where(r[:, None] > 0, beta[:, None] * d / np.where(r > 0, r, 1.0)[:, None], 0.0)
+    normals: list[list[np.ndarray]] = [[] for _ in range(N)]
+    if N > 1:  # the pairs within (1 + active_tol) D: a KD-tree, O(N log N)
+        pairs = cKDTree(x).query_pairs((1 + active_tol) * min_distance, output_type="ndarray")
+        for i, j in pairs:
+            e = x[i] - x[j]
+            dist = float(np.linalg.norm(e))
+            if dist > 0:
+                normals[i].append(e / dist)
+                normals[j].append(-e / dist)
+    if walls is not None:
+        lo, hi = (np.asarray(w, dtype=float) for w in walls)
+        eye = np.eye(n)
+        for i, a in zip(*np.nonzero(hi - x <= active_tol * min_distance)):
+            normals[i].append(-eye[a])
+        for i, a in zip(*np.nonzero(x - lo <= active_tol * min_distance)):
+            normals[i].append(eye[a])
+    out = np.linalg.norm(g, axis=-1)
+    for i in range(N):
+        if normals[i]:
+            out[i] = float(nnls(np.array(normals[i]).T, g[i])[1])
+    return np.where(r == 0, np.maximum(out - beta, 0.0), out)
