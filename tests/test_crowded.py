@@ -7,9 +7,10 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy.optimize import minimize
 
-from robots_nash.app.config import load_setup
+from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.outputs import run_summary
 from robots_nash.model.safety import min_pair_distance
 
@@ -135,3 +136,12 @@ def test_kkt_residual_of_a_worked_example():
     for beta, want in ((pull + 0.1, 0.0), (pull - 0.1, 0.1)):
         game = CoverageGame(far, beta=beta, gamma=1.0, kappa=0.5)
         np.testing.assert_allclose(kkt_residual(game, far, D)[2], want, atol=1e-12)
+
+
+def test_blend_speed_field():
+    """``safety.blend_speed_m_s``: metres/s become strategy units/s; a bad value names the field."""
+    setup = load_setup(SCENARIOS / "coverage_crowded.toml",
+                       ["safety.blend_speed_m_s=0.2", "plant.scale=2.0"])
+    assert setup.safety_filter(setup.make_plant()).blend_speed == pytest.approx(0.1)
+    with pytest.raises(ScenarioError, match=r"safety\.blend_speed_m_s: expected .*> 0"):
+        load_setup(SCENARIOS / "coverage_crowded.toml", ["safety.blend_speed_m_s=0"])

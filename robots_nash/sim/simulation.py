@@ -964,7 +964,7 @@ class Simulation:
                              "walls": None if f.arena_lo is None else [list(map(float, f.arena_lo)),
                                                                       list(map(float, f.arena_hi))],
                              "ctrl_limit": f.ctrl_limit, "swerve": f.swerve, "slack_weight": f.slack_weight,
-                             "split": f.split}
+                             "split": f.split, **({"blend_speed": f.blend_speed} if f.split == "blend" else {})}
         contacts = getattr(self.plant, "contact_stats", None)
         if callable(contacts) and contacts() is not None:
             out["contacts"] = contacts()

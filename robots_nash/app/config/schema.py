@@ -516,6 +516,8 @@ class SafetyConfig(_Section):
                                                    "(Robotarium), 'own' (each robot answers for its own velocity: "
                                                    "never infeasible while braking fits ctrl_limit) or 'blend' (own "
                                                    "unless the pair closes: settles crowds)")
+    blend_speed_m_s: float = Field(0.05, gt=0, le=1e3, description="with split = 'blend': the closing speed "
+                                   "(m/s) from which a pair's rows are shared as 'half' (below it, towards 'own')")
 
     def problems(self, dim: int) -> list[str]:
         """Rules spanning several fields (``"path: expected ..., got ..."``), for a game of dimension ``dim``."""

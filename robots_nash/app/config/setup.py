@@ -325,7 +325,8 @@ class Setup:
         limit = self.scenario.plant.ctrl_limit if mujoco else None
         radius = None if cfg.sensing_radius_m is None else cfg.sensing_radius_m / scale
         return SafetyFilter(min_distance=cfg.min_distance_m / scale, k0=cfg.k0, k1=cfg.k1, sensing_radius=radius,
-                            arena_lo=lo, arena_hi=hi, ctrl_limit=limit, swerve=cfg.swerve, split=cfg.split)
+                            arena_lo=lo, arena_hi=hi, ctrl_limit=limit, swerve=cfg.swerve, split=cfg.split,
+                            blend_speed=cfg.blend_speed_m_s / scale)
 
     def arena(self, plant: Plant | None = None, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """The walls ``(lo, hi)`` (n,) in strategy units: camera ``top``'s visible rectangle (the video's
