@@ -503,6 +503,34 @@ def _sqdist(x, i, j, xi0, xi1, planar):
 
 
 @njit_inline
+def _pair_geometry(x, v, i, j):
+    """``(||p||^2, p . v_i, p . v_j, ||v_i - v_j||^2)`` with ``p = x_i - x_j`` (one robot pair)."""
+    d2 = pvi = pvj = vv = 0.0
+    for a in range(x.shape[1]):
+        pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
+        d2 += pa * pa
+        pvi += pa * v[i, a]
+        pvj += pa * v[j, a]
+        vv += va * va
+    return d2, pvi, pvj, vv
+
+
+@njit_inline
+def _pair_rhs(d2, pvi, pvj, vv, inv, gains):
+    """Robot i's share of a pair's barrier, the right-hand side of its unit-normal row:
+    ``2 p.u >= -|v|^2 - (kvi p.v_i - kvj p.v_j) - k0 h / 2``, divided by ``|2 p| = 2 dist`` (``inv =
+    1 / dist``), with ``kvi, kvj`` of the split or, for "blend" (``gains[10] > 0``), own ``(2 k1, 0)``
+    unless closing, half ``(k1, k1)`` when closing at ``>= blend_speed``. Robot j's share is the same
+    call with ``(pvi, pvj) -> (-pvj, -pvi)`` (exact negations)."""
+    k0, k1, kvi, kvj, dd = gains[:5]
+    h0 = 0.5 * k0 * (d2 - dd)
+    if gains[10] > 0.0:
+        th = min(max(1.0 + (pvi - pvj) * inv / gains[10], 0.0), 1.0)
+        return (-vv - k1 * ((1.0 + th) * pvi - (1.0 - th) * pvj) - h0) * (0.5 * inv)
+    return (-vv - (kvi * pvi - kvj * pvj) - h0) * (0.5 * inv)
+
+
+@njit_inline
 def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     """Robot i's barrier rows (pairs, then walls) into ``f.G[:, :n]``, ``f.c``, unit normals;
     returns (rows, pairs); ``f.nbr[:pairs]`` are the neighbours of the pair rows. Tracks the
@@ -512,7 +540,7 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     N, n = x.shape
     G, c, nbr = rows
     cell, start, order = grid
-    k0, k1, kvi, kvj, dd, r2, lim = gains[:7]
+    r2, lim = gains[5], gains[6]
     m = 0  # the neighbours within the sensing radius (not i itself, nor a robot at the same spot)
     planar = n == 2  # the same sum unrolled (0 + a^2 + b^2 is a^2 + b^2 exactly)
     xi0, xi1 = x[i, 0], x[i, n - 1]
@@ -536,27 +564,16 @@ def _rows(i, x, v, u, ny, rows, grid, walls, gains, stats):
     cand, m = m, 0
     for kk in range(cand):
         j = nbr[kk]
-        d2 = pvi = pvj = vv = 0.0
-        for a in range(n):
-            pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
-            d2 += pa * pa
-            pvi += pa * v[i, a]
-            pvj += pa * v[j, a]
-            vv += va * va
+        d2, pvi, pvj, vv = _pair_geometry(x, v, i, j)
         dist = math.sqrt(d2)
         mind = min(mind, dist)
         inv = 1.0 / dist  # one division per row (not n + 1)
-        # 2 p.u >= -|v|^2 - (kvi p.v_i - kvj p.v_j) - k0 h / 2, divided by |2 p| = 2 dist
         g1 = gu = 0.0
         for a in range(n):
             G[m, a] = (x[i, a] - x[j, a]) * inv
             g1 += abs(G[m, a])
             gu += G[m, a] * u[i, a]
-        if gains[10] > 0.0:  # "blend": own (2 k1, 0) unless closing, half (k1, k1) when closing at >= blend
-            th = min(max(1.0 + (pvi - pvj) * inv / gains[10], 0.0), 1.0)
-            c[m] = (-vv - k1 * ((1.0 + th) * pvi - (1.0 - th) * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
-        else:
-            c[m] = (-vv - (kvi * pvi - kvj * pvj) - 0.5 * k0 * (d2 - dd)) * (0.5 * inv)
+        c[m] = _pair_rhs(d2, pvi, pvj, vv, inv, gains)
         nbr[m] = j
         # Dropped (row m is overwritten) when every u in the ctrl_limit box meets the row,
         # g.u >= -ulim |g|_1 >= c, and so does the nominal control. Such a row cannot be active: the
@@ -605,8 +622,7 @@ def _pair_rows(x, v, ny, prs, grid, gains, stats):
     N, n = x.shape
     pg, pc, pn, deg = prs
     cell, start, order = grid
-    k0, k1, kvi, kvj, dd, r2 = gains[:6]
-    blend = gains[10]
+    r2 = gains[5]
     Ct = pc.size // N  # each robot's slots: C pair rows, then its 2 n wall and 2 n box rows
     C = Ct - 4 * n
     nx = start[start.size - 1]
@@ -640,13 +656,7 @@ def _pair_rows(x, v, ny, prs, grid, gains, stats):
                 if deg[i] >= C or deg[j] >= C:
                     stats[_MINDIST] = mind
                     return False
-                d2 = pvi = pvj = vv = 0.0  # as _rows computes them, for robot i
-                for a in range(n):
-                    pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
-                    d2 += pa * pa
-                    pvi += pa * v[i, a]
-                    pvj += pa * v[j, a]
-                    vv += va * va
+                d2, pvi, pvj, vv = _pair_geometry(x, v, i, j)  # as _rows computes them, for robot i
                 dist = math.sqrt(d2)
                 mind = min(mind, dist)
                 inv = 1.0 / dist
@@ -655,15 +665,8 @@ def _pair_rows(x, v, ny, prs, grid, gains, stats):
                     pg[si, a] = (x[i, a] - x[j, a]) * inv
                     pg[sj, a] = (x[j, a] - x[i, a]) * inv
                 # robot j's terms: p_ji . v_j = -pvj, p_ji . v_i = -pvi (exact negations)
-                h0 = 0.5 * k0 * (d2 - dd)
-                if blend > 0.0:
-                    th = min(max(1.0 + (pvi - pvj) * inv / blend, 0.0), 1.0)
-                    thj = min(max(1.0 + (-pvj - -pvi) * inv / blend, 0.0), 1.0)
-                    pc[si] = (-vv - k1 * ((1.0 + th) * pvi - (1.0 - th) * pvj) - h0) * (0.5 * inv)
-                    pc[sj] = (-vv - k1 * ((1.0 + thj) * -pvj - (1.0 - thj) * -pvi) - h0) * (0.5 * inv)
-                else:
-                    pc[si] = (-vv - (kvi * pvi - kvj * pvj) - h0) * (0.5 * inv)
-                    pc[sj] = (-vv - (kvi * -pvj - kvj * -pvi) - h0) * (0.5 * inv)
+                pc[si] = _pair_rhs(d2, pvi, pvj, vv, inv, gains)
+                pc[sj] = _pair_rhs(d2, -pvj, -pvi, vv, inv, gains)
                 pn[si], pn[sj] = j, i
                 deg[i] += 1
                 deg[j] += 1
