@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DivergenceError, ParameterError, check_int, check_positive
+from ..errors import DivergenceError, ParameterError, check_int, check_nonnegative, check_positive
 from ..model.communication import SCHEME_PYTHON, Scheme
 from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
 from ..model.graphs import Graph
@@ -441,14 +441,6 @@ class Simulation:
             estimates = "eager"  # a Python gradient reads the materialised (N, N, n) estimates
         return estimates
 
-    @staticmethod
-    def _deadzone(opt: RunOptions) -> float:
-        """``opt.estimate_deadzone`` checked: finite and ``>= 0`` (ParameterError otherwise)."""
-        dz = opt.estimate_deadzone
-        if isinstance(dz, bool) or not isinstance(dz, (int, float)) or not (math.isfinite(dz) and dz >= 0):
-            raise ParameterError("estimate_deadzone", "a finite number >= 0 (strategy units)", dz)
-        return float(dz)
-
     def _params(self, opt: RunOptions) -> Params:
         re = check_int("record_every", opt.record_every, 1)
         if opt.estimate_frames is not None:
@@ -467,7 +459,8 @@ class Simulation:
                       bound=self.divergence_bound, n_steps=self.n_steps, record_every=int(min(re, self.n_steps + 1)),
                       est_every=est_every, explicit=opt.kink == "explicit",
                       lazy=self.store_kind == "lazy", incremental_min=INCREMENTAL_MIN_AGENTS,
-                      every_step=bool(self.scheme.every_step), deadzone2=self._deadzone(opt) ** 2)
+                      every_step=bool(self.scheme.every_step),
+                      deadzone2=check_nonnegative("estimate_deadzone", opt.estimate_deadzone) ** 2)
 
     def _alloc_records(self, opt: RunOptions) -> None:
         N, n, par = self.n_agents, self.dim, self._par
