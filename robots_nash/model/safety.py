@@ -708,6 +708,32 @@ def _box_rows(m, n, G, c, ulim):
     return m
 
 
+@njit_inline
+def _piece2(G, c, ms, y, w, mark, H, g, same):
+    """:func:`_least_violating`'s gradient and Hessian of the current piece for n = 2 (``H``, ``g`` hold the
+    identity and ``y - y0`` on entry): each violated row adds ``-w s g_k`` and ``w g_k g_k^T``; a met row
+    adds exact zeros (``s+ = 0``), so the sums are those of the branching loop, bit for bit. Returns
+    ``same`` and-ed with "no row changed side" (``mark[k]``: 1 if row k is violated)."""
+    y0_, y1_ = y[0], y[1]
+    g0, g1, h00, h01, h10, h11 = g[0], g[1], H[0, 0], H[0, 1], H[1, 0], H[1, 1]
+    for k in range(ms):
+        a0, a1 = G[k, 0], G[k, 1]
+        s = c[k] - a0 * y0_ - a1 * y1_
+        on = s > 0.0
+        same = same and (mark[k] == on)
+        mark[k] = on
+        sp = s if on else 0.0
+        wo = w if on else 0.0
+        g0 -= w * sp * a0
+        g1 -= w * sp * a1
+        h00 += wo * a0 * a0
+        h01 += wo * a0 * a1
+        h10 += wo * a1 * a0
+        h11 += wo * a1 * a1
+    g[0], g[1], H[0, 0], H[0, 1], H[1, 0], H[1, 1] = g0, g1, h00, h01, h10, h11
+    return same
+
+
 @njit
 def _least_violating(G, c, n, ms, y, y0, start, ws, lim, soft):
     """The fallback ``min ||u - y0||^2 + w sum_{k < ms} (c_k - G_k . u)_+^2`` over the box
@@ -730,17 +756,20 @@ def _least_violating(G, c, n, ms, y, y0, start, ws, lim, soft):
             for b in range(n):
                 H[a, b] = 1.0 if a == b else 0.0
         same = it > 0
-        for k in range(ms):
-            s = _slack(G, c, k, n, 0, 0.0, y)
-            on = 1 if s > 0.0 else 0
-            if it > 0 and on != mark[k]:
-                same = False
-            mark[k] = on
-            if on:
-                for a in range(n):
-                    g[a] -= w * s * G[k, a]
-                    for b in range(n):
-                        H[a, b] += w * G[k, a] * G[k, b]
+        if n == 2:  # planar: the same sums in registers, without a branch per row
+            same = _piece2(G, c, ms, y, w, mark, H, g, same)
+        else:
+            for k in range(ms):
+                s = _slack(G, c, k, n, 0, 0.0, y)
+                on = 1 if s > 0.0 else 0
+                if it > 0 and on != mark[k]:
+                    same = False
+                mark[k] = on
+                if on:
+                    for a in range(n):
+                        g[a] -= w * s * G[k, a]
+                        for b in range(n):
+                            H[a, b] += w * G[k, a] * G[k, b]
         held, nfree = 0, 0
         for a in range(n):  # held by the box: at a bound with the gradient pushing outwards
             if (y[a] <= -lim and g[a] > 0.0) or (y[a] >= lim and g[a] < 0.0):
