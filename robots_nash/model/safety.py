@@ -85,8 +85,8 @@ __all__ = ["FEASIBLE", "FALLBACK", "INFEASIBLE", "SPLITS", "STAT_FIELDS", "Safet
 FEASIBLE, INFEASIBLE, FALLBACK = 0, 1, 2
 #: The entries of ``SafetyForm.stats``.
 STAT_FIELDS = ("interventions", "steps_with_interventions", "infeasible_steps", "infeasible_robot_steps",
-               "max_correction", "min_sensed_distance", "steps", "qp_iterations")
-_INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS = range(8)
+               "max_correction", "min_sensed_distance", "steps", "qp_iterations", "warm_starts")
+_INTERV, _STEPS_I, _INF_STEPS, _INF_ROBOTS, _MAXCORR, _MINDIST, _STEPS, _ITERS, _WARM = range(9)
 #: How a pair's condition is shared between its two robots (see the module docstring).
 SPLITS = ("half", "own", "blend")
 #: Below this many robots the neighbour scan tests every pair (the cell list would not pay).
@@ -221,8 +221,10 @@ class SafetyForm(NamedTuple):
     cell's robots start in ``order``). warm : (N, n): each robot's last fallback solution (the
     fallback's start at its next infeasible step); cert : (N, 4) int64: each robot's last infeasibility
     certificate (how many rows, then their identities: the neighbour for a pair row, ``-1 - k`` for
-    the k-th wall or box row); qcert : (1,) int64: how many rows :func:`project_polytope`'s last
-    INFEASIBLE left in ``act`` (the violated row last). pg (N (C + 4 n), n), pc and pn (N (C + 4 n),), deg (N,)
+    the k-th wall or box row); wact : (N, 3) int64: each robot's last active set when its QP was feasible
+    (how many rows, 0 to 2, then their identities as in ``cert``; :func:`_warm_solution`); qcert : (2,)
+    int64: how many rows :func:`project_polytope`'s last INFEASIBLE left in ``act`` (the violated row
+    last), and how many were active at its last FEASIBLE. pg (N (C + 4 n), n), pc and pn (N (C + 4 n),), deg (N,)
     int64: the pair rows of one step (:func:`_pair_rows`; robot i's ``deg[i]`` rows at
     ``i (C + 4 n)``, ``C = pair_capacity(N)``, followed by room for its wall and box rows).
     """
@@ -261,6 +263,7 @@ class SafetyForm(NamedTuple):
     start: np.ndarray
     warm: np.ndarray
     cert: np.ndarray
+    wact: np.ndarray
     qcert: np.ndarray
     pg: np.ndarray
     pc: np.ndarray
@@ -289,7 +292,7 @@ def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, in
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(N if on else 1, dtype=np.int64),
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(_cells(N) + 2 if on else 1, dtype=np.int64),
                       np.full((N, n) if on else (1, 1), np.nan), np.zeros((N if on else 1, 4), dtype=np.int64),
-                      np.zeros(1, dtype=np.int64), np.zeros((NC, n)), np.zeros(NC), np.zeros(NC, dtype=np.int64),
+                      np.zeros((N if on else 1, 3), dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros((NC, n)), np.zeros(NC), np.zeros(NC, dtype=np.int64),
                       np.zeros(N if on else 1, dtype=np.int64))
 
 
@@ -368,7 +371,8 @@ def project_polytope(G, c, m, n, ms, soft, y, ws, tol):
         ``(act, lam, gram, r, z, wv, stats, qcert)`` of a :class:`SafetyForm` (:func:`_parts`): scratch
         (active rows, their multipliers, the factor, three vectors), the statistics (the iteration
         count) and where an INFEASIBLE leaves its certificate's size (``act[:qcert[0]]``: the active
-        rows, then the violated row they imply infeasible).
+        rows, then the violated row they imply infeasible) and a FEASIBLE its active set's
+        (``act[:qcert[1]]``).
     tol : float
         Rows violated by at most this count as met.
 
@@ -396,6 +400,7 @@ def project_polytope(G, c, m, n, ms, soft, y, ws, tol):
                     p, worst = k, s
         if p < 0:
             stats[_ITERS] += it
+            qcert[1] = q
             return FEASIBLE
         lp = 0.0
         gp2 = _dot(G, p, p, n, ms, soft)
@@ -836,6 +841,61 @@ def _certified(i, G, c, m, pairs, nbr, cert, tol):
 
 
 @njit_inline
+def _remember(i, act, q, pairs, nbr, out):
+    """``out[i] = (q, identities of rows act[:q])`` (a neighbour for a pair row, ``-1 - k`` for the k-th
+    wall or box row: rows keep their identity from step to step, not their index)."""
+    out[i, 0] = q
+    for k in range(q):
+        r = act[k]
+        out[i, 1 + k] = nbr[r] if r < pairs else -1 - (r - pairs)
+
+
+@njit_inline
+def _warm_solution(i, G, c, m, pairs, nbr, wact, y, tol):
+    """Try robot i's last active set (``wact[i]``, planar): True, with the projection in ``y``, if it is
+    this step's too; False (``y`` untouched) otherwise, and then the dual active-set method decides.
+
+    The candidate meets the one or two rows of the set with equality (one row ``a``: ``y = y0 + (s_a /
+    |g_a|^2) g_a``; two: the 2 x 2 system ``g_a . y = c_a``, ``g_b . y = c_b``). It is accepted when it
+    is a KKT point of ``min ||y - y0||^2`` s.t. every row: its multipliers (``y - y0 = l_a g_a + l_b g_b``)
+    are >= 0 and every row's slack at it is <= ``tol`` (the method's own acceptance). The problem is
+    strictly convex, so a KKT point is its unique minimiser: the same control the method would return,
+    up to rounding. A crowd keeps its active sets for many steps, so most QPs then cost one pass
+    over the rows instead of the method's additions (each a pass, a factor update and a step).
+    """
+    q = wact[i, 0]
+    if q < 1 or G.shape[1] != 2:
+        return False
+    ra = _row_of(wact[i, 1], m, pairs, nbr)
+    if ra < 0:
+        return False
+    a0, a1 = G[ra, 0], G[ra, 1]
+    if q == 1:
+        s = c[ra] - a0 * y[0] - a1 * y[1]
+        if not s > 0.0:
+            return False
+        t = s / (a0 * a0 + a1 * a1)
+        w0, w1 = y[0] + t * a0, y[1] + t * a1
+    else:
+        rb = _row_of(wact[i, 2], m, pairs, nbr)
+        if rb < 0:
+            return False
+        b0, b1 = G[rb, 0], G[rb, 1]
+        det = a0 * b1 - a1 * b0
+        if not abs(det) > 1e-9:
+            return False
+        w0, w1 = (c[ra] * b1 - c[rb] * a1) / det, (a0 * c[rb] - b0 * c[ra]) / det
+        d0, d1 = w0 - y[0], w1 - y[1]
+        if (d0 * b1 - d1 * b0) / det < 0.0 or (a0 * d1 - a1 * d0) / det < 0.0:
+            return False
+    for k in range(m):
+        if c[k] - G[k, 0] * w0 - G[k, 1] * w1 > tol:
+            return False
+    y[0], y[1] = w0, w1
+    return True
+
+
+@njit_inline
 def _row_of(ident, m, pairs, nbr):
     """The row of this step with identity ``ident`` (see ``SafetyForm.cert``), or -1."""
     if ident >= 0:
@@ -874,11 +934,11 @@ def _parts(f):
     """The form's arrays and numbers grouped as the per-robot code takes them: ``rows = (G, c, nbr)``,
     ``grid = (cell, start, order)``, ``walls = (lo, hi)``, ``gains = (k0, k1, kvi, kvj, d2, r2, ulim,
     swerve, soft, walls)`` (floats), ``ws = (act, lam, gram, r, z, wv, stats, qcert)`` and ``mem = (y, y0,
-    warm, cert)``. Taken once per step, outside the loop over robots: every access to a form's array
+    warm, cert, wact)``. Taken once per step, outside the loop over robots: every access to a form's array
     inside that loop costs a reference count (measured: 0.5 us per robot at N = 100)."""
     gains = (f.k0, f.k1, f.kvi, f.kvj, f.d2, f.r2, f.ulim, f.swerve, f.soft, 1.0 if f.walls else 0.0, f.blend)
     return ((f.G, f.c, f.nbr), (f.cell, f.start, f.order), (f.lo, f.hi), gains,
-            (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert))
+            (f.act, f.lam, f.gram, f.r, f.z, f.wv, f.stats, f.qcert), (f.y, f.y0, f.warm, f.cert, f.wact))
 
 
 @njit_inline
@@ -949,7 +1009,7 @@ def _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem):
     (``nbr[:pairs]`` the pair rows' neighbours)."""
     N, n = x.shape
     qcert, act = ws[7], ws[0]
-    y, y0, warm, cert = mem
+    y, y0, warm, cert, wact = mem
     ulim, swerve, soft = gains[6], gains[7], gains[8]
     m = _box_rows(m, n, G, c, ulim)
     scale = 1.0
@@ -980,15 +1040,19 @@ def _solve(i, x, v, u, G, c, nbr, m, pairs, gains, ws, mem):
         y[1] += by
     for a in range(n):
         y0[a] = y[a]
-    certified = _certified(i, G, c, m, pairs, nbr, cert, tol)
-    status = INFEASIBLE if certified else project_polytope(G, c, m, n, 0, 0.0, y, ws, tol)
+    if _certified(i, G, c, m, pairs, nbr, cert, tol):
+        status = INFEASIBLE
+    elif _warm_solution(i, G, c, m, pairs, nbr, wact, y, tol):
+        status = FEASIBLE
+        ws[6][_WARM] += 1
+    else:
+        status = project_polytope(G, c, m, n, 0, 0.0, y, ws, tol)
+        wact[i, 0] = 0
+        if status == FEASIBLE and qcert[1] <= 2 and n == 2:  # remember the active set for the next step
+            _remember(i, act, qcert[1], pairs, nbr, wact)
     out = 1
     if status == INFEASIBLE and qcert[0] > 0:  # remember GI's certificate for the next step
-        q = min(qcert[0], 3)
-        cert[i, 0] = q
-        for k in range(q):
-            r = act[k]
-            cert[i, 1 + k] = nbr[r] if r < pairs else -1 - (r - pairs)
+        _remember(i, act, min(qcert[0], 3), pairs, nbr, cert)
     qcert[0] = 0
     if status != FEASIBLE:  # the barrier rows get slacks (columns n + k), the box stays hard
         out = 2
