@@ -120,6 +120,62 @@ def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit, split):
     assert fallbacks > 3
 
 
+@pytest.mark.parametrize("limit, split", [(None, "half"), (3.0, "half"), (None, "blend")])
+def test_warm_started_active_set_gives_scipys_solution_along_a_trajectory(limit, split):
+    """Each robot first tries its last active set in closed form (accepted only as a KKT point). Along a
+    slowly moving crowd most QPs are settled that way, some tries are refused (the active set changed);
+    every result is scipy's solution of the rows written out here, to 1e-6."""
+    rng = np.random.default_rng(5)
+    f = SafetyFilter(min_distance=0.35, k0=2.0, k1=3.0, sensing_radius=1.0, arena_lo=(-0.7, -0.7),
+                     arena_hi=(0.7, 0.7), ctrl_limit=limit, swerve=0.0, split=split, blend_speed=0.5)
+    form = f.compiled_form(6, 2, 1)
+    x0, v0, u0 = random_state(rng, spread=0.45)
+    dx, dv, du = (rng.normal(scale=s, size=(6, 2)) for s in (0.01, 0.03, 0.1))
+    tried = accepted = checked = 0
+    for k in range(60):
+        x, v, ub = x0 + k * dx, v0 + k * dv, u0 + k * du
+        for i in range(6):
+            u = ub.copy()
+            had, warm = form.wact[i, 0] > 0, form.stats[STAT_FIELDS.index("warm_starts")]
+            status = filter_robot(i, x, v, u, form)
+            took = form.stats[STAT_FIELDS.index("warm_starts")] - warm
+            tried += had and status == 1
+            accepted += took
+            G, c = rows_of(i, x, v, f)
+            ref = scipy_qp(ub[i], G, c, limit)
+            if status == 2:
+                continue
+            assert ref is not None
+            np.testing.assert_allclose(u[i], ref, atol=1e-6)
+            checked += status == 1
+    assert checked > 60 and accepted > 0.5 * checked and tried - accepted >= 3
+
+
+def test_a_wrong_warm_active_set_is_refused():
+    """A remembered active set that is not this step's (here: planted by hand) is refused and the dual
+    active-set method gives the same control as a fresh filter, to rounding."""
+    x = np.array([[0.0, 0.0], [0.4, 0.0], [0.0, 0.45], [-0.6, -0.6]])
+    v = np.array([[0.5, 0.5], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    u0 = np.array([[2.0, 2.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    f = SafetyFilter(min_distance=0.35, swerve=0.0)
+    fresh = f.compiled_form(4, 2, 1)
+    u_ref = u0.copy()
+    assert filter_robot(0, x, v, u_ref, fresh) == 1
+    G, c = rows_of(0, x, v, f)
+    np.testing.assert_allclose(u_ref[0], scipy_qp(u0[0], G, c, None), atol=1e-6)
+    warm = STAT_FIELDS.index("warm_starts")
+    for planted in ([1, 3, 0], [2, 3, 2], [2, 1, 3], [1, 3, 0]):  # robot 3's row is not binding
+        form = f.compiled_form(4, 2, 1)
+        form.wact[0] = planted
+        u = u0.copy()
+        assert filter_robot(0, x, v, u, form) == 1 and form.stats[warm] == 0
+        np.testing.assert_allclose(u[0], u_ref[0], rtol=0, atol=1e-12)
+    form.wact[0] = fresh.wact[0]  # the right one is taken
+    u = u0.copy()
+    assert fresh.wact[0, 0] > 0 and filter_robot(0, x, v, u, form) == 1 and form.stats[warm] == 1
+    np.testing.assert_allclose(u[0], u_ref[0], rtol=0, atol=1e-12)
+
+
 def test_own_split_qp_is_feasible_while_the_constraints_hold_and_equals_scipys_solution():
     # "own": braking, u_i = -k1 v_i, meets every row of robot i when every sensed pair has h >= 0 and the
     # robot is inside the walls, so the QP is never infeasible there (under "half" a caged robot is)
@@ -420,7 +476,7 @@ def test_pair_list_gives_the_per_robot_scans_rows_bit_for_bit(split, limit):
     for N, spread in ((40, 4.0), (PAIR_CAP + 20, 0.8)):  # the second: every robot senses all the others
         form = f.compiled_form(N, 2, 1)
         ref = form._replace(pc=np.zeros(1), pn=np.zeros(1, dtype=np.int64), pg=np.zeros((1, 2)))
-        ref = ref._replace(**{k: getattr(ref, k).copy() for k in ("stats", "warm", "cert", "acted", "u_nom")})
+        ref = ref._replace(**{k: getattr(ref, k).copy() for k in ("stats", "warm", "cert", "wact", "acted", "u_nom")})
         assert form.pc.size > 1 and ref.pc.size == 1
         for _ in range(8):
             x = rng.uniform(-spread, spread, size=(N, 2))

@@ -46,7 +46,10 @@ walls ``lo_a <= p_{i,a} <= hi_a`` get the same condition on ``h = hi_a - p_{i,a}
 
 exactly, with a dual active-set method (Goldfarb & Idnani 1983 with an identity Hessian:
 :func:`project_polytope`), compiled. When ``u_nom_i`` meets every row it is returned unchanged
-(bit for bit), so robots far apart run exactly as without the filter.
+(bit for bit), so robots far apart run exactly as without the filter. Planar robots first try
+their last step's active set (one or two rows, remembered by identity) in closed form and keep it
+when it is a KKT point (:func:`_warm_solution`; the problem is strictly convex, so that is the
+same minimiser up to rounding): in a crowd most QPs then cost one pass over the rows.
 
 **Infeasible QP** (e.g. a robot squeezed between two neighbours and a wall, or a ctrl_limit too
 small to brake): the ctrl_limit box stays hard (the actuators saturate anyway) and every barrier

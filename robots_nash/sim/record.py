@@ -125,7 +125,8 @@ class SafetyLog:
         ``interventions`` (robot-steps), ``steps_with_interventions``, ``infeasible_steps`` (steps at
         which some robot's QP was infeasible and the fallback acted), ``infeasible_robot_steps``,
         ``max_correction``, ``min_sensed_distance`` (strategy units, pairs within the sensing
-        radius), ``steps`` (filtered steps).
+        radius), ``steps`` (filtered steps), ``qp_iterations`` (the QP solvers' iterations) and
+        ``warm_starts`` (QPs settled by the robot's last active set).
     min_distance : float
         ``D`` (strategy units).
     """
