@@ -295,7 +295,8 @@ def _form(on: bool, gains: tuple, walls: bool, lo, hi, shape: tuple[int, int, in
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(N if on else 1, dtype=np.int64),
                       np.zeros(N if on else 1, dtype=np.int64), np.zeros(_cells(N) + 2 if on else 1, dtype=np.int64),
                       np.full((N, n) if on else (1, 1), np.nan), np.zeros((N if on else 1, 4), dtype=np.int64),
-                      np.zeros((N if on else 1, 3), dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros((NC, n)), np.zeros(NC), np.zeros(NC, dtype=np.int64),
+                      np.zeros((N if on else 1, 3), dtype=np.int64), np.zeros(2, dtype=np.int64),
+                      np.zeros((NC, n)), np.zeros(NC), np.zeros(NC, dtype=np.int64),
                       np.zeros(N if on else 1, dtype=np.int64))
 
 
