@@ -512,8 +512,20 @@ def _sqdist(x, i, j, xi0, xi1, planar):
 
 
 @njit_inline
+def _pair_terms2(e0, e1, vi0, vi1, vj0, vj1):
+    """``(p . v_i, p . v_j, ||v_i - v_j||^2)`` for a planar pair, ``p = (e0, e1) = x_i - x_j``."""
+    w0, w1 = vi0 - vj0, vi1 - vj1
+    return e0 * vi0 + e1 * vi1, e0 * vj0 + e1 * vj1, w0 * w0 + w1 * w1
+
+
+@njit_inline
 def _pair_geometry(x, v, i, j):
-    """``(||p||^2, p . v_i, p . v_j, ||v_i - v_j||^2)`` with ``p = x_i - x_j`` (one robot pair)."""
+    """``(||p||^2, p . v_i, p . v_j, ||v_i - v_j||^2)`` with ``p = x_i - x_j`` (one robot pair; planar:
+    :func:`_pair_terms2`, the same sums unrolled, since 0 + a + b is a + b exactly)."""
+    if x.shape[1] == 2:
+        e0, e1 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1]
+        pvi, pvj, vv = _pair_terms2(e0, e1, v[i, 0], v[i, 1], v[j, 0], v[j, 1])
+        return e0 * e0 + e1 * e1, pvi, pvj, vv
     d2 = pvi = pvj = vv = 0.0
     for a in range(x.shape[1]):
         pa, va = x[i, a] - x[j, a], v[i, a] - v[j, a]
@@ -642,7 +654,7 @@ def _pair_rows(x, v, ny, prs, grid, gains, stats):
         i = order[t]
         ci = cell[i]
         cx, cy = ci // ny, ci % ny
-        xi0, xi1 = x[i, 0], x[i, 1]
+        xi0, xi1, vi0, vi1 = x[i, 0], x[i, 1], v[i, 0], v[i, 1]
         for blk in range(5):  # the rest of i's cell, then the 4 later cells of its 3 x 3
             if blk == 0:
                 s0, s1 = t + 1, start[ci + 1]
@@ -665,7 +677,7 @@ def _pair_rows(x, v, ny, prs, grid, gains, stats):
                 if deg[i] >= C or deg[j] >= C:
                     stats[_MINDIST] = mind
                     return False
-                d2, pvi, pvj, vv = _pair_geometry(x, v, i, j)  # as _rows computes them, for robot i
+                pvi, pvj, vv = _pair_terms2(e0, e1, vi0, vi1, v[j, 0], v[j, 1])  # as _rows gets them, for robot i
                 dist = math.sqrt(d2)
                 mind = min(mind, dist)
                 inv = 1.0 / dist
