@@ -330,6 +330,12 @@ def _slack(G, c, k, n, ms, soft, y):
 
 
 @njit_inline
+def _slack2(G, c, k, y0, y1):
+    """:func:`_slack` of a planar row without slack column at ``y = (y0, y1)``: the same operations."""
+    return c[k] - G[k, 0] * y0 - G[k, 1] * y1
+
+
+@njit_inline
 def _dot(G, j, k, n, ms, soft):
     """``row_j . row_k`` (with the implicit slack columns)."""
     g = 0.0
@@ -739,7 +745,7 @@ def _piece2(G, c, ms, y, w, mark, H, g, same):
     g0, g1, h00, h01, h10, h11 = g[0], g[1], H[0, 0], H[0, 1], H[1, 0], H[1, 1]
     for k in range(ms):
         a0, a1 = G[k, 0], G[k, 1]
-        s = c[k] - a0 * y0_ - a1 * y1_
+        s = _slack2(G, c, k, y0_, y1_)
         on = s > 0.0
         same = same and (mark[k] == on)
         mark[k] = on
@@ -887,7 +893,7 @@ def _warm_solution(i, G, c, m, pairs, nbr, wact, y, tol):
         return False
     a0, a1 = G[ra, 0], G[ra, 1]
     if q == 1:
-        s = c[ra] - a0 * y[0] - a1 * y[1]
+        s = _slack2(G, c, ra, y[0], y[1])
         if not s > 0.0:
             return False
         t = s / (a0 * a0 + a1 * a1)
@@ -905,7 +911,7 @@ def _warm_solution(i, G, c, m, pairs, nbr, wact, y, tol):
         if (d0 * b1 - d1 * b0) / det < 0.0 or (a0 * d1 - a1 * d0) / det < 0.0:
             return False
     for k in range(m):
-        if c[k] - G[k, 0] * w0 - G[k, 1] * w1 > tol:
+        if _slack2(G, c, k, w0, w1) > tol:
             return False
     y[0], y[1] = w0, w1
     return True
