@@ -12,6 +12,7 @@ import pytest
 
 from robots_nash.app.config import load_setup
 from robots_nash.app.outputs import RUN_FILES
+from robots_nash.app.rundir import MANIFEST
 from robots_nash.errors import DivergenceError
 
 ROOT = Path(__file__).parent.parent
@@ -36,7 +37,7 @@ def test_run_writes_every_output(tmp_path):
     res = cli("run", PAPER, "--out", out, "--no-video", *FAST)
     assert res.returncode == 0, res.stderr
     assert "final error" in res.stdout and "broadcasts per agent" in res.stdout
-    assert {p.name for p in out.iterdir()} == set(RUN_FILES)
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == set(RUN_FILES)
     summary = json.loads((out / "summary.json").read_text())
     assert SUMMARY_FIELDS <= set(summary)
     assert np.shape(summary["nash_equilibrium"]) == (5, 1) and np.shape(summary["final_positions"]) == (5, 1)
@@ -52,7 +53,7 @@ def test_run_writes_every_output(tmp_path):
     csv = (out / "events.csv").read_text().splitlines()
     assert csv[0] == "agent,time_s" and len(csv) - 1 == sum(summary["broadcasts"])
     assert "| Event times |" in (out / "table.md").read_text()
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temp files left
+    assert not [p for p in out.iterdir() if p.name.startswith(".") and p.name != MANIFEST]  # no temp files left
 
     # same scenario + seed => same summary except the wall time
     again = tmp_path / "again"
@@ -162,7 +163,7 @@ def test_period_half_a_second_diverges(tmp_path):
     assert "diverged" in res.stderr and "tau" in res.stderr and "period_s" in res.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["diverged"] is True and summary["final_time_s"] < 15.0
-    assert {p.name for p in out.iterdir()} == set(RUN_FILES)
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == set(RUN_FILES)
 
 
 @pytest.mark.skipif(importlib.util.find_spec("robots_nash.render.video") is not None,
@@ -300,7 +301,7 @@ def test_mujoco_plant_run_without_gl_context_writes_everything_but_the_video(tmp
     assert "warning: video skipped: no OpenGL context" in r.stderr
     assert f"MUJOCO_GL={state}" in r.stderr
     assert "plant mujoco" in r.stdout and "video skipped: no OpenGL context" in r.stdout
-    assert {p.name for p in out.iterdir()} == set(RUN_FILES)  # no video, no temporary file
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == set(RUN_FILES)  # no video, no temporary file
     assert json.loads((out / "summary.json").read_text())["final_time_s"] == pytest.approx(0.5)
 
 
@@ -311,7 +312,7 @@ def test_require_video_without_gl_context_exits_4_and_keeps_outputs(tmp_path):
     assert r.returncode == 4, r.stderr
     assert "error: --require-video: the video could not be written: no OpenGL context" in r.stderr
     assert "MUJOCO_GL=osmesa" in r.stderr and "Traceback" not in r.stderr
-    assert {p.name for p in out.iterdir()} == set(RUN_FILES)
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == set(RUN_FILES)
 
 
 @pytest.mark.parametrize("extra", [[], ["--no-video"]])
@@ -332,4 +333,4 @@ def test_ideal_plant_with_mujoco_gl_that_breaks_import_skips_only_the_video(tmp_
                 "--set", "simulation.plant=ideal")
     assert r.returncode == 0, r.stderr
     assert "warning: video skipped:" in r.stderr and "MUJOCO_GL='bogus'" in r.stderr
-    assert {p.name for p in (tmp_path / "out").iterdir()} == set(RUN_FILES)
+    assert {p.name for p in (tmp_path / "out").iterdir() if p.name != MANIFEST} == set(RUN_FILES)

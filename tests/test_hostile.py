@@ -19,6 +19,7 @@ import pytest
 import tomli_w
 
 from robots_nash.app.config import ScenarioError, load_setup
+from robots_nash.app.rundir import MANIFEST
 from robots_nash.errors import RobotsNashError
 
 ROOT = Path(__file__).parent.parent
@@ -242,7 +243,8 @@ def older_run_with_video(tmp_path_factory) -> Path:
     assert res.returncode == 0, res.stderr
     if not (out / "video.mp4").exists():
         pytest.skip(f"no video can be made here: {res.stdout}")
-    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4", "video.gif", "final.png", "poster.png"}
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.mp4", "video.gif", "final.png",
+                                                                               "poster.png"}
     return out
 
 
@@ -314,8 +316,8 @@ def test_the_video_is_written_beside_the_data_and_moved_with_them(tmp_path, fake
     fake = fake_video("ok")
     assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
     (staged,) = fake.paths
-    assert staged.name == "video.mp4" and staged.parent.parent == out and staged.parent.name.startswith(".")
-    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4"}  # staging directory gone
+    assert staged.name == "video.mp4" and staged.parents[2] == out and staged.parents[1].name.startswith(".")
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.mp4"}  # staging directory gone
     assert (out / "video.mp4").read_bytes() == b"half a video"
     assert f"video: {out / 'video.mp4'}" in capsys.readouterr().out
 
@@ -337,19 +339,22 @@ def test_an_interrupt_in_the_video_stage_keeps_the_older_run(tmp_path, fake_vide
 
 
 def test_a_rerun_never_leaves_an_earlier_video_beside_its_files(tmp_path, fake_video, capsys):
+    """The program's own earlier video goes with a rerun that writes none; a user's file of that kind stays."""
     from robots_nash.app.cli import main
     out = tmp_path / "out"
     fake_video("ok")
     assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
-    (out / "video.gif").write_bytes(b"an even older gif")
+    (out / "video.gif").write_bytes(b"the user's own gif")
     assert main(["run", str(PAPER), "--out", str(out), "--no-video", *SHORT_IDEAL]) == 0
-    assert {p.name for p in out.iterdir()} == RUN_NAMES  # video.mp4 and video.gif of the earlier runs are gone
-    assert "removed the earlier run's video.mp4, video.gif" in capsys.readouterr().out
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.gif"}
+    assert (out / "video.gif").read_bytes() == b"the user's own gif"
+    assert "removed the earlier run's video.mp4 (written by robots_nash" in capsys.readouterr().out
     # a video that cannot be made: the data are committed (exit 4 with --require-video), no old video kept
-    (out / "video.mp4").write_bytes(b"an older run's video")
+    assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
+    assert (out / "video.mp4").exists()
     fake_video("fail")
     assert main(["run", str(PAPER), "--out", str(out), "--require-video", *SHORT_IDEAL]) == 4
-    assert {p.name for p in out.iterdir()} == RUN_NAMES
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.gif"}
 
 
 # ---- item 3: what can be checked before the simulation is checked before it ------------------------
@@ -380,7 +385,7 @@ def test_a_3d_game_with_the_default_video_says_so_up_front_and_runs_without_one(
     warning = f"warning: {scen}: video skipped: a video needs 1- or 2-dimensional strategies"
     assert res.stderr.count(warning) == 1 and res.stderr.count("video skipped") == 1, res.stderr
     assert "video skipped: a video needs" in res.stdout
-    assert {p.name for p in (tmp_path / "out").iterdir()} == RUN_NAMES
+    assert {p.name for p in (tmp_path / "out").iterdir() if p.name != MANIFEST} == RUN_NAMES
 
 
 def far_targets(doc):
@@ -633,6 +638,7 @@ def test_the_solver_gives_up_on_a_stalled_certificate_early():
 PEAK_RSS = """
 import sys
 from robots_nash.app import cli
+from robots_nash.app.rundir import MANIFEST
 def status(key):
     return next(int(line.split()[1]) * 1024 for line in open("/proc/self/status") if line.startswith(key))
 scen, out, steps = sys.argv[1], sys.argv[2], int(sys.argv[3])

@@ -7,6 +7,7 @@ import pytest
 
 from robots_nash.app import plots, tables
 from robots_nash.app.outputs import events_csv, json_safe, output_batch
+from robots_nash.app.rundir import MANIFEST
 from robots_nash.sim.record import EventLog, RunRecord
 
 
@@ -85,7 +86,7 @@ def test_save_figure_is_a_png_and_atomic(tmp_path):
     with output_batch(tmp_path) as batch:
         path = batch.save_figure("e.png", plots.error(record(*EVENTS)))
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert [p.name for p in tmp_path.iterdir()] == ["e.png"]
+    assert [p.name for p in tmp_path.iterdir() if p.name != MANIFEST] == ["e.png"]
 
 
 def test_summary_json_is_strict(tmp_path):

@@ -19,6 +19,7 @@ from robots_nash.app import cli as cli_module
 from robots_nash.app import outputs, plots
 from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.outputs import RUN_FILES, ZIP_EPOCH
+from robots_nash.app.rundir import MANIFEST
 
 ROOT = Path(__file__).parent.parent
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"
@@ -147,7 +148,7 @@ def test_period_above_the_stability_limit_diverges_and_exits_3(tmp_path):
     assert len(err) == 1 and "the run diverged at t = " in err[0]
     assert "Delta = communication.period_s = 0.2 s is likely above the stability limit" in err[0]
     assert "bound tau, eq. tau, is undefined" in err[0] and "try a smaller communication.period_s" in err[0]
-    assert {p.name for p in out.iterdir()} == set(RUN_FILES)  # everything, no temp files
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == set(RUN_FILES)  # everything, no temp files
     summary = json.loads((out / "summary.json").read_text())
     assert summary["diverged"] is True and "diverged" in summary["message"]
     assert 0 < summary["final_time_s"] < 60
@@ -190,7 +191,7 @@ def test_interrupt_while_writing_leaves_the_directory_as_it_was(tmp_path, monkey
     args = ["run", str(PAPER), "--no-video", "--out", str(out), *FAST]
     assert cli_module.main(args) == 0
     before = listing(out)
-    assert set(map(str, before)) == set(RUN_FILES)
+    assert set(map(str, before)) == {*RUN_FILES, MANIFEST}
 
     calls = []
     real = plots.RUN_FIGURES["error"]
@@ -208,7 +209,7 @@ def test_interrupt_while_writing_leaves_the_directory_as_it_was(tmp_path, monkey
     assert not (tmp_path / "fresh").exists()  # directories it created are removed again
     monkeypatch.setitem(plots.RUN_FIGURES, "error", real)
     assert cli_module.main(args + new) == 0
-    assert listing(out) != before and set(map(str, listing(out))) == set(RUN_FILES)
+    assert listing(out) != before and set(map(str, listing(out))) == {*RUN_FILES, MANIFEST}
 
 
 @pytest.fixture
@@ -225,9 +226,10 @@ def test_signal_during_the_final_moves_is_held_until_all_are_done(tmp_path, monk
     state = {"n": 0}
 
     def replace(src, dst):
-        if state["n"] == 0:
-            os.kill(os.getpid(), signal.SIGINT)  # blocked: delivered after the last move
-        state["n"] += 1
+        if Path(dst).parent == tmp_path / "b":  # a move into place (not a rename inside the staging directory)
+            if state["n"] == 0:
+                os.kill(os.getpid(), signal.SIGINT)  # blocked: delivered after the last move
+            state["n"] += 1
         real_replace(src, dst)
 
     monkeypatch.setattr(outputs.os, "replace", replace)
@@ -235,8 +237,8 @@ def test_signal_during_the_final_moves_is_held_until_all_are_done(tmp_path, monk
         with outputs.output_batch(tmp_path / "b") as batch:
             for name in ("a.txt", "b.txt", "c.txt"):
                 batch.write_text(name, name)
-    assert state["n"] == 3
-    assert {p.name: p.read_text() for p in (tmp_path / "b").iterdir()} == {
+    assert state["n"] == 4  # the three files, then the manifest
+    assert {p.name: p.read_text() for p in (tmp_path / "b").iterdir() if p.name != MANIFEST} == {
         "a.txt": "a.txt", "b.txt": "b.txt", "c.txt": "c.txt"}
 
 
@@ -293,7 +295,7 @@ def test_a_writer_failing_midway_keeps_the_previous_file(tmp_path, monkeypatch, 
     with pytest.raises(OSError, match="No space left"):
         write()
     assert path.read_bytes() == old
-    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # the temp file is gone
+    assert [p.name for p in tmp_path.iterdir() if p.name != MANIFEST] == [path.name]  # the temp file is gone
 
 
 def test_a_batch_failing_midway_changes_nothing(tmp_path):
@@ -305,7 +307,7 @@ def test_a_batch_failing_midway_changes_nothing(tmp_path):
         with outputs.output_batch(d) as batch:
             batch.write_text("a.txt", "new a")
             raise RuntimeError("the figure failed")
-    assert {p.name: p.read_text() for p in d.iterdir()} == {"a.txt": "old a", "b.txt": "old b"}
+    assert {p.name: p.read_text() for p in d.iterdir() if p.name != MANIFEST} == {"a.txt": "old a", "b.txt": "old b"}
 
 
 # ---- determinism ----------------------------------------------------------------------------------

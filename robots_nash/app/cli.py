@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import json
 import os
 import signal
@@ -58,7 +59,8 @@ from .config import PAPER_CONSTANTS, ScenarioError, Setup, build_setup, load_sce
 from .config.loading import tag_overrides
 
 __all__ = ["BENCH_SIZES", "EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO",
-           "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "build_parser", "cmd_bench", "cmd_check",
+           "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "STOP_SIGNALS", "build_parser", "cmd_bench",
+           "cmd_check",
            "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "cmd_watch", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
@@ -273,6 +275,16 @@ def _write_video(write_video, unavailable, setup: Setup, record, batch, scene) -
 
 
 # ---- commands ------------------------------------------------------------------------------
+def _run_names(setup: Setup, want_video: bool) -> list[str]:
+    """Every name ``run`` may write for ``setup`` (checked against the user's files up front)."""
+    from .outputs import OPTIONAL_FILES, RUN_FILES, STILL_FILES
+
+    names = [*RUN_FILES, *(OPTIONAL_FILES if setup.topology is not None else ())]
+    if want_video:
+        names += ["video.mp4", *(["video.gif"] if setup.scenario.output.gif else []), *STILL_FILES]
+    return names
+
+
 def cmd_run(args) -> int:
     if args.no_video and args.require_video:
         raise InputError("--no-video and --require-video: expected at most one of them, got both")
@@ -284,6 +296,8 @@ def cmd_run(args) -> int:
         write_video, unavailable, skip_reason = _video_module()
         if write_video is None and args.require_video:
             raise InputError(f"--require-video: expected a working video writer, got: {skip_reason}")
+    from .rundir import check_targets
+    check_targets(out, _run_names(setup, want_video), overwrite=args.overwrite)
     plant = setup.make_plant()  # MuJoCo model errors surface here, before anything is written
     theory = setup.theory().to_dict()
     paper = setup.theory(PAPER_CONSTANTS).to_dict() if setup.is_paper_game else None
@@ -296,7 +310,7 @@ def cmd_run(args) -> int:
         record = exc.record
     wall = time.perf_counter() - t0
 
-    from .outputs import OPTIONAL_FILES, STILL_FILES, VIDEO_FILES, output_batch, run_summary, write_run_files
+    from .outputs import output_batch, run_summary, write_run_files
     engine = list(dict.fromkeys(getattr(plant, "warnings", ())))  # MuJoCo's warnings (no MUJOCO_LOG.TXT)
     for text in engine:
         print(f"warning: {setup.source}: MuJoCo: {text}", file=sys.stderr)
@@ -304,15 +318,16 @@ def cmd_run(args) -> int:
                           theory_paper_constants=paper, plant_warnings=engine)
     for text in summary.get("warnings", []):
         print(f"warning: {setup.source}: {text}", file=sys.stderr)
-    _print_run(setup, summary, out)  # the results now, before the (long) video export
     videos: list[Path] = []
-    # one transaction: the data files, the video and its stills are committed together, or nothing is
-    with output_batch(out, remove=VIDEO_FILES + STILL_FILES + OPTIONAL_FILES) as batch:
+    # one transaction: the data files, the video and its stills are committed together, or nothing is;
+    # the summary is printed only once they are (stdout is not the data: a closed pipe loses nothing)
+    with output_batch(out, command="run", overwrite=args.overwrite) as batch:
         write_run_files(batch, setup, record, summary)
         if write_video is not None and record.diverged:
             skip_reason = "the run diverged"
         elif write_video is not None:
             videos, skip_reason = _write_video(write_video, unavailable, setup, record, batch, scene)
+    _print_run(setup, summary, out)
     _print_videos(videos, skip_reason, batch.removed)
     if record.diverged:
         said = f" (MuJoCo: {engine[0]})" if engine else ""
@@ -359,7 +374,7 @@ def _print_videos(videos: list[Path], skipped: str, removed: Sequence[str] = ())
     if skipped:
         print(f"  video skipped: {skipped}")
     if removed:
-        print(f"  removed the earlier run's {', '.join(removed)} (not part of this run)")
+        print(f"  removed the earlier run's {', '.join(removed)} (written by robots_nash, not part of this run)")
 
 
 def cmd_check(args) -> int:
@@ -561,6 +576,8 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="long runs: --set simulation.record_every=100 keeps positions and "
                               "velocities\nof every 100th step only (and the last).\n\n" + EPILOG)
     common(q)
+    q.add_argument("--overwrite", action="store_true", help="replace files in DIR that robots_nash did not write "
+                   "(by default such a name in the way is refused before anything runs)")
     q.add_argument("--no-video", action="store_true", help="do not render a video")
     q.add_argument("--require-video", action="store_true", help="fail if the video cannot be made")
     q.set_defaults(func=cmd_run)
@@ -628,27 +645,34 @@ def _watch_keys():
 
 
 class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived; ``signum`` says which (exit code 128 + signum)."""
+    """SIGINT, SIGTERM or SIGHUP arrived; ``signum`` says which (exit code 128 + signum)."""
 
     def __init__(self, signum: int):
         self.signum = signum
         super().__init__(signal.Signals(signum).name)
 
+    def __reduce__(self):
+        return type(self), (self.signum,)
+
+
+#: The signals that stop a command cleanly (SIGHUP: the terminal went away; handled like SIGTERM).
+STOP_SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
+
 
 def _raise_interrupted(signum, frame):
     # ignore further signals so that the clean-up that follows cannot itself be interrupted
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
     raise Interrupted(signum)
 
 
 @contextlib.contextmanager
 def _interrupt_handlers():
-    """SIGINT / SIGTERM raise :class:`Interrupted` (main thread only; handlers restored)."""
+    """SIGINT / SIGTERM / SIGHUP raise :class:`Interrupted` (main thread only; handlers restored)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    old = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
     for sig in old:
         signal.signal(sig, _raise_interrupted)
     try:
@@ -658,20 +682,76 @@ def _interrupt_handlers():
             signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
+class _QuietPipe(io.TextIOBase):
+    """A text stream that survives its reader going away (EPIPE): later writes go nowhere.
+
+    stdout and stderr carry messages, never the data, so ``robots-nash run ... | head -1``
+    still commits every output and exits as the run did.
+    """
+
+    def __init__(self, stream):
+        self._stream, self.closed_by_reader = stream, False
+
+    def _gone(self) -> None:
+        self.closed_by_reader = True
+        with contextlib.suppress(OSError, ValueError):  # the interpreter's last flush must not fail either
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+
+    def write(self, text: str) -> int:
+        if not self.closed_by_reader:
+            try:
+                self._stream.write(text)
+            except BrokenPipeError:
+                self._gone()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.closed_by_reader:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._gone()
+
+    def isatty(self) -> bool:
+        try:
+            return self._stream.isatty()
+        except (OSError, ValueError):  # closed underneath (e.g. read at interpreter exit)
+            return False
+
+    def fileno(self) -> int:
+        return self._stream.fileno()
+
+    @property
+    def encoding(self) -> str:
+        return getattr(self._stream, "encoding", "utf-8")
+
+
+@contextlib.contextmanager
+def _quiet_pipes():
+    """``sys.stdout`` / ``sys.stderr`` as :class:`_QuietPipe` for the block (restored after)."""
+    old = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _QuietPipe(old[0]), _QuietPipe(old[1])
+    try:
+        yield
+    finally:
+        with contextlib.suppress(BrokenPipeError):
+            sys.stdout.flush()
+        sys.stdout, sys.stderr = old
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    from .rundir import ForeignFileError
+
     args = build_parser().parse_args(argv)
-    with _interrupt_handlers():
+    with _interrupt_handlers(), _quiet_pipes():
         try:
             return args.func(args)
-        except (ScenarioError, InputError) as exc:
+        except (ScenarioError, InputError, ForeignFileError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return EXIT_INVALID
         except RobotsNashError as exc:
             print(f"error: {exc}", file=sys.stderr)
-            return EXIT_ERROR
-        except BrokenPipeError:  # e.g. `robots-nash check ... | head`: stop quietly
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return EXIT_ERROR
         except KeyboardInterrupt as exc:
             signum = getattr(exc, "signum", signal.SIGINT)

@@ -3,21 +3,13 @@ then the video and its stills (final.png, poster.png; :func:`write_run_video`).
 
 Crash and interrupt safety
 --------------------------
-Every file is written to a temporary name (``.<name>.<random>.tmp``) in its destination
-directory, flushed to disk, then :func:`os.replace`\\ d over the final name, so a reader
-never sees half a file and an interrupted write leaves the previous file untouched.
-The files of one run go through one :func:`output_batch`: all of them are first written
-under temporary names (a writer that needs the final file name, such as the video
-encoder, writes into a hidden staging directory, :meth:`OutputBatch.reserve`), then moved
-into place together with SIGINT / SIGTERM held back (``summary.json`` last); files of an
-earlier run that this run does not write (``remove=``, e.g. an old ``video.mp4`` beside a
-``--no-video`` rerun) are deleted in the same step, so a directory never mixes two runs.
-An interrupt or error before that leaves the directory exactly as it was (temporary files
-and the staging directory removed, a directory the batch created removed again); an
-interrupt during the moves is delivered after them. An :class:`OSError` while writing (a
-full disk, ENOSPC) becomes one :class:`OutputWriteError`, the directory again as it was.
-:func:`probe_directory` checks before a run that files can be created in its output
-directory at all.
+The files of one command go through one :func:`output_batch`: each is written completely into
+a staging directory inside the output directory, then all of them are moved into place in one
+step, or none (:mod:`robots_nash.app.rundir`: the manifest of what the program wrote, the
+commit with its rollback, the leftovers of dead runs). A file the program did not write is
+never replaced or removed. An :class:`OSError` while writing (a full disk, ENOSPC) becomes one
+:class:`OutputWriteError`, the directory as it was. :func:`probe_directory` checks before a
+run that files can be created in its output directory at all.
 
 Determinism
 -----------
@@ -28,17 +20,12 @@ unlike :func:`numpy.savez_compressed`, which stamps the current time.
 from __future__ import annotations
 
 import contextlib
-import errno
 import gc
 import io
 import json
 import math
 import os
 import platform
-import shutil
-import signal
-import tempfile
-import threading
 import zipfile
 from collections.abc import Iterable, Iterator
 from importlib import metadata
@@ -46,13 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RobotsNashError
 from ..model.safety import kkt_residual, min_pair_distance
 from ..sim.record import RunRecord
 from . import plots, tables
+from .rundir import MANIFEST, PROBE_BYTES, ForeignFileError, OutputWriteError, Staging, commit_staging, probe_directory
 
-__all__ = ["NPY_BLOCK_BYTES", "NPZ_COMPRESS_LEVEL", "OPTIONAL_FILES", "OutputBatch", "OutputWriteError",
-           "PROBE_BYTES", "RUN_FILES", "SAFETY_TOLERANCE", "STILL_FILES", "VIDEO_FILES", "ZIP_EPOCH", "events_csv",
+__all__ = ["ForeignFileError", "NPY_BLOCK_BYTES", "NPZ_COMPRESS_LEVEL", "OPTIONAL_FILES", "OutputBatch",
+           "OutputWriteError", "PROBE_BYTES", "RUN_FILES", "SAFETY_TOLERANCE", "STILL_FILES", "VIDEO_FILES",
+           "ZIP_EPOCH", "events_csv",
            "graph_warnings", "json_safe", "output_batch", "png_bytes", "probe_directory", "run_summary",
            "safety_summary", "table_md", "topology_arrays", "versions", "video_caption", "write_npz",
            "write_run_files", "write_run_outputs", "write_run_video"]
@@ -70,141 +58,45 @@ SAFETY_TOLERANCE = 1e-4
 OPTIONAL_FILES = ("graph.png",)
 #: The video files ``run`` may write; a run that writes neither removes an earlier run's.
 VIDEO_FILES = ("video.mp4", "video.gif")
-#: Bytes :func:`probe_directory` writes (and removes) to check that a directory takes files.
-PROBE_BYTES = 4096
 #: Timestamp of every member of a written ``.npz`` (the zip format's epoch).
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
-
-def _temp_for(path: Path) -> Path:
-    """A new empty temporary file next to ``path`` with the usual permissions."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
-    return Path(tmp)
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-@contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """Hold SIGINT / SIGTERM until the block is done, then deliver the first one that came.
-
-    Python runs signal handlers in the main thread whichever thread the OS picked, so
-    swapping the handlers (rather than masking the main thread) holds them reliably in a
-    process with native worker threads (BLAS, MuJoCo). Off the main thread: no effect.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    arrived: list[int] = []
-    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    for sig in old:
-        signal.signal(sig, lambda signum, frame: arrived.append(signum))
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
-        if arrived:
-            signal.raise_signal(arrived[0])  # now handled as it would have been
-
-
-class OutputWriteError(RobotsNashError, OSError):
-    """Writing the outputs failed (disk full, permissions...); nothing of the batch was kept.
-
-    An :class:`OSError` too, with the ``errno`` of the original error.
-
-    Attributes
-    ----------
-    directory : pathlib.Path
-        The output directory, left as it was.
-    reason : OSError
-        The error of the operating system.
-    """
-
-    def __init__(self, directory: Path, reason: OSError):
-        self.directory, self.reason = Path(directory), reason
-        what = reason.strerror or str(reason)
-        where = f" ({reason.filename})" if reason.filename else ""
-        code = errno.errorcode.get(reason.errno, reason.errno) if reason.errno else "?"
-        self.message = (f"{directory}: could not write the outputs: {what}{where} [{code}]; the directory "
-                        f"was left as it was (no file of this run, no temporary file)")
-        super().__init__(reason.errno, self.message)
-
-    def __str__(self) -> str:
-        return self.message
-
-
-def probe_directory(directory: str | Path) -> None:
-    """Check that files can be written in ``directory``, changing nothing.
-
-    Missing directories are created for the check and removed again; a probe file of
-    :data:`PROBE_BYTES` bytes is written, flushed and removed.
-
-    Raises
-    ------
-    OSError
-        Why not: a component is a regular file or a dangling symbolic link
-        (``NotADirectoryError``), no permission, read-only or full file system...
-    """
-    d = Path(directory)
-    for q in (d, *d.parents):
-        if q.is_symlink() and not q.exists():
-            raise NotADirectoryError(errno.ENOENT, "a dangling symbolic link", str(q))
-        if q.exists() and not q.is_dir():
-            raise NotADirectoryError(errno.ENOTDIR, "an existing file, not a directory", str(q))
-    created = [q for q in (d, *d.parents) if not q.exists()][::-1]  # outermost first
-    made: list[Path] = []
-    try:
-        for q in created:
-            q.mkdir()
-            made.append(q)
-        fd, probe = tempfile.mkstemp(prefix=".robots_nash-probe.", suffix=".tmp", dir=d)
-        try:
-            os.write(fd, b"\0" * PROBE_BYTES)
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-            os.unlink(probe)
-    finally:
-        for q in reversed(made):
-            with contextlib.suppress(OSError):
-                q.rmdir()
-
-
 class OutputBatch:
-    """Files of one run, written under temporary names and moved into place together.
+    """Files of one command, staged under their final names and committed together.
 
-    Use through :func:`output_batch`. Each ``write_*`` method writes one file completely
-    under a temporary name; :meth:`reserve` gives a path under the final name in a hidden
-    staging directory, for writers that need it; :meth:`commit` moves them all, in the
-    order written (``summary.json`` last), and deletes the names of ``remove`` that this
-    batch did not write.
+    Use through :func:`output_batch`. Each ``write_*`` method writes one file completely into
+    the staging directory (:class:`~robots_nash.app.rundir.Staging`); :meth:`reserve` gives
+    such a path for writers that may or may not write it; :meth:`commit` moves them all into
+    place in one step (``summary.json`` last; :func:`~robots_nash.app.rundir.commit_staging`)
+    and removes the earlier files of the same ``command`` that it did not write, when they
+    are still as the program wrote them.
     """
 
-    def __init__(self, directory: Path, remove: Iterable[str] = ()):
-        self.directory = Path(directory)
-        self.remove = tuple(remove)
+    def __init__(self, directory: Path, command: str = "api", overwrite: bool = False, extend: bool = False):
+        self.directory, self.command, self.overwrite, self.extend = Path(directory), command, overwrite, extend
         self.removed: list[str] = []
-        self._files: list[tuple[Path, Path]] = []
-        self._staging: Path | None = None
+        self.committed = False
+        self._names: list[str] = []
+        self._reserved: set[str] = set()
+        self._staging: Staging | None = None
+
+    def _path(self, name: str) -> Path:
+        if not name or name != Path(name).name or name in (".", "..") or name == MANIFEST:
+            raise ValueError(f"an output name must be a plain file name, got {name!r}")
+        if self._staging is None:
+            self._staging = Staging(self.directory)
+        if name not in self._names:
+            self._names.append(name)
+        return self._staging.file(name)
 
     def temp(self, name: str) -> Path:
-        """A temporary path that :meth:`commit` will move to ``directory / name``."""
-        tmp = _temp_for(self.directory / name)
-        self._files.append((tmp, self.directory / name))
-        return tmp
+        """An empty file (the usual permissions) that :meth:`commit` will move to ``directory / name``."""
+        path = self._path(name)
+        self._reserved.discard(name)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        os.close(fd)
+        return path
 
     def write_bytes(self, name: str, data: bytes) -> Path:
         tmp = self.temp(name)
@@ -229,76 +121,56 @@ class OutputBatch:
         return self.directory / name
 
     def reserve(self, name: str) -> Path:
-        """``staging / name``: a path with the final file name (and suffix) that :meth:`commit`
-        moves to ``directory / name`` if a file was written there, and drops otherwise.
-
-        The staging directory is a hidden directory of ``directory`` (same file system, so
-        the move is atomic) that the batch removes with everything in it.
-        """
-        if self._staging is None:
-            self._staging = Path(tempfile.mkdtemp(prefix=".robots_nash-staging.", suffix=".tmp", dir=self.directory))
-        path = self._staging / name
-        self._files.append((path, self.directory / name))
+        """A staging path with the final file name (and suffix): :meth:`commit` moves it to
+        ``directory / name`` if a file was written there, and drops the name otherwise."""
+        path = self._path(name)
+        self._reserved.add(name)
         return path
 
     def drop(self, name: str) -> None:
-        """Forget ``name`` (its temporary file is deleted): :meth:`commit` will not write it."""
-        keep = []
-        for tmp, final in self._files:
-            if final.name == name:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(tmp)
-            else:
-                keep.append((tmp, final))
-        self._files = keep
+        """Forget ``name`` (its staged file is deleted): :meth:`commit` will not write it."""
+        if name in self._names:
+            self._names.remove(name)
+            self._reserved.discard(name)
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self._staging.file(name))
 
     @property
     def names(self) -> list[str]:
         """The file names the batch will write."""
-        return [final.name for _, final in self._files]
+        return [n for n in self._names if n not in self._reserved or self._staging.file(n).exists()]
 
     def commit(self) -> None:
-        files = [(tmp, final) for tmp, final in self._files if tmp.exists() or self._staging is None
-                 or tmp.parent != self._staging]  # a reserved name nobody wrote is dropped
-        files.sort(key=lambda f: f[1].name == "summary.json")  # stable: summary.json last
-        for tmp, _ in files:
-            _fsync(tmp)
-        written = {final.name for _, final in files}
-        stale = [self.directory / name for name in self.remove if name not in written
-                 and (self.directory / name).exists()]
-        with _signals_deferred():
-            for path in stale:
-                path.unlink()
-                self.removed.append(path.name)
-            for tmp, final in files:
-                os.replace(tmp, final)
-            self._files = []
-            self._remove_staging()
+        if self._staging is None:
+            self._staging = Staging(self.directory)
+        order = sorted(self.names, key=lambda n: n == "summary.json")  # stable: summary.json last
+        self.removed = commit_staging(self._staging, self.command, order, overwrite=self.overwrite,
+                                      extend=self.extend)
+        self.committed = True
+        self._staging = None
 
     def discard(self) -> None:
-        for tmp, _ in self._files:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-        self._files = []
-        self._remove_staging()
-
-    def _remove_staging(self) -> None:
         if self._staging is not None:
-            shutil.rmtree(self._staging, ignore_errors=True)
+            self._staging.remove()
             self._staging = None
 
 
 @contextlib.contextmanager
-def output_batch(directory: str | Path, remove: Iterable[str] = ()) -> Iterator[OutputBatch]:
-    """Write a set of files into ``directory`` all at once (see the module docstring).
+def output_batch(directory: str | Path, *, command: str = "api", overwrite: bool = False,
+                 extend: bool | None = None) -> Iterator[OutputBatch]:
+    """Write a set of files into ``directory`` all at once (see :mod:`robots_nash.app.rundir`).
 
     ``directory`` (and missing parents) are created; if the block fails or is interrupted,
-    the temporary files are removed, the final names are untouched, and directories this
-    call created are removed again when empty. Files named in ``remove`` that the batch
-    does not write are deleted when it commits (stale outputs of an earlier run).
+    the staged files are removed, the final names are untouched, and directories this call
+    created are removed again when empty. The earlier files of ``command`` there that this
+    batch does not write are removed when it commits (when they are still the program's),
+    unless ``extend`` (default: only for ``command = "api"``): then the batch adds its files to
+    the command's.
 
     Raises
     ------
+    ForeignFileError
+        A name to write holds a file the program did not write (unless ``overwrite``).
     OutputWriteError
         An :class:`OSError` while writing or committing (the directory is left as it was).
         An interrupt that arrives during the final moves is re-raised after them with
@@ -309,12 +181,13 @@ def output_batch(directory: str | Path, remove: Iterable[str] = ()) -> Iterator[
     batch = None
     try:
         d.mkdir(parents=True, exist_ok=True)
-        batch = OutputBatch(d, remove)
+        batch = OutputBatch(d, command, overwrite, command == "api" if extend is None else extend)
         yield batch
         try:
             batch.commit()
         except BaseException as exc:
-            if not batch._files:  # every file was moved: the interrupt came after the last move
+            if batch._staging is not None and batch._staging.done:  # the interrupt came after the last move
+                batch.committed, batch._staging = True, None
                 exc.committed_to = d
             raise
     except BaseException as exc:
@@ -324,7 +197,7 @@ def output_batch(directory: str | Path, remove: Iterable[str] = ()) -> Iterator[
             for q in created:  # deepest first
                 with contextlib.suppress(OSError):
                     q.rmdir()
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError) and not isinstance(exc, (OutputWriteError, ForeignFileError)):
             raise OutputWriteError(d, exc) from exc
         raise
 
@@ -627,14 +500,17 @@ def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict)
     return written
 
 
-def write_run_outputs(out_dir: str | Path, setup, record: RunRecord, summary: dict) -> dict[str, Path]:
+def write_run_outputs(out_dir: str | Path, setup, record: RunRecord, summary: dict, *,
+                      overwrite: bool = False) -> dict[str, Path]:
     """Write every data file of a run into ``out_dir`` (created if needed); return name -> path.
 
     All files go through one :func:`output_batch` (``summary.json`` moved into place last):
     if this is interrupted, ``out_dir`` keeps exactly what it held before. An earlier run's
-    ``video.mp4`` / ``video.gif`` / ``graph.png`` there are removed (they would not belong to this run).
+    files there that this one does not write (``video.mp4``, ``graph.png``...) are removed
+    when they are still as the program wrote them; files the program did not write are never
+    touched, and one in the way of a name this writes is an error unless ``overwrite``.
     """
-    with output_batch(out_dir, remove=VIDEO_FILES + STILL_FILES + OPTIONAL_FILES) as batch:
+    with output_batch(out_dir, command="run", overwrite=overwrite) as batch:
         return write_run_files(batch, setup, record, summary)
 
 
@@ -664,12 +540,13 @@ def video_caption(setup) -> str:
 
 
 def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=None,
-                    write_video=None) -> dict[str, Path]:
+                    write_video=None, overwrite: bool = False) -> dict[str, Path]:
     """Render ``video.mp4`` (and ``video.gif`` when ``output.gif``), then ``final.png`` and ``poster.png``.
 
     The run is rendered once (:func:`robots_nash.render.video.write_video`, with the scenario's
-    ``[output]`` and ``[plant]`` settings); the video is written atomically by the renderer and
-    the stills through one :func:`output_batch`, so an interrupt leaves no partial file.
+    ``[output]`` and ``[plant]`` settings) into the staging directory of one :func:`output_batch`
+    (command ``run``, adding to the run's files), so an interrupt or a failure leaves the
+    directory as it was.
 
     Parameters
     ----------
@@ -684,6 +561,8 @@ def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=N
     write_video : callable, optional
         The renderer (default :func:`robots_nash.render.video.write_video`); the stills are
         written when its result holds ``final_frame`` / ``poster_frame``.
+    overwrite : bool
+        Replace files of these names that the program did not write.
 
     Returns
     -------
@@ -693,24 +572,26 @@ def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=N
     Raises
     ------
     robots_nash.render.video.VideoUnavailable
-        No GL context, or the encoder failed (nothing of the video is written then).
+        No GL context (nothing of the video is written then).
+    OutputWriteError
+        The encoder failed, or the disk filled up (the directory as it was).
+    ForeignFileError
+        ``video.mp4`` (or a still) there is not the program's, and not ``overwrite``.
     """
     if write_video is None:
         from ..render.video import write_video
     out, o = Path(out_dir), setup.scenario.output
-    out.mkdir(parents=True, exist_ok=True)
-    gif = out / "video.gif" if o.gif else None
-    result = write_video(record, out / "video.mp4", graph=setup.graph, plant_options=setup.scenario.plant,
-                         fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera,
-                         layout=o.layout, caption=video_caption(setup), stills=True, gif_path=gif,
-                         progress=progress, **setup.scene_extras())
-    written = {"video.mp4": Path(result["path"])}
-    if gif is not None:
-        written["video.gif"] = gif
-    stills = {name: result.get(key) for name, key in zip(STILL_FILES, ("final_frame", "poster_frame"))}
-    if any(image is not None for image in stills.values()):
-        with output_batch(out) as batch:
-            for name, image in stills.items():
-                if image is not None:
-                    written[name] = batch.write_bytes(name, png_bytes(image))
+    written: dict[str, Path] = {}
+    with output_batch(out, command="run", overwrite=overwrite, extend=True) as batch:
+        mp4 = batch.reserve("video.mp4")
+        gif = batch.reserve("video.gif") if o.gif else None
+        result = write_video(record, mp4, graph=setup.graph, plant_options=setup.scenario.plant,
+                             fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera,
+                             layout=o.layout, caption=video_caption(setup), stills=True, gif_path=gif,
+                             progress=progress, **setup.scene_extras())
+        for name, key in zip(STILL_FILES, ("final_frame", "poster_frame")):
+            image = result.get(key)
+            if image is not None:
+                batch.write_bytes(name, png_bytes(image))
+        written = {name: out / name for name in batch.names}
     return written

@@ -43,10 +43,14 @@ Files are written atomically: a temporary file in the same directory is renamed 
 
 The module imports MuJoCo lazily: importing it never needs OpenGL. Any failure to get a GL
 context raises :class:`VideoUnavailable` with the reason from
-:func:`robots_nash.render.glbackend.gl_status`.
+:func:`robots_nash.render.glbackend.gl_status`. An encoder that cannot start or dies (a full
+disk, a killed ffmpeg) raises :class:`VideoEncodeError`, an :class:`OSError` with the cause's
+``errno`` (ENOSPC when the disk is full): a failure, never a video quietly skipped.
 """
 from __future__ import annotations
 
+import contextlib
+import errno
 import math
 import os
 import queue
@@ -68,8 +72,8 @@ from .overlay import Plan
 from .panel import LAYOUTS, Compositor, Projector, frame_layout, poster
 
 __all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "X264_CODEC", "X264_CRF",
-           "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoOptions", "VideoResult", "VideoUnavailable",
-           "benchmark_render", "line_m", "write_video"]
+           "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoEncodeError", "VideoOptions", "VideoResult",
+           "VideoUnavailable", "benchmark_render", "line_m", "write_video"]
 
 X264_CODEC = "libx264"
 X264_PRESET = "ultrafast"  # encoding shares the CPU with software GL; 3x faster than veryfast
@@ -88,6 +92,36 @@ AUTO_SPAN_M = 2.0  # without any scene options, the run's extent is drawn this b
 
 class VideoUnavailable(RobotsNashError):
     """No video can be made here (no OpenGL context, or MuJoCo cannot be imported)."""
+
+
+class VideoEncodeError(RobotsNashError, OSError):
+    """The video encoder could not start or failed while encoding (nothing of the video is kept).
+
+    An :class:`OSError` whose ``errno`` is the cause's (``ENOSPC`` for a full disk), so that
+    :func:`robots_nash.app.outputs.output_batch` reports it like any other failed write.
+    """
+
+    def __init__(self, errno_: int | None, message: str):
+        super().__init__(errno_, message)
+
+
+def _encode_error(exc: BaseException, where: Path | None, what: str) -> VideoEncodeError:
+    """A :class:`VideoEncodeError` for ``exc``; ENOSPC when the encoder's file system is full
+    (ffmpeg then dies, and the pipe to it breaks, so the cause is only seen on the disk)."""
+    code = getattr(exc, "errno", None)
+    text = str(exc)
+    full = "No space left on device" in text
+    if where is not None and not full:
+        with contextlib.suppress(OSError):
+            st = os.statvfs(Path(where).parent)
+            full = st.f_bavail * st.f_frsize < 2**20
+    if full:
+        code = errno.ENOSPC
+        text = f"No space left on device while encoding the video ({type(exc).__name__})"
+    elif code is None or isinstance(exc, BrokenPipeError):
+        code = code or errno.EIO
+        text = f"{what} ({type(exc).__name__}: {text.splitlines()[0] if text else ''})"
+    return VideoEncodeError(code, text)
 
 
 class VideoResult(dict):
@@ -636,6 +670,8 @@ class _Mp4Sink:
     writes to the pipe, which releases the GIL once per frame; an in-process encoder
     (imageio's pyav plugin) needs the GIL back several times per frame and then waits for
     the render thread each time, which made the export slower on a loaded machine.
+    ffmpeg runs quiet: its lines would reach the user's stderr unfiltered; a failure is reported
+    by :class:`VideoEncodeError`, with the cause read from the disk (:func:`_encode_error`).
     """
 
     def __init__(self, path: Path, fps: float) -> None:
@@ -644,7 +680,7 @@ class _Mp4Sink:
         self.file = iio.imopen(path, "w", plugin="FFMPEG", legacy_mode=True)
         self.writer = self.file.legacy_get_writer(
             fps=fps, codec=X264_CODEC, pixelformat="yuv420p", quality=None,
-            macro_block_size=2, ffmpeg_log_level="error", output_params=X264_PARAMS)
+            macro_block_size=2, ffmpeg_log_level="quiet", output_params=X264_PARAMS)
 
     def write(self, frame: np.ndarray) -> None:
         """Queue one (H, W, 3) uint8 frame whose rows are bottom-up."""
@@ -787,8 +823,7 @@ def _start_writer(mp4_tmp, gif_tmp, gif_stride, gif_size, fps, width, height) ->
     except VideoUnavailable:
         raise
     except Exception as exc:  # no ffmpeg binary, cannot start it...
-        raise VideoUnavailable(f"the video encoder could not be started "
-                               f"({type(exc).__name__}: {exc})") from exc
+        raise _encode_error(exc, mp4_tmp or gif_tmp, "the video encoder could not be started") from exc
     writer.start()
     return writer
 
@@ -857,8 +892,8 @@ def _export(mujoco, off, scene, drawing, cam_id, paths, width, height, fps, hook
         if writer is not None:
             writer.stop()
             if (exc is writer.error and isinstance(exc, Exception)
-                    and not isinstance(exc, VideoUnavailable)):
-                raise VideoUnavailable(f"the video encoder failed: {exc}") from exc
+                    and not isinstance(exc, (VideoUnavailable, VideoEncodeError))):
+                raise _encode_error(exc, tmp_mp4 or tmp_gif, "the video encoder failed") from exc
         raise
     finally:
         for tmp in (tmp_mp4, tmp_gif):
