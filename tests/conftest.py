@@ -1,9 +1,47 @@
+"""Shared fixtures; and the compiled loop built once, untimed, before any test runs.
+
+Subprocess tests carry hang guards (``timeout=``), never speed limits. The first run on a fresh
+machine compiles the numba loop (minutes on 2 cores) and caches it on disk; doing that here,
+before the first test, keeps compile time out of every guard, so a fresh clone's CI does not
+depend on how fast the machine compiles.
+"""
+import fcntl
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from robots_nash import graphs
 from robots_nash.model.games import CournotGame
 from robots_nash.model.nash import solve_nash
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Runs that compile the loop's specialisations most tests use (ideal and MuJoCo plants).
+WARM_UP = [
+    [str(ROOT / "scenarios" / "cournot_paper.toml"), "--set", "simulation.plant=ideal"],
+    [str(ROOT / "scenarios" / "coverage.toml")],
+]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_loop(tmp_path_factory):
+    """Compile (or load from the cache) the loop in a subprocess per plant, without a time limit.
+
+    Under pytest-xdist every worker asks; a lock beside the session's temporary root lets
+    one compile while the others wait and then find the cache warm.
+    """
+    root = tmp_path_factory.getbasetemp().parent
+    with open(root / "robots_nash-compile.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for args in WARM_UP:
+            with tempfile.TemporaryDirectory() as out:
+                res = subprocess.run([sys.executable, "-m", "robots_nash", "run", *args, "--no-video",
+                                      "--set", "simulation.duration_s=0.05", "--out", out],
+                                     capture_output=True, text=True)
+            assert res.returncode == 0, f"the warm-up run failed: {res.stderr[-2000:]}"
 
 
 @pytest.fixture(scope="session")

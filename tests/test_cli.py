@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from guards import HANG_S
 
 from robots_nash.app.config import load_setup
 from robots_nash.app.outputs import RUN_FILES
@@ -25,7 +26,7 @@ SUMMARY_FIELDS = {"scenario", "nash_equilibrium", "ne_residual", "final_position
 
 def cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "robots_nash", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=HANG_S)
 
 
 def listing(path: Path) -> set:
@@ -280,13 +281,13 @@ else:
 def assert_import_works_but_no_context(env: dict) -> None:
     """The premise of a test: ``import mujoco`` works, ``mujoco.Renderer`` fails."""
     r = subprocess.run([sys.executable, "-c", PROBE_CONTEXT], env=env, capture_output=True,
-                       text=True, timeout=60)
+                       text=True, timeout=HANG_S)
     assert r.returncode == 0 and r.stdout.startswith("no context:"), r.stdout + r.stderr
 
 
 def run_cli(env: dict, *args, cwd=None):
     return subprocess.run([sys.executable, "-m", "robots_nash", "run", *map(str, args)], env=env,
-                          cwd=cwd, capture_output=True, text=True, timeout=180)
+                          cwd=cwd, capture_output=True, text=True, timeout=HANG_S)
 
 
 @pytest.mark.parametrize("state", ["egl", "osmesa", "off"])

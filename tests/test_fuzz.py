@@ -24,6 +24,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
+from guards import HANG_S
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
@@ -721,7 +722,7 @@ def test_bad_files_through_the_cli_exit_2_and_write_nothing(tmp_path, docs):
     def run(case):
         d, scen = case
         return subprocess.run([sys.executable, "-m", "robots_nash", "run", str(scen), "--out", str(d / "out")],
-                              cwd=d, capture_output=True, text=True, timeout=120)
+                              cwd=d, capture_output=True, text=True, timeout=HANG_S)
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=4) as pool:
         results = list(pool.map(run, cases))

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from guards import HANG_S
 
 from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.rundir import MANIFEST
@@ -28,7 +29,7 @@ BASE = tomllib.loads(PAPER.read_text())
 BASE["simulation"].update(plant="ideal", duration_s=0.5)
 
 
-def cli(*args, cwd, timeout=60):
+def cli(*args, cwd, timeout=HANG_S):
     return subprocess.run([sys.executable, "-m", "robots_nash", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)
 
@@ -71,7 +72,7 @@ def refused(tmp_path: Path, res, source, field: str, expected: str, got: str) ->
     return line
 
 
-def run(tmp_path, scen, *extra, timeout=60):
+def run(tmp_path, scen, *extra, timeout=HANG_S):
     return cli("run", scen, "--no-video", "--out", tmp_path / "out", *extra, cwd=tmp_path, timeout=timeout)
 
 
@@ -239,7 +240,7 @@ def older_run_with_video(tmp_path_factory) -> Path:
     out = tmp / "out"
     res = cli("run", PAPER, "--out", out, "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.3",
               "--set", "output.width=96", "--set", "output.height=48", "--set", "output.gif=true", cwd=tmp,
-              timeout=120)
+              timeout=HANG_S)
     assert res.returncode == 0, res.stderr
     if not (out / "video.mp4").exists():
         pytest.skip(f"no video can be made here: {res.stdout}")
@@ -410,7 +411,7 @@ def bad_out(tmp_path: Path, out: Path, got: str, prefix=(), main_cli=None):
         res = main_cli(*args)
     else:
         res = subprocess.run([*prefix, sys.executable, "-m", "robots_nash", *args], cwd=tmp_path,
-                             capture_output=True, text=True, timeout=120)
+                             capture_output=True, text=True, timeout=HANG_S)
     assert res.returncode == 2, res.stderr
     assert "Traceback" not in res.stderr and res.stdout == "", res.stderr  # nothing simulated
     assert res.stderr.startswith(f"error: --out {out}: expected a directory where files can be written, got: "
@@ -574,7 +575,7 @@ def test_mujoco_writes_no_log_file_into_the_cwd(tmp_path, ours):
     """The premise (bare MuJoCo writes MUJOCO_LOG.TXT and prints a warning), then the promise."""
     imports = "import robots_nash.physics.mujoco_plant\nimport mujoco" if ours else "import mujoco"
     res = subprocess.run([sys.executable, "-c", BAD_CONTROL.format(imports=imports)], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=HANG_S)
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1] == "1"  # MuJoCo counted the warning either way
     if ours:

@@ -24,6 +24,7 @@ from pathlib import Path  # noqa: E402
 import imageio.v3 as iio  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from guards import HANG_S  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from robots_nash import graphs  # noqa: E402
@@ -267,7 +268,7 @@ def run_in_pty(args: list[str], timeout: float = 240) -> tuple[int, str]:
             buf.write(chunk)
     finally:
         os.close(master)
-        code = proc.wait(timeout=60)
+        code = proc.wait(timeout=HANG_S)
     return code, buf.getvalue().decode("utf-8", "replace")
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from guards import HANG_S
 
 from robots_nash.app import cli as cli_module
 from robots_nash.app import outputs, plots
@@ -27,7 +28,7 @@ RANDOM = ROOT / "scenarios" / "coverage_random_event.toml"
 FAST = ["--set", "simulation.plant=ideal", "--set", "simulation.duration_s=1"]
 
 
-def cli(*args, cwd=None, timeout=120):
+def cli(*args, cwd=None, timeout=HANG_S):
     return subprocess.run([sys.executable, "-m", "robots_nash", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)
 

@@ -19,6 +19,7 @@ import imageio.v3 as iio  # noqa: E402
 import imageio_ffmpeg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from guards import HANG_S  # noqa: E402
 
 from robots_nash import graphs  # noqa: E402
 from robots_nash.errors import ParameterError, RobotsNashError  # noqa: E402
@@ -146,7 +147,7 @@ def test_core_and_video_import_without_gl():
             "robots_nash.app.cli; print('mujoco' in sys.modules)")
     env = dict(os.environ, MUJOCO_GL="bogus")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         cwd=ROOT, timeout=60)
+                         cwd=ROOT, timeout=HANG_S)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "False"
 
@@ -177,7 +178,7 @@ def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path, backend):
         print(json.dumps(out))
     """)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         cwd=ROOT, timeout=120)
+                         cwd=ROOT, timeout=HANG_S)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["raised"], out

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from guards import HANG_S
 from reference_loop import reference_run
 
 from robots_nash import graphs
@@ -173,7 +174,7 @@ def test_viewer_and_video_draw_with_the_same_overlay_function(coverage_setup, mo
 
 
 # ---- the command without a display ------------------------------------------------------------------
-def watch_cli(args, env, timeout=120):
+def watch_cli(args, env, timeout=HANG_S):
     return subprocess.run([sys.executable, "-m", "robots_nash", "watch", str(COVERAGE), *args], capture_output=True,
                           text=True, env=env, cwd=ROOT, timeout=timeout)
 
@@ -287,7 +288,7 @@ def test_watch_scripted_kick_spikes_and_decays_and_keeps_real_time(session):
 
 def test_cli_help_lists_the_keys():
     res = subprocess.run([sys.executable, "-m", "robots_nash", "watch", "--help"], capture_output=True, text=True,
-                         cwd=ROOT, timeout=60)
+                         cwd=ROOT, timeout=HANG_S)
     assert res.returncode == 0
     for key in ("space", "+ / -", "R ", "K ", "C ", "Ctrl+right drag", "--kick-at", "--for", "--speed"):
         assert key in res.stdout

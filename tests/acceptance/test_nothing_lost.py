@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
+from guards import HANG_S
 
 from robots_nash.app import outputs, rundir
 
@@ -27,7 +28,7 @@ SMALL_VIDEO = ["--set", "output.width=96", "--set", "output.height=48"]
 RUN_NAMES = set(outputs.RUN_FILES)
 
 
-def cli(*args, cwd, timeout=300, **kwargs):
+def cli(*args, cwd, timeout=HANG_S, **kwargs):
     return subprocess.run([sys.executable, "-m", "robots_nash", *map(str, args)], cwd=cwd, capture_output=True,
                           text=True, timeout=timeout, **kwargs)
 
