@@ -22,21 +22,27 @@ the theorem of the chosen scheme fails (continuous: Theorem 1 / Corollary 1 on a
 periodic: Theorem 2 including ``Delta < tau``; event: Theorem 4; static: none), listing
 every failing condition with both sides. The conditions are sufficient, not necessary.
 
-Interrupts: the first SIGINT / SIGTERM stops the command (further ones are ignored while
-it cleans up). Outputs are written all at once at the end (see
-:func:`robots_nash.app.outputs.output_batch`): a ``run`` is one transaction, its video
-included (rendered into a hidden staging directory of DIR, moved into place with the data
-files), so an interrupted run -- during the simulation, the figures or the video
-encoding -- leaves its output directory as it was: no file of the run, no partial file,
-no temporary file, no new empty directory. A rerun never leaves an earlier run's
-``video.mp4`` / ``video.gif`` beside its own files.
+Interrupts: the first SIGINT / SIGTERM / SIGHUP stops the command (further ones are ignored
+while it cleans up; exit code 128 + the signal: 130 / 143 / 129). Outputs are written all at
+once at the end (:mod:`robots_nash.app.rundir`): a ``run`` is one transaction, its video
+included (rendered into a staging directory inside DIR, moved into place with the data files
+in one step, rolled back on failure), so an interrupted or failed run -- during the
+simulation, the figures or the video encoding -- leaves its output directory as it was.
+
+Ownership: the program replaces or removes only files it wrote (DIR's manifest,
+``.robots_nash-manifest.json``, lists them with their SHA-256). A rerun removes its own earlier
+files that it does not write again (an earlier ``video.mp4`` beside a ``--no-video`` rerun);
+a file the user put in the way of a name to write is refused up front (exit 2, naming it)
+unless ``--overwrite``.
 
 Up front (exit 2, before anything is simulated): the scenario, the ``--out`` directory
 (it must take files: a probe file is created and removed there, see
-:func:`robots_nash.app.outputs.probe_directory`), and the video's scene (the camera must
-see it; a game with more than 2-D strategies has no video: with ``--require-video`` that
-is an error, otherwise a warning and the run goes ahead without one). A write that still
-fails (a full disk) is one ``error:`` line and exit 1, the directory as it was.
+:func:`robots_nash.app.rundir.probe_directory`; names in the way, see above), and the video's
+scene (the camera must see it; a game with more than 2-D strategies has no video: with
+``--require-video`` that is an error, otherwise a warning and the run goes ahead without one).
+A write that still fails (a full disk, an encoder that dies) is one ``error:`` line and exit 1,
+the directory as it was. stdout and stderr carry messages, never data: the outputs are
+committed before the summary is printed, and a closed stdout (``| head -1``) is not an error.
 """
 from __future__ import annotations
 
@@ -544,7 +550,11 @@ exit codes:
   2    invalid input: scenario file, --set override or option (nothing written)
   3    the run diverged (outputs up to the divergence written, "diverged": true)
   4    --require-video and the video could not be written (other outputs kept)
-  130  interrupted by SIGINT (Ctrl-C); 143 by SIGTERM; no partial output file is left
+  130  interrupted by SIGINT (Ctrl-C); 143 by SIGTERM; 129 by SIGHUP; the output directory as it was
+  a closed stdout (e.g. `| head -1`) is not an error: the exit code is the command's own
+
+files: robots_nash replaces or removes only files it wrote (listed in DIR/.robots_nash-manifest.json);
+a file of yours in the way of an output is refused (exit 2) unless --overwrite.
 
 scenario files: TOML with [simulation] [rule] [communication] [graph] [game] and optional
 [plant] [output] [faults]; `robots-nash show FILE` prints every field resolved. Long runs:
