@@ -14,7 +14,27 @@ __all__ = ["AssumptionError", "DivergenceError", "ParameterError", "RobotsNashEr
 
 
 class RobotsNashError(Exception):
-    """Base class of every error this package raises on purpose."""
+    """Base class of every error this package raises on purpose.
+
+    Every subclass survives :mod:`pickle` (a process pool, Dask, Ray) whatever its
+    ``__init__`` takes: same type, same ``args`` (hence the same ``str``) and the same
+    attributes. The default pickling of an exception calls ``cls(*self.args)``, which fails
+    or builds a different error for a class whose ``__init__`` takes other arguments than
+    its message; :meth:`__reduce__` rebuilds the instance without calling ``__init__``.
+    """
+
+    def __reduce__(self):
+        return _rebuild_error, (type(self), self.args, dict(self.__dict__))
+
+
+def _rebuild_error(cls: type, args: tuple, state: dict) -> BaseException:
+    """The inverse of :meth:`RobotsNashError.__reduce__` (top-level so that pickle finds it)."""
+    exc = cls.__new__(cls, *args)
+    # the built-in base's own __init__ sets args and its C-level fields (OSError's errno, strerror)
+    builtin = next(c for c in cls.__mro__ if c.__module__ == "builtins")
+    builtin.__init__(exc, *args)
+    exc.__dict__.update(state)
+    return exc
 
 
 class ParameterError(RobotsNashError, ValueError):

@@ -447,6 +447,9 @@ def _int_list(flag: str, text: str | None, bounds: tuple[int, int | None] = (0, 
 
 
 def cmd_sweep(args) -> int:
+    """Every point and ``--periodic`` value is checked before the first one runs. SIGINT, SIGTERM
+    and SIGHUP stop a running sweep at once (exit 128 + signum: 130, 143, 129): its points are
+    cancelled and the processes it started on this machine ended; nothing is written."""
     from . import sweep
     from .outputs import json_safe, output_batch
     seeds = _int_list("--seeds", args.seeds)
@@ -456,8 +459,9 @@ def cmd_sweep(args) -> int:
         raise InputError(f"--periodic: expected comma-separated periods in seconds, got {args.periodic!r}") from None
     out = _out_path(args.out, Path("runs") / (Path(args.scenario).stem + "-sweep"))  # before any run
     try:
-        res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
-                              address=args.address, workers=args.workers, periodic_reference=periods)
+        with sweep.interruptible(Interrupted):
+            res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
+                                  address=args.address, workers=args.workers, periodic_reference=periods)
     except sweep.SweepError as exc:
         raise InputError(str(exc)) from None
     table = sweep.to_markdown(res)
@@ -633,6 +637,8 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum: int):
         self.signum = signum
         super().__init__(signal.Signals(signum).name)
+
+    __reduce__ = RobotsNashError.__reduce__  # pickles like the package's errors (its init takes signum)
 
 
 def _raise_interrupted(signum, frame):

@@ -29,17 +29,20 @@ a pure function of (scenario file, overrides).
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import logging
 import math
 import os
-from collections.abc import Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from ..errors import RobotsNashError
 
-__all__ = ["ENGINES", "SweepError", "expand", "pareto", "parse_grid", "plot", "run_point", "run_sweep",
-           "to_markdown"]
+__all__ = ["ENGINES", "STOP_GRACE_S", "SweepError", "check_workers", "expand", "interruptible", "map_points",
+           "pareto", "parse_grid", "plot", "run_point", "run_sweep", "to_markdown", "validate_sweep"]
 
 ENGINES = ("local", "dask", "ray")
 
@@ -91,12 +94,171 @@ def run_point(scenario: str, overrides: list[str], tol: float = 1e-3) -> dict:
     return row
 
 
+def check_workers(workers) -> int | None:
+    """``workers`` (``--workers``) if it is None or an integer >= 1, else :class:`SweepError`."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise SweepError(f"--workers: expected an integer >= 1 (worker processes / CPUs), got {workers!r}")
+    return workers
+
+
+def _point_problems(scenario: str, overrides: list[str], where: str) -> list[tuple[str, str]]:
+    """The problems :func:`~robots_nash.app.config.load_setup` finds in one point, as pairs
+    ``(problem, problem (where))``, ``where`` the flag and value that made the point (in place
+    of the loader's ``(from --set)``: the overrides of a point are the sweep's); [] if valid."""
+    from .config import ScenarioError, load_setup
+
+    try:
+        load_setup(scenario, overrides)
+    except ScenarioError as exc:
+        bare = [p.removesuffix(" (from --set)") for p in exc.problems]
+        return [(p, f"{p} ({where})") for p in bare]
+    return []
+
+
+def validate_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
+                   seeds: Sequence[int] | None = None,
+                   periodic_reference: Sequence[float] = ()) -> tuple[list[list[str]], list[list[str]]]:
+    """Every point and every periodic reference, checked as a run would check it (loaded and
+    built: graph, game, NE), before anything runs.
+
+    Returns
+    -------
+    points, references : list of list of str
+        The overrides of each grid point (``sets`` first) and of each periodic reference run.
+
+    Raises
+    ------
+    ScenarioError
+        Naming every bad field once, with the ``--grid`` point or ``--periodic`` value it came
+        from (``--set`` problems of the base scenario tagged ``(from --set)``).
+    SweepError
+        A malformed ``--grid``.
+    """
+    from .config import ScenarioError, load_setup
+    from .config.loading import tag_overrides
+
+    try:
+        load_setup(scenario, list(sets))  # the base once: its problems are not repeated per point
+    except ScenarioError as exc:
+        raise ScenarioError(exc.source, tag_overrides(exc.problems, sets)) from None
+    grid_points = expand(grids, seeds)
+    points = [list(sets) + p for p in grid_points]
+    refs = [list(sets) + ["communication.scheme=\"periodic\"", f"communication.period_s={d}"]
+            + ([] if not seeds else [f"simulation.seed={seeds[0]}"]) for d in periodic_reference]
+    problems: dict[str, str] = {}  # a bad value shared by many points is reported once
+    for point, grid_part in zip(points, grid_points):
+        where = "from --grid " + " ".join(grid_part[:len(grids)])
+        if seeds:  # the point's seed too: a random graph may fail for one seed only
+            where += " --seeds " + grid_part[-1].partition("=")[2]
+        for bare, tagged in _point_problems(scenario, point, where):
+            problems.setdefault(bare, tagged)
+    for ref, d in zip(refs, periodic_reference):
+        for bare, tagged in _point_problems(scenario, ref, f"from --periodic {d}"):
+            problems.setdefault(bare, tagged)
+    if problems:
+        raise ScenarioError(str(scenario), list(problems.values()))
+    return points, refs
+
+
+# ---- the engines: every one stops its processes when a point fails or the sweep is interrupted ----
+#: Seconds a process gets to exit after SIGTERM before SIGKILL, when a sweep is stopped.
+STOP_GRACE_S = 1.0
+
+
+def _descendants(root: int | None = None) -> set[int]:
+    """Process ids of the living (not zombie) descendants of ``root`` (this process); an empty
+    set where there is no ``/proc``."""
+    root = os.getpid() if root is None else root
+    children: dict[int, list[int]] = {}
+    try:
+        names = os.listdir("/proc")
+    except OSError:
+        return set()
+    for name in filter(str.isdigit, names):
+        try:
+            with open(f"/proc/{name}/stat", "rb") as f:
+                state, ppid = f.read().rsplit(b")", 1)[1].split()[:2]
+        except (OSError, ValueError):
+            continue  # it exited meanwhile
+        if state != b"Z":
+            children.setdefault(int(ppid), []).append(int(name))
+    found, todo = set(), [root]
+    while todo:
+        for child in children.get(todo.pop(), ()):
+            if child not in found:
+                found.add(child)
+                todo.append(child)
+    return found
+
+
+def _end_processes(pids: set[int], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGTERM to each of ``pids``, SIGKILL to those still alive ``grace_s`` later."""
+    import time
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat", "rb") as f:
+                return f.read().rsplit(b")", 1)[1].split()[0] != b"Z"
+        except (OSError, IndexError):
+            return False
+
+    for sig, wait_s in ((signal.SIGTERM, grace_s), (signal.SIGKILL, grace_s)):
+        pids = {p for p in pids if alive(p)}
+        for pid in pids:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, sig)
+        deadline = time.monotonic() + wait_s
+        while pids and time.monotonic() < deadline:
+            time.sleep(0.02)
+            pids = {p for p in pids if alive(p)}
+
+
+def _helpers() -> set[int]:
+    """The processes this one keeps whatever the sweep does (multiprocessing's resource tracker,
+    which exits with it: ending it early only makes multiprocessing start another)."""
+    from multiprocessing import resource_tracker
+
+    pid = getattr(getattr(resource_tracker, "_resource_tracker", None), "_pid", None)
+    return {pid} if pid else set()
+
+
 def _map_local(fn, args, workers):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        return list(ex.map(fn, *zip(*args)))
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    try:
+        futures = [ex.submit(fn, *a) for a in args]
+        return [f.result() for f in futures]
+    except BaseException:  # a point failed or an interrupt came: the running points are not waited for
+        for proc in list((getattr(ex, "_processes", None) or {}).values()):
+            with contextlib.suppress(OSError, ValueError):
+                proc.kill()
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _new_processes_ended(before: set[int] | None = None) -> Iterator[None]:
+    """When an exception leaves the block, every process on this machine started since ``before``
+    (the descendants of this process then; default: when the block began) is ended."""
+    before = _descendants() if before is None else before
+    try:
+        yield
+    except BaseException:
+        _end_processes(_descendants() - before - _helpers())
+        raise
+
+
+def _dask_results(client, futures) -> list:
+    """``client.gather(futures)`` once all are finished or one failed. Waiting is a sleep in this
+    thread, so an interrupt leaves no half-done Dask coroutine behind (that would log)."""
+    import time
+
+    while not all(f.done() for f in futures) and not any(f.status == "error" for f in futures):
+        time.sleep(0.05)
+    return client.gather(futures)
 
 
 def _map_dask(fn, args, address, workers):
@@ -106,11 +268,21 @@ def _map_dask(fn, args, address, workers):
         raise SweepError(f"--engine dask: dask.distributed is not installed ({exc}); "
                          f"pip install 'robots_nash[dask]'") from None
     if address in (None, "local"):
+        before = _descendants()
         with LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster) as client:
-            return client.gather(client.map(fn, *zip(*args), pure=False))
+            try:
+                return _dask_results(client, client.map(fn, *zip(*args), pure=False))
+            except BaseException:
+                # its workers are ended before the cluster closes (it would wait seconds for a busy
+                # one), their nannies told first that they are closing (or they start new ones)
+                from distributed.core import Status
+                for nanny in cluster.workers.values():
+                    nanny.status = Status.closing_gracefully
+                _end_processes(_descendants() - before - _helpers())
+                raise
     with Client(address) as client:
-        return client.gather(client.map(fn, *zip(*args), pure=False))
+        return _dask_results(client, client.map(fn, *zip(*args), pure=False))
 
 
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
@@ -149,18 +321,105 @@ def _map_ray(fn, args, address, workers):
             _check_reachable(address)
             kwargs = dict(address=address)
         try:
-            ray.init(**kwargs, logging_level=logging.WARNING)
+            with _signal_handlers_kept():  # ray.init makes SIGTERM a sys.exit
+                ray.init(**kwargs, logging_level=logging.WARNING)
         except Exception as exc:  # ConnectionError, ValueError, RuntimeError ... depending on the failure
             ray.shutdown()  # whatever a failed start left running
             where = f"start a local Ray with {kwargs['num_cpus']} CPUs" if local else f"connect to Ray at {address!r}"
             raise SweepError(f"--engine ray: could not {where}: {type(exc).__name__}: {exc}") from None
+        except BaseException:  # an interrupt while it started
+            ray.shutdown()
+            raise
         started = True
     try:
         remote = ray.remote(fn)
         return ray.get([remote.remote(*a) for a in args])
+    except ray.exceptions.RayTaskError as exc:  # a point's own error, as the other engines raise it
+        cause = getattr(exc, "cause", None)
+        if isinstance(cause, BaseException):
+            raise cause from None
+        raise
     finally:
         if started:
             ray.shutdown()
+
+
+@contextlib.contextmanager
+def _signal_handlers_kept() -> Iterator[None]:
+    """The SIGINT / SIGTERM / SIGHUP handlers after the block as before it (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {sig: signal.getsignal(sig) for sig in _SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            if handler is not None:
+                signal.signal(sig, handler)
+
+
+_SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
+
+
+@contextlib.contextmanager
+def interruptible(make_error: Callable[[int], BaseException]) -> Iterator[None]:
+    """Within the block, SIGINT, SIGTERM and SIGHUP raise ``make_error(signum)`` (main thread only).
+
+    The first signal makes all three ignored, and they stay ignored after the block (the
+    clean-up that follows must not be interrupted; the caller restores its own handlers);
+    without a signal the handlers are restored. A bare :class:`KeyboardInterrupt` that an
+    engine raised in place of the handler's error (Ray's :func:`ray.get` does) becomes
+    ``make_error(signum)`` of the signal that came.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    arrived: list[int] = []
+
+    def handler(signum, frame):
+        for sig in _SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+        arrived.append(signum)
+        raise make_error(signum)
+
+    old = {sig: signal.getsignal(sig) for sig in _SIGNALS}
+    for sig in _SIGNALS:
+        signal.signal(sig, handler)
+    try:
+        yield
+    except KeyboardInterrupt as exc:
+        if arrived and getattr(exc, "signum", None) != arrived[0]:
+            raise make_error(arrived[0]) from None
+        raise
+    finally:
+        if not arrived:
+            for sig, h in old.items():
+                signal.signal(sig, h if h is not None else signal.SIG_DFL)
+
+
+def map_points(fn: Callable, args: Sequence[tuple], *, engine: str = "local", address: str | None = None,
+               workers: int | None = None) -> list:
+    """``[fn(*a) for a in args]`` on ``engine`` (see the module docstring), in order.
+
+    ``fn`` and the arguments must pickle (``fn`` a top-level function). An exception that a
+    call raises is raised here, the same whatever the engine (Ray's wrapper removed). When
+    a call fails or an interrupt (:class:`BaseException`) arrives, the other calls are not
+    waited for: every process the sweep started on this machine is ended (SIGTERM, then
+    SIGKILL after :data:`STOP_GRACE_S`) before the exception goes on. Calls already running
+    on a remote cluster are left to it.
+    """
+    if engine not in ENGINES:
+        raise SweepError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
+    check_workers(workers)
+    if workers is not None:  # more workers than calls would only start idle processes
+        workers = min(workers, max(len(args), 1))
+    with _new_processes_ended():  # whatever the engine's own clean-up left
+        if engine == "local":
+            return _map_local(fn, args, workers)
+        if engine == "dask":
+            return _map_dask(fn, args, address, workers)
+        return _map_ray(fn, args, address, workers)
 
 
 def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
@@ -168,6 +427,9 @@ def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
               workers: int | None = None, periodic_reference: Sequence[float] = (0.1,),
               tol: float = 1e-3) -> dict:
     """Run the sweep and the periodic reference runs.
+
+    Everything is checked before the first point runs (:func:`validate_sweep`, ``engine``,
+    :func:`check_workers`); then the points run through :func:`map_points`.
 
     Parameters
     ----------
@@ -180,7 +442,7 @@ def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
     seeds : list of int, optional
         Each point is run once per seed (``simulation.seed``).
     engine, address, workers :
-        See the module docstring.
+        See the module docstring; ``workers`` an integer >= 1 or None.
     periodic_reference : list of float
         Periods (s) run with ``communication.scheme=periodic`` for the same axes.
     tol : float
@@ -188,20 +450,10 @@ def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
     """
     if engine not in ENGINES:
         raise SweepError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    from .config import load_setup
-    load_setup(scenario, list(sets))  # validate the base once, up front
-    points = [list(sets) + p for p in expand(grids, seeds)]
-    for p in points:  # validate every point before running anything
-        load_setup(scenario, p)
-    refs = [list(sets) + ["communication.scheme=\"periodic\"", f"communication.period_s={d}"]
-            + ([] if not seeds else [f"simulation.seed={seeds[0]}"]) for d in periodic_reference]
+    check_workers(workers)
+    points, refs = validate_sweep(scenario, grids, sets=sets, seeds=seeds, periodic_reference=periodic_reference)
     args = [(scenario, p, tol) for p in points + refs]
-    if engine == "local":
-        rows = _map_local(run_point, args, workers)
-    elif engine == "dask":
-        rows = _map_dask(run_point, args, address, workers)
-    else:
-        rows = _map_ray(run_point, args, address, workers)
+    rows = map_points(run_point, args, engine=engine, address=address, workers=workers)
     return {"scenario": str(scenario), "grids": list(grids), "sets": list(sets), "seeds": list(seeds or []),
             "tol": tol, "engine": engine, "rows": rows[:len(points)], "periodic": rows[len(points):]}
 
