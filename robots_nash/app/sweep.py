@@ -20,9 +20,17 @@ each point a scenario with those overrides, validated like a file. Points run th
 
 On a remote Dask or Ray cluster every worker must be able to ``import robots_nash`` and
 read the scenario file at the same path. A Dask or Ray engine that is not installed, or a
-cluster that cannot be started or reached, is a :class:`SweepError`; an exception raised by
-a point itself propagates (Ray wraps it in a ``RayTaskError`` that is also an instance of
-the original class).
+cluster that cannot be started or reached, is a :class:`SweepError`.
+
+Before the first point runs, every point and every periodic reference is loaded and built
+as a run would (:func:`validate_sweep`): a bad value is a
+:class:`~robots_nash.app.config.ScenarioError` naming the field, the value and the
+``--grid`` point or ``--periodic`` value it came from; ``workers`` must be an integer >= 1
+(:func:`check_workers`). An exception a point still raises in a worker comes back as
+itself from every engine (every error of the package pickles, Ray's ``RayTaskError``
+wrapper is removed). When a point fails or the sweep is interrupted, the running points
+are not waited for: the processes the sweep started on this machine are ended (see
+:func:`map_points`); :func:`interruptible` makes SIGINT, SIGTERM and SIGHUP interrupts.
 
 Results are plain rows (dicts) in grid order, identical whatever the engine: each point is
 a pure function of (scenario file, overrides).
@@ -231,9 +239,12 @@ def _map_local(fn, args, workers):
         futures = [ex.submit(fn, *a) for a in args]
         return [f.result() for f in futures]
     except BaseException:  # a point failed or an interrupt came: the running points are not waited for
-        for proc in list((getattr(ex, "_processes", None) or {}).values()):
-            with contextlib.suppress(OSError, ValueError):
-                proc.kill()
+        if hasattr(ex, "kill_workers"):  # Python >= 3.14
+            ex.kill_workers()
+        else:
+            for proc in list((getattr(ex, "_processes", None) or {}).values()):
+                with contextlib.suppress(OSError, ValueError):
+                    proc.kill()
         raise
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
@@ -364,9 +375,10 @@ _SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIG
 
 @contextlib.contextmanager
 def interruptible(make_error: Callable[[int], BaseException]) -> Iterator[None]:
-    """Within the block, SIGINT, SIGTERM and SIGHUP raise ``make_error(signum)`` (main thread only).
+    """Within the block, SIGINT, SIGTERM and SIGHUP raise ``make_error(signum)`` (main thread
+    only; a signal that was ignored, e.g. SIGHUP under ``nohup``, stays ignored).
 
-    The first signal makes all three ignored, and they stay ignored after the block (the
+    The first signal makes them all ignored, and they stay ignored after the block (the
     clean-up that follows must not be interrupted; the caller restores its own handlers);
     without a signal the handlers are restored. A bare :class:`KeyboardInterrupt` that an
     engine raised in place of the handler's error (Ray's :func:`ray.get` does) becomes
@@ -378,13 +390,14 @@ def interruptible(make_error: Callable[[int], BaseException]) -> Iterator[None]:
     arrived: list[int] = []
 
     def handler(signum, frame):
-        for sig in _SIGNALS:
+        for sig in old:
             signal.signal(sig, signal.SIG_IGN)
         arrived.append(signum)
         raise make_error(signum)
 
-    old = {sig: signal.getsignal(sig) for sig in _SIGNALS}
-    for sig in _SIGNALS:
+    # a signal ignored stays ignored (a sweep under nohup goes on after SIGHUP)
+    old = {sig: h for sig in _SIGNALS if (h := signal.getsignal(sig)) != signal.SIG_IGN}
+    for sig in old:
         signal.signal(sig, handler)
     try:
         yield

@@ -273,20 +273,23 @@ def _wait_for_running_points(pid: int, marker: str, n: int, timeout_s: float = 3
     pytest.fail(f"no {n} busy workers ({marker!r}) after {timeout_s} s")
 
 
-@pytest.mark.parametrize("engine,signum,code", [
-    ("local", signal.SIGTERM, 143), ("local", signal.SIGINT, 130), ("local", signal.SIGHUP, 129),
-    ("dask", signal.SIGTERM, 143), pytest.param("ray", signal.SIGTERM, 143, marks=pytest.mark.slow)])
-def test_a_signal_stops_a_running_sweep_at_once(tmp_path, engine, signum, code):
-    out = tmp_path / "sw"
-    token = uuid.uuid4().hex
+def _start_sweep(engine: str, out: Path, token: str, prefix: tuple[str, ...] = ()) -> subprocess.Popen:
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", ROBOTS_NASH_TEST_TOKEN=token)
-    proc = subprocess.Popen([sys.executable, "-m", "robots_nash", "sweep", PAPER, "--grid", "communication.rho=1,3",
-                             *LONG, "--periodic", "", "--engine", engine, "--workers", "2", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    return subprocess.Popen([*prefix, sys.executable, "-m", "robots_nash", "sweep", PAPER, "--grid",
+                             "communication.rho=1,3", *LONG, "--periodic", "", "--engine", engine, "--workers", "2",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
+
+
+def _signal_and_check(proc: subprocess.Popen, engine: str, signum: int, code: int, out: Path, token: str,
+                      before=None) -> None:
+    """Once the sweep's points run: ``signum`` to its main process, then it must exit with ``code``
+    within 15 s, leaving no process it started and no ``out``."""
     try:
         marker = "run_point" if engine == "ray" else "multiprocessing.spawn"  # Ray names its task processes
         family = _wait_for_running_points(proc.pid, marker, 2)
+        if before is not None:
+            before(proc)
         sent = time.monotonic()
         os.kill(proc.pid, signum)
         _, err = proc.communicate(timeout=60)
@@ -303,3 +306,23 @@ def test_a_signal_stops_a_running_sweep_at_once(tmp_path, engine, signum, code):
         time.sleep(0.1)
     assert not left, f"still running after the sweep: {[_procs().get(p) for p in left]}"
     assert not out.exists()
+
+
+@pytest.mark.parametrize("engine,signum,code", [
+    ("local", signal.SIGTERM, 143), ("local", signal.SIGINT, 130), ("local", signal.SIGHUP, 129),
+    ("dask", signal.SIGTERM, 143), pytest.param("ray", signal.SIGTERM, 143, marks=pytest.mark.slow)])
+def test_a_signal_stops_a_running_sweep_at_once(tmp_path, engine, signum, code):
+    token = uuid.uuid4().hex
+    proc = _start_sweep(engine, tmp_path / "sw", token)
+    _signal_and_check(proc, engine, signum, code, tmp_path / "sw", token)
+
+
+def test_a_sweep_under_nohup_goes_on_after_sighup(tmp_path):
+    def hang_up(proc):
+        os.kill(proc.pid, signal.SIGHUP)
+        time.sleep(3)
+        assert proc.poll() is None, proc.communicate()[1]
+
+    token = uuid.uuid4().hex
+    proc = _start_sweep("local", tmp_path / "sw", token, prefix=("nohup",))
+    _signal_and_check(proc, "local", signal.SIGTERM, 143, tmp_path / "sw", token, before=hang_up)
