@@ -107,9 +107,6 @@ class OutputWriteError(RobotsNashError, OSError):
         self.message = f"{directory}: could not write the outputs: {what}{where} [{code}]{kept}"
         super().__init__(reason.errno, self.message)
 
-    def __reduce__(self):
-        return type(self), (self.directory, self.reason, self.unrestored)
-
     def __str__(self) -> str:
         return self.message
 
@@ -138,9 +135,6 @@ class ForeignFileError(RobotsNashError, FileExistsError):
         self.message = (f"{directory}: expected names this command may write, got files robots_nash did not "
                         f"write: {items}; {fix} (nothing was written)")
         super().__init__(errno.EEXIST, self.message)
-
-    def __reduce__(self):
-        return type(self), (self.directory, self.why)
 
     def __str__(self) -> str:
         return self.message
