@@ -25,8 +25,10 @@ from robots_nash.app import cli, sweep
 from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.config.schema import MAX_PROBLEMS
 from robots_nash.app.outputs import OutputWriteError
+from robots_nash.app.rundir import ForeignFileError
 from robots_nash.errors import DivergenceError, ParameterError, RobotsNashError
 from robots_nash.model.nash import NashStalled
+from robots_nash.render.video import VideoEncodeError
 
 ROOT = Path(__file__).parents[2]
 PAPER = str(ROOT / "scenarios" / "cournot_paper.toml")
@@ -68,6 +70,8 @@ def _examples() -> dict[type, BaseException]:
             OutputWriteError: OutputWriteError(Path("/out"), OSError(errno.ENOSPC, "No space left on device",
                                                                       "/out/trajectory.npz")),
             NashStalled: NashStalled("the NE solver stalled", 2000, 0.25),
+            ForeignFileError: ForeignFileError(Path("/out"), {"video.mp4": "not in the manifest"}),
+            VideoEncodeError: VideoEncodeError(errno.ENOSPC, "No space left on device while encoding the video"),
             cli.Interrupted: cli.Interrupted(signal.SIGTERM)}
 
 
