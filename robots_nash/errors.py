@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-__all__ = ["AssumptionError", "DivergenceError", "ParameterError", "RobotsNashError", "check_int",
+__all__ = ["AssumptionError", "DivergenceError", "ParameterError", "RobotsNashError", "check_array", "check_int",
            "check_nonnegative", "check_positive"]
 
 
@@ -91,3 +91,27 @@ def check_int(name: str, value, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
         raise ParameterError(name, f"an integer >= {lo}", value)
     return int(value)
+
+
+def check_array(name: str, value, shape: tuple[int, ...] | None = None, *, finite: bool = True) -> np.ndarray:
+    """``value`` as a float array if it holds real numbers (not strings, bools or complex numbers)
+    of ``shape`` (any shape when None), all finite when ``finite``; else :class:`ParameterError`
+    naming ``name`` and saying what came in."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nested sequences
+        raise ParameterError(name, _array_text(shape, finite), value) from None
+    if arr.dtype.kind not in "iuf":
+        got = f"an array of {arr.dtype.name}" if arr.dtype.kind != "O" else value
+        raise ParameterError(name, _array_text(shape, finite), got)
+    if shape is not None and arr.shape != tuple(shape):
+        raise ParameterError(name, _array_text(shape, finite), f"an array of shape {arr.shape}")
+    arr = arr.astype(float, copy=False)
+    if finite and not np.all(np.isfinite(arr)):
+        raise ParameterError(name, _array_text(shape, finite), "nan or inf entries")
+    return arr
+
+
+def _array_text(shape: tuple[int, ...] | None, finite: bool) -> str:
+    what = "finite real numbers" if finite else "real numbers"
+    return f"{what} of shape {tuple(shape)}" if shape is not None else what

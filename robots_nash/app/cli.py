@@ -235,6 +235,10 @@ def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
         print(f"warning: {setup.source}: video skipped: {why}; the run goes ahead without one "
               f"(set output.video = false or pass --no-video to silence this)", file=sys.stderr)
         return False, why, None
+    layout, note = setup.video_settings()  # frame, layout and the plan's size: refused now, not after the run
+    if note is not None:
+        print(f"warning: {setup.source}: {note}", file=sys.stderr)
+    setup.scenario.output.layout = layout  # what the video draws (and summary.json records)
     return True, "", setup.video_scene()
 
 
@@ -503,8 +507,9 @@ def cmd_watch(args) -> int:
         raise InputError(f"--kick-agent: expected a robot index in 0..{N - 1}, got {args.kick_agent}")
     if args.kick_size is not None and not (np.isfinite(args.kick_size) and args.kick_size > 0):
         raise InputError(f"--kick-size: expected a distance > 0 (strategy units), got {args.kick_size:g}")
-    if args.trace is not None and not Path(args.trace).resolve().parent.is_dir():
-        raise InputError(f"--trace {args.trace}: expected a file in an existing directory")
+    problem = None if args.trace is None else watch.trace_problem(args.trace)
+    if problem is not None:  # before the viewer opens: a trace that cannot be written is known now
+        raise InputError(f"--trace {args.trace}: {problem}")
     options = watch.WatchOptions(speed=speed, for_s=args.for_s, kick_at=tuple(args.kick_at),
                                  kick_agent=args.kick_agent, kick_size=args.kick_size,
                                  trace=None if args.trace is None else Path(args.trace), ui=args.ui)

@@ -14,8 +14,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..app.config.schema import MAX_ABS
 from ..app.config.setup import Setup, build_setup, load_setup
-from ..errors import ParameterError
+from ..errors import ParameterError, check_array
 from ..model.games import GAME_AGGREGATIVE, GAME_LINEAR, CoverageGame
 
 try:
@@ -249,8 +250,8 @@ class RobotsNashParallelEnv(ParallelEnv):
         if spread_t is not None and not isinstance(self.base_setup.game, CoverageGame):
             raise ParameterError("targets_spread", "a coverage game (only its targets move)", spread_t)
         if spread_t is not None:
-            self._use(_moved_targets(self.base_setup, self.np_random.uniform(-1, 1, self.base_setup.game.centers.shape)
-                                     * spread_t))
+            delta = self.np_random.uniform(-1, 1, self.base_setup.game.centers.shape) * spread_t
+            self._use(_moved_targets(self.base_setup, delta, spread_t))
         elif self.setup is not self.base_setup:
             self._use(self.base_setup)
         spread_x = _spread("x0_spread", options.get("x0_spread"))
@@ -258,11 +259,11 @@ class RobotsNashParallelEnv(ParallelEnv):
         if x0 is not None and spread_x is not None:
             raise ParameterError("options", "at most one of x0 and x0_spread", sorted(options))
         if x0 is not None:
-            x0 = np.asarray(x0, dtype=float)
-            if x0.shape != (self.n_agents, self.dim) or not np.all(np.isfinite(x0)):
-                raise ParameterError("x0", f"({self.n_agents}, {self.dim}) finite numbers", options["x0"])
+            x0 = check_array("x0", x0, (self.n_agents, self.dim))
+            _within_bound("x0", x0, options["x0"])
         elif spread_x is not None:
             x0 = self.setup.x0 + self.np_random.uniform(-1, 1, self.setup.x0.shape) * spread_x
+            _within_bound("x0_spread", x0, spread_x)
         return x0
 
     def step(self, actions: Mapping):
@@ -277,13 +278,12 @@ class RobotsNashParallelEnv(ParallelEnv):
             raise ParameterError("actions", f"one action for every live agent {agents}",
                                  f"none for {missing}" if missing else f"actions for {extra}")
         try:
-            A = np.array([actions[a] for a in agents], dtype=float)
-        except (TypeError, ValueError):
+            A = np.asarray([actions[a] for a in agents])  # no dtype: str, bool and complex stay visible
+        except (TypeError, ValueError):  # ragged
             A = None
-        if A is None or A.shape != u.shape or not np.isfinite(A).all():
-            bad = next((a for a in agents if np.shape(actions[a]) != (self.dim,)
-                        or not np.all(np.isfinite(np.asarray(actions[a], dtype=float)))), agents[0])
-            raise ParameterError(f"actions[{bad!r}]", f"{self.dim} finite numbers", actions[bad])
+        if A is None or A.dtype.kind not in "iuf" or A.shape != u.shape or not np.isfinite(A).all():
+            for a in agents:  # the first bad action, named
+                check_array(f"actions[{a!r}]", actions[a], (self.dim,))
         np.clip(A, -self.action_limit, self.action_limit, out=u)
         sim = self.sim
         sim.set_controls(u)
@@ -355,6 +355,8 @@ class RobotsNashParallelEnv(ParallelEnv):
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
             return None
+        if self.np_random is None:  # no episode yet: the record has no row to draw
+            raise RuntimeError("render() before reset(): call reset() first")
         if self._renderer is None:
             from .rendering import FrameRenderer  # lazy: GL only when a frame is asked for
 
@@ -378,10 +380,20 @@ def _spread(name: str, value) -> float | None:
     return float(value)
 
 
-def _moved_targets(setup: Setup, delta: np.ndarray) -> Setup:
-    """``setup`` with the coverage targets moved by ``delta`` (N, n), NE solved again."""
+def _within_bound(name: str, points: np.ndarray, got) -> None:
+    """Refuse strategies beyond the scenario files' bound ``|x| <= MAX_ABS`` (what ``name`` made)."""
+    if not np.all(np.abs(points) <= MAX_ABS):
+        raise ParameterError(name, f"a value keeping every coordinate within [-{MAX_ABS:g}, {MAX_ABS:g}] (the "
+                                   f"scenario's bound; largest |coordinate| it made: {np.abs(points).max():.3g})", got)
+
+
+def _moved_targets(setup: Setup, delta: np.ndarray, spread: float) -> Setup:
+    """``setup`` with the coverage targets moved by ``delta`` (N, n) (drawn for ``targets_spread =
+    spread``), NE solved again."""
     sc = setup.scenario
-    targets = (np.asarray(sc.game.targets, dtype=float) + delta).tolist()
+    moved = np.asarray(sc.game.targets, dtype=float) + delta
+    _within_bound("targets_spread", moved, spread)
+    targets = moved.tolist()
     scenario = sc.model_copy(update={"game": sc.game.model_copy(update={"targets": targets})})
     return build_setup(scenario, setup.source)
 

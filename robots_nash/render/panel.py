@@ -47,13 +47,15 @@ import numpy as np
 from ..errors import ParameterError
 from . import overlay
 
-__all__ = ["BACKGROUND", "CURSOR_RGB", "LAYOUTS", "MAX_LABELS", "PANEL_MIN_ASPECT", "Compositor", "FrameLayout",
-           "Projector", "frame_layout", "poster"]
+__all__ = ["BACKGROUND", "CURSOR_RGB", "LAYOUTS", "MAX_LABELS", "MIN_VIEW_PX", "PANEL_MIN_ASPECT", "Compositor",
+           "FrameLayout", "Projector", "frame_layout", "poster"]
 
 LAYOUTS = ("panel", "scene", "view")
 #: The panel layout needs a frame at least this many times wider than high (a view of side
 #: ``height`` and a panel at least half as wide).
 PANEL_MIN_ASPECT = 1.5
+#: The smallest view (pixels high) the scene layout leaves under its HUD strip.
+MIN_VIEW_PX = 16
 MAX_LABELS = 40  # robot number labels beyond this many robots would only clutter the view
 BACKGROUND = (255, 255, 255)
 TEXT_RGB = (34, 34, 34)
@@ -103,7 +105,8 @@ def frame_layout(kind: str, width: int, height: int) -> FrameLayout:
     Raises
     ------
     ParameterError
-        Unknown ``kind``, or a frame too narrow for the panel (``width < 1.5 * height``).
+        Unknown ``kind``, a frame too narrow for the panel (``width < 1.5 * height``), or too low
+        for the scene's HUD strip to leave a view of ``MIN_VIEW_PX`` pixels.
     """
     if kind not in LAYOUTS:
         raise ParameterError("layout", f"one of {', '.join(LAYOUTS)}", kind)
@@ -117,6 +120,9 @@ def frame_layout(kind: str, width: int, height: int) -> FrameLayout:
                                           f"layout 'scene'", width)
         return FrameLayout(kind, width, height, 0, 0, height, height)
     strip = _strip_height(height)
+    if height - strip < MIN_VIEW_PX:  # the strip would leave no view (or a negative one)
+        raise ParameterError("height", f">= {strip + MIN_VIEW_PX} pixels for layout 'scene' (a HUD strip of {strip} "
+                                       f"px over a view of at least {MIN_VIEW_PX} px), or layout 'view'", height)
     return FrameLayout(kind, width, height, 0, strip, width, height - strip)
 
 

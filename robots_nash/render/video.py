@@ -64,12 +64,13 @@ import numpy as np
 from ..errors import ParameterError, RobotsNashError, check_int, check_nonnegative, check_positive
 from ..options import with_fields
 from ..sim.record import EventLog, RunRecord
-from .overlay import Plan
+from .overlay import Plan, trail_segments
 from .panel import LAYOUTS, Compositor, Projector, frame_layout, poster
 
-__all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "X264_CODEC", "X264_CRF",
-           "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoOptions", "VideoResult", "VideoUnavailable",
-           "benchmark_render", "line_m", "write_video"]
+__all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "MAX_VIDEO_FRAMES", "PLAN_BUDGET_BYTES",
+           "POOL_SIZE", "PlanSize", "VideoOptions", "VideoResult", "VideoUnavailable", "X264_CODEC", "X264_CRF",
+           "X264_PARAMS", "X264_PRESET", "X264_THREADS", "benchmark_render", "line_m", "plan_problem", "plan_size",
+           "write_video"]
 
 X264_CODEC = "libx264"
 X264_PRESET = "ultrafast"  # encoding shares the CPU with software GL; 3x faster than veryfast
@@ -84,6 +85,10 @@ GIF_TARGET_FPS = 10.0
 GIF_MAX_FRAMES = 400
 GIF_MAX_WIDTH = 480
 AUTO_SPAN_M = 2.0  # without any scene options, the run's extent is drawn this big
+#: Most frames a video may have (about 9 hours at 30 fps): more is a typo'd speed or fps.
+MAX_VIDEO_FRAMES = 10**6
+#: Memory the per-frame arrays of a video's plan may take (bytes); :func:`plan_size` estimates them.
+PLAN_BUDGET_BYTES = 8 * 2**30
 
 
 class VideoUnavailable(RobotsNashError):
@@ -227,6 +232,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         raise ParameterError("layout", f"one of {', '.join(LAYOUTS)}", o.layout)
     lay = frame_layout(o.layout, width, height)
     times, positions = _check_record(record)
+    _check_plan(times, positions, o, fps, speed, width, height, gif_path is not None, lay.kind, trail_s)
     if progress is not None and not callable(progress):
         raise ParameterError("progress", "a callable(frame, n_frames) or None", progress)
     for p in (mp4_path, gif_path):
@@ -368,6 +374,67 @@ def _bare_fps(mujoco, scene, qpos_frames: np.ndarray, width: int, height: int) -
         renderer.close()
 
 
+# ---- the plan's size, checked before anything is drawn (or simulated) ---------------------------
+@dataclass(frozen=True)
+class PlanSize:
+    """What a video of a run would allocate, from the numbers alone (floats: never overflow).
+
+    Attributes
+    ----------
+    frames : float
+        Video frames, ``floor(duration_s * fps / speed) + 1``.
+    trail_points : float
+        Points of the trails' global time grid (0 without trails).
+    bytes : float
+        Estimated peak bytes of the per-frame arrays (the overlay plan and the panel's), the trail
+        grid, the frame buffers, the panel's broadcast raster and the GIF frames: an upper estimate.
+    """
+
+    frames: float
+    trail_points: float
+    bytes: float
+
+
+def plan_size(duration_s: float, n_agents: int, dim: int, *, fps: float, speed: float, width: int, height: int,
+              trail_s: float = VideoOptions.trail_s, layout: str = VideoOptions.layout,
+              gif: bool = False) -> PlanSize:
+    """The :class:`PlanSize` of a video of ``duration_s`` simulated seconds of ``n_agents`` robots
+    (``dim``-D strategies) at ``fps`` frames per video second and ``speed`` simulated seconds per
+    video second (see the module docstring's Timing), in ``width`` x ``height`` frames."""
+    N = float(n_agents)
+    frames = math.floor(duration_s * fps / speed + 1e-9) + 1 if math.isfinite(duration_s * fps / speed) else math.inf
+    frames = float(frames)
+    # per frame: the plan's times, interpolated / scaled positions (and _interp's temporaries), world
+    # points, errors, counts, flashes, safety discs; the panel's own interpolation, world points,
+    # pixels and label gaps
+    per_frame = 8.0 * (N * (6 * dim + 12) + 16) + (8.0 * (N * (5 * dim + 6) + 8) if layout != "view" else 0.0)
+    trail_sim = trail_s * speed
+    points = 0.0
+    if trail_sim > 0 and duration_s > 0:
+        points = duration_s * trail_segments(n_agents) / trail_sim + 1.0
+    pixels = float(width) * float(height)
+    fixed = 3.0 * pixels * (POOL_SIZE + 2) + (4 * 8.0 * pixels + 32.0 * N * width if layout == "panel" else 0.0)
+    if gif:
+        gw = min(width, GIF_MAX_WIDTH)
+        fixed += 4.0 * GIF_MAX_FRAMES * gw * max(2, round(height * gw / width))
+    return PlanSize(frames=frames, trail_points=points,
+                    bytes=frames * per_frame + points * 8.0 * N * (5 * dim + 3) + fixed)
+
+
+def plan_problem(size: PlanSize, budget_bytes: float = PLAN_BUDGET_BYTES,
+                 max_frames: float = MAX_VIDEO_FRAMES) -> tuple[str, str] | None:
+    """``(expected, got)`` when ``size`` exceeds ``max_frames`` or ``budget_bytes``, else None."""
+    if size.frames > max_frames:
+        return (f"at most {max_frames:,.0f} video frames (duration_s * fps / speed; raise speed or lower fps)",
+                f"{size.frames:.4g} frames")
+    if size.bytes > budget_bytes:
+        trails = (f", {size.trail_points:.4g} trail points (duration_s / (trail_s * speed))"
+                  if size.trail_points > size.frames else "")
+        return (f"a video plan within {budget_bytes / 2**30:.3g} GiB (raise speed, lower fps, or a smaller frame)",
+                f"{size.frames:.4g} frames{trails}: about {size.bytes / 2**30:.3g} GiB")
+    return None
+
+
 # ---- validation ------------------------------------------------------------------------------
 def _frame_size(width, height) -> tuple[int, int]:
     for name, val in (("width", width), ("height", height)):
@@ -377,6 +444,16 @@ def _frame_size(width, height) -> tuple[int, int]:
             raise ParameterError(name, "an even number of pixels (H.264 / yuv420p needs even "
                                        "frame sizes)", val)
     return int(width), int(height)
+
+
+def _check_plan(times, positions, o: VideoOptions, fps: float, speed: float, width: int, height: int, gif: bool,
+                layout: str, trail_s: float) -> None:
+    """Refuse a video whose plan :func:`plan_problem` refuses, before anything is allocated."""
+    size = plan_size(float(times[-1]), positions.shape[1], positions.shape[2], fps=fps, speed=speed, width=width,
+                     height=height, trail_s=trail_s, layout=layout, gif=gif)
+    problem = plan_problem(size)
+    if problem is not None:
+        raise ParameterError("fps / speed", problem[0], f"{problem[1]} (fps = {fps:g}, speed = {speed:g})")
 
 
 def _check_framebuffer(model, width: int, height: int) -> None:

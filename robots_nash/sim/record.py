@@ -11,6 +11,7 @@ table alone).
 from __future__ import annotations
 
 import html
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -339,13 +340,15 @@ class RunRecord:
 
     @property
     def final_positions(self) -> np.ndarray:
-        """(N, n) positions at the last recorded time."""
+        """(N, n) positions at the last recorded time (nan when nothing was recorded yet)."""
+        if len(self.positions) == 0:
+            return np.full(self.positions.shape[1:], np.nan)
         return self.positions[-1]
 
     @property
     def final_error(self) -> float:
-        """``max_i ||x_i(T) - x_i*||`` at the last recorded time."""
-        return float(self.errors[-1])
+        """``max_i ||x_i(T) - x_i*||`` at the last recorded time (nan when nothing was recorded yet)."""
+        return float(self.errors[-1]) if len(self.errors) else math.nan
 
     def summary(self) -> dict:
         """The headline facts as plain Python values (what the notebook table shows).
@@ -357,15 +360,17 @@ class RunRecord:
         def num(x):
             return None if x is None or not np.isfinite(x) else float(x)
         counts = self.events.counts()
-        return {"agents": self.n_agents, "dim": self.dim, "duration_s": float(self.times_s[-1]),
+        duration = float(self.times_s[-1]) if self.times_s.size else None  # a record taken before any step
+        return {"agents": self.n_agents, "dim": self.dim, "duration_s": duration,
                 "dt_s": float(self.dt_s), "recorded": int(self.times_s.size),
                 "final_error": num(self.final_error), "time_to_1e-2": num(self.time_to(1e-2)),
                 "time_to_1e-3": num(self.time_to(1e-3)), "broadcasts_total": int(counts.sum()),
                 "broadcasts": [int(c) for c in counts], "diverged": bool(self.diverged), "message": self.message}
 
     def _repr_html_(self) -> str:
-        """A summary table and the error plot (an inline PNG), for Jupyter."""
-        if _viewer is None:
+        """A summary table and the error plot (an inline PNG), for Jupyter (the table alone while
+        nothing is recorded: there is no curve to plot)."""
+        if _viewer is None or self.times_s.size == 0:
             return summary_html(self)
         return _viewer().record_html(self)
 
@@ -383,7 +388,10 @@ class RunRecord:
         _viewer().show(self, video)
 
     def time_to(self, tol: float) -> float:
-        """First recorded time after which the error stays below ``tol`` (s); nan if never."""
+        """First recorded time after which the error stays below ``tol`` (s); nan if never (or
+        nothing was recorded yet)."""
+        if self.times_s.size == 0:
+            return math.nan
         above = np.nonzero(~(self.errors < tol))[0]
         if above.size == 0:
             return float(self.times_s[0])

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DivergenceError, ParameterError, check_int, check_nonnegative, check_positive
+from ..errors import DivergenceError, ParameterError, check_array, check_int, check_nonnegative, check_positive
 from ..model.communication import SCHEME_PYTHON, Scheme
 from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
 from ..model.graphs import Graph
@@ -493,10 +493,10 @@ class Simulation:
         broadcasting; records cleared. Control overrides are kept."""
         N, n = self.n_agents, self.dim
         if x0 is not None:
-            self.x0 = check_state_shape("x0", x0, N, n).copy()
+            self.x0 = check_state_shape("x0", check_array("x0", x0), N, n).copy()
             initial_estimates(self.options.estimates0, self.x0)  # refuse a bad x0 before changing anything
         if v0 is not None:
-            self.v0 = check_state_shape("v0", v0, N, n).copy()
+            self.v0 = check_state_shape("v0", check_array("v0", v0), N, n).copy()
         if self.topology is not None and x0 is not None:
             self.graph = self._start_graph()
             self.rule = StrategyRule(self.game, self.graph, self.rule.k, self.rule.alpha, kink=self.options.kink,
@@ -688,9 +688,12 @@ class Simulation:
         The rest of the loop (estimates, broadcasts, eq. ``eta``) runs as usual.
         """
         idx = self._agents("agents", agents)
-        u = np.broadcast_to(np.asarray(u, dtype=float), (idx.size, self.dim))
-        if not np.all(np.isfinite(u)):
-            raise ParameterError("u", "finite controls", u)
+        u = check_array("u", u)
+        try:
+            u = np.broadcast_to(u, (idx.size, self.dim))
+        except ValueError:
+            raise ParameterError("u", f"finite real numbers of shape ({self.dim},) or ({idx.size}, {self.dim}) "
+                                 f"(one row per agent given)", f"an array of shape {u.shape}") from None
         self._work.ov_u[idx] = u
         self._work.ov_mask[idx] = True
 
@@ -698,10 +701,7 @@ class Simulation:
         """Every agent receives ``u`` (N, n) from the next control on (the fast form of
         :meth:`set_control_override` for all agents, what an environment step calls)."""
         w = self._work
-        u = np.asarray(u, dtype=float)
-        if u.shape != w.ov_u.shape or not np.isfinite(u).all():
-            raise ParameterError("u", f"({self.n_agents}, {self.dim}) finite controls", u)
-        w.ov_u[...] = u
+        w.ov_u[...] = check_array("u", u, w.ov_u.shape)
         w.ov_mask[...] = True
 
     def clear_control_override(self, agents=None) -> None:
@@ -713,9 +713,10 @@ class Simulation:
         """Displace robot ``agent`` by ``displacement`` (n,) strategy units, now; the rule sees the
         new position at the next step and steers the robot back."""
         (i,) = self._agents("agent", [agent])
-        d = np.asarray(displacement, dtype=float).reshape(-1)
-        if d.shape != (self.dim,) or not np.all(np.isfinite(d)):
-            raise ParameterError("displacement", f"{self.dim} finite numbers", displacement)
+        d = check_array("displacement", displacement)
+        if d.size != self.dim:  # (n,), or any shape holding n numbers (a (1, n) row)
+            raise ParameterError("displacement", f"{self.dim} finite real numbers", f"an array of shape {d.shape}")
+        d = d.reshape(-1)
         push = getattr(self.plant, "push", None)
         if not callable(push):
             raise ParameterError("plant", "a plant with a push(agent, displacement) method",

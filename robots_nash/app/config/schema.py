@@ -11,16 +11,15 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 from pydantic_core import PydanticCustomError
 
 from ...errors import RobotsNashError
-from ...render.panel import PANEL_MIN_ASPECT
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
-           "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "DirectedRingGraph", "EvenPixels",
+           "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "DirectedRingGraph",
            "ExplicitGraph", "FIXED_GRAPHS", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
            "GeometricGraph", "GraphConfig", "GridGraph", "KnnGraph", "LinkFailureConfig", "MAX_ABS", "MAX_AGENTS",
            "MAX_CONDITION", "MAX_DEPTH", "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN",
-           "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_STEPS", "MIN_QUANTUM", "Name", "NonNegNumbers",
-           "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig", "Points",
-           "ProximityGraph", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights",
+           "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_SEED", "MAX_STEPS", "MIN_QUANTUM", "Name",
+           "NonNegNumbers", "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig",
+           "Points", "ProximityGraph", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights",
            "RingGraph", "RuleConfig", "SECTIONS", "SWITCHING_ENTRIES", "SWITCHING_KINDS", "SafetyConfig", "Scenario",
            "ScenarioError", "SimulationConfig", "StarGraph", "SwitchingEntry", "SwitchingGraph", "Weight"]
 
@@ -38,6 +37,9 @@ MAX_ABS = 1e6
 MAX_GAIN = 1e6
 #: Accepted range of an edge weight a_ij > 0.
 MIN_WEIGHT, MAX_WEIGHT = 1e-6, 1e6
+#: Largest seed (2**63 - 1): every seed reaches a 64-bit counter-based draw (faults, failing links) or
+#: numpy's generator; a TOML integer is a signed 64-bit one.
+MAX_SEED = 2**63 - 1
 #: Largest accepted number of integration steps duration_s / dt_s.
 MAX_STEPS = 10**8
 #: Memory the recorded positions and velocities may take (see ``simulation.record_every``).
@@ -159,17 +161,6 @@ def _quantum(v: float) -> float:
     return v
 
 
-def _even(v: int) -> int:
-    if v % 2:
-        raise PydanticCustomError("even", "an even number of pixels (H.264 / yuv420p video needs even frame sizes)",
-                                  {"got": str(v)})
-    return v
-
-
-#: A frame size of ``[output]``: even (the encoder refuses odd sizes, after the whole run).
-EvenPixels = Annotated[int, AfterValidator(_even)]
-
-
 #: The top-level ``name`` (one line, used as figure and table titles) and ``description``.
 Name = _text(MAX_NAME_CHARS, single_line=True)
 Description = _text(MAX_DESCRIPTION_CHARS, single_line=False)
@@ -193,7 +184,8 @@ class SimulationConfig(_Section):
     duration_s: float = Field(gt=0, description="horizon (s), at most 1e8 steps of dt_s")
     dt_s: float = Field(gt=0, le=1.0, description="integration / communication step (s)")
     plant: Literal["mujoco", "ideal"] = "ideal"
-    seed: int = Field(0, ge=0, description="seeds the theory constants and random graphs")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="seeds the theory constants, random graphs, "
+                      "failing links and faults")
     estimates0: Literal["zeros", "true"] = "zeros"
     record_every: int = Field(1, ge=1, le=MAX_STEPS, description="record positions / velocities every this "
                               "many steps (memory and trajectory.npz size: 16 N n bytes per record)")
@@ -242,7 +234,7 @@ class LinkFailureConfig(_Section):
 
     mean_up_s: float = Field(gt=0, le=MAX_STEPS, description="mean time a link stays up (s)")
     mean_down_s: float = Field(gt=0, le=MAX_STEPS, description="mean time a link stays down (s)")
-    seed: int | None = Field(None, ge=0, description="default: simulation.seed")
+    seed: int | None = Field(None, ge=0, le=MAX_SEED, description="default: simulation.seed")
 
 
 class _FixedGraph(_Section):
@@ -256,7 +248,7 @@ class _FixedGraph(_Section):
 class _BuiltGraph(_FixedGraph):
     weights: RangeWeights | None = Field(
         None, description="all edges this weight, or [low, high]: uniform per edge (seeded)")
-    seed: int | None = Field(None, ge=0, description="default: simulation.seed")
+    seed: int | None = Field(None, ge=0, le=MAX_SEED, description="default: simulation.seed")
 
 
 class RingGraph(_BuiltGraph):
@@ -449,7 +441,7 @@ class FaultsConfig(_Section):
         0, description="delivery delay in steps: fixed or [low, high]")
     quantum: Annotated[float, AfterValidator(_quantum)] = Field(
         0.0, ge=0, le=MAX_ABS, description=f"broadcasts rounded to multiples of this (0 or >= {MIN_QUANTUM:g})")
-    seed: int | None = Field(None, ge=0, description="default: simulation.seed")
+    seed: int | None = Field(None, ge=0, le=MAX_SEED, description="default: simulation.seed")
 
 
 # ---- [plant], [output] ----------------------------------------------------------------------
@@ -482,18 +474,10 @@ class OutputConfig(_Section):
         "panel", description="panel: view + legend and live plots; scene: view under a HUD strip; view: bare")
     fps: int = Field(30, ge=1, le=240)
     speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
-    width: EvenPixels = Field(1280, ge=16, le=1920, description="pixels, even")
-    height: EvenPixels = Field(720, ge=16, le=1080, description="pixels, even")
-
-    @model_validator(mode="after")
-    def _frame(self) -> OutputConfig:
-        need = 2 * math.ceil(PANEL_MIN_ASPECT * self.height / 2)
-        if self.layout == "panel" and self.width < need:
-            raise PydanticCustomError(
-                "frame", f"output.width >= {need} for layout 'panel' at output.height = {self.height} (a square "
-                         f"view plus the side panel; e.g. 1280 x 720 or 1920 x 1080), or layout 'scene' / 'view'",
-                {"got": f"output.width = {self.width}"})
-        return self
+    width: int = Field(1280, ge=16, le=1920, description="pixels, even (checked when a video is made)")
+    height: int = Field(720, ge=16, le=1080, description="pixels, even (checked when a video is made)")
+    # How the frame, the layout and the plan's size fit together is checked only when a video is made
+    # (Setup.video_settings): a file run with --no-video or video = false is held to the types above.
 
 
 class SafetyConfig(_Section):

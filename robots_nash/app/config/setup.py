@@ -271,6 +271,26 @@ class Setup:
         with self._scene_problems(tail=" (for the video; --no-video or output.video = false runs without one)"):
             return build_scene(self.game.n_agents, self.game.dim, **kwargs, **self.scene_extras())
 
+    def video_settings(self) -> tuple[str, str | None]:
+        """``(layout, note)``: the layout ``run``'s video draws and, when the scenario's default
+        layout does not fit its frame, the one-line note saying which layout is drawn instead.
+
+        Checked here, when a video is to be made (``--no-video`` and ``output.video = false`` hold
+        ``[output]`` to its types only): even frame sizes, a layout that fits the frame (``"panel"``
+        needs ``width >= 1.5 height``; a frame too small for the layout falls back to ``"scene"``, or
+        ``"view"`` below ``"scene"``'s smallest, with a note: files of releases before the panel set
+        640 x 480 frames), and
+        the plan's frames and memory (:func:`robots_nash.render.video.plan_size`) against
+        ``MAX_VIDEO_FRAMES`` and the smaller of ``simulation.memory_gib`` and ``PLAN_BUDGET_BYTES``.
+
+        Raises
+        ------
+        ScenarioError
+            Odd frame sizes, or a plan too large
+            (naming ``output.speed`` / ``output.fps``, the frames or bytes planned and the limit).
+        """
+        return _video_settings(self)
+
     def scene_extras(self) -> dict:
         """What the MuJoCo scene draws besides the robots: NE ghosts and coverage targets."""
         extras = {"ne_positions": self.nash.x}
@@ -429,6 +449,48 @@ class Setup:
             fails.append("(2e) tau > Delta: not checked (no communication.period_s)")
         out.append(f"{name} (sufficient) fails for scheme '{scheme}': " + "; ".join(fails))
         return out
+
+
+def _video_settings(setup: Setup) -> tuple[str, str | None]:
+    """:meth:`Setup.video_settings` (its docstring says what is checked)."""
+    from ...render.panel import LAYOUTS, frame_layout
+    from ...render.video import MAX_VIDEO_FRAMES, PLAN_BUDGET_BYTES, plan_problem, plan_size
+
+    sc = setup.scenario
+    o, sim = sc.output, sc.simulation
+    odd = [f"output.{k}: expected an even number of pixels (H.264 / yuv420p video needs even frame sizes; "
+           f"--no-video or output.video = false runs without one), got {v}"
+           for k, v in (("width", o.width), ("height", o.height)) if v % 2]
+    if odd:
+        raise ScenarioError(setup.source, odd)
+    layout, note = o.layout, None
+    # not a refusal: files of releases before the panel set 640 x 480 frames (and `show` writes the default out)
+    candidates = [layout, *(k for k in ("scene", "view") if k != layout and layout != "view")]
+    for kind in candidates:
+        try:
+            frame_layout(kind, o.width, o.height)
+        except ParameterError as exc:
+            if kind == candidates[-1]:
+                raise ScenarioError(setup.source, [f"output.layout: expected a layout that fits a {o.width} x "
+                                                   f"{o.height} frame (one of {', '.join(LAYOUTS)}), got '{kind}': "
+                                                   f"{exc}"]) from None
+            continue
+        if kind != layout:
+            note = (f"output: a {o.width} x {o.height} frame is too small for layout '{layout}'; drawing layout "
+                    f"'{kind}' instead (set output.layout = '{kind}' to silence this, or a frame at least 1.5 "
+                    f"times as wide as high for the panel)")
+        layout = kind
+        break
+    budget = min(sim.memory_gib * 2**30, PLAN_BUDGET_BYTES)
+    size = plan_size(sim.duration_s, setup.game.n_agents, setup.game.dim, fps=o.fps, speed=o.speed, width=o.width,
+                     height=o.height, layout=layout, gif=o.gif)
+    problem = plan_problem(size, budget, MAX_VIDEO_FRAMES)
+    if problem is not None:
+        raise ScenarioError(setup.source, [
+            f"output.speed / output.fps: expected {problem[0]}, got {problem[1]} for simulation.duration_s = "
+            f"{sim.duration_s:g} at output.fps = {o.fps}, output.speed = {o.speed:g} (--no-video or output.video "
+            f"= false runs without a video)"])
+    return layout, note
 
 
 def _disconnected_report(graph: Graph, constants: Constants, k: float, alpha: float) -> TheoryReport:
