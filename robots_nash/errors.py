@@ -102,7 +102,7 @@ def check_array(name: str, value, shape: tuple[int, ...] | None = None, *, finit
     except (TypeError, ValueError):  # ragged nested sequences
         raise ParameterError(name, _array_text(shape, finite), value) from None
     if arr.dtype.kind not in "iuf":
-        got = f"an array of {arr.dtype.name}" if arr.dtype.kind != "O" else value
+        got = value if arr.ndim == 0 or arr.dtype.kind == "O" else f"an array of {arr.dtype.name}"
         raise ParameterError(name, _array_text(shape, finite), got)
     if shape is not None and arr.shape != tuple(shape):
         raise ParameterError(name, _array_text(shape, finite), f"an array of shape {arr.shape}")

@@ -478,7 +478,7 @@ def safety_summary(setup, record: RunRecord) -> dict:
     ``final_speed_max`` (strategy units / s; a KKT point only means something at rest).
     """
     cfg, scale = setup.scenario.safety, float(setup.scenario.plant.scale)
-    dmin, per = min_pair_distance(record.positions)
+    dmin, per = min_pair_distance(record.positions) if len(record.positions) else (math.nan, np.zeros(0))
     at = int(np.argmin(per)) if per.size else 0
     D = cfg.min_distance_m
     out = {"enabled": bool(cfg.enabled), "min_distance_m": D, "min_pair_distance_m": dmin * scale,
@@ -596,11 +596,23 @@ def table_md(setup, record: RunRecord) -> str:
     s = setup.scenario
     head = (f"# {s.name or Path(setup.source).stem}: broadcasts per agent (Table 2 analogue)\n\n"
             f"Scheme `{s.communication.scheme}`, graph {getattr(setup, 'graph_label', setup.graph.name)}, step dt = "
-            f"{s.simulation.dt_s:g} s, horizon {float(record.times_s[-1]):g} s. Events are "
+            f"{s.simulation.dt_s:g} s, horizon {float(record.times_s[-1]) if record.times_s.size else 0.0:g} s. "
+            f"Events are "
             f"broadcasts after t = 0 (the initial broadcast at t = 0 is not counted); intervals "
             f"in seconds, measured from t = 0. Agents numbered 1..N as in the paper.\n\n")
     note = f"\n**Diverged:** {record.message}\n" if record.diverged else ""
     return head + tables.table2(record) + note
+
+
+def _nothing_recorded():
+    """A figure saying that the record has no rows yet (a record taken before the first step)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 2.0))
+    FigureCanvasAgg(fig)
+    fig.text(0.5, 0.5, "nothing recorded yet (the record has no rows)", ha="center", va="center")
+    return fig
 
 
 def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict) -> dict[str, Path]:
@@ -610,14 +622,14 @@ def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict)
                "events.csv": batch.write_events_csv("events.csv", record),
                "table.md": batch.write_text("table.md", table_md(setup, record))}
     for stem, make in plots.RUN_FIGURES.items():
-        fig = make(record)
+        fig = make(record) if record.times_s.size else _nothing_recorded()
         fig.suptitle(title, fontsize="small")
         written[f"{stem}.png"] = batch.save_figure(f"{stem}.png", fig)
         fig.clear()  # a figure is a web of reference cycles: free it now, not at some later gc
         del fig
         gc.collect()
     if record.topology is not None:
-        fig = plots.graph(record)
+        fig = plots.graph(record) if record.times_s.size else _nothing_recorded()
         fig.suptitle(title, fontsize="small")
         written["graph.png"] = batch.save_figure("graph.png", fig)
         fig.clear()

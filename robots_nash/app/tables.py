@@ -52,7 +52,8 @@ def table2(record: RunRecord) -> str:
 
 def convergence_facts(record: RunRecord, tolerances: Sequence[float] = TOLERANCES) -> dict:
     """Time to each tolerance, broadcasts (all agents) until then, final error, divergence."""
-    out: dict = {"final_error": record.final_error, "final_time_s": float(record.times_s[-1]),
+    out: dict = {"final_error": record.final_error,
+                 "final_time_s": float(record.times_s[-1]) if record.times_s.size else None,  # a zero-row record
                  "broadcasts_total": int(record.events.counts().sum()),
                  "diverged": bool(record.diverged)}
     for tol in tolerances:

@@ -14,9 +14,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..app.config.schema import MAX_ABS
+from ..app.config.schema import MAX_ABS, MAX_SEED
 from ..app.config.setup import Setup, build_setup, load_setup
-from ..errors import ParameterError, check_array
+from ..errors import ParameterError, check_array, check_int
 from ..model.games import GAME_AGGREGATIVE, GAME_LINEAR, CoverageGame
 
 try:
@@ -231,6 +231,8 @@ class RobotsNashParallelEnv(ParallelEnv):
     # ---- episodes ------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: Mapping | None = None):
         """Start an episode; returns ``(observations, infos)`` (see the class docstring)."""
+        if seed is not None and check_int("seed", seed, 0) > MAX_SEED:
+            raise ParameterError("seed", f"an integer in 0..{MAX_SEED} (as simulation.seed)", seed)
         if seed is not None or self.np_random is None:
             self.np_random, self.np_random_seed = gymnasium.utils.seeding.np_random(seed)
         x0 = self._reset_options(options or {})
@@ -277,14 +279,11 @@ class RobotsNashParallelEnv(ParallelEnv):
             extra = [a for a in actions if a not in agents]
             raise ParameterError("actions", f"one action for every live agent {agents}",
                                  f"none for {missing}" if missing else f"actions for {extra}")
-        try:
-            A = np.asarray([actions[a] for a in agents])  # no dtype: str, bool and complex stay visible
-        except (TypeError, ValueError):  # ragged
-            A = None
-        if A is None or A.dtype.kind not in "iuf" or A.shape != u.shape or not np.isfinite(A).all():
+        rows = [np.asarray(actions[a]) for a in agents]  # no dtype: str, bool and complex stay visible
+        if not all(r.dtype.kind in "iuf" and r.shape == u.shape[1:] for r in rows) or not np.isfinite(rows).all():
             for a in agents:  # the first bad action, named
                 check_array(f"actions[{a!r}]", actions[a], (self.dim,))
-        np.clip(A, -self.action_limit, self.action_limit, out=u)
+        np.clip(rows, -self.action_limit, self.action_limit, out=u)
         sim = self.sim
         sim.set_controls(u)
         before = self._counts.copy()
@@ -383,8 +382,10 @@ def _spread(name: str, value) -> float | None:
 def _within_bound(name: str, points: np.ndarray, got) -> None:
     """Refuse strategies beyond the scenario files' bound ``|x| <= MAX_ABS`` (what ``name`` made)."""
     if not np.all(np.abs(points) <= MAX_ABS):
+        shown = f"{got:g}" if isinstance(got, (int, float)) else "an array"
         raise ParameterError(name, f"a value keeping every coordinate within [-{MAX_ABS:g}, {MAX_ABS:g}] (the "
-                                   f"scenario's bound; largest |coordinate| it made: {np.abs(points).max():.3g})", got)
+                                   f"scenario files' bound)", f"{shown}, giving |coordinates| up to "
+                                                              f"{np.abs(points).max():.3g}")
 
 
 def _moved_targets(setup: Setup, delta: np.ndarray, spread: float) -> Setup:
