@@ -9,12 +9,27 @@ one place to re-point. MuJoCo and OpenGL are imported only when a frame is asked
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ..app.config.schema import ScenarioError
 from ..render.overlay import Plan
-from ..render.video import VideoOptions, VideoUnavailable, line_m
+from ..render.video import PLAN_BUDGET_BYTES, VideoOptions, VideoUnavailable, line_m, plan_problem, plan_size
 
 __all__ = ["FrameRenderer"]
+
+
+def _check_plan(setup, o: VideoOptions) -> None:
+    """Refuse, before any GL work, a scenario whose last frame's plan (one frame per step, trails over
+    ``trail_s * output.speed`` simulated seconds) would not fit the video's memory budget."""
+    sim = setup.scenario.simulation
+    size = plan_size(sim.duration_s, setup.game.n_agents, setup.game.dim, fps=o.speed / sim.dt_s, speed=o.speed,
+                     width=o.width, height=o.height, trail_s=o.trail_s, layout="view")
+    problem = plan_problem(size, min(sim.memory_gib * 2**30, PLAN_BUDGET_BYTES), max_frames=math.inf)
+    if problem is not None:
+        raise ScenarioError(setup.source, [f"output.speed: expected {problem[0]} for render() (a frame per step "
+                                           f"of simulation.dt_s), got {problem[1]} at output.speed = {o.speed:g}"])
 
 
 class FrameRenderer:
@@ -30,10 +45,17 @@ class FrameRenderer:
     ------
     VideoUnavailable
         No OpenGL context can be made here (the message says why and how to fix it).
+    ScenarioError
+        The frame's plan would not fit the video's memory budget (e.g. a tiny ``output.speed``:
+        trails over a few microseconds of a long run).
     """
 
     def __init__(self, setup):
         from ..render.glbackend import choose_backend, gl_status
+
+        o = setup.scenario.output
+        self.options = VideoOptions(fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera)
+        _check_plan(setup, self.options)  # before any GL work
 
         choose_backend()
         try:
@@ -46,8 +68,6 @@ class FrameRenderer:
         from ..physics.mujoco_plant import SCENE_OPTIONS
         from ..physics.scene import build_scene
 
-        o = setup.scenario.output
-        self.options = VideoOptions(fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera)
         plant = setup.scenario.plant
         kwargs = {k: getattr(plant, k) for k in SCENE_OPTIONS
                   if getattr(plant, k, None) is not None and k not in ("integrator",)}
