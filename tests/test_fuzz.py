@@ -265,8 +265,10 @@ FIELDS = {
     ("paper", "output.camera"): bad_enum("top", "persp"),
     ("paper", "output.fps"): bad_int(1, 240),
     ("paper", "output.speed"): bad_float(0.0, 1000.0, lo_open=True),
-    ("paper", "output.width"): st.one_of(bad_int(16, 1920), st.integers(8, 959).map(lambda k: 2 * k + 1)),  # odd
-    ("paper", "output.height"): st.one_of(bad_int(16, 1080), st.integers(8, 539).map(lambda k: 2 * k + 1)),
+    # odd sizes are refused when a video is made (Setup.video_settings), not at load: files run with
+    # --no-video are held to the types and bounds only (tests/acceptance/test_compat.py)
+    ("paper", "output.width"): bad_int(16, 1920),
+    ("paper", "output.height"): bad_int(16, 1080),
     ("paper", "output.layout"): bad_enum("panel", "scene", "view"),
     ("paper", "faults.loss"): st.one_of(bad_float(0.0, None), finite(1.0, 1e300)),
     ("paper", "faults.delay_steps"): st.one_of(

@@ -112,11 +112,12 @@ def test_frame_layouts():
 def test_scenario_checks_the_frame_before_running(tmp_path):
     from robots_nash.app.config import ScenarioError, load_setup
 
-    assert load_setup(ROOT / "scenarios" / "cournot_paper.toml").scenario.output.layout == "panel"
-    with pytest.raises(ScenarioError, match="output.width >= 1080 for layout 'panel'"):
-        load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.width=960"])
+    assert load_setup(ROOT / "scenarios" / "cournot_paper.toml").video_settings() == ("panel", None)
+    # a frame too narrow for the panel draws the scene layout, with a note (files of earlier releases)
+    layout, note = load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.width=960"]).video_settings()
+    assert layout == "scene" and "too small for layout 'panel'" in note
     with pytest.raises(ScenarioError, match="output.height: expected an even number of pixels"):
-        load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.height=721"])
+        load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.height=721"]).video_settings()
     ok = load_setup(ROOT / "scenarios" / "cournot_paper.toml",
                     ["output.layout='scene'", "output.width=640", "output.height=480"])
     assert ok.scenario.output.width == 640
