@@ -218,8 +218,12 @@ def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
     """``(want_video, reason skipped, scene)``, decided before the run.
 
     A game with more than 2-D strategies has no robot scene: an error with
-    ``--require-video``, otherwise a warning now. The scene the video will draw is built now
-    (:meth:`Setup.video_scene`), so a scene the camera cannot show is an error before the run.
+    ``--require-video``, otherwise a warning now. The frame, the layout and the size of the video's
+    plan are checked now (:meth:`Setup.video_settings`: a plan beyond the budget is an error naming
+    ``output.speed`` / ``output.fps``; a frame too small for the layout draws one that fits, with a
+    warning), and the scene the video will draw is built now (:meth:`Setup.video_scene`), so a
+    scene the camera cannot show is an error before the run. Without a video nothing of
+    ``[output]`` is checked beyond its types.
     """
     want = not args.no_video and (setup.scenario.output.video or args.require_video)
     if not want:

@@ -232,7 +232,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         raise ParameterError("layout", f"one of {', '.join(LAYOUTS)}", o.layout)
     lay = frame_layout(o.layout, width, height)
     times, positions = _check_record(record)
-    _check_plan(times, positions, o, fps, speed, width, height, gif_path is not None, lay.kind, trail_s)
+    _check_plan(times, positions, fps, speed, width, height, gif_path is not None, lay.kind, trail_s)
     if progress is not None and not callable(progress):
         raise ParameterError("progress", "a callable(frame, n_frames) or None", progress)
     for p in (mp4_path, gif_path):
@@ -446,8 +446,8 @@ def _frame_size(width, height) -> tuple[int, int]:
     return int(width), int(height)
 
 
-def _check_plan(times, positions, o: VideoOptions, fps: float, speed: float, width: int, height: int, gif: bool,
-                layout: str, trail_s: float) -> None:
+def _check_plan(times, positions, fps: float, speed: float, width: int, height: int, gif: bool, layout: str,
+                trail_s: float) -> None:
     """Refuse a video whose plan :func:`plan_problem` refuses, before anything is allocated."""
     size = plan_size(float(times[-1]), positions.shape[1], positions.shape[2], fps=fps, speed=speed, width=width,
                      height=height, trail_s=trail_s, layout=layout, gif=gif)
