@@ -16,6 +16,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 FROZEN = Path(__file__).with_name("previous_scenarios")
 #: Simulated seconds of each short run (rounded up to whole periods / steps by the driver).
@@ -111,6 +113,7 @@ def test_the_frozen_copies_are_the_versions_in_history():
     assert len(list(FROZEN.glob("*.toml"))) >= 20
 
 
+@pytest.mark.slow  # about 24 short runs (three of a 1000-robot swarm) in one subprocess: minutes on 2 cores
 def test_every_earlier_scenario_file_loads_shows_and_runs(tmp_path):
     files = _versions(tmp_path)
     assert files
