@@ -454,7 +454,6 @@ class Setup:
 def _video_settings(setup: Setup) -> tuple[str, str | None]:
     """:meth:`Setup.video_settings` (its docstring says what is checked)."""
     from ...render.panel import LAYOUTS, frame_layout
-    from ...render.video import MAX_VIDEO_FRAMES, PLAN_BUDGET_BYTES, plan_problem, plan_size
 
     sc = setup.scenario
     o, sim = sc.output, sc.simulation
@@ -481,6 +480,10 @@ def _video_settings(setup: Setup) -> tuple[str, str | None]:
                     f"times as wide as high for the panel)")
         layout = kind
         break
+    try:
+        from ...render.video import MAX_VIDEO_FRAMES, PLAN_BUDGET_BYTES, plan_problem, plan_size
+    except ImportError:  # no video module here: `run` skips the video and says why
+        return layout, note
     budget = min(sim.memory_gib * 2**30, PLAN_BUDGET_BYTES)
     size = plan_size(sim.duration_s, setup.game.n_agents, setup.game.dim, fps=o.fps, speed=o.speed, width=o.width,
                      height=o.height, layout=layout, gif=o.gif)
