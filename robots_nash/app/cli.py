@@ -226,8 +226,12 @@ def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
     """``(want_video, reason skipped, scene)``, decided before the run.
 
     A game with more than 2-D strategies has no robot scene: an error with
-    ``--require-video``, otherwise a warning now. The scene the video will draw is built now
-    (:meth:`Setup.video_scene`), so a scene the camera cannot show is an error before the run.
+    ``--require-video``, otherwise a warning now. The frame, the layout and the size of the video's
+    plan are checked now (:meth:`Setup.video_settings`: a plan beyond the budget is an error naming
+    ``output.speed`` / ``output.fps``; a frame too small for the layout draws one that fits, with a
+    warning), and the scene the video will draw is built now (:meth:`Setup.video_scene`), so a
+    scene the camera cannot show is an error before the run. Without a video nothing of
+    ``[output]`` is checked beyond its types.
     """
     want = not args.no_video and (setup.scenario.output.video or args.require_video)
     if not want:
@@ -243,6 +247,10 @@ def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
         print(f"warning: {setup.source}: video skipped: {why}; the run goes ahead without one "
               f"(set output.video = false or pass --no-video to silence this)", file=sys.stderr)
         return False, why, None
+    layout, note = setup.video_settings()  # frame, layout and the plan's size: refused now, not after the run
+    if note is not None:
+        print(f"warning: {setup.source}: {note}", file=sys.stderr)
+    setup.scenario.output.layout = layout  # what the video draws (and summary.json records)
     return True, "", setup.video_scene()
 
 
@@ -528,8 +536,9 @@ def cmd_watch(args) -> int:
         raise InputError(f"--kick-agent: expected a robot index in 0..{N - 1}, got {args.kick_agent}")
     if args.kick_size is not None and not (np.isfinite(args.kick_size) and args.kick_size > 0):
         raise InputError(f"--kick-size: expected a distance > 0 (strategy units), got {args.kick_size:g}")
-    if args.trace is not None and not Path(args.trace).resolve().parent.is_dir():
-        raise InputError(f"--trace {args.trace}: expected a file in an existing directory")
+    problem = None if args.trace is None else watch.trace_problem(args.trace)
+    if problem is not None:  # before the viewer opens: a trace that cannot be written is known now
+        raise InputError(f"--trace {args.trace}: {problem}")
     options = watch.WatchOptions(speed=speed, for_s=args.for_s, kick_at=tuple(args.kick_at),
                                  kick_agent=args.kick_agent, kick_size=args.kick_size,
                                  trace=None if args.trace is None else Path(args.trace), ui=args.ui)
