@@ -28,6 +28,7 @@ from guards import HANG_S  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from robots_nash import graphs  # noqa: E402
+from robots_nash.app.rundir import MANIFEST  # noqa: E402
 from robots_nash.errors import ParameterError  # noqa: E402
 from robots_nash.model.communication import DynamicEvent  # noqa: E402
 from robots_nash.model.games import CoverageGame  # noqa: E402
@@ -233,7 +234,7 @@ def test_run_writes_final_and_poster(tmp_path, capsys):
     for name in ("final.png", "poster.png"):
         img = np.asarray(Image.open(out / name).convert("RGB"))
         assert img.shape == (720, 1280, 3)
-    assert not any(p.name.startswith(".") for p in out.iterdir())  # no temporary file left
+    assert not any(p.name.startswith(".") and p.name != MANIFEST for p in out.iterdir())  # no temporary file left
     lines = captured.out.splitlines()
     assert lines.index(f"  outputs: {out}/") < lines.index(f"  video: {out / 'video.mp4'}")
     assert f"  still: {out / 'poster.png'}" in lines
@@ -275,8 +276,8 @@ def run_in_pty(args: list[str], timeout: float = 240) -> tuple[int, str]:
 
 @needs_gl
 def test_progress_bars_on_a_terminal(tmp_path):
-    """On a terminal: the summary comes as soon as the simulation ends, then the export's bar
-    (frames done / total, fps, time left); a long simulation has its own bar."""
+    """On a terminal: the simulation's bar, then the export's (frames done / total, fps, time left),
+    then the summary, once every output is committed."""
     from robots_nash.app.cli import LONG_RUN_STEPS
 
     duration = LONG_RUN_STEPS * 0.01  # coverage.toml: dt_s = 0.01, speed 2
@@ -291,6 +292,6 @@ def test_progress_bars_on_a_terminal(tmp_path):
     summary = text.index("final error")
     frames = [m.start() for m in re.finditer(rf"\b\d+/{n} frames", text)]
     assert frames, text[-2000:]
-    assert summary < min(frames)  # the results are on screen before the export starts
+    assert summary > max(frames)  # the results are printed once every output is committed, video included
     assert re.search(r"\d+\.\d fps", text) and re.search(r"\d:\d\d:\d\d", text)  # rate and time left
     assert text.index("video: ") > summary

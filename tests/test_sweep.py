@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from robots_nash.app import bench, sweep
+from robots_nash.app.rundir import MANIFEST
 
 ROOT = Path(__file__).parent.parent
 PAPER = str(ROOT / "scenarios" / "cournot_paper.toml")
@@ -107,7 +108,7 @@ def test_sweep_cli(tmp_path):
                         "--set", SETS[0], "--set", SETS[1], "--workers", "2", "--out", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert {p.name for p in out.iterdir()} == {"sweep.md", "sweep.json", "pareto.png"}
+    assert {p.name for p in out.iterdir()} == {"sweep.md", "sweep.json", "pareto.png", MANIFEST}
     assert len(json.loads((out / "sweep.json").read_text())["rows"]) == 2
     bad = subprocess.run([sys.executable, "-m", "robots_nash", "sweep", PAPER, "--grid", "rho",
                           "--out", str(tmp_path / "bad")], capture_output=True, text=True)

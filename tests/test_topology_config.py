@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 
 from robots_nash.app.cli import EXIT_INVALID, EXIT_OK, main
 from robots_nash.app.config import load_setup
+from robots_nash.app.outputs import output_batch
 from robots_nash.model.topology import LinkFailure, Proximity, Switching
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -172,8 +173,8 @@ def test_graph_png_is_drawn(split_run):
 
 def test_a_fixed_graph_writes_no_graph_report(tmp_path):
     out = tmp_path / "ring"
-    (out).mkdir()
-    (out / "graph.png").write_bytes(b"stale")  # an earlier changing-graph run's figure
+    with output_batch(out, command="run") as batch:  # an earlier changing-graph run's figure
+        batch.write_bytes("graph.png", b"stale")
     assert main(["run", str(COVERAGE), "--no-video", "--out", str(out), "--set", "simulation.duration_s=0.5",
                  "--set", "simulation.plant='ideal'"]) == EXIT_OK
     summary = json.loads((out / "summary.json").read_text())

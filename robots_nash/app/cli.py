@@ -690,13 +690,18 @@ def _raise_interrupted(signum, frame):
 
 @contextlib.contextmanager
 def _interrupt_handlers():
-    """SIGINT / SIGTERM / SIGHUP raise :class:`Interrupted` (main thread only; handlers restored)."""
+    """SIGINT / SIGTERM / SIGHUP raise :class:`Interrupted` (main thread only; handlers restored).
+
+    A signal the process was started ignoring stays ignored: under ``nohup`` a hang-up must not
+    stop the command, nor a Ctrl-C a job the shell put in the background.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     old = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
-    for sig in old:
-        signal.signal(sig, _raise_interrupted)
+    for sig, handler in old.items():
+        if handler is not signal.SIG_IGN:
+            signal.signal(sig, _raise_interrupted)
     try:
         yield
     finally:

@@ -606,4 +606,6 @@ def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=N
             if image is not None:
                 batch.write_bytes(name, png_bytes(image))
         written = {name: out / name for name in batch.names}
+    if "video.mp4" in written:  # the renderer named the staged file; the video now lives here
+        record.meta["video_path"] = str(written["video.mp4"])
     return written
