@@ -20,13 +20,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from ..sim.record import RunRecord
+from ..sim.record import STEP_TOLERANCES, RunRecord
 
 __all__ = ["EVENT_SLOTS", "MAX_POINTS", "RUN_FIGURES", "TOLERANCES", "broadcasts", "compare", "envelope", "error",
            "events", "graph", "strategies", "thin_times"]
 
 #: Tolerance lines drawn on error plots (strategy units).
-TOLERANCES = (1e-2, 1e-3)
+TOLERANCES = STEP_TOLERANCES  # the ones the loop tracks at step resolution
 #: Longest line drawn as recorded (samples); longer ones are drawn as their envelope.
 MAX_POINTS = 4000
 #: Most broadcast ticks drawn per agent in the raster (one per ``duration / EVENT_SLOTS``).

@@ -8,12 +8,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from ..sim.record import RunRecord
+from ..sim.record import STEP_TOLERANCES, RunRecord
 
 __all__ = ["TOLERANCES", "compare_table", "convergence_facts", "table2"]
 
 #: Error tolerances (strategy units) of the comparison table.
-TOLERANCES = (1e-2, 1e-3)
+TOLERANCES = STEP_TOLERANCES  # the ones the loop tracks at step resolution
 
 
 def _fmt(v: float | None, spec: str = ".4g") -> str:

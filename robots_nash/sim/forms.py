@@ -162,6 +162,11 @@ class Records(NamedTuple):
     est_t : (F,) s; est_buf : (F, N, W) estimate snapshots
     ev_s, ev_a : (cap,) int64 event steps and agents (grown when full)
     last_x, last_v : (N, n) the last finite state
+    ne : (N, n) the NE the error ``max_i ||x_i - x_i*||`` is measured against, or (0, n): none
+    tols : (K,) the tolerances whose convergence is tracked at every step
+        (:data:`robots_nash.sim.record.STEP_TOLERANCES`)
+    conv : (1 + K,) int64: the last step checked and, per tolerance, the last step at which the
+        error was not below it (-1: none); every step, whatever ``record_every``
     """
 
     times: np.ndarray
@@ -173,6 +178,9 @@ class Records(NamedTuple):
     ev_a: np.ndarray
     last_x: np.ndarray
     last_v: np.ndarray
+    ne: np.ndarray
+    tols: np.ndarray
+    conv: np.ndarray
 
 
 class Work(NamedTuple):

@@ -761,7 +761,8 @@ def plant_step(par, plant, work):
 @njit
 def check_and_record(s, par, store, rec, work, ctr):
     """Record step ``s`` (positions every ``record_every``, estimates every ``est_every``, and
-    the last step); False if a state is non-finite or beyond ``bound`` (then nothing is kept)."""
+    the last step; the convergence to the tracked tolerances at every step);
+    False if a state is non-finite or beyond ``bound`` (then nothing is kept)."""
     par_bound = par.bound
     par_dt = par.dt
     par_est_every = par.est_every
@@ -771,6 +772,7 @@ def check_and_record(s, par, store, rec, work, ctr):
     rec_est_t = rec.est_t
     rec_last_v = rec.last_v
     rec_last_x = rec.last_x
+    rec_ne = rec.ne
     rec_pos = rec.pos
     rec_times = rec.times
     rec_vel = rec.vel
@@ -798,6 +800,8 @@ def check_and_record(s, par, store, rec, work, ctr):
             return False
         rec_est_t[e_r] = s * par_dt
         ctr[_EST] = e_r + 1
+    if rec_ne.shape[0] > 0:
+        _track_convergence(s, x, rec_ne, rec.tols, rec.conv)
     if s % par_record_every == 0 or final:
         r = ctr[_REC]
         _copy_state(x, v, rec_pos[r], rec_vel[r])
@@ -805,6 +809,28 @@ def check_and_record(s, par, store, rec, work, ctr):
         ctr[_REC] = r + 1
     _copy_state(x, v, rec_last_x, rec_last_v)
     return True
+
+
+@njit_inline
+def _track_convergence(s, x, ne, tols, conv):
+    """Note step ``s`` in ``conv``: ``conv[0] = s`` and ``conv[1 + k] = s`` where the error
+    ``max_i ||x_i - x_i*||`` is not below ``tols[k]``. The error is numpy's of the record
+    (``sqrt`` of the squares summed in order; the max of the square roots is the root of the
+    max), so the times agree with the recorded errors at every recorded step."""
+    N, n = x.shape
+    worst = 0.0
+    for i in range(N):
+        d2 = 0.0
+        for a in range(n):
+            d = x[i, a] - ne[i, a]
+            d2 += d * d
+        if d2 > worst:  # finite: the state passed the divergence check
+            worst = d2
+    err = np.sqrt(worst)
+    conv[0] = s
+    for k in range(tols.size):
+        if not (err < tols[k]):
+            conv[1 + k] = s
 
 
 @njit_inline

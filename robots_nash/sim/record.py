@@ -19,7 +19,11 @@ import numpy as np
 
 from ..model.topology import algebraic_connectivity, n_components
 
-__all__ = ["EventLog", "RunRecord", "SafetyLog", "TopologyLog", "set_viewer", "summary_html"]
+__all__ = ["STEP_TOLERANCES", "EventLog", "RunRecord", "SafetyLog", "TopologyLog", "set_viewer", "summary_html"]
+
+#: Tolerances (strategy units) whose time to convergence the loop tracks at every step
+#: (:attr:`RunRecord.step_time_to`), whatever ``record_every``.
+STEP_TOLERANCES = (1e-2, 1e-3)
 
 #: At most this many distinct edge sets get an eigen-solve for lambda_2 (evenly spaced beyond it).
 LAMBDA2_MAX_EVALS = 400
@@ -311,6 +315,10 @@ class RunRecord:
         The safety filter's log (None when the run had no filter).
     topology : TopologyLog or None
         How the graph changed (None for a fixed graph).
+    step_time_to : dict
+        ``{tol: time_s}``: :meth:`time_to` of each tolerance of :data:`STEP_TOLERANCES` at step
+        resolution, from the error at every step the loop evaluated (not only the recorded ones);
+        empty when the run had no NE or nothing was evaluated.
     """
 
     times_s: np.ndarray
@@ -328,6 +336,7 @@ class RunRecord:
     meta: dict = field(default_factory=dict)
     safety: SafetyLog | None = None
     topology: TopologyLog | None = None
+    step_time_to: dict = field(default_factory=dict)
 
     @property
     def n_agents(self) -> int:
@@ -383,7 +392,15 @@ class RunRecord:
         _viewer().show(self, video)
 
     def time_to(self, tol: float) -> float:
-        """First recorded time after which the error stays below ``tol`` (s); nan if never."""
+        """First time after which the error stays below ``tol`` (s); nan if never.
+
+        For a tolerance of :data:`STEP_TOLERANCES` (:attr:`step_time_to`) this is at step
+        resolution: the step after the last step at which the error was ``>= tol`` (or not finite),
+        whatever ``record_every``. Other tolerances are read from the recorded errors, so their
+        time is at the resolution of the record (``record_every`` steps).
+        """
+        if tol in self.step_time_to:
+            return float(self.step_time_to[tol])
         above = np.nonzero(~(self.errors < tol))[0]
         if above.size == 0:
             return float(self.times_s[0])

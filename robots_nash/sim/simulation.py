@@ -27,7 +27,7 @@ from . import loop as L
 from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
 from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
-from .record import EventLog, RunRecord, SafetyLog, TopologyLog
+from .record import STEP_TOLERANCES, EventLog, RunRecord, SafetyLog, TopologyLog
 
 __all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "MEMORY_LIMIT_BYTES", "RECORD_LIMIT_BYTES", "RunOptions",
            "Simulation", "eager_limit_agents", "estimate_schedule", "finish", "initial_estimates", "memory_advice",
@@ -486,7 +486,16 @@ class Simulation:
         self._rec = Records(times=np.empty(n_rec), pos=np.empty((n_rec, N, n)), vel=np.empty((n_rec, N, n)),
                             est_t=np.empty(n_est), est_buf=np.empty((n_est, N, N * n)),
                             ev_s=np.zeros(cap, dtype=np.int64), ev_a=np.zeros(cap, dtype=np.int64),
-                            last_x=np.zeros((N, n)), last_v=np.zeros((N, n)))
+                            last_x=np.zeros((N, n)), last_v=np.zeros((N, n)), ne=self._tracked_ne(),
+                            tols=np.array(STEP_TOLERANCES, dtype=float),
+                            conv=np.full(1 + len(STEP_TOLERANCES), -1, dtype=np.int64))
+
+    def _tracked_ne(self) -> np.ndarray:
+        """The NE the loop measures the error against at every step ((0, n): none, or not finite)."""
+        ne = self.nash_equilibrium
+        if ne is None or not np.isfinite(ne).all():
+            return np.zeros((0, self.dim))
+        return np.ascontiguousarray(ne, dtype=float).copy()
 
     def reset(self, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> None:
         """Back to t = 0: from ``x0``, ``v0`` (default: the run's own), initial estimates, everyone
@@ -521,6 +530,7 @@ class Simulation:
             self._topo.pw[:self._topo.npairs[0]].copy()
         ph.rebase_marked(0, self._par, self._store, self._net, self._game_form, self._work.mark)
         self._ctr = np.zeros(Counter.SIZE, dtype=np.int64)
+        self._rec.conv[:] = -1
         self._safety = self._safety_form()
         self.status = L.RUNNING
         self._netview = NetworkView(self._net, N, n)
@@ -900,7 +910,21 @@ class Simulation:
                          estimate_times_s=rec.est_t[:e_r].copy(),
                          final_estimates=est[-1].copy() if e_r else self.estimates, events=events,
                          nash_equilibrium=ne, dt_s=self.dt_s, diverged=self.diverged, message=self.message,
-                         meta=self._meta(), safety=self._safety_log(len(times)), topology=self._topology_log(s))
+                         meta=self._meta(), safety=self._safety_log(len(times)), topology=self._topology_log(s),
+                         step_time_to=self._step_time_to())
+
+    def _step_time_to(self) -> dict:
+        """``{tol: time_s}`` of :data:`~robots_nash.sim.record.STEP_TOLERANCES` from the loop's per-step
+        tracking (:attr:`RunRecord.step_time_to`, :meth:`RunRecord.time_to`'s definition at step resolution)."""
+        rec, ne = self._rec, self.nash_equilibrium
+        last = int(rec.conv[0])
+        if last < 0 or ne is None or rec.ne.shape != ne.shape or not np.array_equal(rec.ne, ne):
+            return {}  # nothing evaluated, or the NE changed since the run began: the record's errors decide
+        out = {}
+        for k, tol in enumerate(STEP_TOLERANCES):
+            above = int(rec.conv[1 + k])
+            out[tol] = 0.0 if above < 0 else math.nan if above >= last else (above + 1) * self.dt_s
+        return out
 
     def _topology_log(self, s: int) -> TopologyLog | None:
         t = self._topo
