@@ -580,8 +580,8 @@ def test_mujoco_writes_no_log_file_into_the_cwd(tmp_path, ours):
 
 @pytest.mark.parametrize("collisions", [True, False])
 def test_a_huge_control_on_the_mujoco_plant_is_reported(tmp_path, monkeypatch, collisions):
-    """Bindings path (collisions on): divergence at the very step of the bad control, with MuJoCo's words.
-    Compiled path: MuJoCo's warning is listed after the chunk. No log file in the cwd either way."""
+    """Both paths (collisions on: the bindings; off: the compiled loop): divergence at the very step of the
+    bad control, with MuJoCo's words; the warning is listed too. No log file in the cwd either way."""
     monkeypatch.chdir(tmp_path)
     setup = load_setup(ROOT / "scenarios" / "coverage.toml", ["simulation.duration_s=3",
                                                               f"plant.collisions={str(collisions).lower()}"])
@@ -592,11 +592,9 @@ def test_a_huge_control_on_the_mujoco_plant_is_reported(tmp_path, monkeypatch, c
     sim.step(200)
     warnings = sim.plant.warnings
     assert warnings and warnings[0].startswith("Nan, Inf or huge value in CTRL at ACTUATOR 0"), warnings
-    if collisions:
-        assert sim.diverged and sim.step_index == 51  # the override acts from step 51 on
-        assert "diverged at t = 0.51 s (step 51)" in sim.record().message
-    else:
-        assert not sim.diverged and sim.step_index == 250
+    assert sim.diverged and sim.step_index == 51  # the override acts from step 51 on
+    message = sim.record().message
+    assert "diverged at t = 0.51 s (step 51)" in message and "BADCTRL" in message, message
     assert list(tmp_path.iterdir()) == []
 
 

@@ -18,8 +18,11 @@ path (:meth:`MuJoCoPlant.step`, e.g. ``collisions = true``) an instability warni
 (non-finite or huge control, position, velocity or acceleration: MuJoCo zeroes the control
 or resets the state and carries on) makes the plant report a non-finite state, so the
 simulation stops as diverged at the step where it happened, not when the state later
-drifts out of bounds. On the compiled path the counters are read after every chunk
-(:meth:`MuJoCoPlant.advanced`) and listed in :attr:`MuJoCoPlant.warnings`.
+drifts out of bounds. On the compiled path the loop watches the instability counters after
+every step (:attr:`~robots_nash.sim.plant.PlantForm.alarm`) and stops the run as diverged at the
+same step; the counters are read into :attr:`MuJoCoPlant.warnings` after every chunk
+(:meth:`MuJoCoPlant.advanced`). On both paths :attr:`MuJoCoPlant.instability` names the first
+instability warning (the run's message quotes it).
 """
 from __future__ import annotations
 
@@ -97,6 +100,8 @@ class MuJoCoPlant:
         self._contacts = np.zeros(3, dtype=np.int64)  # substeps with contacts, contacts summed, most at once
         self.warnings: list[str] = []
         self.unstable = False
+        #: The first instability warning (its MuJoCo name and text), "" while there was none.
+        self.instability = ""
         self._seen = np.zeros(len(self.data.warning), dtype=np.int64)
         self.reset(self._x, self._v)
 
@@ -123,7 +128,7 @@ class MuJoCoPlant:
         self._qpos[...] = self.scale * x0 + self.offset
         self._qvel[...] = self.scale * v0
         mujoco.mj_forward(self.model, self.data)
-        self.warnings, self.unstable = [], False
+        self.warnings, self.unstable, self.instability = [], False, ""
         self._seen[:] = 0
 
     def positions(self) -> np.ndarray:
@@ -153,9 +158,12 @@ class MuJoCoPlant:
             stat = self.data.warning[i]
             if stat.number > self._seen[i]:
                 self._seen[i] = stat.number
-                text = mujoco.mju_warningText(mujoco.mjtWarning(i), int(stat.lastinfo))
+                kind = mujoco.mjtWarning(i)
+                text = mujoco.mju_warningText(kind, int(stat.lastinfo))
                 self.warnings.append(f"{text} ({stat.number} time(s) by t = {self.data.time:.4g} s)")
-                unstable = unstable or mujoco.mjtWarning(i) in UNSTABLE_WARNINGS
+                if kind in UNSTABLE_WARNINGS:
+                    unstable = True
+                    self.instability = self.instability or f"{kind.name}: {text}"
         return unstable
 
     def qacc(self) -> np.ndarray:
@@ -238,7 +246,20 @@ class MuJoCoPlant:
         fn, model, data = c_step_handles(self.model, self.data)
         return PlantForm(PLANT_C_STEP, self._qpos, self._qvel, self._ctrl,
                          np.ascontiguousarray(self.offset, dtype=float).reshape(self.dim),
-                         float(self.scale), self._substeps(dt), fn, model, data)
+                         float(self.scale), self._substeps(dt), fn, model, data, self._alarm())
+
+    def _alarm(self) -> np.ndarray:
+        """A live view of MuJoCo's counters of :data:`UNSTABLE_WARNINGS` (the bindings' view into
+        ``mjData.warning``): what the compiled loop watches after every step."""
+        ids = sorted(int(w) for w in UNSTABLE_WARNINGS)
+        if ids != list(range(ids[0], ids[-1] + 1)):
+            raise RuntimeError(f"MuJoCo {mujoco.__version__}: the instability warnings {ids} are not "
+                               "consecutive; robots_nash.physics.mujoco_plant.MuJoCoPlant._alarm needs updating")
+        view = self.data.warning.number[ids[0]:ids[-1] + 1]
+        if view.dtype != np.int32 or view.base is None:
+            raise RuntimeError(f"MuJoCo {mujoco.__version__}: data.warning.number is no longer a live int32 "
+                               "view; robots_nash.physics.mujoco_plant.MuJoCoPlant._alarm needs updating")
+        return view
 
     def _hook_reason(self) -> str:
         if not self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
@@ -253,8 +274,10 @@ class MuJoCoPlant:
 
     def advanced(self, n_steps: int, dt: float) -> None:
         """After a chunk of the compiled loop (``data.time`` was advanced by ``mj_step``): read
-        MuJoCo's warning counters into :attr:`warnings`."""
-        self._read_warnings()
+        MuJoCo's warning counters into :attr:`warnings` (an instability warning marks the plant
+        unstable, as on the bindings path; the loop has already stopped the run at its step)."""
+        if self._read_warnings():
+            self.unstable = True
 
 
 def c_step_handles(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int, int]:

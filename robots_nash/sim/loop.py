@@ -12,7 +12,8 @@ Time is discretised with step ``dt``. At each step boundary ``t_s = s dt``:
 4. eq. ``dsur`` gives ``u`` (with the kink selection, and any control override), the safety
    filter (when on) minimally changes it to keep robots apart and inside the arena, the
    estimates advance over the step (``xh`` held), eq. ``eta`` advances, and the plant is
-   stepped with ``u`` held.
+   stepped with ``u`` held (a C-stepped plant that raises an instability alarm, such as MuJoCo
+   ignoring a huge control, ends the run as diverged at the next step).
 
 The last boundary ``t = duration_s`` is evaluated too (steps 1-3), so a periodic scheme
 broadcasts exactly ``floor(duration_s / period_s)`` times after t = 0.
@@ -89,7 +90,8 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
     -------
     int
         ``RUNNING``, ``FINISHED`` (the last step was recorded), ``DIVERGED`` (the state at
-        ``ctr[STEP]`` was not finite or beyond ``par.bound``; nothing of it was recorded),
+        ``ctr[STEP]`` was not finite or beyond ``par.bound``, or the C-stepped plant raised an
+        instability alarm stepping to it; nothing of it was recorded),
         ``EVENTS_FULL`` / ``QUEUE_FULL`` (grow the event buffers / the message pool and call
         again), ``GRAPH_FULL`` (grow the changing graph's arrays and call again),
         ``AT_CONTROL`` (the pause asked for; calling again resumes), or ``NEED_*``: call the
@@ -164,6 +166,8 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
             if plant.kind == PLANT_PYTHON:
                 ctr[_STEP], ctr[_PHASE] = s, phase
                 return NEED_PLANT_STEP
-            ph.plant_step(par, plant, work)
+            if not ph.plant_step(par, plant, work):  # the C step's plant went unstable
+                ctr[_STEP], ctr[_PHASE] = s + 1, PH_DECIDED
+                return DIVERGED
         s += 1
         phase = PH_START

@@ -731,11 +731,15 @@ def read_plant(par, plant, store, work):
 @njit
 def plant_step(par, plant, work):
     """Hold ``u`` over one step: the exact zero-order hold ``x += dt v + dt^2/2 u, v += dt u``
-    (ideal), or ``ctrl = u`` and ``substeps`` calls of the C step (MuJoCo's ``mj_step``)."""
+    (ideal), or ``ctrl = u`` and ``substeps`` calls of the C step (MuJoCo's ``mj_step``).
+
+    Returns False when the C step raised an instability alarm (``plant.alarm`` grew: MuJoCo
+    ignored the control or reset the state), True otherwise."""
     par_dt = par.dt
     plant_P = plant.P
     plant_U = plant.U
     plant_V = plant.V
+    plant_alarm = plant.alarm
     plant_data = plant.data
     plant_kind = plant.kind
     plant_model = plant.model
@@ -747,8 +751,15 @@ def plant_step(par, plant, work):
         for i in range(N):
             for a in range(n):
                 plant_U[i, a] = work_u[i, a]
+        before = 0
+        for k in range(plant_alarm.size):
+            before += plant_alarm[k]
         for _ in range(plant_substeps):
             call_c_step(np.uint64(plant_step_fn), np.uint64(plant_model), np.uint64(plant_data))
+        after = 0
+        for k in range(plant_alarm.size):
+            after += plant_alarm[k]
+        return after == before
     elif plant_kind == PLANT_IDEAL:
         h = 0.5 * par_dt * par_dt
         for i in range(N):
@@ -756,6 +767,7 @@ def plant_step(par, plant, work):
                 plant_U[i, a] = work_u[i, a]
                 plant_P[i, a] += par_dt * plant_V[i, a] + h * work_u[i, a]
                 plant_V[i, a] += par_dt * work_u[i, a]
+    return True
 
 
 @njit

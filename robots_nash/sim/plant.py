@@ -50,6 +50,11 @@ class Plant(Protocol):
 PLANT_IDEAL, PLANT_C_STEP, PLANT_PYTHON = 0, 1, 2
 
 
+#: :attr:`PlantForm.alarm` of a plant without one: counters that stay 0 (two, strided, as MuJoCo's
+#: view: every plant form then has one numba type and the loop compiles once).
+NO_ALARM = np.zeros(4, dtype=np.int32)[::2]
+
+
 class PlantForm(NamedTuple):
     """How the one loop (:mod:`robots_nash.sim`) reads, drives and steps a plant.
 
@@ -74,6 +79,10 @@ class PlantForm(NamedTuple):
     substeps : int
     step_fn, model, data : int
         Addresses (``PLANT_C_STEP`` only; 0 otherwise).
+    alarm : (K,) int32 array
+        Live counters the C step increments when the plant becomes unstable (MuJoCo's
+        instability warnings): the loop stops the run as diverged after a step that raised one.
+        Default: none (a strided view of zeros, the type MuJoCo's counters have).
     """
 
     kind: int
@@ -86,6 +95,7 @@ class PlantForm(NamedTuple):
     step_fn: int
     model: int
     data: int
+    alarm: np.ndarray = NO_ALARM
 
 
 def check_state_shape(name: str, a: np.ndarray, n_agents: int, dim: int) -> np.ndarray:

@@ -960,6 +960,9 @@ class Simulation:
         if not self.diverged:
             return ""
         s = self.step_index
+        why = getattr(self.plant, "instability", "")
+        if isinstance(why, str) and why:  # the plant said why (MuJoCo ignored the control, reset the state...)
+            return f"the run diverged at t = {s * self.dt_s:.4g} s (step {s}): the plant reported {why}"
         return (f"the run diverged at t = {s * self.dt_s:.4g} s (step {s}): a state became "
                 f"non-finite or exceeded {self.divergence_bound:.3g} in magnitude")
 
