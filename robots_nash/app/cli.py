@@ -48,6 +48,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -409,13 +410,16 @@ def cmd_compare(args) -> int:
     for name in schemes:
         records[name] = _simulate(setup, name, scheme=name, plant=plants[name],
                                   raise_on_divergence=False)
+        for text in dict.fromkeys(getattr(plants[name], "warnings", ())):  # MuJoCo's, as `run` says them
+            print(f"warning: {setup.source}: scheme {name}: MuJoCo: {text}", file=sys.stderr)
     title = setup.scenario.name or Path(setup.source).stem
     table = tables.compare_table(records)
     head = (f"# {title}: communication schemes compared\n\nPlant {setup.scenario.simulation.plant}, "
             f"graph {setup.graph.name}, k = {setup.scenario.rule.k:g}, alpha = "
             f"{setup.scenario.rule.alpha:g}, dt = {setup.scenario.simulation.dt_s:g} s. Error = "
             f"max_i ||x_i - x_i*||; broadcasts summed over agents, t = 0 not counted.\n\n")
-    with output_batch(out) as batch:
+    with output_batch(out) as batch, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # a library's warning becomes one of ours below, not a raw line
         batch.write_text("compare.md", head + table)
         batch.save_figure("compare.png", plots.compare(records, title))
         batch.write_summary("compare.json", json_safe(
@@ -423,12 +427,14 @@ def cmd_compare(args) -> int:
              "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts(),
                              **({} if r.topology is None else {"graph": r.topology.summary(setup.union_window_s)})}
                          for n, r in records.items()}}))
+    for w in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
+        print(f"warning: {w}", file=sys.stderr)
     print(table, end="")
     print(f"outputs: {out}/compare.md, compare.png, compare.json")
-    for name, rec in records.items():
-        if rec.diverged:
-            print(f"note: scheme {name} diverged: {rec.message}", file=sys.stderr)
-    return EXIT_OK
+    diverged = [name for name, rec in records.items() if rec.diverged]
+    for name in diverged:  # the table's note is this message (tables.divergence_note)
+        print(f"error: {setup.source}: scheme {name}: {records[name].message}", file=sys.stderr)
+    return EXIT_DIVERGED if diverged else EXIT_OK
 
 
 def _int_list(flag: str, text: str | None, bounds: tuple[int, int | None] = (0, None)) -> list[int] | None:

@@ -10,7 +10,7 @@ from collections.abc import Mapping, Sequence
 
 from ..sim.record import STEP_TOLERANCES, RunRecord
 
-__all__ = ["TOLERANCES", "compare_table", "convergence_facts", "table2"]
+__all__ = ["TOLERANCES", "compare_table", "convergence_facts", "divergence_note", "table2"]
 
 #: Error tolerances (strategy units) of the comparison table.
 TOLERANCES = STEP_TOLERANCES  # the ones the loop tracks at step resolution
@@ -54,12 +54,21 @@ def convergence_facts(record: RunRecord, tolerances: Sequence[float] = TOLERANCE
     """Time to each tolerance, broadcasts (all agents) until then, final error, divergence."""
     out: dict = {"final_error": record.final_error, "final_time_s": float(record.times_s[-1]),
                  "broadcasts_total": int(record.events.counts().sum()),
-                 "diverged": bool(record.diverged)}
+                 "diverged": bool(record.diverged), "message": record.message}
     for tol in tolerances:
         t = record.time_to(tol)
         out[f"time_to_{tol:g}"] = None if math.isnan(t) else t
         out[f"broadcasts_to_{tol:g}"] = None if math.isnan(t) else int(record.events.until(t).sum())
     return out
+
+
+def divergence_note(record: RunRecord) -> str:
+    """Why and when ``record`` diverged, as its message says it ("" when it did not): the same
+    text (and numbers) the command line prints, with the leading "the run " dropped."""
+    if not record.diverged:
+        return ""
+    text = record.message or f"diverged at t = {float(record.times_s[-1]):.4g} s"
+    return text[len("the run "):] if text.startswith("the run ") else text
 
 
 def compare_table(records: Mapping[str, RunRecord],
@@ -80,8 +89,7 @@ def compare_table(records: Mapping[str, RunRecord],
         for tol in tolerances:
             b = f[f"broadcasts_to_{tol:g}"]
             row += [_fmt(f[f"time_to_{tol:g}"]), "-" if b is None else str(b)]
-        note = f"diverged at t = {f['final_time_s']:.4g} s" if f["diverged"] else ""
-        row += [str(f["broadcasts_total"]), _fmt(f["final_error"], ".3e"), note]
+        row += [str(f["broadcasts_total"]), _fmt(f["final_error"], ".3e"), divergence_note(rec)]
         rows.append(row)
     return _markdown(header, rows)
 
