@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import signal
 import sys
@@ -487,7 +486,7 @@ def cmd_bench(args) -> int:
     from .outputs import output_batch
     with output_batch(out) as batch:
         batch.write_text("bench.md", bench.to_markdown(res) + "\n")
-        batch.write_text("bench.json", json.dumps(res, indent=2) + "\n")
+        batch.write_summary("bench.json", res)  # strict JSON: a rate that could not be measured is null
     print(bench.to_markdown(res))
     print(f"outputs: {out}/bench.md, bench.json")
     return EXIT_OK

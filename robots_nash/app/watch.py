@@ -516,4 +516,5 @@ def _write_trace(path: Path, run: LiveRun, **facts) -> None:
            "arena_half_size_m": scene.arena_half_size_m, "robot_radius_m": scene.robot_radius_m,
            "colors": np.asarray(scene.colors).tolist(), "final_world": run.world().tolist(),
            "kicks": run.kicks, "frames_log": run.trace}
-    Path(path).write_text(json.dumps(doc, indent=1, default=float) + "\n", encoding="utf-8")
+    from .outputs import json_safe  # strict JSON: a non-finite number is null
+    Path(path).write_text(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n", encoding="utf-8")
