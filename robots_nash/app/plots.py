@@ -125,6 +125,7 @@ def strategies(record: RunRecord, title: str = "") -> Figure:
             if record.nash_equilibrium is not None:
                 ax.axhline(record.nash_equilibrium[i, c], color=col[i], ls="--", lw=0.9)
         ax.set_ylabel("$x_i(t)$" if n == 1 else f"$x_{{i,{c + 1}}}(t)$")
+        _one_instant(ax, record)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
     _legend(axes[0], N)
@@ -143,7 +144,7 @@ def events(record: RunRecord, title: str = "") -> Figure:
     if N <= 20:
         ax.set_yticks(np.arange(1, N + 1))
     ax.set_ylim(0.4, N + 0.6)
-    ax.set_xlim(0.0, T)
+    ax.set_xlim(0.0, _span(record))
     ax.set_xlabel("time (s)")
     ax.set_ylabel("agent")
     ax.set_title(title or "Broadcast (triggering) times")
@@ -155,6 +156,7 @@ def error(record: RunRecord, title: str = "") -> Figure:
     fig, (ax,) = _figure(1)
     ax.semilogy(*envelope(record.times_s, _positive(record.errors)), color="k", lw=1.4)
     _tolerance_lines(ax)
+    _one_instant(ax, record)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(r"$\max_i \|x_i - x_i^*\|$")
     ax.set_title(title or "Distance to the Nash equilibrium")
@@ -170,6 +172,7 @@ def broadcasts(record: RunRecord, title: str = "") -> Figure:
     for i in range(N):
         ax.step(*_cumulative(record.events.agent_times(i), T), where="post",
                 color=col[i], lw=1.2, label=f"agent {i + 1}")
+    _one_instant(ax, record)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("broadcasts")
     ax.grid(alpha=0.3)
@@ -189,8 +192,12 @@ def compare(records: Mapping[str, RunRecord], title: str = "") -> Figure:
         T = float(rec.times_s[-1])
         ax_b.step(*_cumulative(t, T), where="post", color=c, lw=1.3, label=label)
     _tolerance_lines(ax_e)
+    if records and all(_span(r) > float(r.times_s[-1]) for r in records.values() if r.times_s.size):
+        for ax in (ax_e, ax_b):  # every run ended at t = 0: give the time axis one step
+            ax.set_xlim(0.0, max(_span(r) for r in records.values()))
     ax_e.set_ylabel(r"$\max_i \|x_i - x_i^*\|$")
-    ax_e.legend(fontsize="small")
+    if records:
+        ax_e.legend(fontsize="small")
     ax_e.set_title(title or "Communication schemes compared")
     ax_b.set_ylabel("broadcasts (all agents)")
     ax_b.set_xlabel("time (s)")
@@ -241,6 +248,21 @@ def graph(record: RunRecord, title: str = "") -> Figure:
     ax_l.set_title(title or f"Communication graph ({sm['kind']}): {sm['graph_changes']} changes, disconnected "
                             f"{sm['disconnected_s']:.3g} s (shaded)", fontsize="medium")
     return fig
+
+
+def _span(record: RunRecord) -> float:
+    """The time axis' extent (s): the run's last recorded time, at least one step (a run that
+    diverged at its first step has one record, at t = 0: Matplotlib refuses a zero-width axis)."""
+    t = record.times_s
+    last = float(t[-1]) if t.size and np.isfinite(t[-1]) else 0.0
+    return max(last, float(record.dt_s))
+
+
+def _one_instant(ax, record: RunRecord) -> None:
+    """A record of one instant (a run that diverged at its first step): the time axis spans one step
+    (left alone otherwise)."""
+    if _span(record) > (float(record.times_s[-1]) if record.times_s.size else 0.0):
+        ax.set_xlim(0.0, _span(record))
 
 
 def _positive(err: np.ndarray) -> np.ndarray:

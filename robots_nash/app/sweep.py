@@ -278,5 +278,6 @@ def plot(res: dict):
     ax.set_ylabel(f"broadcasts to {res['tol']:g} (all agents)")
     ax.set_title(Path(res["scenario"]).stem + ": communication vs convergence")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
+    if pts or per:  # no point reached tol (all diverged, say): nothing to name, and Matplotlib would warn
+        ax.legend(fontsize="small")
     return fig
