@@ -594,7 +594,42 @@ def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
                   topology=topology)
     if scenario.safety is not None and scenario.safety.enabled and scenario.safety.walls:
         setup.arena(None, scenario.safety.arena_margin_m)  # refuses a margin that leaves no arena, up front
+        _check_spacing(setup)
     return setup
+
+
+def spacing_bound_m(n_robots: int, width_m: float, height_m: float) -> float:
+    """An upper bound on the distance ``D`` that ``n_robots`` points of a ``width_m`` x ``height_m``
+    rectangle can keep pairwise (inf for one robot).
+
+    Two necessary conditions, the lesser of them: ``D`` is at most the rectangle's diagonal, and the
+    N discs of diameter ``D`` around the points are disjoint inside the rectangle grown by ``D / 2``
+    on every side, so ``N pi D^2 / 4 <= (W + D)(H + D)``. Neither is sufficient: a ``D`` below the
+    bound may still not fit (the bound ignores how discs pack).
+    """
+    if n_robots < 2:
+        return math.inf
+    w, h, q = float(width_m), float(height_m), n_robots * math.pi / 4.0
+    # the larger root of (q - 1) D^2 - (W + H) D - W H = 0 (q > 1 from N >= 2)
+    area = ((w + h) + math.sqrt((w + h) ** 2 + 4.0 * (q - 1.0) * w * h)) / (2.0 * (q - 1.0))
+    return min(area, math.hypot(w, h))
+
+
+def _check_spacing(setup: Setup) -> None:
+    """Refuse a ``safety.min_distance_m`` the walls cannot hold for the game's N robots
+    (:func:`spacing_bound_m`): every step would be infeasible and robots end outside the walls."""
+    cfg, N = setup.scenario.safety, setup.game.n_agents
+    lo, hi = setup.arena(None, cfg.arena_margin_m)
+    side = (np.asarray(hi) - np.asarray(lo)) * setup.scenario.plant.scale  # metres, the walls' box
+    if side.size != 2:
+        return  # the filter refuses a game that is not planar (SafetyConfig.problems)
+    bound = spacing_bound_m(N, float(side[0]), float(side[1]))
+    if cfg.min_distance_m > bound:
+        raise ScenarioError(setup.source, [
+            f"safety.min_distance_m: expected at most {bound:.4g} m (an upper bound on the distance {N} robots "
+            f"can keep pairwise inside the walls, {side[0]:.4g} m x {side[1]:.4g} m: the lesser of the walls' "
+            f"diagonal and the area bound N pi D^2 / 4 <= (W + D)(H + D); necessary, not sufficient), "
+            f"got {cfg.min_distance_m:g}"])
 
 
 def load_setup(path: str | Path, overrides: Sequence[str] = ()) -> Setup:
