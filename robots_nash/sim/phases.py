@@ -826,16 +826,13 @@ def check_and_record(s, par, store, rec, work, ctr):
 @njit_inline
 def _track_convergence(s, x, ne, tols, conv):
     """Note step ``s`` in ``conv``: ``conv[0] = s`` and ``conv[1 + k] = s`` where the error
-    ``max_i ||x_i - x_i*||`` is not below ``tols[k]``. The error is numpy's of the record
-    (``sqrt`` of the squares summed in order; the max of the square roots is the root of the
-    max), so the times agree with the recorded errors at every recorded step."""
-    N, n = x.shape
+    ``max_i ||x_i - x_i*||`` is not below ``tols[k]``. The error is bit for bit numpy's of the
+    record (:func:`_sq_dist`; the max of the square roots is the root of the max), so the times
+    agree with the recorded errors at every recorded step."""
+    N = x.shape[0]
     worst = 0.0
     for i in range(N):
-        d2 = 0.0
-        for a in range(n):
-            d = x[i, a] - ne[i, a]
-            d2 += d * d
+        d2 = _sq_dist(x, ne, i)
         if d2 > worst:  # finite: the state passed the divergence check
             worst = d2
     err = np.sqrt(worst)
@@ -843,6 +840,44 @@ def _track_convergence(s, x, ne, tols, conv):
     for k in range(tols.size):
         if not (err < tols[k]):
             conv[1 + k] = s
+
+
+@njit_inline
+def _sq_dist(x, ne, i):
+    """``||x_i - ne_i||^2`` summed in numpy's order (``np.linalg.norm``'s ``add.reduce``): in turn
+    below 8 terms, else numpy's 8 partial sums (its pairwise sum for up to 128 terms; the caller
+    tracks nothing beyond, :meth:`~robots_nash.sim.simulation.Simulation._tracked_ne`)."""
+    n = x.shape[1]
+    if n < 8:
+        d2 = 0.0
+        for a in range(n):
+            d = x[i, a] - ne[i, a]
+            d2 += d * d
+        return d2
+    r0, r1, r2, r3 = _sq1(x, ne, i, 0), _sq1(x, ne, i, 1), _sq1(x, ne, i, 2), _sq1(x, ne, i, 3)
+    r4, r5, r6, r7 = _sq1(x, ne, i, 4), _sq1(x, ne, i, 5), _sq1(x, ne, i, 6), _sq1(x, ne, i, 7)
+    a = 8
+    while a < n - n % 8:
+        r0 += _sq1(x, ne, i, a)
+        r1 += _sq1(x, ne, i, a + 1)
+        r2 += _sq1(x, ne, i, a + 2)
+        r3 += _sq1(x, ne, i, a + 3)
+        r4 += _sq1(x, ne, i, a + 4)
+        r5 += _sq1(x, ne, i, a + 5)
+        r6 += _sq1(x, ne, i, a + 6)
+        r7 += _sq1(x, ne, i, a + 7)
+        a += 8
+    d2 = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while a < n:
+        d2 += _sq1(x, ne, i, a)
+        a += 1
+    return d2
+
+
+@njit_inline
+def _sq1(x, ne, i, a):
+    d = x[i, a] - ne[i, a]
+    return d * d
 
 
 @njit_inline

@@ -491,9 +491,11 @@ class Simulation:
                             conv=np.full(1 + len(STEP_TOLERANCES), -1, dtype=np.int64))
 
     def _tracked_ne(self) -> np.ndarray:
-        """The NE the loop measures the error against at every step ((0, n): none, or not finite)."""
+        """The NE the loop measures the error against at every step ((0, n): none, not finite, or more
+        than 128 dimensions, where numpy's summation order is not reproduced: ``time_to`` then reads the
+        record)."""
         ne = self.nash_equilibrium
-        if ne is None or not np.isfinite(ne).all():
+        if ne is None or not np.isfinite(ne).all() or self.dim > 128:
             return np.zeros((0, self.dim))
         return np.ascontiguousarray(ne, dtype=float).copy()
 

@@ -63,6 +63,20 @@ def test_time_to_does_not_depend_on_record_every(plant):
         assert s["time_to_1e-2"] == want[1e-2] and s["time_to_1e-3"] == want[1e-3]
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 8, 9, 16, 21, 128])
+def test_the_loops_error_is_numpys_bit_for_bit(n):
+    """The per-step error the loop compares with the tolerances sums the squares in numpy's order
+    (sequential below 8 terms, numpy's 8 partial sums from 8 on): any other order differs in the last bit
+    for some rows, and a time to tol could then differ from the record's at K = 1."""
+    from robots_nash.sim.phases import _sq_dist
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=(400, n)) * rng.uniform(0.1, 100, size=(400, 1))
+    ne = rng.normal(size=(400, n))
+    want = np.linalg.norm(x - ne, axis=-1)
+    got = np.array([math.sqrt(_sq_dist(x, ne, i)) for i in range(400)])
+    assert np.array_equal(got, want)
+
+
 def test_time_to_on_the_command_line_ignores_record_every(tmp_path):
     got = {}
     for every in (1, 5999):
