@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .record import STEP_TOLERANCES
+
 __all__ = ["Counter", "Net", "Params", "Records", "Store", "Work"]
 
 
@@ -162,11 +164,8 @@ class Records(NamedTuple):
     est_t : (F,) s; est_buf : (F, N, W) estimate snapshots
     ev_s, ev_a : (cap,) int64 event steps and agents (grown when full)
     last_x, last_v : (N, n) the last finite state
-    ne : (N, n) the NE the error ``max_i ||x_i - x_i*||`` is measured against, or (0, n): none
-    tols : (K,) the tolerances whose convergence is tracked at every step
-        (:data:`robots_nash.sim.record.STEP_TOLERANCES`)
-    conv : (1 + K,) int64: the last step checked and, per tolerance, the last step at which the
-        error was not below it (-1: none); every step, whatever ``record_every``
+    ne : (N, n) the NE the error ``max_i ||x_i - x_i*||`` is measured against at every step
+        (whatever ``record_every``; the counters ``Counter.CONV``), or (0, n): none
     """
 
     times: np.ndarray
@@ -179,8 +178,6 @@ class Records(NamedTuple):
     last_x: np.ndarray
     last_v: np.ndarray
     ne: np.ndarray
-    tols: np.ndarray
-    conv: np.ndarray
 
 
 class Work(NamedTuple):
@@ -214,7 +211,11 @@ class Work(NamedTuple):
 
 
 class Counter:
-    """Layout of the int64 counter array the loop reads and writes."""
+    """Layout of the int64 counter array the loop reads and writes.
 
-    STEP, REC, EST, EVENTS, PHASE, NWHO, PAUSE = range(7)
-    SIZE = 7
+    ``CONV``: the last step checked; ``CONV + 1 + k``: the last step at which the error was not below
+    tolerance k of :data:`robots_nash.sim.record.STEP_TOLERANCES` (-1: none; ``Records.ne``).
+    """
+
+    STEP, REC, EST, EVENTS, PHASE, NWHO, PAUSE, CONV = range(8)
+    SIZE = CONV + 1 + len(STEP_TOLERANCES)

@@ -82,9 +82,10 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
         The safety filter (:class:`~robots_nash.model.safety.SafetyForm`; skipped when ``safety.on``
         is False).
     ctr : (Counter.SIZE,) int64
-        Counters: step, records, snapshots, events, phase, broadcasters this step, and the
-        pause: ``ctr[PAUSE] = s + 1`` stops step ``s`` after its communication instant and
-        gradients, just before eq. ``dsur`` (``AT_CONTROL``; the counter is cleared).
+        Counters: step, records, snapshots, events, phase, broadcasters this step, the
+        convergence steps (``Counter.CONV``) and the pause: ``ctr[PAUSE] = s + 1`` stops step
+        ``s`` after its communication instant and gradients, just before eq. ``dsur``
+        (``AT_CONTROL``; the counter is cleared).
 
     Returns
     -------

@@ -26,6 +26,8 @@ Where each equation lives:
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from llvmlite import ir
 from numba.core import types
@@ -38,10 +40,29 @@ from ..model.safety import filter_controls
 from ..model.topology import TOPO_FAILURE, TOPO_PROXIMITY, TOPO_SWITCHING, proximity_pairs
 from .forms import Counter
 from .plant import PLANT_C_STEP, PLANT_IDEAL
+from .record import STEP_TOLERANCES
 
 __all__ = ["agent_control", "call_c_step", "fault_uniform", "mix64", "row_gradient"]
 
 _STEP, _REC, _EST, _EVENTS = Counter.STEP, Counter.REC, Counter.EST, Counter.EVENTS
+_CONV = Counter.CONV
+
+
+def above_threshold(tol: float) -> float:
+    """The smallest double ``w`` with ``sqrt(w) >= tol``: ``sqrt(w) < tol`` exactly when
+    ``w < above_threshold(tol)`` (``sqrt`` is correctly rounded and monotone), so the loop compares
+    the squared error and takes no square root."""
+    w = tol * tol
+    while math.sqrt(w) >= tol:
+        w = math.nextafter(w, 0.0)
+    while math.sqrt(w) < tol:
+        w = math.nextafter(w, math.inf)
+    return w
+
+
+#: :func:`above_threshold` of each tolerance of :data:`~robots_nash.sim.record.STEP_TOLERANCES`
+#: (a constant of the compiled loop).
+ABOVE_SQ = tuple(above_threshold(t) for t in STEP_TOLERANCES)
 _K1, _K2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 _TWO53 = 1.0 / 9007199254740992.0
@@ -813,7 +834,7 @@ def check_and_record(s, par, store, rec, work, ctr):
         rec_est_t[e_r] = s * par_dt
         ctr[_EST] = e_r + 1
     if rec_ne.shape[0] > 0:
-        _track_convergence(s, x, rec_ne, rec.tols, rec.conv)
+        _track_convergence(s, x, rec_ne, ctr)
     if s % par_record_every == 0 or final:
         r = ctr[_REC]
         _copy_state(x, v, rec_pos[r], rec_vel[r])
@@ -824,22 +845,21 @@ def check_and_record(s, par, store, rec, work, ctr):
 
 
 @njit_inline
-def _track_convergence(s, x, ne, tols, conv):
-    """Note step ``s`` in ``conv``: ``conv[0] = s`` and ``conv[1 + k] = s`` where the error
-    ``max_i ||x_i - x_i*||`` is not below ``tols[k]``. The error is bit for bit numpy's of the
-    record (:func:`_sq_dist`; the max of the square roots is the root of the max), so the times
-    agree with the recorded errors at every recorded step."""
+def _track_convergence(s, x, ne, ctr):
+    """Note step ``s`` in the counters: ``ctr[CONV] = s`` and ``ctr[CONV + 1 + k] = s`` where the
+    error ``max_i ||x_i - x_i*||`` is not below tolerance k (:data:`ABOVE_SQ`). The squared error is
+    bit for bit numpy's of the record (:func:`_sq_dist`; the max of the square roots is the root of
+    the max), so the times agree with the recorded errors at every recorded step."""
     N = x.shape[0]
     worst = 0.0
     for i in range(N):
         d2 = _sq_dist(x, ne, i)
         if d2 > worst:  # finite: the state passed the divergence check
             worst = d2
-    err = np.sqrt(worst)
-    conv[0] = s
-    for k in range(tols.size):
-        if not (err < tols[k]):
-            conv[1 + k] = s
+    ctr[_CONV] = s
+    for k in range(len(ABOVE_SQ)):
+        if not (worst < ABOVE_SQ[k]):
+            ctr[_CONV + 1 + k] = s
 
 
 @njit_inline

@@ -15,7 +15,8 @@ import numpy as np
 from ..errors import ParameterError
 from ..model.compiled import overridden
 
-__all__ = ["IdealPlant", "PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON", "Plant", "PlantForm", "check_state_shape"]
+__all__ = ["IdealPlant", "NO_ALARM", "PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON", "Plant", "PlantForm",
+           "check_state_shape"]
 
 
 @runtime_checkable

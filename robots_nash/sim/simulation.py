@@ -486,9 +486,7 @@ class Simulation:
         self._rec = Records(times=np.empty(n_rec), pos=np.empty((n_rec, N, n)), vel=np.empty((n_rec, N, n)),
                             est_t=np.empty(n_est), est_buf=np.empty((n_est, N, N * n)),
                             ev_s=np.zeros(cap, dtype=np.int64), ev_a=np.zeros(cap, dtype=np.int64),
-                            last_x=np.zeros((N, n)), last_v=np.zeros((N, n)), ne=self._tracked_ne(),
-                            tols=np.array(STEP_TOLERANCES, dtype=float),
-                            conv=np.full(1 + len(STEP_TOLERANCES), -1, dtype=np.int64))
+                            last_x=np.zeros((N, n)), last_v=np.zeros((N, n)), ne=self._tracked_ne())
 
     def _tracked_ne(self) -> np.ndarray:
         """The NE the loop measures the error against at every step ((0, n): none, not finite, or more
@@ -532,7 +530,7 @@ class Simulation:
             self._topo.pw[:self._topo.npairs[0]].copy()
         ph.rebase_marked(0, self._par, self._store, self._net, self._game_form, self._work.mark)
         self._ctr = np.zeros(Counter.SIZE, dtype=np.int64)
-        self._rec.conv[:] = -1
+        self._ctr[Counter.CONV:] = -1  # no step checked yet, none above a tolerance
         self._safety = self._safety_form()
         self.status = L.RUNNING
         self._netview = NetworkView(self._net, N, n)
@@ -918,13 +916,13 @@ class Simulation:
     def _step_time_to(self) -> dict:
         """``{tol: time_s}`` of :data:`~robots_nash.sim.record.STEP_TOLERANCES` from the loop's per-step
         tracking (:attr:`RunRecord.step_time_to`, :meth:`RunRecord.time_to`'s definition at step resolution)."""
-        rec, ne = self._rec, self.nash_equilibrium
-        last = int(rec.conv[0])
+        rec, ne, conv = self._rec, self.nash_equilibrium, self._ctr[Counter.CONV:]
+        last = int(conv[0])
         if last < 0 or ne is None or rec.ne.shape != ne.shape or not np.array_equal(rec.ne, ne):
             return {}  # nothing evaluated, or the NE changed since the run began: the record's errors decide
         out = {}
         for k, tol in enumerate(STEP_TOLERANCES):
-            above = int(rec.conv[1 + k])
+            above = int(conv[1 + k])
             out[tol] = 0.0 if above < 0 else math.nan if above >= last else (above + 1) * self.dt_s
         return out
 

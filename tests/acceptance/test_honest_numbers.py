@@ -77,6 +77,23 @@ def test_the_loops_error_is_numpys_bit_for_bit(n):
     assert np.array_equal(got, want)
 
 
+@pytest.mark.parametrize("tol", [1e-2, 1e-3])
+def test_the_loops_squared_comparison_is_the_square_roots(tol):
+    """The loop compares the squared error with a threshold instead of the error with tol: the same
+    answer for every double near the boundary (where tol ** 2 itself would answer wrongly for 1e-2)."""
+    from robots_nash.sim.phases import ABOVE_SQ
+    from robots_nash.sim.record import STEP_TOLERANCES
+    m = ABOVE_SQ[STEP_TOLERANCES.index(tol)]
+    near = [m]
+    for direction in (0.0, 1.0):
+        w = m
+        for _ in range(200):
+            w = math.nextafter(w, direction)
+            near.append(w)
+    near = np.array(near + [tol * tol, 0.0, 1.0])
+    assert np.array_equal(np.sqrt(near) < tol, near < m)
+
+
 def test_time_to_on_the_command_line_ignores_record_every(tmp_path):
     got = {}
     for every in (1, 5999):
