@@ -17,8 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from guards import HANG_S
 
 from robots_nash.app.config import ScenarioError, load_setup
+from robots_nash.app.rundir import MANIFEST
 from robots_nash.errors import RobotsNashError
 
 ROOT = Path(__file__).parent.parent
@@ -27,7 +29,7 @@ BASE = tomllib.loads(PAPER.read_text())
 BASE["simulation"].update(plant="ideal", duration_s=0.5)
 
 
-def cli(*args, cwd, timeout=60):
+def cli(*args, cwd, timeout=HANG_S):
     return subprocess.run([sys.executable, "-m", "robots_nash", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)
 
@@ -70,7 +72,7 @@ def refused(tmp_path: Path, res, source, field: str, expected: str, got: str) ->
     return line
 
 
-def run(tmp_path, scen, *extra, timeout=60):
+def run(tmp_path, scen, *extra, timeout=HANG_S):
     return cli("run", scen, "--no-video", "--out", tmp_path / "out", *extra, cwd=tmp_path, timeout=timeout)
 
 
@@ -238,11 +240,12 @@ def older_run_with_video(tmp_path_factory) -> Path:
     out = tmp / "out"
     res = cli("run", PAPER, "--out", out, "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.3",
               "--set", "output.width=96", "--set", "output.height=48", "--set", "output.gif=true", cwd=tmp,
-              timeout=120)
+              timeout=HANG_S)
     assert res.returncode == 0, res.stderr
     if not (out / "video.mp4").exists():
         pytest.skip(f"no video can be made here: {res.stdout}")
-    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4", "video.gif", "final.png", "poster.png"}
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.mp4", "video.gif", "final.png",
+                                                                               "poster.png"}
     return out
 
 
@@ -314,8 +317,8 @@ def test_the_video_is_written_beside_the_data_and_moved_with_them(tmp_path, fake
     fake = fake_video("ok")
     assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
     (staged,) = fake.paths
-    assert staged.name == "video.mp4" and staged.parent.parent == out and staged.parent.name.startswith(".")
-    assert {p.name for p in out.iterdir()} == RUN_NAMES | {"video.mp4"}  # staging directory gone
+    assert staged.name == "video.mp4" and staged.parents[2] == out and staged.parents[1].name.startswith(".")
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.mp4"}  # staging directory gone
     assert (out / "video.mp4").read_bytes() == b"half a video"
     assert f"video: {out / 'video.mp4'}" in capsys.readouterr().out
 
@@ -337,19 +340,22 @@ def test_an_interrupt_in_the_video_stage_keeps_the_older_run(tmp_path, fake_vide
 
 
 def test_a_rerun_never_leaves_an_earlier_video_beside_its_files(tmp_path, fake_video, capsys):
+    """The program's own earlier video goes with a rerun that writes none; a user's file of that kind stays."""
     from robots_nash.app.cli import main
     out = tmp_path / "out"
     fake_video("ok")
     assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
-    (out / "video.gif").write_bytes(b"an even older gif")
+    (out / "video.gif").write_bytes(b"the user's own gif")
     assert main(["run", str(PAPER), "--out", str(out), "--no-video", *SHORT_IDEAL]) == 0
-    assert {p.name for p in out.iterdir()} == RUN_NAMES  # video.mp4 and video.gif of the earlier runs are gone
-    assert "removed the earlier run's video.mp4, video.gif" in capsys.readouterr().out
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.gif"}
+    assert (out / "video.gif").read_bytes() == b"the user's own gif"
+    assert "removed the earlier run's video.mp4 (written by robots_nash" in capsys.readouterr().out
     # a video that cannot be made: the data are committed (exit 4 with --require-video), no old video kept
-    (out / "video.mp4").write_bytes(b"an older run's video")
+    assert main(["run", str(PAPER), "--out", str(out), *SHORT_IDEAL]) == 0
+    assert (out / "video.mp4").exists()
     fake_video("fail")
     assert main(["run", str(PAPER), "--out", str(out), "--require-video", *SHORT_IDEAL]) == 4
-    assert {p.name for p in out.iterdir()} == RUN_NAMES
+    assert {p.name for p in out.iterdir() if p.name != MANIFEST} == RUN_NAMES | {"video.gif"}
 
 
 # ---- item 3: what can be checked before the simulation is checked before it ------------------------
@@ -380,7 +386,7 @@ def test_a_3d_game_with_the_default_video_says_so_up_front_and_runs_without_one(
     warning = f"warning: {scen}: video skipped: a video needs 1- or 2-dimensional strategies"
     assert res.stderr.count(warning) == 1 and res.stderr.count("video skipped") == 1, res.stderr
     assert "video skipped: a video needs" in res.stdout
-    assert {p.name for p in (tmp_path / "out").iterdir()} == RUN_NAMES
+    assert {p.name for p in (tmp_path / "out").iterdir() if p.name != MANIFEST} == RUN_NAMES
 
 
 def far_targets(doc):
@@ -405,7 +411,7 @@ def bad_out(tmp_path: Path, out: Path, got: str, prefix=(), main_cli=None):
         res = main_cli(*args)
     else:
         res = subprocess.run([*prefix, sys.executable, "-m", "robots_nash", *args], cwd=tmp_path,
-                             capture_output=True, text=True, timeout=120)
+                             capture_output=True, text=True, timeout=HANG_S)
     assert res.returncode == 2, res.stderr
     assert "Traceback" not in res.stderr and res.stdout == "", res.stderr  # nothing simulated
     assert res.stderr.startswith(f"error: --out {out}: expected a directory where files can be written, got: "
@@ -569,7 +575,7 @@ def test_mujoco_writes_no_log_file_into_the_cwd(tmp_path, ours):
     """The premise (bare MuJoCo writes MUJOCO_LOG.TXT and prints a warning), then the promise."""
     imports = "import robots_nash.physics.mujoco_plant\nimport mujoco" if ours else "import mujoco"
     res = subprocess.run([sys.executable, "-c", BAD_CONTROL.format(imports=imports)], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=HANG_S)
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1] == "1"  # MuJoCo counted the warning either way
     if ours:
@@ -631,6 +637,7 @@ def test_the_solver_gives_up_on_a_stalled_certificate_early():
 PEAK_RSS = """
 import sys
 from robots_nash.app import cli
+from robots_nash.app.rundir import MANIFEST
 def status(key):
     return next(int(line.split()[1]) * 1024 for line in open("/proc/self/status") if line.startswith(key))
 scen, out, steps = sys.argv[1], sys.argv[2], int(sys.argv[3])

@@ -24,6 +24,7 @@ from pathlib import Path  # noqa: E402
 import imageio.v3 as iio  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from guards import HANG_S  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from robots_nash import graphs  # noqa: E402
@@ -112,11 +113,12 @@ def test_frame_layouts():
 def test_scenario_checks_the_frame_before_running(tmp_path):
     from robots_nash.app.config import ScenarioError, load_setup
 
-    assert load_setup(ROOT / "scenarios" / "cournot_paper.toml").scenario.output.layout == "panel"
-    with pytest.raises(ScenarioError, match="output.width >= 1080 for layout 'panel'"):
-        load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.width=960"])
+    assert load_setup(ROOT / "scenarios" / "cournot_paper.toml").video_settings() == ("panel", None)
+    # a frame too narrow for the panel draws the scene layout, with a note (files of earlier releases)
+    layout, note = load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.width=960"]).video_settings()
+    assert layout == "scene" and "too small for layout 'panel'" in note
     with pytest.raises(ScenarioError, match="output.height: expected an even number of pixels"):
-        load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.height=721"])
+        load_setup(ROOT / "scenarios" / "cournot_paper.toml", ["output.height=721"]).video_settings()
     ok = load_setup(ROOT / "scenarios" / "cournot_paper.toml",
                     ["output.layout='scene'", "output.width=640", "output.height=480"])
     assert ok.scenario.output.width == 640
@@ -267,7 +269,7 @@ def run_in_pty(args: list[str], timeout: float = 240) -> tuple[int, str]:
             buf.write(chunk)
     finally:
         os.close(master)
-        code = proc.wait(timeout=60)
+        code = proc.wait(timeout=HANG_S)
     return code, buf.getvalue().decode("utf-8", "replace")
 
 

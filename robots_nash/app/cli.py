@@ -22,26 +22,33 @@ the theorem of the chosen scheme fails (continuous: Theorem 1 / Corollary 1 on a
 periodic: Theorem 2 including ``Delta < tau``; event: Theorem 4; static: none), listing
 every failing condition with both sides. The conditions are sufficient, not necessary.
 
-Interrupts: the first SIGINT / SIGTERM stops the command (further ones are ignored while
-it cleans up). Outputs are written all at once at the end (see
-:func:`robots_nash.app.outputs.output_batch`): a ``run`` is one transaction, its video
-included (rendered into a hidden staging directory of DIR, moved into place with the data
-files), so an interrupted run -- during the simulation, the figures or the video
-encoding -- leaves its output directory as it was: no file of the run, no partial file,
-no temporary file, no new empty directory. A rerun never leaves an earlier run's
-``video.mp4`` / ``video.gif`` beside its own files.
+Interrupts: the first SIGINT / SIGTERM / SIGHUP stops the command (further ones are ignored
+while it cleans up; exit code 128 + the signal: 130 / 143 / 129). Outputs are written all at
+once at the end (:mod:`robots_nash.app.rundir`): a ``run`` is one transaction, its video
+included (rendered into a staging directory inside DIR, moved into place with the data files
+in one step, rolled back on failure), so an interrupted or failed run -- during the
+simulation, the figures or the video encoding -- leaves its output directory as it was.
+
+Ownership: the program replaces or removes only files it wrote (DIR's manifest,
+``.robots_nash-manifest.json``, lists them with their SHA-256). A rerun removes its own earlier
+files that it does not write again (an earlier ``video.mp4`` beside a ``--no-video`` rerun);
+a file the user put in the way of a name to write is refused up front (exit 2, naming it)
+unless ``--overwrite``.
 
 Up front (exit 2, before anything is simulated): the scenario, the ``--out`` directory
 (it must take files: a probe file is created and removed there, see
-:func:`robots_nash.app.outputs.probe_directory`), and the video's scene (the camera must
-see it; a game with more than 2-D strategies has no video: with ``--require-video`` that
-is an error, otherwise a warning and the run goes ahead without one). A write that still
-fails (a full disk) is one ``error:`` line and exit 1, the directory as it was.
+:func:`robots_nash.app.rundir.probe_directory`; names in the way, see above), and the video's
+scene (the camera must see it; a game with more than 2-D strategies has no video: with
+``--require-video`` that is an error, otherwise a warning and the run goes ahead without one).
+A write that still fails (a full disk, an encoder that dies) is one ``error:`` line and exit 1,
+the directory as it was. stdout and stderr carry messages, never data: the outputs are
+committed before the summary is printed, and a closed stdout (``| head -1``) is not an error.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import os
 import signal
 import sys
@@ -58,7 +65,8 @@ from .config import PAPER_CONSTANTS, ScenarioError, Setup, build_setup, load_sce
 from .config.loading import tag_overrides
 
 __all__ = ["BENCH_SIZES", "EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO",
-           "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "build_parser", "cmd_bench", "cmd_check",
+           "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "STOP_SIGNALS", "build_parser", "cmd_bench",
+           "cmd_check",
            "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "cmd_watch", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
@@ -218,8 +226,12 @@ def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
     """``(want_video, reason skipped, scene)``, decided before the run.
 
     A game with more than 2-D strategies has no robot scene: an error with
-    ``--require-video``, otherwise a warning now. The scene the video will draw is built now
-    (:meth:`Setup.video_scene`), so a scene the camera cannot show is an error before the run.
+    ``--require-video``, otherwise a warning now. The frame, the layout and the size of the video's
+    plan are checked now (:meth:`Setup.video_settings`: a plan beyond the budget is an error naming
+    ``output.speed`` / ``output.fps``; a frame too small for the layout draws one that fits, with a
+    warning), and the scene the video will draw is built now (:meth:`Setup.video_scene`), so a
+    scene the camera cannot show is an error before the run. Without a video nothing of
+    ``[output]`` is checked beyond its types.
     """
     want = not args.no_video and (setup.scenario.output.video or args.require_video)
     if not want:
@@ -235,6 +247,10 @@ def _video_plan(args, setup: Setup) -> tuple[bool, str, object]:
         print(f"warning: {setup.source}: video skipped: {why}; the run goes ahead without one "
               f"(set output.video = false or pass --no-video to silence this)", file=sys.stderr)
         return False, why, None
+    layout, note = setup.video_settings()  # frame, layout and the plan's size: refused now, not after the run
+    if note is not None:
+        print(f"warning: {setup.source}: {note}", file=sys.stderr)
+    setup.scenario.output.layout = layout  # what the video draws (and summary.json records)
     return True, "", setup.video_scene()
 
 
@@ -273,6 +289,16 @@ def _write_video(write_video, unavailable, setup: Setup, record, batch, scene) -
 
 
 # ---- commands ------------------------------------------------------------------------------
+def _run_names(setup: Setup, want_video: bool) -> list[str]:
+    """Every name ``run`` may write for ``setup`` (checked against the user's files up front)."""
+    from .outputs import OPTIONAL_FILES, RUN_FILES, STILL_FILES
+
+    names = [*RUN_FILES, *(OPTIONAL_FILES if setup.topology is not None else ())]
+    if want_video:
+        names += ["video.mp4", *(["video.gif"] if setup.scenario.output.gif else []), *STILL_FILES]
+    return names
+
+
 def cmd_run(args) -> int:
     if args.no_video and args.require_video:
         raise InputError("--no-video and --require-video: expected at most one of them, got both")
@@ -284,6 +310,8 @@ def cmd_run(args) -> int:
         write_video, unavailable, skip_reason = _video_module()
         if write_video is None and args.require_video:
             raise InputError(f"--require-video: expected a working video writer, got: {skip_reason}")
+    from .rundir import check_targets
+    check_targets(out, _run_names(setup, want_video), overwrite=args.overwrite)
     plant = setup.make_plant()  # MuJoCo model errors surface here, before anything is written
     theory = setup.theory().to_dict()
     paper = setup.theory(PAPER_CONSTANTS).to_dict() if setup.is_paper_game else None
@@ -296,7 +324,7 @@ def cmd_run(args) -> int:
         record = exc.record
     wall = time.perf_counter() - t0
 
-    from .outputs import OPTIONAL_FILES, STILL_FILES, VIDEO_FILES, output_batch, run_summary, write_run_files
+    from .outputs import output_batch, run_summary, write_run_files
     engine = list(dict.fromkeys(getattr(plant, "warnings", ())))  # MuJoCo's warnings (no MUJOCO_LOG.TXT)
     for text in engine:
         print(f"warning: {setup.source}: MuJoCo: {text}", file=sys.stderr)
@@ -304,15 +332,16 @@ def cmd_run(args) -> int:
                           theory_paper_constants=paper, plant_warnings=engine)
     for text in summary.get("warnings", []):
         print(f"warning: {setup.source}: {text}", file=sys.stderr)
-    _print_run(setup, summary, out)  # the results now, before the (long) video export
     videos: list[Path] = []
-    # one transaction: the data files, the video and its stills are committed together, or nothing is
-    with output_batch(out, remove=VIDEO_FILES + STILL_FILES + OPTIONAL_FILES) as batch:
+    # one transaction: the data files, the video and its stills are committed together, or nothing is;
+    # the summary is printed only once they are (stdout is not the data: a closed pipe loses nothing)
+    with output_batch(out, command="run", overwrite=args.overwrite) as batch:
         write_run_files(batch, setup, record, summary)
         if write_video is not None and record.diverged:
             skip_reason = "the run diverged"
         elif write_video is not None:
             videos, skip_reason = _write_video(write_video, unavailable, setup, record, batch, scene)
+    _print_run(setup, summary, out)
     _print_videos(videos, skip_reason, batch.removed)
     if record.diverged:
         said = f" (MuJoCo: {engine[0]})" if engine else ""
@@ -359,7 +388,7 @@ def _print_videos(videos: list[Path], skipped: str, removed: Sequence[str] = ())
     if skipped:
         print(f"  video skipped: {skipped}")
     if removed:
-        print(f"  removed the earlier run's {', '.join(removed)} (not part of this run)")
+        print(f"  removed the earlier run's {', '.join(removed)} (written by robots_nash, not part of this run)")
 
 
 def cmd_check(args) -> int:
@@ -452,6 +481,9 @@ def _int_list(flag: str, text: str | None, bounds: tuple[int, int | None] = (0, 
 
 
 def cmd_sweep(args) -> int:
+    """Every point and ``--periodic`` value is checked before the first one runs. SIGINT, SIGTERM
+    and SIGHUP stop a running sweep at once (exit 128 + signum: 130, 143, 129): its points are
+    cancelled and the processes it started on this machine ended; nothing is written."""
     from . import sweep
     from .outputs import json_safe, output_batch
     seeds = _int_list("--seeds", args.seeds)
@@ -461,8 +493,9 @@ def cmd_sweep(args) -> int:
         raise InputError(f"--periodic: expected comma-separated periods in seconds, got {args.periodic!r}") from None
     out = _out_path(args.out, Path("runs") / (Path(args.scenario).stem + "-sweep"))  # before any run
     try:
-        res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
-                              address=args.address, workers=args.workers, periodic_reference=periods)
+        with sweep.interruptible(Interrupted):
+            res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
+                                  address=args.address, workers=args.workers, periodic_reference=periods)
     except sweep.SweepError as exc:
         raise InputError(str(exc)) from None
     table = sweep.to_markdown(res)
@@ -508,8 +541,9 @@ def cmd_watch(args) -> int:
         raise InputError(f"--kick-agent: expected a robot index in 0..{N - 1}, got {args.kick_agent}")
     if args.kick_size is not None and not (np.isfinite(args.kick_size) and args.kick_size > 0):
         raise InputError(f"--kick-size: expected a distance > 0 (strategy units), got {args.kick_size:g}")
-    if args.trace is not None and not Path(args.trace).resolve().parent.is_dir():
-        raise InputError(f"--trace {args.trace}: expected a file in an existing directory")
+    problem = None if args.trace is None else watch.trace_problem(args.trace)
+    if problem is not None:  # before the viewer opens: a trace that cannot be written is known now
+        raise InputError(f"--trace {args.trace}: {problem}")
     options = watch.WatchOptions(speed=speed, for_s=args.for_s, kick_at=tuple(args.kick_at),
                                  kick_agent=args.kick_agent, kick_size=args.kick_size,
                                  trace=None if args.trace is None else Path(args.trace), ui=args.ui)
@@ -534,7 +568,11 @@ exit codes:
   2    invalid input: scenario file, --set override or option (nothing written)
   3    the run diverged (outputs up to the divergence written, "diverged": true)
   4    --require-video and the video could not be written (other outputs kept)
-  130  interrupted by SIGINT (Ctrl-C); 143 by SIGTERM; no partial output file is left
+  130  interrupted by SIGINT (Ctrl-C); 143 by SIGTERM; 129 by SIGHUP; the output directory as it was
+  a closed stdout (e.g. `| head -1`) is not an error: the exit code is the command's own
+
+files: robots_nash replaces or removes only files it wrote (listed in DIR/.robots_nash-manifest.json);
+a file of yours in the way of an output is refused (exit 2) unless --overwrite.
 
 scenario files: TOML with [simulation] [rule] [communication] [graph] [game] and optional
 [plant] [output] [faults]; `robots-nash show FILE` prints every field resolved. Long runs:
@@ -566,6 +604,8 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="long runs: --set simulation.record_every=100 keeps positions and "
                               "velocities\nof every 100th step only (and the last).\n\n" + EPILOG)
     common(q)
+    q.add_argument("--overwrite", action="store_true", help="replace files in DIR that robots_nash did not write "
+                   "(by default such a name in the way is refused before anything runs)")
     q.add_argument("--no-video", action="store_true", help="do not render a video")
     q.add_argument("--require-video", action="store_true", help="fail if the video cannot be made")
     q.set_defaults(func=cmd_run)
@@ -633,27 +673,33 @@ def _watch_keys():
 
 
 class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived; ``signum`` says which (exit code 128 + signum)."""
+    """SIGINT, SIGTERM or SIGHUP arrived; ``signum`` says which (exit code 128 + signum)."""
 
     def __init__(self, signum: int):
         self.signum = signum
         super().__init__(signal.Signals(signum).name)
 
+    __reduce__ = RobotsNashError.__reduce__  # pickles like the package's errors (its init takes signum)
+
+
+#: The signals that stop a command cleanly (SIGHUP: the terminal went away; handled like SIGTERM).
+STOP_SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
+
 
 def _raise_interrupted(signum, frame):
     # ignore further signals so that the clean-up that follows cannot itself be interrupted
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
     raise Interrupted(signum)
 
 
 @contextlib.contextmanager
 def _interrupt_handlers():
-    """SIGINT / SIGTERM raise :class:`Interrupted` (main thread only; handlers restored)."""
+    """SIGINT / SIGTERM / SIGHUP raise :class:`Interrupted` (main thread only; handlers restored)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    old = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
     for sig in old:
         signal.signal(sig, _raise_interrupted)
     try:
@@ -663,20 +709,76 @@ def _interrupt_handlers():
             signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
+class _QuietPipe(io.TextIOBase):
+    """A text stream that survives its reader going away (EPIPE): later writes go nowhere.
+
+    stdout and stderr carry messages, never the data, so ``robots-nash run ... | head -1``
+    still commits every output and exits as the run did.
+    """
+
+    def __init__(self, stream):
+        self._stream, self.closed_by_reader = stream, False
+
+    def _gone(self) -> None:
+        self.closed_by_reader = True
+        with contextlib.suppress(OSError, ValueError):  # the interpreter's last flush must not fail either
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+
+    def write(self, text: str) -> int:
+        if not self.closed_by_reader:
+            try:
+                self._stream.write(text)
+            except BrokenPipeError:
+                self._gone()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.closed_by_reader:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._gone()
+
+    def isatty(self) -> bool:
+        try:
+            return self._stream.isatty()
+        except (OSError, ValueError):  # closed underneath (e.g. read at interpreter exit)
+            return False
+
+    def fileno(self) -> int:
+        return self._stream.fileno()
+
+    @property
+    def encoding(self) -> str:
+        return getattr(self._stream, "encoding", "utf-8")
+
+
+@contextlib.contextmanager
+def _quiet_pipes():
+    """``sys.stdout`` / ``sys.stderr`` as :class:`_QuietPipe` for the block (restored after)."""
+    old = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _QuietPipe(old[0]), _QuietPipe(old[1])
+    try:
+        yield
+    finally:
+        with contextlib.suppress(BrokenPipeError):
+            sys.stdout.flush()
+        sys.stdout, sys.stderr = old
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    from .rundir import ForeignFileError
+
     args = build_parser().parse_args(argv)
-    with _interrupt_handlers():
+    with _interrupt_handlers(), _quiet_pipes():
         try:
             return args.func(args)
-        except (ScenarioError, InputError) as exc:
+        except (ScenarioError, InputError, ForeignFileError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return EXIT_INVALID
         except RobotsNashError as exc:
             print(f"error: {exc}", file=sys.stderr)
-            return EXIT_ERROR
-        except BrokenPipeError:  # e.g. `robots-nash check ... | head`: stop quietly
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return EXIT_ERROR
         except KeyboardInterrupt as exc:
             signum = getattr(exc, "signum", signal.SIGINT)

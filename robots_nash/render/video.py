@@ -43,10 +43,14 @@ Files are written atomically: a temporary file in the same directory is renamed 
 
 The module imports MuJoCo lazily: importing it never needs OpenGL. Any failure to get a GL
 context raises :class:`VideoUnavailable` with the reason from
-:func:`robots_nash.render.glbackend.gl_status`.
+:func:`robots_nash.render.glbackend.gl_status`. An encoder that cannot start or dies (a full
+disk, a killed ffmpeg) raises :class:`VideoEncodeError`, an :class:`OSError` with the cause's
+``errno`` (ENOSPC when the disk is full): a failure, never a video quietly skipped.
 """
 from __future__ import annotations
 
+import contextlib
+import errno
 import math
 import os
 import queue
@@ -64,12 +68,13 @@ import numpy as np
 from ..errors import ParameterError, RobotsNashError, check_int, check_nonnegative, check_positive
 from ..options import with_fields
 from ..sim.record import EventLog, RunRecord
-from .overlay import Plan
+from .overlay import Plan, trail_segments
 from .panel import LAYOUTS, Compositor, Projector, frame_layout, poster
 
-__all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "POOL_SIZE", "X264_CODEC", "X264_CRF",
-           "X264_PARAMS", "X264_PRESET", "X264_THREADS", "VideoOptions", "VideoResult", "VideoUnavailable",
-           "benchmark_render", "line_m", "write_video"]
+__all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "MAX_VIDEO_FRAMES", "PLAN_BUDGET_BYTES",
+           "POOL_SIZE", "PlanSize", "VideoEncodeError", "VideoOptions", "VideoResult", "VideoUnavailable", "X264_CODEC",
+           "X264_CRF", "X264_PARAMS", "X264_PRESET", "X264_THREADS", "benchmark_render", "line_m", "plan_problem",
+           "plan_size", "write_video"]
 
 X264_CODEC = "libx264"
 X264_PRESET = "ultrafast"  # encoding shares the CPU with software GL; 3x faster than veryfast
@@ -84,10 +89,44 @@ GIF_TARGET_FPS = 10.0
 GIF_MAX_FRAMES = 400
 GIF_MAX_WIDTH = 480
 AUTO_SPAN_M = 2.0  # without any scene options, the run's extent is drawn this big
+#: Most frames a video may have (about 9 hours at 30 fps): more is a typo'd speed or fps.
+MAX_VIDEO_FRAMES = 10**6
+#: Memory the per-frame arrays of a video's plan may take (bytes); :func:`plan_size` estimates them.
+PLAN_BUDGET_BYTES = 8 * 2**30
 
 
 class VideoUnavailable(RobotsNashError):
     """No video can be made here (no OpenGL context, or MuJoCo cannot be imported)."""
+
+
+class VideoEncodeError(RobotsNashError, OSError):
+    """The video encoder could not start or failed while encoding (nothing of the video is kept).
+
+    An :class:`OSError` whose ``errno`` is the cause's (``ENOSPC`` for a full disk), so that
+    :func:`robots_nash.app.outputs.output_batch` reports it like any other failed write.
+    """
+
+    def __init__(self, errno_: int | None, message: str):
+        super().__init__(errno_, message)
+
+
+def _encode_error(exc: BaseException, where: Path | None, what: str) -> VideoEncodeError:
+    """A :class:`VideoEncodeError` for ``exc``; ENOSPC when the encoder's file system is full
+    (ffmpeg then dies, and the pipe to it breaks, so the cause is only seen on the disk)."""
+    code = getattr(exc, "errno", None)
+    text = str(exc)
+    full = "No space left on device" in text
+    if where is not None and not full:
+        with contextlib.suppress(OSError):
+            st = os.statvfs(Path(where).parent)
+            full = st.f_bavail * st.f_frsize < 2**20
+    if full:
+        code = errno.ENOSPC
+        text = f"No space left on device while encoding the video ({type(exc).__name__})"
+    elif code is None or isinstance(exc, BrokenPipeError):
+        code = code or errno.EIO
+        text = f"{what} ({type(exc).__name__}: {text.splitlines()[0] if text else ''})"
+    return VideoEncodeError(code, text)
 
 
 class VideoResult(dict):
@@ -227,6 +266,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         raise ParameterError("layout", f"one of {', '.join(LAYOUTS)}", o.layout)
     lay = frame_layout(o.layout, width, height)
     times, positions = _check_record(record)
+    _check_plan(times, positions, fps, speed, width, height, gif_path is not None, lay.kind, trail_s)
     if progress is not None and not callable(progress):
         raise ParameterError("progress", "a callable(frame, n_frames) or None", progress)
     for p in (mp4_path, gif_path):
@@ -368,6 +408,67 @@ def _bare_fps(mujoco, scene, qpos_frames: np.ndarray, width: int, height: int) -
         renderer.close()
 
 
+# ---- the plan's size, checked before anything is drawn (or simulated) ---------------------------
+@dataclass(frozen=True)
+class PlanSize:
+    """What a video of a run would allocate, from the numbers alone (floats: never overflow).
+
+    Attributes
+    ----------
+    frames : float
+        Video frames, ``floor(duration_s * fps / speed) + 1``.
+    trail_points : float
+        Points of the trails' global time grid (0 without trails).
+    bytes : float
+        Estimated peak bytes of the per-frame arrays (the overlay plan and the panel's), the trail
+        grid, the frame buffers, the panel's broadcast raster and the GIF frames: an upper estimate.
+    """
+
+    frames: float
+    trail_points: float
+    bytes: float
+
+
+def plan_size(duration_s: float, n_agents: int, dim: int, *, fps: float, speed: float, width: int, height: int,
+              trail_s: float = VideoOptions.trail_s, layout: str = VideoOptions.layout,
+              gif: bool = False) -> PlanSize:
+    """The :class:`PlanSize` of a video of ``duration_s`` simulated seconds of ``n_agents`` robots
+    (``dim``-D strategies) at ``fps`` frames per video second and ``speed`` simulated seconds per
+    video second (see the module docstring's Timing), in ``width`` x ``height`` frames."""
+    N = float(n_agents)
+    frames = math.floor(duration_s * fps / speed + 1e-9) + 1 if math.isfinite(duration_s * fps / speed) else math.inf
+    frames = float(frames)
+    # per frame: the plan's times, interpolated / scaled positions (and _interp's temporaries), world
+    # points, errors, counts, flashes, safety discs; the panel's own interpolation, world points,
+    # pixels and label gaps
+    per_frame = 8.0 * (N * (6 * dim + 12) + 16) + (8.0 * (N * (5 * dim + 6) + 8) if layout != "view" else 0.0)
+    trail_sim = trail_s * speed
+    points = 0.0
+    if trail_sim > 0 and duration_s > 0:
+        points = duration_s * trail_segments(n_agents) / trail_sim + 1.0
+    pixels = float(width) * float(height)
+    fixed = 3.0 * pixels * (POOL_SIZE + 2) + (4 * 8.0 * pixels + 32.0 * N * width if layout == "panel" else 0.0)
+    if gif:
+        gw = min(width, GIF_MAX_WIDTH)
+        fixed += 4.0 * GIF_MAX_FRAMES * gw * max(2, round(height * gw / width))
+    return PlanSize(frames=frames, trail_points=points,
+                    bytes=frames * per_frame + points * 8.0 * N * (5 * dim + 3) + fixed)
+
+
+def plan_problem(size: PlanSize, budget_bytes: float = PLAN_BUDGET_BYTES,
+                 max_frames: float = MAX_VIDEO_FRAMES) -> tuple[str, str] | None:
+    """``(expected, got)`` when ``size`` exceeds ``max_frames`` or ``budget_bytes``, else None."""
+    if size.frames > max_frames:
+        return (f"at most {max_frames:,.0f} video frames (duration_s * fps / speed; raise speed or lower fps)",
+                f"{size.frames:.4g} frames")
+    if size.bytes > budget_bytes:
+        trails = (f", {size.trail_points:.4g} trail points (duration_s / (trail_s * speed))"
+                  if size.trail_points > size.frames else "")
+        return (f"a video plan within {budget_bytes / 2**30:.3g} GiB (raise speed, lower fps, or a smaller frame)",
+                f"{size.frames:.4g} frames{trails}: about {size.bytes / 2**30:.3g} GiB")
+    return None
+
+
 # ---- validation ------------------------------------------------------------------------------
 def _frame_size(width, height) -> tuple[int, int]:
     for name, val in (("width", width), ("height", height)):
@@ -377,6 +478,16 @@ def _frame_size(width, height) -> tuple[int, int]:
             raise ParameterError(name, "an even number of pixels (H.264 / yuv420p needs even "
                                        "frame sizes)", val)
     return int(width), int(height)
+
+
+def _check_plan(times, positions, fps: float, speed: float, width: int, height: int, gif: bool, layout: str,
+                trail_s: float) -> None:
+    """Refuse a video whose plan :func:`plan_problem` refuses, before anything is allocated."""
+    size = plan_size(float(times[-1]), positions.shape[1], positions.shape[2], fps=fps, speed=speed, width=width,
+                     height=height, trail_s=trail_s, layout=layout, gif=gif)
+    problem = plan_problem(size)
+    if problem is not None:
+        raise ParameterError("fps / speed", problem[0], f"{problem[1]} (fps = {fps:g}, speed = {speed:g})")
 
 
 def _check_framebuffer(model, width: int, height: int) -> None:
@@ -636,6 +747,8 @@ class _Mp4Sink:
     writes to the pipe, which releases the GIL once per frame; an in-process encoder
     (imageio's pyav plugin) needs the GIL back several times per frame and then waits for
     the render thread each time, which made the export slower on a loaded machine.
+    ffmpeg runs quiet: its lines would reach the user's stderr unfiltered; a failure is reported
+    by :class:`VideoEncodeError`, with the cause read from the disk (:func:`_encode_error`).
     """
 
     def __init__(self, path: Path, fps: float) -> None:
@@ -644,7 +757,7 @@ class _Mp4Sink:
         self.file = iio.imopen(path, "w", plugin="FFMPEG", legacy_mode=True)
         self.writer = self.file.legacy_get_writer(
             fps=fps, codec=X264_CODEC, pixelformat="yuv420p", quality=None,
-            macro_block_size=2, ffmpeg_log_level="error", output_params=X264_PARAMS)
+            macro_block_size=2, ffmpeg_log_level="quiet", output_params=X264_PARAMS)
 
     def write(self, frame: np.ndarray) -> None:
         """Queue one (H, W, 3) uint8 frame whose rows are bottom-up."""
@@ -787,8 +900,7 @@ def _start_writer(mp4_tmp, gif_tmp, gif_stride, gif_size, fps, width, height) ->
     except VideoUnavailable:
         raise
     except Exception as exc:  # no ffmpeg binary, cannot start it...
-        raise VideoUnavailable(f"the video encoder could not be started "
-                               f"({type(exc).__name__}: {exc})") from exc
+        raise _encode_error(exc, mp4_tmp or gif_tmp, "the video encoder could not be started") from exc
     writer.start()
     return writer
 
@@ -857,8 +969,8 @@ def _export(mujoco, off, scene, drawing, cam_id, paths, width, height, fps, hook
         if writer is not None:
             writer.stop()
             if (exc is writer.error and isinstance(exc, Exception)
-                    and not isinstance(exc, VideoUnavailable)):
-                raise VideoUnavailable(f"the video encoder failed: {exc}") from exc
+                    and not isinstance(exc, (VideoUnavailable, VideoEncodeError))):
+                raise _encode_error(exc, tmp_mp4 or tmp_gif, "the video encoder failed") from exc
         raise
     finally:
         for tmp in (tmp_mp4, tmp_gif):
