@@ -530,11 +530,12 @@ def _write_trace(path: Path, run: LiveRun, **facts) -> Path:
            "arena_half_size_m": scene.arena_half_size_m, "robot_radius_m": scene.robot_radius_m,
            "colors": np.asarray(scene.colors).tolist(), "final_world": run.world().tolist(),
            "kicks": run.kicks, "frames_log": run.trace}
+    from .outputs import json_safe
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(json.dumps(doc, indent=1, default=float) + "\n")
+            f.write(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n")  # strict: non-finite -> null
             f.flush()
             os.fsync(f.fileno())
         problem = trace_problem(path)

@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .record import STEP_TOLERANCES
+
 __all__ = ["Counter", "Net", "Params", "Records", "Store", "Work"]
 
 
@@ -162,6 +164,8 @@ class Records(NamedTuple):
     est_t : (F,) s; est_buf : (F, N, W) estimate snapshots
     ev_s, ev_a : (cap,) int64 event steps and agents (grown when full)
     last_x, last_v : (N, n) the last finite state
+    ne : (N, n) the NE the error ``max_i ||x_i - x_i*||`` is measured against at every step
+        (whatever ``record_every``; the counters ``Counter.CONV``), or (0, n): none
     """
 
     times: np.ndarray
@@ -173,6 +177,7 @@ class Records(NamedTuple):
     ev_a: np.ndarray
     last_x: np.ndarray
     last_v: np.ndarray
+    ne: np.ndarray
 
 
 class Work(NamedTuple):
@@ -206,7 +211,11 @@ class Work(NamedTuple):
 
 
 class Counter:
-    """Layout of the int64 counter array the loop reads and writes."""
+    """Layout of the int64 counter array the loop reads and writes.
 
-    STEP, REC, EST, EVENTS, PHASE, NWHO, PAUSE = range(7)
-    SIZE = 7
+    ``CONV``: the last step checked; ``CONV + 1 + k``: the last step at which the error was not below
+    tolerance k of :data:`robots_nash.sim.record.STEP_TOLERANCES` (-1: none; ``Records.ne``).
+    """
+
+    STEP, REC, EST, EVENTS, PHASE, NWHO, PAUSE, CONV = range(8)
+    SIZE = CONV + 1 + len(STEP_TOLERANCES)

@@ -26,6 +26,8 @@ Where each equation lives:
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from llvmlite import ir
 from numba.core import types
@@ -38,10 +40,29 @@ from ..model.safety import filter_controls
 from ..model.topology import TOPO_FAILURE, TOPO_PROXIMITY, TOPO_SWITCHING, proximity_pairs
 from .forms import Counter
 from .plant import PLANT_C_STEP, PLANT_IDEAL
+from .record import STEP_TOLERANCES
 
 __all__ = ["agent_control", "call_c_step", "fault_uniform", "mix64", "row_gradient"]
 
 _STEP, _REC, _EST, _EVENTS = Counter.STEP, Counter.REC, Counter.EST, Counter.EVENTS
+_CONV = Counter.CONV
+
+
+def above_threshold(tol: float) -> float:
+    """The smallest double ``w`` with ``sqrt(w) >= tol``: ``sqrt(w) < tol`` exactly when
+    ``w < above_threshold(tol)`` (``sqrt`` is correctly rounded and monotone), so the loop compares
+    the squared error and takes no square root."""
+    w = tol * tol
+    while math.sqrt(w) >= tol:
+        w = math.nextafter(w, 0.0)
+    while math.sqrt(w) < tol:
+        w = math.nextafter(w, math.inf)
+    return w
+
+
+#: :func:`above_threshold` of each tolerance of :data:`~robots_nash.sim.record.STEP_TOLERANCES`
+#: (a constant of the compiled loop).
+ABOVE_SQ = tuple(above_threshold(t) for t in STEP_TOLERANCES)
 _K1, _K2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 _TWO53 = 1.0 / 9007199254740992.0
@@ -731,11 +752,15 @@ def read_plant(par, plant, store, work):
 @njit
 def plant_step(par, plant, work):
     """Hold ``u`` over one step: the exact zero-order hold ``x += dt v + dt^2/2 u, v += dt u``
-    (ideal), or ``ctrl = u`` and ``substeps`` calls of the C step (MuJoCo's ``mj_step``)."""
+    (ideal), or ``ctrl = u`` and ``substeps`` calls of the C step (MuJoCo's ``mj_step``).
+
+    Returns False when the C step raised an instability alarm (``plant.alarm`` grew: MuJoCo
+    ignored the control or reset the state), True otherwise."""
     par_dt = par.dt
     plant_P = plant.P
     plant_U = plant.U
     plant_V = plant.V
+    plant_alarm = plant.alarm
     plant_data = plant.data
     plant_kind = plant.kind
     plant_model = plant.model
@@ -747,8 +772,15 @@ def plant_step(par, plant, work):
         for i in range(N):
             for a in range(n):
                 plant_U[i, a] = work_u[i, a]
+        before = 0
+        for k in range(plant_alarm.size):
+            before += plant_alarm[k]
         for _ in range(plant_substeps):
             call_c_step(np.uint64(plant_step_fn), np.uint64(plant_model), np.uint64(plant_data))
+        after = 0
+        for k in range(plant_alarm.size):
+            after += plant_alarm[k]
+        return after == before
     elif plant_kind == PLANT_IDEAL:
         h = 0.5 * par_dt * par_dt
         for i in range(N):
@@ -756,12 +788,14 @@ def plant_step(par, plant, work):
                 plant_U[i, a] = work_u[i, a]
                 plant_P[i, a] += par_dt * plant_V[i, a] + h * work_u[i, a]
                 plant_V[i, a] += par_dt * work_u[i, a]
+    return True
 
 
 @njit
 def check_and_record(s, par, store, rec, work, ctr):
     """Record step ``s`` (positions every ``record_every``, estimates every ``est_every``, and
-    the last step); False if a state is non-finite or beyond ``bound`` (then nothing is kept)."""
+    the last step; the convergence to the tracked tolerances at every step);
+    False if a state is non-finite or beyond ``bound`` (then nothing is kept)."""
     par_bound = par.bound
     par_dt = par.dt
     par_est_every = par.est_every
@@ -771,6 +805,7 @@ def check_and_record(s, par, store, rec, work, ctr):
     rec_est_t = rec.est_t
     rec_last_v = rec.last_v
     rec_last_x = rec.last_x
+    rec_ne = rec.ne
     rec_pos = rec.pos
     rec_times = rec.times
     rec_vel = rec.vel
@@ -798,6 +833,8 @@ def check_and_record(s, par, store, rec, work, ctr):
             return False
         rec_est_t[e_r] = s * par_dt
         ctr[_EST] = e_r + 1
+    if rec_ne.shape[0] > 0:
+        _track_convergence(s, x, rec_ne, ctr)
     if s % par_record_every == 0 or final:
         r = ctr[_REC]
         _copy_state(x, v, rec_pos[r], rec_vel[r])
@@ -805,6 +842,62 @@ def check_and_record(s, par, store, rec, work, ctr):
         ctr[_REC] = r + 1
     _copy_state(x, v, rec_last_x, rec_last_v)
     return True
+
+
+@njit_inline
+def _track_convergence(s, x, ne, ctr):
+    """Note step ``s`` in the counters: ``ctr[CONV] = s`` and ``ctr[CONV + 1 + k] = s`` where the
+    error ``max_i ||x_i - x_i*||`` is not below tolerance k (:data:`ABOVE_SQ`). The squared error is
+    bit for bit numpy's of the record (:func:`_sq_dist`; the max of the square roots is the root of
+    the max), so the times agree with the recorded errors at every recorded step."""
+    N = x.shape[0]
+    worst = 0.0
+    for i in range(N):
+        d2 = _sq_dist(x, ne, i)
+        if d2 > worst:  # finite: the state passed the divergence check
+            worst = d2
+    ctr[_CONV] = s
+    for k in range(len(ABOVE_SQ)):
+        if not (worst < ABOVE_SQ[k]):
+            ctr[_CONV + 1 + k] = s
+
+
+@njit_inline
+def _sq_dist(x, ne, i):
+    """``||x_i - ne_i||^2`` summed in numpy's order (``np.linalg.norm``'s ``add.reduce``): in turn
+    below 8 terms, else numpy's 8 partial sums (its pairwise sum for up to 128 terms; the caller
+    tracks nothing beyond, :meth:`~robots_nash.sim.simulation.Simulation._tracked_ne`)."""
+    n = x.shape[1]
+    if n < 8:
+        d2 = 0.0
+        for a in range(n):
+            d = x[i, a] - ne[i, a]
+            d2 += d * d
+        return d2
+    r0, r1, r2, r3 = _sq1(x, ne, i, 0), _sq1(x, ne, i, 1), _sq1(x, ne, i, 2), _sq1(x, ne, i, 3)
+    r4, r5, r6, r7 = _sq1(x, ne, i, 4), _sq1(x, ne, i, 5), _sq1(x, ne, i, 6), _sq1(x, ne, i, 7)
+    a = 8
+    while a < n - n % 8:
+        r0 += _sq1(x, ne, i, a)
+        r1 += _sq1(x, ne, i, a + 1)
+        r2 += _sq1(x, ne, i, a + 2)
+        r3 += _sq1(x, ne, i, a + 3)
+        r4 += _sq1(x, ne, i, a + 4)
+        r5 += _sq1(x, ne, i, a + 5)
+        r6 += _sq1(x, ne, i, a + 6)
+        r7 += _sq1(x, ne, i, a + 7)
+        a += 8
+    d2 = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while a < n:
+        d2 += _sq1(x, ne, i, a)
+        a += 1
+    return d2
+
+
+@njit_inline
+def _sq1(x, ne, i, a):
+    d = x[i, a] - ne[i, a]
+    return d * d
 
 
 @njit_inline
