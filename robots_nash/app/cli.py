@@ -66,7 +66,7 @@ from .config.loading import tag_overrides
 
 __all__ = ["BENCH_SIZES", "EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO",
            "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "STOP_SIGNALS", "build_parser", "cmd_bench",
-           "cmd_check",
+           "COMMAND_FILES", "cmd_check",
            "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "cmd_watch", "main"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
@@ -117,6 +117,19 @@ def _load(args) -> Setup:
 
 def _out_dir(args, setup: Setup, suffix: str = "") -> Path:
     return _out_path(args.out, Path("runs") / (Path(setup.source).stem + suffix))
+
+
+#: The files each command writes besides ``run`` (checked against the user's files up front).
+COMMAND_FILES = {"compare": ("compare.md", "compare.png", "compare.json"),
+                 "sweep": ("sweep.md", "sweep.json", "pareto.png"),
+                 "bench": ("bench.md", "bench.json")}
+
+
+def _claim(out: Path, names, overwrite: bool) -> None:
+    """Refuse, before any work, names in ``out`` that hold files the program did not write
+    (:func:`~robots_nash.app.rundir.check_targets`; exit 2 unless ``--overwrite``)."""
+    from .rundir import check_targets
+    check_targets(out, names, overwrite=overwrite)
 
 
 def _on_terminal() -> bool:
@@ -310,8 +323,7 @@ def cmd_run(args) -> int:
         write_video, unavailable, skip_reason = _video_module()
         if write_video is None and args.require_video:
             raise InputError(f"--require-video: expected a working video writer, got: {skip_reason}")
-    from .rundir import check_targets
-    check_targets(out, _run_names(setup, want_video), overwrite=args.overwrite)
+    _claim(out, _run_names(setup, want_video), args.overwrite)
     plant = setup.make_plant()  # MuJoCo model errors surface here, before anything is written
     theory = setup.theory().to_dict()
     paper = setup.theory(PAPER_CONSTANTS).to_dict() if setup.is_paper_game else None
@@ -427,6 +439,7 @@ def cmd_compare(args) -> int:
         raise ScenarioError(setup.source, ["communication.period_s: expected a period (s) for "
                                            "'periodic' in --schemes, got nothing"])
     out = _out_dir(args, setup, "-compare")
+    _claim(out, COMMAND_FILES["compare"], args.overwrite)
     plants = {name: setup.make_plant() for name in schemes}
     theory = setup.theory().to_dict()
     for name in schemes:
@@ -446,7 +459,8 @@ def cmd_compare(args) -> int:
             f"graph {setup.graph.name}, k = {setup.scenario.rule.k:g}, alpha = "
             f"{setup.scenario.rule.alpha:g}, dt = {setup.scenario.simulation.dt_s:g} s. Error = "
             f"max_i ||x_i - x_i*||; broadcasts summed over agents, t = 0 not counted.\n\n")
-    with output_batch(out) as batch, warnings.catch_warnings(record=True) as caught:
+    with output_batch(out, command="compare", overwrite=args.overwrite) as batch, \
+            warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")  # a library's warning becomes one of ours below, not a raw line
         batch.write_text("compare.md", head + table)
         batch.save_figure("compare.png", plots.compare(records, title))
@@ -492,6 +506,7 @@ def cmd_sweep(args) -> int:
     except ValueError:
         raise InputError(f"--periodic: expected comma-separated periods in seconds, got {args.periodic!r}") from None
     out = _out_path(args.out, Path("runs") / (Path(args.scenario).stem + "-sweep"))  # before any run
+    _claim(out, COMMAND_FILES["sweep"], args.overwrite)
     try:
         with sweep.interruptible(Interrupted):
             res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
@@ -499,7 +514,7 @@ def cmd_sweep(args) -> int:
     except sweep.SweepError as exc:
         raise InputError(str(exc)) from None
     table = sweep.to_markdown(res)
-    with output_batch(out) as batch:
+    with output_batch(out, command="sweep", overwrite=args.overwrite) as batch:
         batch.write_text("sweep.md", f"# Sweep of {args.scenario}\n\nGrids: {', '.join(args.grid)}; "
                                      f"fixed: {', '.join(args.set) or 'none'}; engine {args.engine}.\n\n"
                          + table)
@@ -514,10 +529,11 @@ def cmd_bench(args) -> int:
     from . import bench
     sizes = _int_list("--sizes", args.sizes, BENCH_SIZES) or ([5, 20] if args.quick else [5, 20, 100, 500])
     out = _out_path(args.out, Path("runs") / "bench")
+    _claim(out, COMMAND_FILES["bench"], args.overwrite)
     prox = _int_list("--proximity", args.proximity, BENCH_SIZES) if args.proximity else []
     res = bench.run_bench(sizes=tuple(sizes), quick=args.quick, render=not args.no_render, proximity=tuple(prox))
     from .outputs import output_batch
-    with output_batch(out) as batch:
+    with output_batch(out, command="bench", overwrite=args.overwrite) as batch:
         batch.write_text("bench.md", bench.to_markdown(res) + "\n")
         batch.write_summary("bench.json", res)  # strict JSON: a rate that could not be measured is null
     print(bench.to_markdown(res))
@@ -594,6 +610,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a scenario value, e.g. --set simulation.duration_s=5 (repeatable)")
         if out:
             q.add_argument("--out", metavar="DIR", help="output directory")
+            q.add_argument("--overwrite", action="store_true", help="replace files in DIR that robots_nash did "
+                           "not write (by default such a name in the way is refused before anything runs)")
 
     q = sub.add_parser("run", help="simulate a scenario and write its outputs",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -604,8 +622,6 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="long runs: --set simulation.record_every=100 keeps positions and "
                               "velocities\nof every 100th step only (and the last).\n\n" + EPILOG)
     common(q)
-    q.add_argument("--overwrite", action="store_true", help="replace files in DIR that robots_nash did not write "
-                   "(by default such a name in the way is refused before anything runs)")
     q.add_argument("--no-video", action="store_true", help="do not render a video")
     q.add_argument("--require-video", action="store_true", help="fail if the video cannot be made")
     q.set_defaults(func=cmd_run)
@@ -639,6 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--proximity", metavar="N1,N2", help="also time a proximity (radio range) graph against the "
                    "fixed t = 0 graph at these robot counts")
     q.add_argument("--out", metavar="DIR", help="output directory (default runs/bench)")
+    q.add_argument("--overwrite", action="store_true", help="replace files in DIR that robots_nash did not write")
     q.set_defaults(func=cmd_bench)
     q = sub.add_parser("watch", help="watch the scenario live in MuJoCo's viewer (needs a display)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,

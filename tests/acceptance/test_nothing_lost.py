@@ -407,3 +407,21 @@ def test_a_foreign_file_named_like_the_manifest_is_never_replaced(tmp_path):
     res = cli("run", PAPER, "--out", out, "--no-video", *IDEAL, cwd=tmp_path)
     assert res.returncode == 2 and "not a robots_nash manifest" in res.stderr
     assert (out / rundir.MANIFEST).read_text() == "my own notes"
+
+
+@pytest.mark.parametrize("command, name", [
+    (["compare", PAPER, "--schemes", "continuous", *IDEAL], "compare.md"),
+    (["sweep", PAPER, "--grid", "rule.k=4,5", *IDEAL], "pareto.png"),
+    (["bench", "--quick", "--sizes", "5", "--no-render"], "bench.json"),
+])
+def test_every_command_refuses_a_users_file_in_the_way_before_it_runs(tmp_path, command, name):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / name).write_text("the user's")
+    res = cli(*command, "--out", out, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert f"{out / name} (not in the manifest)" in res.stderr and res.stdout == ""
+    assert [p.name for p in out.iterdir()] == [name] and (out / name).read_text() == "the user's"
+    res = cli(*command, "--out", out, "--overwrite", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert (out / name).read_text() != "the user's"
