@@ -424,4 +424,4 @@ def test_every_command_refuses_a_users_file_in_the_way_before_it_runs(tmp_path, 
     assert [p.name for p in out.iterdir()] == [name] and (out / name).read_text() == "the user's"
     res = cli(*command, "--out", out, "--overwrite", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    assert (out / name).read_text() != "the user's"
+    assert (out / name).read_bytes() != b"the user's"
