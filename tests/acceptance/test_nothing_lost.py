@@ -299,7 +299,7 @@ def test_outputs_are_committed_before_the_summary_is_printed(tmp_path):
                              "--no-video", *IDEAL], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     first = proc.stdout.readline()
     present = {p.name for p in out.iterdir()} if out.exists() else set()
-    proc.communicate(timeout=300)
+    proc.communicate(timeout=HANG_S)
     assert first and RUN_NAMES <= present
 
 
@@ -312,37 +312,32 @@ def _wait_for_partial(out: Path, proc, timeout: float = 240.0) -> list[Path]:
     return partial
 
 
-def _long_video_run(out: Path, cwd: Path):
-    return subprocess.Popen([sys.executable, "-m", "robots_nash", "run", str(PAPER), "--out", str(out),
-                             "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=60", *SMALL_VIDEO],
-                            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def test_sighup_during_the_video_is_handled_like_sigterm(tmp_path):
+def _signalled_while_encoding(tmp_path: Path, sig: int):
+    """An older run in ``out``, then a long video run into it, sent ``sig`` while it encodes;
+    returns ``(out, snapshot before, the finished process, its stderr)``."""
     if not can_make_video(tmp_path):
         pytest.skip("no video can be made here")
     out = tmp_path / "out"
     _older_run(out)
     before = snapshot(out)
-    proc = _long_video_run(out, tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "robots_nash", "run", str(PAPER), "--out", str(out),
+                             "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=60", *SMALL_VIDEO],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert _wait_for_partial(out, proc), "no .partial video file appeared"
-    proc.send_signal(signal.SIGHUP)
-    _, stderr = proc.communicate(timeout=120)
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=HANG_S)
+    return out, before, proc, stderr
+
+
+def test_sighup_during_the_video_is_handled_like_sigterm(tmp_path):
+    out, before, proc, stderr = _signalled_while_encoding(tmp_path, signal.SIGHUP)
     assert proc.returncode == 128 + signal.SIGHUP, stderr
     assert "interrupted (SIGHUP): stopped; nothing of this run was written" in stderr
     assert snapshot(out) == before
 
 
 def test_what_a_killed_run_leaves_is_removed_by_the_next_run(tmp_path):
-    if not can_make_video(tmp_path):
-        pytest.skip("no video can be made here")
-    out = tmp_path / "out"
-    _older_run(out)
-    before = snapshot(out)
-    proc = _long_video_run(out, tmp_path)
-    assert _wait_for_partial(out, proc), "no .partial video file appeared"
-    proc.send_signal(signal.SIGKILL)
-    proc.communicate(timeout=60)
+    out, before, proc, _ = _signalled_while_encoding(tmp_path, signal.SIGKILL)
     left = [p.name for p in out.iterdir() if p.name.startswith(rundir.STAGING_PREFIX)]
     assert left, "SIGKILL left nothing to find"
     res = cli("run", PAPER, "--out", out, "--no-video", *IDEAL, cwd=tmp_path)
