@@ -420,3 +420,21 @@ def test_every_command_refuses_a_users_file_in_the_way_before_it_runs(tmp_path, 
     res = cli(*command, "--out", out, "--overwrite", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert (out / name).read_bytes() != b"the user's"
+
+
+# ---- --set carries one value ----------------------------------------------------------------------
+@pytest.mark.parametrize("value, says", [
+    ('rule.k=7\n[communication]\nscheme = "continuous"', "rule.k: expected one value on one line"),
+    ('name="abc', "name: expected a TOML value"),
+    ("graph.edges=[[0, 1]", "graph.edges: expected a TOML value"),
+])
+def test_a_set_value_that_smuggles_or_breaks_toml_is_refused(tmp_path, value, says):
+    res = cli("run", PAPER, "--out", tmp_path / "out", "--no-video", *IDEAL, "--set", value, cwd=tmp_path)
+    assert res.returncode == 2 and says in res.stderr and "(from --set)" not in res.stdout, res.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_bare_word_is_still_a_string(tmp_path):
+    res = cli("show", PAPER, "--set", "name=My demo (v2)", "--set", "communication.scheme=periodic", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert 'name = "My demo (v2)"' in res.stdout and 'scheme = "periodic"' in res.stdout

@@ -47,14 +47,16 @@ __all__ = ["apply_overrides", "changing_kind", "cross_check", "describe_value", 
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     """``"a.b.c=VALUE"`` -> ``(("a", "b", "c"), value)``.
 
-    ``VALUE`` is parsed as a TOML value (``0.5``, ``true``, ``[1, 2]``, ``"ring"``); anything
-    that is not valid TOML is taken as a plain string (``scheme=periodic``). A key with quotes
+    ``VALUE`` is parsed as one TOML value (``0.5``, ``true``, ``[1, 2]``, ``"ring"``); a bare
+    word that is not TOML is taken as a plain string (``scheme=periodic``). A key with quotes
     is a TOML dotted key (``'"rule.k"'`` is the one key ``rule.k``, not ``rule`` then ``k``).
 
     Raises
     ------
     ScenarioError
-        No ``=``, or an empty key segment.
+        No ``=``, an empty key segment, a value with control characters (a newline would smuggle
+        in more TOML), more than one TOML value, or text that is neither TOML nor a bare word
+        (an unclosed quote or bracket: a broken string or list is not taken as text).
     """
     key, sep, value = text.partition("=")
     parts = _override_key(key)
@@ -62,11 +64,25 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
         raise ScenarioError("--set", [f"{text}: expected KEY=VALUE with a dotted key such as "
                                       f"simulation.duration_s=1.0, got {text!r}"])
     value = value.strip()
+    where = ".".join(parts)
+    if any(ch < " " or ch == "\x7f" for ch in value):
+        raise ScenarioError("--set", [f"{where}: expected one value on one line, got {value!r} (control characters "
+                                      f"such as a newline are refused)"])
     try:
-        parsed = tomllib.loads(f"v = {value}")["v"]
+        doc = tomllib.loads(f"v = {value}")
     except (tomllib.TOMLDecodeError, RecursionError):
-        parsed = value
-    return parts, parsed
+        if _MEANT_AS_TOML.search(value):
+            raise ScenarioError("--set", [f"{where}: expected a TOML value (a number, true / false, \"text\", "
+                                          f"[a, list]) or a bare word, got {value!r}"]) from None
+        return parts, value
+    if list(doc) != ["v"]:
+        raise ScenarioError("--set", [f"{where}: expected one TOML value, got {value!r}"])
+    return parts, doc["v"]
+
+
+#: A ``--set`` value that is not TOML is taken as a plain string (``periodic``, ``My demo (v2)``) unless
+#: it was meant as TOML and is broken: a quote anywhere, or an opening bracket or brace.
+_MEANT_AS_TOML = re.compile(r"[\"']|^[\[{]")
 
 
 def _override_key(key: str) -> tuple[str, ...]:
