@@ -428,6 +428,33 @@ def cmd_check(args) -> int:
     return EXIT_OK
 
 
+def _write_compare(args, setup: Setup, records: dict, out: Path) -> str:
+    """Commit ``compare.md``, ``compare.png`` and ``compare.json``; returns the table. A library's
+    warning raised while writing becomes one ``warning:`` line of ours, never a raw one."""
+    from . import plots, tables
+    from .outputs import json_safe, output_batch
+
+    title = setup.scenario.name or Path(setup.source).stem
+    table = tables.compare_table(records)
+    head = (f"# {title}: communication schemes compared\n\nPlant {setup.scenario.simulation.plant}, "
+            f"graph {setup.graph.name}, k = {setup.scenario.rule.k:g}, alpha = "
+            f"{setup.scenario.rule.alpha:g}, dt = {setup.scenario.simulation.dt_s:g} s. Error = "
+            f"max_i ||x_i - x_i*||; broadcasts summed over agents, t = 0 not counted.\n\n")
+    with output_batch(out, command="compare", overwrite=args.overwrite) as batch, \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        batch.write_text("compare.md", head + table)
+        batch.save_figure("compare.png", plots.compare(records, title))
+        batch.write_summary("compare.json", json_safe(
+            {"scenario": setup.scenario.to_dict(), "nash_equilibrium": setup.nash.x,
+             "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts(),
+                             **({} if r.topology is None else {"graph": r.topology.summary(setup.union_window_s)})}
+                         for n, r in records.items()}}))
+    for w in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
+        print(f"warning: {w}", file=sys.stderr)
+    return table
+
+
 def cmd_compare(args) -> int:
     schemes = list(dict.fromkeys(p.strip() for p in args.schemes.split(",") if p.strip()))
     bad = [p for p in schemes if p not in SCHEMES]
@@ -445,32 +472,13 @@ def cmd_compare(args) -> int:
     for name in schemes:
         _warn(setup, theory, name, tail="; the comparison goes ahead")
 
-    from . import plots, tables
-    from .outputs import json_safe, output_batch
     records = {}
     for name in schemes:
         records[name] = _simulate(setup, name, scheme=name, plant=plants[name],
                                   raise_on_divergence=False)
         for text in dict.fromkeys(getattr(plants[name], "warnings", ())):  # MuJoCo's, as `run` says them
             print(f"warning: {setup.source}: scheme {name}: MuJoCo: {text}", file=sys.stderr)
-    title = setup.scenario.name or Path(setup.source).stem
-    table = tables.compare_table(records)
-    head = (f"# {title}: communication schemes compared\n\nPlant {setup.scenario.simulation.plant}, "
-            f"graph {setup.graph.name}, k = {setup.scenario.rule.k:g}, alpha = "
-            f"{setup.scenario.rule.alpha:g}, dt = {setup.scenario.simulation.dt_s:g} s. Error = "
-            f"max_i ||x_i - x_i*||; broadcasts summed over agents, t = 0 not counted.\n\n")
-    with output_batch(out, command="compare", overwrite=args.overwrite) as batch, \
-            warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")  # a library's warning becomes one of ours below, not a raw line
-        batch.write_text("compare.md", head + table)
-        batch.save_figure("compare.png", plots.compare(records, title))
-        batch.write_summary("compare.json", json_safe(
-            {"scenario": setup.scenario.to_dict(), "nash_equilibrium": setup.nash.x,
-             "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts(),
-                             **({} if r.topology is None else {"graph": r.topology.summary(setup.union_window_s)})}
-                         for n, r in records.items()}}))
-    for w in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
-        print(f"warning: {w}", file=sys.stderr)
+    table = _write_compare(args, setup, records, out)
     print(table, end="")
     print(f"outputs: {out}/compare.md, compare.png, compare.json")
     diverged = [name for name, rec in records.items() if rec.diverged]
