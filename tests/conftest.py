@@ -6,6 +6,7 @@ before the first test, keeps compile time out of every guard, so a fresh clone's
 depend on how fast the machine compiles.
 """
 import fcntl
+import signal
 import subprocess
 import sys
 import tempfile
@@ -24,6 +25,20 @@ WARM_UP = [
     [str(ROOT / "scenarios" / "cournot_paper.toml"), "--set", "simulation.plant=ideal"],
     [str(ROOT / "scenarios" / "coverage.toml")],
 ]
+
+
+def pytest_configure(config):
+    """The commands the tests start are foreground commands, whatever started the test runner.
+
+    A job started in the background (``cmd &``) or under ``nohup`` ignores SIGINT / SIGHUP, and an
+    ignored signal is inherited across ``exec``: the CLI would then rightly ignore the signals the
+    tests send it. A Python handler is reset to the default in a child instead, so the runner
+    handles them (SIGINT as usual, SIGHUP by ignoring it) and its children get the defaults.
+    """
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, lambda signum, frame: None)
 
 
 @pytest.fixture(scope="session", autouse=True)

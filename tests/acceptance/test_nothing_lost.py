@@ -424,7 +424,8 @@ def test_every_command_refuses_a_users_file_in_the_way_before_it_runs(tmp_path, 
 
 # ---- --set carries one value ----------------------------------------------------------------------
 @pytest.mark.parametrize("value, says", [
-    ('rule.k=7\n[communication]\nscheme = "continuous"', "rule.k: expected one value on one line"),
+    ('rule.k=7\n[communication]\nscheme = "continuous"', "rule.k: expected one TOML value"),
+    ("rule.k=7\nalpha = 9", "rule.k: expected one TOML value"),
     ('name="abc', "name: expected a TOML value"),
     ("graph.edges=[[0, 1]", "graph.edges: expected a TOML value"),
 ])

@@ -39,9 +39,9 @@ from .schema import (
     _BuiltGraph,
 )
 
-__all__ = ["apply_overrides", "changing_kind", "cross_check", "describe_value", "edges_estimate", "game_size",
-           "graph_size", "load_scenario", "memory_problems", "overridden_paths", "parse_override", "read_toml",
-           "recorded_bytes", "strategy_dim", "tag_overrides", "validate_scenario"]
+__all__ = ["OverrideValueError", "apply_overrides", "changing_kind", "cross_check", "describe_value", "edges_estimate",
+           "game_size", "graph_size", "load_scenario", "memory_problems", "overridden_paths", "parse_override",
+           "read_toml", "recorded_bytes", "strategy_dim", "tag_overrides", "validate_scenario"]
 
 # ---- overrides ---------------------------------------------------------------------------
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
@@ -54,9 +54,11 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     Raises
     ------
     ScenarioError
-        No ``=``, an empty key segment, a value with control characters (a newline would smuggle
-        in more TOML), more than one TOML value, or text that is neither TOML nor a bare word
-        (an unclosed quote or bracket: a broken string or list is not taken as text).
+        No ``=``, or an empty key segment.
+    OverrideValueError
+        A value that holds more than one TOML value (a newline
+        smuggling in another key or table), or text that is neither TOML nor a bare word (an
+        unclosed quote or bracket: a broken string or list is not taken as text).
     """
     key, sep, value = text.partition("=")
     parts = _override_key(key)
@@ -65,19 +67,21 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
                                       f"simulation.duration_s=1.0, got {text!r}"])
     value = value.strip()
     where = ".".join(parts)
-    if any(ch < " " or ch == "\x7f" for ch in value):
-        raise ScenarioError("--set", [f"{where}: expected one value on one line, got {value!r} (control characters "
-                                      f"such as a newline are refused)"])
     try:
         doc = tomllib.loads(f"v = {value}")
     except (tomllib.TOMLDecodeError, RecursionError):
         if _MEANT_AS_TOML.search(value):
-            raise ScenarioError("--set", [f"{where}: expected a TOML value (a number, true / false, \"text\", "
-                                          f"[a, list]) or a bare word, got {value!r}"]) from None
+            raise OverrideValueError(f"{where}: expected a TOML value (a number, true / false, \"text\", "
+                                     f"[a, list]) or a bare word, got {value!r}") from None
         return parts, value
-    if list(doc) != ["v"]:
-        raise ScenarioError("--set", [f"{where}: expected one TOML value, got {value!r}"])
+    if list(doc) != ["v"]:  # a newline smuggled in more TOML (a key, a table)
+        raise OverrideValueError(f"{where}: expected one TOML value, got {value!r} (it holds more TOML)")
     return parts, doc["v"]
+
+
+class OverrideValueError(ValueError):
+    """A ``--set`` value that is not one value; :func:`apply_overrides` reports it as a problem of the
+    scenario's field, tagged ``(from --set)``, like every other problem an override causes."""
 
 
 #: A ``--set`` value that is not TOML is taken as a plain string (``periodic``, ``My demo (v2)``) unless
@@ -105,7 +109,10 @@ def overridden_paths(overrides: Sequence[str]) -> set[str]:
     """The field paths set by ``overrides``, spelt as error messages spell them (quoted if needed)."""
     out = set()
     for text in overrides:
-        parts, _ = parse_override(text)
+        try:
+            parts, _ = parse_override(text)
+        except OverrideValueError:
+            parts = _override_key(text.partition("=")[0])
         out.add(".".join(_key(p) for p in parts))
     return out
 
@@ -155,7 +162,11 @@ def apply_overrides(raw: dict, overrides: Sequence[str], source: str = "<scenari
     out = copy.deepcopy(raw)
     problems = []
     for text in overrides:
-        parts, value = parse_override(text)
+        try:
+            parts, value = parse_override(text)
+        except OverrideValueError as exc:
+            problems.append(f"{exc} (from --set)")
+            continue
         node = out
         for depth, part in enumerate(parts[:-1]):
             child = node.setdefault(part, {})
