@@ -6,8 +6,9 @@
 Each repeat runs every (tree, plant, N) in a fresh process (``PYTHONPATH`` = the tree), alternating the
 trees and reversing their order every other repeat, so a change of load touches both alike. A process
 warms (compiles) the loop, then times ``simulate`` of the coverage game on a ring with the event scheme
-(the workload of ``robots-nash bench``) for about ``--seconds``. Prints steps per second, median (min-max)
-over the repeats, and the ratio this tree / the other (> 1: this tree is faster).
+(the workload of ``robots-nash bench``): ``Simulation.step`` in chunks of about 1/20 of ``--seconds``, for
+``--seconds``, keeping the fastest chunk (set-up and the NE solve are not timed). Prints steps per second,
+median (min-max) over the repeats, and the ratio this tree / the other (> 1: this tree is faster).
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ import json, sys, time
 from robots_nash.app.bench import coverage_game, make_graph
 from robots_nash.model.communication import DynamicEvent
 from robots_nash.sim.plant import IdealPlant
-from robots_nash.sim.simulation import simulate
+from robots_nash.sim.simulation import Simulation
 plant_kind, n, seconds = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
 game, G = coverage_game(n), make_graph("ring", n)
 DT = 0.01
@@ -34,21 +35,20 @@ if plant_kind == "mujoco":
     from robots_nash.physics.mujoco_plant import MuJoCoPlant
     plant = MuJoCoPlant.build(n, 2, timestep_s=DT, targets=game.targets)
 else:
-    plant = None
-
-def run(k):
-    p = IdealPlant(n, 2) if plant is None else plant
-    t0 = time.perf_counter()
-    simulate(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=k * DT, dt_s=DT, plant=p,
-             raise_on_divergence=False, estimate_frames=max(2, k // 100))
-    return time.perf_counter() - t0
-
-run(20)  # compile or load the cache
-k = 50
-while run(k) < 0.2 * seconds and k < 10**7:
-    k *= 4
-k = max(50, int(k * seconds / max(run(k), 1e-9)))
-print(json.dumps({"steps_per_s": k / run(k)}))
+    plant = IdealPlant(n, 2)
+sim = Simulation(game, G, k=3, alpha=3, scheme=DynamicEvent(), duration_s=2 * 10**6 * DT, dt_s=DT, plant=plant,
+                 estimate_frames=2, nash_equilibrium=game.targets, record_every=1000)
+sim.step(20)  # compile or load the cache
+k = 10
+while True:
+    t0 = time.perf_counter(); sim.step(k); dt = time.perf_counter() - t0
+    if dt > 0.05 * seconds:
+        break
+    k *= 2
+rates, t_end = [], time.perf_counter() + seconds
+while time.perf_counter() < t_end:
+    t0 = time.perf_counter(); sim.step(k); rates.append(k / (time.perf_counter() - t0))
+print(json.dumps({"steps_per_s": max(rates)}))
 """
 
 
