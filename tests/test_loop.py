@@ -279,7 +279,8 @@ def test_cached_machine_code_is_dropped_when_any_compiled_source_changes(tmp_pat
 
     for sub in COMPILED_PACKAGES:
         (tmp_path / sub / "__pycache__").mkdir(parents=True)
-        (tmp_path / sub / "code.py").write_text(f"# {sub}\n")
+        (tmp_path / sub / "code.py").write_text(f"from ..model.compiled import njit  # {sub}\n")
+    (tmp_path / "model" / "theory.py").write_text("# no compiled code imports it\n")
     cached = [tmp_path / "sim" / "__pycache__" / "loop.advance-1.py311.nbi",
               tmp_path / "sim" / "__pycache__" / "loop.advance-1.py311.1.nbc"]
     for f in cached:
@@ -289,6 +290,8 @@ def test_cached_machine_code_is_dropped_when_any_compiled_source_changes(tmp_pat
     for f in cached:
         f.write_bytes(b"machine code")
     assert not clear_stale_caches(tmp_path) and all(f.exists() for f in cached)  # nothing changed: kept
-    (tmp_path / "sim" / "code.py").write_text("# sim, edited: the phases changed, loop.py did not\n")
+    (tmp_path / "model" / "theory.py").write_text("# edited, and no compiled code reads it\n")
+    assert not clear_stale_caches(tmp_path) and all(f.exists() for f in cached)
+    (tmp_path / "sim" / "code.py").write_text("from ..model.compiled import njit  # edited: the phases changed\n")
     assert clear_stale_caches(tmp_path) and not any(f.exists() for f in cached)
     assert (tmp_path / "sim" / "code.py").exists()  # only the caches go

@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import ParameterError, check_positive
 from .compiled import overridden
 from .graphs import Graph
+from .registry import SCHEMES
 
 __all__ = ["Continuous", "DynamicEvent", "Periodic", "SCHEME_CONTINUOUS", "SCHEME_EVENT", "SCHEME_PERIODIC",
            "SCHEME_PYTHON", "SCHEME_STATIC", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]
@@ -106,10 +107,10 @@ class Scheme:
         return form
 
 
+@SCHEMES.register("continuous", theorem="Theorem 1", params=(), cycle=True)
 class Continuous(Scheme):
     """Broadcast at every step: the sampled version of eq. ``csur``."""
 
-    name = "continuous"
     every_step = True
 
     def compiled_form(self) -> SchemeForm:
@@ -117,6 +118,7 @@ class Continuous(Scheme):
         return self._own_form(Continuous, SchemeForm(SCHEME_CONTINUOUS, 1, z, 0.0, 0.0, 0.0, z.copy()))
 
 
+@SCHEMES.register("periodic", theorem="Theorem 2", params=("period_s",), cycle=True)
 class Periodic(Scheme):
     """Everyone broadcasts every ``period_s`` seconds, synchronously (Theorem 2).
 
@@ -125,8 +127,6 @@ class Periodic(Scheme):
     period_s : float
         ``Delta`` (s), > 0 and an integer multiple of the step ``dt``.
     """
-
-    name = "periodic"
 
     def __init__(self, period_s: float):
         self.period_s = check_positive("period_s", period_s)
@@ -178,6 +178,7 @@ class _EventBase(Scheme):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
 
 
+@SCHEMES.register("event", theorem="Theorem 4", params=("b", "rho", "eta0"), cycle=True)
 class DynamicEvent(_EventBase):
     """Dynamic event-triggered rule of Theorem 4.
 
@@ -202,7 +203,6 @@ class DynamicEvent(_EventBase):
         ``eta_i(0) > 0`` (not stated in the paper).
     """
 
-    name = "event"
     kind = SCHEME_EVENT
 
     @staticmethod
@@ -210,10 +210,10 @@ class DynamicEvent(_EventBase):
         return DynamicEvent
 
 
+@SCHEMES.register("static", theorem=None, params=("b", "rho", "eta0"), cycle=False)
 class StaticEvent(_EventBase):
     """Static baseline: eq. ``der`` without the ``rho eta_i`` term (eta is not used)."""
 
-    name = "static"
     kind = SCHEME_STATIC
 
     @staticmethod
@@ -225,16 +225,17 @@ class StaticEvent(_EventBase):
 
 
 def make_scheme(name: str, period_s: float | None = None, b: float = 0.01, rho: float = 3.0,
-                eta0: float = 1.0) -> Scheme:
-    """Build a scheme by name: ``continuous``, ``periodic``, ``event`` or ``static``."""
-    if name == "continuous":
-        return Continuous()
-    if name == "periodic":
-        if period_s is None:
-            raise ParameterError("period_s", "a period (s) for the periodic scheme", None)
-        return Periodic(period_s)
-    if name == "event":
-        return DynamicEvent(b=b, rho=rho, eta0=eta0)
-    if name == "static":
-        return StaticEvent(b=b, rho=rho, eta0=eta0)
-    raise ParameterError("scheme", "one of 'continuous', 'periodic', 'event', 'static'", name)
+                eta0: float = 1.0, **params: float) -> Scheme:
+    """Build a registered scheme by name (:data:`~robots_nash.model.registry.SCHEMES`).
+
+    Each scheme takes the parameters its entry lists (fact ``params``) from the keywords; a
+    parameter it needs that is None is an error naming it.
+    """
+    entry = SCHEMES[name]
+    given = {"period_s": period_s, "b": b, "rho": rho, "eta0": eta0, **params}
+    kwargs = {}
+    for key in entry.fact("params", ()):
+        if given.get(key) is None:
+            raise ParameterError(key, f"a value for the {name} scheme", None)
+        kwargs[key] = given[key]
+    return entry.cls(**kwargs)

@@ -9,6 +9,7 @@ calls the Python method through its hook instead.
 from __future__ import annotations
 
 import hashlib
+import re
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -19,8 +20,8 @@ except Exception as exc:  # pragma: no cover - exercised only without numba
     numba = None
     NUMBA_ERROR = f"{type(exc).__name__}: {exc}"
 
-__all__ = ["COMPILED_PACKAGES", "NUMBA_ERROR", "clear_stale_caches", "njit", "njit_inline", "overridden",
-           "sources_digest"]
+__all__ = ["COMPILED_PACKAGES", "NUMBA_ERROR", "clear_stale_caches", "compiled_sources", "njit", "njit_inline",
+           "overridden", "sources_digest"]
 
 
 #: The subpackages whose sources are compiled (njit functions, and what they inline or call).
@@ -28,14 +29,39 @@ COMPILED_PACKAGES = ("model", "sim", "env")
 _STAMP = "robots_nash_sources.sha256"
 
 
+_RELATIVE = re.compile(r"^\s*from\s+(\.+)([\w.]*)\s+import\s+(.+)$", re.M)
+
+
+def compiled_sources(root: Path | None = None) -> list[Path]:
+    """The source files compiled code depends on: those of :data:`COMPILED_PACKAGES` that use
+    ``njit``, and the package's modules they import (the constants and forms compiled code reads).
+
+    A module that no compiled code imports (the theory, the NE solver) can change without
+    invalidating the machine code.
+    """
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    files = [p for sub in COMPILED_PACKAGES for p in sorted((root / sub).rglob("*.py"))]
+    keep = {p for p in files if "njit" in p.read_text(encoding="utf-8", errors="replace")}
+    for path in sorted(keep):
+        for dots, module, names in _RELATIVE.findall(path.read_text(encoding="utf-8", errors="replace")):
+            base = path.parent
+            for _ in range(len(dots) - 1):
+                base = base.parent
+            target = base.joinpath(*module.split(".")) if module else base
+            candidates = [target.with_suffix(".py"), target / "__init__.py"]
+            if not module:  # ``from . import phases``
+                candidates += [base / f"{n.strip()}.py" for n in names.strip("()").split(",")]
+            keep.update(c for c in candidates if c.is_file() and c.resolve().is_relative_to(root.resolve()))
+    return sorted(keep)
+
+
 def sources_digest(root: Path | None = None) -> str:
-    """SHA-256 of every source file of :data:`COMPILED_PACKAGES` (names and bytes, sorted)."""
+    """SHA-256 of the files of :func:`compiled_sources` (paths and bytes, sorted)."""
     root = Path(__file__).resolve().parents[1] if root is None else Path(root)
     h = hashlib.sha256()
-    for sub in COMPILED_PACKAGES:
-        for path in sorted((root / sub).glob("*.py")):
-            h.update(f"{sub}/{path.name}\0".encode())
-            h.update(path.read_bytes())
+    for path in compiled_sources(root):
+        h.update(f"{path.relative_to(root).as_posix()}\0".encode())
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
@@ -59,7 +85,7 @@ def clear_stale_caches(root: Path | None = None) -> bool:
         pass
     try:
         for sub in COMPILED_PACKAGES:
-            for path in (root / sub / "__pycache__").glob("*.nb[ic]"):
+            for path in (root / sub).rglob("__pycache__/*.nb[ic]"):
                 path.unlink(missing_ok=True)
         stamp.parent.mkdir(exist_ok=True)
         stamp.write_text(digest)

@@ -34,17 +34,18 @@ from ..model.topology import TOPO_FIXED
 from . import phases as ph
 from .forms import Counter
 from .plant import PLANT_PYTHON
+from .status import Status
 
 __all__ = ["AT_CONTROL", "DIVERGED", "EVENTS_FULL", "FINISHED", "GRAPH_FULL", "NEED_DECISION", "NEED_GRADIENT",
            "NEED_PLANT_STEP", "NEED_SCHEME_ADVANCE", "QUEUE_FULL", "RUNNING", "advance"]
 
-#: What :func:`advance` returns.
-RUNNING, FINISHED, DIVERGED, EVENTS_FULL, QUEUE_FULL = 0, 1, 2, 3, 8
-NEED_DECISION, NEED_GRADIENT, NEED_SCHEME_ADVANCE, NEED_PLANT_STEP = 4, 5, 6, 7
+#: What :func:`advance` returns (:class:`~robots_nash.sim.status.Status`, as plain ints for the compiled code).
+RUNNING, FINISHED, DIVERGED = int(Status.RUNNING), int(Status.FINISHED), int(Status.DIVERGED)
+EVENTS_FULL, QUEUE_FULL, GRAPH_FULL = int(Status.EVENTS_FULL), int(Status.QUEUE_FULL), int(Status.GRAPH_FULL)
+NEED_DECISION, NEED_GRADIENT = int(Status.NEED_DECISION), int(Status.NEED_GRADIENT)
+NEED_SCHEME_ADVANCE, NEED_PLANT_STEP = int(Status.NEED_SCHEME_ADVANCE), int(Status.NEED_PLANT_STEP)
 #: Paused where eq. ``dsur`` is about to compute the control (``ctr[Counter.PAUSE]``).
-AT_CONTROL = 9
-#: A changing graph needs more room (edges or its log): grow them and call again.
-GRAPH_FULL = 10
+AT_CONTROL = int(Status.AT_CONTROL)
 #: Where a step resumes (``ctr[Counter.PHASE]``).
 PH_START, PH_DECIDED, PH_GRADIENT, PH_SCHEME, PH_PLANT = 0, 1, 2, 3, 4
 

@@ -28,6 +28,7 @@ from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
 from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
 from .record import STEP_TOLERANCES, EventLog, RunRecord, SafetyLog, TopologyLog
+from .status import GROW, HOOKS, Status
 
 __all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "MEMORY_LIMIT_BYTES", "RECORD_LIMIT_BYTES", "RunOptions",
            "Simulation", "eager_limit_agents", "estimate_schedule", "finish", "initial_estimates", "memory_advice",
@@ -532,7 +533,7 @@ class Simulation:
         self._ctr = np.zeros(Counter.SIZE, dtype=np.int64)
         self._ctr[Counter.CONV:] = -1  # no step checked yet, none above a tolerance
         self._safety = self._safety_form()
-        self.status = L.RUNNING
+        self.status = Status.RUNNING
         self._netview = NetworkView(self._net, N, n)
 
     def _topology_form(self) -> TopologyForm:
@@ -634,26 +635,34 @@ class Simulation:
     def _advance(self, s_end: int) -> None:
         start = self.step_index
         while True:
-            status = L.advance(s_end, self._par, self._game_form, self._scheme_form, self._net, self._topo,
-                               self._store, self._plant_form, self._rec, self._work, self._safety, self._ctr)
-            if status == L.EVENTS_FULL:
-                self._grow_events()
-            elif status == L.GRAPH_FULL:
-                self._grow_graph()
-            elif status == L.QUEUE_FULL:
-                self._net = grow_queue(self._net)
-                self._netview = NetworkView(self._net, self.n_agents, self.dim)
-            elif status == L.AT_CONTROL:
-                status = L.RUNNING  # paused inside the step (see at_control)
-                break
-            elif status >= L.NEED_DECISION:
+            status = Status.of(L.advance(s_end, self._par, self._game_form, self._scheme_form, self._net, self._topo,
+                                         self._store, self._plant_form, self._rec, self._work, self._safety,
+                                         self._ctr))
+            if status in GROW:
+                self._grow(status)
+            elif status in HOOKS:
                 self._hook(status)
-            else:
+            elif status == Status.AT_CONTROL:
+                status = Status.RUNNING  # paused inside the step (see at_control)
+                break
+            else:  # RUNNING, FINISHED, DIVERGED (Status.of refused any other number)
                 break
         self.status = status
         advanced = getattr(self.plant, "advanced", None)
         if self._plant_form.kind != PLANT_PYTHON and callable(advanced):
             advanced(self.step_index - start, self.dt_s)
+
+    def _grow(self, status: Status) -> None:
+        """Make room for what the loop ran out of (``status`` in :data:`~robots_nash.sim.status.GROW`)."""
+        if status == Status.EVENTS_FULL:
+            self._grow_events()
+        elif status == Status.GRAPH_FULL:
+            self._grow_graph()
+        elif status == Status.QUEUE_FULL:
+            self._net = grow_queue(self._net)
+            self._netview = NetworkView(self._net, self.n_agents, self.dim)
+        else:
+            raise RuntimeError(f"no buffer grows for {status!r}")
 
     def _grow_graph(self) -> None:
         self._topo = grow(self._topo)
@@ -689,6 +698,8 @@ class Simulation:
             p.step(self.dt_s)
             f.P[:] = p.positions()
             f.V[:] = p.velocities()
+        else:
+            raise RuntimeError(f"no Python hook answers {status!r}")
 
     # ---- outside influence ---------------------------------------------------------------------
     def set_control_override(self, agents, u) -> None:
