@@ -8,10 +8,8 @@ The layers, each importing only those below it::
     sim      the one loop: typed state, compiled phases, driver, Simulation, plants, RunRecord
     model    the paper's mathematics: games, graphs, rule, schemes, network, NE, theory
 
-The names most scripts need are re-exported here (``simulate`` is :func:`robots_nash.sim.simulate`,
-left out so that ``robots_nash.simulate`` stays the module of earlier releases); the flat module
-names of earlier releases (``robots_nash.games``, ``robots_nash.simulate``, ...) still import
-(:mod:`robots_nash._legacy`).
+The names most scripts need are re-exported here; everything else is imported from its layer
+(``robots_nash.model.games``, ``robots_nash.sim.simulation``, ...).
 
 Importing the package never imports MuJoCo or creates a GL context. On a machine without a
 display it sets ``MUJOCO_GL`` to a working headless backend (EGL, else OSMesa) *unless the
@@ -20,12 +18,10 @@ user set it*, because MuJoCo reads that variable once, at its first import
 """
 import os as _os
 
-from . import _legacy
 from .render.glbackend import choose_backend as _choose_backend
 
 if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
     _choose_backend()
-_legacy.install()
 
 from .errors import DivergenceError, ParameterError, RobotsNashError  # noqa: E402
 from .model import graphs  # noqa: E402
@@ -36,7 +32,7 @@ from .model.network import Faults  # noqa: E402
 from .model.theory import theory_report  # noqa: E402
 from .sim.plant import IdealPlant, Plant  # noqa: E402
 from .sim.record import EventLog, RunRecord  # noqa: E402
-from .sim.simulation import RunOptions, Simulation  # noqa: E402
+from .sim.simulation import RunOptions, Simulation, simulate  # noqa: E402
 
 
 def _notebook_viewer():
@@ -53,5 +49,5 @@ _record.set_viewer(_notebook_viewer)
 __version__ = "0.1.0"
 __all__ = ["Continuous", "CournotGame", "CoverageGame", "DivergenceError", "DynamicEvent", "EventLog", "Faults",
            "Game", "IdealPlant", "ParameterError", "Periodic", "Plant", "QuadraticGame", "RobotsNashError",
-           "RunOptions", "RunRecord", "Scheme", "Simulation", "StaticEvent", "graphs", "make_scheme", "solve_nash",
-           "theory_report"]
+           "RunOptions", "RunRecord", "Scheme", "Simulation", "StaticEvent", "graphs", "make_scheme", "simulate",
+           "solve_nash", "theory_report"]

@@ -1,14 +1,10 @@
-"""The package's layers: imports point down only, the math never imports MuJoCo or draws, and the
-flat module names of earlier releases still import as the very same modules."""
+"""The package's layers: imports point down only, and the math never imports MuJoCo or draws."""
 import ast
-import importlib
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-
-from robots_nash._legacy import MOVED
 
 PKG = Path(__file__).resolve().parents[1] / "robots_nash"
 ORDER = ["model", "sim", "physics", "render", "app", "env"]  # each may import only those before it
@@ -54,13 +50,6 @@ def test_importing_the_package_imports_no_mujoco():
     code = "import sys, robots_nash, robots_nash.sim; print('mujoco' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
-
-
-@pytest.mark.parametrize("old", sorted(MOVED))
-def test_old_module_names_are_the_new_modules(old):
-    a = importlib.import_module(f"robots_nash.{old}")
-    b = importlib.import_module(f"robots_nash.{MOVED[old]}")
-    assert a is b and a.__spec__.name == f"robots_nash.{MOVED[old]}"
 
 
 def test_every_module_declares_its_public_names():
