@@ -238,3 +238,34 @@ def test_theory_report_carries_the_periodic_limit(paper_game, ring5, paper_ne):
     for kw in ({"period_s": 0.1}, {"dt_s": 0.01}):
         rep = theory.theory_report(paper_game, ring5, 4, 5, nash_equilibrium=paper_ne, constants=c, **kw)
         assert "periodic_linearised" not in rep.to_dict() and "one-period map" not in rep.to_text()
+
+
+#: robots_nash.model.theory.__all__ when it was one module (a2da818); scripts and app import these.
+THEORY_NAMES = [
+    "AUGMENTED_MAX_SIZE", "Condition", "Constants", "LINEARISATION_MAX_STATES", "LoopLinearisation", "PeriodicLimit",
+    "STRUCTURED_MIN_COORDS", "TheoremCheck", "TheoryReport", "aggregative_constants_at", "aggregative_jacobian",
+    "augmented_jacobian_norm", "consensus_period_limit", "default_max_period", "default_region",
+    "estimate_constants", "estimate_gradient_jacobian", "event_betas", "grounded_consensus_period_limit",
+    "linearise_sampled_loop", "pseudo_gradient_lipschitz", "periodic_linearisation_summary",
+    "periodic_spectral_radius", "periodic_stability_limit", "periodic_text", "propose_gains",
+    "pseudo_gradient_jacobian", "pull_derivative", "tau_bound", "theorem1", "theorem2", "theorem4", "theory_report"]
+
+
+def test_the_theory_package_keeps_every_name_of_the_module():
+    import importlib
+
+    from robots_nash.model import nash, operator
+    assert sorted(theory.__all__) == sorted(THEORY_NAMES)
+    homes = {}
+    for name in THEORY_NAMES:
+        obj = getattr(theory, name)
+        if callable(obj):  # a function or class: defined once, in the submodule that owns its job
+            module = importlib.import_module(obj.__module__)
+            assert getattr(module, name) is obj and name in module.__all__
+            homes[name] = obj.__module__
+    assert homes["estimate_constants"] == homes["pull_derivative"] == "robots_nash.model.operator"
+    assert homes["theorem2"] == homes["tau_bound"] == "robots_nash.model.theory.conditions"
+    assert homes["periodic_stability_limit"] == "robots_nash.model.theory.periodic"
+    assert homes["theory_report"] == "robots_nash.model.theory.report"
+    # the NE solver's step comes from the operator, which is the theory's too
+    assert nash.pseudo_gradient_lipschitz is operator.pseudo_gradient_lipschitz is theory.pseudo_gradient_lipschitz

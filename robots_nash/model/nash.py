@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import RobotsNashError
 from .games import Game
+from .operator import pseudo_gradient_lipschitz
 
 __all__ = ["CHECK_EVERY", "NashResult", "NashStalled", "solve_nash", "stall_window_for"]
 
@@ -92,8 +93,9 @@ def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = No
     x0 : (N, n) array, optional
         Starting point (default ``game.default_x0()``).
     step : float, optional
-        Initial step ``s``; default ``1 / L_est`` with ``L_est`` a finite-difference
-        estimate of the smooth pseudo-gradient's Lipschitz constant at ``x0``.
+        Initial step ``s``; default ``1 / ||J(x0)||``, the inverse of the smooth pseudo-gradient's
+        local Lipschitz constant at ``x0``
+        (:func:`~robots_nash.model.operator.pseudo_gradient_lipschitz`).
     tol : float
         Stop when the certificate ``max_i dist(0, dJ_i)`` is below ``tol``.
     max_iter : int
@@ -111,7 +113,6 @@ def solve_nash(game: Game, x0: np.ndarray | None = None, step: float | None = No
     """
     x = np.array(game.default_x0() if x0 is None else x0, dtype=float).reshape(game.n_agents, game.dim)
     if step is None:
-        from .theory import pseudo_gradient_lipschitz
         Lip = pseudo_gradient_lipschitz(game, x)
         step = 1.0 / max(Lip, 1e-12)
     window = stall_window_for(max_iter) if stall_window is None else int(stall_window)
