@@ -26,7 +26,7 @@ from robots_nash.errors import ParameterError, RobotsNashError  # noqa: E402
 from robots_nash.model.communication import Continuous, DynamicEvent  # noqa: E402
 from robots_nash.model.games import CournotGame, CoverageGame  # noqa: E402
 from robots_nash.model.nash import solve_nash  # noqa: E402
-from robots_nash.render import video  # noqa: E402
+from robots_nash.render import encode, frames, video  # noqa: E402
 from robots_nash.render.video import VideoUnavailable, benchmark_render, write_video  # noqa: E402
 from robots_nash.sim.record import EventLog, RunRecord  # noqa: E402
 from robots_nash.sim.simulation import simulate  # noqa: E402
@@ -164,11 +164,12 @@ def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path, backend):
         import mujoco
         from robots_nash.render.glbackend import gl_status
         from robots_nash.physics.scene import build_scene
-        from robots_nash.render.video import VideoUnavailable, _synthetic_record, write_video
+        from robots_nash.render.bench import synthetic_record
+        from robots_nash.render.video import VideoUnavailable, write_video
         scene = build_scene(3, 2)
         data = mujoco.MjData(scene.model)
         mujoco.mj_step(scene.model, data)  # physics needs no GL
-        rec = _synthetic_record(3, 0.5)
+        rec = synthetic_record(3, 0.5)
         try:
             write_video(rec, {str(out_dir / 'v.mp4')!r}, fps=10, width=64, height=48)
             out = {{"raised": False}}
@@ -204,7 +205,7 @@ def test_no_context_raises_video_unavailable(monkeypatch, tmp_path):
         raise ImportError("Cannot initialize a EGL device display")
 
     monkeypatch.setattr(glbackend, "gl_status", lambda refresh=False: (True, "fine"))
-    monkeypatch.setattr(video, "_Offscreen", no_context)
+    monkeypatch.setattr(frames, "Offscreen", no_context)
     with pytest.raises(VideoUnavailable, match="EGL device display"):
         write_video(rec, tmp_path / "v.mp4", fps=10, width=64, height=48)
     assert glbackend._status[0] is False and "EGL device display" in glbackend._status[1]
@@ -298,13 +299,13 @@ def test_encoding_runs_in_the_writer_thread(monkeypatch, tmp_path):
     import threading
 
     threads = set()
-    write = video._Mp4Sink.write
+    write = encode.Mp4Sink.write
 
     def spy(self, frame):
         threads.add(threading.current_thread().name)
         write(self, frame)
 
-    monkeypatch.setattr(video._Mp4Sink, "write", spy)
+    monkeypatch.setattr(encode.Mp4Sink, "write", spy)
     write_video(stationary_record(T=0.3), tmp_path / "v.mp4", fps=FPS, width=64, height=48)
     assert threads == {"robots_nash-video-writer"}
 

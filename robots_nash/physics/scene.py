@@ -145,7 +145,34 @@ def palette(n: int) -> np.ndarray:
 class SceneOptions:
     """The physical and visual settings of a robot scene (the ``[plant]`` table's fields).
 
-    See :func:`build_scene` for each field's meaning and units.
+    Attributes
+    ----------
+    scale : float
+        Metres per strategy unit (> 0).
+    offset : array_like or float, optional
+        Shape (n,) or scalar, metres; ``qpos = scale * x + offset``. Default 0.
+    rail_spacing_m : float
+        Distance between neighbouring rails along y (m), ``dim == 1`` only.
+    robot_radius_m : float
+        Sphere radius (m).
+    mass_kg : float
+        Robot mass (kg); the motor gear is ``mass_kg * scale`` so ``ctrl = u``.
+    timestep_s : float
+        MuJoCo timestep (s).
+    integrator : {"RK4", "Euler", "implicit", "implicitfast"}
+        MuJoCo integrator (case-insensitive). RK4 is exact for a held control.
+    ctrl_limit : float, optional
+        Saturation of u (strategy units / s^2): the motors' ctrlrange is +-ctrl_limit.
+    damping : float
+        Viscous joint damping (N s/m) on every slide joint.
+    friction : float
+        Coulomb friction (N) on every slide joint (joint frictionloss), standing in for floor
+        friction.
+    collisions : bool
+        Enable robot-robot contacts (frictionless, condim 1). The floor never collides.
+    arena_half_size_m : float, optional
+        Half of the visible height of camera ``top`` (m). Default: fits the rails, ``offset``,
+        the NE and the targets with a margin, at least ``20 * robot_radius_m``.
     """
 
     scale: float = 1.0
@@ -180,98 +207,94 @@ def build_scene(n_agents: int, dim: int, *, options: SceneOptions | None = None,
         Strategy dimension n: 2 (planar) or 1 (one rail per robot, sliding along x).
     colors : array_like, optional
         Shape (N, 3) or (N, 4) RGB(A) in [0, 1]; default :func:`palette`.
-    scale : float
-        Metres per strategy unit (> 0).
-    offset : array_like or float, optional
-        Shape (n,) or scalar, metres; ``qpos = scale * x + offset``. Default 0.
-    rail_spacing_m : float
-        Distance between neighbouring rails along y (m), ``dim == 1`` only.
     ne_positions : array_like, optional
         Shape (N, n), the NE in strategy units; draws a ghost ``ne_i`` at each.
     targets : array_like, optional
         Shape (m, n) strategy-unit points drawn as flat discs ``target_j`` (coverage targets),
         coloured like robot j when m == N, else dark grey; with ``dim == 1`` m must be N
         (target i on rail i).
-    robot_radius_m : float
-        Sphere radius (m).
-    mass_kg : float
-        Robot mass (kg); the motor gear is ``mass_kg * scale`` so ``ctrl = u``.
-    timestep_s : float
-        MuJoCo timestep (s).
-    integrator : {"RK4", "Euler", "implicit", "implicitfast"}
-        MuJoCo integrator (case-insensitive). RK4 is exact for a held control.
-    ctrl_limit : float, optional
-        Saturation of u (strategy units / s^2): the motors' ctrlrange is +-ctrl_limit.
-    damping : float
-        Viscous joint damping (N s/m) on every slide joint.
-    friction : float
-        Coulomb friction (N) on every slide joint (joint frictionloss), standing in for floor
-        friction.
-    collisions : bool
-        Enable robot-robot contacts (frictionless, condim 1). The floor never collides.
-    arena_half_size_m : float, optional
-        Half of the visible height of camera ``top`` (m). Default: fits the rails, ``offset``,
-        the NE and the targets with a margin, at least ``20 * robot_radius_m``.
-
     options : SceneOptions, optional
-        The settings below as one object; ``**option_fields`` (any of them by name) override it.
+        The settings (scale, offset, radius, mass, timestep, integrator, limits, friction,
+        collisions, arena size: see :class:`SceneOptions`) as one object; ``**option_fields`` (any
+        of them by name) override it.
 
     Returns
     -------
     SceneInfo
     """
     o = SceneOptions.of(options, option_fields)
-    scale, offset, rail_spacing_m, robot_radius_m = o.scale, o.offset, o.rail_spacing_m, o.robot_radius_m
-    mass_kg, timestep_s, integrator, ctrl_limit = o.mass_kg, o.timestep_s, o.integrator, o.ctrl_limit
-    damping, friction, collisions, arena_half_size_m = o.damping, o.friction, o.collisions, o.arena_half_size_m
     n_agents, dim = check_int("n_agents", n_agents, 1), check_int("dim", dim, 1)
     if dim > 2:
         raise ParameterError("dim", "1 or 2", dim)
-    for name, val in (("scale", scale), ("rail_spacing_m", rail_spacing_m),
-                      ("robot_radius_m", robot_radius_m), ("mass_kg", mass_kg),
-                      ("timestep_s", timestep_s)):
-        check_positive(name, val)
-    for name, val in (("damping", damping), ("friction", friction)):
-        if not (np.isfinite(val) and val >= 0):
-            raise ParameterError(name, "finite >= 0", val)
-    if ctrl_limit is not None:
-        check_positive("ctrl_limit", ctrl_limit)
-    if arena_half_size_m is not None:
-        check_positive("arena_half_size_m", arena_half_size_m)
-    if str(integrator).lower() not in INTEGRATORS:
-        raise ParameterError("integrator", "one of RK4, Euler, implicit, implicitfast", integrator)
-    offset = np.zeros(dim) if offset is None else np.asarray(offset, dtype=float)
-    if offset.shape not in ((), (dim,)) or not np.all(np.isfinite(offset)):
-        raise ParameterError("offset", f"finite scalar or shape ({dim},)", offset)
-    offset = np.broadcast_to(offset, (dim,)).copy()
+    offset = _check_options(o, dim)
     colors = palette(n_agents) if colors is None else _check_colors(colors, n_agents)
     ne = None if ne_positions is None else _check_points("ne_positions", ne_positions, dim,
                                                          n_agents)
     tg = None if targets is None else _check_points("targets", targets, dim,
                                                     n_agents if dim == 1 else None)
-    r = float(robot_radius_m)
-    rail_y = (np.arange(n_agents) - (n_agents - 1) / 2) * rail_spacing_m if dim == 1 else None
-
-    # Arena: bounding box of everything known at build time.
-    pts = [_world_xyz(np.zeros((n_agents if dim == 1 else 1, dim)), scale, offset, rail_y, r)]
-    pts += [_world_xyz(p, scale, offset, rail_y, r) for p in (ne, tg) if p is not None]
-    pts = np.concatenate(pts)[:, :2]
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    center = (lo + hi) / 2
-    half = (float(arena_half_size_m) if arena_half_size_m is not None
-            else max(1.25 * float(np.max(hi - lo)) / 2 + 4 * r, 20 * r))
+    r = float(o.robot_radius_m)
+    rail_y = (np.arange(n_agents) - (n_agents - 1) / 2) * o.rail_spacing_m if dim == 1 else None
+    place = (o.scale, offset, rail_y, r)  # strategy units -> world (m), as _world_xyz takes them
+    center, half = _arena(n_agents, dim, place, (ne, tg), o.arena_half_size_m)
 
     spec = mujoco.MjSpec.from_string(mjcf_text("arena.xml"))
     spec.copy_during_attach = True
-    spec.option.timestep = float(timestep_s)
-    spec.option.integrator = INTEGRATORS[integrator.lower()]
-    if not collisions:
+    spec.option.timestep = float(o.timestep_s)
+    spec.option.integrator = INTEGRATORS[o.integrator.lower()]
+    if not o.collisions:
         spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     spec.stat.extent, spec.stat.center = 2 * half, [*center, 0.0]
     cell = _nice_step(half / 5)
     _layout_arena(spec, center, half, cell)
+    robot = _robot_template(dim, r, o.mass_kg, o.scale, o.ctrl_limit, o.damping, o.friction, o.collisions)
+    _add_robots(spec, robot, n_agents, dim, rail_y, r, colors)
+    _add_markers(spec, place, colors, (center, half), ne, tg)
+    model = spec.compile()
+    return _scene_info(model, spec, dict(n_agents=n_agents, dim=dim, scale=float(o.scale), offset=offset, r=r,
+                                         rail_y=rail_y, colors=colors, center=center, half=half, cell=cell,
+                                         has_ne=ne is not None, n_targets=0 if tg is None else len(tg)))
 
-    robot = _robot_template(dim, r, mass_kg, scale, ctrl_limit, damping, friction, collisions)
+
+def _check_options(o: SceneOptions, dim: int) -> np.ndarray:
+    """Check every field of ``o`` (ParameterError naming the first bad one); returns the offset
+    (dim,) m."""
+    for name, val in (("scale", o.scale), ("rail_spacing_m", o.rail_spacing_m),
+                      ("robot_radius_m", o.robot_radius_m), ("mass_kg", o.mass_kg),
+                      ("timestep_s", o.timestep_s)):
+        check_positive(name, val)
+    for name, val in (("damping", o.damping), ("friction", o.friction)):
+        if not (np.isfinite(val) and val >= 0):
+            raise ParameterError(name, "finite >= 0", val)
+    if o.ctrl_limit is not None:
+        check_positive("ctrl_limit", o.ctrl_limit)
+    if o.arena_half_size_m is not None:
+        check_positive("arena_half_size_m", o.arena_half_size_m)
+    if str(o.integrator).lower() not in INTEGRATORS:
+        raise ParameterError("integrator", "one of RK4, Euler, implicit, implicitfast", o.integrator)
+    offset = np.zeros(dim) if o.offset is None else np.asarray(o.offset, dtype=float)
+    if offset.shape not in ((), (dim,)) or not np.all(np.isfinite(offset)):
+        raise ParameterError("offset", f"finite scalar or shape ({dim},)", offset)
+    return np.broadcast_to(offset, (dim,)).copy()
+
+
+def _arena(n_agents: int, dim: int, place: tuple, points: tuple, half_size_m: float | None):
+    """``(center (2,) m, half-height m)`` of the arena: the bounding box of the rails' (or the
+    plane's) origin, the NE and the targets (``points``), with a margin, at least 20 robot radii;
+    ``half_size_m`` if given. ``place = (scale, offset, rail_y, r)``."""
+    r = place[3]
+    pts = [_world_xyz(np.zeros((n_agents if dim == 1 else 1, dim)), *place)]
+    pts += [_world_xyz(p, *place) for p in points if p is not None]
+    pts = np.concatenate(pts)[:, :2]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    center = (lo + hi) / 2
+    half = (float(half_size_m) if half_size_m is not None
+            else max(1.25 * float(np.max(hi - lo)) / 2 + 4 * r, 20 * r))
+    return center, half
+
+
+def _add_robots(spec: mujoco.MjSpec, robot: mujoco.MjsBody, n_agents: int, dim: int, rail_y, r: float,
+                colors: np.ndarray) -> None:
+    """Attach ``n_agents`` copies of ``robot`` (``robot_i``), each at its rail (dim 1) or the origin."""
     frame = spec.worldbody.add_frame(name="robots")
     for i in range(n_agents):
         body = frame.attach_body(robot, f"robot_{i}_", "")
@@ -280,28 +303,31 @@ def build_scene(n_agents: int, dim: int, *, options: SceneOptions | None = None,
         body.name = f"robot_{i}"
         body.pos = [0.0, rail_y[i] if dim == 1 else 0.0, r]
         body.first_geom().rgba = colors[i]
-    if dim == 1:
-        for i in range(n_agents):
+
+
+def _add_markers(spec: mujoco.MjSpec, place: tuple, colors: np.ndarray, arena: tuple, ne, tg) -> None:
+    """The rails (dim 1), the NE ghosts ``ne_i`` and the target discs ``target_j``, none colliding;
+    ``place = (scale, offset, rail_y, r)``, ``arena = (center, half)``."""
+    rail_y, r = place[2], place[3]
+    center, half = arena
+    if rail_y is not None:
+        for i in range(len(rail_y)):
             spec.worldbody.add_geom(name=f"rail_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
                                     pos=[center[0], rail_y[i], 0.1 * r],
                                     size=[half * TOP_ASPECT, 0.15 * r, 0.1 * r],
                                     material="rail", contype=0, conaffinity=0, group=0)
     if ne is not None:
-        for i, p in enumerate(_world_xyz(ne, scale, offset, rail_y, r)):
+        for i, p in enumerate(_world_xyz(ne, *place)):
             spec.worldbody.add_geom(name=f"ne_{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=p,
                                     size=[1.35 * r, 0, 0], rgba=[*colors[i, :3], GHOST_ALPHA],
                                     contype=0, conaffinity=0, group=1)
     if tg is not None:
-        same = len(tg) == n_agents
-        for j, p in enumerate(_world_xyz(tg, scale, offset, rail_y, r)):
+        same = len(tg) == len(colors)
+        for j, p in enumerate(_world_xyz(tg, *place)):
             rgb = colors[j, :3] if same else (0.2, 0.2, 0.2)
             spec.worldbody.add_geom(name=f"target_{j}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                                     pos=[p[0], p[1], 0.004], size=[1.8 * r, 0.003, 0],
                                     rgba=[*rgb, TARGET_ALPHA], contype=0, conaffinity=0, group=2)
-    model = spec.compile()
-    return _scene_info(model, spec, dict(n_agents=n_agents, dim=dim, scale=float(scale), offset=offset, r=r,
-                                         rail_y=rail_y, colors=colors, center=center, half=half, cell=cell,
-                                         has_ne=ne is not None, n_targets=0 if tg is None else len(tg)))
 
 
 def _robot_template(dim: int, r: float, mass: float, scale: float, ctrl_limit: float | None,

@@ -241,7 +241,7 @@ def test_a_disk_filling_up_during_the_video_is_one_enospc_error_and_keeps_the_ol
 
 
 def test_an_encoder_that_dies_is_an_error_not_a_skipped_video(tmp_path, monkeypatch):
-    from robots_nash.render import video
+    from robots_nash.render import encode
 
     class Sink:
         def __init__(self, *args, **kwargs):
@@ -253,8 +253,8 @@ def test_an_encoder_that_dies_is_an_error_not_a_skipped_video(tmp_path, monkeypa
         def close(self):
             pass
 
-    monkeypatch.setattr(video, "_Mp4Sink", Sink)
-    monkeypatch.setattr(video, "_encode_error", _spy := _Spy(video._encode_error))
+    monkeypatch.setattr(encode, "Mp4Sink", Sink)
+    monkeypatch.setattr(encode, "encode_error", _spy := _Spy(encode.encode_error))
     from robots_nash.app.cli import main
     out = tmp_path / "out"
     _older_run(out)
