@@ -489,3 +489,31 @@ def test_rendering_in_a_fresh_process():
     summary = res.stdout.strip().splitlines()[-1] if res.stdout.strip() else res.stderr
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
     assert "passed" in summary and "skipped" not in summary, summary
+
+
+def test_the_render_names_keep_their_module_paths():
+    """video, overlay and panel still offer every name they did before the split into one module per job,
+    each the very object of the module that now holds it."""
+    import importlib
+
+    old = {"video": ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "MAX_VIDEO_FRAMES",
+                     "PLAN_BUDGET_BYTES", "POOL_SIZE", "PlanSize", "VideoEncodeError", "VideoOptions", "VideoResult",
+                     "VideoUnavailable", "X264_CODEC", "X264_CRF", "X264_PARAMS", "X264_PRESET", "X264_THREADS",
+                     "benchmark_render", "line_m", "plan_problem", "plan_size", "write_video"],
+           "overlay": ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "LINK_NEW_RGB", "LINK_NEW_S", "LinkAges",
+                       "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay", "OverlayFrame", "OverlayGeoms", "Plan",
+                       "SAFETY_ACTIVE_RGBA", "SAFETY_IDLE_ALPHA", "TEXT_LABELS", "TRAIL_ALPHA", "TRAIL_SEGMENTS",
+                       "TRAIL_WIDTH", "top_light_gain", "trail_segments"],
+           "panel": ["BACKGROUND", "CURSOR_RGB", "LAYOUTS", "MAX_LABELS", "MIN_VIEW_PX", "PANEL_MIN_ASPECT",
+                     "Compositor", "FrameLayout", "Projector", "frame_layout", "poster"]}
+    for name, names in old.items():
+        mod = importlib.import_module(f"robots_nash.render.{name}")
+        assert sorted(mod.__all__) == sorted(names), name
+        for attr in names:
+            obj = getattr(mod, attr)
+            home = getattr(obj, "__module__", None)
+            if home is not None and home.startswith("robots_nash.render."):
+                assert getattr(importlib.import_module(home), attr) is obj, (name, attr, home)
+    from robots_nash.render import encode, errors
+    assert video.VideoEncodeError is errors.VideoEncodeError and issubclass(video.VideoEncodeError, OSError)
+    assert video.X264_PARAMS is encode.X264_PARAMS and "vflip" in video.X264_PARAMS
