@@ -26,7 +26,7 @@ from robots_nash.errors import ParameterError, RobotsNashError  # noqa: E402
 from robots_nash.model.communication import Continuous, DynamicEvent  # noqa: E402
 from robots_nash.model.games import CournotGame, CoverageGame  # noqa: E402
 from robots_nash.model.nash import solve_nash  # noqa: E402
-from robots_nash.render import video  # noqa: E402
+from robots_nash.render import encode, frames, video  # noqa: E402
 from robots_nash.render.video import VideoUnavailable, benchmark_render, write_video  # noqa: E402
 from robots_nash.sim.record import EventLog, RunRecord  # noqa: E402
 from robots_nash.sim.simulation import simulate  # noqa: E402
@@ -164,11 +164,12 @@ def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path, backend):
         import mujoco
         from robots_nash.render.glbackend import gl_status
         from robots_nash.physics.scene import build_scene
-        from robots_nash.render.video import VideoUnavailable, _synthetic_record, write_video
+        from robots_nash.render.bench import synthetic_record
+        from robots_nash.render.video import VideoUnavailable, write_video
         scene = build_scene(3, 2)
         data = mujoco.MjData(scene.model)
         mujoco.mj_step(scene.model, data)  # physics needs no GL
-        rec = _synthetic_record(3, 0.5)
+        rec = synthetic_record(3, 0.5)
         try:
             write_video(rec, {str(out_dir / 'v.mp4')!r}, fps=10, width=64, height=48)
             out = {{"raised": False}}
@@ -204,7 +205,7 @@ def test_no_context_raises_video_unavailable(monkeypatch, tmp_path):
         raise ImportError("Cannot initialize a EGL device display")
 
     monkeypatch.setattr(glbackend, "gl_status", lambda refresh=False: (True, "fine"))
-    monkeypatch.setattr(video, "_Offscreen", no_context)
+    monkeypatch.setattr(frames, "Offscreen", no_context)
     with pytest.raises(VideoUnavailable, match="EGL device display"):
         write_video(rec, tmp_path / "v.mp4", fps=10, width=64, height=48)
     assert glbackend._status[0] is False and "EGL device display" in glbackend._status[1]
@@ -298,13 +299,13 @@ def test_encoding_runs_in_the_writer_thread(monkeypatch, tmp_path):
     import threading
 
     threads = set()
-    write = video._Mp4Sink.write
+    write = encode.Mp4Sink.write
 
     def spy(self, frame):
         threads.add(threading.current_thread().name)
         write(self, frame)
 
-    monkeypatch.setattr(video._Mp4Sink, "write", spy)
+    monkeypatch.setattr(encode.Mp4Sink, "write", spy)
     write_video(stationary_record(T=0.3), tmp_path / "v.mp4", fps=FPS, width=64, height=48)
     assert threads == {"robots_nash-video-writer"}
 
@@ -488,3 +489,31 @@ def test_rendering_in_a_fresh_process():
     summary = res.stdout.strip().splitlines()[-1] if res.stdout.strip() else res.stderr
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
     assert "passed" in summary and "skipped" not in summary, summary
+
+
+def test_the_render_names_keep_their_module_paths():
+    """video, overlay and panel still offer every name they did before the split into one module per job,
+    each the very object of the module that now holds it."""
+    import importlib
+
+    old = {"video": ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "MAX_VIDEO_FRAMES",
+                     "PLAN_BUDGET_BYTES", "POOL_SIZE", "PlanSize", "VideoEncodeError", "VideoOptions", "VideoResult",
+                     "VideoUnavailable", "X264_CODEC", "X264_CRF", "X264_PARAMS", "X264_PRESET", "X264_THREADS",
+                     "benchmark_render", "line_m", "plan_problem", "plan_size", "write_video"],
+           "overlay": ["EDGE_RGBA", "EDGE_WIDTH", "FLASH_RGB", "GLOW_ALPHA", "LINK_NEW_RGB", "LINK_NEW_S", "LinkAges",
+                       "LiveTrail", "MAX_TRAIL_GEOMS", "Overlay", "OverlayFrame", "OverlayGeoms", "Plan",
+                       "SAFETY_ACTIVE_RGBA", "SAFETY_IDLE_ALPHA", "TEXT_LABELS", "TRAIL_ALPHA", "TRAIL_SEGMENTS",
+                       "TRAIL_WIDTH", "top_light_gain", "trail_segments"],
+           "panel": ["BACKGROUND", "CURSOR_RGB", "LAYOUTS", "MAX_LABELS", "MIN_VIEW_PX", "PANEL_MIN_ASPECT",
+                     "Compositor", "FrameLayout", "Projector", "frame_layout", "poster"]}
+    for name, names in old.items():
+        mod = importlib.import_module(f"robots_nash.render.{name}")
+        assert sorted(mod.__all__) == sorted(names), name
+        for attr in names:
+            obj = getattr(mod, attr)
+            home = getattr(obj, "__module__", None)
+            if home is not None and home.startswith("robots_nash.render."):
+                assert getattr(importlib.import_module(home), attr) is obj, (name, attr, home)
+    from robots_nash.render import encode, errors
+    assert video.VideoEncodeError is errors.VideoEncodeError and issubclass(video.VideoEncodeError, OSError)
+    assert video.X264_PARAMS is encode.X264_PARAMS and "vflip" in video.X264_PARAMS
