@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
-__all__ = ["AssumptionError", "DivergenceError", "ParameterError", "RobotsNashError", "check_array", "check_int",
-           "check_nonnegative", "check_positive"]
+__all__ = ["AssumptionError", "DivergenceError", "ParameterError", "PlantUnavailable", "RobotsNashError",
+           "check_array", "check_int", "check_nonnegative", "check_positive"]
 
 
 class RobotsNashError(Exception):
@@ -53,6 +53,22 @@ class ParameterError(RobotsNashError, ValueError):
     def __init__(self, name: str, expected: str, got: object):
         self.name, self.expected, self.got = name, expected, got
         super().__init__(f"{name}: expected {expected}, got {got!r}")
+
+
+class PlantUnavailable(RobotsNashError, RuntimeError):
+    """A registered plant cannot be built here (its simulator does not import).
+
+    Parameters
+    ----------
+    expected : str
+        What the plant needs (``"a MuJoCo that imports"``).
+    got : str
+        What happened (``"import mujoco failed"``); ``__cause__`` is the original error.
+    """
+
+    def __init__(self, expected: str, got: str):
+        self.expected, self.got = expected, got
+        super().__init__(f"expected {expected}, got: {got}")
 
 
 class AssumptionError(RobotsNashError, ValueError):

@@ -107,7 +107,7 @@ class Scheme:
         return form
 
 
-@SCHEMES.register("continuous", theorem="Theorem 1", params=(), cycle=True)
+@SCHEMES.register("continuous", theorem="Theorem 1", directed_theorem="Corollary 1", params=(), cycle=True)
 class Continuous(Scheme):
     """Broadcast at every step: the sampled version of eq. ``csur``."""
 

@@ -11,14 +11,13 @@ the strategy-updating rule only needs a subgradient.
 
 Subgradient selection
 ---------------------
-Away from the kink ``x_i = c_i`` the subdifferential of ``J_i`` is a single gradient.
-*At* the kink it is the ball ``grad_i f_i + beta_i * B`` (B the unit ball). The sampled loop
-selects an element of it in one place, :func:`robots_nash.sim.phases.pull_control`: by
-default the implicit-Euler (Moreau-Jean) selection, which lands an agent held by its kink
-exactly on it; with ``kink = "explicit"`` the **minimum-norm element**
-``grad_i f_i - proj_{beta_i B}(grad_i f_i)``, the element a Filippov solution slides along.
-The NE solver uses the proximal map (:meth:`Game.prox`), the certificate
-(:meth:`Game.residual`) the whole ball.
+Away from the kink ``x_i = c_i`` the subdifferential of ``J_i`` is one gradient; *at* it, the ball
+``grad_i f_i + beta_i * B``. The loop's control phase selects an element of it in one place: by
+default the implicit-Euler (Moreau-Jean) selection, which lands an agent held by its kink exactly on
+it; with ``kink = "explicit"`` the minimum-norm element ``grad_i f_i - proj_{beta_i B}(grad_i f_i)``
+(what a Filippov solution slides along). The NE solver uses the proximal map (:meth:`Game.prox`),
+the certificate (:meth:`Game.residual`) the whole ball. Each game registers in
+:data:`~robots_nash.model.registry.GAMES` with its ``[game]`` table (a :class:`GameConfigBase`).
 
 Estimates
 ---------
@@ -28,16 +27,21 @@ estimate vector ``X[i]`` (``partial_{x_i} J_i(x_i, x^i_-i)`` in eq. ``csur``).
 """
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import ClassVar, Literal, NamedTuple
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from ..errors import ParameterError
 from .compiled import overridden
+from .fields import MAX_ABS, MAX_DIM, GameConfigBase, NonNegNumbers, NumberList, Numbers, Points
+from .registry import GAMES
 
-__all__ = ["CournotGame", "CoverageGame", "FAST_PSEUDO_GRADIENT_MIN_COORDS", "GAME_AGGREGATIVE", "GAME_LINEAR",
-           "GAME_PYTHON", "Game", "GameForm", "QuadraticGame", "aggregative_pseudo_gradient", "own_entries"]
+__all__ = ["CournotConfig", "CournotGame", "CoverageConfig", "CoverageGame", "FAST_PSEUDO_GRADIENT_MIN_COORDS",
+           "GAME_AGGREGATIVE", "GAME_LINEAR", "GAME_PYTHON", "Game", "GameForm", "PAPER_COURNOT",
+           "QuadraticGame", "aggregative_pseudo_gradient", "own_entries"]
 
 #: Kinds of :class:`GameForm`: the loop's compiled gradient, or the game's Python hook.
 GAME_AGGREGATIVE, GAME_LINEAR, GAME_PYTHON = 0, 1, 2
@@ -147,11 +151,6 @@ class Game(ABC):
     """
 
     name = "game"
-    #: What the smooth gradient needs of each agent's estimate vector besides its own
-    #: strategy: None (the whole vector), "sum" (``sum_j x^i_j``, shape (N, n)) or
-    #: "sumsq" (``sum_j ||x^i_j||^2``, shape (N,)). Aggregative games let the loop skip
-    #: materialising the (N, N, n) estimates every step.
-    aggregate: str | None = None
 
     def __init__(self, n_agents: int, dim: int, beta, centers):
         if int(n_agents) < 1:
@@ -168,8 +167,9 @@ class Game(ABC):
         """``grad_{x_i} f_i(X[i])`` for every agent, shape (N, n); ``X`` is (N, N, n)."""
 
     def gradient_from_aggregate(self, x: np.ndarray, agg: np.ndarray) -> np.ndarray:
-        """``grad_{x_i} f_i`` from the own strategies ``x`` (N, n) and the :attr:`aggregate`."""
-        raise NotImplementedError(f"{type(self).__name__} is not aggregative (aggregate = None)")
+        """``grad_{x_i} f_i`` from the own strategies ``x`` (N, n) and an aggregate of the estimates
+        (what :meth:`smooth_gradient` of an aggregative game reduces ``X`` to)."""
+        raise NotImplementedError(f"{type(self).__name__} is not aggregative")
 
     @abstractmethod
     def smooth_cost(self, x: np.ndarray) -> np.ndarray:
@@ -253,7 +253,89 @@ class Game(ABC):
         """Initial strategies used when a scenario gives none, shape (N, n)."""
         return np.zeros((self.n_agents, self.dim))
 
+    # ---- what the scene, the scenario checks and the NE solver ask ---------------------
+    def scene_markers(self) -> dict:
+        """What the MuJoCo scene draws for this game besides robots and NE ghosts (keyword
+        arguments of :func:`robots_nash.physics.scene.build_scene`, e.g. ``targets`` (N, n))."""
+        return {}
 
+    def flat_agents(self) -> tuple[list[int], str]:
+        """Agents (1-based) whose cost does not depend on their own strategy, and why ([] and "")."""
+        return [], ""
+
+    def no_ne_hint(self) -> str:
+        """A hint appended to "no Nash equilibrium found" ("; ..." or "")."""
+        return ""
+
+    def _flat(self, smooth_weight: float, why: str) -> tuple[list[int], str]:
+        """Agents with ``beta_i = gamma_i = 0`` when the shared smooth weight is 0."""
+        if smooth_weight != 0:
+            return [], ""
+        flat = np.nonzero((self.gamma == 0) & (self.beta == 0))[0]
+        return [int(i) + 1 for i in flat], why
+
+
+#: The paper's Section V Cournot game (``CournotGame.paper()``), used to fill ``preset = "paper"``.
+PAPER_COURNOT = {"delta": [5.0, 8.0, 6.0, 9.0, 7.0], "beta": [12.0, 15.0, 8.0, 11.0, 13.0],
+                 "gamma": [0.4, 0.5, 0.5, 0.3, 0.3], "c": [25.0, 48.0, 15.0, 30.0, 45.0],
+                 "p": 10.0, "a": 0.001, "x0": [25.0, 30.0, 20.0, 30.0, 35.0]}
+
+
+class CournotConfig(GameConfigBase):
+    """The Cournot ``[game]`` table: the paper's cost, as printed (see :class:`CournotGame`).
+
+    ``preset = "paper"`` fills every field not given from Section V.
+    """
+
+    renames: ClassVar[dict[str, str]] = {"centers": "c", "n_agents": "c"}
+    preset: Literal["paper"] | None = None
+    delta: Numbers | None = None
+    beta: NonNegNumbers | None = None
+    gamma: NonNegNumbers | None = None
+    c: NumberList | None = None
+    p: float | None = Field(None, ge=-MAX_ABS, le=MAX_ABS)
+    a: float | None = Field(None, ge=0, le=MAX_ABS)
+    x0: NumberList | None = None
+
+    @model_validator(mode="after")
+    def _fill(self) -> CournotConfig:
+        if self.preset == "paper":
+            for key, value in PAPER_COURNOT.items():
+                if getattr(self, key) is None:
+                    setattr(self, key, copy.deepcopy(value))
+        if self.delta is None and self.c is not None:
+            self.delta = 0.0
+        return self
+
+    def n_agents(self) -> int | None:
+        return None if self.c is None else len(self.c) if isinstance(self.c, list) else 1
+
+    def problems(self) -> list[str]:
+        out = [f"game.{key}: expected a value (required unless preset = 'paper'), got nothing"
+               for key in ("c", "beta", "gamma", "p", "a") if getattr(self, key) is None]
+        N = self.n_agents()
+        if N is None:
+            return out
+        if N < 2:
+            out.append(f"game.c: expected at least 2 agents (one c_i per agent; consensus needs a "
+                       f"connected graph of N >= 2), got {N}")
+        for key in ("delta", "beta", "gamma", "x0"):
+            v = getattr(self, key)
+            if isinstance(v, list) and len(v) != N:
+                out.append(f"game.{key}: expected {'a number or ' if key != 'x0' else ''}{N} numbers "
+                           f"(one per agent of game.c), got {len(v)}")
+        return out
+
+    def is_paper(self) -> bool:
+        return self.preset == "paper" and all(np.allclose(getattr(self, k), PAPER_COURNOT[k])
+                                              for k in PAPER_COURNOT if k != "x0")
+
+    def build(self) -> CournotGame:
+        return CournotGame(delta=self.delta, beta=self.beta, gamma=self.gamma, c=self.c, p=self.p, a=self.a,
+                           x0=self.x0)
+
+
+@GAMES.register("cournot", config=CournotConfig)
 class CournotGame(Game):
     """The paper's Cournot game (Section V), implemented exactly as printed.
 
@@ -264,8 +346,6 @@ class CournotGame(Game):
 
     ``grad_i f_i = 2 gamma_i x_i - p + a sum_j x_j^2 + 2 a x_i^2``.
     """
-
-    name = "cournot"
 
     def __init__(self, delta, beta, gamma, c, p: float, a: float, x0=None):
         try:
@@ -286,11 +366,19 @@ class CournotGame(Game):
     @classmethod
     def paper(cls) -> CournotGame:
         """The five-agent game of Section V with its ``x(0) = [25, 30, 20, 30, 35]``."""
-        return cls(delta=[5, 8, 6, 9, 7], beta=[12, 15, 8, 11, 13],
-                   gamma=[0.4, 0.5, 0.5, 0.3, 0.3], c=[25, 48, 15, 30, 45],
-                   p=10.0, a=0.001, x0=[25, 30, 20, 30, 35])
+        return cls(**PAPER_COURNOT)
 
-    aggregate = "sumsq"
+    def flat_agents(self) -> tuple[list[int], str]:
+        return self._flat(self.a, "beta_i = gamma_i = 0 and a = 0: J_i = delta_i - p x_i is linear in x_i "
+                                  "(no best response, or all of R)")
+
+    def no_ne_hint(self) -> str:
+        bad = np.nonzero((self.gamma == 0) & (self.beta < abs(self.p)))[0] if self.a == 0 else []
+        if len(bad) == 0:
+            return ""
+        return (f"; agents {[int(i) + 1 for i in bad]} have gamma_i = 0 and a = 0, so J_i is "
+                f"linear beyond its kink and needs beta_i >= |p| = {abs(self.p):g} to have a best "
+                f"response: make gamma_i or a positive")
 
     def gradient_from_aggregate(self, x: np.ndarray, agg: np.ndarray) -> np.ndarray:
         """``2 gamma_i x_i - p + a sum_j (x^i_j)^2 + 2 a x_i^2`` with ``agg = sum_j (x^i_j)^2``."""
@@ -315,6 +403,44 @@ class CournotGame(Game):
         return self._x0.copy() if self._x0 is not None else super().default_x0()
 
 
+class CoverageConfig(GameConfigBase):
+    """The coverage ``[game]`` table: planar coverage with cohesion (:class:`CoverageGame`)."""
+
+    renames: ClassVar[dict[str, str]] = {"centers": "targets", "n_agents": "c"}
+    targets: Points = Field(min_length=1)
+    beta: NonNegNumbers
+    gamma: NonNegNumbers
+    kappa: float = Field(ge=0, le=MAX_ABS)
+    x0: Points | None = None
+
+    def n_agents(self) -> int:
+        return len(self.targets)
+
+    def strategy_dim(self) -> int:
+        return len(self.targets[0])
+
+    def problems(self) -> list[str]:
+        dims = {len(t) for t in self.targets}
+        if len(dims) != 1 or 0 in dims:
+            return [f"game.targets: expected a list of [x, y] points of one common dimension, "
+                    f"got points of lengths {sorted(dims)[:10]}"]
+        out, N, n = [], len(self.targets), dims.pop()
+        if n > MAX_DIM:
+            out.append(f"game.targets: expected points of at most {MAX_DIM} coordinates, got {n}")
+        if N < 2:
+            out.append(f"game.targets: expected at least 2 targets (one per agent; consensus needs a "
+                       f"connected graph of N >= 2), got {N}")
+        for key in ("beta", "gamma"):
+            v = getattr(self, key)
+            if isinstance(v, list) and len(v) != N:
+                out.append(f"game.{key}: expected a number or {N} numbers (one per target), got {len(v)}")
+        if self.x0 is not None and (len(self.x0) != N or any(len(p) != n for p in self.x0)):
+            out.append(f"game.x0: expected {N} points of {n} coordinates (one per target), "
+                       f"got {len(self.x0)} points")
+        return out
+
+
+@GAMES.register("coverage", config=CoverageConfig)
 class CoverageGame(Game):
     """Planar sensor coverage with cohesion (n = 2 by default).
 
@@ -335,8 +461,6 @@ class CoverageGame(Game):
     x0 : array_like, shape (N, n), optional
         Initial positions for scenarios that give none.
     """
-
-    name = "coverage"
 
     def __init__(self, targets, beta, gamma, kappa: float, x0=None):
         try:
@@ -367,7 +491,15 @@ class CoverageGame(Game):
         return cls(targets=q, beta=[0.3, 1.0, 1.2, 1.0, 0.2, 0.4, 1.0, 1.3], gamma=1.0, kappa=1.5,
                    x0=np.c_[np.linspace(-1.75, 1.75, 8), np.full(8, -2.2)])
 
-    aggregate = "sum"
+    def scene_markers(self) -> dict:
+        return {"targets": self.targets}
+
+    def flat_agents(self) -> tuple[list[int], str]:
+        return self._flat(self.kappa, "beta_i = gamma_i = 0 and kappa = 0: J_i = 0 for every x_i (every "
+                                      "point is a best response)")
+
+    def no_ne_hint(self) -> str:
+        return "; with kappa = 0 every agent needs gamma_i > 0 or beta_i > 0" if self.kappa == 0 else ""
 
     def gradient_from_aggregate(self, x: np.ndarray, agg: np.ndarray) -> np.ndarray:
         """``gamma_i (x_i - q_i) + kappa (1 - 1/N)(x_i - xbar^i)`` with ``agg = sum_j x^i_j``."""

@@ -18,7 +18,7 @@ from ..errors import ParameterError, check_positive
 from .games import Game
 from .graphs import Graph
 
-__all__ = ["StrategyRule", "check_positive"]
+__all__ = ["StrategyRule"]
 
 
 class StrategyRule:

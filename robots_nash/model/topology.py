@@ -34,19 +34,22 @@ connected. The per-step work is in the one loop (:func:`robots_nash.sim.phases.u
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
+from pydantic import Field
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, check_int, check_positive
 from .cells import cell_list
 from .compiled import njit
+from .fields import DEFAULT_UNION_WINDOW_S, MAX_ABS, MAX_STEPS, Agents, GraphConfigBase
 from .graphs import Graph, from_edges
+from .registry import TOPOLOGIES
 
-__all__ = ["LinkFailure", "Proximity", "Switching", "TOPO_FAILURE", "VERLET_SKIN", "TOPO_FIXED", "TOPO_PROXIMITY",
+__all__ = ["LinkFailure", "Proximity", "ProximityGraph", "Switching", "SwitchingGraph", "TOPO_FAILURE", "VERLET_SKIN", "TOPO_FIXED", "TOPO_PROXIMITY",
            "TOPO_SWITCHING", "Topology", "TopologyForm", "algebraic_connectivity", "fixed_topology",
            "n_components", "proximity_pairs", "undirected_pairs"]
 
@@ -227,7 +230,47 @@ class Topology:
         """The settings, for ``summary.json`` / ``meta``."""
         return {"kind": self.name}
 
+    def label(self, graph0: Graph) -> str:
+        """The graph as reports name it, ``graph0`` being its graph at t = 0."""
+        return f"{graph0.name} ({self.name})"
 
+
+_UNION = f"window (s) of the union-connectivity report (default {DEFAULT_UNION_WINDOW_S:g})"
+
+
+class ProximityGraph(GraphConfigBase):
+    """The proximity ``[graph]`` table: robots linked by radio range (:class:`Proximity`).
+
+    Distances are between the plant's positions in metres (MuJoCo's qpos; the ideal plant's strategies).
+    """
+
+    planar_reason = "radio range is a distance in the plane"
+    n: Annotated[Agents, Field(ge=2)] | None = Field(None, description="default: the game's N")
+    radius_m: float = Field(gt=0, le=MAX_ABS, description="a link forms at distance <= radius_m (m)")
+    drop_radius_m: float | None = Field(None, gt=0, le=MAX_ABS, description="an existing link breaks beyond "
+                                        "this distance (m), >= radius_m (hysteresis); default radius_m")
+    update_every: int = Field(1, ge=1, le=MAX_STEPS, description="re-evaluate the links every this many steps")
+    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description=_UNION)
+
+    def edges_estimate(self, N: int) -> int:
+        return min(8 * N, N * (N - 1))  # the loop's first edge capacity: it grows when needed
+
+    def changing(self) -> str:
+        return self.kind
+
+    def problems(self) -> list[str]:
+        if self.drop_radius_m is not None and self.drop_radius_m < self.radius_m:
+            return [f"graph.drop_radius_m: expected >= graph.radius_m = {self.radius_m:g} (links break beyond "
+                    f"it: hysteresis), got {self.drop_radius_m:g}"]
+        return []
+
+    def build_topology(self, game, positions_m):
+        topo = Proximity(game.n_agents if self.n is None else self.n, self.radius_m, self.drop_radius_m,
+                         self.update_every)
+        return topo, topo.initial_graph(positions_m)
+
+
+@TOPOLOGIES.register("proximity", config=ProximityGraph)
 class Proximity(Topology):
     """Robots linked by radio range: ``a_ij = 1`` within ``radius_m`` (metres, physical positions).
 
@@ -244,7 +287,6 @@ class Proximity(Topology):
     """
 
     kind = TOPO_PROXIMITY
-    name = "proximity"
 
     def __init__(self, n_agents: int, radius_m: float, drop_radius_m: float | None = None, update_every: int = 1):
         self.n_agents = check_int("n_agents", n_agents, 2)
@@ -277,7 +319,59 @@ class Proximity(Topology):
         return {"kind": self.name, "radius_m": self.radius_m, "drop_radius_m": self.drop_radius_m,
                 "update_every": self.update_every}
 
+    def label(self, graph0):
+        drop = "" if self.drop_radius_m == self.radius_m else f", drop {self.drop_radius_m:g} m"
+        every = "" if self.update_every == 1 else f", every {self.update_every} steps"
+        return f"{self.name}({self.radius_m:g} m{drop}{every})"
 
+
+class SwitchingGraph(GraphConfigBase):
+    """The switching ``[graph]`` table: ``graphs`` cycled, each for its ``dwell_s`` (:class:`Switching`);
+    each may be disconnected. The schema sets the entries' type
+    (:func:`robots_nash.model.graph_kinds.switching_entries`)."""
+
+    graphs: list[Any] = Field(min_length=1, description="the schedule: fixed graphs with dwell_s each")
+    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description=_UNION)
+
+    def size(self) -> int | None:
+        sizes = {g.size() for g in self.graphs} - {None}
+        return sizes.pop() if len(sizes) == 1 else None
+
+    def size_field(self) -> str:
+        return "graphs.0." + self.graphs[0].size_field()
+
+    def edges_estimate(self, N: int) -> int:
+        return max(g.edges_estimate(N) for g in self.graphs)
+
+    def changing(self) -> str:
+        return self.kind
+
+    def fill_seed(self, seed: int) -> None:
+        for g in self.graphs:
+            g.fill_seed(seed)
+
+    def problems(self) -> list[str]:
+        out, sizes = [], []
+        for k, entry in enumerate(self.graphs):
+            here = f"graph.graphs.{k}"
+            out += [p.replace("graph.", here + ".").replace("graph:", here + ":") for p in entry.problems()]
+            if entry.is_directed():
+                out.append(f"{here}.kind: expected an undirected graph in a switching schedule, got "
+                           f"'{entry.kind}'" + (" with directed = true" if "directed" in type(entry).model_fields
+                                                else ""))
+            sizes.append(entry.size())
+        known = [(k, n) for k, n in enumerate(sizes) if n is not None]
+        out += [f"graph.graphs.{k}: expected {known[0][1]} agents (as graph.graphs.{known[0][0]}), got {n}"
+                for k, n in known[1:] if n != known[0][1]]
+        return out
+
+    def build_topology(self, game, positions_m):
+        parts = [entry.build(game, connected=False) for entry in self.graphs]
+        topo = Switching(parts, [entry.dwell_s for entry in self.graphs])
+        return topo, topo.initial_graph(positions_m)
+
+
+@TOPOLOGIES.register("switching", config=SwitchingGraph)
 class Switching(Topology):
     """A cycled schedule of graphs: ``graphs[k]`` for ``dwell_s[k]`` seconds each, from ``graphs[0]``.
 
@@ -291,7 +385,6 @@ class Switching(Topology):
     """
 
     kind = TOPO_SWITCHING
-    name = "switching"
 
     def __init__(self, graphs, dwell_s):
         self.graphs = list(graphs)
@@ -324,6 +417,9 @@ class Switching(Topology):
 
     def params(self):
         return {"kind": self.name, "graphs": [g.name for g in self.graphs], "dwell_s": self.dwell_s}
+
+    def label(self, graph0):
+        return f"{self.name} over " + ", ".join(g.name for g in self.graphs)
 
 
 class LinkFailure(Topology):
@@ -364,6 +460,9 @@ class LinkFailure(Topology):
     def params(self):
         return {"kind": self.name, "base": self.base.name, "mean_up_s": self.mean_up_s,
                 "mean_down_s": self.mean_down_s, "seed": self.seed}
+
+    def label(self, graph0):
+        return f"{graph0.name} with failing links"
 
 
 def _planar(P, N: int) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..model.compiled import overridden
+from ..model.registry import PLANTS
 
 __all__ = ["IdealPlant", "NO_ALARM", "PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON", "Plant", "PlantForm",
            "check_state_shape"]
@@ -107,6 +108,7 @@ def check_state_shape(name: str, a: np.ndarray, n_agents: int, dim: int) -> np.n
     return arr
 
 
+@PLANTS.register("ideal", default=True, scaled=False)
 class IdealPlant:
     """Exact zero-order-hold double integrator in numpy.
 
@@ -124,6 +126,11 @@ class IdealPlant:
     dim : int
         n, the dimension of each strategy.
     """
+
+    @classmethod
+    def from_scenario(cls, n_agents: int, dim: int, options: object = None, dt_s: float = 0.0, **scene_kwargs):
+        """The plant of a scenario (the ``[plant]`` options and the scene's are the MuJoCo plant's)."""
+        return cls(n_agents, dim)
 
     def __init__(self, n_agents: int, dim: int):
         if n_agents < 1 or dim < 1:

@@ -14,29 +14,22 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from ...model.fields import describe_value
+from ...model.registry import PLANTS
 from .schema import (
     GAME_KINDS,
     GRAPH_KINDS,
     MAX_AGENTS,
     MAX_DEPTH,
-    MAX_DIM,
     MAX_FILE_BYTES,
     MAX_STEPS,
-    MIN_WEIGHT,
     RECORD_BUDGET_BYTES,
     SECTIONS,
     SWITCHING_KINDS,
-    CournotConfig,
-    CoverageConfig,
-    ExplicitGraph,
-    GridGraph,
     LinkFailureConfig,
-    ProximityGraph,
     Scenario,
     ScenarioError,
     SimulationConfig,
-    SwitchingGraph,
-    _BuiltGraph,
 )
 
 __all__ = ["OverrideValueError", "apply_overrides", "changing_kind", "cross_check", "describe_value", "edges_estimate",
@@ -183,26 +176,6 @@ def apply_overrides(raw: dict, overrides: Sequence[str], source: str = "<scenari
 
 
 # ---- error formatting ------------------------------------------------------------------------
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 8, 6, 40, 40
-
-
-def describe_value(value: Any) -> str:
-    """A short description of an offending value (bounded in length and nesting)."""
-    if isinstance(value, str):
-        return f"{_REPR.repr(value)} (a string)"
-    if isinstance(value, bool):
-        return f"{str(value).lower()} (a boolean)"
-    if isinstance(value, dict):
-        if not value:
-            return "a table"
-        keys = sorted(map(str, value))
-        shown = ", ".join(map(repr, keys[:8])) + (", ..." if len(keys) > 8 else "")
-        return f"a table with keys [{shown}]"
-    text = _REPR.repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
 def _key(part: Any) -> str:
     """One segment of a field path; keys that are not plain words are quoted."""
     text = str(part)
@@ -235,14 +208,16 @@ def _model_at(loc: tuple, raw: dict) -> type[BaseModel] | None:
         entries = raw.get("graph", {}).get("graphs") if isinstance(raw.get("graph"), dict) else None
         entry = entries[loc[2]] if isinstance(entries, list) and loc[2] < len(entries) else None
         return SWITCHING_KINDS.get(entry.get("kind")) if isinstance(entry, dict) else None
-    if len(loc) == 1:
-        sec = loc[0]
-        if sec in SECTIONS:
-            return SECTIONS[sec]
-        table = raw.get(sec) if isinstance(raw.get(sec), dict) else {}
-        kinds = GRAPH_KINDS if sec == "graph" else GAME_KINDS if sec == "game" else {}
-        return kinds.get(table.get("kind"))
-    return None
+    if len(loc) != 1:
+        return None
+    if loc[0] in SECTIONS:
+        return SECTIONS[loc[0]]
+    table = raw.get(loc[0]) if isinstance(raw.get(loc[0]), dict) else {}
+    return _KINDS.get(loc[0], {}).get(table.get("kind"))
+
+
+#: The sections whose table is one of the registered kinds, with their ``{kind: config model}``.
+_KINDS = {"graph": GRAPH_KINDS, "game": GAME_KINDS}
 
 
 def _clean_loc(loc: tuple) -> tuple:
@@ -260,36 +235,50 @@ def _clean_loc(loc: tuple) -> tuple:
 _LATE_KEYS = ("link_failure", "union_window_s")
 
 
+def _extra(err: dict, loc: tuple, path: str, raw: dict) -> tuple[str, str]:
+    model = _model_at(loc[:-1], raw)
+    keys = sorted(model.model_fields, key=lambda f: (f != "kind", f in _LATE_KEYS)) if model else []
+    allowed = f" (allowed: {', '.join(keys)})" if model else ""
+    return path, f"expected no such key{allowed}, got {describe_value(err.get('input'))}"
+
+
+def _union_tag(err: dict, loc: tuple, path: str, raw: dict) -> tuple[str, str]:
+    tags = SWITCHING_KINDS if loc[:2] == ("graph", "graphs") else _KINDS.get(loc[0] if loc else "", GAME_KINDS)
+    value = err.get("input")
+    got = describe_value(value.get("kind")) if isinstance(value, dict) and "kind" in value else "nothing"
+    return path + ".kind", f"expected one of {', '.join(map(repr, tags))}, got {got}"
+
+
+def _too_short(err: dict, loc: tuple, path: str, raw: dict) -> tuple[str, str]:
+    if isinstance(err.get("input"), list) and not err["input"]:
+        return path, "expected a non-empty list, got an empty list"
+    return _generic(err, loc, path, raw)
+
+
+def _generic(err: dict, loc: tuple, path: str, raw: dict) -> tuple[str, str]:
+    msg = err["msg"]
+    expected = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
+    expected = (expected.replace("greater than or equal to", ">=").replace("greater than", ">")
+                .replace("less than or equal to", "<=").replace("less than", "<"))
+    got = (err.get("ctx") or {}).get("got")  # a custom error may say what is wrong itself
+    return path, f"expected {expected}, got {got if got is not None else describe_value(err.get('input'))}"
+
+
+def _table(err: dict, loc: tuple, path: str, raw: dict) -> tuple[str, str]:
+    return path, f"expected a table, got {describe_value(err.get('input'))}"
+
+
+#: pydantic's error types -> the formatter of their ``(path, "expected ..., got ...")``.
+_FORMATS = {"missing": lambda err, loc, path, raw: (path, "expected a value (this key is required), got nothing"),
+            "extra_forbidden": _extra, "union_tag_invalid": _union_tag, "union_tag_not_found": _union_tag,
+            "too_short": _too_short, "model_type": _table, "model_attributes_type": _table, "dict_type": _table}
+
+
 def _describe(err: dict, raw: dict, overridden: set[str]) -> str:
     loc = _clean_loc(err["loc"])
     path = ".".join(_key(p) for p in loc) or "<top level>"
-    kind, msg, value = err["type"], err["msg"], err.get("input")
-    if kind == "missing":
-        text = f"{path}: expected a value (this key is required), got nothing"
-    elif kind == "extra_forbidden":
-        model = _model_at(loc[:-1], raw)
-        keys = sorted(model.model_fields, key=lambda f: (f != "kind", f in _LATE_KEYS)) if model else []
-        allowed = f" (allowed: {', '.join(keys)})" if model else ""
-        text = f"{path}: expected no such key{allowed}, got {describe_value(value)}"
-    elif kind in ("union_tag_invalid", "union_tag_not_found"):
-        tags = (SWITCHING_KINDS if loc[:2] == ("graph", "graphs") else GRAPH_KINDS if loc and loc[0] == "graph"
-                else GAME_KINDS)
-        got = describe_value(value.get("kind")) if isinstance(value, dict) and "kind" in value else "nothing"
-        path += ".kind"
-        text = f"{path}: expected one of {', '.join(map(repr, tags))}, got {got}"
-    elif kind == "too_short" and isinstance(value, list) and not value:
-        text = f"{path}: expected a non-empty list, got an empty list"
-    elif kind in ("model_type", "model_attributes_type", "dict_type"):
-        text = f"{path}: expected a table, got {describe_value(value)}"
-    else:
-        expected = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
-        expected = (expected.replace("greater than or equal to", ">=").replace("greater than", ">")
-                    .replace("less than or equal to", "<=").replace("less than", "<"))
-        got = (err.get("ctx") or {}).get("got")  # a custom error may say what is wrong itself
-        text = f"{path}: expected {expected}, got {got if got is not None else describe_value(value)}"
-    if _touches(path, overridden):
-        text += " (from --set)"
-    return text
+    path, text = _FORMATS.get(err["type"], _generic)(err, loc, path, raw)
+    return f"{path}: {text}" + (" (from --set)" if _touches(path, overridden) else "")
 
 
 def validate_scenario(raw: dict, source: str = "<scenario>",
@@ -385,37 +374,20 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 
 
 # ---- cross-field rules ------------------------------------------------------------------------
-def game_size(game: CournotConfig | CoverageConfig) -> int | None:
+def game_size(game) -> int | None:
     """N declared by the ``[game]`` table (None when it cannot be told)."""
-    if isinstance(game, CoverageConfig):
-        return len(game.targets)
-    return None if game.c is None else len(game.c) if isinstance(game.c, list) else 1
+    return game.n_agents()
 
 
 def graph_size(graph) -> int | None:
     """N declared by the ``[graph]`` table (None for an explicit graph without n / matrix, a proximity
     graph without n, or a switching schedule whose entries do not agree)."""
-    if isinstance(graph, SwitchingGraph):
-        sizes = {graph_size(g) for g in graph.graphs} - {None}
-        return sizes.pop() if len(sizes) == 1 else None
-    if isinstance(graph, GridGraph):
-        return graph.rows * graph.cols
-    if isinstance(graph, ExplicitGraph):
-        if graph.n is not None:
-            return graph.n
-        if graph.adjacency is not None:
-            return len(graph.adjacency)
-        if graph.edges:
-            return 1 + max((max(e) for e in graph.edges if e), default=-1)
-        return None
-    return graph.n
+    return graph.size()
 
 
-def strategy_dim(game: CournotConfig | CoverageConfig) -> int:
+def strategy_dim(game) -> int:
     """n declared by the ``[game]`` table (0 when the targets have no coordinates)."""
-    if isinstance(game, CournotConfig):
-        return 1
-    return len(game.targets[0])
+    return game.strategy_dim()
 
 
 def recorded_bytes(s: Scenario) -> int:
@@ -428,38 +400,12 @@ def recorded_bytes(s: Scenario) -> int:
 
 def edges_estimate(graph, N: int) -> int:
     """Directed edges E (2 per undirected edge) the ``[graph]`` table will give, for the memory
-    estimate: exact for ring, path, star, complete, grid, directed ring and explicit graphs,
-    the expectation for random (p N (N - 1)) and geometric graphs (``pi r^2 N (N - 1)``, for
-    uniform points; x0 / targets: the same formula), ``2 k N`` at most for knn; for a proximity graph
-    the loop's first edge capacity (``8 N``: it grows when needed), for a switching schedule its largest
-    entry."""
-    if isinstance(graph, SwitchingGraph):
-        return max(edges_estimate(g, N) for g in graph.graphs)
-    if isinstance(graph, ProximityGraph):
-        return min(8 * N, N * (N - 1))
-    if isinstance(graph, GridGraph):
-        r, c = graph.rows, graph.cols
-        return 2 * (r * (c - 1) + c * (r - 1))
-    if isinstance(graph, ExplicitGraph):
-        if graph.edges is not None:
-            return len(graph.edges) * (1 if graph.directed else 2)
-        return sum(1 for row in graph.adjacency or [] for a in row if a > 0)
-    kind = graph.kind
-    if kind == "ring":
-        return 2 * N
-    if kind in ("path", "star"):
-        return 2 * (N - 1)
-    if kind == "directed_ring":
-        return N
-    if kind == "complete":
-        return N * (N - 1)
-    if kind == "random":
-        return int(math.ceil(graph.p * N * (N - 1)))
-    if kind == "geometric":
-        return int(math.ceil(min(1.0, math.pi * graph.radius**2) * N * (N - 1)))
-    if kind == "knn":
-        return 2 * min(graph.k, N - 1) * N
-    return N * (N - 1)
+    estimate (each kind's ``edges_estimate``): exact for ring, path, star, complete, grid, directed
+    ring and explicit graphs, the expectation for random (p N (N - 1)) and geometric graphs
+    (``pi r^2 N (N - 1)``, for uniform points; x0 / targets: the same formula), ``2 k N`` at most for
+    knn; for a proximity graph the loop's first edge capacity (``8 N``: it grows when needed), for a
+    switching schedule its largest entry."""
+    return graph.edges_estimate(N)
 
 
 def memory_problems(s: Scenario) -> list[str]:
@@ -519,37 +465,22 @@ def _size_problems(s: Scenario, steps: float, n_game: int | None, dim: int) -> l
 def cross_check(s: Scenario) -> list[str]:
     """Rules spanning several fields; each problem as ``"path: expected ..., got ..."``."""
     out: list[str] = []
-    sim, com = s.simulation, s.communication
+    sim = s.simulation
     steps = sim.duration_s / sim.dt_s
     if sim.duration_s < sim.dt_s:
         out.append(f"simulation.duration_s: expected >= dt_s = {sim.dt_s:g}, got {sim.duration_s:g}")
     elif steps > MAX_STEPS:
         out.append(f"simulation.duration_s: expected at most {MAX_STEPS:.0e} steps of dt_s, got "
                    f"{steps:.3g} steps")
-    if com.period_s is not None:
-        ratio = com.period_s / sim.dt_s
-        if not (1 - 1e-6 <= ratio <= 1e12) or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
-            out.append(f"communication.period_s: expected a positive integer multiple of "
-                       f"simulation.dt_s = {sim.dt_s:g}, got {com.period_s:g}")
-    elif com.scheme == "periodic":
-        out.append("communication.period_s: expected a period (s) for scheme = 'periodic', got nothing")
-    out += _check_game(s.game)
-    out += _check_graph(s.graph)
+    out += s.communication.problems(sim.dt_s)
+    out += s.game.problems()
+    out += s.graph.problems()
     n_game, n_graph = game_size(s.game), graph_size(s.graph)
     if n_game is not None and n_graph is not None and n_game != n_graph:
-        field = "graph.rows * graph.cols" if isinstance(s.graph, GridGraph) else "graph.n"
-        if isinstance(s.graph, SwitchingGraph):
-            field = "graph.graphs.0." + ("rows * cols" if isinstance(s.graph.graphs[0], GridGraph) else "n")
-        out.append(f"{field}: expected {n_game} agents (the number of agents of [game]), got {n_graph}")
+        out.append(f"graph.{s.graph.size_field()}: expected {n_game} agents (the number of agents of [game]), "
+                   f"got {n_graph}")
     dim = strategy_dim(s.game)
-    out += _check_changing(s, dim)
-    if sim.plant == "mujoco" and dim > 2:
-        out.append(f"simulation.plant: expected 'ideal' for {dim}-dimensional strategies (the "
-                   f"MuJoCo scene is 1-D or planar), got 'mujoco'")
-    off = s.plant.offset
-    if isinstance(off, list) and len(off) != dim:
-        out.append(f"plant.offset: expected a number or {dim} numbers (one per strategy "
-                   f"coordinate), got {len(off)}")
+    out += _check_changing(s, dim) + _check_plant(s, dim)
     if n_game is not None and n_game > MAX_AGENTS:
         out.append(f"game: expected at most {MAX_AGENTS} agents, got {n_game}")
     out += s.safety.problems(dim) if s.safety is not None else []
@@ -564,70 +495,42 @@ def cross_check(s: Scenario) -> list[str]:
     return out
 
 
-def _check_game(g) -> list[str]:
-    out: list[str] = []
-    N = game_size(g)
-    if isinstance(g, CournotConfig):
-        for key in ("c", "beta", "gamma", "p", "a"):
-            if getattr(g, key) is None:
-                out.append(f"game.{key}: expected a value (required unless preset = 'paper'), got nothing")
-        if N is None:
-            return out
-        if N < 2:
-            out.append(f"game.c: expected at least 2 agents (one c_i per agent; consensus needs a "
-                       f"connected graph of N >= 2), got {N}")
-        for key in ("delta", "beta", "gamma", "x0"):
-            v = getattr(g, key)
-            if isinstance(v, list) and len(v) != N:
-                out.append(f"game.{key}: expected {'a number or ' if key != 'x0' else ''}{N} numbers "
-                           f"(one per agent of game.c), got {len(v)}")
-        return out
-    dims = {len(t) for t in g.targets}
-    if len(dims) != 1 or 0 in dims:
-        out.append(f"game.targets: expected a list of [x, y] points of one common dimension, "
-                   f"got points of lengths {sorted(dims)[:10]}")
-        return out
-    n = dims.pop()
-    if n > MAX_DIM:
-        out.append(f"game.targets: expected points of at most {MAX_DIM} coordinates, got {n}")
-    if N < 2:
-        out.append(f"game.targets: expected at least 2 targets (one per agent; consensus needs a "
-                   f"connected graph of N >= 2), got {N}")
-    for key in ("beta", "gamma"):
-        v = getattr(g, key)
-        if isinstance(v, list) and len(v) != N:
-            out.append(f"game.{key}: expected a number or {N} numbers (one per target), got {len(v)}")
-    if g.x0 is not None and (len(g.x0) != N or any(len(p) != n for p in g.x0)):
-        out.append(f"game.x0: expected {N} points of {n} coordinates (one per target), "
-                   f"got {len(g.x0)} points")
+def _check_plant(s: Scenario, dim: int) -> list[str]:
+    """The plant's limit on the strategy dimension (fact ``max_dim``) and ``plant.offset``'s length."""
+    out, name = [], s.simulation.plant
+    most = PLANTS[name].fact("max_dim")
+    if most is not None and dim > most:
+        fit = [e.name for e in PLANTS if e.fact("max_dim") is None or e.fact("max_dim") >= dim]
+        out.append(f"simulation.plant: expected {' or '.join(map(repr, fit))} for {dim}-dimensional strategies "
+                   f"({PLANTS[name].fact('max_dim_reason')}), got {name!r}")
+    off = s.plant.offset
+    if isinstance(off, list) and len(off) != dim:
+        out.append(f"plant.offset: expected a number or {dim} numbers (one per strategy "
+                   f"coordinate), got {len(off)}")
     return out
 
 
 def changing_kind(graph) -> str | None:
-    """``"proximity"``, ``"switching"`` or ``"link_failure"`` for a ``[graph]`` table whose edges change
-    during the run; None for a fixed graph."""
-    if isinstance(graph, (ProximityGraph, SwitchingGraph)):
-        return graph.kind
-    return "link_failure" if getattr(graph, "link_failure", None) is not None else None
-
-
-def _directed(g) -> bool:
-    return g.kind == "directed_ring" or bool(getattr(g, "directed", False))
+    """What makes the edges of a ``[graph]`` table change during the run (a topology's kind, or
+    ``"link_failure"``); None for a fixed graph."""
+    return graph.changing()
 
 
 def _check_changing(s: Scenario, dim: int) -> list[str]:
-    """Rules of a graph that changes: planar games for proximity, undirected graphs, the perfect network."""
+    """Rules of a graph that changes: planar games where the kind needs them, undirected graphs, the
+    perfect network."""
     g, out = s.graph, []
     kind = changing_kind(g)
     if kind is None:
         return out
-    if isinstance(g, ProximityGraph) and dim != 2:
+    if g.planar_reason is not None and dim != 2:
         what = "1-D strategies (a Cournot game: robots on rails of their own)" if dim == 1 else f"{dim}-D strategies"
-        out.append(f"graph.kind: expected a planar game (2-D strategies: radio range is a distance in the plane) "
-                   f"for kind = 'proximity', got {what}")
-    if kind == "link_failure" and _directed(g):
+        out.append(f"graph.kind: expected a planar game (2-D strategies: {g.planar_reason}) "
+                   f"for kind = '{g.kind}', got {what}")
+    if getattr(g, "link_failure", None) is not None and g.is_directed():
+        flag = " with directed = true" if "directed" in type(g).model_fields else ""
         out.append(f"graph.link_failure: expected an undirected graph (a link fails in both directions at once), "
-                   f"got kind = '{g.kind}'" + (" with directed = true" if g.kind == "explicit" else ""))
+                   f"got kind = '{g.kind}'{flag}")
     f = s.faults
     delayed = f is not None and (max(f.delay_steps) if isinstance(f.delay_steps, list) else f.delay_steps) > 0
     if f is not None and (f.loss > 0 or delayed or f.quantum > 0):
@@ -635,85 +538,3 @@ def _check_changing(s: Scenario, dim: int) -> list[str]:
                    f"(graph: {kind}; only the perfect network is modelled there), got loss = {f.loss:g}, "
                    f"delay_steps = {f.delay_steps}, quantum = {f.quantum:g}")
     return out
-
-
-def _check_graph(g) -> list[str]:
-    out: list[str] = []
-    if isinstance(g, ProximityGraph):
-        if g.drop_radius_m is not None and g.drop_radius_m < g.radius_m:
-            out.append(f"graph.drop_radius_m: expected >= graph.radius_m = {g.radius_m:g} (links break beyond "
-                       f"it: hysteresis), got {g.drop_radius_m:g}")
-        return out
-    if isinstance(g, SwitchingGraph):
-        sizes = []
-        for k, entry in enumerate(g.graphs):
-            here = f"graph.graphs.{k}"
-            out += [p.replace("graph.", here + ".").replace("graph:", here + ":") for p in _check_graph(entry)]
-            if _directed(entry):
-                out.append(f"{here}.kind: expected an undirected graph in a switching schedule, got "
-                           f"'{entry.kind}'" + (" with directed = true" if entry.kind == "explicit" else ""))
-            sizes.append(graph_size(entry))
-        known = [(k, n) for k, n in enumerate(sizes) if n is not None]
-        for k, n in known[1:]:
-            if n != known[0][1]:
-                out.append(f"graph.graphs.{k}: expected {known[0][1]} agents (as graph.graphs.{known[0][0]}), "
-                           f"got {n}")
-        return out
-    if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) != 2:
-        out.append(f"graph.weights: expected one number or a range [low, high], got {describe_value(g.weights)}")
-    if isinstance(g, _BuiltGraph) and isinstance(g.weights, list) and len(g.weights) == 2 \
-            and g.weights[0] > g.weights[1]:
-        out.append(f"graph.weights: expected [low, high] with low <= high, got {g.weights}")
-    if isinstance(g, GridGraph) and g.rows * g.cols < 2:
-        out.append(f"graph.rows * graph.cols: expected >= 2, got {g.rows * g.cols}")
-    if isinstance(g, GridGraph) and g.rows * g.cols > MAX_AGENTS:
-        out.append(f"graph.rows * graph.cols: expected <= {MAX_AGENTS}, got {g.rows * g.cols}")
-    if not isinstance(g, ExplicitGraph):
-        return out
-    if (g.edges is None) == (g.adjacency is None):
-        return out + ["graph: expected exactly one of 'edges' or 'adjacency' for kind = 'explicit', "
-                      f"got {'both' if g.edges is not None else 'neither'}"]
-    n = graph_size(g)
-    if g.adjacency is not None:
-        if g.weights is not None:
-            out.append("graph.weights: expected no weights with 'adjacency' (the matrix holds them), "
-                       f"got {describe_value(g.weights)}")
-        if len(g.adjacency) > MAX_AGENTS:
-            return out + [f"graph.adjacency: expected at most {MAX_AGENTS} rows, got {len(g.adjacency)}"]
-        if any(len(row) != len(g.adjacency) for row in g.adjacency):
-            out.append(f"graph.adjacency: expected a square N x N matrix, got rows of lengths "
-                       f"{describe_value([len(r) for r in g.adjacency])}")
-        elif g.n is not None and g.n != len(g.adjacency):
-            out.append(f"graph.n: expected {len(g.adjacency)} (the size of graph.adjacency), got {g.n}")
-        tiny = [(i, j) for i, row in enumerate(g.adjacency) for j, a in enumerate(row)
-                if 0 < a < MIN_WEIGHT]
-        if tiny:
-            i, j = tiny[0]
-            out.append(f"graph.adjacency.{i}.{j}: expected 0 (no edge) or a weight >= {MIN_WEIGHT:g}, "
-                       f"got {g.adjacency[i][j]!r}")
-        return out
-    if not g.edges:
-        return out + ["graph.edges: expected at least one pair [i, j], got an empty list"]
-    if n is not None and n > MAX_AGENTS:
-        return out + [f"graph.n: expected <= {MAX_AGENTS} (agents 0..{MAX_AGENTS - 1} in graph.edges), "
-                      f"got {n}"]
-    seen: dict[tuple[int, int], int] = {}
-    for m, e in enumerate(g.edges):
-        if len(e) != 2 or not all(0 <= v < (n or 0) for v in e) or e[0] == e[1]:
-            out.append(f"graph.edges.{m}: expected a pair [i, j] of distinct agents in 0..{(n or 1) - 1}, "
-                       f"got {describe_value(e)}")
-            continue
-        key = (e[0], e[1]) if g.directed else (min(e), max(e))
-        if key in seen:  # a second weight for the same edge would silently replace the first
-            first = seen[key]
-            same = "the same edge" if g.directed else "the same undirected edge"
-            out.append(f"graph.edges.{m}: expected each edge once (graph.edges.{first} = "
-                       f"{list(g.edges[first])} is {same}), got {list(e)} again")
-        else:
-            seen[key] = m
-    if isinstance(g.weights, list) and len(g.weights) != len(g.edges):
-        out.append(f"graph.weights: expected one number or {len(g.edges)} (one per edge), "
-                   f"got {len(g.weights)}")
-    return out
-
-

@@ -1,69 +1,91 @@
-"""The scenario schema: limits and pydantic models (see :mod:`robots_nash.app.config`)."""
+"""The scenario schema: the sections and the whole :class:`Scenario` (see :mod:`robots_nash.app.config`).
+
+The choices of ``communication.scheme``, ``simulation.plant``, ``graph.kind`` and ``game.kind`` are
+built from the registries (:mod:`robots_nash.model.registry`): a kind registered anywhere is a choice
+here, and the models are rebuilt whenever a registry changes (:func:`rebuild`). The config model of a
+kind lives next to the kind; the field types every table shares are in :mod:`robots_nash.model.fields`.
+"""
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal, Union
 
 import tomli_w
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, Field, model_validator
 from pydantic_core import PydanticCustomError
 
+from ... import physics  # noqa: F401 (registers the MuJoCo plant in PLANTS; imports no MuJoCo)
 from ...errors import RobotsNashError
+from ...model import graph_kinds
+from ...model.communication import make_scheme
+from ...model.fields import (
+    DEFAULT_MEMORY_GIB,
+    DEFAULT_UNION_WINDOW_S,
+    MAX_ABS,
+    MAX_AGENTS,
+    MAX_CONDITION,
+    MAX_DEPTH,
+    MAX_DESCRIPTION_CHARS,
+    MAX_DIM,
+    MAX_FILE_BYTES,
+    MAX_GAIN,
+    MAX_MEMORY_GIB,
+    MAX_NAME_CHARS,
+    MAX_PROBLEMS,
+    MAX_SEED,
+    MAX_STEPS,
+    MAX_WEIGHT,
+    MIN_QUANTUM,
+    MIN_WEIGHT,
+    QUICK_SOLVER_ITERATIONS,
+    RECORD_BUDGET_BYTES,
+    Agents,
+    Coord,
+    Description,
+    LinkFailureConfig,
+    Name,
+    NonNegNumbers,
+    NumberList,
+    Numbers,
+    Points,
+    RangeWeights,
+    Weight,
+)
+from ...model.fields import Section as _Section
+from ...model.games import PAPER_COURNOT, CournotConfig, CoverageConfig
+from ...model.graph_kinds import (
+    SWITCHING_KINDS,
+    CompleteGraph,
+    DirectedRingGraph,
+    ExplicitGraph,
+    GeometricGraph,
+    GridGraph,
+    KnnGraph,
+    PathGraph,
+    RandomGraph,
+    RingGraph,
+    StarGraph,
+)
+from ...model.registry import GAMES, GRAPHS, PLANTS, SCHEMES, TOPOLOGIES, ConfigView
+from ...model.topology import ProximityGraph, SwitchingGraph
+from ...sim import plant as _plant  # noqa: F401 (registers the ideal plant in PLANTS)
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
            "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "DirectedRingGraph",
-           "ExplicitGraph", "FIXED_GRAPHS", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
+           "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
            "GeometricGraph", "GraphConfig", "GridGraph", "KnnGraph", "LinkFailureConfig", "MAX_ABS", "MAX_AGENTS",
            "MAX_CONDITION", "MAX_DEPTH", "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN",
-           "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_SEED", "MAX_STEPS", "MIN_QUANTUM", "Name",
-           "NonNegNumbers", "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT", "PathGraph", "PlantConfig",
-           "Points", "ProximityGraph", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RandomGraph", "RangeWeights",
-           "RingGraph", "RuleConfig", "SECTIONS", "SWITCHING_ENTRIES", "SWITCHING_KINDS", "SafetyConfig", "Scenario",
-           "ScenarioError", "SimulationConfig", "StarGraph", "SwitchingEntry", "SwitchingGraph", "Weight"]
+           "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_SEED", "MAX_STEPS", "MAX_WEIGHT", "MIN_QUANTUM",
+           "MIN_WEIGHT", "Name", "NonNegNumbers", "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT",
+           "PathGraph", "PlantConfig", "Points", "ProximityGraph", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES",
+           "RandomGraph", "RangeWeights", "RingGraph", "RuleConfig", "SECTIONS", "SWITCHING_KINDS", "SafetyConfig",
+           "Scenario", "ScenarioError", "SimulationConfig", "StarGraph", "SwitchingGraph", "Weight", "rebuild"]
 
-
-#: Largest N a scenario may declare: a bound on the integer only. Whether a run fits is decided
-#: from what it would allocate (``simulation.memory_gib``, see ``robots_nash.sim.simulation.run_footprint``).
-MAX_AGENTS = 1_000_000
-#: Default and largest memory budget of a run (GiB), ``simulation.memory_gib``.
-DEFAULT_MEMORY_GIB, MAX_MEMORY_GIB = 8.0, 4096.0
-#: Largest strategy dimension n (the theory's Jacobian is (N n) x (N n)).
-MAX_DIM = 3
-#: Bound on the magnitude of game numbers, coordinates and offsets (strategy units).
-MAX_ABS = 1e6
-#: Bound on the gains and rates k, alpha, b, rho, eta0 (keeps k^3 etc. far from overflow).
-MAX_GAIN = 1e6
-#: Accepted range of an edge weight a_ij > 0.
-MIN_WEIGHT, MAX_WEIGHT = 1e-6, 1e6
-#: Largest seed (2**63 - 1): every seed reaches a 64-bit counter-based draw (faults, failing links) or
-#: numpy's generator; a TOML integer is a signed 64-bit one.
-MAX_SEED = 2**63 - 1
-#: Largest accepted number of integration steps duration_s / dt_s.
-MAX_STEPS = 10**8
-#: Memory the recorded positions and velocities may take (see ``simulation.record_every``).
-RECORD_BUDGET_BYTES = 2**30
-#: Largest scenario file read.
-MAX_FILE_BYTES = 4 * 2**20
-#: Deepest nesting of tables / arrays accepted in a scenario (the schema needs 4).
-MAX_DEPTH = 10
-#: At most this many problems are listed in one ScenarioError (the rest are counted).
-MAX_PROBLEMS = 20
-#: Longest accepted ``name`` (drawn as every figure title) and ``description``, in characters.
-MAX_NAME_CHARS, MAX_DESCRIPTION_CHARS = 200, 2000
-#: Smallest non-zero ``faults.quantum`` (below it rounding is meaningless, and subnormal quanta
-#: turn every broadcast into inf / nan: a fake divergence).
-MIN_QUANTUM = 1e-12
-#: Iterations of the first NE solver attempt (well-posed games need tens to hundreds).
-QUICK_SOLVER_ITERATIONS = 2000
-#: Largest condition number theta / w given the solver's full budget after a failed first try.
-MAX_CONDITION = 2000
-
-#: The paper's Section V Cournot game (``CournotGame.paper()``), used to fill ``preset = "paper"``.
-PAPER_COURNOT = {"delta": [5.0, 8.0, 6.0, 9.0, 7.0], "beta": [12.0, 15.0, 8.0, 11.0, 13.0],
-                 "gamma": [0.4, 0.5, 0.5, 0.3, 0.3], "c": [25.0, 48.0, 15.0, 30.0, 45.0],
-                 "p": 10.0, "a": 0.001, "x0": [25.0, 30.0, 20.0, 30.0, 35.0]}
+#: ``{kind: config model}`` of ``graph.kind`` (fixed kinds, then topologies) and ``game.kind``: live views
+#: of the registries.
+GRAPH_KINDS = ConfigView(GRAPHS, TOPOLOGIES)
+GAME_KINDS = ConfigView(GAMES)
 
 
 class ScenarioError(RobotsNashError, ValueError):
@@ -85,96 +107,11 @@ class ScenarioError(RobotsNashError, ValueError):
         super().__init__("\n".join(f"{self.source}: {p}" for p in shown))
 
 
-# ---- number types -----------------------------------------------------------------------
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _numbers(ge: float | None = None, gt: float | None = None, le: float | None = MAX_ABS,
-             scalar: bool = True, min_len: int = 1, text: str | None = None):
-    """A field type accepting a finite number and/or a list of finite numbers with bounds.
-
-    ``le`` bounds the value from above and, when no lower bound is given, ``-le`` from
-    below (so the default is ``|x| <= MAX_ABS``). ``text`` replaces the bound's wording.
-    """
-    lo = ge if ge is not None else gt if gt is not None else (-le if le is not None else None)
-    if text is None:
-        if gt is not None:
-            text = f"> {gt:g}" + (f" and <= {le:g}" if le is not None else "")
-        elif ge is not None:
-            text = f">= {ge:g}" + (f" and <= {le:g}" if le is not None else "")
-        elif le is not None:
-            text = f"in [{-le:g}, {le:g}]"
-        else:
-            text = ""
-    bound = f" {text}" if text else ""
-    want = (f"a number{bound} or a list of numbers{bound}" if scalar
-            else f"a list of at least {min_len} numbers{bound}")
-
-    def ok(x: Any) -> bool:
-        return (_is_number(x) and math.isfinite(x) and (gt is None or x > gt)
-                and (lo is None or x >= lo) and (le is None or x <= le))
-
-    def check(v: Any):
-        if scalar and ok(v):
-            return float(v)
-        if isinstance(v, list) and len(v) >= min_len and all(ok(x) for x in v):
-            return [float(x) for x in v]
-        raise PydanticCustomError("numbers", want)
-
-    return Annotated[Any, BeforeValidator(check)]
-
-
-def _is_control(ch: str) -> bool:
-    """C0 controls (NUL..US, including TAB, CR, LF, ESC), DEL and C1 controls (U+0080..U+009F)."""
-    return ch < " " or "\x7f" <= ch <= "\x9f"
-
-
-def _text(max_chars: int, single_line: bool):
-    """A string field of at most ``max_chars`` characters; ``single_line``: no control characters.
-
-    The error's ``got`` (``ctx["got"]``, see :func:`robots_nash.app.config.loading._describe`)
-    says what is wrong: the length, or the first control character and its position.
-    """
-    want = f"a string of at most {max_chars} characters" + (
-        " without control characters (no ESC, CR, LF, TAB or other C0 / C1 controls)" if single_line else "")
-
-    def check(v: Any):
-        if not isinstance(v, str):
-            raise PydanticCustomError("text", want)
-        if len(v) > max_chars:
-            raise PydanticCustomError("text", want, {"got": f"a string of {len(v)} characters"})
-        if single_line:
-            bad = next((i for i, ch in enumerate(v) if _is_control(ch)), None)
-            if bad is not None:
-                raise PydanticCustomError("text", want, {"got": f"control character U+{ord(v[bad]):04X} "
-                                                                f"at position {bad}"})
-        return v
-
-    return Annotated[Any, BeforeValidator(check)]
-
-
 def _quantum(v: float) -> float:
     if 0 < v < MIN_QUANTUM:
         raise PydanticCustomError("quantum", f"0 (no rounding) or a quantum >= {MIN_QUANTUM:g}",
                                   {"got": repr(v)})
     return v
-
-
-#: The top-level ``name`` (one line, used as figure and table titles) and ``description``.
-Name = _text(MAX_NAME_CHARS, single_line=True)
-Description = _text(MAX_DESCRIPTION_CHARS, single_line=False)
-NonNegNumbers = _numbers(ge=0.0)
-Numbers = _numbers()
-NumberList = _numbers(scalar=False)
-#: One coordinate of a point (targets, x0): finite, |x| <= MAX_ABS.
-Coord = Annotated[float, Field(ge=-MAX_ABS, le=MAX_ABS)]
-Points = list[list[Coord]]
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
-                              validate_assignment=False)
 
 
 # ---- [simulation], [rule], [communication] ---------------------------------------------------
@@ -183,7 +120,7 @@ class SimulationConfig(_Section):
 
     duration_s: float = Field(gt=0, description="horizon (s), at most 1e8 steps of dt_s")
     dt_s: float = Field(gt=0, le=1.0, description="integration / communication step (s)")
-    plant: Literal["mujoco", "ideal"] = "ideal"
+    plant: str = ""  # Literal of the registered plants, default the default one (rebuild)
     seed: int = Field(0, ge=0, le=MAX_SEED, description="seeds the theory constants, random graphs, "
                       "failing links and faults")
     estimates0: Literal["zeros", "true"] = "zeros"
@@ -210,217 +147,31 @@ class RuleConfig(_Section):
 class CommunicationConfig(_Section):
     """``[communication]``: the scheme and its parameters."""
 
-    scheme: Literal["continuous", "periodic", "event", "static"]
+    scheme: str  # Literal of the registered schemes (rebuild)
     period_s: float | None = Field(None, gt=0, le=MAX_GAIN, description="Delta (s), a multiple of dt_s")
     b: float = Field(0.01, gt=0, le=MAX_GAIN, description="decay rate of eta (eq. eta), 1/s")
     rho: float = Field(3.0, gt=0, le=MAX_GAIN, description="weight of eta in eq. der")
     eta0: float = Field(1.0, gt=0, le=MAX_GAIN, description="eta_i(0)")
 
+    def build_scheme(self, name: str | None = None):
+        """A fresh :class:`~robots_nash.model.communication.Scheme`: ``scheme`` (or ``name``) with these
+        parameters (each scheme takes those its registry entry lists)."""
+        return make_scheme(name or self.scheme, **self.model_dump(exclude={"scheme"}))
 
-# ---- [graph] ------------------------------------------------------------------------------
-Agents = Annotated[int, Field(le=MAX_AGENTS)]
-RangeWeights = _numbers(gt=0.0, ge=MIN_WEIGHT, le=MAX_WEIGHT,
-                        text=f"> 0 (in [{MIN_WEIGHT:g}, {MAX_WEIGHT:g}])")
-Weight = Annotated[float, Field(ge=0, le=MAX_WEIGHT)]
-
-
-#: Default ``graph.union_window_s`` (s): the window of the union-connectivity report of a changing graph.
-DEFAULT_UNION_WINDOW_S = 1.0
-
-
-class LinkFailureConfig(_Section):
-    """``[graph.link_failure]``: each edge of a fixed undirected graph fails and recovers as a seeded
-    two-state Markov chain (:class:`robots_nash.model.topology.LinkFailure`); absent = links never fail."""
-
-    mean_up_s: float = Field(gt=0, le=MAX_STEPS, description="mean time a link stays up (s)")
-    mean_down_s: float = Field(gt=0, le=MAX_STEPS, description="mean time a link stays down (s)")
-    seed: int | None = Field(None, ge=0, le=MAX_SEED, description="default: simulation.seed")
+    def problems(self, dt_s: float) -> list[str]:
+        """Rules spanning several fields (the step ``dt_s``, the parameters the scheme needs)."""
+        if self.period_s is not None:
+            ratio = self.period_s / dt_s
+            if not (1 - 1e-6 <= ratio <= 1e12) or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+                return [f"communication.period_s: expected a positive integer multiple of "
+                        f"simulation.dt_s = {dt_s:g}, got {self.period_s:g}"]
+            return []
+        return [f"communication.{key}: expected {_NEEDS.get(key, 'a value')} for scheme = '{self.scheme}', "
+                f"got nothing" for key in SCHEMES[self.scheme].fact("params", ()) if getattr(self, key, 0) is None]
 
 
-class _FixedGraph(_Section):
-    """Fields every fixed kind has: optional failing links and the union window of their report."""
-
-    link_failure: LinkFailureConfig | None = None
-    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description="window (s) of the union-"
-                                         f"connectivity report, failing links (default {DEFAULT_UNION_WINDOW_S:g})")
-
-
-class _BuiltGraph(_FixedGraph):
-    weights: RangeWeights | None = Field(
-        None, description="all edges this weight, or [low, high]: uniform per edge (seeded)")
-    seed: int | None = Field(None, ge=0, le=MAX_SEED, description="default: simulation.seed")
-
-
-class RingGraph(_BuiltGraph):
-    kind: Literal["ring"]
-    n: Annotated[Agents, Field(ge=3)]
-
-
-class PathGraph(_BuiltGraph):
-    kind: Literal["path"]
-    n: Annotated[Agents, Field(ge=2)]
-
-
-class StarGraph(_BuiltGraph):
-    kind: Literal["star"]
-    n: Annotated[Agents, Field(ge=2)]
-
-
-class CompleteGraph(_BuiltGraph):
-    kind: Literal["complete"]
-    n: Annotated[Agents, Field(ge=2)]
-
-
-class GridGraph(_BuiltGraph):
-    kind: Literal["grid"]
-    rows: Annotated[Agents, Field(ge=1)]
-    cols: Annotated[Agents, Field(ge=1)]
-
-
-class RandomGraph(_BuiltGraph):
-    kind: Literal["random"]
-    n: Annotated[Agents, Field(ge=2)]
-    p: float = Field(ge=1e-3, le=1, description="edge probability (resampled until connected)")
-
-
-class GeometricGraph(_BuiltGraph):
-    """``kind = "geometric"``: agents within ``radius`` of each other are neighbours (KD-tree)."""
-
-    kind: Literal["geometric"]
-    n: Annotated[Agents, Field(ge=2)]
-    radius: float = Field(gt=0, le=MAX_ABS, description="neighbour radius: unit-square units for points = "
-                          "'uniform', strategy units for 'x0' / 'targets'")
-    points: Literal["uniform", "x0", "targets"] = Field(
-        "uniform", description="where the agents sit for the graph: seeded uniform points of the unit square "
-                               "(redrawn until connected), the game's x0, or its targets / centres")
-
-
-class KnnGraph(_BuiltGraph):
-    """``kind = "knn"``: symmetrised k-nearest-neighbour graph (KD-tree)."""
-
-    kind: Literal["knn"]
-    n: Annotated[Agents, Field(ge=2)]
-    k: int = Field(ge=1, le=1000, description="neighbours per agent before symmetrising")
-    points: Literal["uniform", "x0", "targets"] = "uniform"
-
-
-class DirectedRingGraph(_FixedGraph):
-    kind: Literal["directed_ring"]
-    n: Annotated[Agents, Field(ge=2)]
-    weights: float | None = Field(None, ge=MIN_WEIGHT, le=MAX_WEIGHT)
-
-
-class ExplicitGraph(_FixedGraph):
-    kind: Literal["explicit"]
-    n: Annotated[Agents, Field(ge=2)] | None = None
-    edges: list[list[int]] | None = None
-    adjacency: list[list[Weight]] | None = None
-    weights: RangeWeights | None = Field(None, description="one weight or one per edge")
-    directed: bool = False
-
-
-class ProximityGraph(_Section):
-    """``kind = "proximity"``: robots linked by radio range (:class:`robots_nash.model.topology.Proximity`).
-
-    Distances are between the plant's positions in metres (MuJoCo's qpos; the ideal plant's strategies).
-    """
-
-    kind: Literal["proximity"]
-    n: Annotated[Agents, Field(ge=2)] | None = Field(None, description="default: the game's N")
-    radius_m: float = Field(gt=0, le=MAX_ABS, description="a link forms at distance <= radius_m (m)")
-    drop_radius_m: float | None = Field(None, gt=0, le=MAX_ABS, description="an existing link breaks beyond "
-                                        "this distance (m), >= radius_m (hysteresis); default radius_m")
-    update_every: int = Field(1, ge=1, le=MAX_STEPS, description="re-evaluate the links every this many steps")
-    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description="window (s) of the union-"
-                                         f"connectivity report (default {DEFAULT_UNION_WINDOW_S:g})")
-
-
-def _dwell(model: type[BaseModel]) -> type[BaseModel]:
-    """``model`` with a ``dwell_s`` field: one entry of ``graph.graphs`` (a switching schedule)."""
-
-    def _no_extras(self):
-        for key in ("link_failure", "union_window_s"):
-            if getattr(self, key) is not None:
-                raise PydanticCustomError("switching_entry", f"no {key} in an entry of graph.graphs (set "
-                                          f"graph.union_window_s on the switching graph itself)",
-                                          {"got": f"{key} set in the entry"})
-        return self
-
-    return type(f"Switching{model.__name__}", (model,), {
-        "__annotations__": {"dwell_s": float},
-        "dwell_s": Field(gt=0, le=MAX_STEPS, description="time (s) this graph is used before the next one"),
-        "__doc__": f"An entry of ``graph.graphs``: {model.__name__} with its dwell time.",
-        "_no_extras": model_validator(mode="after")(_no_extras)})
-
-
-#: The fixed kinds a switching schedule may list (directed graphs are refused by the cross-field rules).
-FIXED_GRAPHS = (RingGraph, PathGraph, StarGraph, CompleteGraph, GridGraph, RandomGraph, GeometricGraph, KnnGraph,
-                DirectedRingGraph, ExplicitGraph)
-SWITCHING_ENTRIES = tuple(_dwell(m) for m in FIXED_GRAPHS)
-SwitchingEntry = Annotated[Union[SWITCHING_ENTRIES], Field(discriminator="kind")]  # noqa: UP007
-
-
-class SwitchingGraph(_Section):
-    """``kind = "switching"``: ``graphs`` cycled, each for its ``dwell_s``
-    (:class:`robots_nash.model.topology.Switching`); each may be disconnected."""
-
-    kind: Literal["switching"]
-    graphs: list[SwitchingEntry] = Field(min_length=1, description="the schedule: fixed graphs with dwell_s each")
-    union_window_s: float | None = Field(None, gt=0, le=MAX_STEPS, description="window (s) of the union-"
-                                         f"connectivity report (default {DEFAULT_UNION_WINDOW_S:g})")
-
-
-GraphConfig = Annotated[RingGraph | PathGraph | StarGraph | CompleteGraph | GridGraph
-                        | RandomGraph | GeometricGraph | KnnGraph | DirectedRingGraph | ExplicitGraph
-                        | ProximityGraph | SwitchingGraph,
-                        Field(discriminator="kind")]
-GRAPH_KINDS = {m.model_fields["kind"].annotation.__args__[0]: m
-               for m in (*FIXED_GRAPHS, ProximityGraph, SwitchingGraph)}
-#: The kinds of an entry of ``graph.graphs``.
-SWITCHING_KINDS = {m.model_fields["kind"].annotation.__args__[0]: m for m in SWITCHING_ENTRIES}
-
-
-# ---- [game] -------------------------------------------------------------------------------
-class CournotConfig(_Section):
-    """``[game] kind = "cournot"``: the paper's cost, as printed (see :class:`CournotGame`).
-
-    ``preset = "paper"`` fills every field not given from Section V.
-    """
-
-    kind: Literal["cournot"]
-    preset: Literal["paper"] | None = None
-    delta: Numbers | None = None
-    beta: NonNegNumbers | None = None
-    gamma: NonNegNumbers | None = None
-    c: NumberList | None = None
-    p: float | None = Field(None, ge=-MAX_ABS, le=MAX_ABS)
-    a: float | None = Field(None, ge=0, le=MAX_ABS)
-    x0: NumberList | None = None
-
-    @model_validator(mode="after")
-    def _fill(self) -> CournotConfig:
-        if self.preset == "paper":
-            for key, value in PAPER_COURNOT.items():
-                if getattr(self, key) is None:
-                    setattr(self, key, copy.deepcopy(value))
-        if self.delta is None and self.c is not None:
-            self.delta = 0.0
-        return self
-
-
-class CoverageConfig(_Section):
-    """``[game] kind = "coverage"``: planar coverage with cohesion (:class:`CoverageGame`)."""
-
-    kind: Literal["coverage"]
-    targets: Points = Field(min_length=1)
-    beta: NonNegNumbers
-    gamma: NonNegNumbers
-    kappa: float = Field(ge=0, le=MAX_ABS)
-    x0: Points | None = None
-
-
-GameConfig = Annotated[CournotConfig | CoverageConfig, Field(discriminator="kind")]
-GAME_KINDS = {"cournot": CournotConfig, "coverage": CoverageConfig}
+#: How a missing scheme parameter is asked for.
+_NEEDS = {"period_s": "a period (s)"}
 
 
 # ---- [faults] -------------------------------------------------------------------------------
@@ -516,15 +267,15 @@ class SafetyConfig(_Section):
 
 
 class Scenario(_Section):
-    """A whole scenario file."""
+    """A whole scenario file (``graph`` and ``game``: the registered kinds' tables, see :func:`rebuild`)."""
 
     name: Name | None = None
     description: Description = ""
     simulation: SimulationConfig
     rule: RuleConfig
     communication: CommunicationConfig
-    graph: GraphConfig
-    game: GameConfig
+    graph: Any
+    game: Any
     plant: PlantConfig = PlantConfig()
     output: OutputConfig = OutputConfig()
     faults: FaultsConfig | None = None
@@ -532,13 +283,7 @@ class Scenario(_Section):
 
     @model_validator(mode="after")
     def _defaults(self) -> Scenario:
-        entries = self.graph.graphs if isinstance(self.graph, SwitchingGraph) else [self.graph]
-        for g in entries:
-            if isinstance(g, _BuiltGraph) and g.seed is None:
-                g.seed = self.simulation.seed
-        failure = getattr(self.graph, "link_failure", None)
-        if failure is not None and failure.seed is None:
-            failure.seed = self.simulation.seed
+        self.graph.fill_seed(self.simulation.seed)
         if self.faults is not None and self.faults.seed is None:
             self.faults.seed = self.simulation.seed
         return self
@@ -557,3 +302,41 @@ SECTIONS = {"simulation": SimulationConfig, "rule": RuleConfig,
             "faults": FaultsConfig, "safety": SafetyConfig}
 
 
+# ---- choices from the registries ---------------------------------------------------------------
+def _tagged(models: Sequence[type[BaseModel]]) -> Any:
+    """The discriminated union (on ``kind``) of ``models``."""
+    return Annotated[Union[tuple(models)], Field(discriminator="kind")]  # noqa: UP007
+
+
+def _retype(model: type[BaseModel], name: str, annotation: Any, **changes: Any) -> None:
+    """Give ``model``'s field ``name`` the type ``annotation`` (keeping its constraints and description)."""
+    info = copy.copy(model.model_fields[name])
+    info.annotation = annotation
+    for key, value in changes.items():
+        setattr(info, key, value)
+    model.model_fields[name] = info  # type: ignore[index]
+
+
+def rebuild() -> None:
+    """Rebuild the choices from the registries: the schemes, the plants (default: the one with fact
+    ``default``), the fixed and changing graph kinds (and a switching schedule's entries), the games."""
+    global GameConfig, GraphConfig
+    default_plant = (PLANTS.where("default") or PLANTS.names())[0]
+    _retype(SimulationConfig, "plant", Literal[PLANTS.names()], default=default_plant)
+    _retype(CommunicationConfig, "scheme", Literal[SCHEMES.names()])
+    entries = graph_kinds.switching_entries()
+    _retype(SwitchingGraph, "graphs", list[_tagged(list(entries.values()))])
+    GraphConfig = _tagged(list(GRAPH_KINDS.values()))
+    GameConfig = _tagged(list(GAME_KINDS.values()))
+    _retype(Scenario, "graph", GraphConfig, metadata=[])
+    _retype(Scenario, "game", GameConfig, metadata=[])
+    for model in (SimulationConfig, CommunicationConfig, SwitchingGraph, Scenario):
+        model.model_rebuild(force=True)
+
+
+#: The ``[graph]`` and ``[game]`` tables: discriminated unions of the registered kinds (set by :func:`rebuild`).
+GraphConfig: Any = None
+GameConfig: Any = None
+rebuild()
+for _registry in (SCHEMES, PLANTS, GRAPHS, TOPOLOGIES, GAMES):
+    _registry.subscribe(rebuild)

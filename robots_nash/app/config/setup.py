@@ -9,37 +9,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import AssumptionError, ParameterError, RobotsNashError
-from ...model import graphs
-from ...model.communication import Scheme, make_scheme
-from ...model.games import CournotGame, CoverageGame, Game
+from ...errors import AssumptionError, ParameterError, PlantUnavailable, RobotsNashError
+from ...model.communication import Scheme
+from ...model.games import Game
 from ...model.graphs import Graph
 from ...model.nash import NashResult, solve_nash
 from ...model.network import Faults
+from ...model.registry import PLANTS, SCHEMES
 from ...model.safety import SafetyFilter
 from ...model.theory import Condition, Constants, TheoremCheck, TheoryReport, estimate_constants, theory_report
-from ...model.topology import LinkFailure, Proximity, Switching, Topology
-from ...sim.plant import IdealPlant, Plant
+from ...model.topology import Topology
+from ...sim.plant import Plant
 from ...sim.record import RunRecord
 from ...sim.simulation import Simulation, finish
-from .loading import changing_kind, describe_value, graph_size, load_scenario
-from .schema import (
-    DEFAULT_UNION_WINDOW_S,
-    MAX_CONDITION,
-    PAPER_COURNOT,
-    QUICK_SOLVER_ITERATIONS,
-    CournotConfig,
-    DirectedRingGraph,
-    ExplicitGraph,
-    GeometricGraph,
-    GridGraph,
-    KnnGraph,
-    ProximityGraph,
-    RandomGraph,
-    Scenario,
-    ScenarioError,
-    SwitchingGraph,
-)
+from .loading import changing_kind, describe_value, load_scenario
+from .schema import DEFAULT_UNION_WINDOW_S, MAX_CONDITION, QUICK_SOLVER_ITERATIONS, Scenario, ScenarioError
+from .video import video_settings
 
 __all__ = ["PAPER_CONSTANTS", "Setup", "build_game", "build_graph", "build_setup", "build_topology", "load_setup",
            "solver_tolerance", "start_positions_m"]
@@ -69,37 +54,7 @@ def build_graph(g, game: Game | None = None, connected: bool = True) -> Graph:
     ``"targets"`` (its ``default_x0()`` or ``centers``). ``connected=False`` accepts a disconnected
     explicit graph (an entry of a switching schedule; the built kinds are connected by construction).
     """
-    weights = g.weights
-    if isinstance(g, (GeometricGraph, KnnGraph)):
-        points = None
-        if g.points != "uniform":
-            if game is None:
-                raise ParameterError("points", "a game to take the points from", g.points)
-            points = game.default_x0() if g.points == "x0" else game.centers
-        if isinstance(g, GeometricGraph):
-            return graphs.random_geometric(g.n, g.radius, seed=g.seed, points=points, weights=weights)
-        return graphs.knn(g.n, g.k, seed=g.seed, points=points, weights=weights)
-    if isinstance(g, ExplicitGraph):
-        n = graph_size(g)
-        if g.adjacency is not None:
-            return Graph(np.array(g.adjacency, dtype=float), directed=g.directed, name=f"explicit({n})",
-                         connected=connected)
-        A = np.zeros((n, n))
-        w = np.broadcast_to(np.asarray(1.0 if weights is None else weights, dtype=float), (len(g.edges),))
-        for (i, j), wij in zip(g.edges, w):
-            A[i, j] = wij
-            if not g.directed:
-                A[j, i] = wij
-        return Graph(A, directed=g.directed, name=f"explicit({n})", connected=connected)
-    if isinstance(g, DirectedRingGraph):
-        return graphs.directed_ring(g.n, weights=weights)
-    if isinstance(g, GridGraph):
-        return graphs.grid(g.rows, g.cols, weights=weights, seed=g.seed)
-    if isinstance(g, RandomGraph):
-        return graphs.random_connected(g.n, g.p, seed=g.seed, weights=weights)
-    builder = {"ring": graphs.ring, "path": graphs.path, "star": graphs.star,
-               "complete": graphs.complete}[g.kind]
-    return builder(g.n, weights=weights, seed=g.seed)
+    return g.build(game, connected)
 
 
 def build_topology(g, game: Game, positions_m: np.ndarray) -> tuple[Topology | None, Graph]:
@@ -111,27 +66,12 @@ def build_topology(g, game: Game, positions_m: np.ndarray) -> tuple[Topology | N
     built like fixed graphs, but may be disconnected (``connected=False``) except a failing graph's
     base (it is the graph with every link up).
     """
-    N = game.n_agents
-    if isinstance(g, ProximityGraph):
-        topo = Proximity(N if g.n is None else g.n, g.radius_m, g.drop_radius_m, g.update_every)
-        return topo, topo.initial_graph(positions_m)
-    if isinstance(g, SwitchingGraph):
-        parts = [build_graph(entry, game, connected=False) for entry in g.graphs]
-        topo = Switching(parts, [entry.dwell_s for entry in g.graphs])
-        return topo, topo.initial_graph(positions_m)
-    base = build_graph(g, game)
-    if g.link_failure is None:
-        return None, base
-    f = g.link_failure
-    topo = LinkFailure(base, f.mean_up_s, f.mean_down_s, seed=f.seed)
-    return topo, topo.initial_graph(positions_m)
+    return g.build_topology(game, positions_m)
 
 
 def build_game(g) -> Game:
     """The :class:`~robots_nash.model.games.Game` of a validated ``[game]`` table."""
-    if isinstance(g, CournotConfig):
-        return CournotGame(delta=g.delta, beta=g.beta, gamma=g.gamma, c=g.c, p=g.p, a=g.a, x0=g.x0)
-    return CoverageGame(targets=g.targets, beta=g.beta, gamma=g.gamma, kappa=g.kappa, x0=g.x0)
+    return g.build()
 
 
 #: The constants the paper states for its Cournot game (Section V).
@@ -179,16 +119,7 @@ class Setup:
     def graph_label(self) -> str:
         """The graph as reports name it: the fixed graph's name, or what changes (e.g. ``"ring(8) with
         failing links"``, ``"switching over ring(8), explicit(8)"``, ``"proximity(0.8 m, drop 0.85 m)"``)."""
-        t = self.topology
-        if t is None:
-            return self.graph.name
-        if isinstance(t, Proximity):
-            drop = "" if t.drop_radius_m == t.radius_m else f", drop {t.drop_radius_m:g} m"
-            every = "" if t.update_every == 1 else f", every {t.update_every} steps"
-            return f"proximity({t.radius_m:g} m{drop}{every})"
-        if isinstance(t, Switching):
-            return "switching over " + ", ".join(g.name for g in t.graphs)
-        return f"{self.graph.name} with failing links"
+        return self.graph.name if self.topology is None else self.topology.label(self.graph)
 
     @property
     def theory_note(self) -> str | None:
@@ -203,37 +134,33 @@ class Setup:
     @property
     def is_paper_game(self) -> bool:
         """True for the paper's Cournot costs (``preset = "paper"``, cost fields unchanged)."""
-        g = self.scenario.game
-        return (isinstance(g, CournotConfig) and g.preset == "paper"
-                and all(np.allclose(getattr(g, k), PAPER_COURNOT[k]) for k in PAPER_COURNOT if k != "x0"))
+        return self.scenario.game.is_paper()
 
     def make_scheme(self, name: str | None = None) -> Scheme:
         """A fresh scheme: the scenario's, or ``name`` with the scenario's parameters."""
-        c = self.scenario.communication
-        return make_scheme(name or c.scheme, period_s=c.period_s, b=c.b, rho=c.rho, eta0=c.eta0)
+        return self.scenario.communication.build_scheme(name)
 
     def make_plant(self, kind: str | None = None) -> Plant:
-        """A fresh plant: ``"ideal"`` or ``"mujoco"`` (default: the scenario's).
+        """A fresh plant of :data:`~robots_nash.model.registry.PLANTS` (default: the scenario's).
 
-        The MuJoCo plant gets every ``[plant]`` option (see
-        :func:`robots_nash.physics.mujoco_plant.make_mujoco_plant`) and draws the NE ghosts and,
-        for coverage, the targets. Raises :class:`ScenarioError` if the scene refuses them.
+        A plant gets every ``[plant]`` option (e.g. the MuJoCo plant, see
+        :func:`robots_nash.physics.mujoco_plant.make_mujoco_plant`) and the scene's markers (the NE
+        ghosts and the game's own, :meth:`scene_extras`). Raises :class:`ScenarioError` if the
+        plant cannot be built here or its scene refuses them.
         """
-        kind = kind or self.scenario.simulation.plant
+        entry = PLANTS[kind or self.scenario.simulation.plant]
         N, n = self.game.n_agents, self.game.dim
-        if kind == "ideal":
-            return IdealPlant(N, n)
         try:
-            from ...physics.mujoco_plant import make_mujoco_plant  # lazy: MuJoCo only when asked for
-        except Exception as exc:  # a broken MUJOCO_GL makes `import mujoco` itself fail
+            with self._scene_problems():
+                return entry.cls.from_scenario(N, n, self.scenario.plant, dt_s=self.scenario.simulation.dt_s,
+                                               **self.scene_extras())
+        except PlantUnavailable as exc:
             from ...render.glbackend import backend_problem
-            why = backend_problem() or f"{type(exc).__name__}: {exc}"
-            raise ScenarioError(self.source, [
-                f"simulation.plant: expected a MuJoCo that imports (or plant = \"ideal\"), got: "
-                f"import mujoco failed ({why})"]) from None
-        with self._scene_problems():
-            return make_mujoco_plant(N, n, self.scenario.plant, dt_s=self.scenario.simulation.dt_s,
-                                     **self.scene_extras())
+
+            why = backend_problem() or f"{type(exc.__cause__).__name__}: {exc.__cause__}"
+            default = (PLANTS.where("default") or PLANTS.names())[0]
+            raise ScenarioError(self.source, [f"simulation.plant: expected {exc.expected} (or plant = "
+                                              f"\"{default}\"), got: {exc.got} ({why})"]) from None
 
     @contextlib.contextmanager
     def _scene_problems(self, tail: str = ""):
@@ -289,14 +216,12 @@ class Setup:
             Odd frame sizes, or a plan too large
             (naming ``output.speed`` / ``output.fps``, the frames or bytes planned and the limit).
         """
-        return _video_settings(self)
+        return video_settings(self)
 
     def scene_extras(self) -> dict:
-        """What the MuJoCo scene draws besides the robots: NE ghosts and coverage targets."""
-        extras = {"ne_positions": self.nash.x}
-        if isinstance(self.game, CoverageGame):
-            extras["targets"] = self.game.targets
-        return extras
+        """What the MuJoCo scene draws besides the robots: NE ghosts and the game's markers
+        (:meth:`~robots_nash.model.games.Game.scene_markers`, e.g. coverage targets)."""
+        return {"ne_positions": self.nash.x, **self.game.scene_markers()}
 
     def simulation(self, *, scheme: str | Scheme | None = None, plant: str | Plant | None = None,
                    duration_s: float | None = None) -> Simulation:
@@ -352,8 +277,8 @@ class Setup:
         """The walls ``(lo, hi)`` (n,) in strategy units: camera ``top``'s visible rectangle (the video's
         frame, 16:9) of ``plant``'s scene (or of the scene ``[plant]`` describes), ``margin_m`` inside."""
         scene = getattr(plant, "scene", None)
-        if scene is None:
-            scene = self.make_plant("mujoco").scene
+        if scene is None:  # the scene of the plant that builds one (fact ``scene``)
+            scene = self.make_plant(PLANTS.where("scene")[0]).scene
         from ...physics.scene import TOP_ASPECT  # lazy: MuJoCo only when asked for
 
         half = np.array([scene.arena_half_size_m * TOP_ASPECT, scene.arena_half_size_m])[:scene.dim]
@@ -396,16 +321,15 @@ class Setup:
                              dt_s=self.scenario.simulation.dt_s, kink=self.scenario.rule.kink)
 
     def theorem_for(self, scheme: str | None = None) -> str | None:
-        """The result that covers ``scheme`` (default: the scenario's) on this graph, or None.
+        """The result that covers ``scheme`` (default: the scenario's) on this graph, or None: the
+        scheme's registry facts ``theorem`` and, on a digraph, ``directed_theorem``.
 
         continuous -> Theorem 1 (Corollary 1 on a weight-balanced digraph), periodic ->
         Theorem 2, event -> Theorem 4; the static trigger and, on a digraph, the sampled
         schemes have none.
         """
-        scheme = scheme or self.scenario.communication.scheme
-        if self.graph.directed:
-            return "Corollary 1" if scheme == "continuous" else None
-        return {"continuous": "Theorem 1", "periodic": "Theorem 2", "event": "Theorem 4"}.get(scheme)
+        entry = SCHEMES[scheme or self.scenario.communication.scheme]
+        return entry.fact("directed_theorem") if self.graph.directed else entry.fact("theorem")
 
     def theory_warnings(self, report: TheoryReport | dict | None = None,
                         scheme: str | None = None) -> list[str]:
@@ -436,7 +360,7 @@ class Setup:
                        f"and the strategies end near it (README, Estimate deadzone)")
         name = self.theorem_for(scheme)
         if name is None:
-            if self.graph.directed and scheme != "static":
+            if self.graph.directed and SCHEMES[scheme].fact("theorem") is not None:
                 out.append(f"no theorem covers scheme '{scheme}' on a directed graph (Corollary 1 "
                            f"is for continuous communication)")
             return out
@@ -449,51 +373,6 @@ class Setup:
             fails.append("(2e) tau > Delta: not checked (no communication.period_s)")
         out.append(f"{name} (sufficient) fails for scheme '{scheme}': " + "; ".join(fails))
         return out
-
-
-def _video_settings(setup: Setup) -> tuple[str, str | None]:
-    """:meth:`Setup.video_settings` (its docstring says what is checked)."""
-    from ...render.panel import LAYOUTS, frame_layout
-
-    sc = setup.scenario
-    o, sim = sc.output, sc.simulation
-    odd = [f"output.{k}: expected an even number of pixels (H.264 / yuv420p video needs even frame sizes; "
-           f"--no-video or output.video = false runs without one), got {v}"
-           for k, v in (("width", o.width), ("height", o.height)) if v % 2]
-    if odd:
-        raise ScenarioError(setup.source, odd)
-    layout, note = o.layout, None
-    # not a refusal: files of releases before the panel set 640 x 480 frames (and `show` writes the default out)
-    candidates = [layout, *(k for k in ("scene", "view") if k != layout and layout != "view")]
-    for kind in candidates:
-        try:
-            frame_layout(kind, o.width, o.height)
-        except ParameterError as exc:
-            if kind == candidates[-1]:
-                raise ScenarioError(setup.source, [f"output.layout: expected a layout that fits a {o.width} x "
-                                                   f"{o.height} frame (one of {', '.join(LAYOUTS)}), got '{kind}': "
-                                                   f"{exc}"]) from None
-            continue
-        if kind != layout:
-            note = (f"output: a {o.width} x {o.height} frame is too small for layout '{layout}'; drawing layout "
-                    f"'{kind}' instead (set output.layout = '{kind}' to silence this, or a frame at least 1.5 "
-                    f"times as wide as high for the panel)")
-        layout = kind
-        break
-    try:
-        from ...render.video import MAX_VIDEO_FRAMES, PLAN_BUDGET_BYTES, plan_problem, plan_size
-    except ImportError:  # no video module here: `run` skips the video and says why
-        return layout, note
-    budget = min(sim.memory_gib * 2**30, PLAN_BUDGET_BYTES)
-    size = plan_size(sim.duration_s, setup.game.n_agents, setup.game.dim, fps=o.fps, speed=o.speed, width=o.width,
-                     height=o.height, layout=layout, gif=o.gif)
-    problem = plan_problem(size, budget, MAX_VIDEO_FRAMES)
-    if problem is not None:
-        raise ScenarioError(setup.source, [
-            f"output.speed / output.fps: expected {problem[0]}, got {problem[1]} for simulation.duration_s = "
-            f"{sim.duration_s:g} at output.fps = {o.fps}, output.speed = {o.speed:g} (--no-video or output.video "
-            f"= false runs without a video)"])
-    return layout, note
 
 
 def _disconnected_report(graph: Graph, constants: Constants, k: float, alpha: float) -> TheoryReport:
@@ -528,35 +407,6 @@ def _graph_problems(graph: Graph) -> list[str]:
     return []
 
 
-def _flat_agents(game: Game) -> tuple[list[int], str]:
-    """Agents (1-based) whose cost does not depend on their own strategy, and why."""
-    if isinstance(game, CournotGame):
-        if game.a != 0:
-            return [], ""
-        flat = np.nonzero((game.gamma == 0) & (game.beta == 0))[0]
-        return [int(i) + 1 for i in flat], ("beta_i = gamma_i = 0 and a = 0: J_i = delta_i - p x_i is "
-                                            "linear in x_i (no best response, or all of R)")
-    if isinstance(game, CoverageGame):
-        if game.kappa != 0:
-            return [], ""
-        flat = np.nonzero((game.gamma == 0) & (game.beta == 0))[0]
-        return [int(i) + 1 for i in flat], ("beta_i = gamma_i = 0 and kappa = 0: J_i = 0 for every "
-                                            "x_i (every point is a best response)")
-    return [], ""
-
-
-def _no_ne_hint(game: Game) -> str:
-    if isinstance(game, CournotGame) and game.a == 0:
-        bad = np.nonzero((game.gamma == 0) & (game.beta < abs(game.p)))[0]
-        if bad.size:
-            return (f"; agents {[int(i) + 1 for i in bad]} have gamma_i = 0 and a = 0, so J_i is "
-                    f"linear beyond its kink and needs beta_i >= |p| = {abs(game.p):g} to have a best "
-                    f"response: make gamma_i or a positive")
-    if isinstance(game, CoverageGame) and game.kappa == 0:
-        return "; with kappa = 0 every agent needs gamma_i > 0 or beta_i > 0"
-    return ""
-
-
 def solver_tolerance(game: Game) -> float:
     """The NE certificate asked of :func:`~robots_nash.model.nash.solve_nash`: ``1e-12`` for
     games whose gradient terms are at most ~100 (every shipped scenario), relative
@@ -580,7 +430,7 @@ def _solve(game: Game, seed: int, source: str) -> NashResult:
     the solver's full budget, which it leaves early when the certificate stalls
     (:class:`~robots_nash.model.nash.NashStalled`).
     """
-    flat, why = _flat_agents(game)
+    flat, why = game.flat_agents()
     if flat:
         raise ScenarioError(source, [f"game: expected every agent's cost to depend on its own "
                                      f"strategy (Assumption 2), got agents {flat} (numbered 1..N) with {why}"])
@@ -608,14 +458,15 @@ def _solve(game: Game, seed: int, source: str) -> NashResult:
         mono = f"estimated w = {c.w:.4g}, theta = {c.theta:.4g}"
     raise ScenarioError(source, [f"game: expected a game with a Nash equilibrium (Assumption 2: a "
                                  f"strongly monotone pseudo-gradient, w > 0, makes it exist and "
-                                 f"unique), got {mono} for which {first}{_no_ne_hint(game)}"])
+                                 f"unique), got {mono} for which {first}{game.no_ne_hint()}"])
 
 
 def start_positions_m(scenario: Scenario, game: Game) -> np.ndarray:
-    """The robots' physical positions at t = 0 (N, n), metres: ``plant.scale * x0 + plant.offset`` on the
-    MuJoCo plant, the strategies ``x0`` on the ideal plant (what a proximity graph starts from)."""
+    """The robots' physical positions at t = 0 (N, n), metres: ``plant.scale * x0 + plant.offset`` on a
+    plant with fact ``scaled`` (MuJoCo's), the strategies ``x0`` on the ideal plant (what a proximity
+    graph starts from)."""
     x0 = np.asarray(game.default_x0(), dtype=float)
-    if scenario.simulation.plant != "mujoco":
+    if not PLANTS[scenario.simulation.plant].fact("scaled"):
         return x0
     off = 0.0 if scenario.plant.offset is None else np.asarray(scenario.plant.offset, dtype=float)
     return scenario.plant.scale * x0 + off
@@ -637,8 +488,7 @@ def build_setup(scenario: Scenario, source: str = "<scenario>") -> Setup:
     try:
         game = build_game(scenario.game)
     except (ParameterError, AssumptionError) as exc:
-        problems.append(_core_problem("game", exc, {"centers": "c" if scenario.game.kind == "cournot"
-                                                    else "targets", "n_agents": "c"}))
+        problems.append(_core_problem("game", exc, scenario.game.renames))
     needs_game = getattr(scenario.graph, "points", "uniform") != "uniform" or changing_kind(scenario.graph)
     topology = None
     if game is not None or not needs_game:
