@@ -15,6 +15,7 @@ from robots_nash.app.config import (
     validate_scenario,
 )
 from robots_nash.model.games import CournotGame
+from robots_nash.model.registry import PLANTS
 
 SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.toml"))
 PAPER = Path(__file__).parent.parent / "scenarios" / "cournot_paper.toml"
@@ -195,7 +196,7 @@ def test_override_is_validated_like_the_file():
     ("simulation.dt_s=inf", "simulation.dt_s", "finite"),
     ("simulation.seed=-1", "simulation.seed", ">= 0"),
     ("simulation.seed=true", "simulation.seed", "a valid integer"),
-    ("simulation.plant='gazebo'", "simulation.plant", "'mujoco' or 'ideal'"),
+    ("simulation.plant='gazebo'", "simulation.plant", PLANTS.choices()),
     ("simulation.estimates0='random'", "simulation.estimates0", "'zeros' or 'true'"),
     ("rule.k='4'", "rule.k", "a valid number"),
     ("rule.alpha=0", "rule.alpha", "> 0"),

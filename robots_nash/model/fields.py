@@ -15,12 +15,12 @@ from pydantic_core import PydanticCustomError
 
 from .registry import GAMES
 
-__all__ = ["Agents", "Coord", "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "GameConfigBase", "GraphConfigBase", "KindConfig",
-           "LinkFailureConfig", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH", "MAX_DESCRIPTION_CHARS",
-           "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN", "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_SEED",
-           "MAX_STEPS", "MAX_WEIGHT", "MIN_QUANTUM", "MIN_WEIGHT", "Name", "NonNegNumbers", "NumberList",
-           "Numbers", "Points", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RangeWeights", "Section",
-           "Weight", "describe_value", "numbers", "text"]
+__all__ = ["Agents", "Coord", "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "GameConfigBase",
+           "GraphConfigBase", "KindConfig", "LinkFailureConfig", "MAX_ABS", "MAX_AGENTS", "MAX_CONDITION", "MAX_DEPTH",
+           "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN", "MAX_MEMORY_GIB", "MAX_NAME_CHARS",
+           "MAX_PROBLEMS", "MAX_SEED", "MAX_STEPS", "MAX_WEIGHT", "MIN_QUANTUM", "MIN_WEIGHT", "Name", "NonNegNumbers",
+           "NumberList", "Numbers", "Points", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES", "RangeWeights",
+           "Section", "Weight", "describe_value", "numbers", "text"]
 
 
 #: Largest N a scenario may declare: a bound on the integer only. Whether a run fits is decided

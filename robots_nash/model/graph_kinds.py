@@ -37,8 +37,9 @@ from .graphs import Graph
 from .registry import GRAPHS
 from .topology import LinkFailure, Topology
 
-__all__ = ["BuiltGraph", "SWITCHING_KINDS", "switching_entries", "CompleteGraph", "DirectedRingGraph", "ExplicitGraph", "FixedGraph", "GeometricGraph",
-           "GridGraph", "KnnGraph", "PathGraph", "RandomGraph", "RingGraph", "StarGraph"]
+__all__ = ["BuiltGraph", "CompleteGraph", "DirectedRingGraph", "ExplicitGraph", "FixedGraph", "GeometricGraph",
+           "GridGraph", "KnnGraph", "PathGraph", "RandomGraph", "RingGraph", "SWITCHING_KINDS", "StarGraph",
+           "switching_entries"]
 
 _UNION = f"window (s) of the union-connectivity report, failing links (default {DEFAULT_UNION_WINDOW_S:g})"
 

@@ -49,9 +49,9 @@ from .fields import DEFAULT_UNION_WINDOW_S, MAX_ABS, MAX_STEPS, Agents, GraphCon
 from .graphs import Graph, from_edges
 from .registry import TOPOLOGIES
 
-__all__ = ["LinkFailure", "Proximity", "ProximityGraph", "Switching", "SwitchingGraph", "TOPO_FAILURE", "VERLET_SKIN", "TOPO_FIXED", "TOPO_PROXIMITY",
-           "TOPO_SWITCHING", "Topology", "TopologyForm", "algebraic_connectivity", "fixed_topology",
-           "n_components", "proximity_pairs", "undirected_pairs"]
+__all__ = ["LinkFailure", "Proximity", "ProximityGraph", "Switching", "SwitchingGraph", "TOPO_FAILURE", "TOPO_FIXED",
+           "TOPO_PROXIMITY", "TOPO_SWITCHING", "Topology", "TopologyForm", "VERLET_SKIN", "algebraic_connectivity",
+           "fixed_topology", "n_components", "proximity_pairs", "undirected_pairs"]
 
 TOPO_FIXED, TOPO_PROXIMITY, TOPO_SWITCHING, TOPO_FAILURE = 0, 1, 2, 3
 #: Proximity's Verlet skin as a fraction of the break radius: the candidate pairs are those within

@@ -16,6 +16,11 @@ got <...>"``:
    solving for the NE; their :class:`~robots_nash.errors.ParameterError` /
    :class:`~robots_nash.errors.AssumptionError` are re-reported against the field.
 
+The choices of ``communication.scheme``, ``simulation.plant``, ``graph.kind`` and ``game.kind``
+are the registries' (:mod:`robots_nash.model.registry`); each kind's table is a pydantic model
+next to the kind that checks its own cross-field rules (``problems()``, pass 2) and builds its
+object (``build()``, pass 3), so that a kind registered anywhere is a choice here with no other edit.
+
 ``--set KEY=VALUE`` overrides (:func:`apply_overrides`) edit the raw TOML dict *before*
 validation, so they are checked exactly like the file.
 

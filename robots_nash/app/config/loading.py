@@ -5,7 +5,6 @@ import copy
 import math
 import os
 import re
-import reprlib
 import stat
 import tomllib
 from collections.abc import Sequence
