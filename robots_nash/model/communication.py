@@ -118,7 +118,7 @@ class Continuous(Scheme):
         return self._own_form(Continuous, SchemeForm(SCHEME_CONTINUOUS, 1, z, 0.0, 0.0, 0.0, z.copy()))
 
 
-@SCHEMES.register("periodic", theorem="Theorem 2", params=("period_s",), cycle=True)
+@SCHEMES.register("periodic", theorem="Theorem 2", params=("period_s",), cycle=True, label="Delta = {period_s:g} s")
 class Periodic(Scheme):
     """Everyone broadcasts every ``period_s`` seconds, synchronously (Theorem 2).
 
@@ -178,7 +178,7 @@ class _EventBase(Scheme):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
 
 
-@SCHEMES.register("event", theorem="Theorem 4", params=("b", "rho", "eta0"), cycle=True)
+@SCHEMES.register("event", theorem="Theorem 4", params=("b", "rho", "eta0"), cycle=True, label="b = {b:g}, rho = {rho:g}")
 class DynamicEvent(_EventBase):
     """Dynamic event-triggered rule of Theorem 4.
 
@@ -210,7 +210,7 @@ class DynamicEvent(_EventBase):
         return DynamicEvent
 
 
-@SCHEMES.register("static", theorem=None, params=("b", "rho", "eta0"), cycle=False)
+@SCHEMES.register("static", theorem=None, params=("b", "rho", "eta0"), cycle=False, baseline=True)
 class StaticEvent(_EventBase):
     """Static baseline: eq. ``der`` without the ``rho eta_i`` term (eta is not used)."""
 
