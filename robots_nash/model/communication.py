@@ -178,7 +178,8 @@ class _EventBase(Scheme):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
 
 
-@SCHEMES.register("event", theorem="Theorem 4", params=("b", "rho", "eta0"), cycle=True, label="b = {b:g}, rho = {rho:g}")
+@SCHEMES.register("event", theorem="Theorem 4", params=("b", "rho", "eta0"), cycle=True,
+                  label="b = {b:g}, rho = {rho:g}")
 class DynamicEvent(_EventBase):
     """Dynamic event-triggered rule of Theorem 4.
 
