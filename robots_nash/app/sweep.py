@@ -48,11 +48,19 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from ..errors import RobotsNashError
+from ..model.registry import SCHEMES
 
 __all__ = ["ENGINES", "STOP_GRACE_S", "SweepError", "check_workers", "expand", "interruptible", "map_points",
-           "pareto", "parse_grid", "plot", "run_point", "run_sweep", "to_markdown", "validate_sweep"]
+           "pareto", "parse_grid", "plot", "reference_scheme", "run_point", "run_sweep", "to_markdown",
+           "validate_sweep"]
 
 ENGINES = ("local", "dask", "ray")
+
+
+def reference_scheme() -> str:
+    """The scheme of the ``--periodic`` reference runs: the registered one whose only parameter is
+    the period ``period_s`` (:data:`~robots_nash.model.registry.SCHEMES`)."""
+    return next(e.name for e in SCHEMES if tuple(e.fact("params", ())) == ("period_s",))
 
 
 class SweepError(RobotsNashError, ValueError):
@@ -151,7 +159,7 @@ def validate_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] =
         raise ScenarioError(exc.source, tag_overrides(exc.problems, sets)) from None
     grid_points = expand(grids, seeds)
     points = [list(sets) + p for p in grid_points]
-    refs = [list(sets) + ["communication.scheme=\"periodic\"", f"communication.period_s={d}"]
+    refs = [list(sets) + [f"communication.scheme=\"{reference_scheme()}\"", f"communication.period_s={d}"]
             + ([] if not seeds else [f"simulation.seed={seeds[0]}"]) for d in periodic_reference]
     problems: dict[str, str] = {}  # a bad value shared by many points is reported once
     for point, grid_part in zip(points, grid_points):
@@ -491,7 +499,8 @@ def to_markdown(res: dict) -> str:
     tol = res["tol"]
     front = set(pareto(res["rows"]))
     changing = any("graph" in r for r in res["rows"] + res["periodic"])
-    lines = [f"| run | time to {tol:g} (s) | broadcasts to {tol:g} | vs periodic broadcasts | vs periodic time "
+    ref_name = reference_scheme()
+    lines = [f"| run | time to {tol:g} (s) | broadcasts to {tol:g} | vs {ref_name} broadcasts | vs {ref_name} time "
              f"| final error | diverged | Pareto |", "|---|---|---|---|---|---|---|---|"]
     if changing:  # a graph that changes: its disconnected time and smallest lambda2 too
         lines = [lines[0] + " graph changes | disconnected (s) | min lambda2 |", lines[1] + "---|---|---|"]
@@ -538,7 +547,7 @@ def plot(res: dict):
         ax.plot(*zip(*front), "-o", color="tab:red", ms=4, label="Pareto front")
     per = [(r["time_to_tol"], r["broadcasts_to_tol"]) for r in res["periodic"] if r["time_to_tol"] is not None]
     if per:
-        ax.scatter(*zip(*per), marker="s", s=40, color="black", label="periodic")
+        ax.scatter(*zip(*per), marker="s", s=40, color="black", label=reference_scheme())
     ax.set_xlabel(f"time to {res['tol']:g} (s)")
     ax.set_ylabel(f"broadcasts to {res['tol']:g} (all agents)")
     ax.set_title(Path(res["scenario"]).stem + ": communication vs convergence")

@@ -29,13 +29,10 @@ exits 2 with that line.
 from __future__ import annotations
 
 import collections
-import contextlib
-import json
 import math
 import os
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -44,7 +41,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotsNashError
+from ..model.registry import SCHEMES
 from ..render.overlay import LINK_NEW_S, TEXT_LABELS, LinkAges, LiveTrail, Overlay
+from .trace import TRACE_FORMAT, TRACE_MARKER, TRACE_READ_MAX_BYTES, trace_problem
+from .trace import write_trace as _write_trace
 
 __all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "KEYS_S", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE",
            "TRACE_FORMAT", "TRACE_MARKER", "TRACE_READ_MAX_BYTES", "TRAIL_S", "WatchOptions", "display_problem",
@@ -54,19 +54,13 @@ FRAME_HZ = 60.0  # frames per second the loop aims at
 KEYS_S = 15.0  # the key list shows for this many wall seconds, and whenever paused
 TRAIL_S, FLASH_S = 3.0, 0.25  # trail length and flash duration, seconds of wall time at the start speed
 SPEED_RANGE = (1 / 16, 64.0)
-SCHEME_CYCLE = ("continuous", "periodic", "event")
-#: The key and value that mark a JSON file as a trace of ``watch --trace`` (only such a file is replaced).
-TRACE_MARKER, TRACE_FORMAT = "robots_nash_trace", 1
-#: Every key of a trace written before the marker existed (such a file is ours too).
-_LEGACY_TRACE_KEYS = frozenset({"scenario", "n_agents", "camera", "arena_center_m", "final_world", "kicks",
-                                "frames_log"})
-#: An existing file larger than this is not read to see whether it is a trace (and so is not replaced).
-TRACE_READ_MAX_BYTES = 256 * 2**20
+#: The schemes the C key cycles through: the registered ones with ``cycle=True``, in registration order.
+SCHEME_CYCLE = SCHEMES.where("cycle")
 #: GLFW key codes: space, '=' / '+' (and keypad +), '-' (and keypad -), R, K, C.
 _KEY_ACTIONS = {32: "pause", 61: "faster", 43: "faster", 334: "faster", 45: "slower", 333: "slower",
                 82: "restart", 75: "kick", 67: "scheme"}
 KEYS = (("space", "pause / resume"), ("+ / -", "speed x2 / x1/2"), ("R", "restart from x(0)"),
-        ("K", "kick a robot"), ("C", "scheme: continuous > periodic > event"),
+        ("K", "kick a robot"), ("C", "scheme: " + " > ".join(SCHEME_CYCLE)),
         ("Ctrl+right drag", "push the robot double-clicked"))
 _PROBE = """
 import sys
@@ -257,10 +251,12 @@ class LiveRun:
         return event
 
     def cycle_scheme(self) -> str:
-        """Switch to the next scheme of ``SCHEME_CYCLE`` from the current state; returns its name."""
-        names = list(SCHEME_CYCLE)
-        if self.setup.scenario.communication.period_s is None:
-            names.remove("periodic")  # no period to use
+        """Switch to the next scheme of ``SCHEME_CYCLE`` from the current state; returns its name.
+
+        A scheme whose parameters ``[communication]`` leaves unset (no ``period_s``) is skipped."""
+        com = self.setup.scenario.communication
+        names = [name for name in SCHEME_CYCLE
+                 if all(getattr(com, p, None) is not None for p in SCHEMES[name].fact("params", ()))]
         k = names.index(self.scheme_name) + 1 if self.scheme_name in names else 0
         self.scheme_name = names[k % len(names)]
         self.sim.set_scheme(self.setup.make_scheme(self.scheme_name))
@@ -517,80 +513,3 @@ def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
     return {"frames": frames, "wall_s": wall, "loop_fps": frames / wall if wall > 0 else None,
             "viewer_fps": [(hud.rounds - rounds0) / wall, (hud.waits - waits0) / wall] if wall > 0 else None,
             "sim_per_wall": sim_run / t_run if t_run > 0 else None}
-
-
-def _write_trace(path: Path, run: LiveRun, **facts) -> Path:
-    """Write the trace atomically (a temporary file in the same directory renamed over ``path``);
-    the path written. Should ``path`` have become something :func:`trace_problem` refuses while the
-    viewer ran, the trace is kept beside it under a new name (said on stderr), never lost or
-    written over someone's file."""
-    scene = run.scene
-    doc = {TRACE_MARKER: TRACE_FORMAT, "scenario": run.setup.source, "n_agents": scene.n_agents, **facts,
-           "camera": "top", "arena_center_m": scene.arena_center_m.tolist(),
-           "arena_half_size_m": scene.arena_half_size_m, "robot_radius_m": scene.robot_radius_m,
-           "colors": np.asarray(scene.colors).tolist(), "final_world": run.world().tolist(),
-           "kicks": run.kicks, "frames_log": run.trace}
-    from .outputs import json_safe
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n")  # strict: non-finite -> null
-            f.flush()
-            os.fsync(f.fileno())
-        problem = trace_problem(path)
-        target = path
-        if problem is not None:
-            target = Path(tempfile.mkstemp(prefix=f"{path.stem}.", suffix=".trace.json", dir=path.parent)[1])
-            print(f"warning: --trace {path}: {problem} now; the trace is written to {target} instead",
-                  file=sys.stderr)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return target
-
-
-def _is_trace(path: Path) -> bool:
-    """Whether ``path`` holds a trace robots_nash wrote: a JSON object with the marker (or, from
-    releases before the marker, every key a trace has)."""
-    try:
-        if path.stat().st_size > TRACE_READ_MAX_BYTES:
-            return False
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
-        return False
-    return isinstance(doc, dict) and (doc.get(TRACE_MARKER) == TRACE_FORMAT or _LEGACY_TRACE_KEYS <= doc.keys())
-
-
-def trace_problem(path: str | Path) -> str | None:
-    """Why ``watch --trace path`` cannot write its trace there, in one line, or None if it can.
-
-    Accepted: a new file in an existing directory where files can be written, or a trace an
-    earlier ``watch`` wrote (replaced). Refused: a directory, a missing parent, a symbolic link,
-    a special file, and any other existing file (robots_nash did not write it, so it is not ours
-    to overwrite). Checked before the viewer opens, and again before the trace is renamed into place.
-    """
-    p = Path(path)
-    if not str(path).strip():
-        return "expected a file name, got an empty one"
-    if p.is_symlink():
-        return "expected a new file (or an earlier trace), got a symbolic link (not replaced: name the file itself)"
-    if p.is_dir():
-        return "expected a file path, got a directory (name a file in it, e.g. DIR/trace.json)"
-    if p.exists() and not p.is_file():
-        return "expected a new file (or an earlier trace), got a special file (a FIFO, socket or device)"
-    if p.exists() and not _is_trace(p):
-        return ("expected a new file or a trace an earlier `watch --trace` wrote, got an existing file that is not "
-                "one (not overwritten: choose another name, or move the file away)")
-    parent = p.parent
-    if not parent.is_dir():
-        return f"expected a file in an existing directory, got a path whose directory {parent} does not exist"
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".robots_nash-probe.", suffix=".tmp", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        return f"expected a directory where files can be written, got {parent}: {exc.strerror or exc}"
-    return None

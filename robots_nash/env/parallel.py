@@ -152,17 +152,25 @@ class RobotsNashParallelEnv(ParallelEnv):
         out = setup.scenario.output
         self.metadata = {"name": f"robots_nash_{setup.scenario.name}_v0", "render_modes": ["rgb_array"],
                          "render_fps": out.fps, "is_parallelizable": True}
-        limit = action_limit if action_limit is not None else setup.scenario.plant.ctrl_limit
-        limit = DEFAULT_ACTION_LIMIT if limit is None else limit
-        if not (isinstance(limit, (int, float)) and not isinstance(limit, bool) and 0 < limit < math.inf):
-            raise ParameterError("action_limit", "a finite number > 0 (strategy units / s^2)", action_limit)
-        self.action_limit = float(limit)
+        self.action_limit = _action_limit(action_limit, setup)
         self._use(setup)
         N, n = self.n_agents, self.dim
         self.possible_agents = [f"robot_{i}" for i in range(N)]
         self.agent_index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
-        # a changing graph: a row per other robot, masked by the current edges (read at each observation)
+        self._index_edges()
+        self._make_spaces()
+        self._u = np.zeros((N, n))
+        self._all = np.arange(N)
+        self._counts = np.zeros(N, dtype=np.int64)
+        self.np_random, self.np_random_seed = None, None
+        self._renderer = None
+
+    # ---- set-up ------------------------------------------------------------------------------
+    def _index_edges(self) -> None:
+        """Where each agent's ``received`` rows come from: its in-edges on a fixed graph, every other
+        robot (masked by the current edges, read at each observation) on a changing one."""
+        N = self.n_agents
         self._changing = self.sim.topology is not None
         self._others = np.array([[j for j in range(N) if j != i] for i in range(N)], dtype=np.intp).reshape(N, N - 1)
         edges = np.asarray(self.sim.graph.edges, dtype=np.int64).reshape(-1, 2)
@@ -171,6 +179,10 @@ class RobotsNashParallelEnv(ParallelEnv):
         self._gather = np.concatenate(self._in_edges).astype(np.intp)
         self._sources = edges[self._gather, 1].astype(np.intp)
         self._cut = np.concatenate([[0], np.cumsum([e.size for e in self._in_edges])])
+
+    def _make_spaces(self) -> None:
+        """The observation (Dict, or flattened), action and state spaces (see the class docstring)."""
+        N, n = self.n_agents, self.dim
         box = lambda *shape: spaces.Box(-np.inf, np.inf, shape, np.float64)  # noqa: E731
         rows = [N - 1 if self._changing else len(e) for e in self._in_edges]
         extra = {"links": spaces.Box(0.0, 1.0, (N - 1,), np.float64)} if self._changing else {}
@@ -184,13 +196,7 @@ class RobotsNashParallelEnv(ParallelEnv):
         L = self.action_limit
         self.action_spaces = {a: spaces.Box(-L, L, (n,), np.float64) for a in self.possible_agents}
         self.state_space = box(2 * N * n)
-        self._u = np.zeros((N, n))
-        self._all = np.arange(N)
-        self._counts = np.zeros(N, dtype=np.int64)
-        self.np_random, self.np_random_seed = None, None
-        self._renderer = None
 
-    # ---- set-up ------------------------------------------------------------------------------
     def _use(self, setup: Setup) -> None:
         """Drive a (new) simulation of ``setup`` (a frame renderer of the old scene is closed)."""
         if getattr(self, "_renderer", None) is not None:
@@ -273,17 +279,7 @@ class RobotsNashParallelEnv(ParallelEnv):
         terminations, truncations, infos)``."""
         if not self.agents:
             raise RuntimeError("the episode is over (or never started): call reset() first")
-        u, idx, agents = self._u, self.agent_index, self.agents
-        if len(actions) != len(agents) or any(a not in actions for a in agents):
-            missing = [a for a in agents if a not in actions]
-            extra = [a for a in actions if a not in agents]
-            raise ParameterError("actions", f"one action for every live agent {agents}",
-                                 f"none for {missing}" if missing else f"actions for {extra}")
-        rows = [np.asarray(actions[a]) for a in agents]  # no dtype: str, bool and complex stay visible
-        if not all(r.dtype.kind in "iuf" and r.shape == u.shape[1:] for r in rows) or not np.isfinite(rows).all():
-            for a in agents:  # the first bad action, named
-                check_array(f"actions[{a!r}]", actions[a], (self.dim,))
-        np.clip(rows, -self.action_limit, self.action_limit, out=u)
+        u, idx, agents = self._take_actions(actions), self.agent_index, self.agents
         sim = self.sim
         sim.set_controls(u)
         before = self._counts.copy()
@@ -299,6 +295,21 @@ class RobotsNashParallelEnv(ParallelEnv):
         if done:
             self.agents = []
         return obs, rewards, terminations, truncations, now
+
+    def _take_actions(self, actions: Mapping) -> np.ndarray:
+        """The live agents' actions, checked (one each, finite, shape (n,)) and clipped into ``self._u``."""
+        u, agents = self._u, self.agents
+        if len(actions) != len(agents) or any(a not in actions for a in agents):
+            missing = [a for a in agents if a not in actions]
+            extra = [a for a in actions if a not in agents]
+            raise ParameterError("actions", f"one action for every live agent {agents}",
+                                 f"none for {missing}" if missing else f"actions for {extra}")
+        rows = [np.asarray(actions[a]) for a in agents]  # no dtype: str, bool and complex stay visible
+        if not all(r.dtype.kind in "iuf" and r.shape == u.shape[1:] for r in rows) or not np.isfinite(rows).all():
+            for a in agents:  # the first bad action, named
+                check_array(f"actions[{a!r}]", actions[a], (self.dim,))
+        np.clip(rows, -self.action_limit, self.action_limit, out=u)
+        return u
 
     def _observe(self) -> dict:
         """Every agent's observation, from one read of each view (rows of fresh copies)."""
@@ -368,6 +379,15 @@ class RobotsNashParallelEnv(ParallelEnv):
             self._renderer = None
 
     _pos = None
+
+
+def _action_limit(action_limit: float | None, setup: Setup) -> float:
+    """``action_limit``, else ``plant.ctrl_limit``, else :data:`DEFAULT_ACTION_LIMIT`: a finite number > 0."""
+    limit = action_limit if action_limit is not None else setup.scenario.plant.ctrl_limit
+    limit = DEFAULT_ACTION_LIMIT if limit is None else limit
+    if not (isinstance(limit, (int, float)) and not isinstance(limit, bool) and 0 < limit < math.inf):
+        raise ParameterError("action_limit", "a finite number > 0 (strategy units / s^2)", action_limit)
+    return float(limit)
 
 
 def _spread(name: str, value) -> float | None:
