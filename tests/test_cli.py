@@ -335,3 +335,72 @@ def test_ideal_plant_with_mujoco_gl_that_breaks_import_skips_only_the_video(tmp_
     assert r.returncode == 0, r.stderr
     assert "warning: video skipped:" in r.stderr and "MUJOCO_GL='bogus'" in r.stderr
     assert {p.name for p in (tmp_path / "out").iterdir() if p.name != MANIFEST} == set(RUN_FILES)
+
+
+# ---- the kinds the CLI offers come from the registry ------------------------------------------
+@pytest.fixture
+def extra_scheme(monkeypatch):
+    """A scheme registered after import (``sampled_event``, needing ``sample_period_s``, in the cycle),
+    removed again afterwards."""
+    from robots_nash.model.communication import DynamicEvent
+    from robots_nash.model.registry import SCHEMES, Entry
+
+    entry = Entry("sampled_event", type("SampledEvent", (DynamicEvent,), {}), None,
+                  {"theorem": None, "params": ("sample_period_s", "b"), "cycle": True})
+    monkeypatch.setitem(SCHEMES._entries, "sampled_event", entry)
+    return entry
+
+
+def test_compare_and_the_viewer_offer_a_scheme_registered_later(extra_scheme, capsys):
+    from robots_nash.app import cli, watch
+    from robots_nash.app.commands.compare import missing_params
+
+    parser = cli.build_parser()
+    assert parser.parse_args(["compare", "x.toml"]).schemes == "continuous,periodic,event,sampled_event"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["watch", "--help"])
+    assert "continuous > periodic > event > sampled_event" in capsys.readouterr().out
+    assert ("C", "scheme: continuous > periodic > event > sampled_event") in watch.key_help()
+    assert cli.main(["compare", str(PAPER), "--schemes", "bogus"]) == cli.EXIT_INVALID
+    assert ("expected a comma-separated list of continuous, periodic, event, static, sampled_event, got 'bogus'"
+            in capsys.readouterr().err)
+    setup = load_setup(PAPER)
+    assert missing_params(setup, ["event", "sampled_event"]) == [
+        "communication.sample_period_s: expected a value for 'sampled_event' in --schemes, got nothing"]
+
+
+def test_registered_facts_give_the_texts_written_out_before():
+    """The registry's facts reproduce the scheme-specific texts word for word (they are in summary.json,
+    the video's caption and on stdout)."""
+    from types import SimpleNamespace
+
+    from robots_nash.app.commands.compare import default_schemes
+    from robots_nash.app.summary import scheme_label
+    from robots_nash.app.sweep import reference_scheme
+    from robots_nash.model.registry import SCHEMES
+
+    def com(**changes):
+        return SimpleNamespace(**{"scheme": "periodic", "period_s": 0.25, "b": 3.0, "rho": 2.5, "eta0": 1.0,
+                                  **changes})
+
+    assert scheme_label(com()) == " (Delta = 0.25 s)"
+    assert scheme_label(com(period_s=None)) == ""
+    assert scheme_label(com(scheme="event")) == " (b = 3, rho = 2.5)"
+    assert scheme_label(com(scheme="static")) == ""
+    assert scheme_label(com(scheme="continuous")) == ""
+    assert SCHEMES.names() == ("continuous", "periodic", "event", "static")
+    assert default_schemes() == ("continuous", "periodic", "event")
+    assert SCHEMES.where("cycle") == ("continuous", "periodic", "event")
+    assert reference_scheme() == "periodic"
+
+
+def test_a_missing_period_for_compare_is_exit_2_naming_the_field(tmp_path, capsys):
+    from robots_nash.app import cli
+
+    text = PAPER.read_text().replace("period_s", "# period_s")
+    scenario = tmp_path / "no_period.toml"
+    scenario.write_text(text)
+    assert cli.main(["compare", str(scenario), "--schemes", "event,periodic", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == (f"error: {scenario}: communication.period_s: expected a period (s) for "
+                                       f"'periodic' in --schemes, got nothing\n")
+    assert not (tmp_path / "o").exists()

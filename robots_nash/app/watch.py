@@ -48,20 +48,30 @@ from .trace import write_trace as _write_trace
 
 __all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "KEYS_S", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE",
            "TRACE_FORMAT", "TRACE_MARKER", "TRACE_READ_MAX_BYTES", "TRAIL_S", "WatchOptions", "display_problem",
-           "run_watch", "trace_problem"]
+           "key_help", "run_watch", "trace_problem"]
 
 FRAME_HZ = 60.0  # frames per second the loop aims at
 KEYS_S = 15.0  # the key list shows for this many wall seconds, and whenever paused
 TRAIL_S, FLASH_S = 3.0, 0.25  # trail length and flash duration, seconds of wall time at the start speed
 SPEED_RANGE = (1 / 16, 64.0)
-#: The schemes the C key cycles through: the registered ones with ``cycle=True``, in registration order.
+#: The schemes the C key cycles through, as at import: the registered ones with ``cycle=True``, in
+#: registration order (:meth:`LiveRun.cycle_scheme` reads the registry when the key is pressed).
 SCHEME_CYCLE = SCHEMES.where("cycle")
 #: GLFW key codes: space, '=' / '+' (and keypad +), '-' (and keypad -), R, K, C.
 _KEY_ACTIONS = {32: "pause", 61: "faster", 43: "faster", 334: "faster", 45: "slower", 333: "slower",
                 82: "restart", 75: "kick", 67: "scheme"}
-KEYS = (("space", "pause / resume"), ("+ / -", "speed x2 / x1/2"), ("R", "restart from x(0)"),
-        ("K", "kick a robot"), ("C", "scheme: " + " > ".join(SCHEME_CYCLE)),
-        ("Ctrl+right drag", "push the robot double-clicked"))
+
+
+def key_help() -> tuple[tuple[str, str], ...]:
+    """The keys and what they do, ``(key, action)`` pairs; C names the registered cycle of schemes."""
+    return (("space", "pause / resume"), ("+ / -", "speed x2 / x1/2"), ("R", "restart from x(0)"),
+            ("K", "kick a robot"), ("C", "scheme: " + " > ".join(SCHEMES.where("cycle"))),
+            ("Ctrl+right drag", "push the robot double-clicked"))
+
+
+#: :func:`key_help` as at import.
+KEYS = key_help()
+
 _PROBE = """
 import sys
 import glfw
@@ -255,7 +265,7 @@ class LiveRun:
 
         A scheme whose parameters ``[communication]`` leaves unset (no ``period_s``) is skipped."""
         com = self.setup.scenario.communication
-        names = [name for name in SCHEME_CYCLE
+        names = [name for name in SCHEMES.where("cycle")
                  if all(getattr(com, p, None) is not None for p in SCHEMES[name].fact("params", ()))]
         k = names.index(self.scheme_name) + 1 if self.scheme_name in names else 0
         self.scheme_name = names[k % len(names)]
@@ -329,8 +339,10 @@ class LiveRun:
         labels = TEXT_LABELS + "\nscheme\nspeed"
         if self.message:
             labels, values = labels + "\n ", values + "\n" + self.message
-        keys_text = ("\n".join(k for k, _ in KEYS), "\n".join(v for _, v in KEYS)) if keys else None
-        return (labels, values), keys_text
+        if not keys:
+            return (labels, values), None
+        shown = key_help()
+        return (labels, values), ("\n".join(k for k, _ in shown), "\n".join(v for _, v in shown))
 
     def sample_figures(self) -> None:
         """Add this moment to the live plots."""

@@ -13,8 +13,8 @@ __all__ = ["cmd_watch", "watch_keys"]
 
 def watch_keys():
     """The viewer's keys and what they do (``(key, action)`` pairs), for the help text."""
-    from ..watch import KEYS
-    return KEYS
+    from ..watch import key_help
+    return key_help()
 
 
 def _check_options(args, n_agents: int, speed_range: tuple[float, float]) -> None:
