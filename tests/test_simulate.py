@@ -191,3 +191,28 @@ def test_implicit_kink_parks_exactly_explicit_chatters():
     assert np.all(err_imp[parked] < 1e-9)      # settled exactly on the target
     assert imp.final_error < 1e-5
     assert np.all(err_exp[parked] > 1e-4)      # the explicit selection chatters around it
+
+
+def test_a_status_no_status_has_stops_the_run(paper_game, ring5, monkeypatch):
+    """A loop returning a number the driver does not know raises instead of looping."""
+    from robots_nash.sim import loop
+    from robots_nash.sim.simulation import Simulation
+
+    sim = Simulation(paper_game, ring5, k=4, alpha=5, scheme=Continuous(), duration_s=0.1, dt_s=DT)
+    monkeypatch.setattr(loop, "advance", lambda *args: 99)
+    with pytest.raises(RuntimeError, match="returned status 99, which no Status has"):
+        sim.step(1)
+
+
+def test_names_other_modules_import_from_simulation_stay_there():
+    """The split of simulation.py keeps every name importable from it, as the same object."""
+    from robots_nash.sim import budget, build, run_options, simulation
+
+    homes = {budget: ["LAZY_MIN_AGENTS", "MEMORY_LIMIT_BYTES", "RECORD_LIMIT_BYTES", "eager_limit_agents",
+                      "estimate_schedule", "memory_advice", "run_footprint"],
+             build: ["build_net", "grow_edges", "grow_queue", "initial_estimates"], run_options: ["RunOptions"]}
+    for home, names in homes.items():
+        for name in names:
+            assert getattr(simulation, name) is getattr(home, name), name
+    for name in ("Simulation", "simulate", "finish", "MAX_CHUNK_STEPS"):
+        assert name in simulation.__all__

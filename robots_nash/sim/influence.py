@@ -75,9 +75,10 @@ class OutsideInfluence:
         scheme broadcasts at the steps that are multiples of its period, as in a run that used it
         from the start.
 
-        The event log of :meth:`record` keeps individual broadcasts only for the stretches of the
-        run under schemes that do not broadcast at every step, and its ``every_step`` describes
-        the scheme in use when it is made; :attr:`broadcasts` counts every broadcast of the run.
+        The event log of :meth:`~robots_nash.sim.recording.Recorder.record` keeps individual
+        broadcasts only for the stretches of the run under schemes that do not broadcast at every
+        step, and its ``every_step`` describes the scheme in use when it is made;
+        :attr:`~robots_nash.sim.simulation.Simulation.broadcasts` counts every broadcast of the run.
         """
         check_types(self.game, self.graph, scheme)
         if self.topology is not None:
@@ -88,6 +89,7 @@ class OutsideInfluence:
         self._par = self._par._replace(every_step=bool(scheme.every_step))
 
     def _agents(self, name: str, agents) -> np.ndarray:
+        """``agents`` (an index or a sequence of them) as int64 (k,), or ParameterError naming ``name``."""
         idx = np.atleast_1d(np.asarray(agents))
         if idx.dtype.kind not in "iu" or idx.ndim != 1 or np.any((idx < 0) | (idx >= self.n_agents)):
             raise ParameterError(name, f"agent indices in 0..{self.n_agents - 1}", agents)
