@@ -14,9 +14,8 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "robots_nash"
 
-#: Cycles outside robots_nash.model that predate this check, each closed by a late import inside a
-#: function (``app/rundir.py`` imports ``app.outputs`` in a function); an entry goes when its cycle does.
-KNOWN_CYCLES = {frozenset({"robots_nash.app.outputs", "robots_nash.app.rundir"})}
+#: Cycles tolerated (none).
+KNOWN_CYCLES: set[frozenset[str]] = set()
 
 
 def _modules(root: Path) -> dict[str, tuple[Path, bool]]:

@@ -341,19 +341,19 @@ def clean_leftovers(directory: str | Path) -> list[str]:
             if pid.isdigit() and not _alive({"pid": int(pid), "host": socket.gethostname()}):
                 entry.unlink(missing_ok=True)
                 removed.append(name)
-        elif (m := _LEGACY_TEMP.match(name)) and m["name"] in _legacy_names() and entry.is_file() \
+        elif (m := _LEGACY_TEMP.match(name)) and m["name"] in LEGACY_OUTPUT_NAMES and entry.is_file() \
                 and now - entry.stat().st_mtime >= LEGACY_AGE_S:
             entry.unlink(missing_ok=True)
             removed.append(name)
     return removed
 
 
-def _legacy_names() -> set[str]:
-    """Output names whose ``.<name>.<random>.tmp`` temporaries earlier releases left beside them."""
-    from .outputs import OPTIONAL_FILES, RUN_FILES, STILL_FILES, VIDEO_FILES
-
-    return {*RUN_FILES, *STILL_FILES, *OPTIONAL_FILES, *VIDEO_FILES, "compare.md", "compare.png", "compare.json",
-            "sweep.md", "sweep.json", "pareto.png", "bench.md", "bench.json"}
+#: The output names whose ``.<name>.<random>.tmp`` temporaries releases before the manifest left
+#: beside them: what those releases wrote, fixed (no later output name can have such a leftover).
+LEGACY_OUTPUT_NAMES = frozenset({
+    "bench.json", "bench.md", "broadcasts.png", "compare.json", "compare.md", "compare.png", "error.png",
+    "events.csv", "events.png", "final.png", "graph.png", "pareto.png", "poster.png", "strategies.png",
+    "summary.json", "sweep.json", "sweep.md", "table.md", "trajectory.npz", "video.gif", "video.mp4"})
 
 
 # ---- staging -------------------------------------------------------------------------------------
