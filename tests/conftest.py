@@ -20,10 +20,16 @@ from robots_nash.model.games import CournotGame
 from robots_nash.model.nash import solve_nash
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Runs that compile the loop's specialisations most tests use (ideal and MuJoCo plants).
+#: Runs that compile the loop's specialisations most tests use (ideal and MuJoCo plants). The loop
+#: compiles the safety filter, a changing graph's updates and faulty links only into the runs that
+#: use them (each its own specialisation of :func:`robots_nash.sim.loop.advance`), so those are
+#: warmed up too.
 WARM_UP = [
     [str(ROOT / "scenarios" / "cournot_paper.toml"), "--set", "simulation.plant=ideal"],
     [str(ROOT / "scenarios" / "coverage.toml")],
+    [str(ROOT / "scenarios" / "coverage.toml"), "--set", "faults.loss=0.1"],
+    [str(ROOT / "scenarios" / "coverage_crowded.toml")],
+    [str(ROOT / "scenarios" / "coverage_proximity.toml")],
 ]
 
 
