@@ -1,6 +1,6 @@
 <!-- Template of one point-mass robot of the robots_nash demo.
 
-  robots_nash.scene.build_scene edits this template once (geom radius / mass, motor gear,
+  robots_nash.physics.scene.build_scene edits this template once (geom radius / mass, motor gear,
   realism knobs; drops the y joint and motor when dim = 1), then attaches a copy per agent
   with the name prefix "robot_<i>_" and renames the body to "robot_<i>". The elements are
   then robot_<i> (body), robot_<i>_x / robot_<i>_y (slide joints), robot_<i>_geom,

@@ -32,34 +32,68 @@ from .registry import SCHEMES
 __all__ = ["Continuous", "DynamicEvent", "Periodic", "SCHEME_CONTINUOUS", "SCHEME_EVENT", "SCHEME_PERIODIC",
            "SCHEME_PYTHON", "SCHEME_STATIC", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]
 
-#: Kinds of :class:`SchemeForm`.
+#: Kinds of :class:`SchemeForm`: labels only (the loop reads the form's behaviour flags).
 SCHEME_CONTINUOUS, SCHEME_PERIODIC, SCHEME_EVENT, SCHEME_STATIC, SCHEME_PYTHON = range(5)
 
 
 class SchemeForm(NamedTuple):
-    """A scheme's compiled form (read by :func:`robots_nash.sim.phases.decide` and ``eta_step``).
+    """A scheme's compiled form: what the loop does, as flags and numbers
+    (read by :func:`robots_nash.sim.phases.decide` and ``eta_step``; see
+    :mod:`robots_nash.sim.phases.trigger`). Build it with :meth:`build`.
 
     Attributes
     ----------
     kind : int
-        ``SCHEME_*``; ``SCHEME_PYTHON`` calls the scheme's methods through the loop's hook.
-    period : int
-        Steps between periodic broadcasts (1 otherwise).
+        ``SCHEME_*``, a label; the loop never reads it.
     m2 : (N,)
-        ``m_i^2 = beta_1 + beta_2 + 2 d_i``, the weight of ``||xh^i - x^i||^2`` in eq. ``der``.
-    rho, decay, gain : float
-        eq. ``der``'s ``rho``; eq. ``eta`` over one step: ``eta <- decay eta + gain (dis - m2 err2)``.
+        ``m_i^2 = beta_1 + beta_2 + 2 d_i``, the weight of ``||xh^i - x^i||^2`` in eq. ``der``
+        (a graph that changes rewrites it when ``trigger`` or ``dynamic``).
     eta : (N,)
         ``eta_i``, advanced in place (the scheme's own :attr:`DynamicEvent.eta`).
+    hook : bool
+        The loop calls the scheme's Python methods (``decide``, ``broadcasted``, ``advance``)
+        through its hook; the flags below are then unused.
+    reads_errors : bool
+        The loop computes every agent's ``||xh^i - x^i||^2`` at every communication instant
+        (for the trigger, eq. ``eta`` or the hook).
+    every : int
+        The scheme is evaluated at the steps that are multiples of ``every`` (>= 1).
+    trigger : bool
+        At those steps eq. ``der`` decides per agent (True), or every agent broadcasts (False).
+    dynamic : bool
+        ``rho eta_i`` is in eq. ``der``'s threshold and eq. ``eta`` advances ``eta`` every step.
+    rho, decay, gain : float
+        eq. ``der``'s ``rho``; eq. ``eta`` over one step: ``eta <- decay eta + gain (dis - m2 err2)``.
     """
 
     kind: int
-    period: int
     m2: np.ndarray
-    rho: float
-    decay: float
-    gain: float
     eta: np.ndarray
+    hook: bool = False
+    reads_errors: bool = False
+    every: int = 1
+    trigger: bool = False
+    dynamic: bool = False
+    rho: float = 0.0
+    decay: float = 0.0
+    gain: float = 0.0
+
+    @classmethod
+    def build(cls, kind: int, n_agents: int, *, m2: np.ndarray | None = None, eta: np.ndarray | None = None,
+              hook: bool = False, reads_errors: bool = False, every: int = 1, trigger: bool = False,
+              dynamic: bool = False, rho: float = 0.0, decay: float = 0.0, gain: float = 0.0) -> SchemeForm:
+        """The form with every field of the type the compiled loop was compiled for (another type
+        would compile the loop anew); ``m2`` and ``eta`` default to zeros (N,), ``eta`` is kept as
+        given (the loop advances it in place)."""
+        if isinstance(every, bool) or int(every) != every or every < 1:
+            raise ParameterError("SchemeForm.every", "an integer >= 1 (steps between evaluations)", every)
+        for name, a in (("m2", m2), ("eta", eta)):
+            if a is not None and (not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.shape != (n_agents,)
+                                  or not a.flags.c_contiguous):
+                raise ParameterError(f"SchemeForm.{name}", f"a float64 array of shape ({n_agents},)", a)
+        z = np.zeros(n_agents)
+        return cls(int(kind), z if m2 is None else m2, z.copy() if eta is None else eta, bool(hook),
+                   bool(reads_errors), int(every), bool(trigger), bool(dynamic), float(rho), float(decay), float(gain))
 
 
 class Scheme:
@@ -79,8 +113,7 @@ class Scheme:
 
     def compiled_form(self) -> SchemeForm:
         """What the loop runs (after :meth:`reset`): here the Python hook."""
-        z = np.zeros(self.n_agents)
-        return SchemeForm(SCHEME_PYTHON, 1, z, 0.0, 0.0, 0.0, z.copy())
+        return SchemeForm.build(SCHEME_PYTHON, self.n_agents, hook=True, reads_errors=True)
 
     def decide(self, step: int, err2: np.ndarray, net) -> np.ndarray | None:
         """Agents that broadcast at ``t = step * dt``: bool (N,), or None for nobody.
@@ -114,8 +147,7 @@ class Continuous(Scheme):
     every_step = True
 
     def compiled_form(self) -> SchemeForm:
-        z = np.zeros(self.n_agents)
-        return self._own_form(Continuous, SchemeForm(SCHEME_CONTINUOUS, 1, z, 0.0, 0.0, 0.0, z.copy()))
+        return self._own_form(Continuous, SchemeForm.build(SCHEME_CONTINUOUS, self.n_agents))
 
 
 @SCHEMES.register("periodic", theorem="Theorem 2", params=("period_s",), cycle=True)
@@ -140,8 +172,7 @@ class Periodic(Scheme):
                                  self.period_s)
 
     def compiled_form(self) -> SchemeForm:
-        z = np.zeros(self.n_agents)
-        return self._own_form(Periodic, SchemeForm(SCHEME_PERIODIC, self.period_steps, z, 0.0, 0.0, 0.0, z.copy()))
+        return self._own_form(Periodic, SchemeForm.build(SCHEME_PERIODIC, self.n_agents, every=self.period_steps))
 
     def params(self):
         return {"scheme": self.name, "period_s": self.period_s}
@@ -151,6 +182,8 @@ class _EventBase(Scheme):
     """Shared parameters of the event-triggered rules (eq. ``der``)."""
 
     kind = SCHEME_EVENT
+    #: ``rho eta_i`` in the trigger and eq. ``eta`` advanced (:attr:`SchemeForm.dynamic`).
+    dynamic = True
 
     def __init__(self, b: float = 0.01, rho: float = 3.0, eta0: float = 1.0):
         self.b = check_positive("b", b)
@@ -171,8 +204,9 @@ class _EventBase(Scheme):
 
     def compiled_form(self) -> SchemeForm:
         m2 = np.array(np.broadcast_to(self.m2, (self.n_agents,)), dtype=float)  # writable: a changing graph sets it
-        return self._own_form(type(self)._owner(), SchemeForm(self.kind, 1, m2, self.rho, self.decay,
-                                                              self.forcing_gain, self.eta))
+        return self._own_form(type(self)._owner(), SchemeForm.build(
+            self.kind, self.n_agents, m2=m2, eta=self.eta, reads_errors=True, trigger=True,
+            dynamic=self.dynamic, rho=self.rho, decay=self.decay, gain=self.forcing_gain))
 
     def params(self):
         return {"scheme": self.name, "b": self.b, "rho": self.rho, "eta0": self.eta0}
@@ -215,6 +249,7 @@ class StaticEvent(_EventBase):
     """Static baseline: eq. ``der`` without the ``rho eta_i`` term (eta is not used)."""
 
     kind = SCHEME_STATIC
+    dynamic = False
 
     @staticmethod
     def _owner() -> type:

@@ -69,7 +69,7 @@ def clear_stale_caches(root: Path | None = None) -> bool:
     """Delete numba's cached machine code when any compiled source changed; True if it did.
 
     numba checks a cached function against its own file only, but the loop's driver
-    (``sim/loop.py``) carries the machine code of every phase it calls (``sim/phases.py``) and of
+    (``sim/loop.py``) carries the machine code of every phase it calls (``sim/phases/``) and of
     the forms they read, so an edit or an upgrade of those would leave a stale ``advance`` in
     ``__pycache__`` (seen: wrong code, and a segfault). A digest of all compiled sources is kept
     beside the caches; when it differs, every ``*.nbi`` / ``*.nbc`` of :data:`COMPILED_PACKAGES`

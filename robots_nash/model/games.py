@@ -13,7 +13,7 @@ Subgradient selection
 ---------------------
 Away from the kink ``x_i = c_i`` the subdifferential of ``J_i`` is a single gradient.
 *At* the kink it is the ball ``grad_i f_i + beta_i * B`` (B the unit ball). The sampled loop
-selects an element of it in one place, :func:`robots_nash.sim.phases.pull_control`: by
+selects an element of it in one place, :func:`robots_nash.sim.phases.kink_selection`: by
 default the implicit-Euler (Moreau-Jean) selection, which lands an agent held by its kink
 exactly on it; with ``kink = "explicit"`` the **minimum-norm element**
 ``grad_i f_i - proj_{beta_i B}(grad_i f_i)``, the element a Filippov solution slides along.
@@ -55,12 +55,15 @@ class GameForm(NamedTuple):
     Attributes
     ----------
     kind : int
+    hook : bool
+        The loop asks the game's :meth:`Game.smooth_gradient` through its hook (``GAME_PYTHON``).
     lin, quad : (N,); const : (N, n); M : (N, n, N n), or (1, 1, 1) unless linear
     ws, wq : float
     beta : (N,); centers : (N, n)
     """
 
     kind: int
+    hook: bool
     lin: np.ndarray
     quad: np.ndarray
     const: np.ndarray
@@ -86,8 +89,8 @@ def _form(game: Game, kind: int, lin=None, quad=None, const=None, M=None, ws: fl
           wq: float = 0.0) -> GameForm:
     N, n = game.n_agents, game.dim
     f64 = lambda a, shape: np.ascontiguousarray(np.zeros(shape) if a is None else a, dtype=float)  # noqa: E731
-    return GameForm(int(kind), f64(lin, N), f64(quad, N), f64(const, (N, n)), f64(M, (1, 1, 1)), float(ws),
-                    float(wq), f64(game.beta, N), f64(game.centers, (N, n)))
+    return GameForm(int(kind), bool(kind == GAME_PYTHON), f64(lin, N), f64(quad, N), f64(const, (N, n)),
+                    f64(M, (1, 1, 1)), float(ws), float(wq), f64(game.beta, N), f64(game.centers, (N, n)))
 
 
 def _as_vector(name: str, value, n_agents: int, positive: bool = False,

@@ -42,7 +42,7 @@ class StrategyRule:
         ``"implicit"`` (default, needs ``dt_s``): the chattering-free implicit-Euler
         selection. ``"explicit"``: the subgradient at the current point (min-norm element at
         the kink); agents held by a kink then chatter around it with an amplitude that grows
-        with ``dt``. Both are computed in :func:`robots_nash.sim.phases.pull_control`.
+        with ``dt``. Both are computed in :func:`robots_nash.sim.phases.kink_selection`.
     dt_s : float, optional
         Control step (s), required for ``kink="implicit"``.
     """

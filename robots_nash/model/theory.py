@@ -512,7 +512,7 @@ def pull_derivative(game: Game, x: np.ndarray, dt_s: float, kink: str = "implici
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Derivatives of the nonsmooth-pull selection ``s`` of the sampled rule at the NE ``x``.
 
-    ``kink="implicit"`` (:func:`~robots_nash.sim.phases.pull_control`):
+    ``kink="implicit"`` (:func:`~robots_nash.sim.phases.kink_selection`):
     ``s_i = proj_{beta_i B}(z_i)``, ``z_i = (x_i - c_i + dt v_i) / dt^2 + w_i``, at the
     fixed point ``v = 0``, ``w_i = -grad_i f_i(x)``. With ``D_i`` the derivative of the
     projection at ``z_i``:
@@ -528,7 +528,7 @@ def pull_derivative(game: Game, x: np.ndarray, dt_s: float, kink: str = "implici
     * ``||z_i|| = beta_i`` (degenerate: ``||grad_i f_i|| = beta_i`` at the kink): the map is
       not differentiable; the saturated branch is used.
 
-    ``kink="explicit"`` (:func:`~robots_nash.sim.phases.pull_control`):
+    ``kink="explicit"`` (:func:`~robots_nash.sim.phases.kink_selection`):
     ``s_i = beta_i (x_i - c_i) / ||x_i - c_i||``, derivative ``beta_i / r (I - dhat dhat^T)``
     in ``x`` only; an agent at its kink chatters and has no linearisation (ParameterError).
 

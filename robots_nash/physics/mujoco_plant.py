@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..model.compiled import overridden
-from ..sim.plant import PLANT_C_STEP, PlantForm, check_state_shape
+from ..sim.plant import PlantForm, c_step_form, check_state_shape
 from .scene import SceneInfo, build_scene
 
 __all__ = ["DT_RTOL", "MAX_TIMESTEP_S", "MuJoCoPlant", "SCENE_OPTIONS", "UNSTABLE_WARNINGS", "c_step_handles",
@@ -243,10 +243,8 @@ class MuJoCoPlant:
         self.hook_reason = self._hook_reason()
         if self.hook_reason:
             return None
-        fn, model, data = c_step_handles(self.model, self.data)
-        return PlantForm(PLANT_C_STEP, self._qpos, self._qvel, self._ctrl,
-                         np.ascontiguousarray(self.offset, dtype=float).reshape(self.dim),
-                         float(self.scale), self._substeps(dt), fn, model, data, self._alarm())
+        return c_step_form(self._qpos, self._qvel, self._ctrl, c_step_handles(self.model, self.data),
+                           self._substeps(dt), offset=self.offset, scale=self.scale, alarm=self._alarm())
 
     def _alarm(self) -> np.ndarray:
         """A live view of MuJoCo's counters of :data:`UNSTABLE_WARNINGS` (the bindings' view into

@@ -131,7 +131,7 @@ class Net(NamedTuple):
 
 
 class Store(NamedTuple):
-    """The estimates ``x^i_j`` (:mod:`robots_nash.sim.phases`, "estimate stores").
+    """The estimates ``x^i_j`` (:mod:`robots_nash.sim.phases.estimates`).
 
     Attributes
     ----------

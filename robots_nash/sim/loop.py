@@ -24,16 +24,20 @@ compiled form (a game, scheme or plant of your own), :func:`advance` stops at th
 one hook point and returns a ``NEED_*`` status; :class:`~robots_nash.sim.simulation.Simulation`
 calls the Python method and calls :func:`advance` again, which resumes in the same step
 (the phase is kept in the counters). Every run goes through this one driver.
+
+The driver never asks which scheme, game or plant it runs: it reads what their forms say they
+do. ``hook`` (scheme, game, plant): stop at the hook point; the scheme's ``reads_errors``: compute
+the trigger errors; the scheme's ``every`` / ``trigger`` / ``dynamic`` steer eqs. ``der`` and
+``eta`` (:mod:`robots_nash.sim.phases.trigger`); the plant's ``map`` and ``c_step`` how it is
+read, actuated and stepped (:mod:`robots_nash.sim.phases.io`). A new scheme or plant builds its
+form; it edits nothing here. A status that must grow a buffer resumes at the start of its step.
 """
 from __future__ import annotations
 
-from ..model.communication import SCHEME_EVENT, SCHEME_PYTHON
-from ..model.compiled import njit
-from ..model.games import GAME_PYTHON
+from ..model.compiled import njit, njit_inline
 from ..model.topology import TOPO_FIXED
 from . import phases as ph
 from .forms import Counter
-from .plant import PLANT_PYTHON
 from .status import Status
 
 __all__ = ["AT_CONTROL", "DIVERGED", "EVENTS_FULL", "FINISHED", "GRAPH_FULL", "NEED_DECISION", "NEED_GRADIENT",
@@ -52,6 +56,38 @@ PH_START, PH_DECIDED, PH_GRADIENT, PH_SCHEME, PH_PLANT = 0, 1, 2, 3, 4
 _STEP, _PHASE, _NWHO, _EVENTS, _PAUSE = Counter.STEP, Counter.PHASE, Counter.NWHO, Counter.EVENTS, Counter.PAUSE
 
 
+@njit_inline
+def _at(ctr, s, phase, status):
+    """Keep where the step resumes (``ctr[STEP]``, ``ctr[PHASE]``) and return ``status``."""
+    ctr[_STEP], ctr[_PHASE] = s, phase
+    return status
+
+
+@njit_inline
+def _communicate(s, par, game, scheme, net, topo, store, plant, rec, work, ctr):
+    """Steps 1-2 of step ``s`` up to the decision: read the plant and, after t = 0, the graph's
+    change, the messages due and the errors, then the scheme decides (``ctr[NWHO]`` broadcasters).
+    ``RUNNING`` when decided, else the status to return (a buffer to grow, the scheme's hook)."""
+    ph.read_plant(par, plant, store, work)
+    ctr[_NWHO] = 0
+    if s == 0:  # every agent broadcast at t = 0 already (the initial network)
+        return RUNNING
+    if not par.every_step and ctr[_EVENTS] + work.who.size > rec.ev_s.size:
+        return _at(ctr, s, PH_START, EVENTS_FULL)
+    if topo.kind != TOPO_FIXED and s % topo.every == 0:
+        if ph.update_topology(s, par, topo, net, plant, scheme, work) < 0:
+            return _at(ctr, s, PH_START, GRAPH_FULL)
+    if net.faulty and ph.deliver(s, net):
+        work.mark[:] = 1
+        ph.rebase_marked(s, par, store, net, game, work.mark)
+    if scheme.reads_errors:
+        ph.all_errors(s, par, store, net, work)
+    if scheme.hook:
+        return _at(ctr, s, PH_DECIDED, NEED_DECISION)
+    ctr[_NWHO] = ph.decide(s, scheme, net, work)
+    return RUNNING
+
+
 @njit
 def _broadcast(s, nw, par, game, net, store, work):
     """Phase 2 after the decision: send, then re-anchor what changed and the senders' errors."""
@@ -63,6 +99,38 @@ def _broadcast(s, nw, par, game, net, store, work):
     for q in range(nw):
         w = work.who[q]
         work.err2[w] = ph.row_error2(w, s, par, store, net, work.x)
+
+
+@njit_inline
+def _send_and_record(s, par, game, net, topo, store, rec, work, ctr):
+    """Steps 2-3 of step ``s`` after the decision: the handshakes join the broadcasters, they
+    broadcast, the record. ``RUNNING``, or the status to return (the message pool to grow,
+    divergence, the end)."""
+    if topo.hs_pending[0]:
+        ctr[_NWHO] = ph.merge_handshakes(topo, work, ctr[_NWHO])
+    nw = ctr[_NWHO]
+    if net.faulty and nw > 0 and net.q_nfree[0] < net.ei.size:
+        return _at(ctr, s, PH_DECIDED, QUEUE_FULL)
+    if nw > 0:
+        _broadcast(s, nw, par, game, net, store, work)
+        ph.log_events(s, nw, par, rec, work, ctr)
+    if topo.stale_pending[0]:
+        ph.rebase_stale(s, par, store, net, game, topo, work, nw)
+    if not ph.check_and_record(s, par, store, rec, work, ctr):
+        return _at(ctr, s, PH_DECIDED, DIVERGED)
+    if s == par.n_steps:
+        return _at(ctr, s, PH_DECIDED, FINISHED)
+    return RUNNING
+
+
+@njit_inline
+def _act(par, game, net, store, work, safety, ctr):
+    """Step 4 of a step, before the scheme and the plant: eq. ``dsur`` (overrides, safety filter),
+    then the estimates advance over the step."""
+    ph.control(par, game, net, work)
+    if safety.on:
+        ph.safety_filter(safety, work, ctr)
+    ph.advance_estimates(par, store, net)
 
 
 @njit
@@ -97,79 +165,39 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
         ``EVENTS_FULL`` / ``QUEUE_FULL`` (grow the event buffers / the message pool and call
         again), ``GRAPH_FULL`` (grow the changing graph's arrays and call again),
         ``AT_CONTROL`` (the pause asked for; calling again resumes), or ``NEED_*``: call the
-        Python hook of that object, then call again.
+        Python hook of that object, then call again. Each a :class:`~robots_nash.sim.status.Status`.
     """
     s, phase = ctr[_STEP], ctr[_PHASE]
     while True:
         if phase == PH_START:
             if s >= s_end:
-                ctr[_STEP], ctr[_PHASE] = s, PH_START
-                return RUNNING
-            ph.read_plant(par, plant, store, work)
-            ctr[_NWHO] = 0
-            if s > 0:
-                if not par.every_step and ctr[_EVENTS] + work.who.size > rec.ev_s.size:
-                    ctr[_STEP] = s
-                    return EVENTS_FULL
-                if topo.kind != TOPO_FIXED and s % topo.every == 0:
-                    if ph.update_topology(s, par, topo, net, plant, scheme, store, game, work) < 0:
-                        ctr[_STEP] = s
-                        return GRAPH_FULL
-                if net.faulty and ph.deliver(s, net):
-                    work.mark[:] = 1
-                    ph.rebase_marked(s, par, store, net, game, work.mark)
-                if scheme.kind >= SCHEME_EVENT:  # event, static and Python schemes read them
-                    ph.all_errors(s, par, store, net, work)
-                phase = PH_DECIDED
-                if scheme.kind == SCHEME_PYTHON:
-                    ctr[_STEP], ctr[_PHASE] = s, phase
-                    return NEED_DECISION
-                ctr[_NWHO] = ph.decide(s, scheme, net, work)
+                return _at(ctr, s, PH_START, RUNNING)
+            status = _communicate(s, par, game, scheme, net, topo, store, plant, rec, work, ctr)
+            if status != RUNNING:
+                return status
             phase = PH_DECIDED
         if phase == PH_DECIDED:
-            if topo.hs_pending[0]:
-                ctr[_NWHO] = ph.merge_handshakes(topo, work, ctr[_NWHO])
-            nw = ctr[_NWHO]
-            if net.faulty and nw > 0 and net.q_nfree[0] < net.ei.size:
-                ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED
-                return QUEUE_FULL
-            if nw > 0:
-                _broadcast(s, nw, par, game, net, store, work)
-                ph.log_events(s, nw, par, rec, work, ctr)
-            if topo.stale_pending[0]:
-                ph.rebase_stale(s, par, store, net, game, topo, work, nw)
-            if not ph.check_and_record(s, par, store, rec, work, ctr):
-                ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED
-                return DIVERGED
-            if s == par.n_steps:
-                ctr[_STEP], ctr[_PHASE] = s, PH_DECIDED
-                return FINISHED
+            status = _send_and_record(s, par, game, net, topo, store, rec, work, ctr)
+            if status != RUNNING:
+                return status
             phase = PH_GRADIENT
-            if game.kind == GAME_PYTHON:
-                ctr[_STEP], ctr[_PHASE] = s, phase
-                return NEED_GRADIENT
+            if game.hook:
+                return _at(ctr, s, phase, NEED_GRADIENT)
             ph.game_gradient(s, par, game, store, work)
         if phase == PH_GRADIENT:
             if ctr[_PAUSE] == s + 1:
                 ctr[_PAUSE] = 0
-                ctr[_STEP], ctr[_PHASE] = s, PH_GRADIENT
-                return AT_CONTROL
-            ph.control(par, game, net, work)
-            if safety.on:
-                ph.safety_filter(safety, work, ctr)
-            ph.advance_estimates(par, store, net)
+                return _at(ctr, s, PH_GRADIENT, AT_CONTROL)
+            _act(par, game, net, store, work, safety, ctr)
             phase = PH_SCHEME
-            if scheme.kind == SCHEME_PYTHON:
-                ctr[_STEP], ctr[_PHASE] = s, phase
-                return NEED_SCHEME_ADVANCE
+            if scheme.hook:
+                return _at(ctr, s, phase, NEED_SCHEME_ADVANCE)
             ph.eta_step(scheme, net, work)
         if phase == PH_SCHEME:
             phase = PH_PLANT
-            if plant.kind == PLANT_PYTHON:
-                ctr[_STEP], ctr[_PHASE] = s, phase
-                return NEED_PLANT_STEP
+            if plant.hook:
+                return _at(ctr, s, phase, NEED_PLANT_STEP)
             if not ph.plant_step(par, plant, work):  # the C step's plant went unstable
-                ctr[_STEP], ctr[_PHASE] = s + 1, PH_DECIDED
-                return DIVERGED
+                return _at(ctr, s + 1, PH_DECIDED, DIVERGED)
         s += 1
         phase = PH_START

@@ -15,8 +15,9 @@ import numpy as np
 from ..errors import ParameterError
 from ..model.compiled import overridden
 
-__all__ = ["IdealPlant", "NO_ALARM", "PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON", "Plant", "PlantForm",
-           "check_state_shape"]
+__all__ = ["IdealPlant", "MAP_AFFINE", "MAP_LOOKAHEAD", "NO_ALARM", "PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON",
+           "Plant", "PlantForm", "c_step_form", "check_form", "check_state_shape", "hook_form", "ideal_form",
+           "strategies"]
 
 
 @runtime_checkable
@@ -46,9 +47,12 @@ class Plant(Protocol):
         """Advance the plant by ``dt`` seconds under the held control."""
 
 
-#: Kinds of :class:`PlantForm`: stepped by the loop exactly, by a C function, or by the
-#: plant's own Python methods (the loop's plant hook).
+#: Kinds of :class:`PlantForm` (labels: the loop reads the flags ``hook`` and ``c_step``): stepped by
+#: the loop exactly, by a C function, or by the plant's own Python methods (the loop's plant hook).
 PLANT_IDEAL, PLANT_C_STEP, PLANT_PYTHON = 0, 1, 2
+
+#: Maps of :class:`PlantForm` between the plant's state and the strategies (:attr:`PlantForm.map`).
+MAP_AFFINE, MAP_LOOKAHEAD = 0, 1
 
 
 #: :attr:`PlantForm.alarm` of a plant without one: counters that stay 0 (two, strided, as MuJoCo's
@@ -62,31 +66,49 @@ class PlantForm(NamedTuple):
     A plant offering ``compiled_form(dt) -> PlantForm`` is stepped inside the compiled loop;
     one without it (or returning None) goes through the loop's Python hook, which calls
     :meth:`Plant.apply`, :meth:`Plant.step`, :meth:`Plant.positions` and
-    :meth:`Plant.velocities` once a step.
+    :meth:`Plant.velocities` once a step. Build one with :func:`ideal_form`, :func:`c_step_form`
+    or :func:`hook_form` (they check the shapes the map needs).
 
     Attributes
     ----------
     kind : int
-        ``PLANT_IDEAL``: the loop integrates the exact zero-order hold on ``P`` / ``V`` itself.
-        ``PLANT_C_STEP``: it writes ``U`` and calls ``void step_fn(model, data)`` ``substeps``
-        times per step. ``PLANT_PYTHON``: the hook.
-    P, V : (N, n) arrays
-        Live position and velocity buffers, in plant units: strategy = ``(P - offset) / scale``
-        (C-stepped plants; ``P`` itself otherwise).
-    U : (N, n) array
-        Live buffer that receives ``u`` (strategy units / s^2).
+        ``PLANT_*``, a label (:attr:`Simulation.hooks <robots_nash.sim.simulation.Simulation.hooks>`).
+    hook : bool
+        The loop returns ``NEED_PLANT_STEP`` and the Python hook steps the plant.
+    c_step : bool
+        True: the loop writes the actuation to ``U`` and calls ``void step_fn(model, data)``
+        ``substeps`` times per step. False: it integrates the point mass's exact zero-order hold on
+        ``P`` / ``V`` itself (the identity map only).
+    P, V : (N, m) arrays
+        Live position and velocity buffers, in plant units (the map says what they hold).
+    U : (N, k) array
+        Live buffer that receives the actuation (the map says what it is).
     offset : (n,) array
     scale : float
+        Plant units per strategy unit (and the origin of the strategies, in plant units).
     substeps : int
     step_fn, model, data : int
-        Addresses (``PLANT_C_STEP`` only; 0 otherwise).
+        Addresses (``c_step`` only; 0 otherwise).
     alarm : (K,) int32 array
         Live counters the C step increments when the plant becomes unstable (MuJoCo's
         instability warnings): the loop stops the run as diverged after a step that raised one.
         Default: none (a strided view of zeros, the type MuJoCo's counters have).
+    map : int
+        ``MAP_AFFINE``: ``P``, ``V`` are (N, n); strategy ``x = (P - offset) / scale``,
+        ``v = V / scale``; ``U = u`` (N, n) (a plant that needs another unit scales it itself,
+        as MuJoCo's motor gear). ``MAP_LOOKAHEAD``: a unicycle steered at its look-ahead point
+        (n = 2): ``P`` (N, 3) is ``(X, Y, th)`` (plant units, rad), ``V`` (N, 3) is
+        ``(X', Y', w)`` (world frame), the strategy is the point
+        ``p = ((X, Y) + l (cos th, sin th) - offset) / scale`` and its velocity, and
+        ``U`` (N, 2) receives the forward and angular accelerations ``(v', w')`` that make
+        ``p'' = u`` exactly: ``p'' = R(th) [v' - l w^2, l w' + v w]^T`` with ``v`` the forward speed.
+    lookahead : float
+        ``l`` (plant units, > 0) of ``MAP_LOOKAHEAD``; 0 otherwise.
     """
 
     kind: int
+    hook: bool
+    c_step: bool
     P: np.ndarray
     V: np.ndarray
     U: np.ndarray
@@ -97,6 +119,92 @@ class PlantForm(NamedTuple):
     model: int
     data: int
     alarm: np.ndarray = NO_ALARM
+    map: int = MAP_AFFINE
+    lookahead: float = 0.0
+
+
+def ideal_form(P: np.ndarray, V: np.ndarray, U: np.ndarray) -> PlantForm:
+    """The form of a point-mass plant the loop integrates itself (exact zero-order hold): ``P``,
+    ``V``, ``U`` (N, n), strategy units, the identity map."""
+    return check_form(PlantForm(PLANT_IDEAL, False, False, P, V, U, np.zeros(P.shape[1]), 1.0, 1, 0, 0, 0))
+
+
+def hook_form(P: np.ndarray, V: np.ndarray) -> PlantForm:
+    """The form of a plant stepped by its Python methods: ``P``, ``V`` (N, n) are the loop's copies
+    of its strategies, which the hook refreshes after every step."""
+    N, n = P.shape
+    return PlantForm(PLANT_PYTHON, True, False, P, V, np.zeros((N, n)), np.zeros(n), 1.0, 1, 0, 0, 0)
+
+
+def c_step_form(P: np.ndarray, V: np.ndarray, U: np.ndarray, step: tuple[int, int, int], substeps: int, *,
+                offset: np.ndarray | None = None, scale: float = 1.0, alarm: np.ndarray = NO_ALARM,
+                map: int = MAP_AFFINE, lookahead: float = 0.0) -> PlantForm:
+    """The form of a plant stepped by a C function ``void f(model, data)``.
+
+    Parameters
+    ----------
+    P, V, U : arrays
+        Live buffers, shaped as ``map`` says (:class:`PlantForm`).
+    step : (int, int, int)
+        The addresses of ``f``, ``model`` and ``data``.
+    substeps : int
+        Calls of ``f`` per step of the loop, >= 1.
+    offset, scale, alarm, map, lookahead
+        As :class:`PlantForm` (``offset`` defaults to zeros).
+    """
+    n = 2 if map == MAP_LOOKAHEAD else P.shape[1]
+    off = np.zeros(n) if offset is None else np.ascontiguousarray(offset, dtype=float).reshape(n)
+    fn, model, data = (int(h) for h in step)
+    return check_form(PlantForm(PLANT_C_STEP, False, True, P, V, U, off, float(scale), int(substeps), fn, model,
+                                data, alarm, int(map), float(lookahead)))
+
+
+def strategies(form: PlantForm) -> tuple[np.ndarray, np.ndarray]:
+    """The strategies ``x`` and velocities ``v`` (N, n) that ``form``'s map gives for its buffers now
+    (new arrays; what the loop's compiled read computes)."""
+    if form.map == MAP_LOOKAHEAD:
+        P, V, ell = np.array(form.P), np.array(form.V), form.lookahead
+        c, s, w = np.cos(P[:, 2]), np.sin(P[:, 2]), V[:, 2]
+        x = (np.column_stack([P[:, 0] + ell * c, P[:, 1] + ell * s]) - form.offset) / form.scale
+        v = np.column_stack([V[:, 0] - ell * w * s, V[:, 1] + ell * w * c]) / form.scale
+        return x, v
+    return (np.array(form.P) - form.offset) / form.scale, np.array(form.V) / form.scale
+
+
+def check_form(form: PlantForm) -> PlantForm:
+    """``form`` if its buffers have the shapes and types its map needs (the compiled loop does not
+    check bounds), else :class:`~robots_nash.errors.ParameterError` naming the field."""
+    N = form.P.shape[0] if form.P.ndim == 2 else -1
+    for name in ("P", "V", "U"):
+        a = getattr(form, name)
+        if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != N or not a.flags.c_contiguous:
+            raise ParameterError(f"PlantForm.{name}", "a C-contiguous float64 array (N, .) of N rows",
+                                 f"{a.dtype} array of shape {a.shape}")
+    for name, shape in _map_shapes(form, N).items():
+        if getattr(form, name).shape != shape:
+            raise ParameterError(f"PlantForm.{name}", f"shape {shape} for this map", getattr(form, name).shape)
+    if not form.c_step and (form.scale != 1.0 or np.any(form.offset != 0.0)):
+        raise ParameterError("PlantForm.scale, offset", "1 and 0 for a plant the loop integrates",
+                             (form.scale, form.offset))
+    if form.c_step and (form.substeps < 1 or form.step_fn == 0):
+        raise ParameterError("PlantForm.substeps, step_fn", "substeps >= 1 and a C function's address",
+                             (form.substeps, form.step_fn))
+    return form
+
+
+def _map_shapes(form: PlantForm, N: int) -> dict[str, tuple[int, ...]]:
+    """The shapes of the buffers ``form.map`` reads and writes (and the map's own checks)."""
+    if form.map == MAP_AFFINE:
+        n = form.P.shape[1]
+        return {"V": (N, n), "U": (N, n), "offset": (n,)}
+    if form.map != MAP_LOOKAHEAD:
+        raise ParameterError("PlantForm.map", "MAP_AFFINE or MAP_LOOKAHEAD", form.map)
+    if not (np.isfinite(form.lookahead) and form.lookahead > 0):
+        raise ParameterError("PlantForm.lookahead", "l > 0 (plant units) for MAP_LOOKAHEAD", form.lookahead)
+    if not form.c_step:
+        raise ParameterError("PlantForm.map", "MAP_AFFINE for a plant the loop integrates (the point "
+                             "mass's zero-order hold)", form.map)
+    return {"P": (N, 3), "V": (N, 3), "U": (N, 2), "offset": (2,)}
 
 
 def check_state_shape(name: str, a: np.ndarray, n_agents: int, dim: int) -> np.ndarray:
@@ -163,7 +271,7 @@ class IdealPlant:
         the methods it replaces, so they run through the hook)."""
         if overridden(self, IdealPlant, ("positions", "velocities", "apply", "step", "reset")):
             return None
-        return PlantForm(PLANT_IDEAL, self._x, self._v, self._u, np.zeros(self.dim), 1.0, 1, 0, 0, 0)
+        return ideal_form(self._x, self._v, self._u)
 
     def advanced(self, n_steps: int, dt: float) -> None:
         """Bookkeeping after the compiled loop advanced the state by ``n_steps`` of ``dt``."""

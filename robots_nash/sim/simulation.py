@@ -26,7 +26,7 @@ from ..options import with_fields
 from . import loop as L
 from . import phases as ph
 from .forms import Counter, Net, Params, Records, Store, Work
-from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape
+from .plant import PLANT_PYTHON, IdealPlant, Plant, PlantForm, check_state_shape, hook_form, strategies
 from .record import STEP_TOLERANCES, EventLog, RunRecord, SafetyLog, TopologyLog
 from .status import GROW, HOOKS, Status
 
@@ -70,7 +70,7 @@ class RunOptions:
         A state with ``|value|`` above it counts as diverged. Default
         ``1e6 * max(1, |x0|, |x*|, |c|)``.
     kink : {"implicit", "explicit"}
-        Subgradient selection at kinks in the sampled loop (:func:`robots_nash.sim.phases.pull_control`).
+        Subgradient selection at kinks in the sampled loop (:func:`robots_nash.sim.phases.kink_selection`).
     faults : Faults
         Communication faults (loss, delay, quantisation), see :class:`robots_nash.model.network.Faults`.
     estimates : {"lazy", "eager"}
@@ -554,9 +554,8 @@ class Simulation:
         form = make(self.dt_s) if callable(make) else None
         if form is not None:
             return form
-        N, n = self.n_agents, self.dim
         P, V = np.array(plant.positions(), dtype=float), np.array(plant.velocities(), dtype=float)
-        return PlantForm(PLANT_PYTHON, P, V, np.zeros((N, n)), np.zeros(n), 1.0, 1, 0, 0, 0)
+        return hook_form(P, V)
 
     # ---- stepping -----------------------------------------------------------------------------
     @property
@@ -783,13 +782,11 @@ class Simulation:
     @property
     def positions(self) -> np.ndarray:
         """Strategies ``x`` (N, n) at the current step (read from the plant)."""
-        f = self._plant_form
-        return (np.array(f.P) - f.offset) / f.scale
+        return strategies(self._plant_form)[0]
 
     @property
     def velocities(self) -> np.ndarray:
-        f = self._plant_form
-        return np.array(f.V) / f.scale
+        return strategies(self._plant_form)[1]
 
     @property
     def estimates(self) -> np.ndarray:

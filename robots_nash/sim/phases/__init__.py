@@ -1,0 +1,73 @@
+"""The phases of one step of the loop, compiled: each equation of the paper exists here once.
+
+:mod:`robots_nash.sim.loop` calls these in order (see its docstring). Every function works on
+the typed state of :mod:`robots_nash.sim.forms` and the objects' own forms
+(:class:`~robots_nash.model.games.GameForm`, :class:`~robots_nash.model.communication.SchemeForm`,
+:class:`~robots_nash.sim.plant.PlantForm`); rows are indexed, never sliced (a view per agent costs
+reference counting). Estimate arrays are (N, W) with W = N n: row i is agent i's estimate vector
+``x^i``, its own block ``x^i_i`` at columns ``i n .. i n + n - 1``.
+
+One module per family of equations; where each equation lives:
+
+* :mod:`~robots_nash.sim.phases.network`: consensus ``C_i = sum_j a_ij (xh^i - r_ij)``
+  (:func:`consensus_full`, :func:`faulty_terms`) and the disagreement
+  ``(1/2) sum_j a_ij ||xh^i - r_ij||^2`` (:func:`disagreement`);
+* :mod:`~robots_nash.sim.phases.broadcast`: broadcasts with the incremental consensus update
+  (:func:`broadcast_perfect`) and faults (loss, delay, quantisation; seeded, counter-based:
+  :func:`fault_uniform`, :func:`send_faulty`, :func:`deliver`);
+* :mod:`~robots_nash.sim.phases.estimates`: the estimate stores (eager, lazy: rebase, error,
+  materialise, step): :func:`lazy_rebase`, :func:`materialise_row`, :func:`row_error2`,
+  :func:`advance_estimates`;
+* :mod:`~robots_nash.sim.phases.control`: the games' gradients :func:`game_gradient`, the kink
+  selection :func:`kink_selection`, eq. ``dsur`` :func:`control`, and the barrier-certificate
+  safety filter between eq. ``dsur`` and the plant :func:`safety_filter`;
+* :mod:`~robots_nash.sim.phases.trigger`: eq. ``der`` :func:`decide`, eq. ``eta`` :func:`eta_step`;
+* :mod:`~robots_nash.sim.phases.topology`: graphs that change (radio range, switching, failing
+  links; :mod:`robots_nash.model.topology`): :func:`update_topology` (with :func:`set_edges`), the
+  handshakes :func:`merge_handshakes`;
+* :mod:`~robots_nash.sim.phases.io`: the plant's maps and steps (:func:`read_plant`,
+  :func:`plant_step`), recording and the divergence check (:func:`check_and_record`).
+"""
+from __future__ import annotations
+
+from .broadcast import broadcast_perfect, deliver, fault_uniform, mix64, quantise, send_faulty
+from .control import agent_control, control, game_gradient, kink_selection, row_gradient, safety_filter
+from .estimates import (
+    advance_estimates,
+    all_errors,
+    drift_gain,
+    lazy_rebase,
+    materialise_row,
+    materialise_rows,
+    rebase_marked,
+    row_error2,
+)
+from .io import (
+    ABOVE_SQ,
+    _sq_dist,  # noqa: F401 - the error's summation order, checked against numpy by the tests
+    above_threshold,
+    call_c_step,
+    check_and_record,
+    log_events,
+    plant_step,
+    read_plant,
+)
+from .network import consensus_full, disagreement, edge_terms, faulty_terms, reset_network, row_sqdist
+from .topology import (
+    candidate_edges,
+    count_changes,
+    log_changes,
+    merge_handshakes,
+    rebase_stale,
+    set_edges,
+    update_topology,
+)
+from .trigger import decide, eta_step
+
+__all__ = ["ABOVE_SQ", "above_threshold", "advance_estimates", "agent_control", "all_errors", "broadcast_perfect",
+           "call_c_step", "candidate_edges", "check_and_record", "consensus_full", "control", "count_changes",
+           "decide", "deliver", "disagreement", "drift_gain", "edge_terms", "eta_step", "fault_uniform",
+           "faulty_terms", "game_gradient", "kink_selection", "lazy_rebase", "log_changes", "log_events",
+           "materialise_row", "materialise_rows", "merge_handshakes", "mix64", "plant_step", "quantise",
+           "read_plant", "rebase_marked", "rebase_stale", "reset_network", "row_error2", "row_gradient",
+           "row_sqdist", "safety_filter", "send_faulty", "set_edges", "update_topology"]
