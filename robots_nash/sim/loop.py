@@ -63,34 +63,30 @@ def _at(ctr, s, phase, status):
     return status
 
 
+# The step's parts stay in one body: an inlined helper that took the state's NamedTuples would
+# count a reference to every array in them at each call (measured: 3x slower at N = 5). The helpers
+# here take numbers only.
 @njit_inline
-def _communicate(s, par, game, scheme, net, topo, store, plant, rec, work, ctr):
-    """Steps 1-2 of step ``s`` up to the decision: read the plant and, after t = 0, the graph's
-    change, the messages due and the errors, then the scheme decides (``ctr[NWHO]`` broadcasters).
-    ``RUNNING`` when decided, else the status to return (a buffer to grow, the scheme's hook)."""
-    ph.read_plant(par, plant, store, work)
-    ctr[_NWHO] = 0
-    if s == 0:  # every agent broadcast at t = 0 already (the initial network)
-        return RUNNING
-    if not par.every_step and ctr[_EVENTS] + work.who.size > rec.ev_s.size:
-        return _at(ctr, s, PH_START, EVENTS_FULL)
-    if topo.kind != TOPO_FIXED and s % topo.every == 0:
-        if ph.update_topology(s, par, topo, net, plant, scheme, work) < 0:
-            return _at(ctr, s, PH_START, GRAPH_FULL)
-    if net.faulty and ph.deliver(s, net):
-        work.mark[:] = 1
-        ph.rebase_marked(s, par, store, net, game, work.mark)
-    if scheme.reads_errors:
-        ph.all_errors(s, par, store, net, work)
-    if scheme.hook:
-        return _at(ctr, s, PH_DECIDED, NEED_DECISION)
-    ctr[_NWHO] = ph.decide(s, scheme, net, work)
-    return RUNNING
+def _events_full(every_step, n_events, n_agents, capacity):
+    """The event log may not hold this step's broadcasts (a scheme that logs them)."""
+    return not every_step and n_events + n_agents > capacity
+
+
+@njit_inline
+def _graph_due(kind, s, every):
+    """A graph that changes takes its edge set at this step."""
+    return kind != TOPO_FIXED and s % every == 0
+
+
+@njit_inline
+def _queue_short(faulty, nw, n_free, n_edges):
+    """The message pool may not hold this step's faulty broadcasts (one message per edge)."""
+    return faulty and nw > 0 and n_free < n_edges
 
 
 @njit
-def _broadcast(s, nw, par, game, net, store, work):
-    """Phase 2 after the decision: send, then re-anchor what changed and the senders' errors."""
+def _broadcast(s, nw, par, game, net, store, rec, work, ctr):
+    """Phase 2 after the decision: send, re-anchor what changed and the senders' errors, log."""
     if net.faulty:
         ph.send_faulty(s, nw, par, net, store, work)
     else:
@@ -99,87 +95,60 @@ def _broadcast(s, nw, par, game, net, store, work):
     for q in range(nw):
         w = work.who[q]
         work.err2[w] = ph.row_error2(w, s, par, store, net, work.x)
-
-
-@njit_inline
-def _send_and_record(s, par, game, net, topo, store, rec, work, ctr):
-    """Steps 2-3 of step ``s`` after the decision: the handshakes join the broadcasters, they
-    broadcast, the record. ``RUNNING``, or the status to return (the message pool to grow,
-    divergence, the end)."""
-    if topo.hs_pending[0]:
-        ctr[_NWHO] = ph.merge_handshakes(topo, work, ctr[_NWHO])
-    nw = ctr[_NWHO]
-    if net.faulty and nw > 0 and net.q_nfree[0] < net.ei.size:
-        return _at(ctr, s, PH_DECIDED, QUEUE_FULL)
-    if nw > 0:
-        _broadcast(s, nw, par, game, net, store, work)
-        ph.log_events(s, nw, par, rec, work, ctr)
-    if topo.stale_pending[0]:
-        ph.rebase_stale(s, par, store, net, game, topo, work, nw)
-    if not ph.check_and_record(s, par, store, rec, work, ctr):
-        return _at(ctr, s, PH_DECIDED, DIVERGED)
-    if s == par.n_steps:
-        return _at(ctr, s, PH_DECIDED, FINISHED)
-    return RUNNING
-
-
-@njit_inline
-def _act(par, game, net, store, work, safety, ctr):
-    """Step 4 of a step, before the scheme and the plant: eq. ``dsur`` (overrides, safety filter),
-    then the estimates advance over the step."""
-    ph.control(par, game, net, work)
-    if safety.on:
-        ph.safety_filter(safety, work, ctr)
-    ph.advance_estimates(par, store, net)
+    ph.log_events(s, nw, par, rec, work, ctr)
 
 
 @njit
 def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety, ctr):
-    """Advance the run from step ``ctr[STEP]`` (and phase ``ctr[PHASE]``) towards ``s_end``.
+    """Advance the run from step ``ctr[STEP]`` (and phase ``ctr[PHASE]``) towards ``s_end`` (stop before
+    reading step ``s_end``).
 
-    Parameters
-    ----------
-    s_end : int
-        Stop before reading step ``s_end`` (``RUNNING``).
-    par : Params; game : GameForm; scheme : SchemeForm; net : Net; store : Store;
-    plant : PlantForm; rec : Records; work : Work
-        The typed state (:mod:`robots_nash.sim.forms`); updated in place.
-    topo : TopologyForm
-        The graph's changes (:class:`~robots_nash.model.topology.TopologyForm`; skipped for a
-        fixed graph).
-    safety : SafetyForm
-        The safety filter (:class:`~robots_nash.model.safety.SafetyForm`; skipped when ``safety.on``
-        is False).
-    ctr : (Counter.SIZE,) int64
-        Counters: step, records, snapshots, events, phase, broadcasters this step, the
-        convergence steps (``Counter.CONV``) and the pause: ``ctr[PAUSE] = s + 1`` stops step
-        ``s`` after its communication instant and gradients, just before eq. ``dsur``
-        (``AT_CONTROL``; the counter is cleared).
+    The state (:mod:`robots_nash.sim.forms`: ``par``, ``net``, ``store``, ``rec``, ``work``), the forms
+    (``game``, ``scheme``, ``plant``; ``topo``, skipped for a fixed graph; ``safety``, skipped when not
+    ``on``) and the counters ``ctr`` (:class:`~robots_nash.sim.forms.Counter`; ``ctr[PAUSE] = s + 1``
+    pauses step ``s`` just before eq. ``dsur``) are updated in place.
 
-    Returns
-    -------
-    int
-        ``RUNNING``, ``FINISHED`` (the last step was recorded), ``DIVERGED`` (the state at
-        ``ctr[STEP]`` was not finite or beyond ``par.bound``, or the C-stepped plant raised an
-        instability alarm stepping to it; nothing of it was recorded),
-        ``EVENTS_FULL`` / ``QUEUE_FULL`` (grow the event buffers / the message pool and call
-        again), ``GRAPH_FULL`` (grow the changing graph's arrays and call again),
-        ``AT_CONTROL`` (the pause asked for; calling again resumes), or ``NEED_*``: call the
-        Python hook of that object, then call again. Each a :class:`~robots_nash.sim.status.Status`.
+    Returns a :class:`~robots_nash.sim.status.Status` as an int: ``RUNNING``, ``FINISHED`` (the last step
+    was recorded), ``DIVERGED`` (the state at ``ctr[STEP]`` was not finite or beyond ``par.bound``, or the
+    C-stepped plant raised its alarm stepping to it; nothing of it recorded), ``EVENTS_FULL`` /
+    ``QUEUE_FULL`` / ``GRAPH_FULL`` (grow that buffer and call again), ``AT_CONTROL`` (the pause asked
+    for), or ``NEED_*`` (call that object's Python hook, then call again).
     """
     s, phase = ctr[_STEP], ctr[_PHASE]
     while True:
         if phase == PH_START:
             if s >= s_end:
                 return _at(ctr, s, PH_START, RUNNING)
-            status = _communicate(s, par, game, scheme, net, topo, store, plant, rec, work, ctr)
-            if status != RUNNING:
-                return status
+            ph.read_plant(par, plant, store, work)
+            ctr[_NWHO] = 0
+            if s > 0:  # every agent broadcast at t = 0 already (the initial network)
+                if _events_full(par.every_step, ctr[_EVENTS], work.who.size, rec.ev_s.size):
+                    return _at(ctr, s, PH_START, EVENTS_FULL)
+                if _graph_due(topo.kind, s, topo.every) and ph.update_topology(s, par, topo, net, plant, scheme,
+                                                                               work) < 0:
+                    return _at(ctr, s, PH_START, GRAPH_FULL)
+                if net.faulty:
+                    ph.arrivals(s, par, store, net, game, work)
+                if scheme.reads_errors:
+                    ph.all_errors(s, par, store, net, work)
+                if scheme.hook:
+                    return _at(ctr, s, PH_DECIDED, NEED_DECISION)
+                ctr[_NWHO] = ph.decide(s, scheme, net, work)
             phase = PH_DECIDED
         if phase == PH_DECIDED:
-            status = _send_and_record(s, par, game, net, topo, store, rec, work, ctr)
-            if status != RUNNING:
-                return status
+            if topo.hs_pending[0]:
+                ctr[_NWHO] = ph.merge_handshakes(topo, work, ctr[_NWHO])
+            nw = ctr[_NWHO]
+            if _queue_short(net.faulty, nw, net.q_nfree[0], net.ei.size):
+                return _at(ctr, s, PH_DECIDED, QUEUE_FULL)
+            if nw > 0:
+                _broadcast(s, nw, par, game, net, store, rec, work, ctr)
+            if topo.stale_pending[0]:
+                ph.rebase_stale(s, par, store, net, game, topo, work, nw)
+            if not ph.check_and_record(s, par, store, rec, work, ctr):
+                return _at(ctr, s, PH_DECIDED, DIVERGED)
+            if s == par.n_steps:
+                return _at(ctr, s, PH_DECIDED, FINISHED)
             phase = PH_GRADIENT
             if game.hook:
                 return _at(ctr, s, phase, NEED_GRADIENT)
@@ -188,7 +157,10 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
             if ctr[_PAUSE] == s + 1:
                 ctr[_PAUSE] = 0
                 return _at(ctr, s, PH_GRADIENT, AT_CONTROL)
-            _act(par, game, net, store, work, safety, ctr)
+            ph.control(par, game, net, work)
+            if safety.on:
+                ph.safety_filter(safety, work, ctr)
+            ph.advance_estimates(par, store, net)
             phase = PH_SCHEME
             if scheme.hook:
                 return _at(ctr, s, phase, NEED_SCHEME_ADVANCE)

@@ -30,7 +30,7 @@ One module per family of equations; where each equation lives:
 """
 from __future__ import annotations
 
-from .broadcast import broadcast_perfect, deliver, fault_uniform, mix64, quantise, send_faulty
+from .broadcast import arrivals, broadcast_perfect, deliver, fault_uniform, mix64, quantise, send_faulty
 from .control import agent_control, control, game_gradient, kink_selection, row_gradient, safety_filter
 from .estimates import (
     advance_estimates,
@@ -64,10 +64,10 @@ from .topology import (
 )
 from .trigger import decide, eta_step
 
-__all__ = ["ABOVE_SQ", "above_threshold", "advance_estimates", "agent_control", "all_errors", "broadcast_perfect",
-           "call_c_step", "candidate_edges", "check_and_record", "consensus_full", "control", "count_changes",
-           "decide", "deliver", "disagreement", "drift_gain", "edge_terms", "eta_step", "fault_uniform",
-           "faulty_terms", "game_gradient", "kink_selection", "lazy_rebase", "log_changes", "log_events",
-           "materialise_row", "materialise_rows", "merge_handshakes", "mix64", "plant_step", "quantise",
-           "read_plant", "rebase_marked", "rebase_stale", "reset_network", "row_error2", "row_gradient",
-           "row_sqdist", "safety_filter", "send_faulty", "set_edges", "update_topology"]
+__all__ = ["ABOVE_SQ", "above_threshold", "advance_estimates", "agent_control", "all_errors", "arrivals",
+           "broadcast_perfect", "call_c_step", "candidate_edges", "check_and_record", "consensus_full", "control",
+           "count_changes", "decide", "deliver", "disagreement", "drift_gain", "edge_terms", "eta_step",
+           "fault_uniform", "faulty_terms", "game_gradient", "kink_selection", "lazy_rebase", "log_changes",
+           "log_events", "materialise_row", "materialise_rows", "merge_handshakes", "mix64", "plant_step", "quantise",
+           "read_plant", "rebase_marked", "rebase_stale", "reset_network", "row_error2", "row_gradient", "row_sqdist",
+           "safety_filter", "send_faulty", "set_edges", "update_topology"]

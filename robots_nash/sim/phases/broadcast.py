@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from ...model.compiled import njit, njit_inline
-from .estimates import materialise_row
+from .estimates import materialise_row, rebase_marked
 from .network import consensus_full, disagreement, edge_terms, faulty_terms
 
-__all__ = ["broadcast_perfect", "deliver", "fault_uniform", "mix64", "quantise", "send_faulty"]
+__all__ = ["arrivals", "broadcast_perfect", "deliver", "fault_uniform", "mix64", "quantise", "send_faulty"]
 
 _K1, _K2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
@@ -152,3 +152,12 @@ def deliver(s, net):
     net.q_head[slot] = net.q_tail[slot] = -1
     faulty_terms(net)
     return True
+
+
+@njit
+def arrivals(s, par, store, net, game, work):
+    """The messages due at step ``s`` arrive (:func:`deliver`); then every lazy row is re-anchored
+    (its consensus term changed)."""
+    if deliver(s, net):
+        work.mark[:] = 1
+        rebase_marked(s, par, store, net, game, work.mark)

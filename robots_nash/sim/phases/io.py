@@ -70,40 +70,35 @@ def call_c_step(typingctx, fptr, a, b):
 # ---- the plant ---------------------------------------------------------------------------------
 @njit
 def read_plant(par, plant, store, work):
-    """``x, v`` (N, n) from the plant's buffers through the form's map (:func:`_read_affine`,
+    """``x, v`` (N, n) from the plant's buffers through the form's map (``MAP_AFFINE``:
+    ``x = (P - offset) / scale``, ``v = V / scale``, a plain copy for the identity; ``MAP_LOOKAHEAD``:
     :func:`_read_lookahead`); own estimates are the true strategies (eager store)."""
+    par_lazy = par.lazy
+    plant_P = plant.P
+    plant_V = plant.V
+    plant_offset = plant.offset
+    plant_scale = plant.scale
+    store_X = store.X
+    work_v = work.v
     work_x = work.x
+    N, n = work_x.shape
     if plant.map == MAP_LOOKAHEAD:
-        _read_lookahead(plant.P, plant.V, plant.offset, plant.scale, plant.lookahead, work_x, work.v)
-    else:
-        _read_affine(plant.P, plant.V, plant.offset, plant.scale, work_x, work.v)
-    if not par.lazy:
-        store_X = store.X
-        N, n = work_x.shape
-        for i in range(N):
-            for a in range(n):
-                store_X[i, i * n + a] = work_x[i, a]
-
-
-@njit_inline
-def _read_affine(P, V, offset, scale, x, v):
-    """``x = (P - offset) / scale``, ``v = V / scale`` (P, V (N, n) in plant units); a plain copy
-    when the map is the identity (offset 0, scale 1: the same numbers, ``p - 0.0 = p`` and
-    ``p / 1.0 = p`` exactly)."""
-    N, n = x.shape
-    identity = scale == 1.0
+        _read_lookahead(plant_P, plant_V, plant_offset, plant_scale, plant.lookahead, work_x, work_v)
+    identity = plant_scale == 1.0  # p - 0.0 = p and p / 1.0 = p exactly: the copy gives the same numbers
     for a in range(n):
-        identity &= offset[a] == 0.0
-    if identity:
-        for i in range(N):
-            for a in range(n):
-                x[i, a] = P[i, a]
-                v[i, a] = V[i, a]
-        return
+        identity &= plant_offset[a] == 0.0
+    affine = plant.map != MAP_LOOKAHEAD
     for i in range(N):
         for a in range(n):
-            x[i, a] = (P[i, a] - offset[a]) / scale
-            v[i, a] = V[i, a] / scale
+            if affine:
+                if identity:
+                    work_x[i, a] = plant_P[i, a]
+                    work_v[i, a] = plant_V[i, a]
+                else:
+                    work_x[i, a] = (plant_P[i, a] - plant_offset[a]) / plant_scale
+                    work_v[i, a] = plant_V[i, a] / plant_scale
+            if not par_lazy:
+                store_X[i, i * n + a] = work_x[i, a]
 
 
 @njit_inline
@@ -145,40 +140,36 @@ def plant_step(par, plant, work):
 
     Returns False when the C step raised an instability alarm (``plant.alarm`` grew: MuJoCo
     ignored the control or reset the state), True otherwise."""
-    work_u = work.u
+    par_dt = par.dt
+    plant_P = plant.P
     plant_U = plant.U
-    N, n = work_u.shape
-    if not plant.c_step:
-        _zero_order_hold(par.dt, plant.P, plant.V, plant_U, work_u)
-        return True
-    if plant.map == MAP_LOOKAHEAD:
-        _actuate_lookahead(plant.P, plant.V, plant.scale, plant.lookahead, work_u, plant_U)
-    else:
-        for i in range(N):
-            for a in range(n):
-                plant_U[i, a] = work_u[i, a]
+    plant_V = plant.V
     plant_alarm = plant.alarm
-    before = 0
-    for k in range(plant_alarm.size):
-        before += plant_alarm[k]
-    step_fn, model, data = np.uint64(plant.step_fn), np.uint64(plant.model), np.uint64(plant.data)
-    for _ in range(plant.substeps):
-        call_c_step(step_fn, model, data)
-    after = 0
-    for k in range(plant_alarm.size):
-        after += plant_alarm[k]
-    return after == before
-
-
-@njit_inline
-def _zero_order_hold(dt, P, V, U, u):
-    """``U = u``, ``P += dt V + dt^2/2 u``, ``V += dt u`` (N, n): eq. ``ad`` exactly, ``u`` held."""
-    h = 0.5 * dt * dt
-    for i in range(u.shape[0]):
-        for a in range(u.shape[1]):
-            U[i, a] = u[i, a]
-            P[i, a] += dt * V[i, a] + h * u[i, a]
-            V[i, a] += dt * u[i, a]
+    work_u = work.u
+    N, n = work_u.shape
+    if plant.c_step:
+        if plant.map == MAP_LOOKAHEAD:
+            _actuate_lookahead(plant_P, plant_V, plant.scale, plant.lookahead, work_u, plant_U)
+        else:
+            for i in range(N):
+                for a in range(n):
+                    plant_U[i, a] = work_u[i, a]
+        before = 0
+        for k in range(plant_alarm.size):
+            before += plant_alarm[k]
+        for _ in range(plant.substeps):
+            call_c_step(np.uint64(plant.step_fn), np.uint64(plant.model), np.uint64(plant.data))
+        after = 0
+        for k in range(plant_alarm.size):
+            after += plant_alarm[k]
+        return after == before
+    h = 0.5 * par_dt * par_dt  # the point mass's exact zero-order hold (eq. ad)
+    for i in range(N):
+        for a in range(n):
+            plant_U[i, a] = work_u[i, a]
+            plant_P[i, a] += par_dt * plant_V[i, a] + h * work_u[i, a]
+            plant_V[i, a] += par_dt * work_u[i, a]
+    return True
 
 
 # ---- the record --------------------------------------------------------------------------------

@@ -30,27 +30,28 @@ def decide(s: int, scheme: SchemeForm, net, work) -> int:
     ``||xh^i - x^i|| > 0``, with ``m_i^2 = beta_1 + beta_2 + 2 d_i``; without ``dynamic`` the
     threshold is ``dis_i`` alone. ``work.err2`` must hold this step's errors for the trigger.
     """
-    work_who = work.who
-    N, nw = work.err2.size, 0
-    if s % scheme.every != 0:
-        return 0
-    if not scheme.trigger:
-        for i in range(N):
-            work_who[nw] = i
-            nw += 1
-        return nw
     net_dis = net.dis
     scheme_eta = scheme.eta
     scheme_m2 = scheme.m2
     scheme_rho = scheme.rho
+    every = scheme.every
+    trigger = scheme.trigger
     dynamic = scheme.dynamic
     work_err2 = work.err2
-    for i in range(N):
-        e2 = work_err2[i]
-        thr = net_dis[i] + scheme_rho * scheme_eta[i] if dynamic else net_dis[i]
-        if scheme_m2[i] * e2 >= thr and e2 > 0.0:
-            work_who[nw] = i
-            nw += 1
+    work_who = work.who
+    N, nw = work_err2.size, 0  # one return, the form's fields read first: as fast as a branch on a kind
+    if every == 1 or s % every == 0:
+        if not trigger:
+            for i in range(N):
+                work_who[nw] = i
+                nw += 1
+        else:
+            for i in range(N):
+                e2 = work_err2[i]
+                thr = net_dis[i] + scheme_rho * scheme_eta[i] if dynamic else net_dis[i]
+                if scheme_m2[i] * e2 >= thr and e2 > 0.0:
+                    work_who[nw] = i
+                    nw += 1
     return nw
 
 
@@ -58,13 +59,12 @@ def decide(s: int, scheme: SchemeForm, net, work) -> int:
 def eta_step(scheme: SchemeForm, net, work) -> None:
     """Eq. ``eta`` over one step (a ``dynamic`` scheme), exact for ``-b eta`` with the forcing held
     at the step start: ``eta_i <- e^{-b dt} eta_i + (1 - e^{-b dt}) / b (dis_i - m_i^2 ||xh^i - x^i||^2)``."""
-    if not scheme.dynamic:
-        return
     net_dis = net.dis
     scheme_decay = scheme.decay
     scheme_eta = scheme.eta
     scheme_gain = scheme.gain
     scheme_m2 = scheme.m2
     work_err2 = work.err2
-    for i in range(scheme_eta.size):
-        scheme_eta[i] = scheme_decay * scheme_eta[i] + scheme_gain * (net_dis[i] - scheme_m2[i] * work_err2[i])
+    if scheme.dynamic:
+        for i in range(scheme_eta.size):
+            scheme_eta[i] = scheme_decay * scheme_eta[i] + scheme_gain * (net_dis[i] - scheme_m2[i] * work_err2[i])
