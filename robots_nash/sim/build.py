@@ -21,7 +21,7 @@ from ..model.topology import Topology, TopologyForm, fixed_topology
 from . import phases as ph
 from .budget import LAZY_MIN_AGENTS, check_memory, check_record_limit, estimate_schedule, run_footprint
 from .forms import Net, Params, Records, Store, Work
-from .plant import PLANT_PYTHON, Plant, PlantForm
+from .plant import Plant, PlantForm, hook_form
 from .run_options import RunOptions
 
 __all__ = ["INCREMENTAL_MIN_AGENTS", "build_net", "build_params", "build_records", "build_store", "build_work",
@@ -260,7 +260,7 @@ def plant_form(plant: Plant, dt_s: float, N: int, n: int) -> PlantForm:
     if form is not None:
         return form
     P, V = np.array(plant.positions(), dtype=float), np.array(plant.velocities(), dtype=float)
-    return PlantForm(PLANT_PYTHON, P, V, np.zeros((N, n)), np.zeros(n), 1.0, 1, 0, 0, 0)
+    return hook_form(P, V)
 
 
 def topology_form(topology: Topology | None, graph: Graph, scheme: Scheme, dt_s: float) -> TopologyForm:

@@ -11,7 +11,6 @@ import numpy as np
 from ..errors import ParameterError, check_array
 from ..model.communication import Scheme
 from .build import check_types
-from .plant import PLANT_PYTHON
 
 __all__ = ["OutsideInfluence"]
 
@@ -62,7 +61,7 @@ class OutsideInfluence:
                                  type(self.plant).__name__)
         push(int(i), d)
         f = self._plant_form
-        if f.kind == PLANT_PYTHON:  # the loop's copy of the state follows the plant
+        if f.hook:  # the loop's copy of the state follows the plant
             f.P[:] = self.plant.positions()
             f.V[:] = self.plant.velocities()
 

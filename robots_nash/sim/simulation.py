@@ -16,8 +16,8 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import DivergenceError, ParameterError, check_array, check_positive
-from ..model.communication import SCHEME_PYTHON, Scheme
-from ..model.games import GAME_AGGREGATIVE, GAME_PYTHON, Game, own_entries
+from ..model.communication import Scheme
+from ..model.games import GAME_AGGREGATIVE, Game, own_entries
 from ..model.graphs import Graph
 from ..model.rule import StrategyRule
 from ..model.safety import STAT_FIELDS, SafetyFilter
@@ -51,7 +51,7 @@ from .build import (
 )
 from .forms import Counter, Net
 from .influence import OutsideInfluence
-from .plant import PLANT_PYTHON, IdealPlant, Plant, check_state_shape
+from .plant import IdealPlant, Plant, check_state_shape, strategies
 from .record import RunRecord
 from .recording import Recorder
 from .run_options import RunOptions
@@ -289,7 +289,7 @@ class Simulation(OutsideInfluence, Recorder):
                 break
         self.status = status
         advanced = getattr(self.plant, "advanced", None)
-        if self._plant_form.kind != PLANT_PYTHON and callable(advanced):
+        if not self._plant_form.hook and callable(advanced):
             advanced(self.step_index - start, self.dt_s)
 
     def _grow(self, status: Status) -> None:
@@ -351,14 +351,12 @@ class Simulation(OutsideInfluence, Recorder):
     @property
     def positions(self) -> np.ndarray:
         """Strategies ``x`` (N, n) at the current step (read from the plant)."""
-        f = self._plant_form
-        return (np.array(f.P) - f.offset) / f.scale
+        return strategies(self._plant_form)[0]
 
     @property
     def velocities(self) -> np.ndarray:
         """Velocities ``v`` (N, n) at the current step (strategy units per s, read from the plant)."""
-        f = self._plant_form
-        return np.array(f.V) / f.scale
+        return strategies(self._plant_form)[1]
 
     @property
     def estimates(self) -> np.ndarray:
@@ -438,11 +436,11 @@ class Simulation(OutsideInfluence, Recorder):
     def hooks(self) -> dict[str, str]:
         """The objects the loop calls in Python (no compiled form), and why."""
         out = {}
-        if self._game_form.kind == GAME_PYTHON:
+        if self._game_form.hook:
             out["game"] = f"{type(self.game).__name__}.smooth_gradient (no compiled form)"
-        if self._scheme_form.kind == SCHEME_PYTHON:
+        if self._scheme_form.hook:
             out["scheme"] = f"{type(self.scheme).__name__}.decide (no compiled form)"
-        if self._plant_form.kind == PLANT_PYTHON:
+        if self._plant_form.hook:
             out["plant"] = getattr(self.plant, "hook_reason", "") or f"{type(self.plant).__name__} (no compiled form)"
         return out
 
