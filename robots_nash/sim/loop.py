@@ -72,23 +72,39 @@ def _events_full(every_step, n_events, n_agents, capacity):
     return not every_step and n_events + n_agents > capacity
 
 
-@njit_inline
-def _graph_due(kind, s, every):
-    """A graph that changes takes its edge set at this step."""
-    return kind != TOPO_FIXED and s % every == 0
-
-
-@njit_inline
-def _queue_short(faulty, nw, n_free, n_edges):
-    """The message pool may not hold this step's faulty broadcasts (one message per edge)."""
-    return faulty and nw > 0 and n_free < n_edges
+@njit
+def _graph_full(s, par, topo, net, plant, scheme, work):
+    """A changing graph takes its edge set at this step, if due; True when its arrays are full."""
+    return s % topo.every == 0 and ph.update_topology(s, par, topo, net, plant, scheme, work) < 0
 
 
 @njit
-def _broadcast(s, nw, par, game, net, store, rec, work, ctr):
+def _queue_short(faults, nw):
+    """The message pool may not hold this step's faulty broadcasts (one message per edge); never
+    without faulty links (``faults`` None)."""
+    if faults is None:
+        return False
+    return nw > 0 and faults.q_nfree[0] < faults.ei.size
+
+
+@njit
+def _handshakes(topo, work, nw):
+    """This step's broadcasters with the ends of links that formed (the handshake)."""
+    return ph.merge_handshakes(topo, work, nw) if topo.hs_pending[0] else nw
+
+
+@njit
+def _stale(s, par, store, net, game, topo, work, nw):
+    """Re-anchor the rows a changing graph left stale."""
+    if topo.stale_pending[0]:
+        ph.rebase_stale(s, par, store, net, game, topo, work, nw)
+
+
+@njit
+def _broadcast(s, nw, par, game, net, faults, store, rec, work, ctr):
     """Phase 2 after the decision: send, re-anchor what changed and the senders' errors, log."""
-    if net.faulty:
-        ph.send_faulty(s, nw, par, net, store, work)
+    if faults is not None:
+        ph.send_faulty(s, nw, par, faults, store, work)
     else:
         ph.broadcast_perfect(s, nw, par, net, store, work)
     ph.rebase_marked(s, par, store, net, game, work.mark)
@@ -98,7 +114,6 @@ def _broadcast(s, nw, par, game, net, store, rec, work, ctr):
     ph.log_events(s, nw, par, rec, work, ctr)
 
 
-@njit
 def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety, ctr):
     """Advance the run from step ``ctr[STEP]`` (and phase ``ctr[PHASE]``) towards ``s_end`` (stop before
     reading step ``s_end``).
@@ -113,7 +128,22 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
     C-stepped plant raised its alarm stepping to it; nothing of it recorded), ``EVENTS_FULL`` /
     ``QUEUE_FULL`` / ``GRAPH_FULL`` (grow that buffer and call again), ``AT_CONTROL`` (the pause asked
     for), or ``NEED_*`` (call that object's Python hook, then call again).
+
+    The compiled driver :func:`_advance` takes the faulty links, a changing graph and the safety
+    filter as None when the run has none of them: numba then drops those phases before typing them,
+    so a run compiles (and caches) only the phases it uses, one specialisation per combination
+    (measured with ``scripts/compile_cost.py``: a coverage run's cold compile fell from 167 s to
+    50 s of CPU).
     """
+    return _advance(s_end, par, game, scheme, net, net if net.faulty else None,
+                    None if topo.kind == TOPO_FIXED else topo, store, plant, rec, work,
+                    safety if safety.on else None, ctr)
+
+
+@njit
+def _advance(s_end, par, game, scheme, net, faults, topo, store, plant, rec, work, safety, ctr):
+    """:func:`advance`, compiled; ``faults`` (the ``net`` when its links are faulty), ``topo`` and
+    ``safety`` are None for a perfect network, a fixed graph and no safety filter."""
     s, phase = ctr[_STEP], ctr[_PHASE]
     while True:
         if phase == PH_START:
@@ -124,11 +154,10 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
             if s > 0:  # every agent broadcast at t = 0 already (the initial network)
                 if _events_full(par.every_step, ctr[_EVENTS], work.who.size, rec.ev_s.size):
                     return _at(ctr, s, PH_START, EVENTS_FULL)
-                if _graph_due(topo.kind, s, topo.every) and ph.update_topology(s, par, topo, net, plant, scheme,
-                                                                               work) < 0:
+                if topo is not None and _graph_full(s, par, topo, net, plant, scheme, work):
                     return _at(ctr, s, PH_START, GRAPH_FULL)
-                if net.faulty:
-                    ph.arrivals(s, par, store, net, game, work)
+                if faults is not None:
+                    ph.arrivals(s, par, store, faults, game, work)
                 if scheme.reads_errors:
                     ph.all_errors(s, par, store, net, work)
                 if scheme.hook:
@@ -136,15 +165,15 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
                 ctr[_NWHO] = ph.decide(s, scheme, net, work)
             phase = PH_DECIDED
         if phase == PH_DECIDED:
-            if topo.hs_pending[0]:
-                ctr[_NWHO] = ph.merge_handshakes(topo, work, ctr[_NWHO])
+            if topo is not None:
+                ctr[_NWHO] = _handshakes(topo, work, ctr[_NWHO])
             nw = ctr[_NWHO]
-            if _queue_short(net.faulty, nw, net.q_nfree[0], net.ei.size):
+            if _queue_short(faults, nw):
                 return _at(ctr, s, PH_DECIDED, QUEUE_FULL)
             if nw > 0:
-                _broadcast(s, nw, par, game, net, store, rec, work, ctr)
-            if topo.stale_pending[0]:
-                ph.rebase_stale(s, par, store, net, game, topo, work, nw)
+                _broadcast(s, nw, par, game, net, faults, store, rec, work, ctr)
+            if topo is not None:
+                _stale(s, par, store, net, game, topo, work, nw)
             if not ph.check_and_record(s, par, store, rec, work, ctr):
                 return _at(ctr, s, PH_DECIDED, DIVERGED)
             if s == par.n_steps:
@@ -158,7 +187,7 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
                 ctr[_PAUSE] = 0
                 return _at(ctr, s, PH_GRADIENT, AT_CONTROL)
             ph.control(par, game, net, work)
-            if safety.on:
+            if safety is not None:
                 ph.safety_filter(safety, work, ctr)
             ph.advance_estimates(par, store, net)
             phase = PH_SCHEME

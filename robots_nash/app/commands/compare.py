@@ -16,8 +16,9 @@ _WANTED = {"period_s": "a period (s)"}
 
 
 def default_schemes() -> tuple[str, ...]:
-    """The schemes ``compare`` runs without ``--schemes``: every registered one but the baselines."""
-    return tuple(e.name for e in SCHEMES if not e.fact("baseline", False))
+    """The schemes ``compare`` runs without ``--schemes``: every registered one but the baselines and
+    those registered with ``compare=False`` (fact)."""
+    return tuple(e.name for e in SCHEMES if not e.fact("baseline", False) and e.fact("compare", True))
 
 
 def missing_params(setup: Setup, schemes) -> list[str]:

@@ -160,14 +160,19 @@ class CommunicationConfig(_Section):
 
     def problems(self, dt_s: float) -> list[str]:
         """Rules spanning several fields (the step ``dt_s``, the parameters the scheme needs)."""
-        if self.period_s is not None:
-            ratio = self.period_s / dt_s
-            if not (1 - 1e-6 <= ratio <= 1e12) or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
-                return [f"communication.period_s: expected a positive integer multiple of "
-                        f"simulation.dt_s = {dt_s:g}, got {self.period_s:g}"]
-            return []
+        periods = ["period_s", *(p for p in SCHEMES[self.scheme].fact("params", ()) if p.endswith("_period_s"))]
+        for key in periods:  # every period of a scheme is a whole number of steps
+            value = getattr(self, key, None)
+            if value is not None and not _whole_steps(value / dt_s):
+                return [f"communication.{key}: expected a positive integer multiple of "
+                        f"simulation.dt_s = {dt_s:g}, got {value:g}"]
         return [f"communication.{key}: expected {_NEEDS.get(key, 'a value')} for scheme = '{self.scheme}', "
                 f"got nothing" for key in SCHEMES[self.scheme].fact("params", ()) if getattr(self, key, 0) is None]
+
+
+def _whole_steps(ratio: float) -> bool:
+    """``ratio`` (a period over the step) is a positive whole number, to rounding."""
+    return 1 - 1e-6 <= ratio <= 1e12 and abs(ratio - round(ratio)) <= 1e-6 * max(1.0, ratio)
 
 
 #: How a missing scheme parameter is asked for.

@@ -359,6 +359,8 @@ class Setup:
                        f"eq. dsur: no theorem gives convergence to the NE; broadcasts stop once the team settles "
                        f"and the strategies end near it (README, Estimate deadzone)")
         name = self.theorem_for(scheme)
+        if name is None and SCHEMES[scheme].fact("no_theorem"):  # what the scheme says of its gap
+            out.append(f"no theorem covers scheme '{scheme}': {SCHEMES[scheme].fact('no_theorem')}")
         if name is None:
             if self.graph.directed and SCHEMES[scheme].fact("theorem") is not None:
                 out.append(f"no theorem covers scheme '{scheme}' on a directed graph (Corollary 1 "
