@@ -29,8 +29,8 @@ from .compiled import overridden
 from .graphs import Graph
 from .registry import SCHEMES
 
-__all__ = ["Continuous", "DynamicEvent", "Periodic", "SCHEME_CONTINUOUS", "SCHEME_EVENT", "SCHEME_PERIODIC",
-           "SCHEME_PYTHON", "SCHEME_STATIC", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]
+__all__ = ["Continuous", "DynamicEvent", "Periodic", "PeriodicEvent", "SCHEME_CONTINUOUS", "SCHEME_EVENT",
+           "SCHEME_PERIODIC", "SCHEME_PYTHON", "SCHEME_STATIC", "Scheme", "SchemeForm", "StaticEvent", "make_scheme"]
 
 #: Kinds of :class:`SchemeForm`: labels only (the loop reads the form's behaviour flags).
 SCHEME_CONTINUOUS, SCHEME_PERIODIC, SCHEME_EVENT, SCHEME_STATIC, SCHEME_PYTHON = range(5)
@@ -184,6 +184,8 @@ class _EventBase(Scheme):
     kind = SCHEME_EVENT
     #: ``rho eta_i`` in the trigger and eq. ``eta`` advanced (:attr:`SchemeForm.dynamic`).
     dynamic = True
+    #: Steps between evaluations of the trigger (:attr:`SchemeForm.every`).
+    every = 1
 
     def __init__(self, b: float = 0.01, rho: float = 3.0, eta0: float = 1.0):
         self.b = check_positive("b", b)
@@ -205,7 +207,7 @@ class _EventBase(Scheme):
     def compiled_form(self) -> SchemeForm:
         m2 = np.array(np.broadcast_to(self.m2, (self.n_agents,)), dtype=float)  # writable: a changing graph sets it
         return self._own_form(type(self)._owner(), SchemeForm.build(
-            self.kind, self.n_agents, m2=m2, eta=self.eta, reads_errors=True, trigger=True,
+            self.kind, self.n_agents, m2=m2, eta=self.eta, reads_errors=True, trigger=True, every=self.every,
             dynamic=self.dynamic, rho=self.rho, decay=self.decay, gain=self.forcing_gain))
 
     def params(self):
@@ -258,6 +260,48 @@ class StaticEvent(_EventBase):
 
     def params(self):
         return {"scheme": self.name}
+
+
+@SCHEMES.register("periodic_event", theorem=None, params=("sample_period_s", "b", "rho", "eta0"), cycle=True,
+                  compare=False, label="h = {sample_period_s:g} s, b = {b:g}, rho = {rho:g}",
+                  no_theorem="the paper's Theorem 4 is for a trigger evaluated at every instant, not at multiples "
+                             "of communication.sample_period_s (periodic event-triggered communication, Heemels, "
+                             "Donkers and Teel, IEEE TAC 2013)")
+class PeriodicEvent(_EventBase):
+    """Periodic event-triggered rule: eq. ``der`` evaluated only at multiples of a sample period h.
+
+    Radios and processors sample: agent i checks the dynamic trigger of :class:`DynamicEvent`
+    (eq. ``der``) at ``t = k h`` only, and broadcasts there when it holds; ``eta_i`` follows eq.
+    ``eta`` at every step in between, as in :class:`DynamicEvent` (Heemels, Donkers and Teel,
+    "Periodic event-triggered control for linear systems", IEEE TAC 2013). Two broadcasts of one
+    agent are at least h apart. No theorem of the paper covers it (the run's warnings say so).
+
+    Parameters
+    ----------
+    sample_period_s : float
+        h (s), > 0 and an integer multiple of the step ``dt``.
+    b, rho, eta0 : float
+        As for :class:`DynamicEvent`.
+    """
+
+    def __init__(self, sample_period_s: float, b: float = 0.01, rho: float = 3.0, eta0: float = 1.0):
+        super().__init__(b=b, rho=rho, eta0=eta0)
+        self.sample_period_s = check_positive("sample_period_s", sample_period_s)
+
+    def reset(self, graph, k, alpha, dt, n_agents):
+        super().reset(graph, k, alpha, dt, n_agents)
+        ratio = self.sample_period_s / dt
+        self.every = int(round(ratio))
+        if self.every < 1 or abs(ratio - self.every) > 1e-6 * max(1.0, ratio):
+            raise ParameterError("sample_period_s", f"a positive integer multiple of dt_s = {dt:g} s",
+                                 self.sample_period_s)
+
+    @staticmethod
+    def _owner() -> type:
+        return PeriodicEvent
+
+    def params(self):
+        return {**super().params(), "sample_period_s": self.sample_period_s}
 
 
 def make_scheme(name: str, period_s: float | None = None, b: float = 0.01, rho: float = 3.0,

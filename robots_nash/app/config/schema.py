@@ -149,6 +149,8 @@ class CommunicationConfig(_Section):
 
     scheme: str  # Literal of the registered schemes (rebuild)
     period_s: float | None = Field(None, gt=0, le=MAX_GAIN, description="Delta (s), a multiple of dt_s")
+    sample_period_s: float | None = Field(None, gt=0, le=MAX_GAIN, description="h (s) of the periodic_event "
+                                          "scheme: eq. der evaluated at multiples of h, a multiple of dt_s")
     b: float = Field(0.01, gt=0, le=MAX_GAIN, description="decay rate of eta (eq. eta), 1/s")
     rho: float = Field(3.0, gt=0, le=MAX_GAIN, description="weight of eta in eq. der")
     eta0: float = Field(1.0, gt=0, le=MAX_GAIN, description="eta_i(0)")
