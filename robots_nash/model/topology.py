@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, check_int, check_positive
-from .cells import cell_list
+from .cells import pairs_within
 from .compiled import njit
 from .graphs import Graph, from_edges
 
@@ -429,37 +429,10 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
 @njit
 def _cell_pairs(P, reach2, form):
     """Every pair ``i < j`` with ``d^2 <= reach2`` into ``form.vi/vj``, sorted by ``(i, j)``; their
-    number, or -1 when they exceed the capacity. A cell list (:func:`~robots_nash.model.cells.cell_list`)
-    of cell size ``>= sqrt(reach2)``, at most ``form.cstart.size - 1`` cells: O(N + pairs within the
-    cell neighbourhoods)."""
-    N = P.shape[0]
-    cell_of, order, start, vi, vj = form.cell, form.order, form.cstart, form.vi, form.vj
-    nx, ny, _ = cell_list(P, math.sqrt(reach2) * (1.0 + 1e-9) + 1e-300, start.size - 1, cell_of, start, order)
-    if nx == 0:  # a non-finite position: no links (the run stops as diverged at this step)
-        return 0
-    m = 0
-    for i in range(N):
-        first = m
-        cx, cy = cell_of[i] // ny, cell_of[i] % ny
-        for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-            for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-                c = gx * ny + gy
-                for q in range(start[c], start[c + 1]):
-                    j = order[q]
-                    if j > i:
-                        dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
-                        if dx * dx + dy * dy <= reach2:
-                            if m >= vi.size:
-                                return -1
-                            vi[m], vj[m] = i, j
-                            m += 1
-        for a in range(first + 1, m):  # insertion sort of i's pairs
-            v, b = vj[a], a - 1
-            while b >= first and vj[b] > v:
-                vj[b + 1] = vj[b]
-                b -= 1
-            vj[b + 1] = v
-    return m
+    number, or -1 when they exceed the capacity (:func:`~robots_nash.model.cells.pairs_within`, on the
+    form's cell list of at most ``form.cstart.size - 1`` cells). A non-finite position: no links (the
+    run stops as diverged at this step)."""
+    return pairs_within(P, reach2, form.cell, form.cstart, form.order, form.vi, form.vj)
 
 
 # ---- what the theory does not cover: reports ------------------------------------------------------
