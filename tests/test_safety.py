@@ -390,6 +390,10 @@ def test_safety_needs_a_planar_game_and_valid_numbers():
                    {"min_distance": 1.0, "arena_lo": (1, 0), "arena_hi": (0, 1)}):
         with pytest.raises(ParameterError):
             SafetyFilter(**kwargs)
+    with pytest.raises(ParameterError, match=r"safety: expected a planar game .*got '3-D strategies'"):
+        SafetyFilter(min_distance=1.0).compiled_form(4, 3, 1)  # the filter itself refuses other dimensions
+    with pytest.raises(ParameterError, match=r"arena_lo: expected shape \(2,\)"):
+        SafetyFilter(min_distance=1.0, arena_lo=(0, 0, 0), arena_hi=(1, 1, 1)).compiled_form(4, 2, 1)
     game = CoverageGame.demo()
     with pytest.raises(ParameterError, match="safety"):
         Simulation(game, graphs.ring(8), k=3, alpha=3, scheme=make_scheme("event"), duration_s=1, dt_s=0.01,

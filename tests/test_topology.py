@@ -297,3 +297,34 @@ def test_a_disconnected_snapshot_has_lambda2_zero_and_no_theorem():
         theory_report(coverage(6, 1), g, 3.0, 3.0)
     with pytest.raises(Exception, match="not connected"):
         graphs.from_edges(6, [[0, 1], [1, 2], [3, 4], [4, 5]], "two paths")
+
+
+def test_the_cell_scan_finds_every_pair_an_all_pairs_scan_finds():
+    """The proximity search's Verlet list (``pairs_within``: a cell list and its 3 x 3 scan) against numpy's
+    all-pairs distances: clusters, a far outlier (the cells grow to fit their cap), coincident points; the
+    forward scan (``cell_column`` after a point's position) meets each such pair exactly once."""
+    from robots_nash.model.cells import cell_column, cell_list, pairs_within
+
+    rng = np.random.default_rng(4)
+    for N, reach in ((40, 0.7), (200, 0.3)):
+        P = np.concatenate([rng.normal(scale=0.5, size=(N - 1, 2)), [[30.0, -25.0]]])
+        P[5] = P[2]
+        d2 = ((P[:, None] - P[None]) ** 2).sum(-1)
+        i, j = np.nonzero(np.triu(d2 <= reach ** 2, 1))
+        want = np.stack([i, j], axis=1)  # row-major: sorted by (i, j)
+        cell, order, start = (np.zeros(n, dtype=np.int64) for n in (N, N, 2 * N + 17))
+        vi, vj = np.zeros(N * N, dtype=np.int64), np.zeros(N * N, dtype=np.int64)
+        m = pairs_within(P, reach ** 2, cell, start, order, vi, vj)
+        np.testing.assert_array_equal(np.stack([vi[:m], vj[:m]], axis=1), want)
+        assert pairs_within(P, reach ** 2, cell, start, order, vi[:m - 1], vj[:m - 1]) == -1  # over capacity
+        nx, ny, _ = cell_list(P, reach, start.size - 1, cell, start, order)
+        assert nx * ny > 1
+        met = []
+        for t in range(N):
+            for col in range(3):
+                s0, s1 = cell_column(cell[order[t]], col, nx, ny, start, t)
+                met += [tuple(sorted((order[t], order[s]))) for s in range(s0, s1)
+                        if d2[order[t], order[s]] <= reach ** 2]
+        assert sorted(met) == [tuple(p) for p in want]
+    P[0, 0] = np.nan  # a non-finite position: no pairs
+    assert pairs_within(P, 1.0, cell, start, order, vi, vj) == 0

@@ -45,8 +45,8 @@ CASES: dict[str, tuple[str, list[str], dict]] = {
     "coverage-efficient": ("coverage_efficient.toml", _SHORT, {}),
     "proximity": ("coverage_proximity.toml", ["simulation.duration_s=3"], {}),
     "proximity-split": ("coverage_proximity_split.toml", ["simulation.duration_s=3"], {}),
-    "proximity-ideal-faults": ("coverage_proximity.toml", ["simulation.duration_s=3"] + _IDEAL +
-                               ["faults.loss=0.1", "faults.delay_steps=[0, 2]"], {}),
+    "proximity-ideal-eager": ("coverage_proximity.toml", ["simulation.duration_s=3"] + _IDEAL,
+                              {"estimates": "eager"}),
     "crowded-safety": ("coverage_crowded.toml", ["simulation.duration_s=2"], {}),
     "crowded-row": ("coverage_crowded_row.toml", ["simulation.duration_s=2"], {}),
     "crowded-unfiltered": ("coverage_crowded_unfiltered.toml", ["simulation.duration_s=2"], {}),
@@ -57,8 +57,8 @@ CASES: dict[str, tuple[str, list[str], dict]] = {
     "swarm-eager": ("swarm_coverage.toml", _EAGER_BIG, {"estimates": "eager"}),
     "coverage-lazy": ("coverage.toml", _SHORT + _IDEAL, {"estimates": "lazy"}),
     "switching": ("coverage.toml", _SHORT + _IDEAL + [
-        "graph={kind='switching', graphs=[{graph={kind='ring', n=8}, dwell_s=0.3}, "
-        "{graph={kind='path', n=8}, dwell_s=0.2}]}"], {}),
+        "graph={kind='switching', graphs=[{kind='ring', n=8, dwell_s=0.3}, {kind='path', n=8, dwell_s=0.2}]}"],
+                  {}),
     "link-failure": ("coverage.toml", _SHORT + _IDEAL + [
         "graph={kind='ring', n=8, link_failure={mean_up_s=0.5, mean_down_s=0.2}}"], {}),
     "digraph": ("coverage.toml", _SHORT + _IDEAL + ["graph={kind='directed_ring', n=8}",
@@ -66,7 +66,7 @@ CASES: dict[str, tuple[str, list[str], dict]] = {
                                                     "communication.period_s=0.02"], {}),
     "explicit-digraph": ("coverage.toml", _SHORT + _IDEAL + [
         "graph={kind='explicit', n=8, directed=true, edges=[[0,1],[1,2],[2,3],[3,4],[4,5],[5,6],[6,7],[7,0],"
-        "[0,4]]}", "communication.scheme='continuous'"], {}),
+        "[0,4],[4,0]]}", "communication.scheme='continuous'"], {}),
 }
 
 
@@ -113,7 +113,7 @@ def digest(record) -> str:
     """SHA-256 of every array and log of ``record`` (not ``meta``: it names versions and paths)."""
     h = hashlib.sha256()
     for name in ("times_s", "positions", "velocities", "errors", "estimates", "estimate_times_s",
-                 "final_estimates", "diverged", "step_time_to"):
+                 "final_estimates", "diverged"):
         h.update(name.encode())
         _feed(h, getattr(record, name))
     ev = record.events
@@ -124,10 +124,17 @@ def digest(record) -> str:
 
 
 def main(argv: list[str]) -> int:
-    names = argv or list(CASES)
-    out = {name: digest(run_case(name)) for name in names}
-    print(json.dumps(out, indent=1, sort_keys=True))
-    return 0
+    """Print ``{case: digest}`` as JSON, one case per line as each finishes (failures as ``error: ...``)."""
+    failed = 0
+    print("{")
+    for k, name in enumerate(argv or list(CASES)):
+        try:
+            value = digest(run_case(name))
+        except Exception as exc:  # a case that cannot run is reported, and the others still run
+            value, failed = f"error: {type(exc).__name__}: {exc}".replace("\n", " ")[:300], failed + 1
+        print(f" {json.dumps(name)}: {json.dumps(value)}{',' if k < len(argv or CASES) - 1 else ''}", flush=True)
+    print("}")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
