@@ -322,7 +322,7 @@ def test_the_cell_scan_finds_every_pair_an_all_pairs_scan_finds():
         met = []
         for t in range(N):
             for col in range(3):
-                s0, s1 = cell_column(cell[order[t]], col, nx, ny, start, t)
+                s0, s1 = cell_column(cell[order[t]] // ny, cell[order[t]] % ny, col, nx, ny, start, t)
                 met += [tuple(sorted((order[t], order[s]))) for s in range(s0, s1)
                         if d2[order[t], order[s]] <= reach ** 2]
         assert sorted(met) == [tuple(p) for p in want]

@@ -95,13 +95,12 @@ def one_cell(N, cell, start, order):
 
 
 @njit_inline
-def cell_column(k, col, nx, ny, start, after):
+def cell_column(kx, ky, col, nx, ny, start, after):
     """The run ``order[s0:s1]`` of the cells ``(kx - 1 + col, ky - 1 .. ky + 1)`` (``col`` in 0, 1, 2,
-    clipped to the grid) of the 3 x 3 block around cell ``k``, and only its positions after ``after``
-    (-1: all). Walking ``col = 0, 1, 2`` visits the block in increasing position in ``order``; with
-    ``after = t`` (the position of a point in cell ``k``) column 0 is empty and columns 1, 2 hold the
-    block's points after it: each pair of neighbours is met once."""
-    kx, ky = k // ny, k % ny
+    clipped to the grid) of the 3 x 3 block around cell ``(kx, ky)`` (index ``kx ny + ky``), and only its
+    positions after ``after`` (-1: all). Walking ``col = 0, 1, 2`` visits the block in increasing
+    position in ``order``; with ``after = t`` (the position of a point in that cell) column 0 is empty
+    and columns 1, 2 hold the block's points after it: each pair of neighbours is met once."""
     ax = kx - 1 + col
     if ax < 0 or ax >= nx:
         return 0, 0
@@ -122,8 +121,9 @@ def pairs_within(P, reach2, cell, start, order, vi, vj):
     m = 0
     for i in range(N):
         first = m
+        kx, ky = cell[i] // ny, cell[i] % ny
         for col in range(3):
-            s0, s1 = cell_column(cell[i], col, nx, ny, start, -1)
+            s0, s1 = cell_column(kx, ky, col, nx, ny, start, -1)
             for q in range(s0, s1):
                 j = order[q]
                 if j > i:

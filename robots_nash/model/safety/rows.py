@@ -70,9 +70,10 @@ def _neighbours(i, x, grid, r2, nbr):
     ``grid``); returns how many."""
     m = 0
     xi0, xi1 = x[i, 0], x[i, 1]
-    order = grid.order
+    order, start, nx, ny = grid.order, grid.start, grid.nx, grid.ny
+    kx, ky = grid.cell[i] // ny, grid.cell[i] % ny
     for col in range(3):
-        s0, s1 = cell_column(grid.cell[i], col, grid.nx, grid.ny, grid.start, -1)
+        s0, s1 = cell_column(kx, ky, col, nx, ny, start, -1)
         for s in range(s0, s1):
             j = order[s]
             e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
@@ -125,7 +126,7 @@ def pair_list(x, v, grid, prs, g, stats):
     """
     N = x.shape[0]
     pg, pc, pn, deg = prs
-    cell, order = grid.cell, grid.order
+    cell, order, start, nx, ny = grid.cell, grid.order, grid.start, grid.nx, grid.ny
     Ct = pc.size // N  # each robot's slots: C pair rows, then its 4 wall and 4 box rows
     C = Ct - 4 * DIM
     for i in range(N):
@@ -134,8 +135,9 @@ def pair_list(x, v, grid, prs, g, stats):
     for t in range(N):
         i = order[t]
         xi0, xi1, vi0, vi1 = x[i, 0], x[i, 1], v[i, 0], v[i, 1]
+        kx, ky = cell[i] // ny, cell[i] % ny
         for col in range(1, 3):  # column 0 of the block lies before t
-            s0, s1 = cell_column(cell[i], col, grid.nx, grid.ny, grid.start, t)
+            s0, s1 = cell_column(kx, ky, col, nx, ny, start, t)
             for s in range(s0, s1):
                 j = order[s]
                 e0, e1 = xi0 - x[j, 0], xi1 - x[j, 1]
@@ -195,9 +197,8 @@ def wall_rows(i, m, x, v, rows, walls, g):
 
 
 @njit_inline
-def box_rows(m, rows, ulim):
+def box_rows(m, G, c, ulim):
     """The ctrl_limit rows ``+-u_a >= -ulim`` after row ``m``; returns the new row count."""
-    G, c = rows.G, rows.c
     if ulim < np.inf:
         for a in range(DIM):
             for b in range(DIM):

@@ -62,29 +62,26 @@ def _keep_right(i, v, G, c, nbr, pairs, swerve, y, tol):
 
 
 @njit_inline
-def _qp(i, rows, m, pairs, ws, mem, tol):
-    """The QP's outcome (``FEASIBLE`` with the projection in ``mem.y``, ``INFEASIBLE`` or ``FALLBACK``):
-    the remembered certificate, else the remembered active set, else the dual active-set method (whose
+def _qp(i, G, c, nbr, m, pairs, ws, cert, wact, y, tol):
+    """The QP's outcome (``FEASIBLE`` with the projection in ``y``, ``INFEASIBLE`` or ``FALLBACK``): the
+    remembered certificate, else the remembered active set, else the dual active-set method (whose
     active set of up to two rows is then remembered)."""
-    G, c, nbr = rows
-    if certified(i, G, c, m, pairs, nbr, mem.cert, tol):
+    if certified(i, G, c, m, pairs, nbr, cert, tol):
         return INFEASIBLE
-    if warm_solution(i, G, c, m, pairs, nbr, mem.wact, mem.y, tol):
+    if warm_solution(i, G, c, m, pairs, nbr, wact, y, tol):
         ws.stats[ST_WARM_STARTS] += 1
         return FEASIBLE
-    status = project_polytope(G, c, m, DIM, 0, 0.0, mem.y, ws, tol)
-    mem.wact[i, 0] = 0
+    status = project_polytope(G, c, m, DIM, 0, 0.0, y, ws, tol)
+    wact[i, 0] = 0
     if status == FEASIBLE and ws.qcert[1] <= 2:
-        remember(i, ws.act, ws.qcert[1], pairs, nbr, mem.wact)
+        remember(i, ws.act, ws.qcert[1], pairs, nbr, wact)
     return status
 
 
 @njit_inline
-def _soft(i, rows, m, g, ws, mem, tol):
+def _soft(i, G, c, m, g, ws, y, y0, warm, tol):
     """The infeasible QP's fallback: the barrier rows get slacks (columns 2 + k), the box stays hard;
     the semismooth Newton method, else the dual active-set method with explicit slacks."""
-    G, c = rows.G, rows.c
-    y, y0, warm = mem.y, mem.y0, mem.warm
     ms = m - (2 * DIM if g.ulim < np.inf else 0)  # rows: pairs, walls (k < ms), then the box
     if least_violating(G, c, ms, y, y0, warm[i], ws, g.ulim, g.soft):
         for a in range(DIM):
@@ -104,9 +101,9 @@ def solve_robot(i, v, u, rows, m, pairs, g, ws, mem):
     here). ``g``, ``ws``, ``mem``: :class:`~.parts.Gains`, :class:`~.parts.Work`, :class:`~.parts.Memory`.
     Returns ``UNCHANGED``, ``FILTERED`` or ``FELL_BACK``; a non-finite result (never seen) falls back to
     the centre clipped to the box."""
-    G, c, nbr = rows
-    y, y0 = mem.y, mem.y0
-    m = box_rows(m, rows, g.ulim)
+    G, c, nbr = rows.G, rows.c, rows.nbr  # each array taken once (a binding costs a reference count)
+    y, y0, warm, cert, wact = mem.y, mem.y0, mem.warm, mem.cert, mem.wact
+    m = box_rows(m, G, c, g.ulim)
     tol = _centre(i, u, c, m, y)
     if not _violated(G, c, m, y, tol):
         return UNCHANGED
@@ -114,14 +111,15 @@ def solve_robot(i, v, u, rows, m, pairs, g, ws, mem):
         _keep_right(i, v, G, c, nbr, pairs, g.swerve, y, tol)
     for a in range(DIM):
         y0[a] = y[a]
-    status = _qp(i, rows, m, pairs, ws, mem, tol)
-    if status == INFEASIBLE and ws.qcert[0] > 0:  # remember GI's certificate for the next step
-        remember(i, ws.act, min(ws.qcert[0], 3), pairs, nbr, mem.cert)
-    ws.qcert[0] = 0
+    status = _qp(i, G, c, nbr, m, pairs, ws, cert, wact, y, tol)
+    qcert = ws.qcert
+    if status == INFEASIBLE and qcert[0] > 0:  # remember GI's certificate for the next step
+        remember(i, ws.act, min(qcert[0], 3), pairs, nbr, cert)
+    qcert[0] = 0
     out = FILTERED
     if status != FEASIBLE:
         out = FELL_BACK
-        status = _soft(i, rows, m, g, ws, mem, tol)
+        status = _soft(i, G, c, m, g, ws, y, y0, warm, tol)
     ok = status != FALLBACK
     for a in range(DIM):
         ok = ok and math.isfinite(y[a])

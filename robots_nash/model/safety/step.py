@@ -44,22 +44,22 @@ def _grid(x, f):
 
 
 @njit_inline
-def _filter_one(i, x, v, u, grid, p):
-    """Robot i on its own scan of ``grid``; ``p``: :class:`~.parts.Parts`."""
-    pairs = neighbour_rows(i, x, v, u, grid, p.rows, p.gains, p.work.stats)
-    m = wall_rows(i, pairs, x, v, p.rows, p.walls, p.gains)
-    return solve_robot(i, v, u, p.rows, m, pairs, p.gains, p.work, p.mem)
+def _filter_one(i, x, v, u, grid, rows, walls, gains, work, mem):
+    """Robot i on its own scan of ``grid``; the rest: the :class:`~.parts.Parts` of the form."""
+    pairs = neighbour_rows(i, x, v, u, grid, rows, gains, work.stats)
+    m = wall_rows(i, pairs, x, v, rows, walls, gains)
+    return solve_robot(i, v, u, rows, m, pairs, gains, work, mem)
 
 
 @njit_inline
-def _filter_paired(i, x, v, u, prs, p):
+def _filter_paired(i, x, v, u, prs, walls, gains, work, mem):
     """Robot i on this step's pair list ``prs`` (:class:`~.parts.PairList`): its rows where they lie."""
     Ct = prs.c.size // x.shape[0]
     b0, b1 = i * Ct, (i + 1) * Ct
     rows = Rows(prs.G[b0:b1], prs.c[b0:b1], prs.nbr[b0:b1])
-    pairs = prune(i, u, rows, prs.deg[i], p.gains.ulim)
-    m = wall_rows(i, pairs, x, v, rows, p.walls, p.gains)
-    return solve_robot(i, v, u, rows, m, pairs, p.gains, p.work, p.mem)
+    pairs = prune(i, u, rows, prs.deg[i], gains.ulim)
+    m = wall_rows(i, pairs, x, v, rows, walls, gains)
+    return solve_robot(i, v, u, rows, m, pairs, gains, work, mem)
 
 
 @njit_inline
@@ -89,14 +89,14 @@ def _filter_all_paired(x, v, u, grid, f, rec_row):
     """Every robot on the pair list; returns (changed, infeasible), or (-1, 0) when the pair list
     overflowed (nothing filtered then). Not inlined: it keeps the small-N loop of
     :func:`filter_controls` as lean as without it (measured: 10 % slower at N = 8 otherwise)."""
-    p = parts(f)
+    _, walls, gains, work, mem = parts(f)  # taken once, outside the loop over robots
     prs = pair_list_of(f)
     u_nom, acted, corr, stats = f.u_nom, f.acted, f.corr, f.stats
-    if not pair_list(x, v, grid, prs, p.gains, stats):
+    if not pair_list(x, v, grid, prs, gains, stats):
         return -1, 0
     changed, infeasible = 0, 0
     for i in range(x.shape[0]):
-        res = _filter_paired(i, x, v, u, prs, p)
+        res = _filter_paired(i, x, v, u, prs, walls, gains, work, mem)
         a, b = _account(i, res, u, u_nom, acted, corr, stats, rec_row)
         changed += a
         infeasible += b
@@ -124,7 +124,8 @@ def filter_robot(i, x, v, u, f):
     """
     N = x.shape[0]
     one_cell(N, f.cell, f.start, f.order)
-    return _filter_one(i, x, v, u, CellGrid(f.cell, f.start, f.order, 1, 1), parts(f))
+    rows, walls, gains, work, mem = parts(f)
+    return _filter_one(i, x, v, u, CellGrid(f.cell, f.start, f.order, 1, 1), rows, walls, gains, work, mem)
 
 
 @njit
@@ -137,7 +138,7 @@ def filter_controls(x, v, u, f, rec_row):
     """
     N, n = x.shape
     u_nom, acted, corr, stats = f.u_nom, f.acted, f.corr, f.stats
-    p = parts(f)
+    rows, walls, gains, work, mem = parts(f)  # taken once, outside the loop over robots
     for i in range(N):
         for a in range(n):
             u_nom[i, a] = u[i, a]
@@ -148,7 +149,7 @@ def filter_controls(x, v, u, f, rec_row):
     if changed < 0:
         changed, infeasible = 0, 0
         for i in range(N):
-            res = _filter_one(i, x, v, u, grid, p)
+            res = _filter_one(i, x, v, u, grid, rows, walls, gains, work, mem)
             a, b = _account(i, res, u, u_nom, acted, corr, stats, rec_row)
             changed += a
             infeasible += b
