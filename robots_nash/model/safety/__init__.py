@@ -46,8 +46,8 @@ walls ``lo_a <= p_{i,a} <= hi_a`` get the same condition on ``h = hi_a - p_{i,a}
 
 exactly, with a dual active-set method (Goldfarb & Idnani 1983 with an identity Hessian:
 :func:`~.qp.project_polytope`), compiled. When ``u_nom_i`` meets every row it is returned unchanged
-(bit for bit), so robots far apart run exactly as without the filter. Planar robots first try
-their last step's active set (one or two rows, remembered by identity) in closed form and keep it
+(bit for bit), so robots far apart run exactly as without the filter. Each robot first tries
+its last step's active set (one or two rows, remembered by identity) in closed form and keep it
 when it is a KKT point (:func:`~.memory.warm_solution`; the problem is strictly convex, so that is the
 same minimiser up to rounding): in a crowd most QPs then cost one pass over the rows.
 
@@ -55,7 +55,10 @@ same minimiser up to rounding): in a crowd most QPs then cost one pass over the 
 small to brake): the ctrl_limit box stays hard (the actuators saturate anyway) and every barrier
 row gets a slack, ``min ||u_i - u_nom_i||^2 + w sum_k s_k^2`` s.t. ``g_k . u_i + s_k >= c_k``
 (rows scaled to unit normals, ``w = slack_weight``): the control that violates the barrier
-rows least in the least-squares sense, ties broken towards ``u_nom_i``. It always has a solution;
+rows least in the least-squares sense, ties broken towards ``u_nom_i`` (a projected semismooth Newton
+method, :func:`~.fallback.least_violating`, and should it not settle, the dual active-set method with
+the slacks as unknowns). A remembered infeasibility certificate skips the QP (:func:`~.memory.certified`).
+It always has a solution;
 it is counted (``infeasible_steps``). A non-finite result (never seen) would fall back to
 ``u_nom_i`` clipped to the box.
 
