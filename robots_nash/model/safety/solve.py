@@ -101,12 +101,12 @@ def solve_robot(i, v, u, rows, m, pairs, g, ws, mem):
     here). ``g``, ``ws``, ``mem``: :class:`~.parts.Gains`, :class:`~.parts.Work`, :class:`~.parts.Memory`.
     Returns ``UNCHANGED``, ``FILTERED`` or ``FELL_BACK``; a non-finite result (never seen) falls back to
     the centre clipped to the box."""
-    G, c, nbr = rows.G, rows.c, rows.nbr  # each array taken once (a binding costs a reference count)
-    y, y0, warm, cert, wact = mem.y, mem.y0, mem.warm, mem.cert, mem.wact
-    m = box_rows(m, G, c, g.ulim)
+    G, c, y = rows.G, rows.c, mem.y  # each array bound once, and only when needed (a binding costs a
+    m = box_rows(m, G, c, g.ulim)  # reference count: most robots leave at the test below)
     tol = _centre(i, u, c, m, y)
     if not _violated(G, c, m, y, tol):
         return UNCHANGED
+    nbr, y0, warm, cert, wact = rows.nbr, mem.y0, mem.warm, mem.cert, mem.wact
     if g.swerve > 0.0:
         _keep_right(i, v, G, c, nbr, pairs, g.swerve, y, tol)
     for a in range(DIM):
