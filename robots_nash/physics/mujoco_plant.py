@@ -284,7 +284,7 @@ def c_step_handles(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int
     The one place that reaches below MuJoCo's public Python API: the bindings expose no
     public route for a compiled caller to step an ``MjData`` closed-loop (``rollout`` is
     open-loop, ``batch`` owns its own data), so this reads the bindings' ``_address``
-    attributes of the two structs. ``tests/test_mujoco_plant.py`` steps a model through
+    attributes of the two structs. ``tests/physics/test_mujoco_plant.py`` steps a model through
     these handles and through ``mujoco.mj_step`` and compares, so a release that changes
     them fails there, loudly.
 

@@ -33,7 +33,7 @@ from robots_nash.render.video import VideoEncodeError
 ROOT = Path(__file__).parents[2]
 PAPER = str(ROOT / "scenarios" / "cournot_paper.toml")
 SETS = ["simulation.plant=ideal", "simulation.duration_s=3"]
-#: A period past the paper's limit: the ideal plant diverges within seconds (tests/test_cli.py).
+#: A period past the paper's limit: the ideal plant diverges within seconds (tests/app/test_cli.py).
 DIVERGING = ["simulation.plant=ideal", "communication.scheme=periodic", "communication.period_s=0.5"]
 #: Points of about a minute each on the ideal plant (3 us a step): the sweep is still running when signalled.
 LONG = ["--set", "simulation.plant=ideal", "--set", "simulation.duration_s=200000",

@@ -49,7 +49,7 @@ def kkt_residual(game, x: np.ndarray, min_distance: float, walls=None, active_to
     ``beta_i (x_i - c_i) / ||x_i - c_i||`` (at the kink, the ball of radius ``beta_i``: the residual
     shrinks by ``beta_i``, floored at 0). A local check: a robot that could gain by going round the
     others (a crowd deadlock) has residual 0 too; the global check is a multi-start search
-    (``tests/test_crowded.py``).
+    (``tests/acceptance/test_crowded.py``).
 
     Parameters
     ----------

@@ -22,7 +22,7 @@ from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.outputs import RUN_FILES, ZIP_EPOCH
 from robots_nash.app.rundir import MANIFEST
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"
 RANDOM = ROOT / "scenarios" / "coverage_random_event.toml"
 FAST = ["--set", "simulation.plant=ideal", "--set", "simulation.duration_s=1"]

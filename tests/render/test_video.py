@@ -39,7 +39,7 @@ needs_gl = pytest.mark.skipif(not GL_OK, reason=f"no OpenGL context: {GL_REASON}
 # file there.
 _FRESH = None if GL_OK else choose_backend(dict(os.environ))
 FRESH_BACKEND = _FRESH if _FRESH and backend_problem({"MUJOCO_GL": _FRESH}) is None else None
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 W, H, FPS = 320, 240, 10
 TARGETS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
 

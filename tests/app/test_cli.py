@@ -16,7 +16,7 @@ from robots_nash.app.outputs import RUN_FILES
 from robots_nash.app.rundir import MANIFEST
 from robots_nash.errors import DivergenceError
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"
 FAST = ["--set", "simulation.plant=ideal", "--set", "simulation.duration_s=2"]
 SUMMARY_FIELDS = {"scenario", "nash_equilibrium", "ne_residual", "final_positions", "final_error",

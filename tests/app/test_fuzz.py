@@ -45,7 +45,7 @@ from robots_nash.app.config import (
     solver_tolerance,
 )
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SCEN = ROOT / "scenarios"
 
 #: Examples per property test (sum >= 1000).

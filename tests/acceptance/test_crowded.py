@@ -14,7 +14,7 @@ from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.outputs import run_summary
 from robots_nash.model.safety import min_pair_distance
 
-SCENARIOS = Path(__file__).parent.parent / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 #: A recorded pair may be closer than D by this fraction of D (the loop is sampled, the barrier continuous).
 DIST_TOL = 1e-4
 #: Settled: every robot slower than this (m/s) over the last second.
@@ -97,7 +97,7 @@ def test_row_crowd_is_locally_kkt_but_not_a_gne():
     # the documented limitation: with split "own" the 6-in-a-row crowd settles at D with no infeasible
     # QP (own's certificate), every robot at a KKT point of its own problem (the summary's local check is
     # ~0), yet some robot could lower its cost a lot by going round the others (measured 0.29 by a 0.7 m
-    # move). ("half": see tests/test_safety.py, infeasible cages and a dip below D.)
+    # move). ("half": see tests/model/test_safety.py, infeasible cages and a dip below D.)
     setup, sim, rec = run("coverage_crowded_row", ["safety.split='own'", "simulation.duration_s=60"])
     D = setup.scenario.safety.min_distance_m
     assert min_pair_distance(rec.positions)[0] >= D * (1 - DIST_TOL) and sim.safety_stats["infeasible_steps"] == 0

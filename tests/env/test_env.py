@@ -22,7 +22,7 @@ from robots_nash.app.config.setup import load_setup  # noqa: E402
 from robots_nash.env import DEFAULT_ACTION_LIMIT, NashSeekingPolicy, parallel_env  # noqa: E402
 from robots_nash.errors import ParameterError  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 COVERAGE = ROOT / "scenarios" / "coverage.toml"
 COURNOT = ROOT / "scenarios" / "cournot_paper.toml"
 

@@ -26,7 +26,7 @@ from robots_nash.sim.simulation import Simulation  # noqa: E402
 
 GL_OK, GL_REASON = gl_status()
 needs_gl = pytest.mark.skipif(not GL_OK, reason=f"no OpenGL context: {GL_REASON}")
-COVERAGE = Path(__file__).resolve().parents[1] / "scenarios" / "coverage.toml"
+COVERAGE = Path(__file__).resolve().parents[2] / "scenarios" / "coverage.toml"
 N = 6
 
 

@@ -18,7 +18,7 @@ from robots_nash.model.communication import make_scheme
 from robots_nash.model.games import CoverageGame
 from robots_nash.sim.simulation import Simulation, simulate
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 T = 40.0
 
 

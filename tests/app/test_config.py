@@ -17,8 +17,8 @@ from robots_nash.app.config import (
 from robots_nash.model.games import CournotGame
 from robots_nash.model.registry import PLANTS
 
-SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.toml"))
-PAPER = Path(__file__).parent.parent / "scenarios" / "cournot_paper.toml"
+SCENARIOS = sorted((Path(__file__).resolve().parents[2] / "scenarios").glob("*.toml"))
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "cournot_paper.toml"
 
 
 def coverage_ring6() -> dict:

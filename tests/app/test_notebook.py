@@ -17,7 +17,7 @@ except ImportError as exc:  # the [notebook] extra is not installed
     pytest.skip(f"needs the [notebook] extra ({exc})", allow_module_level=True)
 pytest.importorskip("ipykernel")  # the kernel nbclient starts
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOK = ROOT / "examples" / "quickstart.ipynb"
 GL_OK, GL_REASON = gl_status()
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-PKG = Path(__file__).resolve().parents[1] / "robots_nash"
+PKG = Path(__file__).resolve().parents[2] / "robots_nash"
 
 #: Cycles tolerated (none).
 KNOWN_CYCLES: set[frozenset[str]] = set()

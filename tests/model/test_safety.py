@@ -17,7 +17,7 @@ from robots_nash.errors import ParameterError
 from robots_nash.model.communication import make_scheme
 from robots_nash.model.safety import STAT_FIELDS, SafetyFilter, filter_controls, filter_robot, min_pair_distance
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CROWDED = ROOT / "scenarios" / "coverage_crowded.toml"
 ROW = ROOT / "scenarios" / "coverage_crowded_row.toml"  # the 6-in-a-row crowd (half: infeasible cages)
 

@@ -9,7 +9,7 @@ import pytest
 from robots_nash.app import bench, sweep
 from robots_nash.app.rundir import MANIFEST
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = str(ROOT / "scenarios" / "cournot_paper.toml")
 SETS = ["simulation.plant=ideal", "simulation.duration_s=3"]
 

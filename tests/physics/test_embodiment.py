@@ -143,7 +143,7 @@ def test_coverage_scenario_is_the_demo_game():
     from pathlib import Path
 
     from robots_nash.app.config import load_setup
-    setup = load_setup(Path(__file__).parent.parent / "scenarios" / "coverage.toml")
+    setup = load_setup(Path(__file__).resolve().parents[2] / "scenarios" / "coverage.toml")
     demo = CoverageGame.demo()
     np.testing.assert_allclose(setup.game.targets, demo.targets)
     np.testing.assert_allclose(setup.game.beta, demo.beta)

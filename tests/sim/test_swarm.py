@@ -19,7 +19,7 @@ from robots_nash.model.communication import DynamicEvent
 from robots_nash.model.games import CournotGame, CoverageGame, QuadraticGame, aggregative_pseudo_gradient
 from robots_nash.sim.simulation import Simulation
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"
 
 

@@ -23,7 +23,7 @@ from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.rundir import MANIFEST
 from robots_nash.errors import RobotsNashError
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "scenarios" / "cournot_paper.toml"
 BASE = tomllib.loads(PAPER.read_text())
 BASE["simulation"].update(plant="ideal", duration_s=0.5)

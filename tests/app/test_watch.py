@@ -23,7 +23,7 @@ from robots_nash.model.communication import Continuous, DynamicEvent, Periodic
 from robots_nash.model.games import CoverageGame
 from robots_nash.sim.simulation import Simulation
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 COVERAGE = ROOT / "scenarios" / "coverage.toml"
 XVFB_ARGS = "-screen 0 1280x1024x24 +extension GLX +render -noreset -br"
 HAVE_X = shutil.which("xvfb-run") is not None and shutil.which("import") is not None

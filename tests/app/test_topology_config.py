@@ -18,7 +18,7 @@ from robots_nash.app.config import load_setup
 from robots_nash.app.outputs import output_batch
 from robots_nash.model.topology import LinkFailure, Proximity, Switching
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PROX = ROOT / "scenarios" / "coverage_proximity.toml"
 SPLIT = ROOT / "scenarios" / "coverage_proximity_split.toml"
 COURNOT = ROOT / "scenarios" / "cournot_paper.toml"

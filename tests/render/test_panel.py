@@ -39,7 +39,7 @@ from robots_nash.sim.simulation import simulate  # noqa: E402
 
 GL_OK, GL_REASON = gl_status()
 needs_gl = pytest.mark.skipif(not GL_OK, reason=f"no OpenGL context: {GL_REASON}")
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TARGETS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
 W, H, FPS = 1280, 720, 10
 WHITE = np.array([255.0, 255.0, 255.0])
