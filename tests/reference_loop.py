@@ -51,12 +51,16 @@ def explicit_subgradient(game, x, grad):
 
 
 def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3.0, eta0=1.0,
-                  duration_s, dt_s, x0=None, kink="implicit", faults=None, info=None, estimate_deadzone=0.0):
+                  duration_s, dt_s, x0=None, kink="implicit", faults=None, info=None, estimate_deadzone=0.0,
+                  sample_period_s=None):
     """Trajectory (steps + 1, N, n) and events [(step, agent)] of the paper's loop.
 
     ``scheme`` is a name, or a callable ``step -> name`` for a run whose scheme changes: from a
     step whose name differs from the previous step's, that scheme decides, and a trigger that
     starts there starts with ``eta = eta0`` (as ``Simulation.set_scheme``).
+
+    ``"periodic_event"``: the event rule's trigger checked only at steps that are multiples of
+    ``sample_period_s`` (eta advanced at every step, as for every scheme here).
 
     ``estimate_deadzone`` (epsilon): row i's estimates stand still while ``||S_i C_i||_inf < epsilon``.
 
@@ -104,6 +108,7 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
     eta = np.full(N, eta0)
     steps = int(round(duration_s / dt_s))
     per = None if period_s is None else int(round(period_s / dt_s))
+    sample = None if sample_period_s is None else int(round(sample_period_s / dt_s))
     events, traj, sent = [], [x.copy()], 0
     scheme_at = scheme if callable(scheme) else (lambda step: scheme)
     current = scheme_at(0)
@@ -129,6 +134,8 @@ def reference_run(game, graph, *, k, alpha, scheme, period_s=None, b=0.01, rho=3
                     fire = s % per == 0
                 elif current == "event":
                     fire = m2 * err2[i] >= dis[i] + rho * eta[i] and err2[i] > 0
+                elif current == "periodic_event":
+                    fire = s % sample == 0 and m2 * err2[i] >= dis[i] + rho * eta[i] and err2[i] > 0
                 else:  # static
                     fire = m2 * err2[i] >= dis[i] and err2[i] > 0
                 if fire:

@@ -26,7 +26,7 @@ from robots_nash.app.config import ScenarioError, load_setup
 from robots_nash.app.config.schema import MAX_PROBLEMS
 from robots_nash.app.outputs import OutputWriteError
 from robots_nash.app.rundir import ForeignFileError
-from robots_nash.errors import DivergenceError, ParameterError, RobotsNashError
+from robots_nash.errors import DivergenceError, ParameterError, PlantUnavailable, RobotsNashError
 from robots_nash.model.nash import NashStalled
 from robots_nash.render.video import VideoEncodeError
 
@@ -72,6 +72,7 @@ def _examples() -> dict[type, BaseException]:
             NashStalled: NashStalled("the NE solver stalled", 2000, 0.25),
             ForeignFileError: ForeignFileError(Path("/out"), {"video.mp4": "not in the manifest"}),
             VideoEncodeError: VideoEncodeError(errno.ENOSPC, "No space left on device while encoding the video"),
+            PlantUnavailable: PlantUnavailable("a MuJoCo that imports", "import mujoco failed"),
             cli.Interrupted: cli.Interrupted(signal.SIGTERM)}
 
 

@@ -359,10 +359,11 @@ def test_compare_and_the_viewer_offer_a_scheme_registered_later(extra_scheme, ca
     assert parser.parse_args(["compare", "x.toml"]).schemes == "continuous,periodic,event,sampled_event"
     with pytest.raises(SystemExit):
         parser.parse_args(["watch", "--help"])
-    assert "continuous > periodic > event > sampled_event" in capsys.readouterr().out
-    assert ("C", "scheme: continuous > periodic > event > sampled_event") in watch.key_help()
+    assert "continuous > periodic > event > periodic_event > sampled_event" in capsys.readouterr().out
+    assert ("C", "scheme: continuous > periodic > event > periodic_event > sampled_event") in watch.key_help()
     assert cli.main(["compare", str(PAPER), "--schemes", "bogus"]) == cli.EXIT_INVALID
-    assert ("expected a comma-separated list of continuous, periodic, event, static, sampled_event, got 'bogus'"
+    assert ("expected a comma-separated list of continuous, periodic, event, static, periodic_event, sampled_event, "
+             "got 'bogus'"
             in capsys.readouterr().err)
     setup = load_setup(PAPER)
     assert missing_params(setup, ["event", "sampled_event"]) == [
@@ -388,9 +389,9 @@ def test_registered_facts_give_the_texts_written_out_before():
     assert scheme_label(com(scheme="event")) == " (b = 3, rho = 2.5)"
     assert scheme_label(com(scheme="static")) == ""
     assert scheme_label(com(scheme="continuous")) == ""
-    assert SCHEMES.names() == ("continuous", "periodic", "event", "static")
+    assert SCHEMES.names() == ("continuous", "periodic", "event", "static", "periodic_event")
     assert default_schemes() == ("continuous", "periodic", "event")
-    assert SCHEMES.where("cycle") == ("continuous", "periodic", "event")
+    assert SCHEMES.where("cycle") == ("continuous", "periodic", "event", "periodic_event")
     assert reference_scheme() == "periodic"
 
 

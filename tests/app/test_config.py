@@ -200,7 +200,8 @@ def test_override_is_validated_like_the_file():
     ("simulation.estimates0='random'", "simulation.estimates0", "'zeros' or 'true'"),
     ("rule.k='4'", "rule.k", "a valid number"),
     ("rule.alpha=0", "rule.alpha", "> 0"),
-    ("communication.scheme='sometimes'", "communication.scheme", "'continuous', 'periodic', 'event' or 'static'"),
+    ("communication.scheme='sometimes'", "communication.scheme", "'continuous', 'periodic', 'event', 'static' or "
+                                                                 "'periodic_event'"),
     ("communication.b=-0.1", "communication.b", "> 0"),
     ("communication.rho=0", "communication.rho", "> 0"),
     ("communication.eta0=0", "communication.eta0", "> 0"),
