@@ -46,6 +46,7 @@ def test_the_math_and_the_loop_never_import_mujoco_or_draw():
             assert not roots & {"mujoco", "matplotlib", "imageio", "PIL", "rich"}, path
 
 
+@pytest.mark.slow
 def test_importing_the_package_imports_no_mujoco():
     code = "import sys, robots_nash, robots_nash.sim; print('mujoco' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -42,6 +42,7 @@ def headless_env() -> dict:
                                    ["--set", "graph.link_failure.mean_up_s=1.0",
                                     "--set", "graph.link_failure.mean_down_s=0.5"]],
                          ids=["faults", "link_failure"])
+@pytest.mark.slow
 def test_a_seed_past_64_bits_is_refused_naming_the_field(tmp_path, extra):
     out = tmp_path / "out"
     res = cli("run", PAPER, "--no-video", "--out", out, *FAST, *extra, "--set", f"simulation.seed={TWO_64}")
@@ -61,6 +62,7 @@ def test_every_seed_field_is_bounded(tmp_path, field):
         load_setup(PAPER, [*sets, f"{field}={TWO_64}"])
 
 
+@pytest.mark.slow
 def test_the_largest_seed_runs_with_faults_and_a_random_graph(tmp_path):
     out = tmp_path / "out"
     res = cli("run", PAPER, "--no-video", "--out", out, *FAST, "--set", "faults.loss=0.1",
@@ -83,6 +85,7 @@ def watch(trace, tmp_path):
     return cli("watch", PAPER, "--for", "1", "--trace", trace, env=headless_env())
 
 
+@pytest.mark.slow
 def test_watch_trace_to_a_directory_is_refused_before_any_viewer(tmp_path):
     res = watch(tmp_path, tmp_path)
     assert res.returncode == 2, res.stderr
@@ -90,6 +93,7 @@ def test_watch_trace_to_a_directory_is_refused_before_any_viewer(tmp_path):
     assert "display" not in res.stderr.lower()  # refused on the trace, before the viewer's own check
 
 
+@pytest.mark.slow
 def test_watch_trace_never_overwrites_a_file_it_did_not_write(tmp_path):
     mine = tmp_path / "notes.json"
     mine.write_text('{"my": "data"}\n')
@@ -98,12 +102,14 @@ def test_watch_trace_never_overwrites_a_file_it_did_not_write(tmp_path):
     assert mine.read_text() == '{"my": "data"}\n'
 
 
+@pytest.mark.slow
 def test_watch_trace_in_a_missing_directory_is_refused(tmp_path):
     res = watch(tmp_path / "no" / "such" / "trace.json", tmp_path)
     assert res.returncode == 2 and "--trace" in res.stderr and "does not exist" in res.stderr, res.stderr
     assert not (tmp_path / "no").exists()
 
 
+@pytest.mark.slow
 def test_watch_trace_accepts_a_new_file_or_an_earlier_trace(tmp_path):
     from robots_nash.app import watch as w
 
@@ -145,6 +151,7 @@ def coverage_setup():
     return load_setup(COVERAGE, ["simulation.plant='ideal'", "simulation.duration_s=0.5"])
 
 
+@pytest.mark.slow
 def test_a_zero_row_record_summarises_shows_and_writes(tmp_path, coverage_setup):
     from robots_nash.app.outputs import RUN_FILES, run_summary, write_run_outputs
 

@@ -62,6 +62,7 @@ def run(name, overrides=()):
     return setup, sim, sim.record()
 
 
+@pytest.mark.slow
 def test_crowded_swap_ends_at_a_gne_at_rest_never_closer_than_d_without_contacts():
     setup, sim, rec = run("coverage_crowded")
     D = setup.scenario.safety.min_distance_m
@@ -93,6 +94,7 @@ def test_crowded_swap_without_the_filter_collides():
     assert min_pair_distance(rec.positions)[0] < 2 * setup.scenario.plant.robot_radius_m
 
 
+@pytest.mark.slow
 def test_row_crowd_is_locally_kkt_but_not_a_gne():
     # the documented limitation: with split "own" the 6-in-a-row crowd settles at D with no infeasible
     # QP (own's certificate), every robot at a KKT point of its own problem (the summary's local check is

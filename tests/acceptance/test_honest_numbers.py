@@ -94,6 +94,7 @@ def test_the_loops_squared_comparison_is_the_square_roots(tol):
     assert np.array_equal(np.sqrt(near) < tol, near < m)
 
 
+@pytest.mark.slow
 def test_time_to_on_the_command_line_ignores_record_every(tmp_path):
     got = {}
     for every in (1, 5999):
@@ -135,6 +136,7 @@ def test_a_control_mujoco_ignores_ends_the_run_as_diverged(bindings):
     assert rec.times_s[-1] == pytest.approx(10 * sim.dt_s) and np.isfinite(rec.positions).all()
 
 
+@pytest.mark.slow
 def test_badctrl_through_the_command_line_exits_3(tmp_path):
     # k = 1e6 (u = -k v - ...) asks MuJoCo for a control beyond 1e10 while the state is still inside the
     # divergence bound (4.8e7): MuJoCo zeroes the force and, before, the robot coasted on
@@ -192,6 +194,7 @@ def test_compare_with_a_diverging_scheme_prints_only_its_own_lines(diverging_com
     assert _only_own_lines(res.stderr) == [], res.stderr
 
 
+@pytest.mark.slow
 def test_sweep_where_every_point_diverges_prints_only_its_own_lines(tmp_path):
     res = cli("sweep", PAPER, "--grid", "communication.b=0.01,0.02", "--set", "rule.k=1e6", "--set",
               "rule.alpha=1e6", "--set", "simulation.plant=ideal", "--set", "simulation.duration_s=1",
@@ -224,6 +227,7 @@ def test_figures_of_a_run_that_diverged_at_once_raise_no_warning():
 
 
 # ---- (d) strict JSON --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_bench_json_is_strict(tmp_path):
     out = tmp_path / "bench"
     res = cli("bench", "--quick", "--sizes", "5", "--no-render", "--out", out)
@@ -241,6 +245,7 @@ def _walls_m() -> tuple[float, float]:
     return 2 * (half * 16 / 9 - margin), 2 * (half - margin)
 
 
+@pytest.mark.slow
 def test_a_safety_distance_the_walls_cannot_hold_is_refused(tmp_path):
     W, H = _walls_m()
     # 5 discs of diameter D inside the walls grown by D/2: 5 pi D^2 / 4 <= (W + D)(H + D) is necessary

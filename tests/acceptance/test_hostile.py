@@ -77,6 +77,7 @@ def run(tmp_path, scen, *extra, timeout=HANG_S):
 
 
 # ---- item 2: name and description ------------------------------------------------------------
+@pytest.mark.slow
 def test_a_20000_character_name_is_refused_at_once(tmp_path):
     scen = scenario(tmp_path, lambda d: d.update(name="x" * 20_000))
     t0 = time.perf_counter()
@@ -85,6 +86,7 @@ def test_a_20000_character_name_is_refused_at_once(tmp_path):
     refused(tmp_path, res, scen, "name", "a string of at most 200 characters", "a string of 20000 characters")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("char", ["\x1b", "\r", "\n", "\t", "\x00", "\x07", "\x7f", "\x9b"])
 def test_control_characters_in_the_name_are_refused(tmp_path, char):
     scen = scenario(tmp_path, lambda d: d.update(name=f"demo{char}[2J"))
@@ -92,6 +94,7 @@ def test_control_characters_in_the_name_are_refused(tmp_path, char):
             f"control character U+{ord(char):04X} at position 4")
 
 
+@pytest.mark.slow
 def test_a_long_description_is_refused_and_the_limits_are_inclusive(tmp_path):
     scen = scenario(tmp_path, lambda d: d.update(description="y" * 2001))
     refused(tmp_path, run(tmp_path, scen), scen, "description", "a string of at most 2000 characters",
@@ -101,6 +104,7 @@ def test_a_long_description_is_refused_and_the_limits_are_inclusive(tmp_path):
     assert load_setup(ok).scenario.name == "n" * 200
 
 
+@pytest.mark.slow
 def test_name_must_be_a_string_from_set_too(tmp_path):
     res = run(tmp_path, PAPER, "--set", "name=3")
     line = refused(tmp_path, res, PAPER, "name", "a string of at most 200 characters", "3")
@@ -108,6 +112,7 @@ def test_name_must_be_a_string_from_set_too(tmp_path):
 
 
 # ---- item 5: a FIFO (or any file that is not regular) --------------------------------------------
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes here")
 @pytest.mark.parametrize("command", ["run", "show", "check"])
 def test_a_fifo_is_refused_without_blocking(tmp_path, command):
@@ -118,6 +123,7 @@ def test_a_fifo_is_refused_without_blocking(tmp_path, command):
     refused(tmp_path, res, fifo, "<file>", "in a regular file", "a named pipe (FIFO)")
 
 
+@pytest.mark.slow
 def test_a_directory_is_still_refused(tmp_path):
     d = tmp_path / "dir.toml"
     d.mkdir()
@@ -125,6 +131,7 @@ def test_a_directory_is_still_refused(tmp_path):
 
 
 # ---- item 6: faults.quantum ------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("quantum", [5e-324, 1e-300, 9.9e-13])
 def test_a_subnormal_or_tiny_quantum_is_refused(tmp_path, quantum):
     scen = scenario(tmp_path, lambda d: d.update(faults={"quantum": quantum}))
@@ -142,6 +149,7 @@ def test_quantum_zero_and_the_smallest_quantum_are_accepted(tmp_path):
 RING5 = [[0, 1], [1, 2], [2, 3], [3, 4], [4, 0]]
 
 
+@pytest.mark.slow
 def test_an_undirected_edge_listed_both_ways_is_refused(tmp_path):
     scen = scenario(tmp_path, lambda d: d.update(graph={"kind": "explicit", "edges": RING5 + [[1, 0]],
                                                         "weights": [1, 1, 1, 1, 1, 7]}))
@@ -149,6 +157,7 @@ def test_an_undirected_edge_listed_both_ways_is_refused(tmp_path):
     assert "graph.edges.0 = [0, 1]" in line  # both list indices
 
 
+@pytest.mark.slow
 def test_a_directed_edge_listed_twice_is_refused(tmp_path):
     scen = scenario(tmp_path, lambda d: d.update(graph={"kind": "explicit", "directed": True,
                                                         "edges": RING5 + [[2, 3]]}))
@@ -164,11 +173,13 @@ def test_both_directions_of_a_directed_edge_are_two_edges(tmp_path):
 
 
 # ---- item 8: record_every ----------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_huge_record_every_in_the_file_is_refused(tmp_path):
     scen = scenario(tmp_path, lambda d: d["simulation"].update(record_every=2**63))
     refused(tmp_path, run(tmp_path, scen), scen, "simulation.record_every", "<= 100000000", str(2**63))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("value", ["1e20", str(2**63), "100000001"])
 def test_a_huge_record_every_from_set_is_refused(tmp_path, value):
     res = run(tmp_path, PAPER, "--set", "simulation.plant=ideal", "--set", f"simulation.record_every={value}")
@@ -185,12 +196,14 @@ def test_a_huge_record_every_from_set_is_refused(tmp_path, value):
     ('"rule.k"=3', "'rule.k'", "no such key", "3"),
     ("graph={kind = 'explicit', edges = [[0, 1], [2, 3], [3, 4]]}", "graph", "Assumption 3", ""),
 ])
+@pytest.mark.slow
 def test_set_errors_are_tagged(tmp_path, override, field, expected, got):
     res = run(tmp_path, PAPER, "--set", "simulation.plant=ideal", "--set", override)
     line = refused(tmp_path, res, PAPER, field, expected, got)
     assert line.endswith("(from --set)"), line
 
 
+@pytest.mark.slow
 def test_file_errors_are_not_tagged(tmp_path):
     scen = scenario(tmp_path, lambda d: d["graph"].update(n=6))
     line = refused(tmp_path, run(tmp_path, scen, "--set", "rule.k=3"), scen, "graph.n", "5 agents", "6")
@@ -207,6 +220,7 @@ def test_a_quoted_key_is_one_toml_key():
 
 
 # ---- item 13: --out "" and bench --sizes 0 --------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["run", "compare"])
 def test_an_empty_out_is_refused(tmp_path, command):
     res = cli(command, PAPER, "--set", "simulation.plant=ideal", "--out", "", cwd=tmp_path)
@@ -215,6 +229,7 @@ def test_an_empty_out_is_refused(tmp_path, command):
     assert list(tmp_path.iterdir()) == []  # not runs/cournot_paper
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sizes", ["0", "2", "5,0", "1000000000"])
 def test_bench_sizes_out_of_range_exit_2(tmp_path, sizes):
     res = cli("bench", "--quick", "--no-render", "--sizes", sizes, "--out", tmp_path / "out", cwd=tmp_path)
@@ -249,6 +264,7 @@ def older_run_with_video(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_while_the_video_is_encoded_leaves_the_directory_as_it_was(tmp_path, older_run_with_video, sig,
                                                                             code):
@@ -311,6 +327,7 @@ def fake_video(monkeypatch):
 SHORT_IDEAL = ["--set", "simulation.plant=ideal", "--set", "simulation.duration_s=0.2"]
 
 
+@pytest.mark.slow
 def test_the_video_is_written_beside_the_data_and_moved_with_them(tmp_path, fake_video, capsys):
     from robots_nash.app.cli import main
     out = tmp_path / "out"
@@ -323,6 +340,7 @@ def test_the_video_is_written_beside_the_data_and_moved_with_them(tmp_path, fake
     assert f"video: {out / 'video.mp4'}" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_an_interrupt_in_the_video_stage_keeps_the_older_run(tmp_path, fake_video, capsys):
     from robots_nash.app.cli import main
     out = tmp_path / "out"
@@ -339,6 +357,7 @@ def test_an_interrupt_in_the_video_stage_keeps_the_older_run(tmp_path, fake_vide
     assert not (tmp_path / "new").exists()
 
 
+@pytest.mark.slow
 def test_a_rerun_never_leaves_an_earlier_video_beside_its_files(tmp_path, fake_video, capsys):
     """The program's own earlier video goes with a rerun that writes none; a user's file of that kind stays."""
     from robots_nash.app.cli import main
@@ -379,6 +398,7 @@ def test_a_3d_game_with_require_video_is_refused_up_front(tmp_path, main_cli):
     assert res.stdout == ""
 
 
+@pytest.mark.slow
 def test_a_3d_game_with_the_default_video_says_so_up_front_and_runs_without_one(tmp_path, main_cli):
     scen = scenario(tmp_path, coverage_3d)
     res = main_cli("run", scen, "--out", tmp_path / "out")
@@ -394,6 +414,7 @@ def far_targets(doc):
                    "beta": 0.5, "gamma": 1.0, "kappa": 1.0}
 
 
+@pytest.mark.slow
 def test_an_ideal_plant_scene_the_camera_cannot_show_is_refused_up_front(tmp_path, main_cli):
     scen = scenario(tmp_path, far_targets)
     res = main_cli("run", scen, "--out", tmp_path / "out")
@@ -446,6 +467,7 @@ def setpriv_works() -> bool:
     return subprocess.run([*NO_DAC, "true"], capture_output=True).returncode == 0
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not setpriv_works(), reason="setpriv is missing or cannot drop capabilities here")
 @pytest.mark.parametrize("deeper", [False, True])
 def test_a_read_only_out_is_refused_for_a_user_without_permission(tmp_path, deeper):
@@ -517,6 +539,7 @@ def assert_one_clean_error(res, out: Path):
                      f"directory was left as it was (no file of this run, no temporary file)"], res.stderr
 
 
+@pytest.mark.slow
 def test_a_disk_that_fills_up_while_writing_gives_one_message_and_keeps_the_older_run(tmp_path, tiny_disk,
                                                                                      main_cli):
     size = run_size(tmp_path, main_cli)
@@ -530,6 +553,7 @@ def test_a_disk_that_fills_up_while_writing_gives_one_message_and_keeps_the_olde
     assert snapshot(out) == before and sorted(p.name for p in disk.iterdir()) == ["out"]
 
 
+@pytest.mark.slow
 def test_enospc_while_writing_everywhere(tmp_path, main_cli, monkeypatch):
     """The same promise without a small disk: the third figure's write fails with ENOSPC."""
     import errno
@@ -570,6 +594,7 @@ print(d.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ours", [False, True])
 def test_mujoco_writes_no_log_file_into_the_cwd(tmp_path, ours):
     """The premise (bare MuJoCo writes MUJOCO_LOG.TXT and prints a warning), then the promise."""
@@ -649,6 +674,7 @@ print(base, status("VmHWM:"))
 """
 
 
+@pytest.mark.slow
 def test_peak_memory_of_a_run_is_at_most_1_5_times_its_records(tmp_path):
     """A run whose records (positions, velocities, times, estimate snapshots) take ~64 MB: the process's
     peak RSS (VmHWM) grows by at most 1.5 times that, simulation and every output included. It grew by

@@ -57,6 +57,7 @@ def can_make_video(tmp_path: Path) -> bool:
 
 
 # ---- ownership ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_no_video_run_never_deletes_the_users_files(tmp_path):
     out = tmp_path / "out"
     mine = users_files(out)
@@ -68,6 +69,7 @@ def test_a_no_video_run_never_deletes_the_users_files(tmp_path):
     assert RUN_NAMES <= {p.name for p in out.iterdir()}
 
 
+@pytest.mark.slow
 def test_a_users_file_in_the_way_is_refused_before_anything_runs(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
@@ -81,6 +83,7 @@ def test_a_users_file_in_the_way_is_refused_before_anything_runs(tmp_path):
     assert snapshot(out) == before
 
 
+@pytest.mark.slow
 def test_a_users_video_is_refused_for_a_video_run_and_overwrite_replaces_only_what_collides(tmp_path):
     if not can_make_video(tmp_path):
         pytest.skip("no video can be made here")
@@ -97,6 +100,7 @@ def test_a_users_video_is_refused_for_a_video_run_and_overwrite_replaces_only_wh
     assert (out / "graph.png").read_bytes() == mine["graph.png"]  # a fixed graph writes no graph.png
 
 
+@pytest.mark.slow
 def test_a_directory_in_the_way_is_refused_even_with_overwrite(tmp_path):
     out = tmp_path / "out"
     (out / "poster.png").mkdir(parents=True)
@@ -109,6 +113,7 @@ def test_a_directory_in_the_way_is_refused_even_with_overwrite(tmp_path):
         assert snapshot(out) == before
 
 
+@pytest.mark.slow
 def test_a_rerun_removes_only_its_own_unchanged_files(tmp_path):
     """The program's own earlier video goes with a --no-video rerun; one the user edited since stays."""
     out = tmp_path / "out"
@@ -129,6 +134,7 @@ def test_a_rerun_removes_only_its_own_unchanged_files(tmp_path):
     assert set(listed) == RUN_NAMES
 
 
+@pytest.mark.slow
 def test_other_commands_files_are_kept(tmp_path):
     """A run into a directory also holding a compare keeps the compare's files (each command its own set)."""
     out = tmp_path / "out"
@@ -223,6 +229,7 @@ def tmpfs(tmp_path):
     subprocess.run(["umount", "-l", str(mnt)], check=False)
 
 
+@pytest.mark.slow
 def test_a_disk_filling_up_during_the_video_is_one_enospc_error_and_keeps_the_older_run(tmp_path, tmpfs):
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     out = tmpfs / "out"
@@ -240,6 +247,7 @@ def test_a_disk_filling_up_during_the_video_is_one_enospc_error_and_keeps_the_ol
     assert snapshot(out) == before
 
 
+@pytest.mark.slow
 def test_an_encoder_that_dies_is_an_error_not_a_skipped_video(tmp_path, monkeypatch):
     from robots_nash.render import encode
 
@@ -279,6 +287,7 @@ class _Spy:
 
 
 # ---- stdout is not the data -----------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("reader", ["true", "head -1"])
 def test_a_closed_stdout_loses_nothing_and_is_not_an_error(tmp_path, reader):
     out = tmp_path / "out"
@@ -292,6 +301,7 @@ def test_a_closed_stdout_loses_nothing_and_is_not_an_error(tmp_path, reader):
     json.loads((out / "summary.json").read_text())
 
 
+@pytest.mark.slow
 def test_outputs_are_committed_before_the_summary_is_printed(tmp_path):
     """The first line on stdout comes only once every file is in place."""
     out = tmp_path / "out"
@@ -329,6 +339,7 @@ def _signalled_while_encoding(tmp_path: Path, sig: int):
     return out, before, proc, stderr
 
 
+@pytest.mark.slow
 def test_sighup_during_the_video_is_handled_like_sigterm(tmp_path):
     out, before, proc, stderr = _signalled_while_encoding(tmp_path, signal.SIGHUP)
     assert proc.returncode == 128 + signal.SIGHUP, stderr
@@ -336,6 +347,7 @@ def test_sighup_during_the_video_is_handled_like_sigterm(tmp_path):
     assert snapshot(out) == before
 
 
+@pytest.mark.slow
 def test_what_a_killed_run_leaves_is_removed_by_the_next_run(tmp_path):
     out, before, proc, _ = _signalled_while_encoding(tmp_path, signal.SIGKILL)
     left = [p.name for p in out.iterdir() if p.name.startswith(rundir.STAGING_PREFIX)]
@@ -347,6 +359,7 @@ def test_what_a_killed_run_leaves_is_removed_by_the_next_run(tmp_path):
     assert set(before) - {"video.mp4"} <= {p.name for p in out.iterdir()}
 
 
+@pytest.mark.slow
 def test_a_live_concurrent_runs_staging_is_never_touched(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
@@ -395,6 +408,7 @@ def test_an_earlier_releases_leftovers_are_removed_only_once_old(tmp_path):
     assert mine.read_text() == "mine"
 
 
+@pytest.mark.slow
 def test_a_foreign_file_named_like_the_manifest_is_never_replaced(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
@@ -409,6 +423,7 @@ def test_a_foreign_file_named_like_the_manifest_is_never_replaced(tmp_path):
     (["sweep", PAPER, "--grid", "rule.k=4,5", *IDEAL], "pareto.png"),
     (["bench", "--quick", "--sizes", "5", "--no-render"], "bench.json"),
 ])
+@pytest.mark.slow
 def test_every_command_refuses_a_users_file_in_the_way_before_it_runs(tmp_path, command, name):
     out = tmp_path / "out"
     out.mkdir()
@@ -429,12 +444,14 @@ def test_every_command_refuses_a_users_file_in_the_way_before_it_runs(tmp_path, 
     ('name="abc', "name: expected a TOML value"),
     ("graph.edges=[[0, 1]", "graph.edges: expected a TOML value"),
 ])
+@pytest.mark.slow
 def test_a_set_value_that_smuggles_or_breaks_toml_is_refused(tmp_path, value, says):
     res = cli("run", PAPER, "--out", tmp_path / "out", "--no-video", *IDEAL, "--set", value, cwd=tmp_path)
     assert res.returncode == 2 and says in res.stderr and "(from --set)" not in res.stdout, res.stderr
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_bare_word_is_still_a_string(tmp_path):
     res = cli("show", PAPER, "--set", "name=My demo (v2)", "--set", "communication.scheme=periodic", cwd=tmp_path)
     assert res.returncode == 0, res.stderr

@@ -36,6 +36,7 @@ def test_wheel_holds_every_module_and_the_mjcf_files(wheel):
     assert not [n for n in names if "__pycache__" in n or n.endswith((".nbi", ".nbc"))]
 
 
+@pytest.mark.slow
 def test_a_scene_loads_from_the_unpacked_wheel(wheel, tmp_path):
     zipfile.ZipFile(wheel).extractall(tmp_path)
     code = (

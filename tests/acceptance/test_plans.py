@@ -47,6 +47,7 @@ def assert_refused_before_work(res, out: Path, *words: str) -> None:
         assert w in res.stderr, (w, res.stderr)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("speed", ["1e-6", "1e-300"])
 def test_a_tiny_speed_is_refused_before_simulating(tmp_path, speed):
     out = tmp_path / "out"
@@ -55,6 +56,7 @@ def test_a_tiny_speed_is_refused_before_simulating(tmp_path, speed):
     assert_refused_before_work(res, out, "output.speed", "output.fps", f"{frames:.4g} frames", "1,000,000")
 
 
+@pytest.mark.slow
 def test_a_high_fps_is_refused_too(tmp_path):
     out = tmp_path / "out"
     # 240 fps at speed 1e-3: 3.6e6 frames of a 15 s run
@@ -63,6 +65,7 @@ def test_a_high_fps_is_refused_too(tmp_path):
     assert_refused_before_work(res, out, "output.fps", f"{frames:.4g} frames")
 
 
+@pytest.mark.slow
 def test_the_memory_budget_is_checked_with_the_bytes_and_the_limit(tmp_path):
     out = tmp_path / "out"
     # 22 501 frames of 5 robots fit the frame limit, not a 0.01 GiB budget (each frame's plan is > 1 kB)
@@ -70,6 +73,7 @@ def test_the_memory_budget_is_checked_with_the_bytes_and_the_limit(tmp_path):
     assert_refused_before_work(res, out, "output.speed", "0.01 GiB", "GiB", f"{math.floor(15 * 30 / 0.02) + 1:.4g}")
 
 
+@pytest.mark.slow
 def test_no_video_runs_whatever_the_video_settings(tmp_path):
     out = tmp_path / "out"
     res = cli("run", PAPER, "--out", out, "--no-video", "--set", "output.speed=1e-300", "--set", "output.width=641",
@@ -78,6 +82,7 @@ def test_no_video_runs_whatever_the_video_settings(tmp_path):
     assert (out / "summary.json").is_file()
 
 
+@pytest.mark.slow
 def test_an_odd_frame_is_refused_before_the_run_when_a_video_is_made(tmp_path):
     out = tmp_path / "out"
     res = cli("run", PAPER, "--out", out, "--set", "output.width=1281")

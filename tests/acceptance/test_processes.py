@@ -126,6 +126,7 @@ def diverging_point(scenario: str, overrides: list[str]) -> None:
     load_setup(scenario, overrides).run()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", ENGINES)
 def test_a_point_error_comes_back_the_same_from_every_engine(engine, monkeypatch):
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
@@ -154,6 +155,7 @@ def _cli(*args, timeout=120, **kwargs) -> subprocess.CompletedProcess:
                           timeout=timeout, env=env, **kwargs)
 
 
+@pytest.mark.slow
 def test_a_bad_period_gives_the_same_exit_and_message_on_every_engine(tmp_path):
     results = {}
     for engine in ("local", "dask", "ray"):
@@ -191,6 +193,7 @@ def test_a_bad_point_or_period_is_refused_before_any_point_runs(tmp_path, monkey
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_bad_period_through_the_cli_exits_2_at_once(tmp_path):
     out = tmp_path / "sw"
     r = _cli("sweep", PAPER, "--grid", "communication.rho=1,3", *LONG, "--periodic", "0.015", "--out", out)
@@ -202,6 +205,7 @@ def test_a_bad_period_through_the_cli_exits_2_at_once(tmp_path):
 # ---- 4. --workers -----------------------------------------------------------------------------------
 @pytest.mark.parametrize("engine,workers", [("local", "0"), ("local", "-3"), ("dask", "-1"), ("dask", "0"),
                                             ("ray", "0")])
+@pytest.mark.slow
 def test_workers_must_be_a_positive_integer_on_every_engine(tmp_path, engine, workers):
     out = tmp_path / "sw"
     r = _cli("sweep", PAPER, "--grid", "communication.rho=1", "--set", SETS[0], "--set", SETS[1],
@@ -316,12 +320,14 @@ def _signal_and_check(proc: subprocess.Popen, engine: str, signum: int, code: in
 @pytest.mark.parametrize("engine,signum,code", [
     ("local", signal.SIGTERM, 143), ("local", signal.SIGINT, 130), ("local", signal.SIGHUP, 129),
     ("dask", signal.SIGTERM, 143), pytest.param("ray", signal.SIGTERM, 143, marks=pytest.mark.slow)])
+@pytest.mark.slow
 def test_a_signal_stops_a_running_sweep_at_once(tmp_path, engine, signum, code):
     token = uuid.uuid4().hex
     proc = _start_sweep(engine, tmp_path / "sw", token)
     _signal_and_check(proc, engine, signum, code, tmp_path / "sw", token)
 
 
+@pytest.mark.slow
 def test_a_sweep_under_nohup_goes_on_after_sighup(tmp_path):
     def hang_up(proc):
         os.kill(proc.pid, signal.SIGHUP)

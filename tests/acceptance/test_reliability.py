@@ -43,6 +43,7 @@ def warnings_of(stderr: str) -> list[str]:
 
 
 # ---- warnings: Assumption 2 and the scheme's theorem -----------------------------------------
+@pytest.mark.slow
 def test_run_warns_which_theorem4_conditions_fail_and_goes_ahead(tmp_path):
     res = cli("run", PAPER, "--no-video", "--out", tmp_path / "o", *FAST)
     assert res.returncode == 0, res.stderr
@@ -98,6 +99,7 @@ NOT_MONOTONE = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", NOT_MONOTONE)
 def test_not_strongly_monotone_but_solvable_is_accepted_with_a_warning(case, tmp_path):
     path, sets = NOT_MONOTONE[case]
@@ -128,6 +130,7 @@ def test_not_strongly_monotone_without_equilibrium_is_refused_naming_game():
         load_setup(PAPER, ["game.gamma=0", "game.a=0", "game.beta=[12, 0, 8, 11, 13]"])
 
 
+@pytest.mark.slow
 def test_compare_warns_per_scheme(tmp_path):
     res = cli("compare", PAPER, "--schemes", "continuous,periodic,static", "--out", tmp_path / "c",
               *FAST, "--set", "simulation.duration_s=0.5")
@@ -138,6 +141,7 @@ def test_compare_warns_per_scheme(tmp_path):
 
 
 # ---- divergence -----------------------------------------------------------------------------
+@pytest.mark.slow
 def test_period_above_the_stability_limit_diverges_and_exits_3(tmp_path):
     out = tmp_path / "div"
     res = cli("run", PAPER, "--no-video", "--out", out, "--set", "communication.scheme=periodic",
@@ -160,6 +164,7 @@ def test_period_above_the_stability_limit_diverges_and_exits_3(tmp_path):
 
 
 # ---- interrupts ---------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_run_exits_cleanly_and_leaves_nothing(tmp_path, sig, code):
     out = tmp_path / "out"
@@ -187,6 +192,7 @@ def test_interrupted_run_exits_cleanly_and_leaves_nothing(tmp_path, sig, code):
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no runs/, no temp files
 
 
+@pytest.mark.slow
 def test_interrupt_while_writing_leaves_the_directory_as_it_was(tmp_path, monkeypatch):
     out = tmp_path / "out"
     args = ["run", str(PAPER), "--no-video", "--out", str(out), *FAST]
@@ -325,6 +331,7 @@ DETERMINISM = {
 }
 
 
+@pytest.mark.slow
 def test_same_scenario_and_seed_give_byte_identical_outputs(tmp_path):
     jobs = [(name, k) for name in DETERMINISM for k in (0, 1)]
 
@@ -372,6 +379,7 @@ def test_npz_members_carry_a_fixed_timestamp(tmp_path):
     ("MuJoCo refuses the scene", lambda p: p.write_text(PAPER.read_text().replace("scale = 0.1", "scale = 1000")),
      "plant: expected a scene MuJoCo can compile"),
 ])
+@pytest.mark.slow
 def test_hostile_inputs_exit_2_fast_and_write_nothing(tmp_path, name, make, field):
     scen = tmp_path / "bad.toml"
     make(scen)
@@ -400,11 +408,13 @@ def test_huge_sizes_are_refused_before_anything_is_allocated():
         assert elapsed < 1.0 and peak < 8 * 2**20, (override, elapsed, peak)
 
 
+@pytest.mark.slow
 def test_endless_file_is_refused_without_reading_it_all():
     res = cli("check", "/dev/zero", timeout=30)
     assert res.returncode == 2 and "expected a scenario of at most 4194304 bytes" in res.stderr
 
 
+@pytest.mark.slow
 def test_record_budget_names_record_every_and_help_documents_it():
     with pytest.raises(ScenarioError) as info:
         load_setup(PAPER, ["simulation.duration_s=1e6", "simulation.plant=ideal"])

@@ -33,6 +33,7 @@ def listing(path: Path) -> set:
     return {p.relative_to(path) for p in path.rglob("*")}
 
 
+@pytest.mark.slow
 def test_run_writes_every_output(tmp_path):
     out = tmp_path / "out"
     res = cli("run", PAPER, "--out", out, "--no-video", *FAST)
@@ -64,6 +65,7 @@ def test_run_writes_every_output(tmp_path):
     assert summary == s2
 
 
+@pytest.mark.slow
 def test_default_out_dir_is_runs_stem(tmp_path):
     scen = tmp_path / "my_case.toml"
     shutil.copy(PAPER, scen)
@@ -101,6 +103,7 @@ def scenario_text(body: str) -> str:
     return text
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", INVALID, ids=str)
 def test_invalid_scenario_exits_2_and_writes_nothing(tmp_path, case):
     body, field = INVALID[case]
@@ -114,6 +117,7 @@ def test_invalid_scenario_exits_2_and_writes_nothing(tmp_path, case):
     assert listing(tmp_path) == before  # no output directory, no runs/, no temp files
 
 
+@pytest.mark.slow
 def test_invalid_override_and_missing_file(tmp_path):
     res = cli("run", PAPER, "--out", tmp_path / "o", "--set", "simulation.durashun_s=3", cwd=tmp_path)
     assert res.returncode == 2 and "simulation.durashun_s: expected no such key" in res.stderr
@@ -125,6 +129,7 @@ def test_invalid_override_and_missing_file(tmp_path):
     assert listing(tmp_path) == set()
 
 
+@pytest.mark.slow
 def test_check_reports_conditions_one_by_one():
     res = cli("check", PAPER)
     assert res.returncode == 0, res.stderr
@@ -137,6 +142,7 @@ def test_check_reports_conditions_one_by_one():
     assert "x* = [22.6303]" in out and "residual" in out
 
 
+@pytest.mark.slow
 def test_compare_writes_table_and_figure(tmp_path):
     out = tmp_path / "cmp"
     res = cli("compare", PAPER, "--schemes", "continuous,periodic,event,static", "--out", out, *FAST)
@@ -152,6 +158,7 @@ def test_compare_writes_table_and_figure(tmp_path):
     assert data["schemes"]["periodic"]["broadcasts_total"] == 5 * 20
 
 
+@pytest.mark.slow
 def test_period_half_a_second_diverges(tmp_path):
     setup = load_setup(PAPER, ["communication.scheme=periodic", "communication.period_s=0.5",
                                "simulation.plant=ideal"])
@@ -177,6 +184,7 @@ def test_require_video_without_writer_is_invalid(tmp_path):
     assert res.returncode == 0 and "video skipped" in res.stdout
 
 
+@pytest.mark.slow
 def test_console_script_matches_module():
     exe = Path(sys.executable).parent / "robots-nash"
     if not exe.exists():
@@ -206,6 +214,7 @@ class FakeVideo:
         return {"path": str(path), "gif_path": kwargs.get("gif_path")}
 
 
+@pytest.mark.slow
 def test_video_contract(tmp_path, monkeypatch, capsys):
     from robots_nash.app import cli as cli_module
     fake = FakeVideo()
@@ -290,6 +299,7 @@ def run_cli(env: dict, *args, cwd=None):
                           cwd=cwd, capture_output=True, text=True, timeout=HANG_S)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("state", ["egl", "osmesa", "off"])
 def test_mujoco_plant_run_without_gl_context_writes_everything_but_the_video(tmp_path, state):
     """Physics never needs GL; without a context the run says why and exits 0."""
@@ -306,6 +316,7 @@ def test_mujoco_plant_run_without_gl_context_writes_everything_but_the_video(tmp
     assert json.loads((out / "summary.json").read_text())["final_time_s"] == pytest.approx(0.5)
 
 
+@pytest.mark.slow
 def test_require_video_without_gl_context_exits_4_and_keeps_outputs(tmp_path):
     env = no_context_env(tmp_path, "osmesa")
     out = tmp_path / "out"
@@ -316,6 +327,7 @@ def test_require_video_without_gl_context_exits_4_and_keeps_outputs(tmp_path):
     assert {p.name for p in out.iterdir() if p.name != MANIFEST} == set(RUN_FILES)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("extra", [[], ["--no-video"]])
 def test_mujoco_gl_that_breaks_import_exits_2_and_writes_nothing(tmp_path, extra):
     """MUJOCO_GL=bogus: MuJoCo refuses it at import (on every machine), so the MuJoCo plant
@@ -328,6 +340,7 @@ def test_mujoco_gl_that_breaks_import_exits_2_and_writes_nothing(tmp_path, extra
     assert listing(tmp_path) == set()
 
 
+@pytest.mark.slow
 def test_ideal_plant_with_mujoco_gl_that_breaks_import_skips_only_the_video(tmp_path):
     """The ideal plant needs no MuJoCo: the same MUJOCO_GL only costs the video."""
     r = run_cli(gl_env(MUJOCO_GL="bogus"), COVERAGE, "--out", tmp_path / "out", *SHORT,

@@ -58,6 +58,7 @@ def test_scenario_validates_and_runs(path):
     assert validate_scenario(setup.scenario.to_dict()) == setup.scenario
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_scenario_runs_on_its_declared_plant(path):
     setup = load_setup(path, ["simulation.duration_s=0.05"])

@@ -579,6 +579,7 @@ def cross_documents(draw):
 
 
 # ---- the properties -----------------------------------------------------------------------------
+@pytest.mark.slow
 @fuzz_settings(EXAMPLES["fields"])
 @given(doc=field_documents())
 def test_hostile_field_values_are_refused(fuzz_dir, doc):
@@ -631,6 +632,7 @@ def test_bad_and_disconnected_graphs_are_refused(fuzz_dir, doc):
     assert any(p.startswith("graph") for p in err.problems), err.problems
 
 
+@pytest.mark.slow
 @fuzz_settings(EXAMPLES["games"])
 @given(doc=game_documents())
 def test_games_without_a_unique_equilibrium_are_refused(fuzz_dir, doc):
@@ -677,6 +679,7 @@ def in_range_documents(draw):
             "graph": graph, "game": game}
 
 
+@pytest.mark.slow
 @fuzz_settings(150)
 @given(doc=in_range_documents())
 def test_in_range_documents_load_or_are_refused_cleanly(fuzz_dir, doc):
@@ -711,6 +714,7 @@ CLI_CASES = 36
           phases=[Phase.explicit, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                  HealthCheck.function_scoped_fixture])
+@pytest.mark.slow
 @given(docs=st.lists(any_bad_document, min_size=CLI_CASES, max_size=CLI_CASES))
 def test_bad_files_through_the_cli_exit_2_and_write_nothing(tmp_path, docs):
     cases = []

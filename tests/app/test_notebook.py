@@ -31,6 +31,7 @@ def test_notebook_is_stored_without_outputs():
     assert outputs(nb) == [] and all(c.get("execution_count") is None for c in nb.cells if c.cell_type == "code")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not GL_OK, reason=f"no OpenGL context: {GL_REASON}")
 def test_quickstart_executes_and_shows_video_and_png(tmp_path, monkeypatch):
     monkeypatch.setenv("ROBOTS_NASH_OUT", str(tmp_path))  # the kernel inherits it: outputs go there

@@ -21,6 +21,7 @@ def test_grid_expansion():
         sweep.parse_grid("communication.rho")
 
 
+@pytest.mark.slow
 def test_local_and_dask_engines_agree():
     grids = ["communication.rho=1,3", "communication.eta0=1,10"]
     local = sweep.run_sweep(PAPER, grids, sets=SETS, workers=2)
@@ -48,6 +49,7 @@ sys.stdin.read()  # until the test closes stdin; then ray shuts down at exit
 """
 
 
+@pytest.mark.slow
 def test_local_and_ray_engines_agree(monkeypatch):
     ray = _require_ray()
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
@@ -102,6 +104,7 @@ def test_sweep_validates_every_point_first():
         sweep.run_sweep(PAPER, ["communication.rho=1,-3"], sets=SETS)
 
 
+@pytest.mark.slow
 def test_sweep_cli(tmp_path):
     out = tmp_path / "sw"
     r = subprocess.run([sys.executable, "-m", "robots_nash", "sweep", PAPER, "--grid", "communication.rho=1,3",

@@ -171,6 +171,7 @@ def test_graph_png_is_drawn(split_run):
     assert pink.mean() > 0.05
 
 
+@pytest.mark.slow
 def test_a_fixed_graph_writes_no_graph_report(tmp_path):
     out = tmp_path / "ring"
     with output_batch(out, command="run") as batch:  # an earlier changing-graph run's figure

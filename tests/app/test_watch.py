@@ -179,6 +179,7 @@ def watch_cli(args, env, timeout=HANG_S):
                           text=True, env=env, cwd=ROOT, timeout=timeout)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("display", [None, ":4242"], ids=["no DISPLAY", "no X server"])
 def test_no_display_is_one_line_exit_2(display):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
@@ -193,6 +194,7 @@ def test_no_display_is_one_line_exit_2(display):
     assert "robots-nash run" in lines[0]
 
 
+@pytest.mark.slow
 def test_bad_options_exit_2_before_anything_runs():
     res = watch_cli(["--speed", "0"], dict(os.environ))
     assert res.returncode == 2 and "--speed: expected a number in" in res.stderr and "Traceback" not in res.stderr
@@ -286,6 +288,7 @@ def test_watch_scripted_kick_spikes_and_decays_and_keeps_real_time(session):
     assert 0.5 < trace["sim_per_wall"] / 8.0 < 1.2  # speed 8 kept up with (within the frame-budget rule)
 
 
+@pytest.mark.slow
 def test_cli_help_lists_the_keys():
     res = subprocess.run([sys.executable, "-m", "robots_nash", "watch", "--help"], capture_output=True, text=True,
                          cwd=ROOT, timeout=HANG_S)

@@ -44,6 +44,7 @@ def test_pettingzoo_parallel_seed_test():
     parallel_seed_test(lambda: env_of(COURNOT, duration=0.5))
 
 
+@pytest.mark.slow
 def test_a_random_policy_runs_1000_steps_on_mujoco_with_finite_rewards():
     env = env_of(duration=10.0)
     assert type(env.sim.plant).__name__ == "MuJoCoPlant"
@@ -290,6 +291,7 @@ def test_render_gives_the_video_frame_with_each_robot_where_it_is():
     env.close()
 
 
+@pytest.mark.slow
 def test_render_without_gl_says_why_and_the_env_imports_without_it():
     code = textwrap.dedent(f"""
         import sys
@@ -375,6 +377,7 @@ def test_the_environment_sits_on_top_of_the_layers():
                                for n in names), path
 
 
+@pytest.mark.slow
 def test_the_frame_is_the_videos_frame(tmp_path):
     """render() at t = 2 s against frame 30 of the MP4 that ``run`` would write of the same
     record (fps 30, speed 2: frame k shows t = k / 15 s): equal up to the H.264 encoding."""

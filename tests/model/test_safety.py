@@ -91,6 +91,7 @@ def random_state(rng, N=6, spread=0.6):
     return x, v, u
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("limit, split", [(None, "half"), (3.0, "half"), (None, "blend")])
 def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit, split):
     rng = np.random.default_rng(7)
@@ -120,6 +121,7 @@ def test_filtered_control_equals_scipys_solution_of_the_same_qp(limit, split):
     assert fallbacks > 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("limit, split", [(None, "half"), (3.0, "half"), (None, "blend")])
 def test_warm_started_active_set_gives_scipys_solution_along_a_trajectory(limit, split):
     """Each robot first tries its last active set in closed form (accepted only as a KKT point). Along a
@@ -351,6 +353,7 @@ def cli(*args):
                           timeout=300)
 
 
+@pytest.mark.slow
 def test_summary_reports_safety(tmp_path):
     setup = load_setup(ROW, ["simulation.plant='ideal'", "simulation.duration_s=6"])
     rec = setup.run()
@@ -377,6 +380,7 @@ def test_bad_safety_input_names_the_field(override, message):
         load_setup(CROWDED, [override])
 
 
+@pytest.mark.slow
 def test_bad_safety_input_exits_2_and_writes_nothing(tmp_path):
     res = cli("run", CROWDED, "--out", tmp_path / "o", "--no-video", "--set", "safety.min_distance_m=-0.3")
     assert res.returncode == 2 and "safety.min_distance_m: expected" in res.stderr and not (tmp_path / "o").exists()

@@ -77,6 +77,7 @@ def test_changing_graphs_match_the_reference(name, scheme):
         np.testing.assert_array_equal(rec.topology.edges_at(s * DT), want)
 
 
+@pytest.mark.slow
 def test_lazy_store_follows_a_changing_graph():
     """N = 40, lazy store (re-anchored at every change) against the reference."""
     N = 40
@@ -299,6 +300,7 @@ def test_a_disconnected_snapshot_has_lambda2_zero_and_no_theorem():
         graphs.from_edges(6, [[0, 1], [1, 2], [3, 4], [4, 5]], "two paths")
 
 
+@pytest.mark.slow
 def test_the_cell_scan_finds_every_pair_an_all_pairs_scan_finds():
     """The proximity search's Verlet list (``pairs_within``: a cell list and its 3 x 3 scan) against numpy's
     all-pairs distances: clusters, a far outlier (the cells grow to fit their cap), coincident points; the

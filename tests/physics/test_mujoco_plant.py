@@ -242,6 +242,7 @@ def test_make_mujoco_plant_from_options(dt_s, timestep):
     assert p.time_s == pytest.approx(dt_s)
 
 
+@pytest.mark.slow
 def test_imports_and_runs_without_gl():
     """The plant never needs a GL context: it runs with rendering disabled outright.
 

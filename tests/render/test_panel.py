@@ -200,6 +200,7 @@ def test_scene_layout_hud_strip_above_the_arena(run, tmp_path):
         assert nearest_robot(final[int(row), int(col)], scene.colors) == i
 
 
+@pytest.mark.slow
 @needs_gl
 def test_labels_legible_at_1080(run, tmp_path):
     """At 1920 x 1080 the number beside a robot is a dark glyph about 20 px high (scaled with the frame)."""
@@ -220,6 +221,7 @@ def test_labels_legible_at_1080(run, tmp_path):
 COVERAGE = ROOT / "scenarios" / "coverage.toml"
 
 
+@pytest.mark.slow
 @needs_gl
 def test_run_writes_final_and_poster(tmp_path, capsys):
     """In-process ``run`` (stdout is no terminal here: no bar): the stills next to the video, the
@@ -274,6 +276,7 @@ def run_in_pty(args: list[str], timeout: float = 240) -> tuple[int, str]:
     return code, buf.getvalue().decode("utf-8", "replace")
 
 
+@pytest.mark.slow
 @needs_gl
 def test_progress_bars_on_a_terminal(tmp_path):
     """On a terminal: the simulation's bar, then the export's (frames done / total, fps, time left),

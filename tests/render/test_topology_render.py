@@ -87,6 +87,7 @@ def _chord(frame, project, world, i, j):
     return np.array(out)
 
 
+@pytest.mark.slow
 @needs_gl
 def test_video_frames_draw_the_link_only_while_it_exists(tmp_path):
     from robots_nash.physics.scene import build_scene

@@ -142,6 +142,7 @@ def test_backend_problem_predicts_missing_contexts():
                                                        "PYOPENGL_PLATFORM": "osmesa"})
 
 
+@pytest.mark.slow
 def test_core_and_video_import_without_gl():
     code = ("import sys, robots_nash.render.video, robots_nash.render.glbackend, robots_nash.sim.simulation, "
             "robots_nash.app.cli; print('mujoco' in sys.modules)")
@@ -152,6 +153,7 @@ def test_core_and_video_import_without_gl():
     assert res.stdout.strip() == "False"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["egl", "osmesa"])
 def test_no_gl_raises_video_unavailable_in_subprocess(tmp_path, backend):
     """``import mujoco`` works (PyOpenGL 4) but the backend's library is hidden: the physics

@@ -104,6 +104,7 @@ def cli(*args, cwd):
                           text=True)
 
 
+@pytest.mark.slow
 def test_scenario_field(tmp_path):
     """``rule.estimate_deadzone``: a bad value names the field and writes nothing; a good one warns and is recorded."""
     src = ROOT / "scenarios" / "coverage.toml"

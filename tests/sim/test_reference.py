@@ -37,6 +37,7 @@ def cached_reference(name, scheme, period, T, kink="implicit"):
                          dt_s=0.01, kink=kink)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kink", ["implicit", "explicit"])
 @pytest.mark.parametrize("scheme", ["continuous", "periodic", "event", "static"])
 @pytest.mark.parametrize("case", list(games_and_graphs()), ids=lambda c: c[0])
@@ -55,6 +56,7 @@ def test_loop_matches_reference(case, scheme, kink):
         assert got == sorted(ref_events)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("store", ["eager", "lazy"])
 @pytest.mark.parametrize("case", list(games_and_graphs()), ids=lambda c: c[0])
 def test_both_estimate_stores_match_reference(case, store):
@@ -76,6 +78,7 @@ FAULTS = [Faults(loss=0.3, seed=4), Faults(delay_steps=(1, 4), seed=5), Faults(d
           Faults(loss=0.2, delay_steps=(0, 5), quantum=0.05, seed=9), Faults(quantum=0.1)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("store", ["eager", "lazy"])
 @pytest.mark.parametrize("scheme", ["periodic", "event"])
 @pytest.mark.parametrize("faults", FAULTS, ids=repr)

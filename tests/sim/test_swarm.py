@@ -201,6 +201,7 @@ def test_geometric_and_knn_scenario_kinds():
         load_setup(PAPER, ["graph={kind='knn', n=5, k=7}"])
 
 
+@pytest.mark.slow
 def test_check_answers_at_2000_agents(tmp_path):
     path = tmp_path / "swarm2000.toml"
     path.write_text(tomli_w.dumps(_coverage_doc(2000)))
@@ -212,6 +213,7 @@ def test_check_answers_at_2000_agents(tmp_path):
     assert "analytic Jacobian" in res.stdout and "Theorem 4:" in res.stdout
 
 
+@pytest.mark.slow
 def test_tiny_scaling_study(tmp_path):
     res = subprocess.run([sys.executable, str(ROOT / "scripts" / "scaling.py"), "--sizes", "20,40", "--duration",
                           "0.5", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
