@@ -216,6 +216,8 @@ class Topology:
     kind: int = TOPO_FIXED
     #: Shown in reports.
     name: str = "topology"
+    #: The edge set is read from planar positions, so the game must be planar (dim 2).
+    planar: bool = False
 
     def initial_graph(self, positions_m: np.ndarray) -> Graph:
         """The graph at t = 0, from the robots' physical positions (N, 2) in metres."""
@@ -287,6 +289,7 @@ class Proximity(Topology):
     """
 
     kind = TOPO_PROXIMITY
+    planar = True
 
     def __init__(self, n_agents: int, radius_m: float, drop_radius_m: float | None = None, update_every: int = 1):
         self.n_agents = check_int("n_agents", n_agents, 2)

@@ -149,8 +149,8 @@ class Simulation(OutsideInfluence, Recorder):
         t, N = self.topology, self.n_agents
         if getattr(t, "n_agents", N) != N:
             raise ParameterError("graph", f"a topology on {N} agents (the game's N)", f"{t.n_agents} agents")
-        if t.name == "proximity" and self.dim != 2:
-            raise ParameterError("graph.kind", "a planar game (dim 2: positions in the plane) for a proximity graph",
+        if getattr(t, "planar", False) and self.dim != 2:
+            raise ParameterError("graph.kind", f"a planar game (dim 2: positions in the plane) for a {t.name} graph",
                                  f"a game of dimension {self.dim}")
         if self.options.faults is not None and self.options.faults.active:
             raise ParameterError("faults", f"no faults with a graph that changes ({t.name}): only the perfect "

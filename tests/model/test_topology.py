@@ -256,7 +256,7 @@ def test_bad_topologies_are_refused_with_the_field_named():
         Switching([graphs.ring(4)], [0.0])
     with pytest.raises(ParameterError, match="mean_up_s"):
         LinkFailure(graphs.ring(4), 0.0, 1.0)
-    with pytest.raises(ParameterError, match="graph.kind"):
+    with pytest.raises(ParameterError, match="graph.kind: expected a planar game .* for a proximity graph"):
         Simulation(CournotGame.paper(), Proximity(5, 1.0), k=4.0, alpha=5.0, scheme=make_scheme("event"),
                    duration_s=1.0, dt_s=DT)
     with pytest.raises(ParameterError, match="faults"):
@@ -330,3 +330,14 @@ def test_the_cell_scan_finds_every_pair_an_all_pairs_scan_finds():
         assert sorted(met) == [tuple(p) for p in want]
     P[0, 0] = np.nan  # a non-finite position: no pairs
     assert pairs_within(P, 1.0, cell, start, order, vi, vj) == 0
+
+
+def test_a_topology_of_your_own_that_reads_planar_positions_needs_a_planar_game():
+    """The check reads the topology's ``planar`` flag, not its name: a kind of the user's own is held to it."""
+
+    class Beacon(Proximity):
+        name = "beacon"
+
+    with pytest.raises(ParameterError, match="for a beacon graph"):
+        Simulation(CournotGame.paper(), Beacon(5, 1.0), k=4.0, alpha=5.0, scheme=make_scheme("event"),
+                   duration_s=1.0, dt_s=DT)
