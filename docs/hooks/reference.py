@@ -13,6 +13,7 @@ import argparse
 import inspect
 import re
 import tomllib
+import types
 import typing
 from pathlib import Path
 from typing import Any
@@ -35,24 +36,34 @@ def _type_text(annotation: Any) -> str:
     if origin is typing.Literal:
         return " / ".join(f'`"{a}"`' if isinstance(a, str) else f"`{a}`" for a in args)
     if origin is typing.Annotated:
-        base, *extra = args
-        for item in extra:  # robots_nash.model.fields.numbers(): its own wording of what it accepts
-            func = getattr(item, "func", None)
-            if func is not None:
-                want = inspect.getclosurevars(func).nonlocals.get("want")
-                if want:
-                    return want
-        return _type_text(base)
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-        kept = [a for a in args if a is not type(None)]
-        if len(kept) > 1 and all(hasattr(a, "model_fields") for a in kept):
-            return "a table, one of " + ", ".join(_kind_of(a) for a in kept)
-        return " or ".join(_type_text(a) for a in kept)
+        return _annotated_text(args)
+    if origin in (typing.Union, types.UnionType):
+        return _union_text(args)
     if origin is list:
         return "list of " + (_type_text(args[0]) if args else "values")
     if hasattr(annotation, "model_fields"):
         return "table"
     return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(annotation, "any")
+
+
+def _annotated_text(args: tuple) -> str:
+    """``Annotated[base, ...]``: the wording of :func:`robots_nash.model.fields.numbers`, else the base's."""
+    base, *extra = args
+    for item in extra:
+        func = getattr(item, "func", None)
+        if func is not None:
+            want = inspect.getclosurevars(func).nonlocals.get("want")
+            if want:
+                return want
+    return _type_text(base)
+
+
+def _union_text(args: tuple) -> str:
+    """``A | B | None``: the alternatives (None means the field may be left out: see its default)."""
+    kept = [a for a in args if a is not type(None)]
+    if len(kept) > 1 and all(hasattr(a, "model_fields") for a in kept):
+        return "a table, one of " + ", ".join(_kind_of(a) for a in kept)
+    return " or ".join(_type_text(a) for a in kept)
 
 
 def _kind_of(model: Any) -> str:
@@ -92,6 +103,8 @@ def _toml(value: Any) -> str:
         return f'"{value}"'
     if isinstance(value, list):
         return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, _Inline):
+        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
     if hasattr(value, "model_dump"):
         return "{...}"
     return repr(value)
@@ -127,7 +140,35 @@ def _example(table: str, kind: str | None, name: str, info: Any, shipped: list[d
             return f"`{name} = {text}`" if len(text) < 60 else f"`{name} = {text[:50]}...`"
     if not info.is_required() and info.get_default() is not None:
         return f"`{name} = {_toml(info.get_default())}`"
-    return ""
+    return f"`{name} = {_toml(_made_up(info))}`"
+
+
+def _made_up(info: Any) -> Any:
+    """A valid-looking value of a field no shipped scenario sets and that has no default."""
+    annotation = info.annotation
+    kept = [a for a in typing.get_args(annotation) if a is not type(None)] if typing.get_origin(annotation) in (
+        typing.Union, types.UnionType) else [annotation]
+    base = kept[0]
+    if typing.get_origin(base) is typing.Literal:
+        return typing.get_args(base)[0]
+    if hasattr(base, "model_fields"):
+        return _Inline({k: _made_up(f) for k, f in base.model_fields.items() if f.is_required()})
+    if typing.get_origin(base) is list:
+        inner = typing.get_args(base)[0] if typing.get_args(base) else float
+        return [[0.0, 0.0], [1.0, 0.0]] if typing.get_origin(inner) is list else [0.5, 1.0]
+    return True if base is bool else _made_up_number(info, integer=base is int)
+
+
+def _made_up_number(info: Any, integer: bool) -> float | int:
+    """The field's lower bound (above it when strict), or 1 when that is 0."""
+    low = next((getattr(m, a) for m in info.metadata for a in ("gt", "ge") if getattr(m, a, None) is not None), 0)
+    if integer:
+        return int(low) + (1 if any(getattr(m, "gt", None) is not None for m in info.metadata) else 0) or 1
+    return float(low) + 1.0 if low < 1 else float(low)
+
+
+class _Inline(dict):
+    """A table written inline (``{a = 1, b = 2}``)."""
 
 
 # ---- the scenario reference --------------------------------------------------------------------
