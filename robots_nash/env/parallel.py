@@ -17,7 +17,7 @@ import numpy as np
 from ..app.config.schema import MAX_ABS, MAX_SEED
 from ..app.config.setup import Setup, build_setup, load_setup
 from ..errors import ParameterError, check_array, check_int
-from ..model.games import GAME_AGGREGATIVE, GAME_LINEAR, CoverageGame
+from ..model.games import GAME_AGGREGATIVE, GAME_LINEAR
 
 try:
     import gymnasium
@@ -255,8 +255,9 @@ class RobotsNashParallelEnv(ParallelEnv):
         if unknown:
             warnings.warn(f"reset options {unknown} are ignored; known: {list(RESET_OPTIONS)}", stacklevel=3)
         spread_t = _spread("targets_spread", options.get("targets_spread"))
-        if spread_t is not None and not isinstance(self.base_setup.game, CoverageGame):
-            raise ParameterError("targets_spread", "a coverage game (only its targets move)", spread_t)
+        if spread_t is not None and "targets" not in type(self.base_setup.scenario.game).model_fields:
+            raise ParameterError("targets_spread", "a game whose [game] table has targets (only they move)",
+                                 f"{spread_t} for game.kind = {self.base_setup.scenario.game.kind!r}")
         if spread_t is not None:
             delta = self.np_random.uniform(-1, 1, self.base_setup.game.centers.shape) * spread_t
             self._use(_moved_targets(self.base_setup, delta, spread_t))

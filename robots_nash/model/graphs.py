@@ -59,6 +59,39 @@ STSL_EXACT_MAX_AGENTS = 400
 EIG_TOL = 1e-10
 
 
+
+def _read_sparse(adjacency) -> tuple[np.ndarray | None, sp.csr_array]:
+    """A sparse adjacency checked (square, finite weights >= 0, zero diagonal) and tidied; also dense
+    up to :data:`DENSE_MAX_AGENTS` agents. Returns ``(dense or None, sparse)``."""
+    As = sp.csr_array(adjacency, dtype=float)
+    if As.ndim != 2 or As.shape[0] != As.shape[1] or As.shape[0] < 1:
+        raise ParameterError("adjacency", "a square (N, N) array", f"shape {As.shape}")
+    As.sum_duplicates()
+    As.sort_indices()
+    if not np.all(np.isfinite(As.data)) or np.any(As.data < 0):
+        raise ParameterError("adjacency", "finite weights >= 0", "negative or non-finite entries")
+    if np.any(As.diagonal() != 0):
+        raise ParameterError("adjacency", "a zero diagonal (no self-loops)",
+                             np.flatnonzero(As.diagonal()).tolist()[:10])
+    As.eliminate_zeros()
+    return (As.toarray() if As.shape[0] <= DENSE_MAX_AGENTS else None), As
+
+
+def _read_dense(adjacency) -> tuple[np.ndarray | None, sp.csr_array | None]:
+    """A dense adjacency checked as :func:`_read_sparse`; kept sparse only above
+    :data:`DENSE_MAX_AGENTS` agents. Returns ``(dense or None, sparse or None)``."""
+    A = np.array(adjacency, dtype=float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
+        raise ParameterError("adjacency", "a square (N, N) array", f"shape {A.shape}")
+    if not np.all(np.isfinite(A)) or np.any(A < 0):
+        raise ParameterError("adjacency", "finite weights >= 0", "negative or non-finite entries")
+    if np.any(np.diag(A) != 0):
+        raise ParameterError("adjacency", "a zero diagonal (no self-loops)", np.diag(A).tolist())
+    if A.shape[0] > DENSE_MAX_AGENTS:
+        return None, sp.csr_array(A)
+    return A, None
+
+
 class Graph:
     """A weighted communication graph over agents ``0 .. N-1``.
 
@@ -92,30 +125,7 @@ class Graph:
         if spectral not in ("auto", "dense", "sparse"):
             raise ParameterError("spectral", "'auto', 'dense' or 'sparse'", spectral)
         self.directed, self.name = bool(directed), name
-        if sp.issparse(adjacency):
-            As = sp.csr_array(adjacency, dtype=float)
-            if As.ndim != 2 or As.shape[0] != As.shape[1] or As.shape[0] < 1:
-                raise ParameterError("adjacency", "a square (N, N) array", f"shape {As.shape}")
-            As.sum_duplicates()
-            As.sort_indices()
-            if not np.all(np.isfinite(As.data)) or np.any(As.data < 0):
-                raise ParameterError("adjacency", "finite weights >= 0", "negative or non-finite entries")
-            if np.any(As.diagonal() != 0):
-                raise ParameterError("adjacency", "a zero diagonal (no self-loops)",
-                                     np.flatnonzero(As.diagonal()).tolist()[:10])
-            As.eliminate_zeros()
-            A = As.toarray() if As.shape[0] <= DENSE_MAX_AGENTS else None
-        else:
-            A = np.array(adjacency, dtype=float)
-            if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
-                raise ParameterError("adjacency", "a square (N, N) array", f"shape {A.shape}")
-            if not np.all(np.isfinite(A)) or np.any(A < 0):
-                raise ParameterError("adjacency", "finite weights >= 0", "negative or non-finite entries")
-            if np.any(np.diag(A) != 0):
-                raise ParameterError("adjacency", "a zero diagonal (no self-loops)", np.diag(A).tolist())
-            As = None
-            if A.shape[0] > DENSE_MAX_AGENTS:
-                As, A = sp.csr_array(A), None
+        A, As = _read_sparse(adjacency) if sp.issparse(adjacency) else _read_dense(adjacency)
         self._dense = A
         self._sparse = As
         self.n_agents = (A if A is not None else As).shape[0]

@@ -213,7 +213,8 @@ def test_reset_is_deterministic_and_options_randomise_within_their_range():
         env.reset(options={"x0_spread": -1})
     with pytest.raises(ParameterError, match="x0"):
         env.reset(options={"x0": np.zeros((3, 2))})
-    with pytest.raises(ParameterError, match="targets_spread"):
+    with pytest.raises(ParameterError,
+                       match=r"targets_spread: expected a game whose \[game\] table has targets.*cournot"):
         env_of(COURNOT).reset(options={"targets_spread": 0.1})
 
 
