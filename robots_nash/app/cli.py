@@ -171,7 +171,9 @@ def _options() -> dict[str, tuple[tuple[str, dict], ...]]:
                                       "half-height)")),
             ("--trace", dict(metavar="FILE", help="write a JSON trace of the session (time, error, broadcasts "
                                                   "per frame) to FILE at the end")),
-            ("--ui", dict(on, help="show the viewer's own side panels"))),
+            ("--ui", dict(on, help="show the viewer's own side panels")),
+            ("--out", dict(metavar="DIR", help="directory of the P key's screenshots watch-0001.png, ... (default: "
+                                               "the current directory; existing files are never replaced)"))),
     }
 
 

@@ -12,12 +12,15 @@ real time x ``speed`` from this (the main) thread; the viewer renders in its own
   broadcasts: :class:`~robots_nash.render.overlay.LiveTrail`; the communication edges current
   now, ``sim.current_edges`` read once per frame, so a changing graph's links appear and
   disappear, a new one highlighted: :class:`~robots_nash.render.overlay.LinkAges`), the HUD into ``set_texts`` and
-  two live plots (log10 of the error, cumulative broadcasts) into ``set_figures``, and
-  ``sync()`` hands it all to the viewer, which also writes the mouse perturbation (Ctrl+drag)
+  two live plots (the error on a log axis, cumulative broadcasts; ticks on round numbers,
+  :mod:`robots_nash.app.watch_view`) into ``set_figures``, each robot's number as a label geom,
+  and ``sync()`` hands it all to the viewer, which also writes the mouse perturbation (Ctrl+drag)
   into the plant's ``data.xfrc_applied``; the next ``mj_step`` applies it.
-* Keys (:data:`KEYS`): space pause, ``+`` / ``-`` speed, R restart, K kick, C cycle the scheme.
-  The viewer's own bindings for these keys (space: its run flag; R, K, C: reflection,
-  skybox, contact-point toggles) still act, and change nothing visible in this scene.
+* Keys (:data:`KEYS`): space pause, ``+`` / ``-`` speed, R restart, K kick, C cycle the scheme,
+  H the key help (hidden at the start; shown where it covers the fewest robots), P a PNG
+  screenshot (:mod:`robots_nash.app.watch_shot`). The viewer's own bindings for these keys
+  (space: its run flag; R, K, C, H, P: reflection, skybox, contact-point, convex-hull and
+  contact-split toggles) still act, and change nothing visible in this scene.
 * ``simulation.plant = "ideal"``: the scenario runs on the MuJoCo plant instead (with RK4 and
   no realism knob it reproduces the ideal plant to rounding error) so that dragging acts on
   physics; a note on stderr says so.
@@ -31,7 +34,6 @@ from __future__ import annotations
 import collections
 import math
 import os
-import subprocess
 import sys
 import threading
 import time
@@ -40,89 +42,40 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RobotsNashError
 from ..model.registry import SCHEMES
 from ..render.overlay import LINK_NEW_S, TEXT_LABELS, LinkAges, LiveTrail, Overlay
+from .display import NoDisplay, display_problem
 from .trace import TRACE_FORMAT, TRACE_MARKER, TRACE_READ_MAX_BYTES, trace_problem
 from .trace import write_trace as _write_trace
+from .watch_shot import Screenshots, viewer_view
+from .watch_view import add_robot_labels, box_size_px, help_spot, mj_figures, top_pixels
 
-__all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "KEYS_S", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE",
+__all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE",
            "TRACE_FORMAT", "TRACE_MARKER", "TRACE_READ_MAX_BYTES", "TRAIL_S", "WatchOptions", "display_problem",
            "key_help", "run_watch", "trace_problem"]
 
 FRAME_HZ = 60.0  # frames per second the loop aims at
-KEYS_S = 15.0  # the key list shows for this many wall seconds, and whenever paused
 TRAIL_S, FLASH_S = 3.0, 0.25  # trail length and flash duration, seconds of wall time at the start speed
 SPEED_RANGE = (1 / 16, 64.0)
 #: The schemes the C key cycles through, as at import: the registered ones with ``cycle=True``, in
 #: registration order (:meth:`LiveRun.cycle_scheme` reads the registry when the key is pressed).
 SCHEME_CYCLE = SCHEMES.where("cycle")
-#: GLFW key codes: space, '=' / '+' (and keypad +), '-' (and keypad -), R, K, C.
+#: GLFW key codes: space, '=' / '+' (and keypad +), '-' (and keypad -), R, K, C, H, P.
 _KEY_ACTIONS = {32: "pause", 61: "faster", 43: "faster", 334: "faster", 45: "slower", 333: "slower",
-                82: "restart", 75: "kick", 67: "scheme"}
+                82: "restart", 75: "kick", 67: "scheme", 72: "help", 80: "shot"}
 
 
-def key_help() -> tuple[tuple[str, str], ...]:
-    """The keys and what they do, ``(key, action)`` pairs; C names the registered cycle of schemes."""
+def key_help(compact: bool = False) -> tuple[tuple[str, str], ...]:
+    """The keys and what they do, ``(key, action)`` pairs; C names the registered cycle of schemes
+    (``compact``, the window's box: "next scheme", the HUD names the current one)."""
+    cycle = "next scheme" if compact else "scheme: " + " > ".join(SCHEMES.where("cycle"))
     return (("space", "pause / resume"), ("+ / -", "speed x2 / x1/2"), ("R", "restart from x(0)"),
-            ("K", "kick a robot"), ("C", "scheme: " + " > ".join(SCHEMES.where("cycle"))),
+            ("K", "kick a robot"), ("C", cycle), ("H", "show / hide this help"), ("P", "save a PNG screenshot"),
             ("Ctrl+right drag", "push the robot double-clicked"))
 
 
 #: :func:`key_help` as at import.
 KEYS = key_help()
-
-_PROBE = """
-import sys
-import glfw
-messages = []
-glfw.set_error_callback(lambda code, text: messages.append(text.decode() if isinstance(text, bytes) else str(text)))
-if not glfw.init():
-    print("GLFW could not be initialised: " + "; ".join(messages)); sys.exit(1)
-glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
-w = glfw.create_window(64, 64, "robots-nash probe", None, None)
-if not w:
-    print("no OpenGL window could be made: " + "; ".join(messages)); glfw.terminate(); sys.exit(1)
-glfw.make_context_current(w)
-glfw.swap_buffers(w)
-glfw.destroy_window(w)
-glfw.terminate()
-print("ok")
-"""
-
-
-class NoDisplay(RobotsNashError):
-    """The viewer cannot open a window here (the message says what is missing)."""
-
-
-def display_problem(environ=None, timeout_s: float = 30.0) -> str | None:
-    """Why no viewer window can be opened here, in one line, or None if one can.
-
-    Checks a display variable (``DISPLAY`` / ``WAYLAND_DISPLAY``; macOS needs ``mjpython``),
-    the ``glfw`` package, then makes a hidden GLFW window with an OpenGL context and swaps it,
-    in a subprocess (a failing GL driver can abort the process that tries).
-    """
-    env = dict(os.environ if environ is None else environ)
-    if sys.platform == "darwin":
-        if "mjpython" not in os.path.basename(sys.executable):
-            return "the MuJoCo viewer needs `mjpython` on macOS (run `mjpython -m robots_nash watch ...`)"
-    elif not (env.get("DISPLAY") or env.get("WAYLAND_DISPLAY")):
-        return "no display: DISPLAY is not set (no X server to open the viewer window on)"
-    try:
-        import glfw  # noqa: F401
-    except Exception as exc:  # ImportError, or the glfw package finding no library
-        return f"no GLFW: `import glfw` failed ({type(exc).__name__}: {exc})"
-    try:
-        res = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env,
-                             timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        return f"no OpenGL window: a test window on {env.get('DISPLAY', '?')} did not open within {timeout_s:g} s"
-    out = (res.stdout.strip().splitlines() or [""])[-1]
-    if res.returncode == 0 and out == "ok":
-        return None
-    why = out or " ".join(res.stderr.split())[-300:] or f"exit code {res.returncode}"
-    return f"no OpenGL window on display {env.get('DISPLAY', env.get('WAYLAND_DISPLAY', '?'))!r}: {why}"
-
 
 @dataclass
 class WatchOptions:
@@ -145,6 +98,8 @@ class WatchOptions:
         scheme, speed; plus the viewport and the last robot positions).
     ui : bool
         Show the viewer's own side panels.
+    shots : Path or None
+        Directory of the P key's screenshots (None: the current directory).
     """
 
     speed: float = 1.0
@@ -154,14 +109,16 @@ class WatchOptions:
     kick_size: float | None = None
     trace: Path | None = None
     ui: bool = False
+    shots: Path | None = None
 
 
 # ---- the live run (no window needed: tested headless) ----------------------------------------
 @dataclass
 class _Figure:
-    """One live plot: a ring of the last points of a line."""
+    """One live plot: a ring of the last points of a line (``power``: y is a base-10 exponent)."""
 
     title: str
+    power: bool
     points: collections.deque = field(default_factory=lambda: collections.deque(maxlen=1000))
 
 
@@ -184,6 +141,10 @@ class LiveRun:
         self.speed = float(np.clip(options.speed, *SPEED_RANGE))
         self.scheme_name = setup.scenario.communication.scheme
         self.paused, self.message = False, ""
+        self.help_spot: str | None = None  # where the key help shows (an mjtGridPos name), None: hidden
+        self.view_size = (640, 480)  # the window's viewport (w, h), pixels: the viewer loop keeps it current
+        self.shots_wanted = 0  # P presses not yet served (the viewer loop takes the screenshots)
+        self.last_frame = None
         self.rng = np.random.default_rng(setup.scenario.simulation.seed)
         self.kick_size = (float(options.kick_size) if options.kick_size is not None
                           else 0.25 * scene.arena_half_size_m / scene.scale)
@@ -192,7 +153,7 @@ class LiveRun:
         self.links = (LinkAges(scene.n_agents, new_sim_s=LINK_NEW_S * self.speed)
                       if self.sim.topology is not None else None)
         self.overlay = self._make_overlay(2 * len(self.sim.current_edges) if self.links is not None else 0)
-        self.figures = (_Figure("log10 error max|x_i - x_i*|"), _Figure("broadcasts"))
+        self.figures = (_Figure("error max|x_i - x_i*|", True), _Figure("broadcasts", False))
         self.trace: list[dict] = []
         self._actions: collections.deque = collections.deque()
         self.kicks: list[dict] = []
@@ -215,22 +176,24 @@ class LiveRun:
 
     def apply_actions(self) -> None:
         """Carry out the queued key actions (main thread)."""
+        handlers = {"pause": self._toggle_pause, "faster": lambda: self._scale_speed(2.0),
+                    "slower": lambda: self._scale_speed(0.5), "restart": self.restart, "kick": self.kick,
+                    "scheme": self.cycle_scheme, "help": self.toggle_help, "shot": self._want_shot}
         while self._actions:
-            action = self._actions.popleft()
-            if action == "pause":
-                self.paused = not self.paused
-            elif action in ("faster", "slower"):
-                factor = 2.0 if action == "faster" else 0.5
-                self.speed = float(np.clip(self.speed * factor, *SPEED_RANGE))
-                self.trail.flash_sim_s = FLASH_S * self.speed
-                if self.links is not None:
-                    self.links.new_sim_s = LINK_NEW_S * self.speed
-            elif action == "restart":
-                self.restart()
-            elif action == "kick":
-                self.kick()
-            elif action == "scheme":
-                self.cycle_scheme()
+            handlers[self._actions.popleft()]()
+
+    def _toggle_pause(self) -> None:
+        self.paused = not self.paused
+
+    def _scale_speed(self, factor: float) -> None:
+        """Speed x ``factor`` within ``SPEED_RANGE``; flashes and link highlights keep their wall length."""
+        self.speed = float(np.clip(self.speed * factor, *SPEED_RANGE))
+        self.trail.flash_sim_s = FLASH_S * self.speed
+        if self.links is not None:
+            self.links.new_sim_s = LINK_NEW_S * self.speed
+
+    def _want_shot(self) -> None:
+        self.shots_wanted += 1
 
     # -- actions
     def restart(self) -> None:
@@ -272,6 +235,31 @@ class LiveRun:
         self.sim.set_scheme(self.setup.make_scheme(self.scheme_name))
         self.message = f"scheme: {self.scheme_name} from t = {self.sim.time_s:.2f} s"
         return self.scheme_name
+
+    def toggle_help(self) -> str | None:
+        """Show the key help where its box covers the fewest robots now, then targets and NE ghosts
+        (:func:`help_spot`, in the fixed ``top`` camera's pixels of ``view_size``), or hide it;
+        returns the spot or None."""
+        if self.help_spot is not None:
+            self.help_spot = None
+            return None
+        w, h = self.view_size
+        scene = self.scene
+        def pixels(world):
+            return top_pixels(world, scene.arena_center_m, scene.arena_half_size_m, w, h)
+
+        marks = np.concatenate([scene.ne_geom_ids, scene.target_geom_ids]).astype(int)
+        keys, actions = self.help_columns()
+        self.help_spot = help_spot(pixels(self.world()), box_size_px(keys, actions), w, h,
+                                   margin=scene.robot_radius_m * h / (2 * scene.arena_half_size_m),
+                                   markers=pixels(self.plant.data.geom_xpos[marks]))
+        return self.help_spot
+
+    @staticmethod
+    def help_columns() -> tuple[str, str]:
+        """The key help's two columns (keys, what they do)."""
+        shown = key_help(compact=True)
+        return "\n".join(k for k, _ in shown), "\n".join(v for _, v in shown)
 
     # -- time
     def advance(self, wall_dt: float, budget_s: float) -> int:
@@ -321,28 +309,54 @@ class LiveRun:
         return frame._replace(flash=frame.flash * 0) if self.sim.finished else frame  # no flash frozen at the end
 
     def draw(self, scn) -> int:
-        """Replace the geoms of ``scn`` (the viewer's ``user_scn``) by this moment's overlays."""
+        """Replace the geoms of ``scn`` (the viewer's ``user_scn``) by this moment's overlays and
+        robot numbers (:meth:`add_geoms`); returns the overlay geoms drawn (numbers not counted)."""
         scn.ngeom = 0
-        frame = self.frame()
+        self.last_frame = self.frame()
+        return self.add_geoms(scn)
+
+    def add_geoms(self, scn) -> int:
+        """Append the overlays of the moment last drawn (:meth:`draw`; now, if none yet) and one
+        label geom per robot, its number, to ``scn``; returns the overlay geoms appended."""
+        import mujoco
+
+        frame = self.last_frame if self.last_frame is not None else self.frame()
         if frame.edges is not None and len(frame.edges) > self.overlay.edge_slots:  # more links than ever before
             self.overlay = self._make_overlay(max(2 * self.overlay.edge_slots, len(frame.edges)))
-        return self.overlay.draw(scn, frame)
+        n = self.overlay.draw(scn, frame)
+        add_robot_labels(mujoco, scn, frame.robots, self.scene.robot_radius_m)
+        return n
 
-    def texts(self, keys: bool = True) -> tuple[tuple[str, str], tuple[str, str] | None]:
-        """(HUD labels, values) and (key names, what they do), the latter None unless ``keys``."""
+    def geom_budget(self) -> int:
+        """Geoms a scene needs for the robot scene, the overlays and the robot numbers."""
+        return int(self.plant.model.ngeom + self.overlay.capacity + self.scene.n_agents)
+
+    def text_boxes(self, mujoco, size: tuple[int, int] | None = None) -> list[tuple[int, int, str, str]]:
+        """``(font, grid position, left, right)`` of the HUD (top left) and, if shown, the key help:
+        what ``set_texts`` gets and the screenshot draws."""
+        (hud_l, hud_v), keys = self.texts()
+        normal = int(mujoco.mjtFont.mjFONT_NORMAL)
+        boxes = [(normal, int(mujoco.mjtGridPos.mjGRID_TOPLEFT), hud_l, hud_v)]
+        if keys is not None:
+            boxes.append((normal, int(getattr(mujoco.mjtGridPos, self.help_spot)), *keys))
+        return boxes
+
+    def texts(self, keys: bool | None = None) -> tuple[tuple[str, str], tuple[str, str] | None]:
+        """(HUD labels, values) and (key names, what they do), the latter None unless ``keys``
+        (None: while the help is shown, :meth:`toggle_help`)."""
         sim = self.sim
         err = sim.error
         state = ("finished (R restarts)" if sim.finished and not sim.diverged else "diverged (R restarts)"
                  if sim.diverged else "paused" if self.paused else "")
         values = (f"{sim.time_s:.2f} s\n{err:.2e}\n{int(sim.broadcasts.sum())}\n{self.scheme_name}\n"
                   f"{self.speed:g}x {state}")
-        labels = TEXT_LABELS + "\nscheme\nspeed"
+        labels = TEXT_LABELS + "\nscheme\nspeed\nkeys"
+        values += "\nH help, P screenshot"
         if self.message:
             labels, values = labels + "\n ", values + "\n" + self.message
-        if not keys:
+        if not (self.help_spot is not None if keys is None else keys):
             return (labels, values), None
-        shown = key_help()
-        return (labels, values), ("\n".join(k for k, _ in shown), "\n".join(v for _, v in shown))
+        return (labels, values), self.help_columns()
 
     def sample_figures(self) -> None:
         """Add this moment to the live plots."""
@@ -351,40 +365,16 @@ class LiveRun:
             self.figures[0].points.append((t, math.log10(err)))
         self.figures[1].points.append((t, float(self.sim.broadcasts.sum())))
 
-    def figure_data(self) -> list[tuple[str, np.ndarray]]:
-        """(title, points (P, 2)) of each live plot, copied."""
-        return [(f.title, np.array(f.points, dtype=float).reshape(-1, 2)) for f in self.figures]
+    def figure_data(self) -> list[tuple[str, np.ndarray, bool]]:
+        """(title, points (P, 2), y is an exponent) of each live plot, copied."""
+        return [(f.title, np.array(f.points, dtype=float).reshape(-1, 2), f.power) for f in self.figures]
 
     def record(self, wall_s: float, steps: int, geoms: int = 0) -> None:
         """One trace entry (see :class:`WatchOptions` ``trace``); ``geoms``: overlay geoms drawn."""
         self.trace.append({"wall_s": round(wall_s, 4), "t": self.sim.time_s, "error": self.sim.error,
                            "broadcasts": int(self.sim.broadcasts.sum()), "scheme": self.scheme_name,
-                           "speed": self.speed, "paused": self.paused, "steps": steps, "geoms": geoms})
-
-
-def _mj_figures(mujoco, figures, viewport):
-    """(rect, MjvFigure) pairs of the live plots ``figures`` ((title, points (P, 2)) pairs), stacked
-    on the right edge of ``viewport``."""
-    out = []
-    w, h = max(int(viewport.width * 0.28), 120), max(int(viewport.height * 0.22), 90)
-    for k, (title, pts) in enumerate(figures):
-        fig = mujoco.MjvFigure()
-        mujoco.mjv_defaultFigure(fig)
-        fig.title = title
-        fig.flg_extend = 1
-        fig.gridsize = [3, 3]
-        fig.figurergba[:] = (0.1, 0.1, 0.12, 0.65)
-        fig.linergb[0] = (1.0, 0.85, 0.15) if k else (0.45, 0.8, 1.0)
-        pts = np.asarray(pts, float).reshape(-1, 2)
-        n = len(pts)
-        fig.linepnt[0] = n
-        if n:
-            fig.linedata[0, 0:2 * n:2] = pts[:, 0]
-            fig.linedata[0, 1:2 * n:2] = pts[:, 1]
-        rect = mujoco.MjrRect(viewport.left + viewport.width - w, viewport.bottom + viewport.height - (k + 1) * h,
-                              w, h)
-        out.append((rect, fig))
-    return out
+                           "speed": self.speed, "paused": self.paused, "steps": steps, "geoms": geoms,
+                           "help": self.help_spot})
 
 
 # ---- the window --------------------------------------------------------------------------------
@@ -409,6 +399,7 @@ class _Hud(threading.Thread):
         self.stop = threading.Event()
 
     def post(self, texts, figures=None) -> None:
+        """The newest text boxes (:meth:`LiveRun.text_boxes`) and, if not None, plot data."""
         self.texts = texts
         if figures is not None:
             self.figures = figures
@@ -416,21 +407,17 @@ class _Hud(threading.Thread):
     def run(self) -> None:
         mj, h = self.mj, self.handle
         while not self.stop.is_set() and h.is_running():
-            texts, figures = self.texts, self.figures
-            if texts is None:
+            boxes, figures = self.texts, self.figures
+            if boxes is None:
                 time.sleep(0.005)
                 continue
-            (hud_l, hud_v), keys = texts
-            boxes = [(mj.mjtFontScale.mjFONTSCALE_150, mj.mjtGridPos.mjGRID_TOPLEFT, hud_l, hud_v)]
-            if keys is not None:
-                boxes.append((mj.mjtFontScale.mjFONTSCALE_100, mj.mjtGridPos.mjGRID_BOTTOMLEFT, *keys))
             h.set_texts(boxes)
             self.waits += 1
             self.first.set()
             if figures is not None and hasattr(h, "set_figures"):
                 viewport = h.viewport
                 if viewport is not None:
-                    h.set_figures(_mj_figures(mj, figures, viewport))
+                    h.set_figures(mj_figures(mj, figures, viewport))
                     self.waits += 1
             self.rounds += 1
 
@@ -468,6 +455,7 @@ def run_watch(setup, options: WatchOptions) -> int:
                                           show_left_ui=options.ui, show_right_ui=options.ui)
     viewer_threads = [t for t in threading.enumerate() if t not in before]
     hud = _Hud(handle, mujoco)
+    shots = Screenshots(Path.cwd() if options.shots is None else Path(options.shots))
     facts = {"frames": 0, "wall_s": 0.0, "viewport": None, "viewer_fps": None, "sim_per_wall": None}
     try:
         with handle.lock():
@@ -476,11 +464,11 @@ def run_watch(setup, options: WatchOptions) -> int:
             if handle.user_scn is not None:
                 run.draw(handle.user_scn)
         handle.sync()
-        hud.post(run.texts(), run.figure_data())
+        hud.post(run.text_boxes(mujoco), run.figure_data())
         hud.start()
         while handle.is_running() and not hud.first.wait(0.1):
             pass
-        facts.update(_loop(handle, run, hud, options))
+        facts.update(_loop(handle, run, hud, options, shots))
         viewport = handle.viewport
         facts["viewport"] = None if viewport is None else [int(viewport.width), int(viewport.height)]
     finally:
@@ -490,13 +478,32 @@ def run_watch(setup, options: WatchOptions) -> int:
             t.join(timeout=10)
         if hud.is_alive():
             hud.join(timeout=1)  # daemon: a set_texts left waiting for a frame that never comes ends with us
+        shots.close()
     if options.trace is not None:
         _write_trace(options.trace, run, **facts)
     return 0
 
 
-def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
+def _serve_shots(mujoco, handle, run: LiveRun, shots: Screenshots) -> None:
+    """Take the screenshots P asked for (each a new file; its path on stdout, a failure on stderr)."""
+    while run.shots_wanted:
+        run.shots_wanted -= 1
+        with handle.lock():
+            view = viewer_view(handle)
+        try:
+            path = shots.take(mujoco, run, view, run.view_size)
+        except Exception as exc:  # a GL context or a file that cannot be made: the viewer goes on
+            print(f"warning: P: no screenshot ({type(exc).__name__}: {exc})", file=sys.stderr)
+            run.message = "screenshot failed (see stderr)"
+            continue
+        print(f"saved screenshot: {path}", flush=True)
+        run.message = f"saved {path.name}"
+
+
+def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions, shots: Screenshots) -> dict:
     """Step, draw and sync at ``FRAME_HZ`` until the window closes or ``options.for_s`` passed."""
+    import mujoco
+
     frames, t_run, sim_run = 0, 0.0, 0.0
     start = last = time.perf_counter()
     waits0, rounds0 = hud.waits, hud.rounds
@@ -505,7 +512,12 @@ def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
         now = time.perf_counter()
         if options.for_s is not None and now - start >= options.for_s:
             break
+        viewport = handle.viewport
+        if viewport is not None:
+            run.view_size = (int(viewport.width), int(viewport.height))
         run.apply_actions()
+        if run.shots_wanted:
+            _serve_shots(mujoco, handle, run, shots)
         with handle.lock():
             t_sim = run.sim.time_s
             steps = run.advance(now - last, 0.5 * period)
@@ -516,7 +528,7 @@ def _loop(handle, run: LiveRun, hud: _Hud, options: WatchOptions) -> dict:
         last = now
         if frames % 3 == 0:
             run.sample_figures()
-        hud.post(run.texts(keys=now - start < KEYS_S or run.paused), run.figure_data() if frames % 3 == 0 else None)
+        hud.post(run.text_boxes(mujoco), run.figure_data() if frames % 3 == 0 else None)
         handle.sync()
         run.record(now - start, steps, geoms)
         frames += 1

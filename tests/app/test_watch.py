@@ -149,7 +149,7 @@ def test_viewer_and_video_draw_with_the_same_overlay_function(coverage_setup, mo
     run.advance(1.0, budget_s=5.0)
     scn = mujoco.MjvScene(run.plant.model, maxgeom=2000)
     n = run.draw(scn)
-    assert len(calls) == 1 and n == scn.ngeom > 8
+    assert len(calls) == 1 and n > 8 and scn.ngeom == n + 8  # the overlay's geoms, then the 8 robot numbers
     g = real(run.overlay, calls[0])
     visible = np.flatnonzero(g.rgba[:, 3] > 0)
     assert n == visible.size
@@ -171,6 +171,188 @@ def test_viewer_and_video_draw_with_the_same_overlay_function(coverage_setup, mo
     res = write_video(rec, tmp_path / "v.mp4", graph=coverage_setup.graph, fps=10, width=64, height=48,
                       **coverage_setup.scene_extras())
     assert len(calls) == res["frames"] == 11
+
+
+# ---- ticks, robot numbers, key help, screenshots (headless) ------------------------------------------
+def tick_labels(lo, hi, n, fmt):
+    from robots_nash.app.watch_view import tick_text
+
+    return [tick_text(fmt, lo + (hi - lo) * i / (n - 1)) for i in range(n)]
+
+
+def test_tick_text_is_mujocos_label_text():
+    """MuJoCo's rule, by hand: printf, then trailing zeros dropped only after a decimal point."""
+    from robots_nash.app.watch_view import tick_text
+
+    assert tick_text("%.2g", 250) == "2.5e+02"  # MuJoCo's default y format: what the issue saw
+    assert [tick_text("%.0f", 250), tick_text("%.0f", 100), tick_text("%.1f", 2.0), tick_text("%.2f", 0.5)] == \
+        ["250", "100", "2", "0.5"]
+    assert [tick_text("10^%.0f", v) for v in (-3, 0, -10, 2)] == ["10^-3", "10^0", "10^-10", "10^2"]
+
+
+@pytest.mark.parametrize("lo, hi, mujoco_y, expect", [
+    (0, 250, False, ["0", "50", "100", "150", "200", "250"]),
+    (0, 0.001, False, ["0", "0.0002", "0.0004", "0.0006", "0.0008", "0.001"]),
+    (0, 1e5, False, ["0", "20000", "40000", "60000", "80000", "100000"]),
+    (0, 3.7, False, ["0", "1", "2", "3", "4"]),
+    (0, 237, True, ["0", "100", "200", "300"]),  # MuJoCo widens y to multiples of 100 anyway
+    (0, 1e5, True, ["0", "20000", "40000", "60000", "80000", "100000"]),
+])
+def test_ticks_read_as_plain_numbers(lo, hi, mujoco_y, expect):
+    from robots_nash.app.watch_view import axis_ticks, mujoco_y_range
+
+    a, b, n, fmt = axis_ticks(lo, hi, mujoco_y=mujoco_y)
+    labels = tick_labels(a, b, n, fmt)
+    assert labels == expect and a <= lo and b >= hi
+    if mujoco_y:  # MuJoCo keeps the range as given: what is drawn is what the labels say
+        assert mujoco_y_range(a, b) == (a, b)
+
+
+def test_log_axis_ticks_are_powers_of_ten():
+    from robots_nash.app.watch_view import axis_ticks, mujoco_y_range
+
+    a, b, n, fmt = axis_ticks(-3.2, 0.4, mujoco_y=True, power=True)
+    assert tick_labels(a, b, n, fmt) == ["10^-4", "10^-3", "10^-2", "10^-1", "10^0", "10^1"]
+    for lo, hi in ((-0.3, 0.5), (-7.1, 0.2), (-15.5, 1.0), (2.0, 2.0)):
+        a, b, n, fmt = axis_ticks(lo, hi, mujoco_y=True, power=True)
+        ticks = [a + (b - a) * i / (n - 1) for i in range(n)]
+        assert mujoco_y_range(a, b) == (a, b) and 3 <= n <= 6 and a <= lo and b >= hi
+        assert all(t == round(t) for t in ticks), ticks  # every label an exact power of ten
+
+
+def gl_or_skip():
+    from robots_nash.render.glbackend import gl_status
+
+    ok, why = gl_status()
+    if not ok:
+        pytest.skip(f"no OpenGL context: {why}")
+    import mujoco
+
+    return mujoco
+
+
+def test_mujoco_draws_the_axes_we_chose(coverage_setup):
+    """mjr_figure itself (off-screen) reports the ranges it drew (xaxisdata / yaxisdata): ours."""
+    mujoco = gl_or_skip()
+    from robots_nash.app.watch_view import mj_figures
+
+    run = live_run(coverage_setup)
+    for _ in range(30):
+        run.advance(0.2, budget_s=5.0)
+        run.sample_figures()
+    model = run.plant.model
+    gl = mujoco.GLContext(640, 480)
+    gl.make_current()
+    con = mujoco.MjrContext(model, 100)
+    try:
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        rect = mujoco.MjrRect(0, 0, 640, 480)
+        figs = mj_figures(mujoco, run.figure_data(), rect)
+        for frect, fig in figs:
+            asked = (tuple(fig.range[0]), tuple(fig.range[1]))
+            mujoco.mjr_figure(frect, fig, con)
+            assert (tuple(fig.xaxisdata), tuple(fig.yaxisdata)) == asked
+        (_, err), (_, bc) = figs
+        assert err.yformat == "10^%.0f" and bc.yformat == "%.0f" and err.xformat == "%.0f"
+    finally:
+        con.free()
+        gl.free()
+
+
+def test_robot_numbers_are_label_geoms_beside_each_robot(coverage_setup):
+    import mujoco
+
+    run = live_run(coverage_setup)
+    run.advance(1.0, budget_s=5.0)
+    scn = mujoco.MjvScene(run.plant.model, maxgeom=2000)
+    n = run.draw(scn)
+    labels = [scn.geoms[i] for i in range(scn.ngeom) if scn.geoms[i].label]
+    assert [g.label for g in labels] == [str(i) for i in range(8)]
+    assert all(g.type == mujoco.mjtGeom.mjGEOM_LABEL for g in labels) and scn.ngeom == n + 8
+    r = coverage_setup.make_plant("mujoco").scene.robot_radius_m
+    world = run.scene.world_positions(run.sim.positions)
+    np.testing.assert_allclose([g.pos for g in labels], world + [1.3 * r, 1.3 * r, r], atol=1e-6)
+
+
+def spot_rect(spot, box, w, h):
+    """The help box's (left, top, right, bottom) pixels at a grid position, worked out here."""
+    bw, bh = box
+    return {"mjGRID_BOTTOMRIGHT": (w - bw, h - bh, w, h), "mjGRID_BOTTOMLEFT": (0, h - bh, bw, h),
+            "mjGRID_LEFT": (0, (h - bh) / 2, bw, (h + bh) / 2),
+            "mjGRID_BOTTOM": ((w - bw) / 2, h - bh, (w + bw) / 2, h)}[spot]
+
+
+def robot_pixels(scene, positions, w, h):
+    px = h / (2 * scene.arena_half_size_m)
+    world = scene.world_positions(positions)
+    cx, cy = scene.arena_center_m
+    return np.column_stack([w / 2 + (world[:, 0] - cx) * px, h / 2 - (world[:, 1] - cy) * px])
+
+
+@pytest.mark.parametrize("t_s", [0.0, 6.0])
+def test_help_is_hidden_until_h_and_then_clear_of_the_robots(coverage_setup, t_s):
+    from robots_nash.app.watch_view import box_size_px
+
+    run = live_run(coverage_setup)
+    run.view_size = (853, 682)
+    run.advance(t_s, budget_s=10.0)
+    assert run.texts()[1] is None and run.help_spot is None  # off at the start
+    assert "H help" in run.texts()[0][1]  # ... and the HUD says how to get it
+    run.on_key(72)  # H
+    run.apply_actions()
+    (_, keys) = run.texts()
+    assert keys is not None and "H" in keys[0] and "save a PNG screenshot" in keys[1]
+    x0, y0, x1, y1 = spot_rect(run.help_spot, box_size_px(*keys), 853, 682)
+    c, r = robot_pixels(run.scene, run.sim.positions, 853, 682).T
+    assert not np.any((c > x0) & (c < x1) & (r > y0) & (r < y1)), (run.help_spot, c, r)
+    run.on_key(72)
+    run.apply_actions()
+    assert run.texts()[1] is None
+
+
+def test_p_screenshots_are_numbered_never_overwrite_and_show_the_robots(coverage_setup, tmp_path):
+    """Off-screen, as the viewer loop does on P: each PNG is a new file (an existing watch-0001.png,
+    not ours, is kept as it was), the window's size, and each robot is where it projects, in its
+    colour; H's box shows in the picture too."""
+    mujoco = gl_or_skip()
+    import imageio.v3 as iio
+
+    from robots_nash.app.watch_shot import Screenshots
+    from robots_nash.physics.scene import build_scene
+    from robots_nash.render.frames import fixed_camera
+    from robots_nash.render.overlay import top_light_gain
+
+    (tmp_path / "watch-0001.png").write_bytes(b"someone else's file")
+    run = live_run(coverage_setup)
+    run.view_size = (853, 682)
+    run.advance(3.0, budget_s=10.0)
+    run.draw(mujoco.MjvScene(run.plant.model, maxgeom=2000))
+    shots = Screenshots(tmp_path)
+    view = (fixed_camera(mujoco, run.scene.camera_ids["top"]), mujoco.MjvOption(), None)
+    try:
+        first = shots.take(mujoco, run, view, run.view_size)
+        run.on_key(72)
+        run.apply_actions()
+        second = shots.take(mujoco, run, view, run.view_size)
+        big = shots.render(mujoco, run, view, (3840, 2160))
+    finally:
+        shots.close()
+    assert (first.name, second.name) == ("watch-0002.png", "watch-0003.png")
+    assert (tmp_path / "watch-0001.png").read_bytes() == b"someone else's file"
+    a, b = iio.imread(first)[..., :3].astype(int), iio.imread(second)[..., :3].astype(int)
+    assert a.shape == b.shape == (682, 853, 3) and big.shape == (1080, 1920, 3)
+    assert len(np.unique(a.reshape(-1, 3), axis=0)) > 50  # a picture, not a blank frame
+    gain = top_light_gain(build_scene(8, 2).model)
+    colors = np.clip(gain * np.asarray(run.scene.colors)[:, :3], 0, 1) * 255
+    for i, (c, r) in enumerate(robot_pixels(run.scene, run.sim.positions, 853, 682).round().astype(int)):
+        patch = a[r - 1:r + 2, c - 1:c + 2].reshape(-1, 3)
+        assert np.abs(patch - colors[i]).max(axis=1).min() <= 12, (i, patch.tolist(), colors[i].tolist())
+    from robots_nash.app.watch_view import box_size_px
+
+    x0, y0, x1, y1 = (int(v) for v in spot_rect(run.help_spot, box_size_px(*run.help_columns()), 853, 682))
+    inside = np.abs(a[y0 + 10:y1 - 10, x0 + 10:x1 - 10] - b[y0 + 10:y1 - 10, x0 + 10:x1 - 10]).mean()
+    outside = np.abs(a[: y0 - 10] - b[: y0 - 10]).mean()
+    assert inside > 20 and outside < 2, (inside, outside)
 
 
 # ---- the command without a display ------------------------------------------------------------------
@@ -286,6 +468,106 @@ def test_watch_scripted_kick_spikes_and_decays_and_keeps_real_time(session):
     assert t[-1] == pytest.approx(40.0)
     assert trace["frames"] > 20 and 0 < trace["viewer_fps"][0] <= trace["viewer_fps"][1]
     assert 0.5 < trace["sim_per_wall"] / 8.0 < 1.2  # speed 8 kept up with (within the frame-budget rule)
+
+
+#: Presses keys in the X server as a person would (XTest, the extension xdotool uses; libXtst is
+#: what Xvfb's clients link): the pointer moves into the viewer window (which then has the focus:
+#: no window manager, focus follows the pointer), then each key named on the command line goes
+#: down and up.
+XKEYS = textwrap.dedent("""\
+    import ctypes, sys
+    x11, xtst = ctypes.CDLL("libX11.so.6"), ctypes.CDLL("libXtst.so.6")
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XStringToKeysym.restype = ctypes.c_ulong
+    x11.XKeysymToKeycode.argtypes = [ctypes.c_void_p, ctypes.c_ulong]
+    xtst.XTestFakeMotionEvent.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_ulong]
+    xtst.XTestFakeKeyEvent.argtypes = [ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_ulong]
+    x11.XFlush.argtypes = x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    d = x11.XOpenDisplay(None)
+    xtst.XTestFakeMotionEvent(d, -1, 300, 200, 0)
+    for name in sys.argv[1:]:
+        code = x11.XKeysymToKeycode(d, x11.XStringToKeysym(name.encode()))
+        xtst.XTestFakeKeyEvent(d, code, 1, 0)
+        xtst.XTestFakeKeyEvent(d, code, 0, 0)
+    x11.XFlush(d)
+    x11.XCloseDisplay(d)
+""")
+HAVE_XTEST = HAVE_X and any(Path(d, "libXtst.so.6").exists() for d in ("/usr/lib/x86_64-linux-gnu", "/usr/lib64",
+                                                                       "/usr/lib", "/usr/lib/aarch64-linux-gnu"))
+needs_keys = pytest.mark.skipif(not HAVE_XTEST, reason="no xvfb-run, ImageMagick import or libXtst.so.6 (XTest): "
+                                                       "`apt-get install xvfb xauth imagemagick libxtst6`")
+
+KEY_SESSION = textwrap.dedent("""\
+    set -u
+    export MUJOCO_GL=glfw LIBGL_ALWAYS_SOFTWARE=1
+    key() { "$PY" -c "$XKEYS" "$@"; }
+    "$PY" -m robots_nash watch "$SCENARIO" --for 18 --speed 0.5 --out "$OUT/shots" --trace "$OUT/trace.json" \\
+        > "$OUT/stdout.txt" 2> "$OUT/stderr.txt" &
+    pid=$!
+    for k in $(seq 1 240); do  # until the window shows (the root is black before)
+        sleep 0.5
+        import -window root "$OUT/probe.png" 2>/dev/null || continue
+        "$PY" -c "import sys; from PIL import Image; sys.exit(Image.open('$OUT/probe.png').convert('L').getextrema()[1] == 0)" \\
+            && break
+    done
+    sleep 2
+    import -window root "$OUT/a.png"
+    key h; sleep 3; import -window root "$OUT/b.png"
+    key p; sleep 2; key p; sleep 2
+    key h; sleep 3; import -window root "$OUT/c.png"
+    wait $pid
+    echo "exit=$?"
+""")
+
+
+@pytest.fixture(scope="module")
+def key_session(tmp_path_factory):
+    """A `watch` session under Xvfb in which H, P, P, H are pressed (XTest), with a root-window
+    screenshot before H, after it and after the second H; the screenshot directory already holds a
+    watch-0001.png that is not ours."""
+    out = tmp_path_factory.mktemp("watch_keys")
+    (out / "shots").mkdir()
+    (out / "shots" / "watch-0001.png").write_bytes(b"not ours")
+    env = dict(os.environ, PY=sys.executable, SCENARIO=str(COVERAGE), OUT=str(out), XKEYS=XKEYS)
+    env.pop("WAYLAND_DISPLAY", None)
+    res = subprocess.run(["xvfb-run", "-a", "-s", XVFB_ARGS, "bash", "-c", KEY_SESSION], capture_output=True,
+                         text=True, env=env, cwd=ROOT, timeout=600)
+    return res, out
+
+
+@needs_keys
+def test_watch_keys_h_and_p_in_the_window(key_session):
+    import imageio.v3 as iio
+
+    res, out = key_session
+    assert res.returncode == 0 and "exit=0" in res.stdout, res.stdout + res.stderr + (out / "stderr.txt").read_text()
+    assert "Traceback" not in (out / "stderr.txt").read_text()
+    trace = json.loads((out / "trace.json").read_text())
+    W, H = trace["viewport"]
+    spots = [f["help"] for f in trace["frames_log"]]
+    shown = sorted({s for s in spots if s})
+    assert spots[0] is None and spots[-1] is None and len(shown) == 1  # hidden, shown once, hidden again
+    # P, P: two new files, the one in the way kept; each the window's size and a real picture
+    stdout = (out / "stdout.txt").read_text()
+    assert "saved screenshot: " + str(out / "shots" / "watch-0002.png") in stdout
+    assert "saved screenshot: " + str(out / "shots" / "watch-0003.png") in stdout
+    assert (out / "shots" / "watch-0001.png").read_bytes() == b"not ours"
+    assert sorted(p.name for p in (out / "shots").iterdir()) == ["watch-0001.png", "watch-0002.png", "watch-0003.png"]
+    for name in ("watch-0002.png", "watch-0003.png"):
+        img = iio.imread(out / "shots" / name)[..., :3]
+        assert img.shape == (H, W, 3) and len(np.unique(img.reshape(-1, 3), axis=0)) > 50
+    # H: the help area changes when the box comes and goes (the window sits at the root's top left)
+    a, b, c = (iio.imread(out / f"{k}.png")[:H, :W, :3].astype(int) for k in "abc")
+    from robots_nash.app.watch import LiveRun
+    from robots_nash.app.watch_view import box_size_px
+
+    x0, y0, x1, y1 = (int(v) for v in spot_rect(shown[0], box_size_px(*LiveRun.help_columns()), W, H))
+    region = (slice(y0 + 10, y1 - 10), slice(x0 + 10, x1 - 10))
+    came, went = np.abs(b[region] - a[region]).mean(), np.abs(c[region] - b[region]).mean()
+    assert came > 15 and went > 15, (came, went)
+    # the P picture matches the window: the same robots at the same places (within a few pixels)
+    shot = iio.imread(out / "shots" / "watch-0003.png")[..., :3].astype(int)
+    assert np.abs(shot[:40, :40] - c[:40, :40]).mean() < 40  # the HUD's corner
 
 
 @pytest.mark.slow

@@ -18,7 +18,8 @@ def watch_keys():
 
 
 def _check_options(args, n_agents: int, speed_range: tuple[float, float]) -> None:
-    """Refuse a ``--speed``, ``--for``, ``--kick-*`` value out of its range, naming the flag."""
+    """Refuse a ``--speed``, ``--for``, ``--kick-*`` value out of its range, or an ``--out`` that is a
+    file, naming the flag."""
     speed, (lo, hi) = args.speed, speed_range
     if not (np.isfinite(speed) and lo <= speed <= hi):
         raise InputError(f"--speed: expected a number in {lo:g}..{hi:g}, got {speed:g}")
@@ -30,6 +31,14 @@ def _check_options(args, n_agents: int, speed_range: tuple[float, float]) -> Non
         raise InputError(f"--kick-agent: expected a robot index in 0..{n_agents - 1}, got {args.kick_agent}")
     if args.kick_size is not None and not (np.isfinite(args.kick_size) and args.kick_size > 0):
         raise InputError(f"--kick-size: expected a distance > 0 (strategy units), got {args.kick_size:g}")
+    _check_out(getattr(args, "out", None))
+
+
+def _check_out(out) -> None:
+    """Refuse an ``--out`` (the P key's screenshot directory) that is empty or an existing non-directory."""
+    if out is not None and (not str(out).strip() or (Path(out).exists() and not Path(out).is_dir())):
+        raise InputError(f"--out: expected a directory for the screenshots (made if missing), got {out!r}"
+                         + (" (a file)" if str(out).strip() else ""))
 
 
 def cmd_watch(args) -> int:
@@ -42,7 +51,8 @@ def cmd_watch(args) -> int:
         raise InputError(f"--trace {args.trace}: {problem}")
     options = watch.WatchOptions(speed=args.speed, for_s=args.for_s, kick_at=tuple(args.kick_at),
                                  kick_agent=args.kick_agent, kick_size=args.kick_size,
-                                 trace=None if args.trace is None else Path(args.trace), ui=args.ui)
+                                 trace=None if args.trace is None else Path(args.trace), ui=args.ui,
+                                 shots=None if getattr(args, "out", None) is None else Path(args.out))
     try:
         return watch.run_watch(setup, options)
     except watch.NoDisplay as exc:
