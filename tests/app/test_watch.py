@@ -1,8 +1,10 @@
 """``robots-nash watch`` (robots_nash.app.watch), Simulation.set_scheme and the shared overlay module.
 
 The window tests run the real viewer under Debian's Xvfb (``xvfb-run``, installed by .ci/run) with
-Mesa's software GL and take screenshots with ImageMagick's ``import``; they are skipped, saying
-why, only where those programs are missing. Everything else runs headless.
+Mesa's software GL, take screenshots with ImageMagick's ``import`` and press keys through the X
+server's XTest extension (``libXtst``, by ctypes); they are skipped, saying why, only where those
+are missing. Everything else runs headless (the P key's pictures and the plots' axes off-screen,
+skipped without an OpenGL context).
 """
 import json
 import os
@@ -382,6 +384,9 @@ def test_bad_options_exit_2_before_anything_runs():
     assert res.returncode == 2 and "--speed: expected a number in" in res.stderr and "Traceback" not in res.stderr
     res = watch_cli(["--kick-agent", "8"], dict(os.environ))
     assert res.returncode == 2 and "--kick-agent: expected a robot index in 0..7, got 8" in res.stderr
+    res = watch_cli(["--out", str(COVERAGE)], dict(os.environ))  # a file where the screenshots' directory goes
+    assert res.returncode == 2 and "--out: expected a directory for the screenshots" in res.stderr
+    assert "(a file)" in res.stderr and "Traceback" not in res.stderr
 
 
 # ---- the window, under Xvfb -------------------------------------------------------------------------
@@ -507,8 +512,8 @@ KEY_SESSION = textwrap.dedent("""\
     for k in $(seq 1 240); do  # until the window shows (the root is black before)
         sleep 0.5
         import -window root "$OUT/probe.png" 2>/dev/null || continue
-        "$PY" -c "import sys; from PIL import Image; sys.exit(Image.open('$OUT/probe.png').convert('L').getextrema()[1] == 0)" \\
-            && break
+        "$PY" -c "import sys; from PIL import Image; im = Image.open('$OUT/probe.png').convert('L')
+    sys.exit(im.getextrema()[1] == 0)" && break
     done
     sleep 2
     import -window root "$OUT/a.png"
