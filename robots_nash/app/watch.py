@@ -331,7 +331,7 @@ class LiveRun:
         """Geoms a scene needs for the robot scene, the overlays and the robot numbers."""
         return int(self.plant.model.ngeom + self.overlay.capacity + self.scene.n_agents)
 
-    def text_boxes(self, mujoco, size: tuple[int, int] | None = None) -> list[tuple[int, int, str, str]]:
+    def text_boxes(self, mujoco) -> list[tuple[int, int, str, str]]:
         """``(font, grid position, left, right)`` of the HUD (top left) and, if shown, the key help:
         what ``set_texts`` gets and the screenshot draws."""
         (hud_l, hud_v), keys = self.texts()

@@ -94,7 +94,7 @@ class Screenshots:
         mujoco.mjv_updateScene(model, run.plant.data, opt, None, cam, int(mujoco.mjtCatBit.mjCAT_ALL), scn)
         run.add_geoms(scn)
         mujoco.mjr_render(rect, scn, con)
-        for font, grid, left, right in run.text_boxes(mujoco, (w, h)):
+        for font, grid, left, right in run.text_boxes(mujoco):
             mujoco.mjr_overlay(font, grid, rect, left, right, con)
         for frect, fig in mj_figures(mujoco, run.figure_data(), rect):
             mujoco.mjr_figure(frect, fig, con)
