@@ -63,9 +63,11 @@ def _at(ctr, s, phase, status):
     return status
 
 
-# The step's parts stay in one body: an inlined helper that took the state's NamedTuples would
-# count a reference to every array in them at each call (measured: 3x slower at N = 5). The helpers
-# here take numbers only.
+# The step's parts stay in one body. The phases called at every step are inlined into it
+# (numba's ``inline="always"``): a call passes every field of the state's NamedTuples, hundreds of
+# words, and inlining them made N = 5 1.3x faster than a call each (scripts/bench_against.py).
+# Wrapping the body's own parts in inlined helpers that take the NamedTuples instead made N = 5
+# 2.3x slower (measured 0.44x), so the driver keeps its branches here, over its complexity target.
 @njit_inline
 def _events_full(every_step, n_events, n_agents, capacity):
     """The event log may not hold this step's broadcasts (a scheme that logs them)."""

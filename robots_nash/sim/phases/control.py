@@ -22,7 +22,7 @@ _REC = Counter.REC
 # The phases take a form's arrays out once (``game.lin``...), outside their loops over agents, and
 # hand them to the per-agent helpers: each access of an array inside a form costs a reference count
 # (an atomic increment and decrement), which at N = 5 made the gradient phase 1.0 us instead of 0.12.
-@njit
+@njit_inline
 def game_gradient(s, par, game, store, work):
     """``grad_i = grad_{x_i} f_i(x_i, x^i_-i)`` of a compiled game, into ``work.grad``.
 
@@ -160,7 +160,7 @@ def kink_selection(i, w, x, v, centers, beta, dt, explicit, grad, u):
         u[i, a] = w[a] - u[i, a] * f
 
 
-@njit
+@njit_inline
 def control(par, game, net, work):
     """Eq. ``dsur`` for every agent (:func:`agent_control`), then the overrides: an agent with
     ``work.ov_mask[i]`` gets ``work.ov_u[i]`` instead."""

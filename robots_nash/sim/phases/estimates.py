@@ -155,7 +155,7 @@ def drift_gain(i, par, C):
     return par.gain
 
 
-@njit
+@njit_inline
 def advance_estimates(par, store, net):
     """One step of ``x^i_-i += -alpha dt S_i C_i`` (eager; the lazy store moves by ``s - s0``);
     rows inside the estimate deadzone (:func:`drift_gain`) stand still.

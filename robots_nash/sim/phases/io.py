@@ -68,7 +68,7 @@ def call_c_step(typingctx, fptr, a, b):
 
 
 # ---- the plant ---------------------------------------------------------------------------------
-@njit
+@njit_inline
 def read_plant(par, plant, store, work):
     """``x, v`` (N, n) from the plant's buffers through the form's map (``MAP_AFFINE``:
     ``x = (P - offset) / scale``, ``v = V / scale``, a plain copy for the identity; ``MAP_LOOKAHEAD``:
@@ -132,7 +132,7 @@ def _actuate_lookahead(P, V, scale, ell, u, U):
         U[i, 1] = (c * ay - s * ax - speed * w) / ell
 
 
-@njit
+@njit_inline
 def plant_step(par, plant, work):
     """Hold ``u`` over one step: ``ctrl`` = the actuation of ``u`` (by the form's map) and
     ``substeps`` calls of the plant's C step (``plant.c_step``: MuJoCo's ``mj_step``), or the
@@ -173,7 +173,7 @@ def plant_step(par, plant, work):
 
 
 # ---- the record --------------------------------------------------------------------------------
-@njit
+@njit_inline
 def check_and_record(s, par, store, rec, work, ctr):
     """Record step ``s`` (positions every ``record_every``, estimates every ``est_every``, and
     the last step; the convergence to the tracked tolerances at every step);
