@@ -16,7 +16,18 @@ Determinism
 -----------
 The same scenario and seed give byte-identical files except the ``wall_time_s`` line of
 ``summary.json``: ``trajectory.npz`` is written with fixed zip timestamps (1980-01-01),
-unlike :func:`numpy.savez_compressed`, which stamps the current time.
+unlike :func:`numpy.savez_compressed`, which stamps the current time; a PDF figure carries no
+creation date and an SVG one no date, and its element ids come from a fixed salt
+(:func:`figure_bytes`).
+
+Figures
+-------
+Every figure is written once per format of ``output.figure_formats`` (``png``, ``pdf``, ``svg``),
+at ``output.dpi``: ``strategies.png`` becomes ``strategies.pdf`` too with ``["png", "pdf"]``
+(:func:`figure_names`). The names a command may write are claimed up front with those formats
+(:func:`run_file_names`), so a user's own ``broadcasts.pdf`` is refused like a user's
+``broadcasts.png``; a rerun that drops a format removes the program's earlier files of it
+(and only those).
 """
 from __future__ import annotations
 
@@ -33,6 +44,7 @@ import numpy as np
 
 from ..sim.record import RunRecord
 from . import plots, tables
+from .config.schema import DEFAULT_DPI, FIGURE_FORMATS
 from .rundir import MANIFEST, PROBE_BYTES, ForeignFileError, OutputWriteError, Staging, commit_staging, probe_directory
 from .summary import (
     SAFETY_TOLERANCE,
@@ -44,16 +56,17 @@ from .summary import (
     video_caption,
 )
 
-__all__ = ["ForeignFileError", "NPY_BLOCK_BYTES", "NPZ_COMPRESS_LEVEL", "OPTIONAL_FILES", "OutputBatch",
-           "OutputWriteError", "PROBE_BYTES", "RUN_FILES", "SAFETY_TOLERANCE", "STILL_FILES", "VIDEO_FILES",
-           "ZIP_EPOCH", "events_csv",
-           "graph_warnings", "json_safe", "output_batch", "png_bytes", "probe_directory", "run_summary",
-           "safety_summary", "table_md", "topology_arrays", "versions", "video_caption", "write_npz",
-           "write_run_files", "write_run_outputs", "write_run_video"]
+__all__ = ["DATA_FILES", "DEFAULT_DPI", "FIGURE_FORMATS", "ForeignFileError", "NPY_BLOCK_BYTES",
+           "NPZ_COMPRESS_LEVEL", "OPTIONAL_FILES", "OutputBatch", "OutputWriteError", "PROBE_BYTES", "RUN_FILES",
+           "SAFETY_TOLERANCE", "STILL_FILES", "SVG_HASH_SALT", "VIDEO_FILES", "ZIP_EPOCH", "events_csv",
+           "figure_bytes", "figure_names", "graph_warnings", "json_safe", "output_batch", "png_bytes",
+           "probe_directory", "run_file_names", "run_summary", "safety_summary", "table_md", "topology_arrays",
+           "versions", "video_caption", "write_npz", "write_run_files", "write_run_outputs", "write_run_video"]
 
-#: The file names ``run`` writes (besides the optional video).
-RUN_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md",
-             *(f"{stem}.png" for stem in plots.RUN_FIGURES))
+#: The data files ``run`` writes (its figures are :data:`~robots_nash.app.plots.RUN_FIGURES`).
+DATA_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md")
+#: The file names ``run`` writes with the default ``output.figure_formats`` (besides the optional video).
+RUN_FILES = (*DATA_FILES, *(f"{stem}.png" for stem in plots.RUN_FIGURES))
 #: The stills ``run`` writes next to the video: the last frame, and the whole run's trajectories over it.
 STILL_FILES = ("final.png", "poster.png")
 #: Files ``run`` writes only for some scenarios (``graph.png``: a graph that changes); a run that does not
@@ -63,6 +76,47 @@ OPTIONAL_FILES = ("graph.png",)
 VIDEO_FILES = ("video.mp4", "video.gif")
 #: Timestamp of every member of a written ``.npz`` (the zip format's epoch).
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+#: ``svg.hashsalt`` of every SVG figure: its clip-path and glyph ids are then the same run to run.
+SVG_HASH_SALT = "robots_nash"
+
+
+def figure_names(stems: Iterable[str], formats: Iterable[str] = ("png",)) -> list[str]:
+    """The file names of the figures ``stems`` in ``formats``, stem by stem in :data:`FIGURE_FORMATS`
+    order: ``figure_names(["error"], ["svg", "png"]) == ["error.png", "error.svg"]``."""
+    wanted = set(formats)
+    return [f"{stem}.{fmt}" for stem in stems for fmt in FIGURE_FORMATS if fmt in wanted]
+
+
+def run_file_names(output=None, changing_graph: bool = False) -> list[str]:
+    """Every data file and figure ``run`` writes (no video) with the ``[output]`` table ``output``
+    (its ``figure_formats``; None: PNG only); ``graph.*`` too for a graph that changes."""
+    formats = ("png",) if output is None else output.figure_formats
+    stems = [*plots.RUN_FIGURES, *(["graph"] if changing_graph else [])]
+    return [*DATA_FILES, *figure_names(stems, formats)]
+
+
+def figure_bytes(fig, fmt: str = "png", dpi: int = DEFAULT_DPI) -> bytes:
+    """``fig`` as ``fmt`` (``"png"``, ``"pdf"`` or ``"svg"``) bytes, the same for the same figure.
+
+    A PNG is what :meth:`~matplotlib.figure.Figure.savefig` writes (no timestamp); a PDF is
+    written without ``CreationDate`` and an SVG without ``Date`` and with the element-id salt
+    :data:`SVG_HASH_SALT` (matplotlib otherwise stamps the time and draws random ids).
+    ``dpi`` sets the pixel size of a PNG and the resolution of the raster parts (images) of a
+    PDF / SVG; their lines and text stay vectors.
+    """
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"figure format: expected one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
+    from matplotlib import rc_context
+
+    buf = io.BytesIO()
+    if fmt == "png":
+        fig.savefig(buf, format="png", dpi=dpi)
+    elif fmt == "pdf":
+        fig.savefig(buf, format="pdf", dpi=dpi, metadata={"CreationDate": None})
+    else:
+        with rc_context({"svg.hashsalt": SVG_HASH_SALT}):
+            fig.savefig(buf, format="svg", dpi=dpi, metadata={"Date": None})
+    return buf.getvalue()
 
 
 class OutputBatch:
@@ -112,8 +166,16 @@ class OutputBatch:
     def write_summary(self, name: str, summary: dict) -> Path:
         return self.write_text(name, _summary_text(summary))
 
-    def save_figure(self, name: str, fig, dpi: int = 120) -> Path:
-        return self.write_bytes(name, _png(fig, dpi))
+    def save_figure(self, name: str, fig, dpi: int = DEFAULT_DPI) -> Path:
+        """``fig`` as ``name``, in the format its suffix names (``.pdf``, ``.svg``; PNG otherwise)."""
+        fmt = Path(name).suffix[1:].lower()
+        return self.write_bytes(name, figure_bytes(fig, fmt if fmt in FIGURE_FORMATS else "png", dpi))
+
+    def save_figures(self, stem: str, fig, formats: Iterable[str] = ("png",),
+                     dpi: int = DEFAULT_DPI) -> dict[str, Path]:
+        """``fig`` as ``stem.<format>`` for each of ``formats`` (PNG first: its bytes do not depend on
+        the other formats asked for); returns name -> final path."""
+        return {name: self.save_figure(name, fig, dpi) for name in figure_names([stem], formats)}
 
     def write_trajectory(self, name: str, record: RunRecord) -> Path:
         _write_trajectory_to(self.temp(name), record)
@@ -203,12 +265,6 @@ def output_batch(directory: str | Path, *, command: str = "api", overwrite: bool
         if isinstance(exc, OSError) and not isinstance(exc, (OutputWriteError, ForeignFileError)):
             raise OutputWriteError(d, exc) from exc
         raise
-
-
-def _png(fig, dpi: int) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
 
 
 def _write_chunks(path: Path, chunks: Iterable[str]) -> None:
@@ -342,23 +398,19 @@ def _nothing_recorded():
 
 
 def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict) -> dict[str, Path]:
-    """Write every data file of a run (:data:`RUN_FILES`) into ``batch``; return name -> final path."""
+    """Write every data file and figure of a run (:func:`run_file_names`: the figures in each of
+    ``output.figure_formats``, at ``output.dpi``) into ``batch``; return name -> final path."""
     title = setup.scenario.name or Path(setup.source).stem
+    o = setup.scenario.output
     written = {"trajectory.npz": batch.write_trajectory("trajectory.npz", record),
                "events.csv": batch.write_events_csv("events.csv", record),
                "table.md": batch.write_text("table.md", table_md(setup, record))}
-    for stem, make in plots.RUN_FIGURES.items():
+    makers = dict(plots.RUN_FIGURES, **({"graph": plots.graph} if record.topology is not None else {}))
+    for stem, make in makers.items():
         fig = make(record) if record.times_s.size else _nothing_recorded()
         fig.suptitle(title, fontsize="small")
-        written[f"{stem}.png"] = batch.save_figure(f"{stem}.png", fig)
+        written.update(batch.save_figures(stem, fig, o.figure_formats, o.dpi))
         fig.clear()  # a figure is a web of reference cycles: free it now, not at some later gc
-        del fig
-        gc.collect()
-    if record.topology is not None:
-        fig = plots.graph(record) if record.times_s.size else _nothing_recorded()
-        fig.suptitle(title, fontsize="small")
-        written["graph.png"] = batch.save_figure("graph.png", fig)
-        fig.clear()
         del fig
         gc.collect()
     written["summary.json"] = batch.write_summary("summary.json", summary)

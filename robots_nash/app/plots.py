@@ -13,7 +13,7 @@ drawn exactly as recorded.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -22,8 +22,9 @@ from matplotlib.ticker import MaxNLocator
 
 from ..sim.record import STEP_TOLERANCES, RunRecord
 
-__all__ = ["EVENT_SLOTS", "MAX_POINTS", "RUN_FIGURES", "TOLERANCES", "broadcasts", "compare", "envelope", "error",
-           "events", "graph", "strategies", "thin_times"]
+__all__ = ["EVENTS_PER_BIN", "EVENT_SLOTS", "MAX_LABELS", "MAX_POINTS", "RATE_BINS", "RUN_FIGURES", "TOLERANCES",
+           "broadcast_rates", "broadcasts", "compare", "envelope", "error", "events", "graph", "pareto",
+           "point_labels", "strategies", "thin_times"]
 
 #: Tolerance lines drawn on error plots (strategy units).
 TOLERANCES = STEP_TOLERANCES  # the ones the loop tracks at step resolution
@@ -163,21 +164,85 @@ def error(record: RunRecord, title: str = "") -> Figure:
     return fig
 
 
+#: Most time bins of the per-agent rate strip of :func:`broadcasts`.
+RATE_BINS = 80
+#: Broadcasts an agent makes in a bin of the rate strip, on average, at least (down to 10 bins): fewer
+#: would show the rate quantised in steps of one broadcast per bin, noise rather than trend.
+EVENTS_PER_BIN = 8
+
+
+def _total_broadcasts(record: RunRecord, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """The step curve (x, y) of the cumulative broadcasts of all agents on [0, T]."""
+    ev = record.events
+    if ev.every_step:  # every agent at every step: N broadcasts per step, no N-fold time array
+        x, y = _cumulative(ev.agent_times(0), T)
+        return x, y * ev.n_agents
+    return _cumulative(np.asarray(ev.times_s, dtype=float), T)
+
+
+def broadcast_rates(record: RunRecord, bins: int = RATE_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """Broadcasts per agent and time bin, and the bins' edges.
+
+    Returns
+    -------
+    counts : numpy.ndarray
+        (N, B) int, broadcasts of agent i (0-based) in bin b (t = 0 not counted); each row sums
+        to the agent's :meth:`~robots_nash.sim.record.EventLog.counts`.
+    edges : numpy.ndarray
+        (B + 1,) bin edges (s), equal bins over the run: at most ``bins`` and one per step, and
+        about :data:`EVENTS_PER_BIN` broadcasts per agent and bin on average (at least 10 bins).
+    """
+    ev, span = record.events, _span(record)
+    per_agent = float(ev.counts().sum()) / max(1, ev.n_agents)
+    B = int(max(1, min(bins, round(span / record.dt_s), max(10, round(per_agent / EVENTS_PER_BIN)))))
+    edges = np.linspace(0.0, span, B + 1)
+    if ev.every_step:
+        row = np.histogram(ev.agent_times(0), edges)[0]
+        return np.tile(row, (ev.n_agents, 1)), edges
+    counts = np.histogram2d(np.asarray(ev.agents, dtype=float), np.asarray(ev.times_s, dtype=float),
+                            bins=(np.arange(ev.n_agents + 1) - 0.5, edges))[0]
+    return counts.astype(int), edges
+
+
 def broadcasts(record: RunRecord, title: str = "") -> Figure:
-    """Cumulative broadcasts of each agent vs time (t = 0 not counted)."""
-    N = record.n_agents
-    fig, (ax,) = _figure(1)
-    col = _colours(N)
-    T = float(record.times_s[-1])
-    for i in range(N):
-        ax.step(*_cumulative(record.events.agent_times(i), T), where="post",
-                color=col[i], lw=1.2, label=f"agent {i + 1}")
-    _one_instant(ax, record)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("broadcasts")
-    ax.grid(alpha=0.3)
-    _legend(ax, N)
-    ax.set_title(title or "Cumulative broadcasts per agent")
+    """Broadcasts (t = 0 not counted): the total of all agents vs time, with the mean per agent on the
+    right axis and the broadcasts until each tolerance was reached (top); each agent's rate over time
+    as one strip per agent, with its total on the right (bottom)."""
+    N, T = record.n_agents, float(record.times_s[-1]) if record.times_s.size else 0.0
+    strip = max(1.4, 0.24 * N + 0.6) if N <= 20 else 3.2
+    fig = Figure(figsize=(7.0, 2.6 + strip), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_t, ax_r = fig.subplots(2, 1, sharex=True, height_ratios=[2.6, strip])
+    x, y = _total_broadcasts(record, T)
+    ax_t.step(x, y, where="post", color="k", lw=1.4)
+    ax_t.set_ylabel("broadcasts (all agents)")
+    ax_t.set_ylim(bottom=0.0)
+    ax_t.yaxis.set_major_locator(MaxNLocator(integer=True))
+    mean = ax_t.secondary_yaxis("right", functions=(lambda v: v / N, lambda v: v * N))
+    mean.set_ylabel("mean per agent")
+    for tol, ls in zip(TOLERANCES, ("--", ":")):
+        t_tol = record.time_to(tol)
+        if np.isfinite(t_tol):
+            until = int(record.events.until(t_tol).sum())
+            ax_t.axvline(t_tol, color="tab:red", ls=ls, lw=1.0,
+                         label=f"error < {tol:g} from {t_tol:.3g} s: {until} broadcasts")
+    if ax_t.get_legend_handles_labels()[0]:
+        ax_t.legend(fontsize="small", loc="upper left")
+    ax_t.grid(alpha=0.3)
+    ax_t.set_title(title or "Broadcasts: total (top), rate per agent (bottom)")
+    counts, edges = broadcast_rates(record)
+    rate = counts / np.diff(edges)[None, :]
+    image = ax_r.imshow(rate, aspect="auto", origin="lower", interpolation="nearest", cmap="viridis",
+                        extent=(edges[0], edges[-1], 0.5, N + 0.5), vmin=0.0)
+    fig.colorbar(image, ax=ax_r, label="broadcasts / s", pad=0.02)
+    ax_r.set_ylabel("agent")
+    ax_r.set_xlabel("time (s)")
+    if N <= 20:
+        ax_r.set_yticks(np.arange(1, N + 1))
+        total = ax_r.secondary_yaxis("right")
+        total.set_yticks(np.arange(1, N + 1), labels=[str(c) for c in record.events.counts()], fontsize="small")
+        total.set_ylabel("total", fontsize="small")
+    ax_t.set_xlim(0.0, _span(record))
     return fig
 
 
@@ -248,6 +313,145 @@ def graph(record: RunRecord, title: str = "") -> Figure:
     ax_l.set_title(title or f"Communication graph ({sm['kind']}): {sm['graph_changes']} changes, disconnected "
                             f"{sm['disconnected_s']:.3g} s (shaded)", fontsize="medium")
     return fig
+
+
+#: Most points of a Pareto figure that are all labelled; with more, only the front and the references are.
+MAX_LABELS = 24
+
+
+def point_labels(overrides: Sequence[Sequence[str]]) -> list[str]:
+    """Short labels of sweep points from their ``KEY=VALUE`` overrides: each key by its last dotted
+    part (``communication.rho=3`` -> ``rho=3``) unless two keys share it, quotes dropped."""
+    keys = {o.partition("=")[0] for over in overrides for o in over}
+    last = {}
+    for k in keys:
+        last.setdefault(k.rsplit(".", 1)[-1], set()).add(k)
+    short = {k: (k.rsplit(".", 1)[-1] if len(last[k.rsplit(".", 1)[-1]]) == 1 else k) for k in keys}
+    return [", ".join(f"{short[k]}={v.strip(chr(34) + chr(39))}" for k, _, v in (o.partition("=") for o in over))
+            for over in overrides]
+
+
+def pareto(points: Sequence[Mapping], references: Sequence[Mapping], front: Sequence[int], *, tol: float,
+           reference: str = "periodic", title: str = "") -> Figure:
+    """Broadcasts to ``tol`` vs time to ``tol`` of sweep points, their Pareto front and the references.
+
+    Parameters
+    ----------
+    points, references : sequence of dict
+        Rows with ``time_to_tol`` (s, None if never reached), ``broadcasts_to_tol``,
+        ``broadcasts_total``, ``diverged`` and ``label`` (the point's swept values).
+    front : sequence of int
+        Indices into ``points`` of the Pareto front.
+
+    Every row is drawn and labelled (with more than :data:`MAX_LABELS` rows, only the front and
+    the references are). A row that never reached ``tol`` sits in the shaded band at the right
+    edge, hollow, at the broadcasts of its whole run (it needed more); one that diverged is a cross
+    there, at its broadcasts until then.
+    """
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    rows = [*points, *references]
+    xlim, band = _pareto_x(rows)
+    ys = [_where(r, band)[1] for r in rows]
+    log = bool(ys) and min(ys) > 0 and max(ys) > 30 * min(ys)
+    ylim = (min(ys) / 1.6, max(ys) * 1.6) if log else (0.0, 1.12 * max(ys, default=1) or 1.0)
+    xy = sorted(_where(points[i], band) for i in front)
+    if xy:
+        ax.plot(*zip(*xy), "-", color="tab:red", lw=1.2, zorder=2)
+        ax.scatter(*zip(*xy), s=80, facecolors="none", edgecolors="tab:red", lw=1.2, zorder=4)
+    for r, ref in [(r, False) for r in points] + [(r, True) for r in references]:
+        x, y = _where(r, band)
+        colour = "black" if ref else "tab:blue"
+        if r["diverged"] and r["time_to_tol"] is None:
+            ax.scatter([x], [y], marker="x", s=40, color="tab:red", zorder=3)
+        else:
+            filled = r["time_to_tol"] is not None
+            ax.scatter([x], [y], marker="s" if ref else "o", s=30, lw=1.2, zorder=3, edgecolors=colour,
+                       facecolors=colour if filled else "none")
+    if band is not None:
+        ax.axvspan(*band, color="0.92", lw=0, zorder=0)
+        ax.text((band[0] + band[1]) / 2, 0.985, f"did not\nreach {tol:g}", transform=ax.get_xaxis_transform(),
+                ha="center", va="top", fontsize="x-small", color="0.3")
+    if not any(r["time_to_tol"] is not None for r in rows):
+        ax.text(0.4, 0.5, f"no run reached {tol:g}", transform=ax.transAxes, ha="center", va="center")
+    right = band[1] if band is not None else xlim[1]
+    ax.set_xlim(xlim[0], right)
+    ax.set_xticks([v for v in MaxNLocator(6).tick_values(*xlim) if xlim[0] <= v <= xlim[1]])
+    ax.set_yscale("log" if log else "linear")
+    ax.set_ylim(*ylim)
+    shown = [i for i in range(len(rows)) if len(rows) <= MAX_LABELS or i in front or i >= len(points)]
+    _place_labels(ax, [(*_where(rows[i], band), rows[i]["label"], rows[i]["time_to_tol"] is None) for i in shown],
+                  (xlim[0], right), ylim, log)
+    ax.set_xlabel(f"time to {tol:g} (s)")
+    ax.set_ylabel(f"broadcasts to {tol:g} (all agents)")
+    ax.set_title(title or "communication vs convergence")
+    ax.grid(alpha=0.3)
+    fig.legend(handles=_pareto_handles(tol, reference), loc="outside lower center", ncols=2, fontsize="small")
+    return fig
+
+
+def _pareto_x(rows: Sequence[Mapping]) -> tuple[tuple[float, float], tuple[float, float] | None]:
+    """The x range of the rows that reached the tolerance (room for labels on the right), and the
+    band for those that did not (None if every row did)."""
+    t = [float(r["time_to_tol"]) for r in rows if r["time_to_tol"] is not None]
+    lo, hi = (min(t), max(t)) if t else (0.0, 1.0)
+    span = hi - lo if hi > lo else max(abs(hi), 1.0) * 0.1
+    xlim = (max(0.0, lo - 0.12 * span), hi + 0.45 * span)
+    if all(r["time_to_tol"] is not None for r in rows):
+        return xlim, None
+    return xlim, (xlim[1], xlim[1] + 0.25 * (xlim[1] - xlim[0]))
+
+
+def _where(row: Mapping, band: tuple[float, float] | None) -> tuple[float, float]:
+    """A row's point: (time to tol, broadcasts to tol), or in the band at its run's broadcasts, spread
+    across the band by the row's ``order`` so that equal counts do not hide each other."""
+    if row["time_to_tol"] is not None:
+        return float(row["time_to_tol"]), float(row["broadcasts_to_tol"])
+    return band[0] + (band[1] - band[0]) * (0.3 + 0.4 * (row.get("order", 0) % 3) / 2), float(row["broadcasts_total"])
+
+
+def _place_labels(ax, items: Sequence[tuple], xlim: tuple, ylim: tuple, log: bool) -> None:
+    """Label ``(x, y, text, left)`` items beside their points (left of it if ``left``), moved up or down
+    until no label covers another label or a point; a moved label gets a thin leader line.
+
+    Works in axes fractions with an estimated text size (6.5 pt characters about 0.0085 of the axes'
+    width, a line 0.036 of its height): the figure is laid out only when drawn."""
+    def frac(x, y):
+        fy = (np.log(y) - np.log(ylim[0])) / np.log(ylim[1] / ylim[0]) if log else (y - ylim[0]) / (ylim[1] - ylim[0])
+        return (x - xlim[0]) / (xlim[1] - xlim[0]), fy
+
+    cw, h = 0.0085, 0.036
+    boxes = [(fx - 0.012, fx + 0.012, fy - 0.02, fy + 0.02) for fx, fy in (frac(x, y) for x, y, _, _ in items)]
+    for x, y, text, left in sorted(items, key=lambda it: -frac(it[0], it[1])[1]):
+        fx, fy = frac(x, y)
+        w = cw * len(text)
+        x0 = fx - 0.015 - w if left else fx + 0.015
+        for k in range(40):
+            step = (k + 1) // 2 * (1 if k % 2 else -1)  # 0, +1, -1, +2, -2 ... half lines
+            ty = min(0.97, max(0.03, fy + 0.5 * h * step))
+            box = (x0, x0 + w, ty - h / 2, ty + h / 2)
+            if not any(b[0] < box[1] and box[0] < b[1] and b[2] < box[3] and box[2] < b[3] for b in boxes):
+                break
+        boxes.append(box)
+        moved = abs(ty - fy) > h / 2
+        ax.annotate(text, (x, y), xytext=(x0 if not left else x0 + w, ty), textcoords="axes fraction",
+                    ha="right" if left else "left", va="center", fontsize=6.5, color="0.15",
+                    arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.5} if moved else None,
+                    annotation_clip=False).set_in_layout(False)
+
+
+def _pareto_handles(tol: float, reference: str) -> list:
+    from matplotlib.lines import Line2D
+
+    def mark(marker, label, face="tab:blue", edge="tab:blue", ls="none", colour=None, size=6):
+        return Line2D([], [], marker=marker, ls=ls, color=colour or edge, markerfacecolor=face,
+                      markeredgecolor=edge, markersize=size, label=label)
+
+    return [mark("o", "sweep point"), mark("s", f"{reference} (reference)", "black", "black"),
+            mark("o", "Pareto front", "none", "tab:red", "-", "tab:red", 8),
+            mark("o", f"hollow: did not reach {tol:g} (y: all its broadcasts)", "none", "0.3"),
+            mark("x", "diverged (y: its broadcasts until then)", edge="tab:red")]
 
 
 def _span(record: RunRecord) -> float:

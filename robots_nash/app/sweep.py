@@ -238,13 +238,18 @@ def _helpers() -> set[int]:
     return {pid} if pid else set()
 
 
-def _map_local(fn, args, workers):
+def _map_local(fn, args, workers, on_done=None):
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
     try:
         futures = [ex.submit(fn, *a) for a in args]
+        index = {f: i for i, f in enumerate(futures)}
+        for f in as_completed(futures):  # a failed point raises as soon as it fails
+            f.result()
+            if on_done is not None:
+                on_done(index[f])
         return [f.result() for f in futures]
     except BaseException:  # a point failed or an interrupt came: the running points are not waited for
         if hasattr(ex, "kill_workers"):  # Python >= 3.14
@@ -270,17 +275,25 @@ def _new_processes_ended(before: set[int] | None = None) -> Iterator[None]:
         raise
 
 
-def _dask_results(client, futures) -> list:
-    """``client.gather(futures)`` once all are finished or one failed. Waiting is a sleep in this
-    thread, so an interrupt leaves no half-done Dask coroutine behind (that would log)."""
+def _dask_results(client, futures, on_done=None) -> list:
+    """``client.gather(futures)`` once all are finished or one failed; ``on_done(i)`` as each finishes.
+    Waiting is a sleep in this thread, so an interrupt leaves no half-done Dask coroutine behind
+    (that would log)."""
     import time
 
-    while not all(f.done() for f in futures) and not any(f.status == "error" for f in futures):
+    told: set[int] = set()
+    while True:
+        for i, f in enumerate(futures):
+            if i not in told and f.status == "finished":
+                told.add(i)
+                if on_done is not None:
+                    on_done(i)
+        if len(told) == len(futures) or any(f.status == "error" for f in futures):
+            return client.gather(futures)
         time.sleep(0.05)
-    return client.gather(futures)
 
 
-def _map_dask(fn, args, address, workers):
+def _map_dask(fn, args, address, workers, on_done=None):
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:
@@ -291,7 +304,7 @@ def _map_dask(fn, args, address, workers):
         with LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster) as client:
             try:
-                return _dask_results(client, client.map(fn, *zip(*args), pure=False))
+                return _dask_results(client, client.map(fn, *zip(*args), pure=False), on_done)
             except BaseException:
                 # its workers are ended before the cluster closes (it would wait seconds for a busy
                 # one), their nannies told first that they are closing (or they start new ones)
@@ -301,7 +314,7 @@ def _map_dask(fn, args, address, workers):
                 _end_processes(_descendants() - before - _helpers())
                 raise
     with Client(address) as client:
-        return _dask_results(client, client.map(fn, *zip(*args), pure=False))
+        return _dask_results(client, client.map(fn, *zip(*args), pure=False), on_done)
 
 
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
@@ -324,7 +337,20 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
                          f"(ray start --head) or omit --address for a local Ray") from None
 
 
-def _map_ray(fn, args, address, workers):
+def _ray_results(ray, refs: list, on_done=None) -> list:
+    """``ray.get(refs)``, with ``on_done(i)`` as each result arrives (a failed point raises then)."""
+    index = {r: i for i, r in enumerate(refs)}
+    pending = list(refs)
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        for r in ready:
+            ray.get(r)
+            if on_done is not None:
+                on_done(index[r])
+    return ray.get(refs)
+
+
+def _map_ray(fn, args, address, workers, on_done=None):
     try:
         import ray
     except ImportError as exc:
@@ -352,7 +378,7 @@ def _map_ray(fn, args, address, workers):
         started = True
     try:
         remote = ray.remote(fn)
-        return ray.get([remote.remote(*a) for a in args])
+        return _ray_results(ray, [remote.remote(*a) for a in args], on_done)
     except ray.exceptions.RayTaskError as exc:  # a point's own error, as the other engines raise it
         cause = getattr(exc, "cause", None)
         if isinstance(cause, BaseException):
@@ -420,8 +446,11 @@ def interruptible(make_error: Callable[[int], BaseException]) -> Iterator[None]:
 
 
 def map_points(fn: Callable, args: Sequence[tuple], *, engine: str = "local", address: str | None = None,
-               workers: int | None = None) -> list:
+               workers: int | None = None, on_done: Callable[[int], None] | None = None) -> list:
     """``[fn(*a) for a in args]`` on ``engine`` (see the module docstring), in order.
+
+    ``on_done(i)`` is called in this process as the result of ``args[i]`` arrives, in the order the
+    calls finish (every engine).
 
     ``fn`` and the arguments must pickle (``fn`` a top-level function). An exception that a
     call raises is raised here, the same whatever the engine (Ray's wrapper removed). When
@@ -437,16 +466,17 @@ def map_points(fn: Callable, args: Sequence[tuple], *, engine: str = "local", ad
         workers = min(workers, max(len(args), 1))
     with _new_processes_ended():  # whatever the engine's own clean-up left
         if engine == "local":
-            return _map_local(fn, args, workers)
+            return _map_local(fn, args, workers, on_done)
         if engine == "dask":
-            return _map_dask(fn, args, address, workers)
-        return _map_ray(fn, args, address, workers)
+            return _map_dask(fn, args, address, workers, on_done)
+        return _map_ray(fn, args, address, workers, on_done)
 
 
 def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
               seeds: Sequence[int] | None = None, engine: str = "local", address: str | None = None,
               workers: int | None = None, periodic_reference: Sequence[float] = (0.1,),
-              tol: float = 1e-3) -> dict:
+              tol: float = 1e-3,
+              progress: Callable[[int, int, list[str] | None, float], None] | None = None) -> dict:
     """Run the sweep and the periodic reference runs.
 
     Everything is checked before the first point runs (:func:`validate_sweep`, ``engine``,
@@ -468,13 +498,28 @@ def run_sweep(scenario: str, grids: Sequence[str], *, sets: Sequence[str] = (),
         Periods (s) run with ``communication.scheme=periodic`` for the same axes.
     tol : float
         The convergence tolerance of the table and the Pareto plot.
+    progress : callable(done, total, overrides, elapsed_s), optional
+        Called once every point is checked, with ``(0, total, None, 0.0)`` (``total``: the runs,
+        points then references), then as the result of each run arrives, with the number done,
+        the total, the run's overrides and the seconds since the runs began.
     """
+    import time
+
     if engine not in ENGINES:
         raise SweepError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
     check_workers(workers)
     points, refs = validate_sweep(scenario, grids, sets=sets, seeds=seeds, periodic_reference=periodic_reference)
     args = [(scenario, p, tol) for p in points + refs]
-    rows = map_points(run_point, args, engine=engine, address=address, workers=workers)
+    on_done = None
+    if progress is not None:
+        done, t0 = [0], time.perf_counter()
+
+        def on_done(i: int) -> None:
+            done[0] += 1
+            progress(done[0], len(args), list(args[i][1]), time.perf_counter() - t0)
+
+        progress(0, len(args), None, 0.0)
+    rows = map_points(run_point, args, engine=engine, address=address, workers=workers, on_done=on_done)
     return {"scenario": str(scenario), "grids": list(grids), "sets": list(sets), "seeds": list(seeds or []),
             "tol": tol, "engine": engine, "rows": rows[:len(points)], "periodic": rows[len(points):]}
 
@@ -533,25 +578,17 @@ def _graph_cells(row: dict, changing: bool) -> str:
 
 
 def plot(res: dict):
-    """Broadcasts to tol vs time to tol: sweep points, the Pareto front, periodic references."""
-    from matplotlib.figure import Figure
+    """Broadcasts to tol vs time to tol (:func:`robots_nash.app.plots.pareto`): every sweep point
+    labelled with its swept values, the Pareto front, the periodic references; the runs that never
+    reached tol in a band at the right edge, at the broadcasts of their whole run."""
+    from . import plots
 
-    fig = Figure(figsize=(6.4, 4.4), layout="constrained")
-    ax = fig.add_subplot()
-    rows = res["rows"]
-    pts = [(r["time_to_tol"], r["broadcasts_to_tol"]) for r in rows if r["time_to_tol"] is not None]
-    if pts:
-        ax.scatter(*zip(*pts), s=18, color="tab:blue", alpha=0.6, label="event-triggered sweep")
-    front = sorted((rows[i]["time_to_tol"], rows[i]["broadcasts_to_tol"]) for i in pareto(rows))
-    if front:
-        ax.plot(*zip(*front), "-o", color="tab:red", ms=4, label="Pareto front")
-    per = [(r["time_to_tol"], r["broadcasts_to_tol"]) for r in res["periodic"] if r["time_to_tol"] is not None]
-    if per:
-        ax.scatter(*zip(*per), marker="s", s=40, color="black", label=reference_scheme())
-    ax.set_xlabel(f"time to {res['tol']:g} (s)")
-    ax.set_ylabel(f"broadcasts to {res['tol']:g} (all agents)")
-    ax.set_title(Path(res["scenario"]).stem + ": communication vs convergence")
-    ax.grid(alpha=0.3)
-    if pts or per:  # no point reached tol (all diverged, say): nothing to name, and Matplotlib would warn
-        ax.legend(fontsize="small")
-    return fig
+    n_sets = len(res["sets"])
+    grid = [r["overrides"][n_sets:] for r in res["rows"]]
+    refs = [[o for o in r["overrides"][n_sets:] if not o.startswith("communication.scheme=")]
+            for r in res["periodic"]]
+    labels = plots.point_labels(grid + refs)
+    rows = [dict(r, label=lab, order=i) for i, (r, lab) in enumerate(zip(res["rows"] + res["periodic"], labels))]
+    return plots.pareto(rows[:len(grid)], rows[len(grid):], pareto(res["rows"]), tol=res["tol"],
+                        reference=reference_scheme(),
+                        title=Path(res["scenario"]).stem + ": communication vs convergence")

@@ -1,12 +1,18 @@
 """``robots-nash sweep`` and ``bench``: many runs, one table, one JSON file, one figure."""
 from __future__ import annotations
 
+import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..interrupts import Interrupted
 from .common import BENCH_SIZES, COMMAND_FILES, EXIT_OK, InputError, claim, out_path
 
-__all__ = ["cmd_bench", "cmd_sweep", "int_list"]
+__all__ = ["MAX_LINE", "SweepProgress", "cmd_bench", "cmd_sweep", "figure_options", "int_list", "point_text",
+           "progress_line", "sweep_names"]
+
+#: Longest progress line ``sweep`` prints on stderr (characters); a longer point is cut with ``...``.
+MAX_LINE = 160
 
 
 def int_list(flag: str, text: str | None, bounds: tuple[int, int | None] = (0, None)) -> list[int] | None:
@@ -24,6 +30,59 @@ def int_list(flag: str, text: str | None, bounds: tuple[int, int | None] = (0, N
     return vals
 
 
+def point_text(overrides: Sequence[str], n_sets: int, reference: str = "periodic") -> str:
+    """What a progress line calls a run: its own overrides (not the sweep's ``--set`` ones), a
+    reference run as ``periodic reference: communication.period_s=0.1``."""
+    own = list(overrides[n_sets:])
+    if own and own[0] == f"communication.scheme=\"{reference}\"":
+        return f"{reference} reference: " + " ".join(own[1:])
+    return " ".join(own) or "the scenario as it is"
+
+
+def progress_line(done: int, total: int, text: str, elapsed_s: float, width: int = MAX_LINE) -> str:
+    """``"sweep: 3/9 done after 7.3 s: communication.rho=3 communication.eta0=10"``, the run's text cut
+    (ending in ``...``) so that the line has at most ``width`` characters."""
+    head = f"sweep: {done}/{total} done after {elapsed_s:.1f} s: "
+    room = max(3, width - len(head))
+    return head + (text if len(text) <= room else text[:room - 3] + "...")
+
+
+class SweepProgress:
+    """The ``progress`` of :func:`~robots_nash.app.sweep.run_sweep` that ``sweep`` uses: one line on
+    ``stream`` (stderr) when the runs begin and one as each run finishes, on a terminal and in a
+    pipe alike (flushed, plain text, at most :data:`MAX_LINE` characters)."""
+
+    def __init__(self, n_sets: int, engine: str, reference: str, stream=None):
+        self.n_sets, self.engine, self.reference, self.stream = n_sets, engine, reference, stream
+
+    def __call__(self, done: int, total: int, overrides: list[str] | None, elapsed_s: float) -> None:
+        if overrides is None:
+            line = f"sweep: {total} runs on the {self.engine} engine; a line as each one finishes"
+        else:
+            line = progress_line(done, total, point_text(overrides, self.n_sets, self.reference), elapsed_s)
+        print(line[:MAX_LINE], file=self.stream or sys.stderr, flush=True)
+
+
+def figure_options(scenario: str, sets: Sequence[str]) -> tuple[list[str], int]:
+    """``output.figure_formats`` and ``output.dpi`` of the sweep's scenario with ``--set``; PNG at the
+    default dpi if it does not load (the sweep's own check then reports it, naming the point)."""
+    from ..config import ScenarioError, load_scenario
+    from ..outputs import DEFAULT_DPI
+
+    try:
+        o = load_scenario(scenario, list(sets)).output
+    except ScenarioError:
+        return ["png"], DEFAULT_DPI
+    return list(o.figure_formats), o.dpi
+
+
+def sweep_names(formats: Sequence[str]) -> list[str]:
+    """The files ``sweep`` writes: ``sweep.md``, ``sweep.json`` and ``pareto`` in each of ``formats``."""
+    from ..outputs import figure_names
+    figures = figure_names(["pareto"], formats)
+    return [m for n in COMMAND_FILES["sweep"] for m in (figures if n == "pareto.png" else [n])]
+
+
 def cmd_sweep(args) -> int:
     """Every point and ``--periodic`` value is checked before the first one runs. SIGINT, SIGTERM
     and SIGHUP stop a running sweep at once (exit 128 + signum: 130, 143, 129): its points are
@@ -36,11 +95,15 @@ def cmd_sweep(args) -> int:
     except ValueError:
         raise InputError(f"--periodic: expected comma-separated periods in seconds, got {args.periodic!r}") from None
     out = out_path(args.out, Path("runs") / (Path(args.scenario).stem + "-sweep"))  # before any run
-    claim(out, COMMAND_FILES["sweep"], args.overwrite)
+    formats, dpi = figure_options(args.scenario, args.set)
+    names = sweep_names(formats)
+    claim(out, names, args.overwrite)
+    progress = SweepProgress(len(args.set), args.engine, sweep.reference_scheme())
     try:
         with sweep.interruptible(Interrupted):
             res = sweep.run_sweep(args.scenario, args.grid, sets=args.set, seeds=seeds, engine=args.engine,
-                                  address=args.address, workers=args.workers, periodic_reference=periods)
+                                  address=args.address, workers=args.workers, periodic_reference=periods,
+                                  progress=progress)
     except sweep.SweepError as exc:
         raise InputError(str(exc)) from None
     table = sweep.to_markdown(res)
@@ -49,9 +112,9 @@ def cmd_sweep(args) -> int:
                                      f"fixed: {', '.join(args.set) or 'none'}; engine {args.engine}.\n\n"
                          + table)
         batch.write_summary("sweep.json", json_safe(res))
-        batch.save_figure("pareto.png", sweep.plot(res))
+        batch.save_figures("pareto", sweep.plot(res), formats, dpi)
     print(table, end="")
-    print(f"outputs: {out}/sweep.md, sweep.json, pareto.png")
+    print(f"outputs: {out}/{', '.join(names)}")
     return EXIT_OK
 
 

@@ -9,7 +9,7 @@ from ...model.registry import SCHEMES
 from ..config import ScenarioError, Setup
 from .common import COMMAND_FILES, EXIT_DIVERGED, EXIT_OK, InputError, claim, load, out_dir, simulate, warn
 
-__all__ = ["cmd_compare", "default_schemes", "missing_params"]
+__all__ = ["cmd_compare", "compare_names", "default_schemes", "missing_params"]
 
 #: How a missing scheme parameter is asked for ("a value" when not listed).
 _WANTED = {"period_s": "a period (s)"}
@@ -28,8 +28,17 @@ def missing_params(setup: Setup, schemes) -> list[str]:
             for name in schemes for p in SCHEMES[name].fact("params", ()) if getattr(com, p, None) is None]
 
 
+def compare_names(setup: Setup) -> list[str]:
+    """The files ``compare`` writes: ``compare.md``, ``compare.json`` and the figure ``compare`` in each
+    of ``output.figure_formats``."""
+    from ..outputs import figure_names
+    figures = figure_names(["compare"], setup.scenario.output.figure_formats)
+    return [m for n in COMMAND_FILES["compare"] for m in (figures if n == "compare.png" else [n])]
+
+
 def _write_compare(args, setup: Setup, records: dict, out: Path) -> str:
-    """Commit ``compare.md``, ``compare.png`` and ``compare.json``; returns the table. A library's
+    """Commit ``compare.md``, the ``compare`` figure (``compare.png``, and ``.pdf`` / ``.svg`` as
+    ``output.figure_formats`` asks) and ``compare.json``; returns the table. A library's
     warning raised while writing becomes one ``warning:`` line of ours, never a raw one."""
     from .. import plots, tables
     from ..outputs import json_safe, output_batch
@@ -44,7 +53,8 @@ def _write_compare(args, setup: Setup, records: dict, out: Path) -> str:
             warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         batch.write_text("compare.md", head + table)
-        batch.save_figure("compare.png", plots.compare(records, title))
+        o = setup.scenario.output
+        batch.save_figures("compare", plots.compare(records, title), o.figure_formats, o.dpi)
         batch.write_summary("compare.json", json_safe(
             {"scenario": setup.scenario.to_dict(), "nash_equilibrium": setup.nash.x,
              "schemes": {n: {**tables.convergence_facts(r), "broadcasts": r.events.counts(),
@@ -67,7 +77,7 @@ def cmd_compare(args) -> int:
     if missing:
         raise ScenarioError(setup.source, missing)
     out = out_dir(args, setup, "-compare")
-    claim(out, COMMAND_FILES["compare"], args.overwrite)
+    claim(out, compare_names(setup), args.overwrite)
     plants = {name: setup.make_plant() for name in schemes}
     theory = setup.theory().to_dict()
     for name in schemes:
@@ -81,7 +91,7 @@ def cmd_compare(args) -> int:
             print(f"warning: {setup.source}: scheme {name}: MuJoCo: {text}", file=sys.stderr)
     table = _write_compare(args, setup, records, out)
     print(table, end="")
-    print(f"outputs: {out}/compare.md, compare.png, compare.json")
+    print(f"outputs: {out}/{', '.join(compare_names(setup))}")
     diverged = [name for name, rec in records.items() if rec.diverged]
     for name in diverged:  # the table's note is this message (tables.divergence_note)
         print(f"error: {setup.source}: scheme {name}: {records[name].message}", file=sys.stderr)

@@ -143,9 +143,9 @@ def _write_video(write_video, unavailable, setup: Setup, record, batch, scene) -
 
 def _run_names(setup: Setup, want_video: bool) -> list[str]:
     """Every name ``run`` may write for ``setup`` (checked against the user's files up front)."""
-    from ..outputs import OPTIONAL_FILES, RUN_FILES, STILL_FILES
+    from ..outputs import STILL_FILES, run_file_names
 
-    names = [*RUN_FILES, *(OPTIONAL_FILES if setup.topology is not None else ())]
+    names = run_file_names(setup.scenario.output, setup.topology is not None)
     if want_video:
         names += ["video.mp4", *(["video.gif"] if setup.scenario.output.gif else []), *STILL_FILES]
     return names

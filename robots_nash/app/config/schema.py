@@ -51,6 +51,7 @@ from ...model.fields import (
     Points,
     RangeWeights,
     Weight,
+    describe_value,
 )
 from ...model.fields import Section as _Section
 from ...model.games import PAPER_COURNOT, CournotConfig, CoverageConfig
@@ -72,10 +73,10 @@ from ...model.topology import ProximityGraph, SwitchingGraph
 from ...sim import plant as _plant  # noqa: F401 (registers the ideal plant in PLANTS)
 
 __all__ = ["Agents", "CommunicationConfig", "CompleteGraph", "Coord", "CournotConfig", "CoverageConfig",
-           "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "DirectedRingGraph",
-           "ExplicitGraph", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
+           "DEFAULT_DPI", "DEFAULT_MEMORY_GIB", "DEFAULT_UNION_WINDOW_S", "Description", "DirectedRingGraph",
+           "ExplicitGraph", "FIGURE_FORMATS", "FaultsConfig", "GAME_KINDS", "GRAPH_KINDS", "GameConfig",
            "GeometricGraph", "GraphConfig", "GridGraph", "KnnGraph", "LinkFailureConfig", "MAX_ABS", "MAX_AGENTS",
-           "MAX_CONDITION", "MAX_DEPTH", "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN",
+           "MAX_CONDITION", "MAX_DEPTH", "MAX_DPI", "MAX_DESCRIPTION_CHARS", "MAX_DIM", "MAX_FILE_BYTES", "MAX_GAIN",
            "MAX_MEMORY_GIB", "MAX_NAME_CHARS", "MAX_PROBLEMS", "MAX_SEED", "MAX_STEPS", "MAX_WEIGHT", "MIN_QUANTUM",
            "MIN_WEIGHT", "Name", "NonNegNumbers", "NumberList", "Numbers", "OutputConfig", "PAPER_COURNOT",
            "PathGraph", "PlantConfig", "Points", "ProximityGraph", "QUICK_SOLVER_ITERATIONS", "RECORD_BUDGET_BYTES",
@@ -221,9 +222,30 @@ class PlantConfig(_Section):
                                           "< 90 m); default: fit the scene")
 
 
+#: The figure file formats ``output.figure_formats`` accepts (matplotlib's writers).
+FIGURE_FORMATS = ("png", "pdf", "svg")
+#: Default ``output.dpi`` (pixels per inch of a PNG figure, and of the raster parts of a PDF / SVG one).
+DEFAULT_DPI = 120
+#: Largest ``output.dpi``: a 7 x 7.2 inch figure at 600 dpi is 4200 x 4320 pixels (73 MB while drawn).
+MAX_DPI = 600
+
+
+def _figure_formats(v: Any):
+    """``"png,pdf"`` (a bare ``--set`` word) as ``["png", "pdf"]``; each format at most once."""
+    if isinstance(v, str):
+        v = [p.strip() for p in v.split(",")]
+    if not isinstance(v, list):
+        raise PydanticCustomError("figure_formats", "a list of 'png', 'pdf', 'svg' such as [\"png\", \"pdf\"]",
+                                  {"got": describe_value(v)})
+    if isinstance(v, list) and all(isinstance(f, str) for f in v) and len(set(v)) < len(v):
+        raise PydanticCustomError("figure_formats", "each of 'png', 'pdf', 'svg' at most once",
+                                  {"got": describe_value(v)})
+    return v
+
+
 class OutputConfig(_Section):
     """``[output]``: video options for ``run`` (``video.mp4``, plus ``video.gif`` if ``gif``, and the
-    stills ``final.png`` / ``poster.png``)."""
+    stills ``final.png`` / ``poster.png``), and the file formats and resolution of every figure."""
 
     video: bool = True
     gif: bool = Field(False, description="also write video.gif")
@@ -234,6 +256,11 @@ class OutputConfig(_Section):
     speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
     width: int = Field(1280, ge=16, le=1920, description="pixels, even (checked when a video is made)")
     height: int = Field(720, ge=16, le=1080, description="pixels, even (checked when a video is made)")
+    figure_formats: Annotated[list[Literal["png", "pdf", "svg"]], BeforeValidator(_figure_formats)] = Field(
+        ["png"], min_length=1, description="file formats of every figure (run, compare, sweep): any of png, pdf, "
+        "svg; e.g. [\"png\", \"pdf\"]")
+    dpi: int = Field(DEFAULT_DPI, ge=50, le=MAX_DPI, description="pixels per inch of the figures (PNG; the "
+                     "raster parts of PDF / SVG)")
     # How the frame, the layout and the plan's size fit together is checked only when a video is made
     # (Setup.video_settings): a file run with --no-video or video = false is held to the types above.
 
