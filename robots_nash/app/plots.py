@@ -387,7 +387,9 @@ def pareto(points: Sequence[Mapping], references: Sequence[Mapping], front: Sequ
     ax.set_ylabel(f"broadcasts to {tol:g} (all agents)")
     ax.set_title(title or "communication vs convergence")
     ax.grid(alpha=0.3)
-    fig.legend(handles=_pareto_handles(tol, reference), loc="outside lower center", ncols=2, fontsize="small")
+    handles = _pareto_handles(rows, len(points), front, tol, reference)
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
     return fig
 
 
@@ -412,8 +414,9 @@ def _where(row: Mapping, band: tuple[float, float] | None) -> tuple[float, float
 
 
 def _place_labels(ax, items: Sequence[tuple], xlim: tuple, ylim: tuple, log: bool) -> None:
-    """Label ``(x, y, text, left)`` items beside their points (left of it if ``left``), moved up or down
-    until no label covers another label or a point; a moved label gets a thin leader line.
+    """Label ``(x, y, text, left)`` items beside their points (right of it, or left of it when that
+    side is taken, or always left if ``left``), moved up or down to the nearest place where the label
+    covers no other label and no point; a moved label gets a thin leader line.
 
     Works in axes fractions with an estimated text size (6.5 pt characters about 0.0085 of the axes'
     width, a line 0.036 of its height): the figure is laid out only when drawn."""
@@ -423,35 +426,43 @@ def _place_labels(ax, items: Sequence[tuple], xlim: tuple, ylim: tuple, log: boo
 
     cw, h = 0.0085, 0.036
     boxes = [(fx - 0.012, fx + 0.012, fy - 0.02, fy + 0.02) for fx, fy in (frac(x, y) for x, y, _, _ in items)]
+
+    def free(box):
+        return 0.0 <= box[0] and box[1] <= 1.0 and not any(
+            b[0] < box[1] and box[0] < b[1] and b[2] < box[3] and box[2] < b[3] for b in boxes)
+
     for x, y, text, left in sorted(items, key=lambda it: -frac(it[0], it[1])[1]):
         fx, fy = frac(x, y)
         w = cw * len(text)
-        x0 = fx - 0.015 - w if left else fx + 0.015
-        for k in range(40):
-            step = (k + 1) // 2 * (1 if k % 2 else -1)  # 0, +1, -1, +2, -2 ... half lines
-            ty = min(0.97, max(0.03, fy + 0.5 * h * step))
-            box = (x0, x0 + w, ty - h / 2, ty + h / 2)
-            if not any(b[0] < box[1] and box[0] < b[1] and b[2] < box[3] and box[2] < b[3] for b in boxes):
-                break
-        boxes.append(box)
-        moved = abs(ty - fy) > h / 2
-        ax.annotate(text, (x, y), xytext=(x0 if not left else x0 + w, ty), textcoords="axes fraction",
-                    ha="right" if left else "left", va="center", fontsize=6.5, color="0.15",
-                    arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.5} if moved else None,
+        sides = (fx - 0.015 - w,) if left else (fx + 0.015, fx - 0.015 - w)
+        tries = [(x0, min(0.97, max(0.03, fy + 0.5 * h * step)))
+                 for k in range(120) for step in [(k + 1) // 2 * (1 if k % 2 else -1)] for x0 in sides]
+        x0, ty = next(((x0, ty) for x0, ty in tries if free((x0, x0 + w, ty - h / 2, ty + h / 2))), tries[0])
+        boxes.append((x0, x0 + w, ty - h / 2, ty + h / 2))
+        on_left = x0 < fx
+        ax.annotate(text, (x, y), xytext=(x0 + w if on_left else x0, ty), textcoords="axes fraction",
+                    ha="right" if on_left else "left", va="center", fontsize=6.5, color="0.15",
+                    arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.5} if abs(ty - fy) > h / 2 else None,
                     annotation_clip=False).set_in_layout(False)
 
 
-def _pareto_handles(tol: float, reference: str) -> list:
+def _pareto_handles(rows: Sequence[Mapping], n_points: int, front: Sequence[int], tol: float,
+                    reference: str) -> list:
+    """Legend entries of what the figure shows (an entry for every kind of marker drawn, no other)."""
     from matplotlib.lines import Line2D
 
     def mark(marker, label, face="tab:blue", edge="tab:blue", ls="none", colour=None, size=6):
         return Line2D([], [], marker=marker, ls=ls, color=colour or edge, markerfacecolor=face,
                       markeredgecolor=edge, markersize=size, label=label)
 
-    return [mark("o", "sweep point"), mark("s", f"{reference} (reference)", "black", "black"),
-            mark("o", "Pareto front", "none", "tab:red", "-", "tab:red", 8),
-            mark("o", f"hollow: did not reach {tol:g} (y: all its broadcasts)", "none", "0.3"),
-            mark("x", "diverged (y: its broadcasts until then)", edge="tab:red")]
+    missed = [r for r in rows if r["time_to_tol"] is None]
+    shown = [(n_points > 0, mark("o", "sweep point")),
+             (len(rows) > n_points, mark("s", f"{reference} (reference)", "black", "black")),
+             (bool(front), mark("o", "Pareto front", "none", "tab:red", "-", "tab:red", 8)),
+             (any(not r["diverged"] for r in missed),
+              mark("o", f"hollow: did not reach {tol:g} (y: all its broadcasts)", "none", "0.3")),
+             (any(r["diverged"] for r in missed), mark("x", "diverged (y: its broadcasts until then)", edge="tab:red"))]
+    return [h for present, h in shown if present]
 
 
 def _span(record: RunRecord) -> float:

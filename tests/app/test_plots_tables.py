@@ -76,8 +76,9 @@ def test_figures_hold_the_record():
     assert raster[2].get_positions() == []
     err = plots.error(rec).axes[0]
     assert err.get_yscale() == "log"
-    cum = plots.broadcasts(rec).axes[0].lines[0]
-    np.testing.assert_array_equal(cum.get_ydata(), [0, 1, 2, 3, 3])
+    total = plots.broadcasts(rec).axes[0].lines[0]  # all agents: 0.1, 0.3, 0.5, 0.6
+    np.testing.assert_array_equal(total.get_xdata(), [0.0, 0.1, 0.3, 0.5, 0.6, 1.0])
+    np.testing.assert_array_equal(total.get_ydata(), [0, 1, 2, 3, 4, 4])
     cmp = plots.compare({"a": rec, "b": record([], [], every_step=True)})
     assert cmp.axes[0].get_yscale() == "log" and len(cmp.axes) == 2
 
