@@ -186,7 +186,8 @@ OWN = ("warning:", "error:", "note:")
 
 def _only_own_lines(stderr: str) -> list[str]:
     progress = re.compile(r"^\S+: \d+ steps of dt = \S+ s on the \w+ plant \.\.\.$"
-                          r"|^sweep: \d+ runs on the \w+ engine; a line as each one finishes$|^sweep: \d+/\d+ done after ")
+                          r"|^sweep: \d+ runs on the \w+ engine; a line as each one finishes$"
+                          r"|^sweep: \d+/\d+ done after ")  # sweep's progress, a line per run
     return [ln for ln in stderr.splitlines() if ln and not ln.startswith(OWN) and not progress.match(ln)]
 
 
