@@ -353,22 +353,8 @@ def pareto(points: Sequence[Mapping], references: Sequence[Mapping], front: Sequ
     ax = fig.add_subplot()
     rows = [*points, *references]
     xlim, band = _pareto_x(rows)
-    ys = [_where(r, band)[1] for r in rows]
-    log = bool(ys) and min(ys) > 0 and max(ys) > 30 * min(ys)
-    ylim = (min(ys) / 1.6, max(ys) * 1.6) if log else (0.0, 1.12 * max(ys, default=1) or 1.0)
-    xy = sorted(_where(points[i], band) for i in front)
-    if xy:
-        ax.plot(*zip(*xy), "-", color="tab:red", lw=1.2, zorder=2)
-        ax.scatter(*zip(*xy), s=80, facecolors="none", edgecolors="tab:red", lw=1.2, zorder=4)
-    for r, ref in [(r, False) for r in points] + [(r, True) for r in references]:
-        x, y = _where(r, band)
-        colour = "black" if ref else "tab:blue"
-        if r["diverged"] and r["time_to_tol"] is None:
-            ax.scatter([x], [y], marker="x", s=40, color="tab:red", zorder=3)
-        else:
-            filled = r["time_to_tol"] is not None
-            ax.scatter([x], [y], marker="s" if ref else "o", s=30, lw=1.2, zorder=3, edgecolors=colour,
-                       facecolors=colour if filled else "none")
+    ylim, log = _pareto_y([_where(r, band)[1] for r in rows])
+    _pareto_markers(ax, points, references, front, band)
     if band is not None:
         ax.axvspan(*band, color="0.92", lw=0, zorder=0)
         ax.text((band[0] + band[1]) / 2, 0.985, f"did not\nreach {tol:g}", transform=ax.get_xaxis_transform(),
@@ -393,6 +379,24 @@ def pareto(points: Sequence[Mapping], references: Sequence[Mapping], front: Sequ
     return fig
 
 
+def _pareto_markers(ax, points: Sequence[Mapping], references: Sequence[Mapping], front: Sequence[int],
+                    band: tuple[float, float] | None) -> None:
+    """The front (a red line through red rings), then every row: filled if it reached the tolerance,
+    hollow if not, a red cross if it diverged first; circles for points, squares for references."""
+    xy = sorted(_where(points[i], band) for i in front)
+    if xy:
+        ax.plot(*zip(*xy), "-", color="tab:red", lw=1.2, zorder=2)
+        ax.scatter(*zip(*xy), s=80, facecolors="none", edgecolors="tab:red", lw=1.2, zorder=4)
+    for r, ref in [(r, False) for r in points] + [(r, True) for r in references]:
+        x, y = _where(r, band)
+        colour = "black" if ref else "tab:blue"
+        if r["diverged"] and r["time_to_tol"] is None:
+            ax.scatter([x], [y], marker="x", s=40, color="tab:red", zorder=3)
+        else:
+            ax.scatter([x], [y], marker="s" if ref else "o", s=30, lw=1.2, zorder=3, edgecolors=colour,
+                       facecolors=colour if r["time_to_tol"] is not None else "none")
+
+
 def _pareto_x(rows: Sequence[Mapping]) -> tuple[tuple[float, float], tuple[float, float] | None]:
     """The x range of the rows that reached the tolerance (room for labels on the right), and the
     band for those that did not (None if every row did)."""
@@ -403,6 +407,12 @@ def _pareto_x(rows: Sequence[Mapping]) -> tuple[tuple[float, float], tuple[float
     if all(r["time_to_tol"] is not None for r in rows):
         return xlim, None
     return xlim, (xlim[1], xlim[1] + 0.25 * (xlim[1] - xlim[0]))
+
+
+def _pareto_y(ys: Sequence[float]) -> tuple[tuple[float, float], bool]:
+    """The y range of broadcast counts ``ys`` and whether it is logarithmic (counts 30 times apart)."""
+    log = bool(ys) and min(ys) > 0 and max(ys) > 30 * min(ys)
+    return ((min(ys) / 1.6, max(ys) * 1.6) if log else (0.0, 1.12 * max(ys, default=1) or 1.0)), log
 
 
 def _where(row: Mapping, band: tuple[float, float] | None) -> tuple[float, float]:
