@@ -69,8 +69,8 @@ DATA_FILES = ("summary.json", "trajectory.npz", "events.csv", "table.md")
 RUN_FILES = (*DATA_FILES, *(f"{stem}.png" for stem in plots.RUN_FIGURES))
 #: The stills ``run`` writes next to the video: the last frame, and the whole run's trajectories over it.
 STILL_FILES = ("final.png", "poster.png")
-#: Files ``run`` writes only for some scenarios (``graph.png``: a graph that changes); a run that does not
-#: write them removes an earlier run's.
+#: Files ``run`` writes only for some scenarios (``graph.png``: a graph that changes; ``graph.pdf`` / ``.svg``
+#: too with those ``output.figure_formats``); a run that does not write them removes an earlier run's.
 OPTIONAL_FILES = ("graph.png",)
 #: The video files ``run`` may write; a run that writes neither removes an earlier run's.
 VIDEO_FILES = ("video.mp4", "video.gif")

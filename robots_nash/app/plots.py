@@ -1,8 +1,8 @@
 """Figures read from run records (matplotlib, Agg canvas; never pyplot's global state).
 
-Every function takes a :class:`~robots_nash.sim.record.RunRecord` (or several) and returns a
-:class:`matplotlib.figure.Figure`; :mod:`robots_nash.app.outputs` saves them. Agents are
-labelled 1..N, as in the paper's figures.
+Every function takes a :class:`~robots_nash.sim.record.RunRecord` (or several; :func:`pareto` the
+rows of a sweep) and returns a :class:`matplotlib.figure.Figure`; :mod:`robots_nash.app.outputs`
+saves them, in each of ``output.figure_formats``. Agents are labelled 1..N, as in the paper's figures.
 
 Long runs are drawn thinned, so that a figure's memory and time do not grow with the run
 (a figure is about 840 pixels wide): a line of more than :data:`MAX_POINTS` samples is

@@ -92,6 +92,16 @@ def test_figure_names_follow_the_formats_in_a_fixed_order():
     o = load_scenario(PAPER, ["output.figure_formats=pdf"]).output
     assert run_file_names(o) == [*outputs.DATA_FILES, *(f"{s}.pdf" for s in plots.RUN_FIGURES)]
     assert run_file_names() == list(outputs.RUN_FILES)
+    assert run_file_names(o, changing_graph=True)[-1] == "graph.pdf"
+
+
+def test_a_changing_graph_writes_graph_in_each_format(tmp_path):
+    graph = "graph={kind='switching', graphs=[{kind='ring', n=8, dwell_s=0.1}, {kind='path', n=8, dwell_s=0.1}]}"
+    setup = load_setup(ROOT / "scenarios" / "coverage.toml", FAST + ["output.figure_formats=svg,png", graph])
+    rec = setup.run()
+    written = write_run_outputs(tmp_path, setup, rec, {})
+    assert {"graph.png", "graph.svg"} <= set(written) and (tmp_path / "graph.svg").read_bytes().startswith(MAGIC["svg"])
+    assert {p.name for p in tmp_path.iterdir()} == set(run_file_names(setup.scenario.output, True)) | {MANIFEST}
 
 
 # ---- bytes ------------------------------------------------------------------------------------
