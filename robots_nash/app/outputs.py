@@ -437,7 +437,8 @@ def write_run_video(out_dir: str | Path, setup, record: RunRecord, *, progress=N
         gif = batch.reserve("video.gif") if o.gif else None
         result = write_video(record, mp4, graph=setup.graph, plant_options=setup.scenario.plant,
                              fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera,
-                             layout=o.layout, caption=video_caption(setup), stills=True, gif_path=gif,
+                             layout=o.layout, flash_s=o.flash_s, caption=video_caption(setup), stills=True,
+                             gif_path=gif,
                              progress=progress, **setup.scene_extras())
         for name, key in zip(STILL_FILES, ("final_frame", "poster_frame")):
             image = result.get(key)

@@ -187,7 +187,7 @@ class LiveRun:
         self.rng = np.random.default_rng(setup.scenario.simulation.seed)
         self.kick_size = (float(options.kick_size) if options.kick_size is not None
                           else 0.25 * scene.arena_half_size_m / scene.scale)
-        self.trail = LiveTrail(scene.n_agents, trail_sim_s=TRAIL_S * self.speed, flash_sim_s=FLASH_S * self.speed)
+        self.trail = LiveTrail(scene.n_agents, trail_sim_s=TRAIL_S * self.speed, flash_sim_s=self._flash_sim_s())
         # a changing graph: its links are dated for the highlight, and the overlay grows when a frame has more
         self.links = (LinkAges(scene.n_agents, new_sim_s=LINK_NEW_S * self.speed)
                       if self.sim.topology is not None else None)
@@ -197,6 +197,10 @@ class LiveRun:
         self._actions: collections.deque = collections.deque()
         self.kicks: list[dict] = []
         self.restart()
+
+    def _flash_sim_s(self) -> float:
+        """``output.flash_s`` (simulated s), at least 1.5 of the viewer's frames at the current speed."""
+        return max(float(self.setup.scenario.output.flash_s), 1.5 * self.speed / FRAME_HZ)
 
     def _make_overlay(self, edge_slots: int) -> Overlay:
         """The overlay of the fixed graph's edges (t = 0 graph), with at least ``edge_slots`` edge slots."""
@@ -222,7 +226,7 @@ class LiveRun:
             elif action in ("faster", "slower"):
                 factor = 2.0 if action == "faster" else 0.5
                 self.speed = float(np.clip(self.speed * factor, *SPEED_RANGE))
-                self.trail.flash_sim_s = FLASH_S * self.speed
+                self.trail.flash_sim_s = self._flash_sim_s()
                 if self.links is not None:
                     self.links.new_sim_s = LINK_NEW_S * self.speed
             elif action == "restart":

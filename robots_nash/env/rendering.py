@@ -54,7 +54,8 @@ class FrameRenderer:
         from ..render.glbackend import choose_backend, gl_status
 
         o = setup.scenario.output
-        self.options = VideoOptions(fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera)
+        self.options = VideoOptions(fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera,
+                                    flash_s=o.flash_s)
         _check_plan(setup, self.options)  # before any GL work
 
         choose_backend()
@@ -98,7 +99,7 @@ class FrameRenderer:
         # one frame per step, so the last frame is now; trails and flashes span the video's seconds
         fps = o.speed / record.dt_s
         plan = Plan(self.scene, record, record.times_s, record.positions, setup.graph, fps=fps, speed=o.speed,
-                    trail_s=o.trail_s, flash_s=max(o.flash_s, 1.5 / o.fps))
+                    trail_s=o.trail_s, flash_s=max(o.flash_s / o.speed, 1.5 / o.fps))  # video seconds
         k = plan.n_frames - 1
         self.data.qpos[plan.qpos_adr] = plan.qpos[k]
         mj.mj_kinematics(self.model, self.data)

@@ -16,11 +16,11 @@ from typing import NamedTuple
 import numpy as np
 
 from .layout import FrameLayout, Projector
+from .legend import draw_key, legend_items
 from .sampling import world_points
-from .shapes import EDGE_RGBA, FLASH_RGB, SAFETY_ACTIVE_RGBA, SAFETY_IDLE_ALPHA
 
 __all__ = ["BACKGROUND", "ERROR_RGB", "MUTED_RGB", "TEXT_RGB", "PanelArt", "draw_panel", "draw_strip",
-           "legend_items", "poster", "raster"]
+           "legend_items", "power_label", "poster", "raster"]
 
 BACKGROUND = (255, 255, 255)
 TEXT_RGB = (34, 34, 34)
@@ -43,6 +43,9 @@ class PanelArt(NamedTuple):
         Plot areas ``(x0, y0, x1, y1)`` in the image (none for the strip).
     legend : list of str
         The legend's entries below the robots, in order (none for the strip).
+    swatches : list of (str, int or None, float, float)
+        ``(label, robot, x, y)``: the centre (pixels) of each legend swatch; ``robot`` is the index
+        of the robot whose colour it shows, None for a neutral one (none for the strip).
     """
 
     empty: np.ndarray
@@ -50,6 +53,7 @@ class PanelArt(NamedTuple):
     fields: list
     plots: list
     legend: list
+    swatches: list = []
 
 
 def _figure(w: int, h: int):
@@ -117,16 +121,17 @@ def draw_strip(lay: FrameLayout, glyphs, caption: str) -> PanelArt:
                  fontsize=size, va="center", ha="right", color=np.array(TEXT_RGB) / 255)
     img = _pixels(fig)
     img[-1:, :] = (200, 200, 200)  # a hairline between the strip and the view
-    return PanelArt(img, img, fields, [], [])
+    return PanelArt(img, img, fields, [], [], [])
 
 
 # ---- the side panel ---------------------------------------------------------------------------
 def draw_panel(lay: FrameLayout, scene, record, graph, caption: str, glyphs) -> PanelArt:
     """The side panel of the ``"panel"`` layout (``lay.width - lay.view_w`` x ``lay.height``).
 
-    From the top: the scenario line ``caption`` (title and up to three wrapped lines), the robots'
-    colours and numbers, the legend of the markers drawn (:func:`legend_items`), the readout's
-    labels (values sized by ``glyphs``) and the error and broadcast plots of ``record``.
+    From the top: the scenario line ``caption`` (title and up to three wrapped lines), the key of
+    the robots' colours and the markers drawn (:func:`robots_nash.render.legend.draw_key`), the
+    readout's labels (values sized by ``glyphs``) and the error and broadcast plots of ``record``
+    (the error axis in powers of ten, :func:`power_label`).
     """
     u, W, H = lay.unit, lay.width - lay.view_w, lay.height
     sh = _Sheet(W, H, u)
@@ -136,9 +141,8 @@ def draw_panel(lay: FrameLayout, scene, record, graph, caption: str, glyphs) -> 
     leg.set_xlim(0, W)
     leg.set_ylim(H, 0)
     leg.axis("off")
-    y = _draw_robots(sh, leg, scene, pad, y)
     items = legend_items(scene, getattr(record, "events", None), graph, record)
-    y = _draw_legend(sh, leg, items, scene.colors, pad, y)
+    y, swatches = draw_key(sh, leg, scene, items, pad, y)
     fields = []
     x = pad
     for label, kind, n in (("time", "time", 9), ("error", "error", 9), ("broadcasts", "count", 7)):
@@ -148,7 +152,7 @@ def draw_panel(lay: FrameLayout, scene, record, graph, caption: str, glyphs) -> 
         x = xv + n * glyphs.w + round(12 * u)
     y += glyphs.h + round(34 * u)
     empty, full, plots = _draw_plots(sh, scene, record, pad, y)
-    return PanelArt(empty, full, fields, plots, [label for label, _ in items])
+    return PanelArt(empty, full, fields, plots, [label for label, _ in items], swatches)
 
 
 def _draw_caption(sh: _Sheet, caption: str, pad: int) -> int:
@@ -165,90 +169,6 @@ def _draw_caption(sh: _Sheet, caption: str, pad: int) -> int:
         sh.text(pad, y, line.replace("\u00a0", " "), fontsize=size_d * _PT, va="top", color=sh.muted)
         y += round(size_d * 1.45)
     return y + round(10 * u)
-
-
-def _draw_robots(sh: _Sheet, leg, scene, pad: int, y: int) -> int:
-    """The robots' colours with their numbers (a colour strip beyond 16 robots); returns the y below."""
-    from matplotlib.patches import Circle
-
-    u, W = sh.u, sh.W
-    N, colors = scene.n_agents, scene.colors
-    r = 8 * u
-    x = pad
-    if N <= 16:
-        sh.text(x, y + r, "robots", va="center", color=sh.muted)
-        x += round(72 * u)
-        for i in range(N):
-            leg.add_patch(Circle((x + r, y + r), r, color=colors[i, :3], zorder=3))
-            sh.text(x + 2 * r + 3 * u, y + r, str(i + 1), va="center", color=sh.txt)
-            x += round((2 * r + 9 * u) + (0.6 * sh.size_l) * len(str(i + 1)) + 6 * u)
-            if x > W - pad - 40 * u and i < N - 1:
-                x, y = pad + round(72 * u), y + round(2 * r + 8 * u)
-    else:
-        sh.text(x, y + r, f"robots 1..{N}", va="center", color=sh.muted)
-        x0, x1 = pad + round(110 * u), W - pad
-        strip = np.asarray(colors[:, :3])[None]
-        leg.imshow(strip, extent=(x0, x1, y + 2 * r, y), aspect="auto", interpolation="nearest", zorder=3)
-    return y + round(2 * r + 14 * u)
-
-
-def legend_items(scene, events, graph, record) -> list[tuple[str, tuple[str, tuple]]]:
-    """``(label, (kind, rgba))`` of each marker the video draws: target, NE ghost, flash or glow,
-    communication link, safety discs (only those present in the scene, the events, the graph and
-    the record)."""
-    items = []
-    c0 = scene.colors[0, :3]
-    if len(scene.target_geom_ids):
-        same = len(scene.target_geom_ids) == scene.n_agents
-        items.append(("target", ("disc", (*(c0 if same else (0.2, 0.2, 0.2)), 0.55))))
-    if len(scene.ne_geom_ids):
-        items.append(("Nash equilibrium x*", ("ghost", (*c0, 0.3))))
-    if events is not None and not events.every_step:
-        items.append(("broadcast (flash)", ("flash", FLASH_RGB)))
-    elif events is not None:
-        items.append(("broadcasting every step", ("glow", FLASH_RGB)))
-    if graph is not None and len(getattr(graph, "edges", ())):
-        items.append(("communication link", ("edge", EDGE_RGBA[:3])))
-    if getattr(record, "safety", None) is not None:  # the safety filter ran: its discs are drawn
-        items.append(("safety disc D/2", ("safety", (*c0, SAFETY_IDLE_ALPHA))))
-        items.append(("filter acting", ("safety", SAFETY_ACTIVE_RGBA)))
-    return items
-
-
-def _draw_legend(sh: _Sheet, leg, items, colors, pad: int, y: int) -> int:
-    """``items`` (:func:`legend_items`) in two columns, each a symbol and its label; returns the y below."""
-    u = sh.u
-    col_w = (sh.W - 2 * pad) / 2
-    for j, (label, (kind, rgba)) in enumerate(items):
-        cx = pad + (j % 2) * col_w + 14 * u
-        cy = y + (j // 2) * round(34 * u) + 12 * u
-        _draw_symbol(leg, kind, rgba, cx, cy, u, colors)
-        sh.text(cx + 24 * u, cy, label, va="center", color=sh.txt)
-    return y + round(((len(items) + 1) // 2) * 34 * u + 12 * u)
-
-
-def _draw_symbol(leg, kind: str, rgba, cx: float, cy: float, u: float, colors) -> None:
-    """One legend symbol centred at ``(cx, cy)`` pixels, as the view draws that marker."""
-    from matplotlib.patches import Circle
-
-    c0 = colors[0, :3]
-    if kind == "disc":
-        leg.add_patch(Circle((cx, cy), 13 * u, color=rgba[:3], alpha=rgba[3], lw=0))
-    elif kind == "ghost":
-        leg.add_patch(Circle((cx, cy), 10 * u, color=rgba[:3], alpha=rgba[3], lw=0))
-    elif kind == "safety":  # as in the view: a disc round the robot, faint or lit, with a rim to read on white
-        leg.add_patch(Circle((cx, cy), 14 * u, color=rgba[:3], alpha=rgba[3], lw=0))
-        leg.add_patch(Circle((cx, cy), 14 * u, fill=False, ec=rgba[:3], alpha=min(1.0, 2.5 * rgba[3]),
-                             lw=1.0 * u * _PT))
-        leg.add_patch(Circle((cx, cy), 6 * u, color=c0))
-    elif kind in ("flash", "glow"):
-        leg.add_patch(Circle((cx, cy), 13 * u, color=rgba, alpha=0.9 if kind == "flash" else 0.4, lw=0))
-        leg.add_patch(Circle((cx, cy), 7 * u, color=c0))
-    else:
-        leg.plot([cx - 14 * u, cx + 14 * u], [cy + 6 * u, cy - 6 * u], color=rgba, lw=2 * u * _PT,
-                 solid_capstyle="round")
-        for px, py in ((cx - 14 * u, cy + 6 * u), (cx + 14 * u, cy - 6 * u)):
-            leg.add_patch(Circle((px, py), 4.5 * u, color=colors[min(1, len(colors) - 1), :3], zorder=3))
 
 
 def _draw_plots(sh: _Sheet, scene, record, pad: int, y: int):
@@ -308,8 +228,19 @@ def _style_axes(sh: _Sheet, ax_e, ax_r, T: float, tick: float) -> None:
     ax_e.tick_params(labelbottom=False)
     ax_e.set_yscale("log")
     ax_e.yaxis.set_minor_formatter(NullFormatter())
-    ax_e.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.0e}".replace("e-0", "e-").replace("e+0", "e")))
+    ax_e.yaxis.set_major_formatter(FuncFormatter(power_label))
     ax_e.grid(alpha=0.25, which="major")
+
+
+def power_label(v: float, _pos=None) -> str:
+    r"""A log axis' tick as mathtext: ``$10^{-1}$``, or ``$5{\times}10^{-1}$`` between the decades."""
+    if not (np.isfinite(v) and v > 0):
+        return ""
+    e = math.floor(math.log10(v) + 1e-9)
+    m = round(v / 10.0**e, 6)
+    if m >= 10:  # 9.9999995 rounds up into the next decade
+        e, m = e + 1, round(m / 10, 6)
+    return f"$10^{{{e}}}$" if m == 1 else rf"${m:g}{{\times}}10^{{{e}}}$"
 
 
 def _draw_error(sh: _Sheet, ax_e, record, times: np.ndarray) -> list:

@@ -185,8 +185,9 @@ def make_offscreen(mujoco, model, width: int, height: int, max_geom: int) -> Off
 
 def render_frames(mujoco, off, plan, overlay, data, cam, writer, hooks) -> np.ndarray:
     """Render every frame into a free buffer of ``writer`` and queue it; returns the last frame
-    (rows from the top). ``hooks`` is ``(progress callback or None, Compositor or None)``."""
-    progress, comp = hooks
+    (rows from the top). ``hooks`` is ``(progress callback or None, Compositor or None, ScaleBar or
+    None)``: the bar is blended into the view before the Compositor paints around it."""
+    progress, comp, bar = hooks
     final = None
     model = off.model
     every = max(1, plan.n_frames // 100)
@@ -201,8 +202,13 @@ def render_frames(mujoco, off, plan, overlay, data, cam, writer, hooks) -> np.nd
             raise writer.error
         if comp is None:
             off.render(frame, plan.text(k))
+            if bar is not None:
+                bar.paint(frame[::-1])
         else:  # the view into its place in the frame, then the panel / strip around it
-            off.render(comp.view_buffer(frame))
+            view = comp.view_buffer(frame)
+            off.render(view)
+            if bar is not None:
+                bar.paint(view[::-1])
             comp.compose(frame, k)
         if k == plan.n_frames - 1:
             final = frame[::-1].copy()

@@ -82,6 +82,9 @@ class Compositor:
     ----------
     legend : list of str
         The legend's entries below the robots, in order (empty for the ``"scene"`` strip).
+    swatches : list of (str, int or None, float, float)
+        ``(label, robot, x, y)``: each legend swatch's centre in the panel image (pixels); ``robot``
+        is the robot whose colour it shows (None: a neutral swatch). See :mod:`robots_nash.render.legend`.
     """
 
     def __init__(self, layout: FrameLayout, record, frame_times: np.ndarray, scene, cam_id: int, *,
@@ -121,6 +124,7 @@ class Compositor:
         self.fields: list[tuple[int, int, str]] = art.fields  # (x, y, format) of the readout values
         self.plots: list[tuple[int, int, int, int]] = art.plots  # plot areas (x0, y0, x1, y1) in the image
         self.legend: list[str] = art.legend
+        self.swatches: list = art.swatches
 
     # -- per frame
     def view_buffer(self, frame: np.ndarray) -> np.ndarray:

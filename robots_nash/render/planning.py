@@ -6,8 +6,10 @@ big (the CLI asks before simulating); :func:`check_frame_size` and :func:`check_
 frame size and the record a video is made of.
 
 Timing: frame k shows simulated time ``k * speed / fps`` (real time for ``speed = 1``), so there
-are ``floor(duration * fps / speed) + 1`` frames. ``trail_s`` and ``flash_s`` are seconds of
-*video* (``trail_s * speed`` simulated seconds), so flashes stay visible at any speed.
+are ``floor(duration * fps / speed) + 1`` frames. ``trail_s`` is in seconds of *video*
+(``trail_s * speed`` simulated seconds); ``flash_s`` in seconds of *simulated* time, so that a
+flash says "this robot broadcast within the last ``flash_s`` s" at any speed (it lasts at least
+1.5 frames, so that no broadcast falls between two frames unseen).
 """
 from __future__ import annotations
 
@@ -22,13 +24,17 @@ from .encode import POOL_SIZE
 from .gif import GIF_MAX_FRAMES, GIF_MAX_WIDTH, gif_height
 from .shapes import trail_segments
 
-__all__ = ["MAX_VIDEO_FRAMES", "PLAN_BUDGET_BYTES", "PlanSize", "VideoOptions", "check_frame_size", "check_plan",
-           "check_record", "plan_problem", "plan_size"]
+__all__ = ["FLASH_S", "MAX_VIDEO_FRAMES", "PLAN_BUDGET_BYTES", "PlanSize", "VideoOptions", "check_frame_size",
+           "check_plan", "check_record", "plan_problem", "plan_size"]
 
 #: Most frames a video may have (about 9 hours at 30 fps): more is a typo'd speed or fps.
 MAX_VIDEO_FRAMES = 10**6
 #: Memory the per-frame arrays of a video's plan may take (bytes); :func:`plan_size` estimates them.
 PLAN_BUDGET_BYTES = 8 * 2**30
+#: Default broadcast flash, seconds of simulated time (``output.flash_s`` has the same default). On the
+#: default demo (``scenarios/coverage.toml``: a broadcast every 0.24 s per robot, median) it lights 40 %
+#: of the frames x robots; the 0.4 s flash it replaces lit 99 %, so every robot glowed in every frame.
+FLASH_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -46,8 +52,11 @@ class VideoOptions:
         (``<visual><global offwidth offheight>``, 1920 x 1080 in the robot scene).
     camera : str
         Camera name: ``"top"`` (orthographic, default) or ``"persp"``.
-    trail_s, flash_s : float
-        Trail length and flash duration in seconds of video (>= 0; 0 disables).
+    trail_s : float
+        Trail length in seconds of video (>= 0; 0 disables).
+    flash_s : float
+        Broadcast flash duration in seconds of *simulated* time (>= 0; 0 disables); at least 1.5
+        frames (``1.5 * speed / fps`` simulated seconds) so that every broadcast shows.
     layout : {"view", "panel", "scene"}
         ``"view"`` (default): the MuJoCo view with MuJoCo's text box over it. ``"panel"``: a
         square view and a side panel (legend, scenario line, live error and broadcast plots;
@@ -68,7 +77,7 @@ class VideoOptions:
     height: int = 480
     camera: str = "top"
     trail_s: float = 3.0
-    flash_s: float = 0.2
+    flash_s: float = FLASH_S
     layout: str = "view"
     caption: str = ""
     labels: bool = True

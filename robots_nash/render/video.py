@@ -13,12 +13,13 @@ per frame:
   no individual events to flash: each robot wears a steady, subtle glow instead;
 * a text box (top left, MuJoCo's own ``mjr_overlay`` font on a translucent box) with the
   simulated time, the error ``max_i ||x_i - x_i*||`` (interpolated, scientific format) and
-  the cumulative number of broadcasts after t = 0 (as ``EventLog.until``).
+  the cumulative number of broadcasts after t = 0 (as ``EventLog.until``);
+* a metre scale bar (top right of the view, top camera only: :mod:`robots_nash.render.scalebar`).
 
 Timing: frame k shows simulated time ``k * speed / fps`` (real time for ``speed = 1``), so
-there are ``floor(duration * fps / speed) + 1`` frames. ``trail_s`` and ``flash_s`` are
-seconds of *video* (``trail_s * speed`` simulated seconds), so flashes stay visible at any
-speed; a flash lasts at least 1.5 frames.
+there are ``floor(duration * fps / speed) + 1`` frames. ``trail_s`` is in seconds of *video*
+(``trail_s * speed`` simulated seconds), ``flash_s`` in seconds of *simulated* time (a flash
+says "broadcast within the last ``flash_s`` s"); a flash lasts at least 1.5 frames.
 
 Pipeline (software GL shares the CPU with the encoder, so every per-frame cost counts), one
 module per stage:
@@ -80,6 +81,7 @@ from .planning import (
     plan_problem,
     plan_size,
 )
+from .scalebar import scale_bar
 from .shapes import line_m
 
 __all__ = ["AUTO_SPAN_M", "GIF_MAX_FRAMES", "GIF_MAX_WIDTH", "GIF_TARGET_FPS", "MAX_VIDEO_FRAMES", "PLAN_BUDGET_BYTES",
@@ -94,7 +96,8 @@ class VideoResult(dict):
     """The facts :func:`write_video` returns; also path-like (``os.fspath`` gives the file).
 
     Keys: ``frames, width, height, fps, speed, path, gif_path, gif_frames,
-    seconds_of_simulation, render_fps, wall_s, setup_s, encoder, gl_backend, overlay``.
+    seconds_of_simulation, render_fps, wall_s, setup_s, encoder, gl_backend, overlay, layout,
+    scale_bar_m`` (the scale bar's length in metres, None without one).
     """
 
     def __fspath__(self) -> str:
@@ -177,18 +180,20 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
     require_gl()
 
     plan = Plan(scene, record, job.times, job.positions, graph, fps=job.fps, speed=job.speed,
-                trail_s=job.trail_s, flash_s=job.flash_s)
+                trail_s=job.trail_s, flash_s=job.flash_s / job.speed)  # the plan counts seconds of video
     comp = (Compositor(lay, record, plan.t, scene, cam_id, graph=_legend_graph(plan, graph), caption=o.caption,
                        labels=o.labels)
             if lay.kind != "view" else None)
     overlay = plan.overlay(line_m=line_m(scene, lay.view_w, lay.view_h))
+    bar = scale_bar(model, cam_id, lay)
     off = make_offscreen(mujoco, model, lay.view_w, lay.view_h,
                          max_geom=model.ngeom + model.nsite + overlay.capacity + 64)  # sites are drawn too
     try:
-        result = _export(mujoco, off, scene, (plan, overlay), cam_id, job, (progress, comp), t_setup)
+        result = _export(mujoco, off, scene, (plan, overlay), cam_id, job, (progress, comp, bar), t_setup)
     finally:
         off.close()
-    result.update(speed=job.speed, seconds_of_simulation=plan.duration, layout=lay.kind)
+    result.update(speed=job.speed, seconds_of_simulation=plan.duration, layout=lay.kind,
+                  scale_bar_m=None if bar is None else bar.length_m)
     final = result.pop("_final")
     if o.stills:
         project = comp.project if comp is not None else Projector(model, cam_id, lay.view_w, lay.view_h)
@@ -244,7 +249,8 @@ def _legend_graph(plan: Plan, graph):
 
 
 def _export(mujoco, off, scene, drawing, cam_id, job: _Job, hooks, t_setup) -> VideoResult:
-    """Render and encode every frame; ``drawing = (plan, overlay)``, ``hooks = (progress, Compositor)``."""
+    """Render and encode every frame; ``drawing = (plan, overlay)``, ``hooks = (progress, Compositor,
+    ScaleBar)`` (the last two may be None)."""
     (plan, overlay), mp4_path, gif_path = drawing, job.mp4_path, job.gif_path
     from .glbackend import imported_backend
 

@@ -128,8 +128,8 @@ def _write_video(write_video, unavailable, setup: Setup, record, batch, scene) -
         with bar:
             result = write_video(record, mp4, graph=setup.graph, plant_options=setup.scenario.plant, fps=o.fps,
                                  speed=o.speed, width=o.width, height=o.height, camera=o.camera, layout=o.layout,
-                                 caption=video_caption(setup), stills=True, gif_path=gif, progress=callback,
-                                 **setup.scene_extras(), **extra)
+                                 flash_s=o.flash_s, caption=video_caption(setup), stills=True, gif_path=gif,
+                                 progress=callback, **setup.scene_extras(), **extra)
     except unavailable as exc:
         for name in ("video.mp4", "video.gif"):
             batch.drop(name)

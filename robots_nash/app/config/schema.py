@@ -234,6 +234,8 @@ class OutputConfig(_Section):
     speed: float = Field(1.0, gt=0, le=1000, description="playback speed-up (1 = real time)")
     width: int = Field(1280, ge=16, le=1920, description="pixels, even (checked when a video is made)")
     height: int = Field(720, ge=16, le=1080, description="pixels, even (checked when a video is made)")
+    flash_s: float = Field(0.1, ge=0, le=10, description="a broadcast lights its robot for this many seconds of "
+                           "simulated time (at least 1.5 video frames; 0: no flash)")
     # How the frame, the layout and the plan's size fit together is checked only when a video is made
     # (Setup.video_settings): a file run with --no-video or video = false is held to the types above.
 
