@@ -259,7 +259,7 @@ def _draw_error(sh: _Sheet, ax_e, record, times: np.ndarray) -> list:
     lo, hi = float(err[ok].min()), float(err[ok].max())
     lo = max(lo, hi * 1e-10)
     ax_e.set_ylim(lo / 2, hi * 2)
-    if hi / lo < 1e3:  # few decades: ticks at 1, 2, 5 times the powers of ten
+    if hi / lo < 30:  # less than about a decade and a half: ticks at 1, 2, 5 times the powers of ten
         ax_e.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
     artists = ax_e.plot(times[ok], np.maximum(err[ok], lo), color=np.array(ERROR_RGB) / 255, lw=1.8 * u * _PT)
     for tol in (1e-2, 1e-3):

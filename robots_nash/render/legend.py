@@ -2,8 +2,8 @@
 
 Up to :data:`KEY_MAX_ROBOTS` robots, a key grid maps both at once: one column per robot (its
 number over it), one row per marker drawn in the robot's colour (the robot itself, its target
-disc, its Nash-equilibrium ghost), each swatch drawn as the view draws that marker (same colour,
-same transparency). Beyond that, the robots' colours are a strip and each per-robot marker gets
+disc, its Nash-equilibrium ghost), each marker's swatch drawn as the view renders it (the colour
+as the scene's lights brighten it, the same transparency). Beyond that, the robots' colours are a strip and each per-robot marker gets
 one swatch in a neutral grey, with the note that the view draws it in its robot's colour.
 The markers that are not a robot's (the broadcast flash, the communication link, the safety
 filter's lit disc) follow in two columns, drawn round a neutral grey robot.
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..physics.scene import GHOST_ALPHA, TARGET_ALPHA
-from .shapes import EDGE_RGBA, FLASH_RGB, SAFETY_ACTIVE_RGBA, SAFETY_IDLE_ALPHA
+from .shapes import EDGE_RGBA, FLASH_RGB, SAFETY_ACTIVE_RGBA, SAFETY_IDLE_ALPHA, top_light_gain
 
 __all__ = ["KEY_MAX_ROBOTS", "NEUTRAL_RGB", "PER_ROBOT_NOTE", "draw_key", "legend_items"]
 
@@ -58,7 +58,7 @@ def draw_key(sh, leg, scene, items, pad: int, y: int) -> tuple[int, list]:
     per_robot = [(label, kind) for label, (kind, rgba) in items if rgba is None and kind in _ROW_LABELS]
     rest = [it for it in items if not (it[1][1] is None and it[1][0] in _ROW_LABELS)]
     if scene.n_agents <= KEY_MAX_ROBOTS:
-        y, swatches = _grid(sh, leg, scene.colors, per_robot, pad, y)
+        y, swatches = _grid(sh, leg, scene.colors, per_robot, pad, y, top_light_gain(scene.model))
     else:
         y = _strip(sh, leg, scene.colors, pad, y)
         rest = [(label, (kind, None)) for label, kind in per_robot] + rest
@@ -71,8 +71,10 @@ def draw_key(sh, leg, scene, items, pad: int, y: int) -> tuple[int, list]:
     return y, swatches + more
 
 
-def _grid(sh, leg, colors, rows, pad: int, y: int) -> tuple[int, list]:
-    """Numbers over one column per robot; rows: the robot, then each per-robot marker of ``rows``."""
+def _grid(sh, leg, colors, rows, pad: int, y: int, gain: float) -> tuple[int, list]:
+    """Numbers over one column per robot; rows: the robot (its colour), then each per-robot marker of
+    ``rows`` as the view renders it: the colour times the light ``gain`` an upward face receives
+    (capped at 1), with the marker's transparency."""
     from matplotlib.patches import Circle
 
     u, N = sh.u, len(colors)
@@ -84,14 +86,15 @@ def _grid(sh, leg, colors, rows, pad: int, y: int) -> tuple[int, list]:
         sh.text(x, y + 8 * u, str(i + 1), ha="center", va="center", color=sh.txt, fontsize=size_n)
     y += round(22 * u)
     swatches = []
-    spec = [("robot", "robot", min(8 * u, 0.32 * col), 1.0)]
+    base, lit = np.asarray(colors)[:, :3], np.minimum(np.asarray(colors)[:, :3] * gain, 1.0)
+    spec = [("robot", "robot", min(8 * u, 0.32 * col), 1.0, base)]
     spec += [(_ROW_LABELS[kind], label, min(12 * u, 0.46 * col) if kind == "disc" else min(10 * u, 0.40 * col),
-              TARGET_ALPHA if kind == "disc" else GHOST_ALPHA) for label, kind in rows]
-    for row_label, label, r, alpha in spec:
+              TARGET_ALPHA if kind == "disc" else GHOST_ALPHA, lit) for label, kind in rows]
+    for row_label, label, r, alpha, rgb in spec:
         cy = y + max(r, 8 * u)
         sh.text(pad, cy, row_label, va="center", color=sh.muted)
         for i, x in enumerate(xs):
-            leg.add_patch(Circle((x, cy), r, color=colors[i, :3], alpha=alpha, lw=0, zorder=3))
+            leg.add_patch(Circle((x, cy), r, color=rgb[i], alpha=alpha, lw=0, zorder=3))
             swatches.append((label, i, float(x), float(cy)))
         y = round(cy + max(r, 8 * u) + 8 * u)
     return y + round(6 * u), swatches

@@ -164,8 +164,9 @@ def compositor(rec, scene):
 
 
 def test_each_marker_swatch_wears_its_robots_colour(coverage4):
-    """The key grid: for every robot a robot, target and NE swatch, painted in that robot's colour with
-    the transparency the view draws the marker with (alpha over the panel's white)."""
+    """The key grid: for every robot a robot, target and NE swatch, painted in that robot's colour (the
+    markers as the scene's lights brighten an upward face: headlight ambient + diffuse plus the sun's
+    diffuse) with the transparency the view draws the marker with (alpha over the panel's white)."""
     rec, targets, ne = coverage4
     scene = build_scene(4, 2, ne_positions=ne, targets=targets, arena_half_size_m=1.8)
     comp = compositor(rec, scene)
@@ -173,10 +174,15 @@ def test_each_marker_swatch_wears_its_robots_colour(coverage4):
     alpha = {"robot": 1.0, "target": TARGET_ALPHA, "Nash equilibrium x*": GHOST_ALPHA}
     seen = {(label, i) for label, i, _, _ in comp.swatches if i is not None}
     assert seen == {(label, i) for label in alpha for i in range(4)}
+    m = scene.model
+    gain = float(np.mean(m.vis.headlight.ambient) + np.mean(m.vis.headlight.diffuse)
+                 + np.mean(m.light_diffuse, axis=1).sum())
+    assert gain == pytest.approx(1.5)  # arena.xml: 0.45 + 0.55 + 0.5
     for label, i, x, y in comp.swatches:
         if i is None:
             continue
-        want = 255 * (alpha[label] * scene.colors[i, :3] + (1 - alpha[label]))
+        rgb = scene.colors[i, :3] if label == "robot" else np.minimum(gain * scene.colors[i, :3], 1)
+        want = 255 * (alpha[label] * rgb + (1 - alpha[label]))
         got = img[int(round(y)), int(round(x))]
         assert np.abs(got - want).max() < 4, (label, i, got, want)
     # the markers that are nobody's: flash and link, drawn round a neutral robot (not robot 1's colour)
