@@ -3,19 +3,19 @@
 Up to :data:`KEY_MAX_ROBOTS` robots, a key grid maps both at once: one column per robot (its
 number over it), one row per marker drawn in the robot's colour (the robot itself, its target
 disc, its Nash-equilibrium ghost), each marker's swatch drawn as the view renders it (the colour
-as the scene's lights brighten it, the same transparency). Beyond that, the robots' colours are a strip and each per-robot marker gets
-one swatch in a neutral grey, with the note that the view draws it in its robot's colour.
+as the scene's lights brighten it, the same transparency). Beyond that, the robots' colours are a
+strip and each per-robot marker gets one swatch in a neutral grey, with the note that the view
+draws it in its robot's colour.
 The markers that are not a robot's (the broadcast flash, the communication link, the safety
 filter's lit disc) follow in two columns, drawn round a neutral grey robot.
 
 Coordinates are pixels of the panel figure, rows from the top (see
-:class:`robots_nash.render.figures` for the sheet they are drawn on).
+:mod:`robots_nash.render.figures` for the sheet they are drawn on).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..physics.scene import GHOST_ALPHA, TARGET_ALPHA
 from .shapes import EDGE_RGBA, FLASH_RGB, SAFETY_ACTIVE_RGBA, SAFETY_IDLE_ALPHA, top_light_gain
 
 __all__ = ["KEY_MAX_ROBOTS", "NEUTRAL_RGB", "PER_ROBOT_NOTE", "draw_key", "legend_items"]
@@ -29,6 +29,14 @@ _ROW_LABELS = {"disc": "target", "ghost": "Nash eq. x*"}
 _PT = 72 / 100  # points per pixel at dpi 100
 
 
+def _alphas() -> tuple[float, float]:
+    """The scene's ``(GHOST_ALPHA, TARGET_ALPHA)``, imported when drawn: importing the scene imports
+    MuJoCo, which importing the render modules must not (a broken ``MUJOCO_GL`` fails that import)."""
+    from ..physics.scene import GHOST_ALPHA, TARGET_ALPHA
+
+    return GHOST_ALPHA, TARGET_ALPHA
+
+
 def legend_items(scene, events, graph, record) -> list[tuple[str, tuple[str, tuple | None]]]:
     """``(label, (kind, rgba))`` of each marker the video draws: target, NE ghost, flash or glow,
     communication link, safety discs (only those present in the scene, the events, the graph and
@@ -36,7 +44,7 @@ def legend_items(scene, events, graph, record) -> list[tuple[str, tuple[str, tup
     items = []
     if len(scene.target_geom_ids):
         same = len(scene.target_geom_ids) == scene.n_agents  # one target per robot, in its colour
-        items.append(("target", ("disc", None if same else (0.2, 0.2, 0.2, TARGET_ALPHA))))
+        items.append(("target", ("disc", None if same else (0.2, 0.2, 0.2, _alphas()[1]))))
     if len(scene.ne_geom_ids):
         items.append(("Nash equilibrium x*", ("ghost", None)))
     if events is not None and not events.every_step:
@@ -78,6 +86,7 @@ def _grid(sh, leg, colors, rows, pad: int, y: int, gain: float) -> tuple[int, li
     from matplotlib.patches import Circle
 
     u, N = sh.u, len(colors)
+    ghost_alpha, target_alpha = _alphas()
     label_w = round(104 * u)
     col = min(44 * u, (sh.W - 2 * pad - label_w) / N)
     xs = pad + label_w + col * (np.arange(N) + 0.5)
@@ -89,7 +98,7 @@ def _grid(sh, leg, colors, rows, pad: int, y: int, gain: float) -> tuple[int, li
     base, lit = np.asarray(colors)[:, :3], np.minimum(np.asarray(colors)[:, :3] * gain, 1.0)
     spec = [("robot", "robot", min(8 * u, 0.32 * col), 1.0, base)]
     spec += [(_ROW_LABELS[kind], label, min(12 * u, 0.46 * col) if kind == "disc" else min(10 * u, 0.40 * col),
-              TARGET_ALPHA if kind == "disc" else GHOST_ALPHA, lit) for label, kind in rows]
+              target_alpha if kind == "disc" else ghost_alpha, lit) for label, kind in rows]
     for row_label, label, r, alpha, rgb in spec:
         cy = y + max(r, 8 * u)
         sh.text(pad, cy, row_label, va="center", color=sh.muted)
@@ -131,11 +140,12 @@ def _symbol(leg, kind: str, rgba, cx: float, cy: float, u: float) -> None:
     from matplotlib.patches import Circle
 
     robot = NEUTRAL_RGB
+    ghost_alpha, target_alpha = _alphas()
     if kind == "disc":
-        c = (*NEUTRAL_RGB, TARGET_ALPHA) if rgba is None else rgba
+        c = (*NEUTRAL_RGB, target_alpha) if rgba is None else rgba
         leg.add_patch(Circle((cx, cy), 13 * u, color=c[:3], alpha=c[3], lw=0))
     elif kind == "ghost":
-        leg.add_patch(Circle((cx, cy), 10 * u, color=NEUTRAL_RGB, alpha=GHOST_ALPHA, lw=0))
+        leg.add_patch(Circle((cx, cy), 10 * u, color=NEUTRAL_RGB, alpha=ghost_alpha, lw=0))
     elif kind == "safety":  # as in the view: a disc round the robot, faint or lit, with a rim to read on white
         c = (*NEUTRAL_RGB, SAFETY_IDLE_ALPHA) if rgba is None else rgba
         leg.add_patch(Circle((cx, cy), 14 * u, color=c[:3], alpha=c[3], lw=0))

@@ -35,7 +35,9 @@ class Plan:
     fps, speed : float
         Frames per second of video; simulated seconds per second of video.
     trail_s, flash_s : float
-        Trail length and flash duration in seconds of *video* (0 disables).
+        Trail length and flash duration in seconds of *video* (0 disables); the flash lasts at least
+        1.5 frames. :func:`~robots_nash.render.video.write_video` passes its ``flash_s`` (simulated
+        seconds) divided by ``speed``.
     link_s : float
         A link of a changing graph that formed less than this many seconds of video ago is
         highlighted (:data:`LINK_NEW_RGB`, fading); 0 disables.
