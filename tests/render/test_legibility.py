@@ -385,3 +385,23 @@ def test_scale_bar_needs_no_more_than_the_view():
         from robots_nash.render.video import write_video
 
         write_video(still_record(np.zeros((1, 2))), "x.mp4", flash_s=-1)
+
+
+def test_the_default_flash_tells_the_robots_apart_on_the_default_demo():
+    """scenarios/coverage.toml (40 s, 30 fps at speed 2, a broadcast every 0.24 s per robot): the 0.4 s
+    flash of before (0.2 s of video) lit nearly every robot in every frame; the default lights 40 %."""
+    from robots_nash.app.config import load_setup
+    from robots_nash.render.plan import Plan
+
+    setup = load_setup("scenarios/coverage.toml", ["simulation.plant='ideal'"])
+    rec, o = setup.run(), setup.scenario.output
+    scene = build_scene(8, 2)
+
+    def lit(flash_sim_s):
+        plan = Plan(scene, rec, rec.times_s, rec.positions, None, fps=o.fps, speed=o.speed, trail_s=0.0,
+                    flash_s=flash_sim_s / o.speed)
+        return plan.flash > 0
+
+    before, now = lit(0.2 * o.speed), lit(o.flash_s)
+    assert before.mean() > 0.98 and before.all(axis=1).mean() > 0.95
+    assert 0.3 < now.mean() < 0.5 and now.all(axis=1).mean() < 0.05
