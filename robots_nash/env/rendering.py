@@ -14,7 +14,9 @@ import math
 import numpy as np
 
 from ..app.config.schema import ScenarioError
+from ..render.layout import frame_layout
 from ..render.overlay import Plan
+from ..render.scalebar import scale_bar
 from ..render.video import PLAN_BUDGET_BYTES, VideoOptions, VideoUnavailable, line_m, plan_problem, plan_size
 
 __all__ = ["FrameRenderer"]
@@ -92,6 +94,7 @@ class FrameRenderer:
         self.cam.fixedcamid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_CAMERA, self.options.camera)
         self.rect = mj.MjrRect(0, 0, w, h)
         self._buf = np.empty((h, w, 3), np.uint8)
+        self.bar = scale_bar(model, self.cam.fixedcamid, frame_layout("view", w, h))  # as the video's view
 
     def frame(self, record, setup) -> np.ndarray:
         """The video's last frame of ``record`` (the run so far): (H, W, 3) uint8, top row first."""
@@ -112,7 +115,10 @@ class FrameRenderer:
         mj.mjr_overlay(int(mj.mjtFont.mjFONT_NORMAL), int(mj.mjtGridPos.mjGRID_TOPLEFT), self.rect, labels, values,
                        self.con)
         mj.mjr_readPixels(self._buf, None, self.rect, self.con)
-        return np.flipud(self._buf).copy()  # OpenGL reads bottom-up
+        out = np.flipud(self._buf).copy()  # OpenGL reads bottom-up
+        if self.bar is not None:
+            self.bar.paint(out)
+        return out
 
     def close(self) -> None:
         if getattr(self, "con", None) is not None:
