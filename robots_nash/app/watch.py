@@ -50,12 +50,12 @@ from .trace import write_trace as _write_trace
 from .watch_shot import Screenshots, viewer_view
 from .watch_view import add_robot_labels, box_size_px, help_spot, mj_figures, top_pixels
 
-__all__ = ["FLASH_S", "FRAME_HZ", "KEYS", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE",
+__all__ = ["FRAME_HZ", "KEYS", "LiveRun", "NoDisplay", "SCHEME_CYCLE", "SPEED_RANGE",
            "TRACE_FORMAT", "TRACE_MARKER", "TRACE_READ_MAX_BYTES", "TRAIL_S", "WatchOptions", "display_problem",
            "key_help", "run_watch", "trace_problem"]
 
 FRAME_HZ = 60.0  # frames per second the loop aims at
-TRAIL_S, FLASH_S = 3.0, 0.25  # trail length and flash duration, seconds of wall time at the start speed
+TRAIL_S = 3.0  # trail length, seconds of wall time at the start speed
 SPEED_RANGE = (1 / 16, 64.0)
 #: The schemes the C key cycles through, as at import: the registered ones with ``cycle=True``, in
 #: registration order (:meth:`LiveRun.cycle_scheme` reads the registry when the key is pressed).
@@ -148,7 +148,7 @@ class LiveRun:
         self.rng = np.random.default_rng(setup.scenario.simulation.seed)
         self.kick_size = (float(options.kick_size) if options.kick_size is not None
                           else 0.25 * scene.arena_half_size_m / scene.scale)
-        self.trail = LiveTrail(scene.n_agents, trail_sim_s=TRAIL_S * self.speed, flash_sim_s=FLASH_S * self.speed)
+        self.trail = LiveTrail(scene.n_agents, trail_sim_s=TRAIL_S * self.speed, flash_sim_s=self._flash_sim_s())
         # a changing graph: its links are dated for the highlight, and the overlay grows when a frame has more
         self.links = (LinkAges(scene.n_agents, new_sim_s=LINK_NEW_S * self.speed)
                       if self.sim.topology is not None else None)
@@ -158,6 +158,10 @@ class LiveRun:
         self._actions: collections.deque = collections.deque()
         self.kicks: list[dict] = []
         self.restart()
+
+    def _flash_sim_s(self) -> float:
+        """``output.flash_s`` (simulated s), at least 1.5 of the viewer's frames at the current speed."""
+        return max(float(self.setup.scenario.output.flash_s), 1.5 * self.speed / FRAME_HZ)
 
     def _make_overlay(self, edge_slots: int) -> Overlay:
         """The overlay of the fixed graph's edges (t = 0 graph), with at least ``edge_slots`` edge slots."""
@@ -188,7 +192,7 @@ class LiveRun:
     def _scale_speed(self, factor: float) -> None:
         """Speed x ``factor`` within ``SPEED_RANGE``; flashes and link highlights keep their wall length."""
         self.speed = float(np.clip(self.speed * factor, *SPEED_RANGE))
-        self.trail.flash_sim_s = FLASH_S * self.speed
+        self.trail.flash_sim_s = self._flash_sim_s()
         if self.links is not None:
             self.links.new_sim_s = LINK_NEW_S * self.speed
 

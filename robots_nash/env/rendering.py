@@ -14,7 +14,9 @@ import math
 import numpy as np
 
 from ..app.config.schema import ScenarioError
+from ..render.layout import frame_layout
 from ..render.overlay import Plan
+from ..render.scalebar import scale_bar
 from ..render.video import PLAN_BUDGET_BYTES, VideoOptions, VideoUnavailable, line_m, plan_problem, plan_size
 
 __all__ = ["FrameRenderer"]
@@ -54,7 +56,8 @@ class FrameRenderer:
         from ..render.glbackend import choose_backend, gl_status
 
         o = setup.scenario.output
-        self.options = VideoOptions(fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera)
+        self.options = VideoOptions(fps=o.fps, speed=o.speed, width=o.width, height=o.height, camera=o.camera,
+                                    flash_s=o.flash_s)
         _check_plan(setup, self.options)  # before any GL work
 
         choose_backend()
@@ -91,6 +94,7 @@ class FrameRenderer:
         self.cam.fixedcamid = mj.mj_name2id(model, mj.mjtObj.mjOBJ_CAMERA, self.options.camera)
         self.rect = mj.MjrRect(0, 0, w, h)
         self._buf = np.empty((h, w, 3), np.uint8)
+        self.bar = scale_bar(model, self.cam.fixedcamid, frame_layout("view", w, h))  # as the video's view
 
     def frame(self, record, setup) -> np.ndarray:
         """The video's last frame of ``record`` (the run so far): (H, W, 3) uint8, top row first."""
@@ -98,7 +102,7 @@ class FrameRenderer:
         # one frame per step, so the last frame is now; trails and flashes span the video's seconds
         fps = o.speed / record.dt_s
         plan = Plan(self.scene, record, record.times_s, record.positions, setup.graph, fps=fps, speed=o.speed,
-                    trail_s=o.trail_s, flash_s=max(o.flash_s, 1.5 / o.fps))
+                    trail_s=o.trail_s, flash_s=max(o.flash_s / o.speed, 1.5 / o.fps))  # video seconds
         k = plan.n_frames - 1
         self.data.qpos[plan.qpos_adr] = plan.qpos[k]
         mj.mj_kinematics(self.model, self.data)
@@ -111,7 +115,10 @@ class FrameRenderer:
         mj.mjr_overlay(int(mj.mjtFont.mjFONT_NORMAL), int(mj.mjtGridPos.mjGRID_TOPLEFT), self.rect, labels, values,
                        self.con)
         mj.mjr_readPixels(self._buf, None, self.rect, self.con)
-        return np.flipud(self._buf).copy()  # OpenGL reads bottom-up
+        out = np.flipud(self._buf).copy()  # OpenGL reads bottom-up
+        if self.bar is not None:
+            self.bar.paint(out)
+        return out
 
     def close(self) -> None:
         if getattr(self, "con", None) is not None:

@@ -261,6 +261,8 @@ class OutputConfig(_Section):
         "svg; e.g. [\"png\", \"pdf\"]")
     dpi: int = Field(DEFAULT_DPI, ge=50, le=MAX_DPI, description="pixels per inch of the figures (PNG; the "
                      "raster parts of PDF / SVG)")
+    flash_s: float = Field(0.1, ge=0, le=10, description="a broadcast lights its robot for this many seconds of "
+                           "simulated time (at least 1.5 video frames; 0: no flash)")
     # How the frame, the layout and the plan's size fit together is checked only when a video is made
     # (Setup.video_settings): a file run with --no-video or video = false is held to the types above.
 
