@@ -20,6 +20,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from ..physics.palette import palette
 from ..sim.record import STEP_TOLERANCES, RunRecord
 
 __all__ = ["EVENTS_PER_BIN", "EVENT_SLOTS", "MAX_LABELS", "MAX_POINTS", "RATE_BINS", "RUN_FIGURES", "TOLERANCES",
@@ -101,10 +102,9 @@ def _figure(nrows: int = 1, height: float = 3.6) -> tuple[Figure, list]:
     return fig, axes
 
 
-def _colours(n: int) -> list:
-    from matplotlib import colormaps
-    cmap = colormaps["tab10" if n <= 10 else "viridis"]
-    return [cmap(i if n <= 10 else i / max(1, n - 1)) for i in range(n)]
+def _colours(n: int) -> np.ndarray:
+    """Each agent's colour, the one its robot wears in the scene, the video and the viewer (n, 4) RGBA."""
+    return palette(n)
 
 
 def _legend(ax, n: int) -> None:

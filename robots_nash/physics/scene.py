@@ -19,7 +19,6 @@ geom ``target_j``, rail geom ``rail_i`` (dim 1), floor geom ``floor``, light ``s
 """
 from __future__ import annotations
 
-import colorsys
 from dataclasses import dataclass
 from importlib import resources
 
@@ -28,9 +27,10 @@ import numpy as np
 
 from ..errors import ParameterError, check_int, check_positive
 from ..options import with_fields
+from .palette import GHOST_ALPHA, GOLDEN_S, GOLDEN_V, PALETTE10, TARGET_ALPHA, palette
 
 __all__ = ["GHOST_ALPHA", "GOLDEN_S", "GOLDEN_V", "INTEGRATORS", "MJCF_PACKAGE", "PALETTE10", "SceneInfo",
-           "SceneOptions", "TAB10", "TARGET_ALPHA", "TOP_ASPECT", "build_scene", "mjcf_text", "palette"]
+           "SceneOptions", "TARGET_ALPHA", "TOP_ASPECT", "build_scene", "mjcf_text", "palette"]
 
 #: The package that holds the MJCF templates (the repository's top-level ``mjcf/``, shipped
 #: in the wheel as ``robots_nash.mjcf``).
@@ -38,17 +38,6 @@ MJCF_PACKAGE = "robots_nash.mjcf"
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "rk4": mujoco.mjtIntegrator.mjINT_RK4,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
-TAB10 = ("1f77b4", "ff7f0e", "2ca02c", "d62728", "9467bd",
-         "8c564b", "e377c2", "7f7f7f", "bcbd22", "17becf")  # matplotlib's; kept for scripts that import it
-#: The robots' colours for N <= 10: tab10's hues, darkened so that each robot, as the scene lights it
-#: (about 1.3 times brighter), keeps a contrast ratio of at least 3 (WCAG's figure for graphics) against
-#: the light floor; tab10's grey, olive and cyan would sit at 1.1 to 2.2 (tests/render/test_legibility.py).
-PALETTE10 = ("1f5fa8", "b04a00", "1a7028", "c8171e", "6a3d9a",
-             "7a4420", "b02a7a", "303030", "6a6a00", "00707a")
-#: N > 10: hues spaced by the golden ratio at this HSV saturation and value (dark enough for the
-#: same contrast at every hue).
-GOLDEN_S, GOLDEN_V = 0.9, 0.42
-GHOST_ALPHA, TARGET_ALPHA = 0.3, 0.55
 TOP_ASPECT = 16 / 9  # the floor and rails cover a 16:9 top view
 
 
@@ -135,20 +124,6 @@ class SceneInfo:
         """
         return _world_xyz(np.asarray(x, dtype=float), self.scale, self.offset, self.rail_y_m,
                           self.z_m)
-
-
-def palette(n: int) -> np.ndarray:
-    """Return ``n`` distinct opaque colours, shape (n, 4) RGBA in [0, 1].
-
-    :data:`PALETTE10` for ``n <= 10``; otherwise hues spaced by the golden ratio at HSV saturation
-    :data:`GOLDEN_S` and value :data:`GOLDEN_V` (all distinct; neighbouring hues get closer as n grows,
-    the robot numbers tell them apart). Every colour contrasts with the floor.
-    """
-    if n <= len(PALETTE10):
-        rgb = [[int(h[k:k + 2], 16) / 255 for k in (0, 2, 4)] for h in PALETTE10[:n]]
-    else:
-        rgb = [colorsys.hsv_to_rgb((i * 0.6180339887498949) % 1.0, GOLDEN_S, GOLDEN_V) for i in range(n)]
-    return np.column_stack([np.asarray(rgb, dtype=float), np.ones(n)])
 
 
 @dataclass(frozen=True)

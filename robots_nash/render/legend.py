@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..physics.palette import GHOST_ALPHA, TARGET_ALPHA
 from .shapes import EDGE_RGBA, FLASH_RGB, SAFETY_ACTIVE_RGBA, SAFETY_IDLE_ALPHA, top_light_gain
 
 __all__ = ["KEY_MAX_ROBOTS", "NEUTRAL_RGB", "PER_ROBOT_NOTE", "draw_key", "legend_items"]
@@ -29,14 +30,6 @@ _ROW_LABELS = {"disc": "target", "ghost": "Nash eq. x*"}
 _PT = 72 / 100  # points per pixel at dpi 100
 
 
-def _alphas() -> tuple[float, float]:
-    """The scene's ``(GHOST_ALPHA, TARGET_ALPHA)``, imported when drawn: importing the scene imports
-    MuJoCo, which importing the render modules must not (a broken ``MUJOCO_GL`` fails that import)."""
-    from ..physics.scene import GHOST_ALPHA, TARGET_ALPHA
-
-    return GHOST_ALPHA, TARGET_ALPHA
-
-
 def legend_items(scene, events, graph, record) -> list[tuple[str, tuple[str, tuple | None]]]:
     """``(label, (kind, rgba))`` of each marker the video draws: target, NE ghost, flash or glow,
     communication link, safety discs (only those present in the scene, the events, the graph and
@@ -44,7 +37,7 @@ def legend_items(scene, events, graph, record) -> list[tuple[str, tuple[str, tup
     items = []
     if len(scene.target_geom_ids):
         same = len(scene.target_geom_ids) == scene.n_agents  # one target per robot, in its colour
-        items.append(("target", ("disc", None if same else (0.2, 0.2, 0.2, _alphas()[1]))))
+        items.append(("target", ("disc", None if same else (0.2, 0.2, 0.2, TARGET_ALPHA))))
     if len(scene.ne_geom_ids):
         items.append(("Nash equilibrium x*", ("ghost", None)))
     if events is not None and not events.every_step:
@@ -86,7 +79,7 @@ def _grid(sh, leg, colors, rows, pad: int, y: int, gain: float) -> tuple[int, li
     from matplotlib.patches import Circle
 
     u, N = sh.u, len(colors)
-    ghost_alpha, target_alpha = _alphas()
+    ghost_alpha, target_alpha = GHOST_ALPHA, TARGET_ALPHA
     label_w = round(104 * u)
     col = min(44 * u, (sh.W - 2 * pad - label_w) / N)
     xs = pad + label_w + col * (np.arange(N) + 0.5)
@@ -140,7 +133,7 @@ def _symbol(leg, kind: str, rgba, cx: float, cy: float, u: float) -> None:
     from matplotlib.patches import Circle
 
     robot = NEUTRAL_RGB
-    ghost_alpha, target_alpha = _alphas()
+    ghost_alpha, target_alpha = GHOST_ALPHA, TARGET_ALPHA
     if kind == "disc":
         c = (*NEUTRAL_RGB, target_alpha) if rgba is None else rgba
         leg.add_patch(Circle((cx, cy), 13 * u, color=c[:3], alpha=c[3], lw=0))

@@ -297,3 +297,19 @@ def test_pareto_with_no_run_reaching_tol_still_draws_every_run():
 def test_point_labels_shorten_keys_unless_two_share_a_name():
     assert plots.point_labels([["communication.rho=3", "rule.k=4"]]) == ["rho=3, k=4"]
     assert plots.point_labels([["a.k=1", "b.k=2"], ['c.scheme="x"']]) == ["a.k=1, b.k=2", "scheme=x"]
+
+
+def test_each_agents_curves_wear_its_robots_colour_in_the_scene(setup_and_record):
+    """The strategy figure draws agent i in the colour the MuJoCo scene gives robot i (its geom's rgba)."""
+    from matplotlib.colors import to_rgba
+
+    from robots_nash.physics.scene import build_scene
+
+    _, rec = setup_and_record
+    N = rec.n_agents
+    model = build_scene(N, rec.positions.shape[2]).model
+    robot_rgba = [model.geom_rgba[model.body_geomadr[model.body(f"robot_{i}").id]] for i in range(N)]
+    lines = [ln for ln in plots.strategies(rec).axes[0].get_lines() if ln.get_label().startswith("agent ")]
+    assert len(lines) == N
+    for i, ln in enumerate(lines):
+        np.testing.assert_allclose(to_rgba(ln.get_color())[:3], robot_rgba[i][:3], atol=1e-6)
