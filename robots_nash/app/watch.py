@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model.registry import SCHEMES
+from ..model.registry import PLANTS, SCHEMES
 from ..render.overlay import LINK_NEW_S, TEXT_LABELS, LinkAges, LiveTrail, Overlay
 from .display import NoDisplay, display_problem
 from .trace import TRACE_FORMAT, TRACE_MARKER, TRACE_READ_MAX_BYTES, trace_problem
@@ -442,11 +442,12 @@ def run_watch(setup, options: WatchOptions) -> int:
         raise NoDisplay(f"watch: {problem}; `robots-nash run {setup.source}` writes a video without a display")
     if "mujoco" not in sys.modules:
         os.environ.setdefault("MUJOCO_GL", "glfw")
-    if setup.scenario.simulation.plant != "mujoco":
-        print(f"note: {setup.source}: simulation.plant = \"{setup.scenario.simulation.plant}\": watch runs the MuJoCo "
-              f"plant (with RK4 and no realism knob the same trajectory to rounding error) so that dragging a robot "
-              f"acts on physics", file=sys.stderr)
-    plant = setup.make_plant("mujoco")
+    shown = PLANTS.where("viewer")[0]  # the plant whose scene MuJoCo's viewer shows
+    if setup.scenario.simulation.plant != shown:
+        print(f"note: {setup.source}: simulation.plant = \"{setup.scenario.simulation.plant}\": watch runs the "
+              f"{shown} plant (with RK4 and no realism knob the same trajectory to rounding error) so that dragging "
+              f"a robot acts on physics", file=sys.stderr)
+    plant = setup.make_plant(shown)
     run = LiveRun(setup, plant, options)
     run.sim.step(1)  # compile (or load) the loop before the window opens
     run.restart()

@@ -11,12 +11,14 @@ from ..model.registry import PLANTS
 __all__ = ["MuJoCoPlantKind"]
 
 
-@PLANTS.register("mujoco", scaled=True, scene=True, max_dim=2, max_dim_reason="the MuJoCo scene is 1-D or planar")
+@PLANTS.register("mujoco", scaled=True, scene=True, viewer=True, max_dim=2,
+                 max_dim_reason="the MuJoCo scene is 1-D or planar")
 class MuJoCoPlantKind:
     """The MuJoCo plant's registry entry: builds :class:`robots_nash.physics.mujoco_plant.MuJoCoPlant`.
 
     Facts: ``scaled`` (positions are ``plant.scale * x + plant.offset`` metres), ``scene`` (it builds
-    the scene the video and the walls read), ``max_dim`` (strategies of at most 2 coordinates).
+    the scene the video and the walls read), ``viewer`` (``robots-nash watch`` shows it), ``max_dim``
+    (strategies of at most 2 coordinates).
     """
 
     @staticmethod
