@@ -47,9 +47,11 @@ committed before the summary is printed, and a closed stdout (``| head -1``) is 
 from __future__ import annotations
 
 import argparse
+import platform
 import signal
 import sys
 from collections.abc import Sequence
+from importlib import metadata
 
 from ..errors import RobotsNashError
 from ..model.registry import SCHEMES as _SCHEMES
@@ -72,7 +74,8 @@ from .interrupts import STOP_SIGNALS, Interrupted, interrupt_handlers, quiet_pip
 
 __all__ = ["BENCH_SIZES", "COMMAND_FILES", "EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK",
            "EXIT_VIDEO", "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "STOP_SIGNALS", "build_parser",
-           "cmd_bench", "cmd_check", "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "cmd_watch", "main"]
+           "cmd_bench", "cmd_check", "cmd_compare", "cmd_run", "cmd_show", "cmd_sweep", "cmd_watch", "main",
+           "version_text"]
 
 #: The registered communication schemes (:data:`robots_nash.model.registry.SCHEMES`), as at import.
 SCHEMES = _SCHEMES.names()
@@ -109,8 +112,8 @@ def _parsers() -> dict[str, tuple[object, str | None, dict]]:
     return {
         "run": (cmd_run, "out", dict(
             help="simulate a scenario and write its outputs", formatter_class=_RAW,
-            description="Simulate SCENARIO and write summary.json, trajectory.npz, events.csv, table.md, the "
-                        "figures and (unless --no-video or output.video = false) video.mp4 into DIR (default "
+            description="Simulate SCENARIO and write summary.json, trajectory.npz, events.csv, table.md, the\n"
+                        "figures and (unless --no-video or output.video = false) video.mp4 into DIR (default\n"
                         "runs/<scenario stem>).",
             epilog="long runs: --set simulation.record_every=100 keeps positions and velocities\nof every 100th "
                    "step only (and the last).\n\n" + EPILOG)),
@@ -120,8 +123,8 @@ def _parsers() -> dict[str, tuple[object, str | None, dict]]:
         "bench": (cmd_bench, None, dict(help="benchmark the loop against raw mj_step, and video export")),
         "watch": (cmd_watch, "in", dict(
             help="watch the scenario live in MuJoCo's viewer (needs a display)", formatter_class=_RAW,
-            description="Open MuJoCo's passive viewer on SCENARIO's scene and simulate it in real time x --speed, "
-                        "with the video's overlays, a HUD and live plots. Runs on the MuJoCo plant (also for "
+            description="Open MuJoCo's passive viewer on SCENARIO's scene and simulate it in real time x --speed,\n"
+                        "with the video's overlays, a HUD and live plots. Runs on the MuJoCo plant (also for\n"
                         "plant = \"ideal\"); closing the window exits 0.",
             epilog="keys (in the window):\n" + keys + "\nno display (no DISPLAY, or no OpenGL window possible): "
                    "one line on stderr, exit 2;\n`robots-nash run SCENARIO` renders a video without one.\n\n"
@@ -188,11 +191,28 @@ def _common(q: argparse.ArgumentParser, which: str | None) -> None:
                        "not write (by default such a name in the way is refused before anything runs)")
 
 
+def version_text() -> str:
+    """``robots-nash 0.1.0 (numba 0.68.1, mujoco 4.2.0, numpy 2.4.6; Python 3.11.7)``: what ``--version``
+    prints, from the installed distributions' metadata (nothing is imported; a source tree that is not
+    installed reports ``robots_nash.__version__``)."""
+    def version(dist: str) -> str | None:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return None
+
+    from .. import __version__
+    deps = ", ".join(f"{dist} {v}" for dist in ("numba", "mujoco", "numpy") if (v := version(dist)))
+    return f"robots-nash {version('robots_nash') or __version__} ({deps}; Python {platform.python_version()})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``robots-nash`` parser: one sub-parser per entry of :func:`_parsers`, with its :func:`_options`."""
     p = argparse.ArgumentParser(prog="robots-nash", description=(
         "Distributed NE seeking with discrete-time communication (Cai, Xiao, Wei, Fang)."),
         epilog=EPILOG, formatter_class=_RAW)
+    p.add_argument("--version", action="version", version=version_text(),
+                   help="print the versions of robots-nash, numba, mujoco and numpy, and exit")
     sub = p.add_subparsers(dest="command", required=True)
     options = _options()
     for name, (func, common, keywords) in _parsers().items():

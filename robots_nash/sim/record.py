@@ -376,6 +376,26 @@ class RunRecord:
                 "time_to_1e-3": num(self.time_to(1e-3)), "broadcasts_total": int(counts.sum()),
                 "broadcasts": [int(c) for c in counts], "diverged": bool(self.diverged), "message": self.message}
 
+    def __repr__(self) -> str:
+        """A few lines of :meth:`summary`: N, n, the time simulated and its steps, the scheme, the final
+        error, the broadcasts and the times to the tolerances reached; never the arrays (a record of a
+        long run holds millions of numbers)."""
+        s, m = self.summary(), self.meta
+        steps = m.get("n_steps", self.events.n_steps)
+        scheme = m.get("scheme", "?")
+        duration = "nothing recorded" if s["duration_s"] is None else f"{s['duration_s']:g} s"
+        err = "-" if s["final_error"] is None else f"{s['final_error']:.3e}"
+        shown = s["broadcasts"] if len(s["broadcasts"]) <= 12 else [*s["broadcasts"][:12], "..."]
+        reached = [f"{tol}: {s[f'time_to_{tol}']:g} s" for tol in ("1e-2", "1e-3")
+                   if s[f"time_to_{tol}"] is not None]
+        lines = [f"RunRecord: N = {s['agents']} robots, n = {s['dim']}, {duration} ({steps} steps of "
+                 f"dt = {s['dt_s']:g} s), scheme {scheme}",
+                 f"  final error max_i ||x_i - x_i*|| = {err}; time to " + ("; ".join(reached) or "1e-2: not reached"),
+                 f"  broadcasts after t = 0: {s['broadcasts_total']} (per agent {', '.join(map(str, shown))})"]
+        if s["diverged"]:
+            lines.append(f"  diverged: {s['message']}")
+        return "\n".join(lines)
+
     def _repr_html_(self) -> str:
         """A summary table and the error plot (an inline PNG), for Jupyter (the table alone while
         nothing is recorded: there is no curve to plot)."""

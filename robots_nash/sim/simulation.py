@@ -22,6 +22,7 @@ from ..model.graphs import Graph
 from ..model.rule import StrategyRule
 from ..model.safety import STAT_FIELDS, SafetyFilter
 from ..model.topology import Topology, grow
+from . import compile_notice
 from . import loop as L
 from . import phases as ph
 from .budget import (
@@ -63,6 +64,8 @@ __all__ = ["LAZY_MIN_AGENTS", "MAX_CHUNK_STEPS", "MEMORY_LIMIT_BYTES", "RECORD_L
 
 #: The compiled loop returns to Python at least this often (Ctrl-C, progress).
 MAX_CHUNK_STEPS = 2000
+
+compile_notice.install()  # a first run says on stderr that it compiles the loop (compile_notice.set_enabled)
 
 
 class NetworkView:

@@ -48,13 +48,16 @@ def test_run_warns_which_theorem4_conditions_fail_and_goes_ahead(tmp_path):
     res = cli("run", PAPER, "--no-video", "--out", tmp_path / "o", *FAST)
     assert res.returncode == 0, res.stderr
     (w,) = warnings_of(res.stderr)
-    assert w.startswith(f"warning: {PAPER}: Theorem 4 (sufficient) fails for scheme 'event': ")
-    # both sides of each failing condition; the conditions that hold are not listed
-    assert "(4b) k > theta + sqrt(theta^2 + 2 alpha ||RL||): 4 vs 6.537" in w
-    assert "(4d) (alpha - 1)(lambda2 - ||RL||/k - ||L||/(2k)) > theta + k^2 theta / 4 - ||RL||/k: 1.269 vs 6.36" in w
-    assert "(4a)" not in w and "(4c)" not in w
-    assert w.endswith("; the run goes ahead")
-    assert (tmp_path / "o" / "summary.json").is_file()
+    # one short line: the failing conditions by label (those that hold are not listed), and where the rest is
+    assert w == f"warning: {PAPER}: Theorem 4 (sufficient) fails for 'event': (4b) (4d); see robots-nash check"
+    assert (tmp_path / "o" / "summary.json").is_file()  # the run went ahead
+    # `check` says both sides of each failing condition (wrapped: compare the words)
+    check = " ".join(cli("check", PAPER, *FAST).stderr.split())
+    assert check.startswith(f"warning: {PAPER}: Theorem 4 (sufficient) fails for scheme 'event': ")
+    assert "(4b) k > theta + sqrt(theta^2 + 2 alpha ||RL||): 4 vs 6.537" in check
+    assert ("(4d) (alpha - 1)(lambda2 - ||RL||/k - ||L||/(2k)) > theta + k^2 theta / 4 - ||RL||/k: 1.269 vs 6.36"
+            in check)
+    assert "(4a)" not in check and "(4c)" not in check
 
 
 @pytest.mark.parametrize("scheme, theorem, expected", [

@@ -4,6 +4,7 @@ Skipped when the ``[notebook]`` extra is missing or there is no OpenGL context (
 renders videos).
 """
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -50,3 +51,9 @@ def test_quickstart_executes_and_shows_video_and_png(tmp_path, monkeypatch):
     for scenario in ("cournot", "coverage"):
         for name in ("video.mp4", "final.png", "poster.png"):
             assert (tmp_path / scenario / name).is_file()
+    # the Cournot run lasts long enough to converge: its record's text (the cell's plain-text result)
+    (cournot,) = [o["data"]["text/plain"] for o in outs if o.get("output_type") == "execute_result"
+                  and o["data"].get("text/plain", "").startswith("RunRecord: N = 5 robots")]
+    final = float(re.search(r"final error max_i \|\|x_i - x_i\*\|\| = (\S+);", cournot).group(1))
+    assert final < 1e-3, cournot
+    assert float(re.search(r"1e-3: (\S+) s", cournot).group(1)) < 60.0  # reached within the run, and stays

@@ -3,7 +3,9 @@ the output directory, the scenario load, progress bars and the theory warnings."
 from __future__ import annotations
 
 import contextlib
+import re
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +15,8 @@ from ..config import ScenarioError, Setup, build_setup, load_scenario
 from ..config.loading import tag_overrides
 
 __all__ = ["BENCH_SIZES", "COMMAND_FILES", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK", "EXIT_VIDEO",
-           "InputError", "LONG_RUN_STEPS", "claim", "fmt_vec", "load", "on_terminal", "out_dir", "out_path",
-           "progress", "simulate", "warn"]
+           "InputError", "LONG_RUN_STEPS", "WARN_WIDTH", "claim", "fmt_vec", "load", "on_terminal", "out_dir",
+           "out_path", "progress", "simulate", "warn"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
 #: After SIGINT / SIGTERM / SIGHUP the exit code is 128 + the signal number: 130 / 143 / 129.
@@ -22,6 +24,8 @@ EXIT_OK, EXIT_ERROR, EXIT_INVALID, EXIT_DIVERGED, EXIT_VIDEO = 0, 1, 2, 3, 4
 LONG_RUN_STEPS = 2000
 #: Robot counts ``bench --sizes`` accepts (its graphs include a ring: n >= 3).
 BENCH_SIZES = (3, 2000)
+#: Characters per stderr line of the full theory warnings ``check`` prints (wrapped, indented).
+WARN_WIDTH = 120
 #: The files each command writes besides ``run`` (checked against the user's files up front).
 COMMAND_FILES = {"compare": ("compare.md", "compare.png", "compare.json"),
                  "sweep": ("sweep.md", "sweep.json", "pareto.png"),
@@ -93,9 +97,10 @@ def progress(setup: Setup, label: str):
               file=sys.stderr, flush=True)
         return None, contextlib.nullcontext()
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    bar = Progress(TextColumn(label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+    # the elapsed time runs on while a first run compiles the loop at 0 % (its note prints above the bar)
+    bar = Progress(TextColumn(label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
                    TimeRemainingColumn(), console=Console(stderr=True), transient=True)
     task = bar.add_task(label, total=steps)
     return (lambda s, n: bar.update(task, completed=s)), bar
@@ -108,10 +113,25 @@ def simulate(setup: Setup, label: str, **kwargs):
         return setup.run(progress=callback, **kwargs)
 
 
-def warn(setup: Setup, theory, scheme: str | None = None, tail: str = "") -> None:
-    """Print :meth:`Setup.theory_warnings` on stderr, one ``warning: FILE: ...`` line each."""
-    for text in setup.theory_warnings(theory, scheme):
-        print(f"warning: {setup.source}: {text}{tail}", file=sys.stderr)
+def warn(setup: Setup, theory, scheme: str | None = None, tail: str = "", *, full: bool = False) -> None:
+    """Print :meth:`Setup.theory_warnings` on stderr, one ``warning: FILE: ...`` line each: the short
+    form (the failing conditions by label, pointing to ``robots-nash check``), or with ``full`` the
+    whole message, wrapped at :data:`WARN_WIDTH` characters with its continuation lines indented."""
+    for text in setup.theory_warnings(theory, scheme, short=not full):
+        line = f"warning: {setup.source}: {text}{tail}"
+        if full:
+            line = "\n".join(textwrap.fill(part, width=WARN_WIDTH, subsequent_indent="  ", break_long_words=False,
+                                            break_on_hyphens=False) for part in _condition_lines(line))
+        print(line, file=sys.stderr)
+
+
+def _condition_lines(text: str) -> list[str]:
+    """A theorem's message ``"...: (4b) ...: 4 vs 6.5; (4d) ..."`` as its head and one indented line per
+    condition; any other message as it is."""
+    head, sep, rest = text.partition(": (")
+    if not sep:
+        return [text]
+    return [head + ":", *("  (" + part for part in re.split(r"; \(", rest))]
 
 
 def fmt_vec(a: np.ndarray) -> str:

@@ -40,7 +40,7 @@ def cmd_check(args) -> int:
         print(f"note: {setup.theory_note}")
     report = setup.theory()
     print(report.to_text())
-    warn(setup, report)
+    warn(setup, report, full=True)
     if setup.is_paper_game:
         print("== theory with the paper's stated constants (w = 0.601, theta = 1.001) ==")
         print(setup.theory(PAPER_CONSTANTS).to_text())

@@ -167,7 +167,7 @@ def cmd_run(args) -> int:
     plant = setup.make_plant()  # MuJoCo model errors surface here, before anything is written
     theory = setup.theory().to_dict()
     paper = setup.theory(PAPER_CONSTANTS).to_dict() if setup.is_paper_game else None
-    warn(setup, theory, tail="; the run goes ahead")
+    warn(setup, theory)  # one line each; `robots-nash check` prints the conditions in full
 
     t0 = time.perf_counter()
     try:

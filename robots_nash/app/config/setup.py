@@ -332,7 +332,7 @@ class Setup:
         return entry.fact("directed_theorem") if self.graph.directed else entry.fact("theorem")
 
     def theory_warnings(self, report: TheoryReport | dict | None = None,
-                        scheme: str | None = None) -> list[str]:
+                        scheme: str | None = None, *, short: bool = False) -> list[str]:
         """Why the theory does not guarantee convergence for ``scheme``; [] when it does.
 
         One message per failing item, each naming the conditions with both sides:
@@ -343,38 +343,60 @@ class Setup:
           sqrt(theta^2 + 2 alpha ||RL||): 4 vs 6.537; ..."``;
         * a sampled scheme on a digraph (no theorem covers it).
 
+        With ``short`` each message is one clause of at most about 80 characters that names
+        the failing conditions by label and points to ``robots-nash check`` (what ``run`` and
+        ``compare`` print), e.g. ``"Theorem 4 (sufficient) fails for 'event': (4b) (4d); see
+        robots-nash check"``.
+
         The conditions are sufficient, not necessary: these are warnings, runs go ahead.
         """
         scheme = scheme or self.scenario.communication.scheme
         rep = (self.theory() if report is None else report)
         rep = rep.to_dict() if isinstance(rep, TheoryReport) else rep
-        out = []
+        pairs = self._warning_pairs(rep, scheme)
+        return [brief if short else full for full, brief in pairs]
+
+    def _warning_pairs(self, rep: dict, scheme: str) -> list[tuple[str, str]]:
+        """``(full, short)`` of every message of :meth:`theory_warnings`."""
+        out, see = [], "; see robots-nash check"
         c = rep["constants"]
         if not c["w"] > 0:
-            out.append(f"Assumption 2 (strongly monotone pseudo-gradient) fails: w > 0: w = "
-                       f"{c['w']:.4g} (estimated: {c['method']}); the NE found (certificate "
-                       f"{self.nash.max_residual:.1e}) may not be unique and no theorem applies")
+            out.append((f"Assumption 2 (strongly monotone pseudo-gradient) fails: w > 0: w = "
+                        f"{c['w']:.4g} (estimated: {c['method']}); the NE found (certificate "
+                        f"{self.nash.max_residual:.1e}) may not be unique and no theorem applies",
+                        f"Assumption 2 (strongly monotone pseudo-gradient) fails: w = {c['w']:.3g}; no theorem "
+                        f"applies{see}"))
         if self.scenario.rule.estimate_deadzone > 0:
-            out.append(f"rule.estimate_deadzone = {self.scenario.rule.estimate_deadzone:g} > 0 is not the paper's "
-                       f"eq. dsur: no theorem gives convergence to the NE; broadcasts stop once the team settles "
-                       f"and the strategies end near it (README, Estimate deadzone)")
+            out.append((f"rule.estimate_deadzone = {self.scenario.rule.estimate_deadzone:g} > 0 is not the paper's "
+                        f"eq. dsur: no theorem gives convergence to the NE; broadcasts stop once the team settles "
+                        f"and the strategies end near it (README, Estimate deadzone)",
+                        f"rule.estimate_deadzone = {self.scenario.rule.estimate_deadzone:g} > 0 is not the paper's "
+                        f"eq. dsur: no theorem gives convergence{see}"))
         name = self.theorem_for(scheme)
         if name is None and SCHEMES[scheme].fact("no_theorem"):  # what the scheme says of its gap
-            out.append(f"no theorem covers scheme '{scheme}': {SCHEMES[scheme].fact('no_theorem')}")
+            out.append((f"no theorem covers scheme '{scheme}': {SCHEMES[scheme].fact('no_theorem')}",
+                        f"no theorem covers scheme '{scheme}'{see}"))
         if name is None:
             if self.graph.directed and SCHEMES[scheme].fact("theorem") is not None:
-                out.append(f"no theorem covers scheme '{scheme}' on a directed graph (Corollary 1 "
-                           f"is for continuous communication)")
+                out.append((f"no theorem covers scheme '{scheme}' on a directed graph (Corollary 1 "
+                            f"is for continuous communication)",
+                            f"no theorem covers scheme '{scheme}' on a directed graph{see}"))
             return out
         check = next((t for t in rep["theorems"] if t["theorem"] == name), None)
-        if check is None or check["holds"]:
-            return out
-        fails = [f"({d['label']}) {d['text']}: {_side(d['lhs'])} vs {_side(d['rhs'])}"
-                 for d in check["conditions"] if not d["holds"]]
+        if check is not None and not check["holds"]:
+            out.append(self._theorem_pair(check, name, scheme))
+        return out
+
+    def _theorem_pair(self, check: dict, name: str, scheme: str) -> tuple[str, str]:
+        """``(full, short)`` of a theorem that fails: every failing condition with both sides, or their labels."""
+        failing = [d for d in check["conditions"] if not d["holds"]]
+        fails = [f"({d['label']}) {d['text']}: {_side(d['lhs'])} vs {_side(d['rhs'])}" for d in failing]
+        labels = [f"({d['label']})" for d in failing]
         if name == "Theorem 2" and self.scenario.communication.period_s is None:
             fails.append("(2e) tau > Delta: not checked (no communication.period_s)")
-        out.append(f"{name} (sufficient) fails for scheme '{scheme}': " + "; ".join(fails))
-        return out
+            labels.append("(2e) unchecked")
+        return (f"{name} (sufficient) fails for scheme '{scheme}': " + "; ".join(fails),
+                f"{name} (sufficient) fails for '{scheme}': {' '.join(labels)}; see robots-nash check")
 
 
 def _disconnected_report(graph: Graph, constants: Constants, k: float, alpha: float) -> TheoryReport:
