@@ -13,8 +13,9 @@ notice appears when, and only when, a compilation really happens:
 
 * at the start of the first compilation of this package's code, one line on stderr,
   ``note: compiling the simulation loop (first run on this machine only, about N s)``;
-* on a terminal that line then shows the seconds elapsed, rewritten in place every second;
-  in a pipe or a log nothing more until the end (no flood);
+* on a terminal that line then shows the seconds elapsed, rewritten in place every second
+  (shortened to ``compiling the simulation loop (about N s) ... 12 s`` on a terminal too narrow
+  for the whole line); in a pipe or a log nothing more until the end (no flood);
 * when no compilation has run for :data:`SETTLE_S` (a run compiles a few functions one after
   the other, the driver last), ``note: compiled the simulation loop in N s``; on a terminal
   the updating line is erased as soon as a compilation ends, so whatever the run prints next
@@ -29,7 +30,9 @@ environment variable ``ROBOTS_NASH_COMPILE_NOTICE=0`` (:data:`ENV_SWITCH`).
 from __future__ import annotations
 
 import atexit
+import io
 import os
+import shutil
 import sys
 import threading
 import time
@@ -81,11 +84,24 @@ def _is_terminal(stream: TextIO) -> bool:
         return False
 
 
+def _width(stream: TextIO) -> int:
+    """Columns of the terminal ``stream`` writes to (``COLUMNS`` first, as ``shutil``; 80 when unknown)."""
+    if os.environ.get("COLUMNS", "").isdigit():
+        return int(os.environ["COLUMNS"])
+    try:
+        return os.get_terminal_size(stream.fileno()).columns or 80
+    except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
+        return shutil.get_terminal_size((80, 24)).columns
+
+
 class _Line:
     """The notice's output on one stream: an updating line on a terminal, plain lines elsewhere."""
 
-    def __init__(self, stream: TextIO, text: str):
+    def __init__(self, stream: TextIO, text: str, short: str):
         self.stream, self.text, self.tty = stream, text, _is_terminal(stream)
+        # a rewritten line must fit the terminal's width (a wrapped one cannot be rewritten with \r)
+        width = _width(stream) if self.tty else 0
+        self.live = text if len(f"note: {text} ... 9999 s") < width else short
         self._shown = 0  # characters of the terminal line now on screen (0: none)
 
     def _write(self, text: str) -> None:
@@ -99,9 +115,9 @@ class _Line:
         """The start line (``elapsed_s`` None) or, on a terminal, its rewrite with the seconds so far."""
         if not self.tty:
             if elapsed_s is None:
-                self._write(f"note: {self.text} ...\n")
+                self._write(f"note: {self.text}\n")
             return
-        line = f"note: {self.text} ... {elapsed_s or 0:.0f} s"
+        line = f"note: {self.live} ... {elapsed_s or 0:.0f} s"
         self._write("\r" + line.ljust(self._shown))
         self._shown = len(line)
 
@@ -184,8 +200,10 @@ class CompileNotice(_Base):
 
     def _open(self) -> None:
         self._start = self.clock()
-        text = f"compiling the simulation loop (first run on this machine only, about {estimate_s(self.cold_s):.0f} s)"
-        self._line = _Line(self.stream if self.stream is not None else sys.stderr, text)
+        about = f"about {estimate_s(self.cold_s):.0f} s"
+        self._line = _Line(self.stream if self.stream is not None else sys.stderr,
+                           f"compiling the simulation loop (first run on this machine only, {about})",
+                           f"compiling the simulation loop ({about})")
         self._line.show(None)
         self._stop = threading.Event()
         threading.Thread(target=self._tick, args=(self._stop,), name="robots_nash-compile-notice",
@@ -205,8 +223,7 @@ class CompileNotice(_Base):
             now = self.clock() if now is None else now
             if self._start is None or self._compiling or now - self._last_end < SETTLE_S:
                 return False
-            self._close(f"compiled the simulation loop in {self._last_end - self._start:.0f} s "
-                        "(cached: later runs load it in about a second)")
+            self._close(f"compiled the simulation loop in {self._last_end - self._start:.0f} s (cached for later runs)")
             return True
 
     def tick(self) -> None:

@@ -83,7 +83,7 @@ def test_in_a_pipe_one_line_at_the_start_and_one_at_the_end(quiet_global_notice,
     notice = cn.CompileNotice(stream=out, clock=clock)
     notice.on_start(_event(ev.EventStatus.START))
     assert out.getvalue() == ("note: compiling the simulation loop (first run on this machine only, about "
-                              f"{cn.COLD_COMPILE_S:.0f} s) ...\n")  # at once, before anything is compiled
+                              f"{cn.COLD_COMPILE_S:.0f} s)\n")  # at once, before anything is compiled
     _compile(notice, clock, 2.0)  # a callee inside the caller: nested, no second line
     clock.now += 5.0
     for _ in range(5):
@@ -97,11 +97,12 @@ def test_in_a_pipe_one_line_at_the_start_and_one_at_the_end(quiet_global_notice,
     assert notice.settle() and not notice.active
     lines = out.getvalue().splitlines()
     assert len(lines) == 2
-    assert lines[1] == "note: compiled the simulation loop in 47 s (cached: later runs load it in about a second)"
+    assert lines[1] == "note: compiled the simulation loop in 47 s (cached for later runs)"
 
 
 def test_on_a_terminal_one_line_rewritten_with_the_seconds(quiet_global_notice, monkeypatch):
     monkeypatch.delenv(cn.ENV_SWITCH, raising=False)
+    monkeypatch.setenv("COLUMNS", "120")
     out, clock = _Terminal(), _Clock()
     notice = cn.CompileNotice(stream=out, clock=clock)
     notice.on_start(_event(ev.EventStatus.START))
@@ -117,8 +118,21 @@ def test_on_a_terminal_one_line_rewritten_with_the_seconds(quiet_global_notice, 
     assert out.getvalue().endswith("\r" + " " * len(shown[-1].rstrip()) + "\r")  # erased while nothing compiles
     clock.now += cn.SETTLE_S
     notice.tick()
-    assert out.getvalue().endswith("\rnote: compiled the simulation loop in 3 s (cached: later runs load it in "
-                                   "about a second)\n")
+    assert out.getvalue().endswith("\rnote: compiled the simulation loop in 3 s (cached for later runs)\n")
+
+
+def test_a_narrow_terminal_gets_a_line_that_fits(quiet_global_notice, monkeypatch):
+    monkeypatch.delenv(cn.ENV_SWITCH, raising=False)
+    monkeypatch.setenv("COLUMNS", "80")  # the whole line with its seconds would wrap, and \r could not rewrite it
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.5, 0.5, 0.5))
+    out, clock = _Terminal(), _Clock()
+    notice = cn.CompileNotice(stream=out, clock=clock)
+    notice.on_start(_event(ev.EventStatus.START))
+    clock.now += 125.0
+    notice.tick()
+    shown = out.getvalue().split("\r")[-1]
+    assert shown == f"note: compiling the simulation loop (about {cn.COLD_COMPILE_S:.0f} s) ... 125 s"
+    assert len(shown) < 80
 
 
 def test_a_compile_that_raises_closes_the_notice_at_once(quiet_global_notice, monkeypatch):
@@ -363,7 +377,7 @@ def test_version_prints_the_installed_versions_and_exits_0():
 
 # ---- the record's text form ----------------------------------------------------------------------------
 def test_the_record_text_is_a_short_summary():
-    setup = load_setup(PAPER, ["simulation.plant=ideal", "simulation.duration_s=20"])
+    setup = load_setup(PAPER, ["simulation.plant=ideal", "simulation.duration_s=60"])
     rec = setup.run()
     text = repr(rec)
     assert len(text) < 600 and len(text.splitlines()) <= 4 and "array" not in text
