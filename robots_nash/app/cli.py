@@ -71,6 +71,8 @@ from .commands.compare import default_schemes
 from .commands.live import watch_keys
 from .config import ScenarioError
 from .interrupts import STOP_SIGNALS, Interrupted, interrupt_handlers, quiet_pipes
+from .plugins import FLAG as PLUGIN_FLAG
+from .plugins import import_plugins, requested
 
 __all__ = ["BENCH_SIZES", "COMMAND_FILES", "EPILOG", "EXIT_DIVERGED", "EXIT_ERROR", "EXIT_INVALID", "EXIT_OK",
            "EXIT_VIDEO", "InputError", "Interrupted", "LONG_RUN_STEPS", "SCHEMES", "STOP_SIGNALS", "build_parser",
@@ -100,6 +102,9 @@ estimate snapshots.
 """
 
 _RAW = argparse.RawDescriptionHelpFormatter
+_IMPORT_HELP = ("import a module of yours first (a name importable from the current directory, or a .py "
+                "file), so that the games, schemes, graphs or plants it registers are scenario choices "
+                "(repeatable)")
 
 
 def _parsers() -> dict[str, tuple[object, str | None, dict]]:
@@ -215,11 +220,14 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG, formatter_class=_RAW)
     p.add_argument("--version", action="version", version=version_text(),
                    help="print the versions of robots-nash, numba, mujoco and numpy, and exit")
+    p.add_argument(PLUGIN_FLAG, dest="imports", action="append", default=[], metavar="MODULE", help=_IMPORT_HELP)
     sub = p.add_subparsers(dest="command", required=True)
     options = _options()
     for name, (func, common, keywords) in _parsers().items():
         q = sub.add_parser(name, **keywords)
         _common(q, common)
+        q.add_argument(PLUGIN_FLAG, dest="imports", action="append", default=argparse.SUPPRESS, metavar="MODULE",
+                       help=_IMPORT_HELP)
         for flag, kw in options.get(name, ()):
             q.add_argument(flag, **kw)
         q.set_defaults(func=func)
@@ -230,6 +238,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     from .rundir import ForeignFileError
 
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:  # before the parser is built: its choices include what the modules register
+        import_plugins(requested(argv))
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     args = build_parser().parse_args(argv)
     with interrupt_handlers(), quiet_pipes():
         try:

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import RobotsNashError
+from ...model.registry import PLANTS
 from ..config import ScenarioError, Setup, build_setup, load_scenario
 from ..config.loading import tag_overrides
 
@@ -90,7 +91,7 @@ def progress(setup: Setup, label: str):
     """
     sim = setup.scenario.simulation
     steps = round(sim.duration_s / sim.dt_s)
-    if steps < LONG_RUN_STEPS and sim.plant != "mujoco":
+    if steps < LONG_RUN_STEPS and not PLANTS[sim.plant].fact("scene", False):  # a physics scene steps slowly
         return None, contextlib.nullcontext()
     if not on_terminal():  # a log: one line instead of a bar
         print(f"{label}: {steps} steps of dt = {sim.dt_s:g} s on the {sim.plant} plant ...",

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ...model.registry import SCHEMES
+from ...model.registry import PLANTS, SCHEMES
 from ..config import PAPER_CONSTANTS, Setup
 from .common import EXIT_OK, fmt_vec, load, warn
 
@@ -25,8 +25,8 @@ def cmd_check(args) -> int:
     """``check``: the theorem conditions with estimated (and the paper's) constants, and the NE."""
     setup = load(args)
     s = setup.scenario
-    if s.simulation.plant == "mujoco":
-        setup.make_plant()  # the MuJoCo scene must compile, as `run` would need it
+    if PLANTS[s.simulation.plant].fact("scene", False):
+        setup.make_plant()  # the plant's scene must compile, as `run` would need it
     scheme = s.communication.scheme
     baseline = SCHEMES[scheme].fact("baseline", False)
     relevant = setup.theorem_for() or (f"none ({scheme} baseline, no theorem)" if baseline else "none")
