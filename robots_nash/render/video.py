@@ -120,6 +120,14 @@ class _Job(NamedTuple):
     positions: np.ndarray
 
 
+def _stills(stills: bool, lay, scene, comp, cam_id: int, record: RunRecord, final) -> dict:
+    """``final_frame`` (the last frame) and ``poster_frame`` (every robot's path) when ``stills``."""
+    if not stills:
+        return {}
+    project = comp.project if comp is not None else Projector(scene.model, cam_id, lay.view_w, lay.view_h)
+    return {"final_frame": final, "poster_frame": poster(lay, scene, project, record, final)}
+
+
 def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs=None,
                 plant_options=None, ne_positions=None, targets=None, gif_path=None,
                 progress: Callable[[int, int], None] | None = None, options: VideoOptions | None = None,
@@ -194,10 +202,7 @@ def write_video(record: RunRecord, path, *, graph=None, scene=None, scene_kwargs
         off.close()
     result.update(speed=job.speed, seconds_of_simulation=plan.duration, layout=lay.kind,
                   scale_bar_m=None if bar is None else bar.length_m)
-    final = result.pop("_final")
-    if o.stills:
-        project = comp.project if comp is not None else Projector(model, cam_id, lay.view_w, lay.view_h)
-        result.update(final_frame=final, poster_frame=poster(lay, scene, project, record, final))
+    result.update(_stills(o.stills, lay, scene, comp, cam_id, record, result.pop("_final")))
     if job.mp4_path is not None and isinstance(getattr(record, "meta", None), dict):
         record.meta["video_path"] = str(job.mp4_path)  # what RunRecord.show() plays
     return result
