@@ -562,14 +562,14 @@ def test_enospc_while_writing_everywhere(tmp_path, main_cli, monkeypatch):
     out = tmp_path / "out"
     assert main_cli("run", PAPER, "--no-video", "--out", out, *SHORT_IDEAL).returncode == 0
     before = snapshot(out)
-    real, calls = outputs._png, []
+    real, calls = outputs.figure_bytes, []
 
-    def png(fig, dpi):
+    def png(fig, fmt="png", dpi=outputs.DEFAULT_DPI):
         calls.append(1)
         if len(calls) % 4 == 3:
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real(fig, dpi)
-    monkeypatch.setattr(outputs, "_png", png)
+        return real(fig, fmt, dpi)
+    monkeypatch.setattr(outputs, "figure_bytes", png)
     res = main_cli("run", PAPER, "--no-video", "--out", out, "--set", "simulation.plant=ideal",
                    "--set", "simulation.duration_s=0.3")
     assert_one_clean_error(res, out)
