@@ -4,6 +4,7 @@ Each case runs the command in a fresh process (the registries start as shipped),
 the user's module and scenario, and checks what the command says and writes against the same run made
 through the Python API with the kind registered by hand.
 """
+import importlib
 import json
 import os
 import subprocess
@@ -63,7 +64,7 @@ def test_a_run_with_the_users_scheme_is_the_run_python_makes_with_it(lab):
     summary = json.loads((lab / "out" / "summary.json").read_text())
     sys.path.insert(0, str(lab))
     try:
-        import every_third  # noqa: F401  (registers the scheme in this process)
+        importlib.import_module("every_third")  # registers the scheme in this process
 
         from robots_nash.app.config import load_setup
 
