@@ -10,7 +10,8 @@ simulation.duration_s=2``, the loop already compiled in each tree's cache) once 
 alternating so that a change in the machine's load hits both. ``--busy K`` starts K processes that
 spin on the CPU for the whole measurement: the cores are then shared, as under a sweep's workers
 or parallel tests. Prints medians with min-max of wall and CPU (user + system) seconds per tree,
-the ratio of the medians, and the load average. No timing is asserted anywhere.
+the ratio of the medians, and the load average. No timing is asserted anywhere. The runs write Python's
+bytecode cache as Python does by default (``PYTHONDONTWRITEBYTECODE`` is dropped from their environment).
 """
 from __future__ import annotations
 
@@ -32,6 +33,9 @@ _SPIN = "while True: pass"
 def measure(tree: Path, out: Path) -> tuple[float, float]:
     """(wall, CPU) seconds of one warm run of ``tree``'s package, outputs in the fresh ``out``."""
     env = dict(os.environ, PYTHONPATH=str(tree), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    # Python's default, as on a user's machine: without the bytecode cache every run compiles ~100 modules
+    # from source again (about 0.4 s here), which some sandboxes impose with PYTHONDONTWRITEBYTECODE=1.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     args = [sys.executable, "-m", "robots_nash", "run", str(tree / RUN[0]), *RUN[1:], "--out", str(out)]
     before = os.times()
     t0 = time.perf_counter()

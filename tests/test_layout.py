@@ -57,3 +57,22 @@ def test_every_module_declares_its_public_names():
     for path in PKG.rglob("*.py"):
         if path.name != "__main__.py":
             assert "__all__" in path.read_text(), path.relative_to(PKG)
+
+
+#: The size targets of the codebase (issue 26); cyclomatic complexity is ruff's C901 (pyproject.toml),
+#: which ``.ci/run`` checks.
+MAX_MODULE_LINES, MAX_FUNCTION_LINES = 600, 80
+
+
+def test_modules_and_functions_stay_small():
+    too_big = []
+    for path in PKG.rglob("*.py"):
+        src = path.read_text()
+        if len(src.splitlines()) >= MAX_MODULE_LINES:
+            too_big.append(f"{path.relative_to(PKG)}: {len(src.splitlines())} lines")
+        for node in ast.walk(ast.parse(src)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines >= MAX_FUNCTION_LINES:
+                    too_big.append(f"{path.relative_to(PKG)}:{node.lineno} {node.name}: {lines} lines")
+    assert not too_big, too_big

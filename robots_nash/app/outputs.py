@@ -60,7 +60,7 @@ from .summary import (
 __all__ = ["DATA_FILES", "DEFAULT_DPI", "FIGURE_FORMATS", "ForeignFileError", "NPY_BLOCK_BYTES",
            "NPZ_COMPRESS_LEVEL", "OPTIONAL_FILES", "OutputBatch", "OutputWriteError", "PROBE_BYTES", "RUN_FILES",
            "SAFETY_TOLERANCE", "STILL_FILES", "SVG_HASH_SALT", "VIDEO_FILES", "ZIP_EPOCH", "events_csv",
-           "figure_bytes", "figure_names", "graph_warnings", "json_safe", "output_batch", "png_bytes",
+           "GC_BYTES", "figure_bytes", "figure_names", "graph_warnings", "json_safe", "output_batch", "png_bytes",
            "probe_directory", "run_file_names", "run_summary", "safety_summary", "table_md", "topology_arrays",
            "versions", "video_caption", "write_npz", "write_run_files", "write_run_outputs", "write_run_video"]
 
@@ -79,6 +79,11 @@ VIDEO_FILES = ("video.mp4", "video.gif")
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 #: ``svg.hashsalt`` of every SVG figure: its clip-path and glyph ids are then the same run to run.
 SVG_HASH_SALT = "robots_nash"
+
+
+#: Records (positions, velocities, estimate snapshots) above this many bytes have each run figure
+#: collected as soon as it is saved, so that at most one figure's arrays are alive at a time.
+GC_BYTES = 16 * 2**20
 
 
 def figure_names(stems: Iterable[str], formats: Iterable[str] = ("png",)) -> list[str]:
@@ -406,6 +411,7 @@ def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict)
     written = {"trajectory.npz": batch.write_trajectory("trajectory.npz", record),
                "events.csv": batch.write_events_csv("events.csv", record),
                "table.md": batch.write_text("table.md", table_md(setup, record))}
+    large = sum(a.nbytes for a in (record.positions, record.velocities, record.estimates)) > GC_BYTES
     makers = dict(plots.RUN_FIGURES, **({"graph": plots.graph} if record.topology is not None else {}))
     for stem, make in makers.items():
         fig = make(record) if record.times_s.size else _nothing_recorded()
@@ -413,7 +419,8 @@ def write_run_files(batch: OutputBatch, setup, record: RunRecord, summary: dict)
         written.update(batch.save_figures(stem, fig, o.figure_formats, o.dpi))
         fig.clear()  # a figure is a web of reference cycles: free it now, not at some later gc
         del fig
-        gc.collect()
+        if large:  # a full collection costs ~0.1 s: worth it only where the figures' data is big
+            gc.collect()
     written["summary.json"] = batch.write_summary("summary.json", summary)
     return written
 

@@ -67,7 +67,10 @@ def _at(ctr, s, phase, status):
 # (numba's ``inline="always"``): a call passes every field of the state's NamedTuples, hundreds of
 # words, and inlining them made N = 5 1.3x faster than a call each (scripts/bench_against.py).
 # Wrapping the body's own parts in inlined helpers that take the NamedTuples instead made N = 5
-# 2.3x slower (measured 0.44x), so the driver keeps its branches here, over its complexity target.
+# 2.3x slower (measured 0.44x), so the driver keeps its branches here. What a run may lack (a
+# changing graph, faulty links, the safety filter: None) is tested in the small compiled helpers
+# below: numba compiles each to nothing for None, and LLVM inlines them (no call is left in the
+# driver's code for a fixed graph), so the driver's own branches stay under the complexity target.
 @njit_inline
 def _events_full(every_step, n_events, n_agents, capacity):
     """The event log may not hold this step's broadcasts (a scheme that logs them)."""
@@ -76,8 +79,19 @@ def _events_full(every_step, n_events, n_agents, capacity):
 
 @njit
 def _graph_full(s, par, topo, net, plant, scheme, work):
-    """A changing graph takes its edge set at this step, if due; True when its arrays are full."""
+    """A changing graph takes its edge set at this step, if due; True when its arrays are full (never
+    for a fixed graph, ``topo`` None)."""
+    if topo is None:
+        return False
     return s % topo.every == 0 and ph.update_topology(s, par, topo, net, plant, scheme, work) < 0
+
+
+@njit
+def _full(s, par, topo, net, plant, scheme, rec, work, ctr):
+    """``EVENTS_FULL`` or ``GRAPH_FULL`` when that buffer must grow before step ``s``, else ``RUNNING``."""
+    if _events_full(par.every_step, ctr[_EVENTS], work.who.size, rec.ev_s.size):
+        return EVENTS_FULL
+    return GRAPH_FULL if _graph_full(s, par, topo, net, plant, scheme, work) else RUNNING
 
 
 @njit
@@ -90,16 +104,41 @@ def _queue_short(faults, nw):
 
 
 @njit
+def _arrivals(s, par, store, faults, game, work):
+    """The faulty links' messages due now arrive (nothing without faulty links, ``faults`` None)."""
+    if faults is not None:
+        ph.arrivals(s, par, store, faults, game, work)
+
+
+@njit
 def _handshakes(topo, work, nw):
-    """This step's broadcasters with the ends of links that formed (the handshake)."""
+    """This step's broadcasters with the ends of links that formed (the handshake; ``nw`` for a
+    fixed graph, ``topo`` None)."""
+    if topo is None:
+        return nw
     return ph.merge_handshakes(topo, work, nw) if topo.hs_pending[0] else nw
 
 
 @njit
 def _stale(s, par, store, net, game, topo, work, nw):
-    """Re-anchor the rows a changing graph left stale."""
-    if topo.stale_pending[0]:
+    """Re-anchor the rows a changing graph left stale (none for a fixed graph, ``topo`` None)."""
+    if topo is not None and topo.stale_pending[0]:
         ph.rebase_stale(s, par, store, net, game, topo, work, nw)
+
+
+@njit_inline
+def _record(s, par, store, rec, work, ctr):
+    """Check and record step ``s``: ``DIVERGED`` (nothing kept), ``FINISHED`` (the last step) or ``RUNNING``."""
+    if not ph.check_and_record(s, par, store, rec, work, ctr):
+        return DIVERGED
+    return FINISHED if s == par.n_steps else RUNNING
+
+
+@njit
+def _filter(safety, work, ctr):
+    """The safety filter on this step's control (none when off, ``safety`` None)."""
+    if safety is not None:
+        ph.safety_filter(safety, work, ctr)
 
 
 @njit
@@ -165,12 +204,10 @@ def _advance(s_end, par, game, scheme, net, faults, topo, store, plant, rec, wor
             ph.read_plant(par, plant, store, work)
             ctr[_NWHO] = 0
             if s > 0:  # every agent broadcast at t = 0 already (the initial network)
-                if _events_full(par.every_step, ctr[_EVENTS], work.who.size, rec.ev_s.size):
-                    return _at(ctr, s, PH_START, EVENTS_FULL)
-                if topo is not None and _graph_full(s, par, topo, net, plant, scheme, work):
-                    return _at(ctr, s, PH_START, GRAPH_FULL)
-                if faults is not None:
-                    ph.arrivals(s, par, store, faults, game, work)
+                full = _full(s, par, topo, net, plant, scheme, rec, work, ctr)
+                if full != RUNNING:
+                    return _at(ctr, s, PH_START, full)
+                _arrivals(s, par, store, faults, game, work)
                 if scheme.reads_errors:
                     ph.est_errors(s, par, store, net, work, agg)
                 if scheme.hook:
@@ -178,19 +215,16 @@ def _advance(s_end, par, game, scheme, net, faults, topo, store, plant, rec, wor
                 ctr[_NWHO] = ph.decide(s, scheme, net, work)
             phase = PH_DECIDED
         if phase == PH_DECIDED:
-            if topo is not None:
-                ctr[_NWHO] = _handshakes(topo, work, ctr[_NWHO])
+            ctr[_NWHO] = _handshakes(topo, work, ctr[_NWHO])
             nw = ctr[_NWHO]
             if _queue_short(faults, nw):
                 return _at(ctr, s, PH_DECIDED, QUEUE_FULL)
             if nw > 0:
                 _broadcast(s, nw, par, game, net, faults, store, rec, work, ctr, agg)
-            if topo is not None:
-                _stale(s, par, store, net, game, topo, work, nw)
-            if not ph.check_and_record(s, par, store, rec, work, ctr):
-                return _at(ctr, s, PH_DECIDED, DIVERGED)
-            if s == par.n_steps:
-                return _at(ctr, s, PH_DECIDED, FINISHED)
+            _stale(s, par, store, net, game, topo, work, nw)
+            recorded = _record(s, par, store, rec, work, ctr)
+            if recorded != RUNNING:
+                return _at(ctr, s, PH_DECIDED, recorded)
             phase = PH_GRADIENT
             if game.hook:
                 return _at(ctr, s, phase, NEED_GRADIENT)
@@ -200,8 +234,7 @@ def _advance(s_end, par, game, scheme, net, faults, topo, store, plant, rec, wor
                 ctr[_PAUSE] = 0
                 return _at(ctr, s, PH_GRADIENT, AT_CONTROL)
             ph.est_control(par, game, net, work, agg)  # the aggregate's: eq. agg-u, and eq. agg-z over the step
-            if safety is not None:
-                ph.safety_filter(safety, work, ctr)
+            _filter(safety, work, ctr)
             ph.est_advance(par, store, net, agg)
             phase = PH_SCHEME
             if scheme.hook:

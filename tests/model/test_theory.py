@@ -1,6 +1,8 @@
 """Theorem conditions, tau, the constants w, theta, and the linearised periodic loop."""
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -189,7 +191,7 @@ def test_limit_vs_consensus_bound(paper_game, ring5):
     assert theory.consensus_period_limit(5, ring5) == pytest.approx(2 / (5 * lam), rel=1e-12)
     for dt in (0.01, 0.001):
         lim = theory.periodic_stability_limit(paper_game, ring5, 4, 5, dt)
-        assert lim.crossing_s == pytest.approx(2 / (5 * lam), rel=1e-9)
+        assert lim.crossing_s == pytest.approx(2 / (5 * lam), rel=1e-9, abs=1e-12)
         assert lim.grounded_limit_s == pytest.approx(lim.consensus_limit_s, rel=1e-9)
     lin = theory.linearise_sampled_loop(paper_game, ring5, 4, 5, 0.01)
     assert lin.spectral_radius(0.12) == pytest.approx(5 * 0.12 * lam - 1, rel=1e-9)
@@ -203,6 +205,31 @@ def test_limit_vs_consensus_bound(paper_game, ring5):
         fast = theory.periodic_stability_limit(paper_game, G, 4, 5, 0.001, method="bisect")
         assert fast.first_unstable_s == lim.first_unstable_s
         assert fast.crossing_s == pytest.approx(lim.crossing_s, rel=1e-9)
+
+
+@pytest.mark.parametrize(("f", "a", "b", "root"), [
+    (lambda x: x**3 - 2.0, 1.0, 2.0, 2.0 ** (1 / 3)),
+    (lambda x: math.exp(8 * x) - math.e, 0.0, 1.0, 0.125),  # convex: plain regula falsi moves one end only
+    (lambda x: math.log(x / 0.3), 0.1, 0.9, 0.3),  # concave, as log rho
+])
+def test_the_crossing_root_finder_reaches_its_tolerance(f, a, b, root):
+    from robots_nash.model.theory.periodic import _illinois
+
+    calls = []
+    x = _illinois(lambda t: calls.append(t) or f(t), a, b, 1e-12)
+    assert abs(x - root) <= 1e-12 and len(calls) <= 30
+
+
+@pytest.mark.slow
+def test_the_theory_report_does_not_import_scipy_optimize():
+    """The report's root (Delta* of the periodic loop) costs no ``scipy.optimize`` import, ~0.6 s of every
+    run's start."""
+    code = ("import sys\nfrom robots_nash import graphs\nfrom robots_nash.model import theory\n"
+            "from robots_nash.model.games import CournotGame\n"
+            "rep = theory.theory_report(CournotGame.paper(), graphs.ring(5), 4, 5, period_s=0.1, dt_s=0.01)\n"
+            "print(rep.to_dict()['periodic_linearised']['limit']['crossing_s'], 'scipy.optimize' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert float(out[0]) == pytest.approx(0.110557280900008, abs=1e-12) and out[1] == "False"
 
 
 def test_pull_linearisation_at_the_ne(paper_game, paper_ne):

@@ -393,7 +393,7 @@ def periodic_stability_limit(game: Game, graph: Graph, k: float, alpha: float, d
     ``rho >= 1``, then bisects: O(log P) eigenvalue problems, exact when ``rho(P dt) - 1``
     changes sign once (it does in every case we scanned: ring, path, star, complete; the
     tests compare both). Either way ``rho(Delta) = 1`` is then solved on the continuous
-    ``Delta`` between the last stable and the first unstable multiple (brentq, last step
+    ``Delta`` between the last stable and the first unstable multiple (regula falsi, last step
     shortened, see :meth:`LoopLinearisation.period_map`).
 
     What it finds: the limit is set by the estimates, not by the strategies. For the
@@ -430,9 +430,7 @@ def periodic_stability_limit(game: Game, graph: Graph, k: float, alpha: float, d
     P_ok, rho_ok, P_bad, rho_bad = found
     crossing = None
     if P_ok and P_bad:
-        from scipy.optimize import brentq
-
-        crossing = float(brentq(lambda d: math.log(lin.spectral_radius(d)), P_ok * dt, P_bad * dt, xtol=1e-9 * dt))
+        crossing = _illinois(lambda d: math.log(lin.spectral_radius(d)), P_ok * dt, P_bad * dt, 1e-9 * dt)
     return PeriodicLimit(dt, P_ok * dt if P_ok else None, P_bad * dt if P_bad else None, rho_ok, rho_bad,
                          crossing, cons, grounded, P_max * dt)
 
@@ -470,3 +468,30 @@ def _bisect_multiples(lin: LoopLinearisation, P_max: int) -> tuple:
         lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
     return lo, rho.get(lo), hi, rho[hi]
 
+
+def _illinois(f, a: float, b: float, xtol: float, max_iter: int = 200) -> float:
+    """A root of ``f`` in ``[a, b]`` (``f(a) < 0 <= f(b)``) to ``xtol``: regula falsi with the Illinois
+    modification (Dowell and Jarratt, BIT 1971), bracketed and superlinear (order 1.44).
+
+    In place of ``scipy.optimize.brentq`` because importing ``scipy.optimize`` costs about 0.6 s of every
+    run's start, for the one root of the theory report; both reach ``xtol`` on this smooth ``log rho``
+    in under a dozen evaluations.
+    """
+    fa, fb = f(a), f(b)
+    side = 0
+    for _ in range(max_iter):
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not a < c < b:  # rounding at the ends: fall back to bisection
+            c = 0.5 * (a + b)
+        fc = f(c)
+        if fc < 0:
+            a, fa = c, fc
+            fb = 0.5 * fb if side == -1 else fb
+            side = -1
+        else:
+            b, fb = c, fc
+            fa = 0.5 * fa if side == 1 else fa
+            side = 1
+        if b - a <= xtol or fc == 0:
+            break
+    return float(c)
