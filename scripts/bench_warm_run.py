@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["main", "measure"]
+__all__ = ["imported_from", "main", "measure"]
 
 RUN = ["scenarios/coverage.toml", "--no-video", "--set", "simulation.duration_s=2"]
 _SPIN = "while True: pass"
@@ -39,10 +39,19 @@ def measure(tree: Path, out: Path) -> tuple[float, float]:
     args = [sys.executable, "-m", "robots_nash", "run", str(tree / RUN[0]), *RUN[1:], "--out", str(out)]
     before = os.times()
     t0 = time.perf_counter()
-    subprocess.run(args, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # cwd = the tree: ``python -m`` puts the working directory first on sys.path, ahead of PYTHONPATH
+    subprocess.run(args, env=env, cwd=tree, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     after = os.times()
     return wall, (after.children_user - before.children_user) + (after.children_system - before.children_system)
+
+
+def imported_from(tree: Path) -> Path:
+    """The directory of the ``robots_nash`` that :func:`measure` runs for ``tree`` (it must be the tree's own)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run([sys.executable, "-c", "import robots_nash; print(robots_nash.__file__)"], env=env, cwd=tree,
+                         check=True, capture_output=True, text=True).stdout
+    return Path(out.strip()).resolve().parent.parent
 
 
 def _row(values: list[float]) -> str:
@@ -56,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--busy", type=int, default=0, help="CPU-bound processes running alongside")
     a = p.parse_args(argv)
     trees = [t.resolve() for t in a.trees]
+    for t in trees:
+        if imported_from(t) != t:
+            p.error(f"{t} runs the package of {imported_from(t)}, not its own")
     spinners = [subprocess.Popen([sys.executable, "-c", _SPIN]) for _ in range(a.busy)]
     results: dict[Path, tuple[list[float], list[float]]] = {t: ([], []) for t in trees}
     try:
