@@ -13,11 +13,10 @@ import numpy as np
 
 from ..model.registry import SCHEMES
 from ..model.safety import kkt_residual, min_pair_distance
-from ..physics.wheels import wheel_arrays
 from ..sim.record import RunRecord
 from . import tables
 
-__all__ = ["SAFETY_TOLERANCE", "graph_warnings", "heading_gap", "json_safe", "realism_lines", "run_summary",
+__all__ = ["SAFETY_TOLERANCE", "graph_warnings", "json_safe", "realism_lines", "run_summary",
            "safety_summary", "scheme_label", "versions", "video_caption"]
 
 #: Relative slack of ``safety.records_closer_than_min_distance`` (the loop is sampled, the barrier
@@ -101,7 +100,7 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
     if theory_paper_constants is not None:
         out["theory_paper_constants"] = theory_paper_constants
     if record.meta.get("realism") is not None:  # a wheeled robot's report of what its wheels fell short of
-        out["realism"] = dict(record.meta["realism"], **heading_gap(record))
+        out["realism"] = dict(record.meta["realism"])
     if getattr(setup.scenario, "safety", None) is not None:
         out["safety"] = safety_summary(setup, record)
     if record.topology is not None:
@@ -114,18 +113,6 @@ def run_summary(setup, record: RunRecord, *, theory: dict, wall_time_s: float,
     out["wall_time_s"] = float(wall_time_s)
     out["versions"] = versions()
     return json_safe(out)
-
-
-def heading_gap(record: RunRecord) -> dict:
-    """``heading_reconstruction_gap_rad``: the largest gap between the final headings ``trajectory.npz``
-    reconstructs (:func:`~robots_nash.physics.wheels.reconstruct_headings`) and the robots' true ones (a
-    body that skidded, e.g. in a contact, turned without its look-ahead point saying so); {} without them."""
-    final = record.meta["realism"].get("final_headings_rad")
-    arrays = wheel_arrays(record)
-    if final is None or not arrays or not len(record.times_s):
-        return {}
-    gap = np.angle(np.exp(1j * (arrays["headings"][-1] - np.asarray(final))))
-    return {"heading_reconstruction_gap_rad": float(np.abs(gap).max())}
 
 
 def realism_lines(summary: dict) -> list[str]:

@@ -215,7 +215,8 @@ class DiffDrivePlant:
                 "stats": ws.address(self.stats), "adr": ws.address(self._adr), "N": self.n_agents, "substeps": 1,
                 "substep": 0, "sensor": int(self._sensor), "nq": m.nq, "nv": m.nv, "nu": m.nu, "raw": 0,
                 "tau": ws.address(self._tau)}
-        self.ints = np.array([addr[k] for k in ws.I_FIELDS], dtype=np.int64)
+        self.ints = np.array([addr.get(k, 0) for k in ws.I_FIELDS], dtype=np.int64)
+        self._body = ws.BodyRecord(self.ints, ws.I_FIELDS.index(ws.REC_FIELDS[0]), self.n_agents)
         self.floats = np.array([g.lookahead_m, g.wheel_radius_m, g.half_axle_m, 0.0, 0.0, 0.0, g.max_wheel_torque_Nm,
                                 g.max_wheel_speed_rad_s, h, self.scale], dtype=float)
         self._step = ws.c_call(ws.wheel_step.address)
@@ -247,6 +248,7 @@ class DiffDrivePlant:
         self.U[:] = 0.0
         self.stats[:] = 0.0
         self.ints[ws.I_FIELDS.index("substep")] = 0
+        self._body.stop()
         self.warnings, self.unstable, self.instability = [], False, ""
         self._seen[:] = 0
 
@@ -335,6 +337,21 @@ class DiffDrivePlant:
         """The current headings ``th`` (N,) rad."""
         return self.P[:, 2].copy()
 
+    #: Floats per robot per record row that :meth:`start_record` keeps (the memory budget counts them).
+    recorded_floats = ws.BodyRecord.FLOATS
+
+    def start_record(self, record_every: int, n_steps: int) -> None:
+        """Record the true headings and wheel speeds at the record steps of a run of ``n_steps`` loop steps
+        (every ``record_every`` and the last; row 0: now): the C step writes them
+        (:class:`~robots_nash.physics.wheel_step.BodyRecord`). A :meth:`reset` stops it."""
+        self._body.start(record_every, n_steps, self.P[:, 2], self.wheel_speeds())
+
+    def body_record(self, steps: np.ndarray, copy: bool = True) -> dict[str, np.ndarray] | None:
+        """``headings`` (T, N) rad and ``wheel_speeds`` (T, N, 2) rad/s (left, right; the hinge joints'
+        ``qvel``) at the loop steps ``steps`` (T,) of the run's record, None when :meth:`start_record` was
+        not called since the last :meth:`reset` (see :meth:`~robots_nash.physics.wheel_step.BodyRecord.aligned`)."""
+        return self._body.aligned(steps, copy)
+
     def wheel_speeds(self) -> np.ndarray:
         """The wheel speeds (N, 2) rad/s, (left, right)."""
         return np.column_stack([self.data.qvel[self._adr[:, 2]], self.data.qvel[self._adr[:, 3]]])
@@ -347,7 +364,7 @@ class DiffDrivePlant:
         ``slip_m_s``: ``rms``, ``max`` of the largest tyre slip or sideways skid speed (m/s);
         ``linearisation_error``: ``rms``, ``max`` of ``||p'' - u||`` (strategy units / s^2), ``p''`` the
         look-ahead point's mean acceleration over the substep; ``substeps``; the model used, the initial and
-        the final headings (rad; ``trajectory.npz`` reconstructs the headings between them).
+        the final headings (rad; :meth:`body_record` has them all).
         """
         st, N = self.stats[:self.n_agents], self.n_agents
         samples = max(1.0, float(st[:, 6].sum()))

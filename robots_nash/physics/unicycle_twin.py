@@ -44,8 +44,11 @@ class UnicycleTwin:
         self.offset = np.zeros(2) if offset is None else np.broadcast_to(np.asarray(offset, float), (2,)).copy()
         N = self.n_agents
         self.P, self.V, self.U = np.zeros((N, 3)), np.zeros((N, 3)), np.zeros((N, 2))
-        self.ints = np.array([ws.address(self.P), ws.address(self.V), ws.address(self.U), N], dtype=np.int64)
-        self.floats = np.array([geometry.lookahead_m, self.dt_s, self.scale])
+        self.ints = np.zeros(len(ws.TWIN_I_FIELDS), dtype=np.int64)
+        self.ints[:4] = ws.address(self.P), ws.address(self.V), ws.address(self.U), N
+        self.floats = np.array([geometry.lookahead_m, self.dt_s, self.scale, geometry.wheel_radius_m,
+                                geometry.half_axle_m])
+        self._body = ws.BodyRecord(self.ints, ws.TWIN_I_FIELDS.index(ws.REC_FIELDS[0]), N)
         self.headings0 = headings(geometry, N)
         self.time_s = 0.0
         self._step = None
@@ -72,6 +75,7 @@ class UnicycleTwin:
         self.V[:] = np.column_stack([v[:, None] * e, w])
         self.U[:] = 0.0
         self.time_s = 0.0
+        self._body.stop()
 
     def _form(self) -> PlantForm:
         return c_step_form(self.P, self.V, self.U, (ws.twin_step.address, ws.address(self.ints),
@@ -117,3 +121,25 @@ class UnicycleTwin:
     def headings(self) -> np.ndarray:
         """The current headings (N,) rad."""
         return self.P[:, 2].copy()
+
+    def rolling_wheel_speeds(self) -> np.ndarray:
+        """The wheel speeds (N, 2) rad/s (left, right) of rolling without slip, ``(v -+ b w) / r``: the twin
+        has no wheels, so these are its geometry's (``wheel_radius_m``, ``axle_length_m``). Not named
+        ``wheel_speeds``: the environment observes that of a plant with real wheels only."""
+        th, w, g = self.P[:, 2], self.V[:, 2], self.geometry
+        v = self.V[:, 0] * np.cos(th) + self.V[:, 1] * np.sin(th)
+        return np.column_stack([v - g.half_axle_m * w, v + g.half_axle_m * w]) / g.wheel_radius_m
+
+    #: Floats per robot per record row that :meth:`start_record` keeps (the memory budget counts them).
+    recorded_floats = ws.BodyRecord.FLOATS
+
+    def start_record(self, record_every: int, n_steps: int) -> None:
+        """Record the headings and wheel speeds at the record steps of a run of ``n_steps`` loop steps (every
+        ``record_every`` and the last; row 0: now): :data:`~robots_nash.physics.wheel_step.twin_step` writes
+        them. A :meth:`reset` stops it."""
+        self._body.start(record_every, n_steps, self.P[:, 2], self.rolling_wheel_speeds())
+
+    def body_record(self, steps: np.ndarray, copy: bool = True) -> dict[str, np.ndarray] | None:
+        """``headings`` (T, N) rad and ``wheel_speeds`` (T, N, 2) rad/s at the loop steps ``steps`` (T,) of the
+        run's record (see :meth:`~robots_nash.physics.wheel_step.BodyRecord.aligned`)."""
+        return self._body.aligned(steps, copy)

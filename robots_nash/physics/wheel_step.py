@@ -15,6 +15,12 @@ arguments are the addresses of a plant's own int64 and float64 context arrays (l
 * :data:`twin_step` (the ideal twin): one classical RK4 step of the exact unicycle
   ``X' = v cos th, Y' = v sin th, th' = w`` with ``(v', w')`` recomputed from the held ``u`` at every
   stage, so its look-ahead point is the double integrator up to RK4's error.
+
+Both record the robots' true state at the loop's record steps (:class:`BodyRecord`, the context's
+:data:`REC_FIELDS`): after the last substep of loop step ``k``, when ``k % record_every == 0`` or
+``k == n_steps`` (the rule of :func:`robots_nash.sim.phases.io.check_and_record`), the heading ``th``
+and the wheel speeds (left, right) go into the next row. The loop itself records nothing more, so its
+per-step path is the same for every plant.
 """
 from __future__ import annotations
 
@@ -27,16 +33,21 @@ from numba.extending import intrinsic
 
 from ..sim.phases.io import call_c_step
 
-__all__ = ["F_FIELDS", "I_FIELDS", "STAT_FIELDS", "TWIN_F_FIELDS", "TWIN_I_FIELDS", "address", "c_call", "lookahead_u",
-           "twin_step", "wheel_step"]
+__all__ = ["F_FIELDS", "I_FIELDS", "REC_FIELDS", "STAT_FIELDS", "TWIN_F_FIELDS", "TWIN_I_FIELDS", "BodyRecord",
+           "address", "c_call", "lookahead_u", "twin_step", "wheel_step"]
+
+#: The record part of both steps' int64 contexts (last in each): the addresses of the headings (R, N) rad
+#: and wheel speeds (R, N, 2) rad/s, the loop steps finished since the record started, ``record_every``,
+#: ``n_steps``, the rows written and the capacity R (0: recording nothing).
+REC_FIELDS = ("rec_headings", "rec_wheel_speeds", "rec_step", "rec_every", "rec_n", "rec_row", "rec_cap")
 
 #: int64 context of :data:`wheel_step`: addresses (MuJoCo's ``mj_step``, ``mjModel``, ``mjData``, the
 #: ``qpos``, ``qvel``, ``ctrl`` and ``sensordata`` buffers, the plant's ``P``, ``V``, ``U``, held ``u``
 #: (N, 2), scratch (N, 2), stats (N + 1, K) and index (N, 6) arrays), then N, substeps, the substep
 #: counter, whether a contact sensor exists, the buffer sizes, and whether the raw torques at ``tau``
-#: (N, 2, left and right, N m) replace the torque model (still saturated).
+#: (N, 2, left and right, N m) replace the torque model (still saturated); then :data:`REC_FIELDS`.
 I_FIELDS = ("mj_step", "model", "data", "qpos", "qvel", "ctrl", "sensordata", "P", "V", "U", "u", "pd",
-            "stats", "adr", "N", "substeps", "substep", "sensor", "nq", "nv", "nu", "raw", "tau")
+            "stats", "adr", "N", "substeps", "substep", "sensor", "nq", "nv", "nu", "raw", "tau", *REC_FIELDS)
 #: float64 context of :data:`wheel_step`: ``l``, ``r``, ``b``, ``m + 2 I_w / r^2``, ``J + 2 I_w b^2 / r^2``,
 #: ``m d``, torque limit, no-load speed, timestep, scale (plant units per strategy unit).
 F_FIELDS = ("ell", "r", "b", "m_eff", "j_eff", "md", "tau_max", "omega_max", "h", "scale")
@@ -45,14 +56,17 @@ F_FIELDS = ("ell", "r", "b", "m_eff", "j_eff", "md", "tau_max", "omega_max", "h"
 #: largest linearisation error ``||p'' - u||`` (strategy units / s^2), the sum of squared and the
 #: largest slip speed (m/s), the number of substeps.
 STAT_FIELDS = ("torque_saturated", "speed_limited", "lin_sq", "lin_max", "slip_sq", "slip_max", "samples")
-#: int64 context of :data:`twin_step`: ``P``, ``V``, ``U`` addresses, N.
-TWIN_I_FIELDS = ("P", "V", "U", "N")
-#: float64 context of :data:`twin_step`: ``l``, ``dt``, scale.
-TWIN_F_FIELDS = ("ell", "dt", "scale")
+#: int64 context of :data:`twin_step`: ``P``, ``V``, ``U`` addresses, N, then :data:`REC_FIELDS`.
+TWIN_I_FIELDS = ("P", "V", "U", "N", *REC_FIELDS)
+#: float64 context of :data:`twin_step`: ``l``, ``dt``, scale, and the wheel radius ``r`` and half axle
+#: ``b`` (m) of the rolling wheel speeds it records.
+TWIN_F_FIELDS = ("ell", "dt", "scale", "r", "b")
 
 _I = {k: i for i, k in enumerate(I_FIELDS)}
 _F = {k: i for i, k in enumerate(F_FIELDS)}
 _NI, _NF, _NS = len(I_FIELDS), len(F_FIELDS), len(STAT_FIELDS)
+_TNI, _TNF = len(TWIN_I_FIELDS), len(TWIN_F_FIELDS)
+_REC, _TREC = _I["rec_headings"], TWIN_I_FIELDS.index("rec_headings")
 (_QPOS, _QVEL, _CTRL, _SENS, _P, _V, _U, _UH, _PD, _ST, _ADR, _N, _SUB, _K, _HAS, _NQ, _NV, _NU, _RAW, _TAU) = (
     _I[k] for k in ("qpos", "qvel", "ctrl", "sensordata", "P", "V", "U", "u", "pd", "stats", "adr", "N",
                     "substeps", "substep", "sensor", "nq", "nv", "nu", "raw", "tau"))
@@ -152,6 +166,31 @@ def _gather(qpos, qvel, adr, P, V, uh, pd, st, fv):
         st[i, 6] += 1.0
 
 
+@njit(cache=True, inline="always")
+def _record_row(iv, at):
+    """Count a finished loop step ``k`` (``iv[at + 2]``, the context's :data:`REC_FIELDS` from ``at``) and
+    return the record row due now, -1 when none: ``k % record_every == 0 or k == n_steps`` while rows remain."""
+    k = iv[at + 2] + 1
+    iv[at + 2] = k
+    row = iv[at + 5]
+    if row >= iv[at + 6] or (k % iv[at + 3] != 0 and k != iv[at + 4]):
+        return -1
+    iv[at + 5] = row + 1
+    return row
+
+
+@njit(cache=True)
+def _record_wheels(iv, P, qvel, adr, row):
+    """Row ``row`` of the record: the headings ``P[:, 2]`` (MuJoCo's yaw of each free joint) and the hinge
+    joints' ``qvel`` (left, right)."""
+    n, cap = P.shape[0], iv[_REC + 6]
+    th = carray(_ptr(iv[_REC]), (cap, n), dtype=np.float64)
+    speeds = carray(_ptr(iv[_REC + 1]), (cap, n, 2), dtype=np.float64)
+    for i in range(n):
+        th[row, i] = P[i, 2]
+        speeds[row, i, 0], speeds[row, i, 1] = qvel[adr[i, 2]], qvel[adr[i, 3]]
+
+
 @cfunc(types.void(types.voidptr, types.voidptr), cache=True)
 def wheel_step(ints_p, floats_p):
     """One MuJoCo substep of N wheeled robots under the held look-ahead accelerations (see the module)."""
@@ -199,6 +238,10 @@ def wheel_step(ints_p, floats_p):
         st[n, 1] += found
         st[n, 2] = max(st[n, 2], found)
     _gather(qpos, qvel, adr, P, V, uh, pd, st, fv)
+    if iv[_K] == 0:  # the loop step's last substep: its record row, if one is due
+        row = _record_row(iv, _REC)
+        if row >= 0:
+            _record_wheels(iv, P, qvel, adr, row)
 
 
 @njit(cache=True, inline="always")
@@ -208,11 +251,25 @@ def _unicycle_rate(th, v, w, ux, uy, ell):
     return v * c, v * s, w, c * ux + s * uy + ell * w * w, (c * uy - s * ux - v * w) / ell
 
 
+@njit(cache=True)
+def _record_twin(iv, P, V, r, b, row):
+    """Row ``row`` of the twin's record: its headings and the wheel speeds ``(v -+ b w) / r`` of rolling
+    without slip (exact for the twin, which has no slip), ``v`` the forward speed, ``w`` the yaw rate."""
+    n, cap = P.shape[0], iv[_TREC + 6]
+    th = carray(_ptr(iv[_TREC]), (cap, n), dtype=np.float64)
+    speeds = carray(_ptr(iv[_TREC + 1]), (cap, n, 2), dtype=np.float64)
+    for i in range(n):
+        h = P[i, 2]
+        v, w = V[i, 0] * math.cos(h) + V[i, 1] * math.sin(h), V[i, 2]
+        th[row, i] = h
+        speeds[row, i, 0], speeds[row, i, 1] = (v - b * w) / r, (v + b * w) / r
+
+
 @cfunc(types.void(types.voidptr, types.voidptr), cache=True)
 def twin_step(ints_p, floats_p):
     """One RK4 step (``dt``) of N exact unicycles under the held look-ahead acceleration (see the module)."""
-    iv = carray(ints_p, 4, dtype=np.int64)
-    fv = carray(floats_p, 3, dtype=np.float64)
+    iv = carray(ints_p, _TNI, dtype=np.int64)
+    fv = carray(floats_p, _TNF, dtype=np.float64)
     n = iv[3]
     P = carray(_ptr(iv[0]), (n, 3), dtype=np.float64)
     V = carray(_ptr(iv[1]), (n, 3), dtype=np.float64)
@@ -234,3 +291,77 @@ def twin_step(ints_p, floats_p):
         P[i, 2] = th
         V[i, 0], V[i, 1] = v * math.cos(th), v * math.sin(th)
         V[i, 2] = w0 + g * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+    row = _record_row(iv, _TREC)
+    if row >= 0:
+        _record_twin(iv, P, V, fv[3], fv[4], row)
+
+
+
+class BodyRecord:
+    """The true headings and wheel speeds that a wheeled plant's C step records at the loop's record steps.
+
+    The buffers' addresses and the counters live in the plant's int64 context (``ints[at:at + 7]``:
+    :data:`REC_FIELDS`); :meth:`start` writes row 0 (the state at t = 0) from Python, the C step the
+    others (:func:`_record_row`). Row ``i`` holds loop step ``min(i record_every, n_steps)``, so the rows
+    line up with the loop's own record (:attr:`~robots_nash.sim.record.RunRecord.times_s`).
+
+    Attributes
+    ----------
+    headings : (R, N) array
+        rad: MuJoCo's yaw of each free joint, in (-pi, pi]; the twin's heading, unwrapped.
+    wheel_speeds : (R, N, 2) array
+        rad/s, (left, right): MuJoCo's hinge joint velocities; the twin's rolling speeds ``(v -+ b w) / r``.
+    """
+
+    #: Floats per robot per row (a heading, two wheel speeds): what the memory budget counts.
+    FLOATS = 3
+
+    def __init__(self, ints: np.ndarray, at: int, n_agents: int):
+        self._ints, self._at = ints, at
+        self.headings, self.wheel_speeds = np.zeros((0, n_agents)), np.zeros((0, n_agents, 2))
+        self.record_every, self.n_steps, self.started = 1, 0, False
+        self._set(address(self.headings), address(self.wheel_speeds), 0, 1, 0, 0, 0)
+
+    def _set(self, *values: int) -> None:
+        self._ints[self._at:self._at + len(REC_FIELDS)] = values
+
+    def stop(self) -> None:
+        """Record nothing (capacity 0) until :meth:`start` (a plant reset outside a simulation)."""
+        self._ints[self._at + REC_FIELDS.index("rec_cap")] = 0
+        self.started = False
+
+    def start(self, record_every: int, n_steps: int, headings: np.ndarray, wheel_speeds: np.ndarray) -> None:
+        """Record a run of ``n_steps`` loop steps every ``record_every`` steps (and its last): row 0 now, the
+        current ``headings`` (N,) rad and ``wheel_speeds`` (N, 2) rad/s; the step counter from 0. The
+        buffers of an earlier run of the same size are reused (as the loop's own)."""
+        every = int(min(max(1, record_every), n_steps + 1))
+        cap = n_steps // every + 2  # the loop's record capacity (robots_nash.sim.build.build_records)
+        if self.headings.shape[0] != cap:
+            N = self.headings.shape[1]
+            self.headings, self.wheel_speeds = np.zeros((cap, N)), np.zeros((cap, N, 2))
+        self.headings[0], self.wheel_speeds[0] = headings, wheel_speeds
+        self.record_every, self.n_steps, self.started = every, int(n_steps), True
+        self._set(address(self.headings), address(self.wheel_speeds), 0, every, int(n_steps), 1, cap)
+
+    @property
+    def rows(self) -> int:
+        """Rows written so far."""
+        return int(self._ints[self._at + REC_FIELDS.index("rec_row")])
+
+    def aligned(self, steps: np.ndarray, copy: bool = True) -> dict[str, np.ndarray] | None:
+        """``{"headings": (T, N), "wheel_speeds": (T, N, 2)}`` at the loop steps ``steps`` (T,) of a record,
+        nan in a row not recorded here (a diverged run's last finite state, which the loop adds), or
+        None when nothing was started since the plant's reset. ``copy=False``: views of the buffers where
+        every row lines up."""
+        if not self.started:
+            return None
+        steps = np.asarray(steps, dtype=np.int64)
+        T, m = steps.size, min(steps.size, self.rows)
+        ok = np.minimum(np.arange(m) * self.record_every, self.n_steps) == steps[:m]
+        if m == T and ok.all():
+            th, speeds = self.headings[:T], self.wheel_speeds[:T]
+            return {"headings": th.copy() if copy else th, "wheel_speeds": speeds.copy() if copy else speeds}
+        th, speeds = np.full((T, *self.headings.shape[1:]), np.nan), np.full((T, *self.wheel_speeds.shape[1:]), np.nan)
+        rows = np.flatnonzero(ok)
+        th[rows], speeds[rows] = self.headings[rows], self.wheel_speeds[rows]
+        return {"headings": th, "wheel_speeds": speeds}

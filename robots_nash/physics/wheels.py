@@ -194,8 +194,10 @@ def reconstruct_headings(times: np.ndarray, velocities: np.ndarray, theta0: np.n
     A unicycle's look-ahead point moves at ``p' = R(th) [v, l w]^T``, so ``th' = w = (-sin th, cos th) . p' / l``:
     integrated with classical RK4 over each record interval, ``p'`` (``scale * velocities``, (T, N, 2))
     linear in between. Exact for the ideal twin up to that interpolation; a wheeled robot that skids
-    sideways drifts from it (:meth:`~robots_nash.physics.diff_drive.DiffDrivePlant.realism_stats` reports
-    the final gap).
+    sideways, or is turned by a bump, drifts from it. ``trajectory.npz`` does not use it: the plants record
+    the true headings (:attr:`~robots_nash.sim.record.RunRecord.headings`); it says what the look-ahead
+    record alone implies, e.g. to measure how far the bodies turned without their look-ahead points
+    saying so.
     """
     t = np.asarray(times, dtype=float)
     pd = scale * np.asarray(velocities, dtype=float)
@@ -219,33 +221,31 @@ def reconstruct_headings(times: np.ndarray, velocities: np.ndarray, theta0: np.n
 
 
 def wheel_arrays(record) -> dict[str, np.ndarray]:
-    """The ``trajectory.npz`` members of a wheeled run ({} otherwise): ``headings`` (T, N) rad
-    (:func:`reconstruct_headings` from the recorded look-ahead velocities) and ``wheel_speeds`` (T, N, 2)
-    rad/s, (left, right), of rolling without slip: ``(v -+ b w) / r`` with ``[v, l w] = R(th)^T p'``."""
-    r = (getattr(record, "meta", None) or {}).get("realism")
-    if not r or "headings0_rad" not in r:
+    """The ``trajectory.npz`` members of a wheeled run ({} for point masses): ``headings`` (T, N) rad and
+    ``wheel_speeds`` (T, N, 2) rad/s, (left, right), as the plant recorded them at the record steps
+    (:attr:`~robots_nash.sim.record.RunRecord.headings`, :attr:`~robots_nash.sim.record.RunRecord.wheel_speeds`:
+    MuJoCo's true body yaw and wheel joint velocities, or the ideal twin's exact state)."""
+    th, speeds = getattr(record, "headings", None), getattr(record, "wheel_speeds", None)
+    if th is None or speeds is None:
         return {}
-    ell, scale = r["lookahead_m"], r["scale"]
-    th = reconstruct_headings(record.times_s, record.velocities, np.asarray(r["headings0_rad"]), ell, scale)
-    pd = scale * np.asarray(record.velocities, dtype=float)
-    c, s = np.cos(th), np.sin(th)
-    v, w = c * pd[..., 0] + s * pd[..., 1], (c * pd[..., 1] - s * pd[..., 0]) / ell
-    b, rad = r["half_axle_m"], r["wheel_radius_m"]
-    return {"headings": th, "wheel_speeds": np.stack([(v - b * w) / rad, (v + b * w) / rad], axis=-1)}
+    return {"headings": np.asarray(th, dtype=float), "wheel_speeds": np.asarray(speeds, dtype=float)}
 
 
 def body_frames(scene, record, t_frames: np.ndarray, X: np.ndarray):
     """``(qpos_adr, qpos)`` that draw wheeled bodies at frame times ``t_frames`` (F,): each robot's free joint
     (7 coordinates: axle centre at ``scale X + offset - l (cos th, sin th)``, height ``r``, yaw quaternion), with
-    the headings of :func:`reconstruct_headings` interpolated; ``X`` (F, N, 2) the look-ahead points at the
-    frames. None for a scene of point masses or a record without a wheeled robot's realism report."""
-    r = (getattr(record, "meta", None) or {}).get("realism")
-    g = getattr(scene, "wheels", None)
-    if g is None or not r or "headings0_rad" not in r:
+    the recorded true headings (:attr:`~robots_nash.sim.record.RunRecord.headings`, unwrapped) interpolated
+    between the finite rows; ``X`` (F, N, 2) the look-ahead points at the frames. None for a scene of point
+    masses or a record without headings."""
+    g, recorded = getattr(scene, "wheels", None), getattr(record, "headings", None)
+    if g is None or recorded is None:
         return None
-    th_rec = np.unwrap(reconstruct_headings(record.times_s, record.velocities, np.asarray(r["headings0_rad"]),
-                                            g.lookahead_m, scene.scale), axis=0)
-    times = np.asarray(record.times_s, dtype=float)
+    recorded = np.asarray(recorded, dtype=float)
+    finite = np.isfinite(recorded).all(axis=1)  # a diverged run's appended last row has none
+    if not finite.any():
+        return None
+    th_rec = np.unwrap(recorded[finite], axis=0)
+    times = np.asarray(record.times_s, dtype=float)[finite]
     th = np.stack([np.interp(t_frames, times, th_rec[:, i]) for i in range(th_rec.shape[1])], axis=1)
     p = scene.scale * np.asarray(X, dtype=float) + scene.offset
     F, N = th.shape

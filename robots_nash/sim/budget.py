@@ -40,7 +40,7 @@ def estimate_schedule(n_steps: int, N: int, n: int, estimate_frames: int | None,
 
 def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, record_every: int = 1,
                   estimate_frames: int | None = 200, estimate_budget_bytes: int = 64 * 2**20, faulty: bool = False,
-                  delay_hi: int = 0, events: int = 0, tracked: int = 0) -> dict[str, int]:
+                  delay_hi: int = 0, events: int = 0, tracked: int = 0, body_floats: int = 0) -> dict[str, int]:
     """Bytes a run allocates, by item (what :class:`~robots_nash.sim.simulation.Simulation` checks
     against ``memory_limit_bytes`` before allocating).
 
@@ -64,6 +64,9 @@ def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, rec
         m of the aggregate estimator (``rule.estimator = "aggregate"``), 0 for the paper's: its
         ``estimates`` are 3 arrays of 8 N m bytes (``z``, ``yh``, ``C``) and its ``snapshots`` the
         final tracking variables (8 N m bytes; no snapshots during the run).
+    body_floats : int
+        Floats per robot per record that the plant records itself (``recorded_floats``; 3 for a wheeled
+        robot: its heading and two wheel speeds), counted with the ``records``.
 
     Returns
     -------
@@ -73,7 +76,7 @@ def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, rec
         the initial estimates over, the drifts, ``xh`` and ``C``) arrays of 8 N^2 n bytes;
         ``snapshots``: the estimate snapshots and their times, twice (a copied record copies them),
         or without snapshots the final estimates the record materialises; ``records``: times,
-        positions and velocities, twice (ditto); ``network``: 12 numbers of 8 bytes per edge (the
+        positions and velocities and the plant's own rows, twice (ditto); ``network``: 12 numbers of 8 bytes per edge (the
         Laplacian, the rule's columns, the edge lists), and for faults the per-link values and the
         message pool; ``event_log``: broadcast steps and agents;
         ``total``: their sum.
@@ -84,7 +87,7 @@ def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, rec
     n_rec = n_steps // max(1, min(record_every, n_steps + 1)) + 2
     out = {"estimates": row * (4 if lazy and not tracked else 3),
            "snapshots": 2 * 8 * n_est * (1 + N * W) + (row if n_est == 0 else 0),
-           "records": 2 * 8 * n_rec * (1 + 2 * W),
+           "records": 2 * 8 * n_rec * (1 + 2 * W + N * body_floats),
            "network": 8 * n_edges * 12 + (8 * n_edges * W * (2 + min(max(delay_hi, 1), 8)) if faulty else 0),
            "event_log": 16 * max(events, 4 * N, 1024)}
     out["total"] = sum(out.values())
@@ -92,16 +95,18 @@ def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, rec
 
 
 def memory_advice(fp: dict[str, int], limit: int, N: int, n: int, n_steps: int, lazy: bool,
-                  aggregative: bool, tracked: int = 0) -> tuple[str, str, object]:
+                  aggregative: bool, tracked: int = 0, body_floats: int = 0) -> tuple[str, str, object]:
     """``(field, expected, got)`` for a run whose :func:`run_footprint` ``fp`` exceeds ``limit`` bytes:
     the option that makes it fit (``estimate_frames``, ``record_every``) or, when the estimate
     arrays alone do not fit, the number of agents at which they stop fitting (``tracked``: m of
-    the aggregate estimator, whose arrays are linear in N; 0 for the paper's)."""
+    the aggregate estimator, whose arrays are linear in N; 0 for the paper's; ``body_floats`` as in
+    :func:`run_footprint`)."""
     head = f"a run that fits in {limit / 2**30:.3g} GiB (it would need {fp['total'] / 2**30:.3g} GiB"
     rest = fp["total"] - fp["snapshots"] - fp["records"]
     W = N * n
     min_snap, per_frame = 8 * N * (tracked or W), 16 * (1 + N * W)  # estimate_frames = 0: the final estimates only
-    min_rec, per_rec = 16 * 3 * (1 + 2 * W), 16 * (1 + 2 * W)  # record_every = n_steps: 3 records
+    per_rec = 16 * (1 + 2 * W + N * body_floats)
+    min_rec = 3 * per_rec  # record_every = n_steps: 3 records
     if rest + min_snap + min_rec <= limit:
         snaps = fp["snapshots"] / 2**30
         if rest + fp["snapshots"] + min_rec <= limit:
@@ -152,9 +157,9 @@ def check_record_limit(n_steps: int, N: int, n: int, n_rec: int, n_est: int, rec
 
 
 def check_memory(fp: dict[str, int], limit: object, N: int, n: int, n_steps: int, lazy: bool,
-                 aggregative: bool, tracked: int = 0) -> None:
+                 aggregative: bool, tracked: int = 0, body_floats: int = 0) -> None:
     """Refuse a run whose :func:`run_footprint` ``fp`` exceeds ``limit`` (``memory_limit_bytes``,
     an int >= 1), with the advice of :func:`memory_advice`."""
     check_int("memory_limit_bytes", limit, 1)
     if fp["total"] > limit:
-        raise ParameterError(*memory_advice(fp, limit, N, n, n_steps, lazy, aggregative, tracked))
+        raise ParameterError(*memory_advice(fp, limit, N, n, n_steps, lazy, aggregative, tracked, body_floats))

@@ -222,12 +222,13 @@ def tracked_ne(ne: np.ndarray | None, dim: int) -> np.ndarray:
 
 
 def build_records(opt: RunOptions, par: Params, N: int, n: int, *, n_edges: int, aggregative: bool,
-                  ne: np.ndarray, tracked: int = 0) -> tuple[Records, dict[str, int]]:
+                  ne: np.ndarray, tracked: int = 0, body_floats: int = 0) -> tuple[Records, dict[str, int]]:
     """The record buffers of a run and its :func:`~robots_nash.sim.budget.run_footprint`; a run over
     :data:`~robots_nash.sim.budget.RECORD_LIMIT_BYTES` or ``opt.memory_limit_bytes`` is refused first.
 
     ``n_edges`` directed edges at t = 0; ``ne`` (N, n) or (0, n): the NE tracked at every step;
-    ``tracked``: m of the aggregate estimator (no estimate snapshots), 0 for the paper's."""
+    ``tracked``: m of the aggregate estimator (no estimate snapshots), 0 for the paper's; ``body_floats``:
+    floats per robot per record that the plant keeps itself (``recorded_floats``)."""
     n_steps = par.n_steps
     n_rec = n_steps // par.record_every + 2
     frames = None if tracked else opt.estimate_frames
@@ -236,8 +237,10 @@ def build_records(opt: RunOptions, par: Params, N: int, n: int, *, n_edges: int,
     footprint = run_footprint(N, n, n_steps, n_edges=n_edges, lazy=par.lazy, record_every=par.record_every,
                               estimate_frames=frames, estimate_budget_bytes=opt.estimate_budget_bytes,
                               faulty=opt.faults is not None and opt.faults.active,
-                              delay_hi=delay_range(opt.faults.delay_steps)[1] if opt.faults else 0, tracked=tracked)
-    check_memory(footprint, opt.memory_limit_bytes, N, n, n_steps, par.lazy, aggregative, tracked=tracked)
+                              delay_hi=delay_range(opt.faults.delay_steps)[1] if opt.faults else 0, tracked=tracked,
+                              body_floats=body_floats)
+    check_memory(footprint, opt.memory_limit_bytes, N, n, n_steps, par.lazy, aggregative, tracked=tracked,
+                 body_floats=body_floats)
     cap = 1 if par.every_step else max(4 * N, 1024)
     rec = Records(times=np.empty(n_rec), pos=np.empty((n_rec, N, n)), vel=np.empty((n_rec, N, n)),
                   est_t=np.empty(n_est), est_buf=np.empty((n_est, N, tracked or N * n)),

@@ -322,6 +322,13 @@ class RunRecord:
         ``{tol: time_s}``: :meth:`time_to` of each tolerance of :data:`STEP_TOLERANCES` at step
         resolution, from the error at every step the loop evaluated (not only the recorded ones);
         empty when the run had no NE or nothing was evaluated.
+    headings : numpy.ndarray or None
+        (T, N) rad, aligned with ``times_s``: the robots' true headings, as a wheeled plant recorded them
+        (MuJoCo's body yaw in (-pi, pi], the ideal twin's unwrapped; nan in a diverged run's appended last
+        row); None for point masses.
+    wheel_speeds : numpy.ndarray or None
+        (T, N, 2) rad/s (left, right), aligned with ``times_s``: MuJoCo's wheel joint velocities (the ideal
+        twin: ``(v -+ b w) / r`` of rolling without slip); None for point masses.
     """
 
     times_s: np.ndarray
@@ -340,6 +347,8 @@ class RunRecord:
     safety: SafetyLog | None = None
     topology: TopologyLog | None = None
     step_time_to: dict = field(default_factory=dict)
+    headings: np.ndarray | None = None
+    wheel_speeds: np.ndarray | None = None
 
     @property
     def n_agents(self) -> int:

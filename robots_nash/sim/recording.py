@@ -44,12 +44,14 @@ class Recorder:
         events = EventLog(n_agents=self.n_agents, agents=rec.ev_a[:n_ev].copy(),
                           times_s=rec.ev_s[:n_ev] * self.dt_s, dt_s=self.dt_s, every_step=every, n_steps=evaluated)
         est = take(rec.est_buf[:e_r].reshape(e_r, self.n_agents, self.n_agents, self.dim))
+        body = getattr(self.plant, "body_record", None)  # what the plant recorded itself (wheeled robots' headings)
+        body = (body(np.rint(times / self.dt_s).astype(np.int64), copy) if callable(body) else None) or {}
         return RunRecord(times_s=times, positions=pos, velocities=vel, errors=errors, estimates=est,
                          estimate_times_s=rec.est_t[:e_r].copy(),
                          final_estimates=est[-1].copy() if e_r else self.estimates, events=events,
                          nash_equilibrium=ne, dt_s=self.dt_s, diverged=self.diverged, message=self.message,
                          meta=self._meta(), safety=self._safety_log(len(times)), topology=self._topology_log(s),
-                         step_time_to=self._step_time_to())
+                         step_time_to=self._step_time_to(), **body)
 
     def _recorded_rows(self, copy: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Times (T,), positions and velocities (T, N, n) recorded so far; a diverged run's last

@@ -151,7 +151,8 @@ class Simulation(OutsideInfluence, Recorder):
         #: Bytes of the run's arrays by item (:func:`~robots_nash.sim.budget.run_footprint`).
         self._rec, self.footprint = build_records(opt, self._par, N, n, n_edges=int(self.graph.edges.shape[0]),
                                                   aggregative=self._game_form.kind == GAME_AGGREGATIVE,
-                                                  ne=self._tracked_ne(), tracked=self.tracked)
+                                                  ne=self._tracked_ne(), tracked=self.tracked,
+                                                  body_floats=int(getattr(self.plant, "recorded_floats", 0)))
         if opt.safety is not None and not isinstance(opt.safety, SafetyFilter):
             raise ParameterError("safety", "a robots_nash.model.safety.SafetyFilter or None", opt.safety)
         self.reset()
@@ -192,6 +193,9 @@ class Simulation(OutsideInfluence, Recorder):
             self.rule = StrategyRule(self.game, self.graph, self.rule.k, self.rule.alpha, kink=self.options.kink,
                                      dt_s=self.dt_s)
         self.plant.reset(self.x0, self.v0)
+        start = getattr(self.plant, "start_record", None)  # a plant that records its own state (wheeled robots)
+        if callable(start):
+            start(self._par.record_every, self.n_steps)
         self.scheme.reset(self.graph, self.rule.k, self.rule.alpha, self.dt_s, N)
         self._scheme_form = self.scheme.compiled_form()
         if self.tracked:  # a Python scheme reads the paper's (N, N, n) views
