@@ -331,6 +331,8 @@ DETERMINISM = {
     "paper": (PAPER, FAST),
     "loss": (PAPER, FAST + ["--set", "faults.loss=0.3", "--set", "faults.seed=4"]),
     "random graph": (RANDOM, ["--set", "simulation.duration_s=1"]),
+    # wheeled robots in MuJoCo, through 17 contacts: trajectory.npz holds their recorded headings and wheel speeds
+    "wheeled": (ROOT / "scenarios" / "coverage_diffdrive.toml", ["--set", "simulation.duration_s=12"]),
 }
 
 
@@ -354,6 +356,7 @@ def test_same_scenario_and_seed_give_byte_identical_outputs(tmp_path):
         assert "versions" in json.loads(sa)
         for f in ("trajectory.npz", "events.csv", "table.md"):
             assert (a / f).read_bytes() == (b / f).read_bytes(), (name, f)
+    assert {"headings", "wheel_speeds"} <= set(np.load(tmp_path / "wheeled0" / "trajectory.npz").files)
     loss = json.loads((tmp_path / "loss0" / "summary.json").read_text())
     assert loss["meta"]["network"]["messages_dropped"] > 0  # the faults were really active
 

@@ -73,7 +73,8 @@ def test_mujoco_records_its_true_headings_and_wheel_speeds_through_bumps(tmp_pat
     np.testing.assert_array_equal(whole.headings[steps], rec.headings)
     np.testing.assert_array_equal(whole.wheel_speeds[steps], rec.wheel_speeds)
     with outputs.output_batch(tmp_path) as batch:
-        z = np.load(batch.write_trajectory("t.npz", rec))
+        path = batch.write_trajectory("t.npz", rec)
+    z = np.load(path)
     np.testing.assert_array_equal(z["headings"], rec.headings)
     np.testing.assert_array_equal(z["wheel_speeds"], rec.wheel_speeds)
     _, q = body_frames(sim.plant.scene, rec, rec.times_s[-1:], rec.positions[-1:])
