@@ -125,6 +125,26 @@ def test_the_twin_records_its_state_at_the_record_steps_in_chunks_as_in_one_run(
     np.testing.assert_array_equal(sim.record().headings, rec.headings)
 
 
+class HookedTwin(UnicycleTwin):
+    """The twin without a compiled form: the loop asks Python to step it (``NEED_PLANT_STEP``)."""
+
+    def compiled_form(self, dt):
+        return None
+
+
+def test_a_plant_stepped_from_python_records_the_same_rows():
+    compiled = twin_simulation(duration_s=0.2, record_every=4)
+    hooked = twin_simulation(duration_s=0.2, record_every=4)
+    hooked.plant = HookedTwin(N, compiled.plant.geometry, 0.01)
+    hooked.reset()
+    a, b = (s.run() and s.record() for s in (compiled, hooked))
+    assert "plant" in hooked.hooks and compiled.hooks == {}
+    np.testing.assert_array_equal(a.times_s, b.times_s)
+    np.testing.assert_allclose(b.headings, a.headings, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.wheel_speeds, a.wheel_speeds, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(b.headings[-1], hooked.plant.headings())
+
+
 def test_rows_the_plant_did_not_record_are_nan_and_a_bare_reset_records_nothing():
     twin = UnicycleTwin(2, WheelGeometry(heading0_rad=(0.0, 1.0)), 0.01)
     twin.reset(np.zeros((2, 2)), np.array([[0.1, 0.0], [0.0, 0.2]]))
