@@ -67,6 +67,9 @@ _F = {k: i for i, k in enumerate(F_FIELDS)}
 _NI, _NF, _NS = len(I_FIELDS), len(F_FIELDS), len(STAT_FIELDS)
 _TNI, _TNF = len(TWIN_I_FIELDS), len(TWIN_F_FIELDS)
 _REC, _TREC = _I["rec_headings"], TWIN_I_FIELDS.index("rec_headings")
+#: Offsets of the record's counters from the start of its fields.
+_R_STEP, _R_EVERY, _R_N, _R_ROW, _R_CAP = (REC_FIELDS.index(k) for k in ("rec_step", "rec_every", "rec_n", "rec_row",
+                                                                         "rec_cap"))
 (_QPOS, _QVEL, _CTRL, _SENS, _P, _V, _U, _UH, _PD, _ST, _ADR, _N, _SUB, _K, _HAS, _NQ, _NV, _NU, _RAW, _TAU) = (
     _I[k] for k in ("qpos", "qvel", "ctrl", "sensordata", "P", "V", "U", "u", "pd", "stats", "adr", "N",
                     "substeps", "substep", "sensor", "nq", "nv", "nu", "raw", "tau"))
@@ -168,14 +171,14 @@ def _gather(qpos, qvel, adr, P, V, uh, pd, st, fv):
 
 @njit(cache=True, inline="always")
 def _record_row(iv, at):
-    """Count a finished loop step ``k`` (``iv[at + 2]``, the context's :data:`REC_FIELDS` from ``at``) and
+    """Count a finished loop step ``k`` (in the context's :data:`REC_FIELDS`, from ``iv[at]``) and
     return the record row due now, -1 when none: ``k % record_every == 0 or k == n_steps`` while rows remain."""
-    k = iv[at + 2] + 1
-    iv[at + 2] = k
-    row = iv[at + 5]
-    if row >= iv[at + 6] or (k % iv[at + 3] != 0 and k != iv[at + 4]):
+    k = iv[at + _R_STEP] + 1
+    iv[at + _R_STEP] = k
+    row = iv[at + _R_ROW]
+    if row >= iv[at + _R_CAP] or (k % iv[at + _R_EVERY] != 0 and k != iv[at + _R_N]):
         return -1
-    iv[at + 5] = row + 1
+    iv[at + _R_ROW] = row + 1
     return row
 
 
@@ -183,7 +186,7 @@ def _record_row(iv, at):
 def _record_wheels(iv, P, qvel, adr, row):
     """Row ``row`` of the record: the headings ``P[:, 2]`` (MuJoCo's yaw of each free joint) and the hinge
     joints' ``qvel`` (left, right)."""
-    n, cap = P.shape[0], iv[_REC + 6]
+    n, cap = P.shape[0], iv[_REC + _R_CAP]
     th = carray(_ptr(iv[_REC]), (cap, n), dtype=np.float64)
     speeds = carray(_ptr(iv[_REC + 1]), (cap, n, 2), dtype=np.float64)
     for i in range(n):
@@ -255,7 +258,7 @@ def _unicycle_rate(th, v, w, ux, uy, ell):
 def _record_twin(iv, P, V, r, b, row):
     """Row ``row`` of the twin's record: its headings and the wheel speeds ``(v -+ b w) / r`` of rolling
     without slip (exact for the twin, which has no slip), ``v`` the forward speed, ``w`` the yaw rate."""
-    n, cap = P.shape[0], iv[_TREC + 6]
+    n, cap = P.shape[0], iv[_TREC + _R_CAP]
     th = carray(_ptr(iv[_TREC]), (cap, n), dtype=np.float64)
     speeds = carray(_ptr(iv[_TREC + 1]), (cap, n, 2), dtype=np.float64)
     for i in range(n):
@@ -296,7 +299,6 @@ def twin_step(ints_p, floats_p):
         _record_twin(iv, P, V, fv[3], fv[4], row)
 
 
-
 class BodyRecord:
     """The true headings and wheel speeds that a wheeled plant's C step records at the loop's record steps.
 
@@ -327,7 +329,7 @@ class BodyRecord:
 
     def stop(self) -> None:
         """Record nothing (capacity 0) until :meth:`start` (a plant reset outside a simulation)."""
-        self._ints[self._at + REC_FIELDS.index("rec_cap")] = 0
+        self._ints[self._at + _R_CAP] = 0
         self.started = False
 
     def start(self, record_every: int, n_steps: int, headings: np.ndarray, wheel_speeds: np.ndarray) -> None:
@@ -346,7 +348,7 @@ class BodyRecord:
     @property
     def rows(self) -> int:
         """Rows written so far."""
-        return int(self._ints[self._at + REC_FIELDS.index("rec_row")])
+        return int(self._ints[self._at + _R_ROW])
 
     def aligned(self, steps: np.ndarray, copy: bool = True) -> dict[str, np.ndarray] | None:
         """``{"headings": (T, N), "wheel_speeds": (T, N, 2)}`` at the loop steps ``steps`` (T,) of a record,
