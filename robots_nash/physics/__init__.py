@@ -26,7 +26,9 @@ class PointMassRobot:
         return make_mujoco_plant(n_agents, dim, options, dt_s=dt_s, **scene_kwargs)
 
 
-@ROBOTS.register("diff_drive")
+#: Floats per robot per record that a wheeled plant keeps itself (heading, two wheel speeds:
+#: :class:`robots_nash.physics.wheel_step.BodyRecord`), for the scenario loader's memory check.
+@ROBOTS.register("diff_drive", recorded_floats=3)
 class DiffDriveRobot:
     """A differential-drive robot steered at its look-ahead point (:mod:`robots_nash.physics.diff_drive`)."""
 

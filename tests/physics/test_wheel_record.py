@@ -160,3 +160,30 @@ def test_rows_the_plant_did_not_record_are_nan_and_a_bare_reset_records_nothing(
     assert np.isnan(cut["headings"][3]).all() and np.isnan(cut["wheel_speeds"][3]).all()
     twin.reset(np.zeros((2, 2)), np.zeros((2, 2)))
     assert twin.body_record(np.array([0])) is None
+
+
+def test_the_loader_counts_the_wheeled_rows_the_simulation_allocates():
+    """The scenario loader's memory check (``simulation.memory_gib``) counts the rows a wheeled plant records
+    itself: the smallest budget the loader accepts builds a Simulation, whose own check counts them too (a
+    loader that left them out accepted 0.98 GiB for this run, which the Simulation then refused)."""
+    from robots_nash.app.config import ScenarioError
+    from robots_nash.model.registry import ROBOTS
+    from robots_nash.physics.wheel_step import BodyRecord
+
+    assert ROBOTS["diff_drive"].facts["recorded_floats"] == BodyRecord.FLOATS
+    base = ["simulation.plant=ideal", "simulation.duration_s=20000"]
+
+    def loads(gib: float) -> bool:
+        try:
+            load_setup(SCENARIO, [*base, f"simulation.memory_gib={gib!r}"])
+        except ScenarioError:
+            return False
+        return True
+
+    lo, hi = 0.01, 10.0
+    while hi - lo > 1e-6 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if loads(mid) else (mid, hi)
+    load_setup(SCENARIO, [*base, f"simulation.memory_gib={hi!r}"]).simulation()  # not refused
+    rows = 2_000_001  # 20,000 s at dt = 0.01 s, every step recorded
+    assert hi * 2**30 >= 2 * 8 * rows * (1 + 2 * 2 * N + 3 * N)  # times, positions, velocities, body rows

@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from ...model.fields import describe_value
-from ...model.registry import PLANTS
+from ...model.registry import PLANTS, ROBOTS
 from .schema import (
     GAME_KINDS,
     GRAPH_KINDS,
@@ -425,16 +425,18 @@ def memory_problems(s: Scenario) -> list[str]:
     faults = s.faults
     faulty = faults is not None and (faults.loss > 0 or faults.delay_steps != 0 or faults.quantum > 0)
     d = faults.delay_steps if faults is not None else 0
+    robot = getattr(s.plant, "robot", None) or "point_mass"
+    body = int(ROBOTS[robot].facts.get("recorded_floats", 0)) if robot in ROBOTS else 0  # a wheeled plant's rows
     fp = run_footprint(N, n, n_steps, n_edges=E, lazy=lazy, record_every=sim.record_every,
                        estimate_frames=sim.estimate_frames, faulty=faulty,
-                       delay_hi=max(d) if isinstance(d, list) else int(d), tracked=tracked)
+                       delay_hi=max(d) if isinstance(d, list) else int(d), tracked=tracked, body_floats=body)
     limit = int(sim.memory_gib * 2**30)
     if N <= 2000:  # a dense adjacency and Laplacian (robots_nash.model.graphs.DENSE_MAX_AGENTS)
         fp["network"] += 16 * N * N
         fp["total"] += 16 * N * N
     if fp["total"] <= limit:
         return []
-    field, expected, _ = memory_advice(fp, limit, N, n, n_steps, lazy, True, tracked)
+    field, expected, _ = memory_advice(fp, limit, N, n, n_steps, lazy, True, tracked, body)
     where = {"estimate_frames": ("simulation.estimate_frames", sim.estimate_frames),
              "record_every": ("simulation.record_every", sim.record_every),
              "n_agents": ("game", f"{N} agents")}[field]
