@@ -1,7 +1,7 @@
 """Agent-steps per second: ``vector_env`` against ``parallel_env`` (and VMAS, when installed), in one run.
 
     python scripts/bench_vector_env.py [--num-envs 64] [--agents 8] [--steps 400] [--repeats 5]
-                                       [--no-mujoco] [--no-vmas]
+                                       [--no-mujoco] [--no-vmas] [--breakdown]
 
 The coverage game with N robots (the demo's for N = 8) on a ring with the event trigger, uniform
 random normalised actions, on the ideal plant and on MuJoCo (RK4); ``parallel_env`` steps one team
@@ -13,6 +13,10 @@ open loop: what a rollout-based batch would pay before any control). Medians of 
 repeats, with min..max, and the load average; the last column divides by this process's CPU
 time instead of the wall time (what a machine to itself would give, roughly: others' jobs share
 the cores here). VMAS runs one torch thread, our loop one thread too.
+
+``--breakdown`` adds where a step of the ideal batch goes: the compiled call
+(``batch.step_teams``: the loop and the observations), the rest of ``step`` in Python (action
+check, rewards, infos, copies) and the autoresets (``B`` team starts every episode, per step).
 """
 from __future__ import annotations
 
@@ -119,6 +123,45 @@ def rollout_rate(env, steps: int) -> tuple[float, float] | None:
     return clock.rates(steps * env.num_envs * env.n_agents)
 
 
+def breakdown(env, steps: int, repeats: int) -> None:
+    """Print where a step of ``env`` (a vector env on the ideal plant) goes, in µs per step (minimum of
+    ``repeats``; windows shorter than an episode, so no autoreset falls inside the step timings)."""
+    from robots_nash.env import batch
+
+    window = min(steps, env.simulation(0).n_steps - 1)
+    a = env._check_actions(np.zeros(env.action_space.shape))
+
+    def per_step(fn) -> float:
+        best = np.inf
+        for _ in range(repeats):
+            env.reset(seed=0)
+            t = time.perf_counter()
+            for _ in range(window):
+                fn()
+            best = min(best, (time.perf_counter() - t) / window)
+        return best * 1e6
+
+    kernel = per_step(lambda: batch.step_teams(env._teams, env._views, a, *env._bounds, env._obs, env._pos,
+                                               env._counts, env._status))
+    whole = per_step(lambda: env.step(a))
+    starts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for b in range(env.num_envs):
+            env._start(b)
+        starts.append(time.perf_counter() - t)
+    reset = min(starts) * 1e6 / env.simulation(0).n_steps
+    B, N = env.num_envs, env.n_agents
+    total = whole + reset
+    print(f"\nwhere a step goes (ideal plant, B = {B}, N = {N}; µs per step, minimum of {repeats}):")
+    print("| part | µs per step | µs per team |\n|---|---|---|")
+    for name, us in [("compiled call (loop + observation)", kernel), ("rest of step() in Python", whole - kernel),
+                     (f"autoresets ({B} starts per {env.simulation(0).n_steps}-step episode)", reset),
+                     ("total", total)]:
+        print(f"| {name} | {us:,.1f} | {us / B:.2f} |")
+    print(f"=> {B * N / total * 1e6:,.0f} agent-steps/s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--num-envs", type=int, default=64)
@@ -127,6 +170,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-mujoco", action="store_true")
     ap.add_argument("--no-vmas", action="store_true")
+    ap.add_argument("--breakdown", action="store_true", help="where a step of the ideal batch goes")
     args = ap.parse_args()
     B, N, steps = args.num_envs, args.agents, args.steps
     rng = np.random.default_rng(0)
@@ -167,6 +211,8 @@ def main() -> None:
         m = statistics.median(wall)
         print(f"| {name} | {m:,.0f} | {min(wall):,.0f}..{max(wall):,.0f} | {m / base:.1f}x | "
               f"{statistics.median(c for _, c in r):,.0f} |")
+    if args.breakdown:
+        breakdown(runs[f"vector_env B = {B}, ideal"][1], steps, args.repeats)
 
 
 if __name__ == "__main__":

@@ -17,9 +17,15 @@ D the largest in-degree (:data:`OBS_FIELDS`, :func:`obs_layout`).
 """
 from __future__ import annotations
 
+import types
 from typing import NamedTuple
 
+import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.typed.listobject import _container_get_data
 
 from ..model.compiled import njit
 from ..sim import loop as L
@@ -140,6 +146,77 @@ def observe_team(views, b, obs, pos, counts):
     _observe(views[b], obs[b], pos[b], counts[b])
 
 
+def _unowned(dispatcher):
+    """``dispatcher``'s function compiled again without reference counting (numba's ``_nrt=False``),
+    cached under its own name (``<name>_unowned``: numba keys a cache by the function's name and
+    signature, not by its flags).
+
+    The same source, a second compiled form: no operation differs but the reference counts, so
+    results are bit-identical. Only for a caller that keeps every argument alive while it runs.
+    """
+    py = dispatcher.py_func
+    twin = types.FunctionType(py.__code__, py.__globals__, f"{py.__name__}_unowned", py.__defaults__,
+                              py.__closure__)
+    twin.__qualname__, twin.__doc__ = f"{py.__qualname__}_unowned", py.__doc__
+    try:
+        return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", _nrt=False)(twin)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy", _nrt=False)(twin)
+
+
+#: The one loop, ``robots_nash.sim.loop._advance``, without reference counting. A call of
+#: ``_advance`` takes and drops a reference to each array of its arguments (77 at N = 8, one
+#: atomic operation each way): with the arguments held by the List of :func:`step_teams`, that
+#: was a third of the batch step (measured, ``scripts/bench_vector_env.py``). The loop allocates
+#: nothing and its callees return numbers only, so no reference is left to count.
+_ADVANCE_UNOWNED = _unowned(L._advance)
+
+
+def _loop_for(typingctx, argtys):
+    """``(dispatcher, signature)`` of the loop for these argument types: the unowned twin, or
+    ``L._advance`` itself where the twin does not compile (a phase that would need reference
+    counting: numba refuses it while compiling the twin)."""
+    def resolve(loop):
+        return loop, typingctx.resolve_function_type(typingctx.resolve_value_type(loop), argtys, {})
+
+    try:
+        return resolve(_ADVANCE_UNOWNED)
+    except Exception:  # numba's compile errors share no base class; the ordinary loop then
+        return resolve(L._advance)
+
+
+@intrinsic
+def _advance_team(typingctx, teams, b):
+    """The loop called with the items of ``teams[b]`` read in place, borrowed.
+
+    ``teams[b]`` would copy the tuple out of the List and take (then drop) a reference to each of
+    its arrays; the List keeps them alive while the loop runs, so none is taken here.
+    """
+    argtys = tuple(teams.item_type.types)
+    loop, loop_sig = _loop_for(typingctx, argtys)
+    sig = loop_sig.return_type(teams, b)
+
+    def codegen(context, builder, sig, args):
+        list_ty, (lst, index) = sig.args[0], args
+        ptr_ty = ir.IntType(8).as_pointer()
+        base_ptr = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ptr_ty, [ptr_ty]),
+                                                  "numba_list_base_ptr")
+        base = builder.call(base_ptr, [_container_get_data(context, builder, list_ty, lst)])
+        item_ty = list_ty.item_type
+        ptr = cgutils.gep(builder, builder.bitcast(base, context.get_data_type(item_ty).as_pointer()), index)
+        item = context.data_model_manager[item_ty].load_from_data_pointer(builder, ptr)
+        cres = loop.overloads[argtys]
+        context.add_linking_libs([cres.library])
+        fn = context.declare_function(builder.module, cres.fndesc)
+        status, out = context.call_conv.call_function(builder, fn, cres.fndesc.restype, cres.fndesc.argtypes,
+                                                      cgutils.unpack_tuple(builder, item, len(argtys)))
+        with cgutils.if_unlikely(builder, status.is_error):
+            context.call_conv.return_status_propagate(builder, status)
+        return out
+
+    return sig, codegen
+
+
 @njit
 def step_teams(teams, views, actions, lo, hi, gain, obs, pos, counts, status):
     """One environment step of every team: hold ``clip(actions[b], lo, hi) * gain`` (the control
@@ -168,7 +245,7 @@ def step_teams(teams, views, actions, lo, hi, gain, obs, pos, counts, status):
                 u[i, c] = min(max(a[i, c], lo), hi) * gain
         ctr = view.ctr
         ctr[_PAUSE] = ctr[_STEP] + 2
-        st = L._advance(*teams[b])
+        st = _advance_team(teams, b)
         status[b] = st
         if st == _AT_CONTROL or st == _FINISHED or st == _DIVERGED:
             _observe(view, obs[b], pos[b], counts[b])

@@ -131,6 +131,7 @@ class RobotsNashVectorEnv(VectorEnv):
         self._renderer = None
         self._batched: dict[int, tuple] = {}
         self._games: tuple | None = None
+        self._rows: list = [None, None]
 
     # ---- teams ---------------------------------------------------------------------------------
     def _start(self, b: int, options=None) -> None:
@@ -150,14 +151,22 @@ class RobotsNashVectorEnv(VectorEnv):
         """Team ``b``'s loop arguments and view (after a reset or a buffer the loop grew), observed."""
         sim = self._sims[b]
         self._teams[b] = sim.loop_arguments(sim.n_steps + 1)
-        self._views[b] = batch.team_view(sim, self._ridx, cost_rows(sim.game))
+        self._views[b] = batch.team_view(sim, self._ridx, self._cost_rows(sim.game))
         batch.observe_team(self._views, b, self._obs, self._pos, self._counts)
 
     def _lists(self) -> None:
         """The typed Lists of loop arguments and views (built once: their item types are fixed)."""
         sims = self._sims
         self._teams = typed.List([s.loop_arguments(s.n_steps + 1) for s in sims])
-        self._views = typed.List([batch.team_view(s, self._ridx, cost_rows(s.game)) for s in sims])
+        self._views = typed.List([batch.team_view(s, self._ridx, self._cost_rows(s.game)) for s in sims])
+
+    def _cost_rows(self, game) -> np.ndarray:
+        """:func:`~robots_nash.env.parallel.cost_rows` of ``game``, built once per game (an
+        autoreset keeps the team's game unless ``targets_spread_m`` draws a new one)."""
+        cache = self._rows
+        if cache[0] is not game:
+            cache[:] = [game, cost_rows(game)]
+        return cache[1]
 
     # ---- the VectorEnv API ---------------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
