@@ -4,7 +4,11 @@ Each team is a :class:`~robots_nash.sim.simulation.Simulation`. :func:`step_team
 loop, ``robots_nash.sim.loop._advance``, once per team with that team's own argument tuple
 (:meth:`Simulation.loop_arguments <robots_nash.sim.simulation.Simulation.loop_arguments>`),
 held in a numba typed List: the driver unpacks the tuple as it is, so an argument added to the
-loop reaches it through ``loop_arguments`` alone. No equation is computed here: the actions are
+loop reaches it through ``loop_arguments`` alone. It reads each tuple in place (borrowed, no
+reference taken) and calls the loop's twin compiled without reference counts,
+:data:`_ADVANCE_UNOWNED`: the same source, hence the same results bit for bit, minus the
+reference counts of the tuple's arrays, which cost more than the loop's own work at N = 8.
+No equation is computed here: the actions are
 written where :meth:`Simulation.set_controls` writes them (the control override), the loop
 pauses where :meth:`Simulation.step_to_control` pauses it, and the observation copies what the
 views of :class:`~robots_nash.env.parallel.RobotsNashParallelEnv` read.
@@ -164,57 +168,75 @@ def _unowned(dispatcher):
         return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy", _nrt=False)(twin)
 
 
-#: The one loop, ``robots_nash.sim.loop._advance``, without reference counting. A call of
-#: ``_advance`` takes and drops a reference to each array of its arguments (77 at N = 8, one
-#: atomic operation each way): with the arguments held by the List of :func:`step_teams`, that
-#: was a third of the batch step (measured, ``scripts/bench_vector_env.py``). The loop allocates
-#: nothing and its callees return numbers only, so no reference is left to count.
+#: The one loop, ``robots_nash.sim.loop._advance``, and the observation, without reference counting.
+#: A call of ``_advance`` takes and drops a reference to each array of its arguments (77 at N = 8,
+#: one atomic operation each way): with the arguments held by the Lists of :func:`step_teams`, that
+#: was a third of the batch step (measured, ``scripts/bench_vector_env.py``), and the observation's
+#: another seventh. Neither allocates, and their callees return numbers only: no reference is left
+#: to count.
 _ADVANCE_UNOWNED = _unowned(L._advance)
+_OBSERVE_UNOWNED = _unowned(_observe)
 
 
-def _loop_for(typingctx, argtys):
-    """``(dispatcher, signature)`` of the loop for these argument types: the unowned twin, or
-    ``L._advance`` itself where the twin does not compile (a phase that would need reference
-    counting: numba refuses it while compiling the twin)."""
-    def resolve(loop):
-        return loop, typingctx.resolve_function_type(typingctx.resolve_value_type(loop), argtys, {})
+def _resolve(typingctx, forms, argtys):
+    """``(dispatcher, signature)`` of the first of ``forms`` (the unowned twin, then the function
+    itself) that compiles for ``argtys``: a phase that would need reference counting makes numba
+    refuse the twin while compiling it, and the ordinary form runs instead."""
+    for k, f in enumerate(forms):
+        try:
+            return f, typingctx.resolve_function_type(typingctx.resolve_value_type(f), argtys, {})
+        except Exception:  # numba's compile errors share no base class
+            if k == len(forms) - 1:
+                raise
+    raise AssertionError("no forms")  # pragma: no cover
 
-    try:
-        return resolve(_ADVANCE_UNOWNED)
-    except Exception:  # numba's compile errors share no base class; the ordinary loop then
-        return resolve(L._advance)
+
+def _borrowed(context, builder, list_ty, lst, index):
+    """Item ``index`` of a typed List read in place, with no reference taken (``lst[index]`` copies
+    it out and takes, then drops, a reference to each of its arrays; the List keeps them alive)."""
+    ptr_ty = ir.IntType(8).as_pointer()
+    base_ptr = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ptr_ty, [ptr_ty]),
+                                              "numba_list_base_ptr")
+    base = builder.call(base_ptr, [_container_get_data(context, builder, list_ty, lst)])
+    item_ty = list_ty.item_type
+    ptr = cgutils.gep(builder, builder.bitcast(base, context.get_data_type(item_ty).as_pointer()), index)
+    return context.data_model_manager[item_ty].load_from_data_pointer(builder, ptr)
+
+
+def _call(context, builder, f, argtys, args):
+    """The ordinary call of ``f``'s compiled specialisation for ``argtys``."""
+    cres = f.overloads[argtys]
+    context.add_linking_libs([cres.library])
+    fn = context.declare_function(builder.module, cres.fndesc)
+    status, out = context.call_conv.call_function(builder, fn, cres.fndesc.restype, cres.fndesc.argtypes, args)
+    with cgutils.if_unlikely(builder, status.is_error):
+        context.call_conv.return_status_propagate(builder, status)
+    return out
 
 
 @intrinsic
 def _advance_team(typingctx, teams, b):
-    """The loop called with the items of ``teams[b]`` read in place, borrowed.
-
-    ``teams[b]`` would copy the tuple out of the List and take (then drop) a reference to each of
-    its arrays; the List keeps them alive while the loop runs, so none is taken here.
-    """
+    """The loop called with the items of ``teams[b]``, borrowed (:func:`_borrowed`)."""
     argtys = tuple(teams.item_type.types)
-    loop, loop_sig = _loop_for(typingctx, argtys)
-    sig = loop_sig.return_type(teams, b)
+    loop, loop_sig = _resolve(typingctx, (_ADVANCE_UNOWNED, L._advance), argtys)
 
     def codegen(context, builder, sig, args):
-        list_ty, (lst, index) = sig.args[0], args
-        ptr_ty = ir.IntType(8).as_pointer()
-        base_ptr = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ptr_ty, [ptr_ty]),
-                                                  "numba_list_base_ptr")
-        base = builder.call(base_ptr, [_container_get_data(context, builder, list_ty, lst)])
-        item_ty = list_ty.item_type
-        ptr = cgutils.gep(builder, builder.bitcast(base, context.get_data_type(item_ty).as_pointer()), index)
-        item = context.data_model_manager[item_ty].load_from_data_pointer(builder, ptr)
-        cres = loop.overloads[argtys]
-        context.add_linking_libs([cres.library])
-        fn = context.declare_function(builder.module, cres.fndesc)
-        status, out = context.call_conv.call_function(builder, fn, cres.fndesc.restype, cres.fndesc.argtypes,
-                                                      cgutils.unpack_tuple(builder, item, len(argtys)))
-        with cgutils.if_unlikely(builder, status.is_error):
-            context.call_conv.return_status_propagate(builder, status)
-        return out
+        item = _borrowed(context, builder, sig.args[0], *args)
+        return _call(context, builder, loop, argtys, cgutils.unpack_tuple(builder, item, len(argtys)))
 
-    return sig, codegen
+    return loop_sig.return_type(teams, b), codegen
+
+
+@intrinsic
+def _observe_row(typingctx, views, b, obs, pos, counts):
+    """:func:`_observe` of ``views[b]``, borrowed (:func:`_borrowed`), into ``obs``, ``pos``, ``counts``."""
+    argtys = (views.item_type, obs, pos, counts)
+    f, f_sig = _resolve(typingctx, (_OBSERVE_UNOWNED, _observe), argtys)
+
+    def codegen(context, builder, sig, args):
+        return _call(context, builder, f, argtys, [_borrowed(context, builder, sig.args[0], *args[:2]), *args[2:]])
+
+    return f_sig.return_type(views, b, obs, pos, counts), codegen
 
 
 @njit
@@ -248,4 +270,4 @@ def step_teams(teams, views, actions, lo, hi, gain, obs, pos, counts, status):
         st = _advance_team(teams, b)
         status[b] = st
         if st == _AT_CONTROL or st == _FINISHED or st == _DIVERGED:
-            _observe(view, obs[b], pos[b], counts[b])
+            _observe_row(views, b, obs[b], pos[b], counts[b])

@@ -209,9 +209,10 @@ def test_an_estimator_that_tracks_the_aggregate_is_refused_naming_the_field(make
 
 
 def test_the_batch_runs_the_same_loop_compiled_without_reference_counts():
-    """One source, two compiled forms: the batch's loop is ``_advance``'s own code, compiled with
-    numba's ``_nrt=False`` under a cache name of its own (a shared name would let either form load
-    the other's machine code from the cache); the bit-for-bit test above checks what it computes."""
+    """One source, two compiled forms: the batch's loop is ``_advance``'s own code (its observation
+    ``_observe``'s), compiled with numba's ``_nrt=False`` under a cache name of its own (a shared
+    name would let either form load the other's machine code from the cache); the bit-for-bit
+    test above checks what it computes."""
     from robots_nash.env import batch
     from robots_nash.sim import loop
 
@@ -219,3 +220,4 @@ def test_the_batch_runs_the_same_loop_compiled_without_reference_counts():
     assert twin.py_func.__code__ is loop._advance.py_func.__code__
     assert twin.targetoptions["_nrt"] is False and "_nrt" not in loop._advance.targetoptions
     assert twin.py_func.__qualname__ != loop._advance.py_func.__qualname__
+    assert batch._OBSERVE_UNOWNED.py_func.__code__ is batch._observe.py_func.__code__
