@@ -108,6 +108,7 @@ nav:
   - Benchmarks:
       - benchmarks/index.md
       - 2026-12-24 Wheeled robots: benchmarks/2026-12-24-diffdrive.md
+      - 2026-12-24 Vector environment without reference counts: benchmarks/2026-12-24-vector-env-refcounts.md
       - 2026-12-24 Vector environment: benchmarks/2026-12-24-vector-env.md
       - 2026-12-24 Aggregate estimator: benchmarks/2026-12-24-aggregate.md
       - 2026-12-24 One BLAS thread: benchmarks/2026-12-24-blas-threads.md
