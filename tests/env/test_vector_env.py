@@ -221,3 +221,20 @@ def test_the_batch_runs_the_same_loop_compiled_without_reference_counts():
     assert twin.targetoptions["_nrt"] is False and "_nrt" not in loop._advance.targetoptions
     assert twin.py_func.__qualname__ != loop._advance.py_func.__qualname__
     assert batch._OBSERVE_UNOWNED.py_func.__code__ is batch._observe.py_func.__code__
+
+
+def test_a_form_that_does_not_compile_without_reference_counts_falls_back_to_the_ordinary_one():
+    import numba
+    from numba.core import types
+    from numba.core.registry import cpu_target
+
+    from robots_nash.env import batch
+
+    needs_nrt = numba.njit(_nrt=False)(lambda x: np.zeros(x))  # allocates: refused without NRT
+    ordinary = numba.njit(lambda x: np.zeros(x))
+    ctx = cpu_target.typing_context
+    ctx.refresh()
+    chosen, sig = batch._resolve(ctx, (needs_nrt, ordinary), (types.int64,))
+    assert chosen is ordinary and sig.return_type == types.float64[::1]
+    with pytest.raises(Exception, match="NRT"):
+        batch._resolve(ctx, (needs_nrt,), (types.int64,))
