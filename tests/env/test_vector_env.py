@@ -206,3 +206,35 @@ def test_an_estimator_that_tracks_the_aggregate_is_refused_naming_the_field(make
     """Observations hold every estimate, which the aggregate estimator does not keep: a clear refusal."""
     with pytest.raises(ParameterError, match=r"rule\.estimator.*'full'.*aggregate"):
         make(COVERAGE, {"rule.estimator": "aggregate", "simulation.duration_s": 0.2, "simulation.plant": "ideal"})
+
+
+def test_the_batch_runs_the_same_loop_compiled_without_reference_counts():
+    """One source, two compiled forms: the batch's loop is ``_advance``'s own code (its observation
+    ``_observe``'s), compiled with numba's ``_nrt=False`` under a cache name of its own (a shared
+    name would let either form load the other's machine code from the cache); the bit-for-bit
+    test above checks what it computes."""
+    from robots_nash.env import batch
+    from robots_nash.sim import loop
+
+    twin = batch._ADVANCE_UNOWNED
+    assert twin.py_func.__code__ is loop._advance.py_func.__code__
+    assert twin.targetoptions["_nrt"] is False and "_nrt" not in loop._advance.targetoptions
+    assert twin.py_func.__qualname__ != loop._advance.py_func.__qualname__
+    assert batch._OBSERVE_UNOWNED.py_func.__code__ is batch._observe.py_func.__code__
+
+
+def test_a_form_that_does_not_compile_without_reference_counts_falls_back_to_the_ordinary_one():
+    import numba
+    from numba.core import types
+    from numba.core.registry import cpu_target
+
+    from robots_nash.env import batch
+
+    needs_nrt = numba.njit(_nrt=False)(lambda x: np.zeros(x))  # allocates: refused without NRT
+    ordinary = numba.njit(lambda x: np.zeros(x))
+    ctx = cpu_target.typing_context
+    ctx.refresh()
+    chosen, sig = batch._resolve(ctx, (needs_nrt, ordinary), (types.int64,))
+    assert chosen is ordinary and sig.return_type == types.float64[::1]
+    with pytest.raises(Exception, match="NRT"):
+        batch._resolve(ctx, (needs_nrt,), (types.int64,))
