@@ -27,9 +27,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 from llvmlite import ir
-from numba.core import cgutils
 from numba.extending import intrinsic
-from numba.typed.listobject import _container_get_data
+
+try:  # numba internals (checked on numba 0.68): without them the batch takes the plain fetch and call
+    from numba.core import cgutils
+    from numba.typed.listobject import _container_get_data
+except ImportError:  # pragma: no cover (a numba that moved them)
+    cgutils = _container_get_data = None
 
 from ..model.compiled import njit
 from ..sim import loop as L
@@ -166,6 +170,8 @@ def _unowned(dispatcher):
         return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", _nrt=False)(twin)
     except RuntimeError:  # "cannot cache function ...: no locator available"
         return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy", _nrt=False)(twin)
+    except (KeyError, TypeError):  # pragma: no cover (a numba without the private _nrt flag)
+        return dispatcher
 
 
 #: The one loop, ``robots_nash.sim.loop._advance``, and the observation, without reference counting.
@@ -237,6 +243,16 @@ def _observe_row(typingctx, views, b, obs, pos, counts):
         return _call(context, builder, f, argtys, [_borrowed(context, builder, sig.args[0], *args[:2]), *args[2:]])
 
     return f_sig.return_type(views, b, obs, pos, counts), codegen
+
+
+if _container_get_data is None:  # pragma: no cover (see the imports)
+    @njit
+    def _advance_team(teams, b):
+        return L._advance(*teams[b])
+
+    @njit
+    def _observe_row(views, b, obs, pos, counts):
+        _observe(views[b], obs, pos, counts)
 
 
 @njit
