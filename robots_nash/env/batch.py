@@ -65,6 +65,8 @@ class TeamView(NamedTuple):
     ov_u : (N, n) the control override (``Work.ov_u``)
     ctr : the loop counters
     dt : float, the step (s)
+    gap : int, columns left between ``eta`` and ``position`` (a wheeled robot's ``heading``, written by
+        :class:`~robots_nash.env.vector.RobotsNashVectorEnv`)
     """
 
     x: np.ndarray
@@ -82,29 +84,32 @@ class TeamView(NamedTuple):
     ov_u: np.ndarray
     ctr: np.ndarray
     dt: float
+    gap: int = 0
 
 
-def obs_layout(N: int, n: int, m: int, D: int) -> dict[str, slice]:
+def obs_layout(N: int, n: int, m: int, D: int, extra: dict[str, int] | None = None) -> dict[str, slice]:
     """Where each of :data:`OBS_FIELDS` lies in a flat observation row (N agents, dimension n,
-    m cost coefficients, largest in-degree D)."""
+    m cost coefficients, largest in-degree D), and the ``extra`` fields of a wheeled robot (name ->
+    size: ``heading`` 1, ``wheel_speeds`` 2, :func:`~robots_nash.env.parallel.wheel_observations`),
+    all in sorted order as ``gymnasium.spaces.flatten`` lays out the Dict observation."""
     W = N * n
     sizes = {"broadcast": W, "consensus": W, "cost": m, "estimates": W, "eta": 1, "position": n,
-             "received": D * W, "time_s": 1, "velocity": n}
+             "received": D * W, "time_s": 1, "velocity": n, **(extra or {})}
     out, k = {}, 0
-    for name in OBS_FIELDS:
+    for name in sorted(sizes):
         out[name] = slice(k, k + sizes[name])
         k += sizes[name]
     return out
 
 
-def team_view(sim, ridx: np.ndarray, cost: np.ndarray) -> TeamView:
+def team_view(sim, ridx: np.ndarray, cost: np.ndarray, gap: int = 0) -> TeamView:
     """The :class:`TeamView` of ``sim`` now (renew it after a reset or a grown buffer). Reads the
     state the loop steps (``sim._work``, ``_net``, ``_store``, ``_scheme_form``): the env and the
     loop share these arrays."""
     w, net = sim._work, sim._net
     return TeamView(w.x, w.v, sim._par, sim._store, np.empty_like(net.Xh), net.Xh, net.C,
                     net.R if net.faulty else net.Xh, ridx, sim._scheme_form.eta, cost, w.counts, w.ov_u, sim._ctr,
-                    float(sim.dt_s))
+                    float(sim.dt_s), int(gap))
 
 
 @njit
@@ -135,7 +140,7 @@ def _observe(view, obs, pos, counts):
             o[k + i * n + a] = x[i, a]
         k += W
         o[k] = view.eta[i]
-        k = _copy(x[i], o, k + 1)
+        k = _copy(x[i], o, k + 1 + view.gap)
         for d in range(ridx.shape[1]):
             r = ridx[i, d]
             for c in range(W):

@@ -19,7 +19,7 @@ from ..sim.forms import Counter
 from ..sim.status import Status
 from . import batch
 from .options import ACTION_MODES, DEFAULT_RESET_SPREAD_M, action_limit, check_spread, episode_start
-from .parallel import REWARDS, cost_rows, load_scenario, refuse_tracked
+from .parallel import REWARDS, cost_rows, load_scenario, refuse_tracked, wheel_observations
 
 try:
     import gymnasium
@@ -65,7 +65,8 @@ class RobotsNashVectorEnv(VectorEnv):
 
     **Spaces.** ``single_observation_space`` ``Box(-inf, inf, (N, obs_dim))``: row i is robot i's
     observation of :class:`~robots_nash.env.parallel.RobotsNashParallelEnv` flattened (fields and
-    slices in :attr:`obs_slices`; ``received`` padded with zeros to the largest in-degree D).
+    slices in :attr:`obs_slices`; ``received`` padded with zeros to the largest in-degree D; a wheeled
+    robot, ``plant.robot = "diff_drive"``, adds ``heading`` and on MuJoCo ``wheel_speeds``).
     ``single_action_space`` ``Box(-1, 1, (N, n))`` (``actions="normalised"``: ``u = a *
     max_accel_m_s2``) or ``Box(-L, L, (N, n))`` (``"physical"``). ``observation_space`` and
     ``action_space`` add the leading batch axis B.
@@ -115,8 +116,10 @@ class RobotsNashVectorEnv(VectorEnv):
                          "render_fps": out.fps, "autoreset_mode": AutoresetMode.SAME_STEP}
         self._setups, self._sims = [setup] * B, sims
         m = cost_rows(sims[0].game).shape[1]
-        self.obs_slices = batch.obs_layout(N, n, m, self._ridx.shape[1])
-        obs_dim = self.obs_slices["velocity"].stop
+        # a wheeled robot's own fields (heading, wheel speeds), copied in after the compiled observation
+        self._wheels = {k: v.shape[1] for k, v in (wheel_observations(sims[0].plant) or {}).items()}
+        self.obs_slices = batch.obs_layout(N, n, m, self._ridx.shape[1], self._wheels)
+        obs_dim = max(sl.stop for sl in self.obs_slices.values())
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (N, obs_dim), np.float64)
         L = 1.0 if self.normalised else self.max_accel_m_s2
         self.single_action_space = spaces.Box(-L, L, (N, n), np.float64)
@@ -151,14 +154,22 @@ class RobotsNashVectorEnv(VectorEnv):
         """Team ``b``'s loop arguments and view (after a reset or a buffer the loop grew), observed."""
         sim = self._sims[b]
         self._teams[b] = sim.loop_arguments(sim.n_steps + 1)
-        self._views[b] = batch.team_view(sim, self._ridx, self._cost_rows(sim.game))
+        self._views[b] = batch.team_view(sim, self._ridx, self._cost_rows(sim.game), self._wheels.get("heading", 0))
         batch.observe_team(self._views, b, self._obs, self._pos, self._counts)
+        self._observe_wheels((b,))
+
+    def _observe_wheels(self, teams) -> None:
+        """The wheeled robots' ``heading`` and ``wheel_speeds`` of ``teams`` into their observation rows."""
+        for b in teams if self._wheels else ():
+            for name, value in wheel_observations(self._sims[b].plant).items():
+                self._obs[b, :, self.obs_slices[name]] = value
 
     def _lists(self) -> None:
         """The typed Lists of loop arguments and views (built once: their item types are fixed)."""
         sims = self._sims
         self._teams = typed.List([s.loop_arguments(s.n_steps + 1) for s in sims])
-        self._views = typed.List([batch.team_view(s, self._ridx, self._cost_rows(s.game)) for s in sims])
+        gap = self._wheels.get("heading", 0)
+        self._views = typed.List([batch.team_view(s, self._ridx, self._cost_rows(s.game), gap) for s in sims])
 
     def _cost_rows(self, game) -> np.ndarray:
         """:func:`~robots_nash.env.parallel.cost_rows` of ``game``, built once per game (an
@@ -199,6 +210,7 @@ class RobotsNashVectorEnv(VectorEnv):
         before = self._counts.copy()
         st = self._status
         batch.step_teams(self._teams, self._views, a, *self._bounds, self._obs, self._pos, self._counts, st)
+        self._observe_wheels(range(self.num_envs))
         if not (st == _PAUSED).all():
             self._finish_in_python(np.flatnonzero((st != _PAUSED) & (st != _ENDED[0]) & (st != _ENDED[1])))
         x = self._pos

@@ -238,3 +238,29 @@ def test_a_form_that_does_not_compile_without_reference_counts_falls_back_to_the
     assert chosen is ordinary and sig.return_type == types.float64[::1]
     with pytest.raises(Exception, match="NRT"):
         batch._resolve(ctx, (needs_nrt,), (types.int64,))
+
+
+@pytest.mark.slow
+def test_wheeled_teams_observe_their_headings_as_the_single_environment_does():
+    """``plant.robot = "diff_drive"`` (the ideal twin): each row holds ``heading`` where the single environment's
+    flattened Dict has it, and the whole row equals that environment's, step by step."""
+    wheeled = load_setup(ROOT / "scenarios" / "coverage_diffdrive.toml", IDEAL)
+    venv = vector_env(wheeled, 2)
+    singles = [parallel_env(wheeled, flatten=True) for _ in range(2)]
+    sl = venv.obs_slices
+    assert sl["heading"] == slice(sl["eta"].stop, sl["position"].start) and "wheel_speeds" not in sl
+    obs, _ = venv.reset(seed=3)
+    np.testing.assert_array_equal(obs, np.stack([flat(e.reset(seed=3 + b)[0], e) for b, e in enumerate(singles)]))
+    rng = np.random.default_rng(1)
+    turned = False
+    for k in range(12):  # through an autoreset
+        a = rng.uniform(-1, 1, venv.action_space.shape)
+        obs, *_ = venv.step(a)
+        for b, e in enumerate(singles):
+            o, *_ = e.step({ag: a[b, i] for i, ag in enumerate(e.possible_agents)})
+            if not e.agents:
+                o, _ = e.reset()
+            np.testing.assert_array_equal(obs[b], flat(o, e), err_msg=f"step {k} team {b}")
+            np.testing.assert_array_equal(obs[b][:, sl["heading"]].ravel(), venv.simulation(b).plant.headings())
+        turned |= bool(np.any(obs[:, :, sl["heading"]] != obs[:, :1, sl["heading"]]))
+    assert turned  # the headings are live, not the start's
