@@ -76,8 +76,8 @@ def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, rec
         the initial estimates over, the drifts, ``xh`` and ``C``) arrays of 8 N^2 n bytes;
         ``snapshots``: the estimate snapshots and their times, twice (a copied record copies them),
         or without snapshots the final estimates the record materialises; ``records``: times,
-        positions and velocities and the plant's own rows, twice (ditto); ``network``: 12 numbers of 8 bytes per edge (the
-        Laplacian, the rule's columns, the edge lists), and for faults the per-link values and the
+        positions and velocities and the plant's own rows, twice (ditto); ``network``: 12 numbers of 8
+        bytes per edge (the Laplacian, the rule's columns, the edge lists), and for faults the per-link values and the
         message pool; ``event_log``: broadcast steps and agents;
         ``total``: their sum.
     """
