@@ -31,6 +31,7 @@ from llvmlite import ir
 from numba import carray, cfunc, njit, types
 from numba.extending import intrinsic
 
+from ..sim.budget import record_rows
 from ..sim.phases.io import call_c_step
 
 __all__ = ["F_FIELDS", "I_FIELDS", "REC_FIELDS", "STAT_FIELDS", "TWIN_F_FIELDS", "TWIN_I_FIELDS", "BodyRecord",
@@ -337,7 +338,7 @@ class BodyRecord:
         current ``headings`` (N,) rad and ``wheel_speeds`` (N, 2) rad/s; the step counter from 0. The
         buffers of an earlier run of the same size are reused (as the loop's own)."""
         every = int(min(max(1, record_every), n_steps + 1))
-        cap = n_steps // every + 2  # the loop's record capacity (robots_nash.sim.build.build_records)
+        cap = record_rows(n_steps, every)  # the loop's record capacity
         if self.headings.shape[0] != cap:
             N = self.headings.shape[1]
             self.headings, self.wheel_speeds = np.zeros((cap, N)), np.zeros((cap, N, 2))

@@ -12,7 +12,7 @@ import math
 from ..errors import ParameterError, check_int
 
 __all__ = ["LAZY_MIN_AGENTS", "MEMORY_LIMIT_BYTES", "RECORD_LIMIT_BYTES", "check_memory", "check_record_limit",
-           "eager_limit_agents", "estimate_schedule", "memory_advice", "run_footprint"]
+           "eager_limit_agents", "estimate_schedule", "memory_advice", "record_rows", "run_footprint"]
 
 #: From this many agents on, aggregative games use the O(N n)-per-step lazy estimate store.
 LAZY_MIN_AGENTS = 32
@@ -36,6 +36,13 @@ def estimate_schedule(n_steps: int, N: int, n: int, estimate_frames: int | None,
     frames = int(max(2, min(estimate_frames, estimate_budget_bytes // max(1, 8 * N * N * n))))
     est_every = max(1, n_steps // frames)
     return est_every, n_steps // est_every + 2
+
+
+def record_rows(n_steps: int, record_every: int) -> int:
+    """Rows of a run's record (the loop's, and a plant's own): every ``record_every``-th of ``n_steps``
+    steps (``record_every`` clamped to 1 .. n_steps + 1) from step 0, the last step, and one spare for the
+    last finite state of a run that diverges."""
+    return n_steps // max(1, min(record_every, n_steps + 1)) + 2
 
 
 def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, record_every: int = 1,
@@ -84,7 +91,7 @@ def run_footprint(N: int, n: int, n_steps: int, *, n_edges: int, lazy: bool, rec
     W = N * n
     row = 8 * N * (tracked or W)
     est_every, n_est = estimate_schedule(n_steps, N, n, None if tracked else estimate_frames, estimate_budget_bytes)
-    n_rec = n_steps // max(1, min(record_every, n_steps + 1)) + 2
+    n_rec = record_rows(n_steps, record_every)
     out = {"estimates": row * (4 if lazy and not tracked else 3),
            "snapshots": 2 * 8 * n_est * (1 + N * W) + (row if n_est == 0 else 0),
            "records": 2 * 8 * n_rec * (1 + 2 * W + N * body_floats),

@@ -19,7 +19,7 @@ from ..model.rule import StrategyRule
 from ..model.safety import SafetyFilter, SafetyForm, safety_off
 from ..model.topology import Topology, TopologyForm, fixed_topology
 from . import phases as ph
-from .budget import LAZY_MIN_AGENTS, check_memory, check_record_limit, estimate_schedule, run_footprint
+from .budget import LAZY_MIN_AGENTS, check_memory, check_record_limit, estimate_schedule, record_rows, run_footprint
 from .forms import Net, Params, Records, Store, Work
 from .plant import Plant, PlantForm, hook_form
 from .run_options import RunOptions
@@ -230,7 +230,7 @@ def build_records(opt: RunOptions, par: Params, N: int, n: int, *, n_edges: int,
     ``tracked``: m of the aggregate estimator (no estimate snapshots), 0 for the paper's; ``body_floats``:
     floats per robot per record that the plant keeps itself (``recorded_floats``)."""
     n_steps = par.n_steps
-    n_rec = n_steps // par.record_every + 2
+    n_rec = record_rows(n_steps, par.record_every)
     frames = None if tracked else opt.estimate_frames
     _, n_est = estimate_schedule(n_steps, N, n, frames, opt.estimate_budget_bytes)
     check_record_limit(n_steps, N, n, n_rec, n_est, opt.record_every)
