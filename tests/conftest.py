@@ -6,10 +6,12 @@ before the first test, keeps compile time out of every guard, so a fresh clone's
 depend on how fast the machine compiles.
 """
 import fcntl
+import os
 import signal
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -53,9 +55,52 @@ def pytest_configure(config):
         signal.signal(signal.SIGHUP, lambda signum, frame: None)
 
 
+#: Runs a warm-up command with numba's cache writes serialised by an exclusive lock on the file named
+#: by ``ROBOTS_NASH_WARM_UP_LOCK``. Warm-up runs compile side by side, one per core; a cache index is
+#: read, extended and written back in one :meth:`save`, so two unlocked writers could drop each other's
+#: entry or pick the same data file name for different signatures.
+LOCKED_CACHE_DRIVER = """
+import fcntl, os, runpy, sys
+from numba.core import caching
+save = caching.IndexDataCacheFile.save
+def locked_save(self, key, data):
+    with open(os.environ["ROBOTS_NASH_WARM_UP_LOCK"], "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return save(self, key, data)
+caching.IndexDataCacheFile.save = locked_save
+sys.argv = ["robots_nash", *sys.argv[1:]]
+runpy.run_module("robots_nash", run_name="__main__", alter_sys=True)
+"""
+
+
+def _cache_writes_lockable() -> bool:
+    """True when this numba still writes its cache through ``IndexDataCacheFile.save``."""
+    try:
+        from numba.core import caching
+    except ImportError:
+        return False
+    return callable(getattr(getattr(caching, "IndexDataCacheFile", None), "save", None))
+
+
+def _warm_up(root: Path) -> None:
+    """Run :data:`WARM_UP`, as many at a time as there are cores (one at a time without the lock)."""
+    lanes = min(len(os.sched_getaffinity(0)), len(WARM_UP)) if _cache_writes_lockable() else 1
+    env = dict(os.environ, ROBOTS_NASH_WARM_UP_LOCK=str(root / "robots_nash-cache-save.lock"))
+    head = [sys.executable, "-c", LOCKED_CACHE_DRIVER] if lanes > 1 else [sys.executable, "-m", "robots_nash"]
+
+    def run(args):
+        with tempfile.TemporaryDirectory() as out:
+            res = subprocess.run([*head, "run", *args, "--no-video", "--set", "simulation.duration_s=0.05",
+                                  "--out", out], capture_output=True, text=True, env=env)
+        assert res.returncode == 0, f"the warm-up run {args} failed: {res.stderr[-2000:]}"
+
+    with ThreadPoolExecutor(max_workers=lanes) as pool:
+        list(pool.map(run, WARM_UP))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def compiled_loop(tmp_path_factory):
-    """Compile (or load from the cache) the loop in a subprocess per plant, without a time limit.
+    """Compile (or load from the cache) the loop's specialisations in subprocesses, without a time limit.
 
     Under pytest-xdist every worker asks; a lock beside the session's temporary root lets
     one compile while the others wait and then find the cache warm.
@@ -63,12 +108,7 @@ def compiled_loop(tmp_path_factory):
     root = tmp_path_factory.getbasetemp().parent
     with open(root / "robots_nash-compile.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        for args in WARM_UP:
-            with tempfile.TemporaryDirectory() as out:
-                res = subprocess.run([sys.executable, "-m", "robots_nash", "run", *args, "--no-video",
-                                      "--set", "simulation.duration_s=0.05", "--out", out],
-                                     capture_output=True, text=True)
-            assert res.returncode == 0, f"the warm-up run failed: {res.stderr[-2000:]}"
+        _warm_up(root)
 
 
 @pytest.fixture(scope="session")

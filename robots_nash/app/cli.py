@@ -47,6 +47,7 @@ committed before the summary is printed, and a closed stdout (``| head -1``) is 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import platform
 import signal
@@ -238,10 +239,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line (``argv``, or this process's own arguments); returns the exit code."""
+    code = _command(sys.argv[1:] if argv is None else list(argv))
+    if argv is None:
+        # The process ends next. Its last garbage collections would walk every object numba, llvmlite
+        # and matplotlib made (0.3-0.6 s of a warm run) to free memory the OS takes back anyway; frozen
+        # objects are skipped. Files are closed and atexit handlers still run.
+        gc.freeze()
+    return code
+
+
+def _command(argv: list[str]) -> int:
+    """:func:`main` on ``argv``: the command's exit code, and every error it reports as one."""
     from .rundir import ForeignFileError
 
-    argv = sys.argv[1:] if argv is None else list(argv)
     # One BLAS thread for the whole command unless the user chose a number: its matrices are small, and
     # OpenBLAS's spinning threads made them 10-100x slower on cores that other processes share
     # (docs/benchmarks/2026-12-24-blas-threads.md). The variable reaches the BLAS libraries loaded later
