@@ -28,16 +28,17 @@ ROOT = Path(__file__).resolve().parents[1]
 # and the theory report limit themselves), or OpenBLAS's spinning threads slow every worker down.
 # scipy ships its own OpenBLAS: loaded first, so that the limit covers it too.
 threadpool_limits(limits=1, user_api="blas")
-#: Runs that compile the loop's specialisations most tests use (ideal and MuJoCo plants). The loop
-#: compiles the safety filter, a changing graph's updates and faulty links only into the runs that
-#: use them (each its own specialisation of :func:`robots_nash.sim.loop.advance`), so those are
-#: warmed up too.
+#: Runs that compile the loop's specialisations most tests use, the longest compile first (cold, one
+#: at a time, on this 2-core machine: crowded 106 s, proximity 82 s, Cournot 60 s, faults 56 s; the
+#: MuJoCo coverage run then finds the Cournot run's specialisation cached). The loop compiles the safety
+#: filter, a changing graph's updates and faulty links only into the runs that use them (each its own
+#: specialisation of :func:`robots_nash.sim.loop.advance`), so those are warmed up too.
 WARM_UP = [
-    [str(ROOT / "scenarios" / "cournot_paper.toml"), "--set", "simulation.plant=ideal"],
-    [str(ROOT / "scenarios" / "coverage.toml")],
-    [str(ROOT / "scenarios" / "coverage.toml"), "--set", "faults.loss=0.1"],
     [str(ROOT / "scenarios" / "coverage_crowded.toml")],
     [str(ROOT / "scenarios" / "coverage_proximity.toml")],
+    [str(ROOT / "scenarios" / "cournot_paper.toml"), "--set", "simulation.plant=ideal"],
+    [str(ROOT / "scenarios" / "coverage.toml"), "--set", "faults.loss=0.1"],
+    [str(ROOT / "scenarios" / "coverage.toml")],
 ]
 
 
