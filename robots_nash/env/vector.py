@@ -20,6 +20,7 @@ from ..sim.status import Status
 from . import batch
 from .options import ACTION_MODES, DEFAULT_RESET_SPREAD_M, action_limit, check_spread, episode_start
 from .parallel import REWARDS, cost_rows, load_scenario, refuse_tracked, wheel_observations
+from .restart import TeamStart, team_start
 
 try:
     import gymnasium
@@ -129,8 +130,13 @@ class RobotsNashVectorEnv(VectorEnv):
         self._obs = np.zeros((B, N, obs_dim))
         self._pos, self._counts = np.zeros((B, N, n)), np.zeros((B, N), dtype=np.int64)
         self._status = np.zeros(B, dtype=np.int64)
+        self._lanes = np.zeros((N, n, B))  # the strategies team-minor, for the rewards (_batched_cost)
         self._teams = self._views = None
         self.team_rngs: list[np.random.Generator | None] = [None] * B
+        #: Restart a team in place when its game and graph stay (:mod:`robots_nash.env.restart`; False:
+        #: every start is a full ``Simulation.reset``, the same state, bit for bit, but slower).
+        self.in_place = True
+        self._starts: list[TeamStart | None] = [None] * B
         self._renderer = None
         self._batched: dict[int, tuple] = {}
         self._games: tuple | None = None
@@ -142,11 +148,20 @@ class RobotsNashVectorEnv(VectorEnv):
         setup, x0 = episode_start(self.team_rngs[b], self.base_setup, options, reset_spread_m=self.reset_spread_m,
                                   targets_spread_m=self.targets_spread_m)
         if setup is not self._setups[b]:
-            self._setups[b], self._sims[b] = setup, setup.simulation()
+            self._setups[b], self._sims[b], self._starts[b] = setup, setup.simulation(), None
             self._games = None  # a new game: the shared game and the stacked NE are found again
-        sim = self._sims[b]
+        sim, start = self._sims[b], self._starts[b]
+        if start is not None and start.fits(sim) and start.restart(sim, x0):
+            sim.step_to_control(0)
+            if not start.fits(sim):  # the first step grew a buffer: new loop arguments
+                self._renew(b)
+                return
+            batch.observe_team(self._views, b, self._obs, self._pos, self._counts)
+            self._observe_wheels((b,))
+            return
         sim.reset(x0=x0)
         sim.set_controls(np.zeros((self.n_agents, self.dim)))  # every agent overridden; the kernel writes u
+        self._starts[b] = team_start(sim) if self.in_place else None
         sim.step_to_control(0)
         self._renew(b)
 
@@ -261,7 +276,9 @@ class RobotsNashVectorEnv(VectorEnv):
             return -np.linalg.norm(x - self._ne(), axis=-1)
         shared = self._team_games()[0]
         if shared is not None:
-            return -shared.cost(x)
+            lanes = self._lanes
+            lanes[...] = x.transpose(1, 2, 0)
+            return np.ascontiguousarray(-shared.cost(lanes.transpose(2, 0, 1)))
         return -np.stack([s.game.cost(x[b]) for b, s in enumerate(self._sims)])
 
     def _team_games(self) -> tuple:
@@ -276,12 +293,16 @@ class RobotsNashVectorEnv(VectorEnv):
 
     def _batched_cost(self, game) -> bool:
         """True when ``game.cost`` of the (B, N, n) batch equals its cost team by team, bit for bit
-        (a game whose cost broadcasts over leading axes); checked once per game on random points."""
+        (a game whose cost broadcasts over leading axes); checked once per game on random points.
+
+        The batch is laid out team-minor (:func:`_lane_major`): numpy's loops then run over the B
+        teams, not over n = 2 coordinates (half the time at B = 64, N = 8), while each team's
+        numbers meet in the same order as in its own evaluation (checked here, bit for bit)."""
         cache = self._batched
         if id(game) not in cache:
             x = np.random.default_rng(0).normal(size=(self.num_envs, self.n_agents, self.dim))
             try:
-                c = np.asarray(game.cost(x))
+                c = np.asarray(game.cost(_lane_major(x)))
                 ok = c.shape == x.shape[:2] and all(np.array_equal(c[b], game.cost(x[b])) for b in range(len(x)))
             except Exception:  # a cost written for one profile only: evaluated team by team
                 ok = False
@@ -359,6 +380,11 @@ def _check_seed(name: str, seed) -> int:
     if s > MAX_SEED:
         raise ParameterError(name, f"an integer in 0..{MAX_SEED} (as simulation.seed)", seed)
     return s
+
+
+def _lane_major(x: np.ndarray) -> np.ndarray:
+    """``x`` (B, N, n) as a view of a new (N, n, B) C-contiguous array (the same values, teams innermost)."""
+    return np.ascontiguousarray(x.transpose(1, 2, 0)).transpose(2, 0, 1)
 
 
 def _received_rows(sim) -> np.ndarray:
