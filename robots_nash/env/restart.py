@@ -65,6 +65,9 @@ class TeamStart:
     def __init__(self, sim, arrays: list[np.ndarray]):
         self.forms, self.rec = live_forms(sim), sim._rec
         self._saved = [(a, a.copy()) for a in arrays if a.size]
+        # a plant whose form is its own live buffers (the ideal plant) is reset by its reset() alone
+        f, new = sim._plant_form, plant_form(sim.plant, sim.dt_s, sim.n_agents, sim.dim)
+        self._live_plant = all(getattr(new, k) is getattr(f, k) for k in ("P", "V", "U"))
 
     def fits(self, sim) -> bool:
         """True while ``sim`` still runs on the forms this start was taken of (no buffer grown, no
@@ -80,7 +83,7 @@ class TeamStart:
         for live, saved in self._saved:
             np.copyto(live, saved)
         sim.plant.reset(x0, sim.v0)
-        if not self._same_plant(sim):
+        if not (self._live_plant or self._same_plant(sim)):
             return False
         sim.x0 = x0
         net, w = sim._net, sim._work

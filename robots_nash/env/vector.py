@@ -131,6 +131,7 @@ class RobotsNashVectorEnv(VectorEnv):
         self._pos, self._counts = np.zeros((B, N, n)), np.zeros((B, N), dtype=np.int64)
         self._status = np.zeros(B, dtype=np.int64)
         self._lanes = np.zeros((N, n, B))  # the strategies team-minor, for the rewards (_batched_cost)
+        self._lanes_view = self._lanes.transpose(2, 0, 1)
         self._teams = self._views = None
         self.team_rngs: list[np.random.Generator | None] = [None] * B
         #: Restart a team in place when its game and graph stay (:mod:`robots_nash.env.restart`; False:
@@ -211,10 +212,11 @@ class RobotsNashVectorEnv(VectorEnv):
                 self.team_rngs[b] = gymnasium.utils.seeding.np_random()[0]
         if self._teams is None:
             self._lists()
+        self._obs = np.empty_like(self._obs)  # the caller owns the observations returned before
         for b in range(B):
             self._start(b, options)
         self._ended = np.zeros(B, dtype=bool)
-        return self._obs.copy(), self._infos(np.zeros((B, self.n_agents), dtype=bool))
+        return self._obs, self._infos(np.zeros((B, self.n_agents), dtype=bool))
 
     def step(self, actions):
         """Every team one step ``dt_s``; returns ``(observations, rewards, terminations, truncations,
@@ -223,6 +225,9 @@ class RobotsNashVectorEnv(VectorEnv):
             raise RuntimeError("the environment was never reset: call reset() first")
         a = self._check_actions(actions)
         before = self._counts.copy()
+        # every row is written below (the loop's teams, then those finished in Python): a new array
+        # each step, which the caller owns, instead of a copy of one
+        self._obs = np.empty_like(self._obs)
         st = self._status
         batch.step_teams(self._teams, self._views, a, *self._bounds, self._obs, self._pos, self._counts, st)
         self._observe_wheels(range(self.num_envs))
@@ -237,7 +242,7 @@ class RobotsNashVectorEnv(VectorEnv):
         infos = self._infos(self._counts > before)
         if ended.any():
             self._autoreset(np.flatnonzero(ended), st, infos)
-        return self._obs.copy(), rewards, terminations, truncations, infos
+        return self._obs, rewards, terminations, truncations, infos
 
     def _check_actions(self, actions) -> np.ndarray:
         """``actions`` as a C-contiguous float64 (B, N, n) array of finite real numbers, else
@@ -276,19 +281,19 @@ class RobotsNashVectorEnv(VectorEnv):
             return -np.linalg.norm(x - self._ne(), axis=-1)
         shared = self._team_games()[0]
         if shared is not None:
-            lanes = self._lanes
-            lanes[...] = x.transpose(1, 2, 0)
-            return np.ascontiguousarray(-shared.cost(lanes.transpose(2, 0, 1)))
+            return np.ascontiguousarray(-shared.cost(self._lane_view(x)))
         return -np.stack([s.game.cost(x[b]) for b, s in enumerate(self._sims)])
 
     def _team_games(self) -> tuple:
-        """``(game, ne)``: the game every team plays when they share one whose ``cost`` takes the
-        batch (else None), and the teams' NE stacked (B, N, n); found again after new games."""
+        """``(game, ne, ne_lanes)``: the game every team plays when they share one whose ``cost`` takes
+        the batch (else None), the teams' NE stacked (B, N, n) and that team-minor
+        (:func:`_lane_major`); found again after new games."""
         if self._games is None:
             games = [s.game for s in self._sims]
             g = games[0]
             shared = g if all(h is g for h in games) and self._batched_cost(g) else None
-            self._games = (shared, np.stack([s.nash_equilibrium for s in self._sims]))
+            ne = np.stack([s.nash_equilibrium for s in self._sims])
+            self._games = (shared, ne, _lane_major(ne))
         return self._games
 
     def _batched_cost(self, game) -> bool:
@@ -309,12 +314,17 @@ class RobotsNashVectorEnv(VectorEnv):
             cache[id(game)] = (game, ok)
         return cache[id(game)][1]
 
+    def _lane_view(self, x: np.ndarray) -> np.ndarray:
+        """``x`` (B, N, n) copied into the team-minor buffer, as a (B, N, n) view of it (:func:`_lane_major`)."""
+        self._lanes[...] = x.transpose(1, 2, 0)
+        return self._lanes_view
+
     def _ne(self) -> np.ndarray:
         return self._team_games()[1]
 
     def _infos(self, broadcast_now: np.ndarray) -> dict:
-        d = self._pos - self._ne()
-        err = np.sqrt(np.add.reduce(d * d, axis=-1)).max(axis=-1)
+        d = self._lane_view(self._pos) - self._team_games()[2]  # team-minor: as fast as one team, same bits
+        err = np.ascontiguousarray(np.sqrt(np.add.reduce(d * d, axis=-1)).max(axis=-1))
         return {"broadcasts": self._counts.copy(), "broadcast": broadcast_now, "error": err,
                 "time_s": self._obs[:, 0, self.obs_slices["time_s"].start].copy()}
 
