@@ -40,7 +40,7 @@ from ..sim import loop as L
 from ..sim import phases as ph
 from ..sim.forms import Counter, Params, Store
 
-__all__ = ["OBS_FIELDS", "TeamView", "obs_layout", "observe_team", "step_teams", "team_view"]
+__all__ = ["OBS_FIELDS", "TeamView", "obs_layout", "observe_team", "restore", "start_team", "step_teams", "team_view"]
 
 #: The observation's fields in the order of a flat row (that of ``gymnasium.spaces.flatten``).
 OBS_FIELDS = ("broadcast", "consensus", "cost", "estimates", "eta", "position", "received", "time_s", "velocity")
@@ -292,3 +292,27 @@ def step_teams(teams, views, actions, lo, hi, gain, obs, pos, counts, status):
         status[b] = st
         if st == _AT_CONTROL or st == _FINISHED or st == _DIVERGED:
             _observe_row(views, b, obs[b], pos[b], counts[b])
+
+
+@njit
+def start_team(teams, views, b, obs, pos, counts):
+    """Team ``b``'s first phase after a restart in place (:mod:`robots_nash.env.restart`): the loop
+    from t = 0 through the first communication instant, paused there as ``step_to_control(0)``
+    pauses it, and observed into row ``b``. Returns the loop's status: anything but ``AT_CONTROL``
+    (a buffer to grow, a Python hook) leaves the team for the Simulation to finish."""
+    ctr = views[b].ctr
+    ctr[_PAUSE] = ctr[_STEP] + 1
+    st = _advance_team(teams, b)
+    if st == _AT_CONTROL:
+        ctr[_PAUSE] = 0
+        _observe_row(views, b, obs[b], pos[b], counts[b])
+    return st
+
+
+@njit
+def restore(live, saved):
+    """``live[k][:] = saved[k]`` for every pair of flat arrays (of one dtype) of two typed Lists."""
+    for k in range(len(live)):
+        dst, src = live[k], saved[k]
+        for c in range(src.size):
+            dst[c] = src[c]

@@ -25,6 +25,12 @@ from ..sim import phases as ph
 from ..sim.build import initial_estimates, plant_form
 from ..sim.plant import check_state_shape
 from ..sim.status import Status
+from . import batch
+
+try:
+    from numba import typed
+except ImportError as exc:  # pragma: no cover - numba is a dependency of the loop
+    raise ImportError(f"robots_nash.env.restart needs numba ({exc})") from exc
 
 __all__ = ["TeamStart", "live_forms", "team_start"]
 
@@ -64,7 +70,17 @@ class TeamStart:
 
     def __init__(self, sim, arrays: list[np.ndarray]):
         self.forms, self.rec = live_forms(sim), sim._rec
-        self._saved = [(a, a.copy()) for a in arrays if a.size]
+        self._groups: dict[str, tuple] = {}  # dtype -> typed Lists of the flat live arrays and their copies
+        self._saved = []  # the few that are not contiguous: copied by numpy
+        for a in arrays:
+            if not a.size:
+                continue
+            if not a.flags.c_contiguous:
+                self._saved.append((a, a.copy()))
+                continue
+            live, saved = self._groups.setdefault(a.dtype.str, (typed.List(), typed.List()))
+            live.append(a.reshape(-1))
+            saved.append(a.copy().reshape(-1))
         # a plant whose form is its own live buffers (the ideal plant) is reset by its reset() alone
         f, new = sim._plant_form, plant_form(sim.plant, sim.dt_s, sim.n_agents, sim.dim)
         self._live_plant = all(getattr(new, k) is getattr(f, k) for k in ("P", "V", "U"))
@@ -80,6 +96,8 @@ class TeamStart:
         N, n = sim.n_agents, sim.dim
         x0 = check_state_shape("x0", check_array("x0", x0), N, n).copy()
         X0 = initial_estimates(sim.options.estimates0, x0).reshape(N, N * n)  # refuses a bad x0 first
+        for live, saved in self._groups.values():
+            batch.restore(live, saved)
         for live, saved in self._saved:
             np.copyto(live, saved)
         sim.plant.reset(x0, sim.v0)

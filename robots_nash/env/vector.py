@@ -153,11 +153,15 @@ class RobotsNashVectorEnv(VectorEnv):
             self._games = None  # a new game: the shared game and the stacked NE are found again
         sim, start = self._sims[b], self._starts[b]
         if start is not None and start.fits(sim) and start.restart(sim, x0):
-            sim.step_to_control(0)
-            if not start.fits(sim):  # the first step grew a buffer: new loop arguments
+            st = batch.start_team(self._teams, self._views, b, self._obs, self._pos, self._counts)
+            if st != _PAUSED:  # a buffer to grow or a hook at t = 0: the Simulation finishes the start
+                sim.answer(st)
+                sim.step_to_control(0)
                 self._renew(b)
                 return
-            batch.observe_team(self._views, b, self._obs, self._pos, self._counts)
+            advanced = getattr(sim.plant, "advanced", None)
+            if callable(advanced):  # as Simulation.step_to_control tells the plant (0 steps advanced)
+                advanced(0, sim.dt_s)
             self._observe_wheels((b,))
             return
         sim.reset(x0=x0)
