@@ -109,6 +109,7 @@ nav:
       - benchmarks/index.md
       - 2026-12-24 The warm run: benchmarks/2026-12-24-warm-run.md
       - 2026-12-24 Wheeled robots: benchmarks/2026-12-24-diffdrive.md
+      - 2026-12-24 Vector environment at a million agent-steps/s: benchmarks/2026-12-24-vector-env-1m.md
       - 2026-12-24 Vector environment without reference counts: benchmarks/2026-12-24-vector-env-refcounts.md
       - 2026-12-24 Vector environment: benchmarks/2026-12-24-vector-env.md
       - 2026-12-24 Aggregate estimator: benchmarks/2026-12-24-aggregate.md
