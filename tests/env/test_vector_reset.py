@@ -46,6 +46,7 @@ def assert_same(a, b, what):
         np.testing.assert_array_equal(a, b, err_msg=what)
 
 
+@pytest.mark.slow  # run alone it loads the batch driver first (about 12 s; under a second after the vector tests)
 def test_a_team_restarted_in_place_equals_a_full_reset_bit_for_bit():
     setup = load_setup(COVERAGE, ["simulation.plant=\"ideal\"", "simulation.duration_s=0.05"])  # 5 steps
     fast, full = vector_env(setup, 3), vector_env(setup, 3)
