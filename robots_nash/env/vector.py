@@ -20,6 +20,7 @@ from ..sim.status import Status
 from . import batch
 from .options import ACTION_MODES, DEFAULT_RESET_SPREAD_M, action_limit, check_spread, episode_start
 from .parallel import REWARDS, cost_rows, load_scenario, refuse_tracked, wheel_observations
+from .restart import TeamStart, team_start
 
 try:
     import gymnasium
@@ -129,8 +130,14 @@ class RobotsNashVectorEnv(VectorEnv):
         self._obs = np.zeros((B, N, obs_dim))
         self._pos, self._counts = np.zeros((B, N, n)), np.zeros((B, N), dtype=np.int64)
         self._status = np.zeros(B, dtype=np.int64)
+        self._lanes = np.zeros((N, n, B))  # the strategies team-minor, for the rewards (_batched_cost)
+        self._lanes_view = self._lanes.transpose(2, 0, 1)
         self._teams = self._views = None
         self.team_rngs: list[np.random.Generator | None] = [None] * B
+        #: Restart a team in place when its game and graph stay (:mod:`robots_nash.env.restart`; False:
+        #: every start is a full ``Simulation.reset``, the same state, bit for bit, but slower).
+        self.in_place = True
+        self._starts: list[TeamStart | None] = [None] * B
         self._renderer = None
         self._batched: dict[int, tuple] = {}
         self._games: tuple | None = None
@@ -142,11 +149,24 @@ class RobotsNashVectorEnv(VectorEnv):
         setup, x0 = episode_start(self.team_rngs[b], self.base_setup, options, reset_spread_m=self.reset_spread_m,
                                   targets_spread_m=self.targets_spread_m)
         if setup is not self._setups[b]:
-            self._setups[b], self._sims[b] = setup, setup.simulation()
+            self._setups[b], self._sims[b], self._starts[b] = setup, setup.simulation(), None
             self._games = None  # a new game: the shared game and the stacked NE are found again
-        sim = self._sims[b]
+        sim, start = self._sims[b], self._starts[b]
+        if start is not None and start.fits(sim) and start.restart(sim, x0):
+            st = batch.start_team(self._teams, self._views, b, self._obs, self._pos, self._counts)
+            if st != _PAUSED:  # a buffer to grow or a hook at t = 0: the Simulation finishes the start
+                sim.answer(st)
+                sim.step_to_control(0)
+                self._renew(b)
+                return
+            advanced = getattr(sim.plant, "advanced", None)
+            if callable(advanced):  # as Simulation.step_to_control tells the plant (0 steps advanced)
+                advanced(0, sim.dt_s)
+            self._observe_wheels((b,))
+            return
         sim.reset(x0=x0)
         sim.set_controls(np.zeros((self.n_agents, self.dim)))  # every agent overridden; the kernel writes u
+        self._starts[b] = team_start(sim) if self.in_place else None
         sim.step_to_control(0)
         self._renew(b)
 
@@ -196,10 +216,11 @@ class RobotsNashVectorEnv(VectorEnv):
                 self.team_rngs[b] = gymnasium.utils.seeding.np_random()[0]
         if self._teams is None:
             self._lists()
+        self._obs = np.empty_like(self._obs)  # the caller owns the observations returned before
         for b in range(B):
             self._start(b, options)
         self._ended = np.zeros(B, dtype=bool)
-        return self._obs.copy(), self._infos(np.zeros((B, self.n_agents), dtype=bool))
+        return self._obs, self._infos(np.zeros((B, self.n_agents), dtype=bool))
 
     def step(self, actions):
         """Every team one step ``dt_s``; returns ``(observations, rewards, terminations, truncations,
@@ -208,6 +229,9 @@ class RobotsNashVectorEnv(VectorEnv):
             raise RuntimeError("the environment was never reset: call reset() first")
         a = self._check_actions(actions)
         before = self._counts.copy()
+        # every row is written below (the loop's teams, then those finished in Python): a new array
+        # each step, which the caller owns, instead of a copy of one
+        self._obs = np.empty_like(self._obs)
         st = self._status
         batch.step_teams(self._teams, self._views, a, *self._bounds, self._obs, self._pos, self._counts, st)
         self._observe_wheels(range(self.num_envs))
@@ -222,7 +246,7 @@ class RobotsNashVectorEnv(VectorEnv):
         infos = self._infos(self._counts > before)
         if ended.any():
             self._autoreset(np.flatnonzero(ended), st, infos)
-        return self._obs.copy(), rewards, terminations, truncations, infos
+        return self._obs, rewards, terminations, truncations, infos
 
     def _check_actions(self, actions) -> np.ndarray:
         """``actions`` as a C-contiguous float64 (B, N, n) array of finite real numbers, else
@@ -261,39 +285,50 @@ class RobotsNashVectorEnv(VectorEnv):
             return -np.linalg.norm(x - self._ne(), axis=-1)
         shared = self._team_games()[0]
         if shared is not None:
-            return -shared.cost(x)
+            return np.ascontiguousarray(-shared.cost(self._lane_view(x)))
         return -np.stack([s.game.cost(x[b]) for b, s in enumerate(self._sims)])
 
     def _team_games(self) -> tuple:
-        """``(game, ne)``: the game every team plays when they share one whose ``cost`` takes the
-        batch (else None), and the teams' NE stacked (B, N, n); found again after new games."""
+        """``(game, ne, ne_lanes)``: the game every team plays when they share one whose ``cost`` takes
+        the batch (else None), the teams' NE stacked (B, N, n) and that team-minor
+        (:func:`_lane_major`); found again after new games."""
         if self._games is None:
             games = [s.game for s in self._sims]
             g = games[0]
             shared = g if all(h is g for h in games) and self._batched_cost(g) else None
-            self._games = (shared, np.stack([s.nash_equilibrium for s in self._sims]))
+            ne = np.stack([s.nash_equilibrium for s in self._sims])
+            self._games = (shared, ne, _lane_major(ne))
         return self._games
 
     def _batched_cost(self, game) -> bool:
         """True when ``game.cost`` of the (B, N, n) batch equals its cost team by team, bit for bit
-        (a game whose cost broadcasts over leading axes); checked once per game on random points."""
+        (a game whose cost broadcasts over leading axes); checked once per game on random points.
+
+        The batch is laid out team-minor (:func:`_lane_major`): numpy's loops then run over the B
+        teams, not over n = 2 coordinates (half the time at B = 64, N = 8), while each team's
+        numbers meet in the same order as in its own evaluation (checked here, bit for bit)."""
         cache = self._batched
         if id(game) not in cache:
             x = np.random.default_rng(0).normal(size=(self.num_envs, self.n_agents, self.dim))
             try:
-                c = np.asarray(game.cost(x))
+                c = np.asarray(game.cost(_lane_major(x)))
                 ok = c.shape == x.shape[:2] and all(np.array_equal(c[b], game.cost(x[b])) for b in range(len(x)))
             except Exception:  # a cost written for one profile only: evaluated team by team
                 ok = False
             cache[id(game)] = (game, ok)
         return cache[id(game)][1]
 
+    def _lane_view(self, x: np.ndarray) -> np.ndarray:
+        """``x`` (B, N, n) copied into the team-minor buffer, as a (B, N, n) view of it (:func:`_lane_major`)."""
+        self._lanes[...] = x.transpose(1, 2, 0)
+        return self._lanes_view
+
     def _ne(self) -> np.ndarray:
         return self._team_games()[1]
 
     def _infos(self, broadcast_now: np.ndarray) -> dict:
-        d = self._pos - self._ne()
-        err = np.sqrt(np.add.reduce(d * d, axis=-1)).max(axis=-1)
+        d = self._lane_view(self._pos) - self._team_games()[2]  # team-minor: as fast as one team, same bits
+        err = np.ascontiguousarray(np.sqrt(np.add.reduce(d * d, axis=-1)).max(axis=-1))
         return {"broadcasts": self._counts.copy(), "broadcast": broadcast_now, "error": err,
                 "time_s": self._obs[:, 0, self.obs_slices["time_s"].start].copy()}
 
@@ -359,6 +394,11 @@ def _check_seed(name: str, seed) -> int:
     if s > MAX_SEED:
         raise ParameterError(name, f"an integer in 0..{MAX_SEED} (as simulation.seed)", seed)
     return s
+
+
+def _lane_major(x: np.ndarray) -> np.ndarray:
+    """``x`` (B, N, n) as a view of a new (N, n, B) C-contiguous array (the same values, teams innermost)."""
+    return np.ascontiguousarray(x.transpose(1, 2, 0)).transpose(2, 0, 1)
 
 
 def _received_rows(sim) -> np.ndarray:
