@@ -47,12 +47,14 @@ def assert_same(a, b, what):
 
 
 @pytest.mark.slow  # run alone it loads the batch driver first (about 12 s; under a second after the vector tests)
-def test_a_team_restarted_in_place_equals_a_full_reset_bit_for_bit():
-    setup = load_setup(COVERAGE, ["simulation.plant=\"ideal\"", "simulation.duration_s=0.05"])  # 5 steps
+@pytest.mark.parametrize("plant", ["ideal", "mujoco"])
+def test_a_team_restarted_in_place_equals_a_full_reset_bit_for_bit(plant):
+    setup = load_setup(COVERAGE, [f"simulation.plant=\"{plant}\"", "simulation.duration_s=0.05"])  # 5 steps
     fast, full = vector_env(setup, 3), vector_env(setup, 3)
     full.in_place = False
     assert_same(fast.reset(seed=4), full.reset(seed=4), "reset")
     nets = [fast.simulation(b)._net for b in range(3)]
+    assert all(fast._starts[b] is not None for b in range(3)), "no team of this plant restarts in place"
     rng = np.random.default_rng(1)
     for k in range(13):  # two autoresets of every team
         a = rng.uniform(-1, 1, fast.action_space.shape)
