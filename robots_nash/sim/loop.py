@@ -68,16 +68,18 @@ def _at(ctr, s, phase, status):
 # words, and inlining them made N = 5 1.3x faster than a call each (scripts/bench_against.py).
 # Wrapping the body's own parts in inlined helpers that take the NamedTuples instead made N = 5
 # 2.3x slower (measured 0.44x), so the driver keeps its branches here. What a run may lack (a
-# changing graph, faulty links, the safety filter: None) is tested in the small compiled helpers
-# below: numba compiles each to nothing for None, and LLVM inlines them (no call is left in the
-# driver's code for a fixed graph), so the driver's own branches stay under the complexity target.
+# changing graph, faulty links, the safety filter: None) is tested in the small helpers below,
+# inlined on numba's IR: numba prunes an ``is None`` branch on the driver's argument before typing,
+# so nothing of them is left for None, and the driver's own branches stay under the complexity
+# target. Compiled as functions of their own instead, they cost about 0.5-1 s of CPU each to compile
+# cold (LLVM inlined them, so the machine code was the same; scripts/compile_cost.py).
 @njit_inline
 def _events_full(every_step, n_events, n_agents, capacity):
     """The event log may not hold this step's broadcasts (a scheme that logs them)."""
     return not every_step and n_events + n_agents > capacity
 
 
-@njit
+@njit_inline
 def _graph_full(s, par, topo, net, plant, scheme, work):
     """A changing graph takes its edge set at this step, if due; True when its arrays are full (never
     for a fixed graph, ``topo`` None)."""
@@ -86,7 +88,7 @@ def _graph_full(s, par, topo, net, plant, scheme, work):
     return s % topo.every == 0 and ph.update_topology(s, par, topo, net, plant, scheme, work) < 0
 
 
-@njit
+@njit_inline
 def _full(s, par, topo, net, plant, scheme, rec, work, ctr):
     """``EVENTS_FULL`` or ``GRAPH_FULL`` when that buffer must grow before step ``s``, else ``RUNNING``."""
     if _events_full(par.every_step, ctr[_EVENTS], work.who.size, rec.ev_s.size):
@@ -94,7 +96,7 @@ def _full(s, par, topo, net, plant, scheme, rec, work, ctr):
     return GRAPH_FULL if _graph_full(s, par, topo, net, plant, scheme, work) else RUNNING
 
 
-@njit
+@njit_inline
 def _queue_short(faults, nw):
     """The message pool may not hold this step's faulty broadcasts (one message per edge); never
     without faulty links (``faults`` None)."""
@@ -103,14 +105,14 @@ def _queue_short(faults, nw):
     return nw > 0 and faults.q_nfree[0] < faults.ei.size
 
 
-@njit
+@njit_inline
 def _arrivals(s, par, store, faults, game, work):
     """The faulty links' messages due now arrive (nothing without faulty links, ``faults`` None)."""
     if faults is not None:
         ph.arrivals(s, par, store, faults, game, work)
 
 
-@njit
+@njit_inline
 def _handshakes(topo, work, nw):
     """This step's broadcasters with the ends of links that formed (the handshake; ``nw`` for a
     fixed graph, ``topo`` None)."""
@@ -119,7 +121,7 @@ def _handshakes(topo, work, nw):
     return ph.merge_handshakes(topo, work, nw) if topo.hs_pending[0] else nw
 
 
-@njit
+@njit_inline
 def _stale(s, par, store, net, game, topo, work, nw):
     """Re-anchor the rows a changing graph left stale (none for a fixed graph, ``topo`` None)."""
     if topo is not None and topo.stale_pending[0]:
@@ -134,7 +136,7 @@ def _record(s, par, store, rec, work, ctr):
     return FINISHED if s == par.n_steps else RUNNING
 
 
-@njit
+@njit_inline
 def _filter(safety, work, ctr):
     """The safety filter on this step's control (none when off, ``safety`` None)."""
     if safety is not None:
@@ -180,8 +182,7 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
 
     The compiled driver :func:`_advance` takes the faulty links, a changing graph, the safety
     filter and the aggregate estimator as None when the run has none of them: numba then drops
-    those phases before typing them (the estimator's, :mod:`robots_nash.sim.phases.estimator`, by
-    overloads chosen on the type of ``agg``),
+    those phases before typing them (the estimator's too, :mod:`robots_nash.sim.phases.estimator`),
     so a run compiles (and caches) only the phases it uses, one specialisation per combination
     (measured with ``scripts/compile_cost.py``: a coverage run's cold compile fell from 167 s to
     50 s of CPU).
