@@ -71,7 +71,9 @@ def _qp(i, G, c, nbr, m, pairs, ws, cert, wact, y, tol):
     if warm_solution(i, G, c, m, pairs, nbr, wact, y, tol):
         ws.stats[ST_WARM_STARTS] += 1
         return FEASIBLE
-    status = project_polytope(G, c, m, DIM, 0, 0.0, y, ws, tol)
+    # np.intp: one specialisation for every caller (numba specialises a call on a constant count,
+    # and a caller's row count can be one: four cold compiles of ~3 s each otherwise)
+    status = project_polytope(G, c, np.intp(m), DIM, np.intp(0), 0.0, y, ws, tol)
     wact[i, 0] = 0
     if status == FEASIBLE and ws.qcert[1] <= 2:
         remember(i, ws.act, ws.qcert[1], pairs, nbr, wact)
@@ -91,7 +93,7 @@ def _soft(i, G, c, m, g, ws, y, y0, warm, tol):
         y[a] = y0[a]
     for k in range(ms):
         y[DIM + k] = 0.0
-    return project_polytope(G, c, m, DIM, ms, g.soft, y, ws, tol)
+    return project_polytope(G, c, np.intp(m), DIM, np.intp(ms), g.soft, y, ws, tol)
 
 
 @njit_inline
@@ -100,7 +102,11 @@ def solve_robot(i, v, u, rows, m, pairs, g, ws, mem):
     ``rows.G[:m], rows.c[:m]`` (``rows.nbr[:pairs]`` the pair rows' neighbours; the box rows are added
     here). ``g``, ``ws``, ``mem``: :class:`~.parts.Gains`, :class:`~.parts.Work`, :class:`~.parts.Memory`.
     Returns ``UNCHANGED``, ``FILTERED`` or ``FELL_BACK``; a non-finite result (never seen) falls back to
-    the centre clipped to the box."""
+    the centre clipped to the box.
+
+    Inlined into both callers: compiled once as a function of its own for a robot that violates a row,
+    the filter took 20-40 % longer (the call passes every array of ``rows``, ``ws`` and ``mem``;
+    ``scripts/bench_safety.py --filter-only``), for about 15 s of CPU less to compile cold."""
     G, c, y = rows.G, rows.c, mem.y  # each array bound once, and only when needed (a binding costs a
     m = box_rows(m, G, c, g.ulim)  # reference count: most robots leave at the test below)
     tol = _centre(i, u, c, m, y)

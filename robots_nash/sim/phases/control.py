@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...model.compiled import njit, njit_inline
+from ...model.compiled import njit_inline
 from ...model.games import GAME_LINEAR
 from ...model.safety import filter_controls
 from ..forms import Counter
@@ -198,7 +198,7 @@ def _agent_control(i, par, centers, beta, x, v, grad, C, w, u):
     kink_selection(i, w, x, v, centers, beta, par.dt, par.explicit, grad, u)
 
 
-@njit
+@njit_inline
 def safety_filter(saf, work, ctr):
     """The safety filter (:mod:`robots_nash.model.safety`) on this step's control ``work.u``, in place.
 
