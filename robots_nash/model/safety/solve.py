@@ -104,9 +104,10 @@ def solve_robot(i, v, u, rows, m, pairs, g, ws, mem):
     Returns ``UNCHANGED``, ``FILTERED`` or ``FELL_BACK``; a non-finite result (never seen) falls back to
     the centre clipped to the box.
 
-    Inlined into both callers: compiled once as a function of its own for a robot that violates a row,
-    the filter took 20-40 % longer (the call passes every array of ``rows``, ``ws`` and ``mem``;
-    ``scripts/bench_safety.py --filter-only``), for about 15 s of CPU less to compile cold."""
+    Inlined into both callers. Compiled once as a function of its own for a robot that violates a row
+    (the call then passes every array of ``rows``, ``ws`` and ``mem``), it cost about 15 s of CPU less to
+    compile cold, and ``scripts/bench_safety.py --filter-only`` put the filter up to 40 % slower at N = 8,
+    more than that benchmark's noise (about 30 % there)."""
     G, c, y = rows.G, rows.c, mem.y  # each array bound once, and only when needed (a binding costs a
     m = box_rows(m, G, c, g.ulim)  # reference count: most robots leave at the test below)
     tol = _centre(i, u, c, m, y)
