@@ -212,10 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--signatures", action="store_true", help="list the argument types of each specialisation")
     parser.add_argument("--json", help="also write the numbers to this file")
     parser.add_argument("--tree", type=Path, default=ROOT, help="measure the package of this tree (another checkout)")
+    parser.add_argument("--scenario", default=RUN[0],
+                        help=f"the scenario file to run (relative to the tree; default {RUN[0]})")
     parser.add_argument("extra", nargs="*", help="after --: more arguments of `robots_nash run`")
     args = parser.parse_args(argv)
     TREE[0] = args.tree.resolve()
-    run = RUN + args.extra
+    run = [args.scenario, *RUN[1:], *args.extra]
     print(f"NUMBA_OPT: {os.environ.get('NUMBA_OPT', 'default')}; tree: {TREE[0]}; run: robots_nash run "
           + " ".join(Path(a).name if a.endswith('.toml') else a for a in run))
     result: dict = {}
