@@ -11,6 +11,7 @@ import mujoco
 
 from robots_nash.app import bench
 from robots_nash.model.communication import DynamicEvent
+from robots_nash.model.compiled import njit
 from robots_nash.physics.mujoco_plant import MuJoCoPlant
 from robots_nash.sim import phases as ph
 from robots_nash.sim.simulation import Simulation
@@ -30,11 +31,25 @@ def t(f, reps=200):
     for _ in range(reps):
         f()
     return (time.process_time() - t0) / reps * 1e6
+
+
+# decide and all_errors have no Python entry (robots_nash.model.compiled.njit_callee): time them through
+# compiled wrappers of their own
+@njit
+def _all_errors(s, par, st, net, w):
+    ph.all_errors(s, par, st, net, w)
+
+
+@njit
+def _decide(s, sf, net, w):
+    return ph.decide(s, sf, net, w)
+
+
 res = {}
 res["read_plant"] = t(lambda: ph.read_plant(par, pf, st, w))
-res["all_errors"] = t(lambda: ph.all_errors(s, par, st, net, w))
-res["decide"] = t(lambda: ph.decide(s, sf, net, w))
-nw = ph.decide(s, sf, net, w)
+res["all_errors"] = t(lambda: _all_errors(s, par, st, net, w))
+res["decide"] = t(lambda: _decide(s, sf, net, w))
+nw = _decide(s, sf, net, w)
 res["game_gradient"] = t(lambda: ph.game_gradient(s, par, gf, st, w))
 res["control"] = t(lambda: ph.control(par, gf, net, w))
 res["plant_step (mj_step)"] = t(lambda: ph.plant_step(par, pf, w), reps=50)

@@ -20,7 +20,8 @@ except Exception as exc:  # pragma: no cover - exercised only without numba
     numba = None
     NUMBA_ERROR = f"{type(exc).__name__}: {exc}"
 
-__all__ = ["COMPILED_PACKAGES", "NUMBA_ERROR", "clear_stale_caches", "compiled_sources", "njit", "njit_inline",
+__all__ = ["COMPILED_PACKAGES", "NUMBA_ERROR", "clear_stale_caches", "compiled_sources", "njit", "njit_callee",
+           "njit_inline",
            "overridden", "sources_digest"]
 
 
@@ -103,6 +104,40 @@ def njit(f: Callable) -> Callable:
         return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(f)
     except RuntimeError:  # "cannot cache function ...: no locator available"
         return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy")(f)
+
+
+def njit_callee(f: Callable) -> Callable:
+    """:func:`njit` for a function that only compiled code calls: numba builds no Python entry for it.
+
+    numba compiles a CPython wrapper (and a C-callable one) for every njit function it compiles, to
+    unbox each argument from Python objects. For a phase that takes the loop's NamedTuples of arrays
+    that wrapper is most of what the function costs to compile cold (measured: 1.5 s of 3.7 s for a
+    function of three 40-array NamedTuples), and the loop never calls it from Python. The machine
+    code of the function itself is the same. Called from Python, it raises :class:`TypeError` (numba
+    would enter code that has no Python entry).
+    """
+    if numba is None:  # pragma: no cover
+        raise ImportError(f"robots_nash needs numba for its simulation loop ({NUMBA_ERROR})")
+    options = dict(nogil=True, fastmath=False, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
+    try:
+        dispatcher = numba.njit(cache=True, **options)(f)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        dispatcher = numba.njit(cache=False, **options)(f)
+    dispatcher.__class__ = _callee_only(type(dispatcher))
+    return dispatcher
+
+
+_CALLEE_CLASSES: dict[type, type] = {}
+
+
+def _callee_only(base: type) -> type:
+    """A subclass of numba's dispatcher class whose Python call raises instead of entering machine code."""
+    if base not in _CALLEE_CLASSES:
+        def __call__(self, *args, **kwargs):
+            raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is compiled code "
+                            "without a Python entry: call it from an njit function")
+        _CALLEE_CLASSES[base] = type("CalleeOnlyDispatcher", (base,), {"__call__": __call__})
+    return _CALLEE_CLASSES[base]
 
 
 def njit_inline(f: Callable) -> Callable:

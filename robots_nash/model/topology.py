@@ -41,7 +41,7 @@ from pydantic import Field
 
 from ..errors import ParameterError, check_int, check_positive
 from .cells import pairs_within
-from .compiled import njit
+from .compiled import njit_callee
 from .fields import DEFAULT_UNION_WINDOW_S, MAX_ABS, MAX_STEPS, Agents, GraphConfigBase
 from .graphs import Graph, from_edges
 from .registry import TOPOLOGIES
@@ -478,7 +478,7 @@ def _planar(P, N: int) -> np.ndarray:
 
 
 # ---- the proximity search (compiled) --------------------------------------------------------------
-@njit
+@njit_callee
 def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
     """The proximity edge set of positions ``P`` (N, >= 2) (m) into ``form.qi/qj/qw``; its size, or -1
     when it exceeds the capacity.
@@ -530,7 +530,7 @@ def proximity_pairs(P, r2, drop2, linked_ptr, linked_idx, form):
     return m
 
 
-@njit
+@njit_callee
 def _cell_pairs(P, reach2, form):
     """Every pair ``i < j`` with ``d^2 <= reach2`` into ``form.vi/vj``, sorted by ``(i, j)``; their
     number, or -1 when they exceed the capacity (:func:`~robots_nash.model.cells.pairs_within`, on the

@@ -34,7 +34,7 @@ form; it edits nothing here. A status that must grow a buffer resumes at the sta
 """
 from __future__ import annotations
 
-from ..model.compiled import njit, njit_inline
+from ..model.compiled import njit, njit_callee, njit_inline
 from ..model.topology import TOPO_FIXED
 from . import phases as ph
 from .forms import Counter
@@ -143,7 +143,7 @@ def _filter(safety, work, ctr):
         ph.safety_filter(safety, work, ctr)
 
 
-@njit
+@njit_callee
 def _broadcast(s, nw, par, game, net, faults, store, rec, work, ctr, agg):
     """Phase 2 after the decision: send, re-anchor what changed and the senders' errors, log (the
     aggregate estimator, ``agg`` not None: :func:`~robots_nash.sim.phases.agg_broadcast`)."""

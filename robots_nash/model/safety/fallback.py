@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from ..compiled import njit, njit_inline
+from ..compiled import njit_callee, njit_inline
 from .filter import DIM, ST_QP_ITERATIONS
 from .qp import slack2
 
@@ -79,7 +79,7 @@ def _newton_step(H, g, free, nfree, Lf, d):
         d[j] = t / Lf[j * n + j]
 
 
-@njit
+@njit_callee
 def least_violating(G, c, ms, y, y0, start, ws, lim, soft):
     """The fallback ``min ||u - y0||^2 + w sum_{k < ms} (c_k - G_k . u)_+^2`` over the box
     ``|u_a| <= lim``, into ``y[:2]`` (``y0``: the centre, ``soft = 1 / sqrt(w)``, ``ws``: the

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ..compiled import njit, njit_inline
+from ..compiled import njit_callee, njit_inline
 from .filter import FALLBACK, FEASIBLE, INFEASIBLE, ST_QP_ITERATIONS
 
 __all__ = ["project_polytope", "slack", "slack2"]
@@ -127,7 +127,7 @@ def _primal_step(y, t, z, r, act, q, p, n, ms, soft):
             y[n + act[j]] -= t * r[j] * soft
 
 
-@njit
+@njit_callee
 def project_polytope(G, c, m, n, ms, soft, y, ws, tol):
     """Project ``y`` onto ``{y : row_k . y >= c_k, k < m}`` (Euclidean), in place.
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from ..cells import CellGrid, cell_list, one_cell
-from ..compiled import njit, njit_inline
+from ..compiled import njit, njit_callee, njit_inline
 from .filter import (
     GRID_MIN_ROBOTS,
     ST_INFEASIBLE_ROBOT_STEPS,
@@ -84,7 +84,7 @@ def _account(i, res, u, u_nom, acted, corr, stats, rec_row):
     return 1, bad
 
 
-@njit
+@njit_callee
 def _filter_all_paired(x, v, u, grid, f, rec_row):
     """Every robot on the pair list; returns (changed, infeasible), or (-1, 0) when the pair list
     overflowed (nothing filtered then). Not inlined: it keeps the small-N loop of

@@ -10,7 +10,7 @@ hold the broadcast variables: ``Xh`` (N, m) is ``yh``, ``C`` (N, m) the consensu
 """
 from __future__ import annotations
 
-from ...model.compiled import njit, njit_inline
+from ...model.compiled import njit_callee, njit_inline
 from .control import kink_selection
 from .io import log_events
 from .network import consensus_full, disagreement, edge_terms
@@ -31,7 +31,7 @@ def agg_row(i, Z, squares, x, out):
         out[n] = sq + Z[i, n]
 
 
-@njit
+@njit_callee
 def agg_errors(agg, net, work):
     """``err2_i = ||yh_i - y_i||^2`` for every robot (the trigger's error, eq. ``der``)."""
     Z, squares, Xh, x, err2, row = agg.Z, agg.squares, net.Xh, work.x, work.err2, work.row
@@ -44,7 +44,7 @@ def agg_errors(agg, net, work):
         err2[i] = acc
 
 
-@njit
+@njit_callee
 def agg_broadcast(s, nw, par, net, agg, rec, work, ctr):
     """Broadcasters ``work.who[:nw]`` set ``yh_w = y_w``; C, the edge terms and the disagreement
     follow (incrementally, ``C += L[:, w] (y_w - yh_w)``, for few broadcasters in a large network;

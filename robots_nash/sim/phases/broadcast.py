@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...model.compiled import njit, njit_inline
+from ...model.compiled import njit_callee, njit_inline
 from .estimates import materialise_row, rebase_marked
 from .network import consensus_full, disagreement, edge_terms, faulty_terms
 
@@ -19,7 +19,7 @@ _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(
 _TWO53 = 1.0 / 9007199254740992.0
 
 
-@njit
+@njit_callee
 def broadcast_perfect(s, nw, par, net, store, work):
     """Broadcasters ``work.who[:nw]`` set ``xh^w = x^w``; update C, the edge terms, the disagreement.
 
@@ -101,7 +101,7 @@ def _arrive(net, e, src, k):
     net.delivered[e] += 1
 
 
-@njit
+@njit_callee
 def send_faulty(s, nw, par, net, store, work):
     """Broadcasters ``work.who[:nw]`` send their quantised estimate vectors on every out-link:
     each copy is lost with probability ``loss`` or delivered after a delay uniform on
@@ -137,7 +137,7 @@ def send_faulty(s, nw, par, net, store, work):
     work.mark[:] = 1
 
 
-@njit
+@njit_callee
 def deliver(s, net):
     """Messages due at step ``s`` arrive, in the order they were sent; True if any did."""
     slot = s % net.q_head.size
@@ -154,7 +154,7 @@ def deliver(s, net):
     return True
 
 
-@njit
+@njit_callee
 def arrivals(s, par, store, net, game, work):
     """The messages due at step ``s`` arrive (:func:`deliver`); then every lazy row is re-anchored
     (its consensus term changed)."""

@@ -8,7 +8,7 @@ per-row moments (:func:`row_error2`). Both give the same numbers to rounding
 """
 from __future__ import annotations
 
-from ...model.compiled import njit, njit_inline
+from ...model.compiled import njit, njit_callee, njit_inline
 from ...model.games import GAME_LINEAR
 from .network import row_sqdist
 
@@ -16,7 +16,7 @@ __all__ = ["advance_estimates", "all_errors", "drift_gain", "lazy_rebase", "mate
            "rebase_marked", "row_error2"]
 
 
-@njit
+@njit_callee
 def lazy_rebase(i, s, par, store, net, game):
     """Re-anchor row ``i`` of the lazy store at step ``s`` with drift ``-alpha dt C_i`` (own
     block 0; 0 inside the estimate deadzone, :func:`drift_gain`), and refresh its moments (and
@@ -130,7 +130,7 @@ def _error2(i, s, lazy, X, s0, mom, Xh, x):
     return row_sqdist(Xh, i, X, i)
 
 
-@njit
+@njit_callee
 def all_errors(s, par, store, net, work):
     """``err2_i = ||xh^i - x^i||^2`` for every agent."""
     lazy, X, s0, mom, Xh, x, err2 = par.lazy, store.X, store.s0, store.mom, net.Xh, work.x, work.err2

@@ -18,7 +18,7 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
-from ...model.compiled import njit, njit_inline
+from ...model.compiled import njit_callee, njit_inline
 from ..forms import Counter
 from ..plant import MAP_LOOKAHEAD
 from ..record import STEP_TOLERANCES
@@ -292,7 +292,7 @@ def _copy_state(x, v, x_out, v_out):
             v_out[i, a] = v[i, a]
 
 
-@njit
+@njit_callee
 def log_events(s, nw, par, rec, work, ctr):
     """Append this step's broadcasters to the event log and the per-agent counts."""
     par_every_step = par.every_step

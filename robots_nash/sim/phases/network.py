@@ -8,7 +8,7 @@ perfect network), the per-edge terms ``||xh^i - r_ij||^2`` and the disagreement
 """
 from __future__ import annotations
 
-from ...model.compiled import njit, njit_inline
+from ...model.compiled import njit, njit_callee, njit_inline
 
 __all__ = ["consensus_full", "disagreement", "edge_terms", "faulty_terms", "reset_network", "row_sqdist"]
 
@@ -23,7 +23,7 @@ def row_sqdist(A, i, B, j):
     return acc
 
 
-@njit
+@njit_callee
 def consensus_full(net):
     """``C = L @ Xh`` (perfect network), O(E W)."""
     net_C = net.C
@@ -41,7 +41,7 @@ def consensus_full(net):
                 net_C[i, c] += a * net_Xh[j, c]
 
 
-@njit
+@njit_callee
 def disagreement(net):
     """``dis_i = (1/2) sum_j a_ij ||xh^i - r_ij||^2`` from the per-edge terms."""
     net_aij = net.aij
@@ -55,7 +55,7 @@ def disagreement(net):
         net_dis[i] *= 0.5
 
 
-@njit
+@njit_callee
 def faulty_terms(net):
     """``C_i = d_i xh^i - sum_j a_ij r_ij`` and the edge terms from the received values ``R``."""
     net_C = net.C
@@ -91,7 +91,7 @@ def reset_network(net):
         disagreement(net)
 
 
-@njit
+@njit_callee
 def edge_terms(net, emark, every):
     """``edge_sq[e] = ||xh^i - xh^j||^2`` (perfect network) for every edge (``every``), or for
     those with ``emark[e] != 0``; once per pair: an edge whose reverse came first copies it

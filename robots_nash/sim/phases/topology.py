@@ -7,7 +7,7 @@ of links that formed broadcast (the handshakes, :func:`merge_handshakes`).
 """
 from __future__ import annotations
 
-from ...model.compiled import njit, njit_inline
+from ...model.compiled import njit, njit_callee, njit_inline
 from ...model.topology import TOPO_FAILURE, TOPO_PROXIMITY, TOPO_SWITCHING, proximity_pairs
 from .broadcast import fault_uniform
 from .estimates import lazy_rebase
@@ -28,7 +28,7 @@ def _active_graph(s, until):
     return k
 
 
-@njit
+@njit_callee
 def candidate_edges(s, topo, net, plant):
     """This step's edge set into ``topo.qi/qj/qw`` (sorted pairs ``i < j``); its size, -1 when the
     capacity is short, -2 when it is certainly unchanged (nothing to compare)."""
@@ -67,7 +67,7 @@ def _before(i, j, k, m):
     return i < k or (i == k and j < m)
 
 
-@njit
+@njit_callee
 def count_changes(topo, m):
     """How many pairs differ between the current edge set and the candidate one (size ``m``)."""
     pi, pj, pw, qi, qj, qw = topo.pi, topo.pj, topo.pw, topo.qi, topo.qj, topo.qw  # once: see game_gradient
@@ -86,7 +86,7 @@ def count_changes(topo, m):
     return changes
 
 
-@njit
+@njit_callee
 def log_changes(s, topo, m):
     """Append the differences to the log (weight 0: the link went down) and mark both ends of
     every link that formed for a handshake broadcast."""
@@ -175,7 +175,7 @@ def set_edges(topo, net):
         up[net.ej[q]] += 1
 
 
-@njit
+@njit_callee
 def update_topology(s, par, topo, net, plant, scheme, work):
     """Apply this step's edge set: 0 unchanged, 1 changed, -1 capacity short (nothing changed).
 
@@ -229,7 +229,7 @@ def update_topology(s, par, topo, net, plant, scheme, work):
     return 1
 
 
-@njit
+@njit_callee
 def rebase_stale(s, par, store, net, game, topo, work, nw):
     """Re-anchor the lazy rows a change of the graph left with an old drift, except those this
     step's ``nw`` broadcasts re-anchored already (``work.mark``)."""
@@ -240,7 +240,7 @@ def rebase_stale(s, par, store, net, game, topo, work, nw):
     topo.stale_pending[0] = 0
 
 
-@njit
+@njit_callee
 def _consensus_deltas(topo, net, mark, g0):
     """Before the graph arrays change: ``C_a += dw (xh^a - xh^b)``, ``C_b -= dw (xh^a - xh^b)`` for
     every logged change ``(a, b)`` from ``g0`` on (``dw`` = new weight - old), marking a and b;
@@ -265,7 +265,7 @@ def _consensus_deltas(topo, net, mark, g0):
     topo.oi[net.ne[0]] = -1  # sentinel
 
 
-@njit
+@njit_callee
 def _carry_edge_terms(topo, net):
     """After the graph arrays changed: each edge term kept from before where its edge was there
     (both lists are sorted row-major), computed for the edges that formed."""
@@ -287,7 +287,7 @@ def _commit_chain(topo):
             topo.fl_up[p] = topo.fl_new[p]
 
 
-@njit
+@njit_callee
 def merge_handshakes(topo, work, nw):
     """This step's broadcasters: the decided ones ``work.who[:nw]`` and the ends of links that formed,
     ascending; returns how many (the handshakes not decided anyway are counted)."""

@@ -16,12 +16,12 @@ So continuous is ``every = 1``; periodic ``every = period / dt``; the dynamic ev
 from __future__ import annotations
 
 from ...model.communication import SchemeForm
-from ...model.compiled import njit
+from ...model.compiled import njit_callee
 
 __all__ = ["decide", "eta_step"]
 
 
-@njit
+@njit_callee
 def decide(s: int, scheme: SchemeForm, net, work) -> int:
     """The agents that broadcast at step ``s`` into ``work.who``; returns how many.
 
@@ -55,7 +55,7 @@ def decide(s: int, scheme: SchemeForm, net, work) -> int:
     return nw
 
 
-@njit
+@njit_callee
 def eta_step(scheme: SchemeForm, net, work) -> None:
     """Eq. ``eta`` over one step (a ``dynamic`` scheme), exact for ``-b eta`` with the forcing held
     at the step start: ``eta_i <- e^{-b dt} eta_i + (1 - e^{-b dt}) / b (dis_i - m_i^2 ||xh^i - x^i||^2)``."""
