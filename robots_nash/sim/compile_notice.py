@@ -3,7 +3,7 @@
 The loop (:mod:`robots_nash.sim.loop`) and its phases are numba functions whose machine code
 is cached on disk (:func:`robots_nash.model.compiled.clear_stale_caches`). A process that finds
 no cached specialisation for its run compiles one, and nothing else happens meanwhile: about
-50 s on a 2-core machine for the default demo (``docs/guide/first-run.md``), several minutes
+30 s on a 2-core machine for the default demo (``docs/guide/first-run.md``), several minutes
 when the machine is busy. Without a word the progress bar sits at 0 %.
 
 numba announces every compilation through its event API (``numba.core.event``, kind
@@ -50,7 +50,7 @@ __all__ = ["COLD_COMPILE_S", "ENV_SWITCH", "SETTLE_S", "TICK_S", "CompileNotice"
 
 #: Wall seconds of the default demo's cold compile on an idle 2-core x86_64 machine (the reference
 #: machine of docs/guide/first-run.md; compiling is single-threaded, so more cores do not shorten it).
-COLD_COMPILE_S = 50.0
+COLD_COMPILE_S = 30.0
 #: ``ROBOTS_NASH_COMPILE_NOTICE=0`` (or ``off``, ``false``, ``no``) silences the notice.
 ENV_SWITCH = "ROBOTS_NASH_COMPILE_NOTICE"
 #: Seconds without a compilation after which the compile counts as finished.
