@@ -8,6 +8,7 @@ calls the Python method through its hook instead.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import re
 from collections.abc import Callable, Iterable
@@ -95,15 +96,22 @@ def clear_stale_caches(root: Path | None = None) -> bool:
     return True
 
 
-def njit(f: Callable) -> Callable:
-    """``numba.njit`` with IEEE float semantics (as numpy) and the machine code cached in
+def _jit(f: Callable, **options) -> Callable:
+    """``numba.njit(**options)`` with IEEE float semantics (as numpy) and the machine code cached in
     ``__pycache__`` when a writable cache location exists (otherwise compiled once per process)."""
     if numba is None:  # pragma: no cover
         raise ImportError(f"robots_nash needs numba for its simulation loop ({NUMBA_ERROR})")
+    options.update(nogil=True, fastmath=False, error_model="numpy")
     try:
-        return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(f)
+        return numba.njit(cache=True, **options)(f)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy")(f)
+        return numba.njit(cache=False, **options)(f)
+
+
+def njit(f: Callable) -> Callable:
+    """``numba.njit`` with IEEE float semantics (as numpy) and the machine code cached in
+    ``__pycache__`` when a writable cache location exists (otherwise compiled once per process)."""
+    return _jit(f)
 
 
 def njit_callee(f: Callable) -> Callable:
@@ -116,28 +124,18 @@ def njit_callee(f: Callable) -> Callable:
     code of the function itself is the same. Called from Python, it raises :class:`TypeError` (numba
     would enter code that has no Python entry).
     """
-    if numba is None:  # pragma: no cover
-        raise ImportError(f"robots_nash needs numba for its simulation loop ({NUMBA_ERROR})")
-    options = dict(nogil=True, fastmath=False, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
-    try:
-        dispatcher = numba.njit(cache=True, **options)(f)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        dispatcher = numba.njit(cache=False, **options)(f)
+    dispatcher = _jit(f, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     dispatcher.__class__ = _callee_only(type(dispatcher))
     return dispatcher
 
 
-_CALLEE_CLASSES: dict[type, type] = {}
-
-
+@functools.cache
 def _callee_only(base: type) -> type:
     """A subclass of numba's dispatcher class whose Python call raises instead of entering machine code."""
-    if base not in _CALLEE_CLASSES:
-        def __call__(self, *args, **kwargs):
-            raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is compiled code "
-                            "without a Python entry: call it from an njit function")
-        _CALLEE_CLASSES[base] = type("CalleeOnlyDispatcher", (base,), {"__call__": __call__})
-    return _CALLEE_CLASSES[base]
+    def __call__(self, *args, **kwargs):
+        raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is compiled code "
+                        "without a Python entry: call it from an njit function")
+    return type("CalleeOnlyDispatcher", (base,), {"__call__": __call__})
 
 
 def njit_inline(f: Callable) -> Callable:
@@ -148,12 +146,7 @@ def njit_inline(f: Callable) -> Callable:
     work at small N (measured: the kink selection of 5 agents took 490 ns called, 43 ns inlined).
     Inlining happens on numba's IR and changes no floating-point operation.
     """
-    if numba is None:  # pragma: no cover
-        raise ImportError(f"robots_nash needs numba for its simulation loop ({NUMBA_ERROR})")
-    try:
-        return numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")(f)
-    except RuntimeError:
-        return numba.njit(cache=False, nogil=True, fastmath=False, error_model="numpy", inline="always")(f)
+    return _jit(f, inline="always")
 
 
 def overridden(obj: object, owner: type, names: Iterable[str]) -> str | None:

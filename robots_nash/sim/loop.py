@@ -184,8 +184,7 @@ def advance(s_end, par, game, scheme, net, topo, store, plant, rec, work, safety
     filter and the aggregate estimator as None when the run has none of them: numba then drops
     those phases before typing them (the estimator's too, :mod:`robots_nash.sim.phases.estimator`),
     so a run compiles (and caches) only the phases it uses, one specialisation per combination
-    (measured with ``scripts/compile_cost.py``: a coverage run's cold compile fell from 167 s to
-    50 s of CPU).
+    (``scripts/compile_cost.py``: about 30 s of CPU for a coverage run, cold).
     """
     return _advance(s_end, par, game, scheme, net, net if net.faulty else None,
                     None if topo.kind == TOPO_FIXED else topo, store, plant, rec, work,
