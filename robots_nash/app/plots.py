@@ -17,16 +17,19 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from ..physics.palette import palette
 from ..sim.record import STEP_TOLERANCES, RunRecord
 
-__all__ = ["EVENTS_PER_BIN", "EVENT_SLOTS", "MAX_LABELS", "MAX_POINTS", "RATE_BINS", "RUN_FIGURES", "TOLERANCES",
-           "broadcast_rates", "broadcasts", "compare", "envelope", "error", "events", "graph", "pareto",
+__all__ = ["EVENTS_PER_BIN", "EVENT_SLOTS", "LEGEND_AGENTS", "MAX_LABELS", "MAX_POINTS", "RATE_BINS", "RUN_FIGURES",
+           "TOLERANCES", "broadcast_rates", "broadcasts", "compare", "envelope", "error", "events", "graph", "pareto",
            "point_labels", "strategies", "thin_times"]
 
+#: Most agents drawn as lines of their own with a legend entry each; more are drawn as collections.
+LEGEND_AGENTS = 10
 #: Tolerance lines drawn on error plots (strategy units).
 TOLERANCES = STEP_TOLERANCES  # the ones the loop tracks at step resolution
 #: Longest line drawn as recorded (samples); longer ones are drawn as their envelope.
@@ -108,10 +111,26 @@ def _colours(n: int) -> np.ndarray:
 
 
 def _legend(ax, n: int) -> None:
-    """One legend outside the axes, right of the figure (up to 10 agents)."""
-    if n <= 10:
+    """One legend outside the axes, right of the figure (up to :data:`LEGEND_AGENTS` agents)."""
+    if n <= LEGEND_AGENTS:
         ax.figure.legend(*ax.get_legend_handles_labels(), fontsize="small",
                          loc="outside right upper")
+
+
+def _many_lines(ax, t: np.ndarray, y: np.ndarray, ne: np.ndarray | None, col: np.ndarray) -> None:
+    """Every agent's line ``y[:, i]`` over ``t`` and its NE ``ne[i]`` dashed across the axes, as two
+    collections: one artist each instead of ``2 N`` lines (a swarm's figure then draws in a fraction
+    of the time), drawn as :meth:`~matplotlib.axes.Axes.plot` and
+    :meth:`~matplotlib.axes.Axes.axhline` would draw them, the lines under the NE."""
+    lines = LineCollection(np.stack(np.broadcast_arrays(t[None, :], y.T), axis=-1), colors=col,
+                           linewidths=1.4, zorder=2.0)
+    ax.add_collection(lines, autolim=True)
+    if ne is not None:
+        ends = np.stack([np.zeros_like(ne), ne, np.ones_like(ne), ne], axis=-1).reshape(-1, 2, 2)
+        ax.add_collection(LineCollection(ends, colors=col, linewidths=0.9, linestyles="--", zorder=2.0,
+                                         transform=ax.get_yaxis_transform()), autolim=False)
+        ax.update_datalim(np.column_stack([np.full(ne.shape, t[0]), ne]), updatex=False)
+    ax.autoscale_view()
 
 
 def strategies(record: RunRecord, title: str = "") -> Figure:
@@ -121,10 +140,14 @@ def strategies(record: RunRecord, title: str = "") -> Figure:
     col = _colours(N)
     for c, ax in enumerate(axes):
         t, y = envelope(record.times_s, record.positions[:, :, c])
-        for i in range(N):
-            ax.plot(t, y[:, i], color=col[i], lw=1.4, label=f"agent {i + 1}")
-            if record.nash_equilibrium is not None:
-                ax.axhline(record.nash_equilibrium[i, c], color=col[i], ls="--", lw=0.9)
+        ne = None if record.nash_equilibrium is None else record.nash_equilibrium[:, c]
+        if N <= LEGEND_AGENTS:
+            for i in range(N):
+                ax.plot(t, y[:, i], color=col[i], lw=1.4, label=f"agent {i + 1}")
+                if ne is not None:
+                    ax.axhline(ne[i], color=col[i], ls="--", lw=0.9)
+        else:
+            _many_lines(ax, t, y, ne, col)
         ax.set_ylabel("$x_i(t)$" if n == 1 else f"$x_{{i,{c + 1}}}(t)$")
         _one_instant(ax, record)
         ax.grid(alpha=0.3)

@@ -83,6 +83,28 @@ def test_figures_hold_the_record():
     assert cmp.axes[0].get_yscale() == "log" and len(cmp.axes) == 2
 
 
+def test_a_swarms_strategies_are_two_collections_holding_every_line_and_the_limits_of_single_lines(monkeypatch):
+    n_agents = plots.LEGEND_AGENTS + 7
+    rec = record([], [], n_agents=n_agents, dim=2)
+    rec.positions[:] *= np.linspace(-2.0, 3.0, n_agents)[None, :, None]  # spread the agents apart
+    rec.nash_equilibrium[:] = np.linspace(-5.0, 6.0, n_agents)[:, None]  # outside every trajectory
+    ax = plots.strategies(rec).axes[1]
+    assert not ax.lines and len(ax.collections) == 2
+    lines, ne = ax.collections
+    for i, seg in enumerate(lines.get_segments()):
+        np.testing.assert_array_equal(seg, np.column_stack([rec.times_s, rec.positions[:, i, 1]]))
+    np.testing.assert_array_equal(lines.get_colors(), plots.palette(n_agents))
+    for i, seg in enumerate(ne.get_segments()):  # across the axes (x from 0 to 1 in axes units), at x_i*
+        np.testing.assert_array_equal(seg, [[0.0, rec.nash_equilibrium[i, 1]], [1.0, rec.nash_equilibrium[i, 1]]])
+    assert ne.get_linestyle()[0][1] is not None  # dashed
+    monkeypatch.setattr(plots, "LEGEND_AGENTS", n_agents)  # the same record, one Line2D per line
+    single = plots.strategies(rec).axes[1]
+    assert len(single.lines) == 2 * n_agents
+    assert ax.get_xlim() == pytest.approx(single.get_xlim(), rel=1e-12)
+    assert ax.get_ylim() == pytest.approx(single.get_ylim(), rel=1e-12)
+    assert ax.get_ylim()[0] < -5.0 and ax.get_ylim()[1] > 6.0  # the NE lines are inside the limits
+
+
 def test_save_figure_is_a_png_and_atomic(tmp_path):
     with output_batch(tmp_path) as batch:
         path = batch.save_figure("e.png", plots.error(record(*EVENTS)))
