@@ -20,9 +20,17 @@ import mujoco
 import numpy as np
 
 from ..errors import ParameterError
-from ..sim.plant import MAP_LOOKAHEAD, PlantForm, c_step_form, check_state_shape
+from ..sim.plant import MAP_LOOKAHEAD, PlantForm, c_step_form, check_state_shape, lookahead_actuation, lookahead_point
 from . import wheel_step as ws
-from .mujoco_plant import DT_RTOL, SCENE_OPTIONS, instability_counters, mj_step_address, read_warnings
+from .mujoco_plant import (
+    DT_RTOL,
+    SCENE_OPTIONS,
+    contact_counts,
+    instability_counters,
+    mj_step_address,
+    read_warnings,
+    substeps,
+)
 from .scene import SceneInfo, build_scene, mjcf_text, names_to_ids, scene_info
 from .wheels import CASTER_GAP_M, RigidModel, WheelGeometry, geometry_from_options, geometry_problems, headings
 
@@ -254,39 +262,28 @@ class DiffDrivePlant:
 
     def positions(self) -> np.ndarray:
         """The look-ahead points (N, 2), strategy units (nan once MuJoCo reported an instability)."""
-        c, s = np.cos(self.P[:, 2]), np.sin(self.P[:, 2])
-        p = self.P[:, :2] + self.geometry.lookahead_m * np.column_stack([c, s])
-        return np.full((self.n_agents, 2), np.nan) if self.unstable else (p - self.offset) / self.scale
+        if self.unstable:
+            return np.full((self.n_agents, 2), np.nan)
+        return lookahead_point(self.P, self.V, self.geometry.lookahead_m, self.offset, self.scale)[0]
 
     def velocities(self) -> np.ndarray:
         """The look-ahead points' velocities (N, 2), strategy units / s."""
-        c, s, w = np.cos(self.P[:, 2]), np.sin(self.P[:, 2]), self.V[:, 2]
-        pd = self.V[:, :2] + self.geometry.lookahead_m * np.column_stack([-w * s, w * c])
-        return np.full((self.n_agents, 2), np.nan) if self.unstable else pd / self.scale
+        if self.unstable:
+            return np.full((self.n_agents, 2), np.nan)
+        return lookahead_point(self.P, self.V, self.geometry.lookahead_m, self.offset, self.scale)[1]
 
     def apply(self, u: np.ndarray) -> None:
         """Hold ``u`` (N, 2, strategy units / s^2): ``U = (v', w')`` as the compiled loop writes it."""
         u = check_state_shape("u", u, self.n_agents, 2)
-        c, s, w, ell = np.cos(self.P[:, 2]), np.sin(self.P[:, 2]), self.V[:, 2], self.geometry.lookahead_m
-        ax, ay = self.scale * u[:, 0], self.scale * u[:, 1]
-        speed = self.V[:, 0] * c + self.V[:, 1] * s
-        self.U[:, 0] = c * ax + s * ay + ell * w * w
-        self.U[:, 1] = (c * ay - s * ax - speed * w) / ell
+        self.U[:] = lookahead_actuation(self.P, self.V, u, self.geometry.lookahead_m, self.scale)
 
     def step(self, dt: float) -> None:
         """Advance ``dt`` s: ``dt / timestep`` calls of the C step (the compiled loop's own calls)."""
-        n = self._substeps(dt)
+        n = substeps(self.model, dt)
         self.ints[ws.I_FIELDS.index("substeps")] = n
         for _ in range(n):
             self._step(ws.address(self.ints), ws.address(self.floats))
         self.advanced(1, dt)
-
-    def _substeps(self, dt: float) -> int:
-        h = self.model.opt.timestep
-        n = round(dt / h)
-        if n < 1 or abs(n * h - dt) > DT_RTOL * dt:
-            raise ParameterError("dt", f"a positive integer multiple of the timestep {h} s", dt)
-        return n
 
     def compiled_form(self, dt: float) -> PlantForm | None:
         """The form the loop steps: ``MAP_LOOKAHEAD`` on ``P``, ``V``, ``U``, and the C step
@@ -295,7 +292,7 @@ class DiffDrivePlant:
         if mj_step_address() is None:
             self.hook_reason = "the MuJoCo shared library that the bindings use was not found"
             raise ParameterError("plant.robot", "a MuJoCo library the compiled C step can call", "none found")
-        n = self._substeps(dt)
+        n = substeps(self.model, dt)
         self.ints[ws.I_FIELDS.index("substeps")] = n
         return c_step_form(self.P, self.V, self.U, (ws.wheel_step.address, ws.address(self.ints),
                                                     ws.address(self.floats)), n, offset=self.offset,
@@ -321,8 +318,7 @@ class DiffDrivePlant:
         ``max_simultaneous``."""
         if not self._sensor:
             return None
-        c = self.stats[self.n_agents]
-        return {"contact_substeps": int(c[0]), "contacts": int(c[1]), "max_simultaneous": int(c[2])}
+        return contact_counts(self.stats[self.n_agents])
 
     def drive_wheels(self, torques: np.ndarray | None) -> None:
         """Drive the motors with these raw torques (N, 2: left, right; N m; still saturated) instead of the

@@ -39,7 +39,8 @@ from ..sim.plant import PlantForm, c_step_form, check_state_shape
 from .scene import SceneInfo, build_scene
 
 __all__ = ["DT_RTOL", "MAX_TIMESTEP_S", "MuJoCoPlant", "SCENE_OPTIONS", "UNSTABLE_WARNINGS", "c_step_handles",
-           "instability_counters", "make_mujoco_plant", "mj_step_address", "quiet_mujoco_log", "read_warnings"]
+           "contact_counts", "instability_counters", "make_mujoco_plant", "mj_step_address", "quiet_mujoco_log",
+           "read_warnings", "substeps"]
 
 DT_RTOL = 1e-9  # relative slack when checking that dt is a multiple of the timestep
 MAX_TIMESTEP_S = 0.01  # make_mujoco_plant splits each simulation step into substeps <= this
@@ -183,7 +184,7 @@ class MuJoCoPlant:
         ParameterError
             If ``dt`` is not a positive integer multiple of ``model.opt.timestep``.
         """
-        n = self._substeps(dt)
+        n = substeps(self.model, dt)
         if self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
             mujoco.mj_step(self.model, self.data, n)
         else:
@@ -202,15 +203,7 @@ class MuJoCoPlant:
         ``contacts`` (contacts summed over steps), ``max_simultaneous``."""
         if self.model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
             return None
-        c = self._contacts
-        return {"contact_substeps": int(c[0]), "contacts": int(c[1]), "max_simultaneous": int(c[2])}
-
-    def _substeps(self, dt: float) -> int:
-        h = self.model.opt.timestep
-        n = round(dt / h)
-        if n < 1 or abs(n * h - dt) > DT_RTOL * dt:
-            raise ParameterError("dt", f"a positive integer multiple of the timestep {h} s", dt)
-        return n
+        return contact_counts(self._contacts)
 
     def push(self, agent: int, displacement: np.ndarray) -> None:
         """Move robot ``agent`` by ``displacement`` (n,) strategy units now (``qpos`` += scale *
@@ -234,7 +227,7 @@ class MuJoCoPlant:
         if self.hook_reason:
             return None
         return c_step_form(self._qpos, self._qvel, self._ctrl, c_step_handles(self.model, self.data),
-                           self._substeps(dt), offset=self.offset, scale=self.scale, alarm=self._alarm())
+                           substeps(self.model, dt), offset=self.offset, scale=self.scale, alarm=self._alarm())
 
     def _alarm(self) -> np.ndarray:
         """:func:`instability_counters` of this plant's data."""
@@ -257,6 +250,22 @@ class MuJoCoPlant:
         unstable, as on the bindings path; the loop has already stopped the run at its step)."""
         if self._read_warnings():
             self.unstable = True
+
+
+def contact_counts(c: np.ndarray) -> dict:
+    """The contact counters ``c`` (3,) as the plants' ``contact_stats()`` report them."""
+    return {"contact_substeps": int(c[0]), "contacts": int(c[1]), "max_simultaneous": int(c[2])}
+
+
+def substeps(model: mujoco.MjModel, dt: float) -> int:
+    """MuJoCo steps of ``model.opt.timestep`` in one step of ``dt`` s of the loop, or
+    :class:`~robots_nash.errors.ParameterError` when ``dt`` is not a positive whole multiple of it
+    (to :data:`DT_RTOL`)."""
+    h = model.opt.timestep
+    n = round(dt / h)
+    if n < 1 or abs(n * h - dt) > DT_RTOL * dt:
+        raise ParameterError("dt", f"a positive integer multiple of the timestep {h} s", dt)
+    return n
 
 
 def read_warnings(data: mujoco.MjData, seen: np.ndarray, warnings: list[str], instability: str) -> tuple[bool, str]:

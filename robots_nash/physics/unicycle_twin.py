@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from ..sim.plant import MAP_LOOKAHEAD, PlantForm, c_step_form, check_state_shape, strategies
+from ..sim.plant import MAP_LOOKAHEAD, PlantForm, c_step_form, check_state_shape, lookahead_actuation, strategies
 from . import wheel_step as ws
 from .wheels import WheelGeometry, geometry_from_options, geometry_problems, headings
 
@@ -91,11 +91,7 @@ class UnicycleTwin:
     def apply(self, u: np.ndarray) -> None:
         """Hold ``u`` (N, 2): ``U = (v', w')`` as the compiled loop writes it."""
         u = check_state_shape("u", u, self.n_agents, 2)
-        c, s, w, ell = np.cos(self.P[:, 2]), np.sin(self.P[:, 2]), self.V[:, 2], self.geometry.lookahead_m
-        ax, ay = self.scale * u[:, 0], self.scale * u[:, 1]
-        speed = self.V[:, 0] * c + self.V[:, 1] * s
-        self.U[:, 0] = c * ax + s * ay + ell * w * w
-        self.U[:, 1] = (c * ay - s * ax - speed * w) / ell
+        self.U[:] = lookahead_actuation(self.P, self.V, u, self.geometry.lookahead_m, self.scale)
 
     def step(self, dt: float) -> None:
         """One RK4 step; ``dt`` must be the twin's ``dt_s``."""

@@ -18,7 +18,7 @@ from ..model.registry import PLANTS, ROBOTS
 
 __all__ = ["IdealPlant", "MAP_AFFINE", "MAP_LOOKAHEAD", "NO_ALARM", "PLANT_C_STEP", "PLANT_IDEAL", "PLANT_PYTHON",
            "Plant", "PlantForm", "c_step_form", "check_form", "check_state_shape", "hook_form", "ideal_form",
-           "strategies"]
+           "lookahead_actuation", "lookahead_point", "strategies"]
 
 
 @runtime_checkable
@@ -160,15 +160,55 @@ def c_step_form(P: np.ndarray, V: np.ndarray, U: np.ndarray, step: tuple[int, in
                                 data, alarm, int(map), float(lookahead)))
 
 
+def lookahead_point(P: np.ndarray, V: np.ndarray, ell: float, offset: np.ndarray,
+                    scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """The look-ahead points of unicycles and their velocities, in strategy units (``MAP_LOOKAHEAD``).
+
+    Parameters
+    ----------
+    P, V : numpy.ndarray
+        (N, 3) poses ``(X, Y, th)`` (plant units, rad) and their rates ``(X', Y', w)`` (per second,
+        world frame).
+    ell : float
+        The look-ahead distance ``l`` (plant units).
+    offset : numpy.ndarray
+        (2,) plant units; with ``scale``, ``p = scale x + offset``.
+    scale : float
+        Plant units per strategy unit.
+
+    Returns
+    -------
+    x, v : numpy.ndarray
+        (N, 2): ``x_i = ((X_i, Y_i) + l (cos th_i, sin th_i) - offset) / scale`` and
+        ``v_i = ((X_i', Y_i') + l w_i (-sin th_i, cos th_i)) / scale``, the operations of the compiled
+        read (:func:`robots_nash.sim.phases.io.read_plant`) in its order.
+    """
+    c, s, w = np.cos(P[:, 2]), np.sin(P[:, 2]), V[:, 2]
+    x = (np.column_stack([P[:, 0] + ell * c, P[:, 1] + ell * s]) - offset) / scale
+    v = np.column_stack([V[:, 0] - ell * w * s, V[:, 1] + ell * w * c]) / scale
+    return x, v
+
+
+def lookahead_actuation(P: np.ndarray, V: np.ndarray, u: np.ndarray, ell: float, scale: float) -> np.ndarray:
+    """The unicycles' accelerations ``U`` (N, 2) ``(v', w')`` that give the look-ahead points the
+    acceleration ``u`` (N, 2, strategy units / s^2) exactly (``MAP_LOOKAHEAD``).
+
+    With ``a = R(th)^T scale u`` and forward speed ``v = X' cos th + Y' sin th``,
+    ``U_i = (a_1 + l w^2, (a_2 - v w) / l)``, from ``p'' = R(th) [v' - l w^2, l w' + v w]^T``; ``P``, ``V``,
+    ``ell`` and ``scale`` as in :func:`lookahead_point`. The operations of the compiled step
+    (:func:`robots_nash.sim.phases.io.plant_step`) in its order.
+    """
+    c, s, w = np.cos(P[:, 2]), np.sin(P[:, 2]), V[:, 2]
+    ax, ay = scale * u[:, 0], scale * u[:, 1]
+    speed = V[:, 0] * c + V[:, 1] * s
+    return np.column_stack([c * ax + s * ay + ell * w * w, (c * ay - s * ax - speed * w) / ell])
+
+
 def strategies(form: PlantForm) -> tuple[np.ndarray, np.ndarray]:
     """The strategies ``x`` and velocities ``v`` (N, n) that ``form``'s map gives for its buffers now
     (new arrays; what the loop's compiled read computes)."""
     if form.map == MAP_LOOKAHEAD:
-        P, V, ell = np.array(form.P), np.array(form.V), form.lookahead
-        c, s, w = np.cos(P[:, 2]), np.sin(P[:, 2]), V[:, 2]
-        x = (np.column_stack([P[:, 0] + ell * c, P[:, 1] + ell * s]) - form.offset) / form.scale
-        v = np.column_stack([V[:, 0] - ell * w * s, V[:, 1] + ell * w * c]) / form.scale
-        return x, v
+        return lookahead_point(np.array(form.P), np.array(form.V), form.lookahead, form.offset, form.scale)
     return (np.array(form.P) - form.offset) / form.scale, np.array(form.V) / form.scale
 
 

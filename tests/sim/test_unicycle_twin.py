@@ -52,3 +52,34 @@ def test_the_twin_is_chosen_by_the_ideal_plant_for_a_wheeled_robot():
     plant = IdealPlant.from_scenario(3, 2, options, dt_s=0.01)
     assert isinstance(plant, UnicycleTwin) and plant.geometry.lookahead_m == 0.05
     assert isinstance(IdealPlant.from_scenario(3, 2, types.SimpleNamespace(robot=None), dt_s=0.01), IdealPlant)
+
+
+def test_the_python_lookahead_map_is_the_compiled_loops_bit_for_bit():
+    """:func:`~robots_nash.sim.plant.lookahead_point` and :func:`~robots_nash.sim.plant.lookahead_actuation`
+    (what the wheeled plants' Python methods and ``strategies`` compute) give the bits of the loop's
+    compiled read and actuation, on poses of every heading; and the twin's ``apply`` writes them."""
+    import numba
+
+    from robots_nash.sim.phases import io
+    from robots_nash.sim.plant import lookahead_actuation, lookahead_point
+
+    @numba.njit
+    def compiled(P, V, offset, scale, ell, u, x, v, U):
+        io._read_lookahead(P, V, offset, scale, ell, x, v)
+        io._actuate_lookahead(P, V, scale, ell, u, U)
+
+    rng = np.random.default_rng(7)
+    P, V = rng.normal(size=(500, 3)) * [3.0, 3.0, 10.0], rng.normal(size=(500, 3))
+    u, offset, scale, ell = rng.normal(size=(500, 2)), np.array([0.3, -0.2]), 1.7, 0.05
+    x, v, U = np.empty((500, 2)), np.empty((500, 2)), np.empty((500, 2))
+    compiled(P, V, offset, scale, ell, u, x, v, U)
+    x2, v2 = lookahead_point(P, V, ell, offset, scale)
+    assert np.array_equal(x, x2) and np.array_equal(v, v2)
+    assert np.array_equal(U, lookahead_actuation(P, V, u, ell, scale))
+    plant = twin(0.01)
+    plant.P[:] = P[:N]
+    plant.V[:] = V[:N]
+    plant.apply(u[:N])
+    compiled(P[:N], V[:N], plant.offset, plant.scale, plant.geometry.lookahead_m, u[:N], x[:N], v[:N], U[:N])
+    assert np.array_equal(plant.U, U[:N])
+    assert np.array_equal(plant.positions(), x[:N]) and np.array_equal(plant.velocities(), v[:N])
