@@ -107,6 +107,7 @@ nav:
       - The paper reproduced: theory/reproduced.md
   - Benchmarks:
       - benchmarks/index.md
+      - 2026-12-24 The test suite on 2 cores: benchmarks/2026-12-24-test-suite.md
       - 2026-12-24 The cold compile: benchmarks/2026-12-24-cold-compile.md
       - 2026-12-24 The process's exit and the tests' warm-up: benchmarks/2026-12-24-exit-and-warm-up.md
       - 2026-12-24 The warm run: benchmarks/2026-12-24-warm-run.md
