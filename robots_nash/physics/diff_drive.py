@@ -262,15 +262,16 @@ class DiffDrivePlant:
 
     def positions(self) -> np.ndarray:
         """The look-ahead points (N, 2), strategy units (nan once MuJoCo reported an instability)."""
-        if self.unstable:
-            return np.full((self.n_agents, 2), np.nan)
-        return lookahead_point(self.P, self.V, self.geometry.lookahead_m, self.offset, self.scale)[0]
+        return self._lookahead()[0]
 
     def velocities(self) -> np.ndarray:
-        """The look-ahead points' velocities (N, 2), strategy units / s."""
+        """The look-ahead points' velocities (N, 2), strategy units / s (nan once unstable)."""
+        return self._lookahead()[1]
+
+    def _lookahead(self) -> tuple[np.ndarray, np.ndarray]:
         if self.unstable:
-            return np.full((self.n_agents, 2), np.nan)
-        return lookahead_point(self.P, self.V, self.geometry.lookahead_m, self.offset, self.scale)[1]
+            return np.full((self.n_agents, 2), np.nan), np.full((self.n_agents, 2), np.nan)
+        return lookahead_point(self.P, self.V, self.geometry.lookahead_m, self.offset, self.scale)
 
     def apply(self, u: np.ndarray) -> None:
         """Hold ``u`` (N, 2, strategy units / s^2): ``U = (v', w')`` as the compiled loop writes it."""
